@@ -1,0 +1,174 @@
+"""Build the documentation site into docs/ without Quarto.
+
+Users with Quarto run `nbdev-docs`, which renders the same processed notebooks. Quarto cannot be
+installed on our CI machines, so this script renders them with tools from the package registries:
+
+1. `nbdev-proc-nbs` processes the notebooks exactly as for Quarto (hidden cells dropped, `show_doc`
+   rendered, front matter from the title cell) into `_proc/`;
+2. nbconvert turns each processed notebook, with the outputs committed in it, into Markdown
+   (figures extracted to files);
+3. pandoc turns the Markdown into HTML with MathML equations, which browsers render natively, so the
+   site needs no JavaScript math library and no network;
+4. each page is wrapped in one template with the sidebar in the notebooks' (the paper's) order.
+
+    python tools/build_docs.py [--out docs]
+"""
+import argparse
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import yaml
+from nbconvert import MarkdownExporter
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PAGE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>{title} – longdancediff</title>
+<link rel="stylesheet" href="site.css">
+</head><body>
+<nav class="sidebar"><a class="brand" href="index.html">longdancediff</a>
+<ul>{nav}</ul>
+<p class="small">LongDanceDiff, re-implemented as literate notebooks. Source: the notebooks in <code>nbs/</code>.</p>
+</nav>
+<main>
+<header><h1 class="title">{title}</h1>{description}</header>
+{body}
+<footer class="pager">{pager}</footer>
+</main>
+<script>
+// Self-check read by tools/check_docs.py: did every figure load and every equation render?
+window.addEventListener("load", () => {{
+  const imgs = [...document.images], maths = [...document.querySelectorAll("math")];
+  const r = {{title: document.title, images: imgs.length,
+             images_ok: imgs.filter(i => i.complete && i.naturalWidth > 0).length,
+             math: maths.length, math_ok: maths.filter(m => m.getBoundingClientRect().width > 0).length,
+             raw_tex: /\\$\\$|\\\\frac|\\\\mathcal/.test(document.querySelector("main").innerText)}};
+  const el = document.createElement("script"); el.type = "application/json"; el.id = "ldd-check";
+  el.textContent = JSON.stringify(r); document.body.appendChild(el);
+}});
+</script>
+</body></html>
+"""
+
+CSS = """
+body { margin: 0; font-family: "DejaVu Sans", system-ui, sans-serif; line-height: 1.55; color: #222; display: flex; }
+nav.sidebar { width: 250px; min-width: 250px; height: 100vh; position: sticky; top: 0; overflow-y: auto;
+  background: #f6f7f9; border-right: 1px solid #ddd; padding: 1em; box-sizing: border-box; font-size: 0.9em; }
+nav.sidebar a.brand { font-weight: bold; font-size: 1.2em; text-decoration: none; color: #224; }
+nav.sidebar ul { list-style: none; padding-left: 0; } nav.sidebar li { margin: 0.35em 0; }
+nav.sidebar li.current a { font-weight: bold; } nav .small, .small { color: #666; font-size: 0.85em; }
+main { max-width: 900px; padding: 1.5em 3em; box-sizing: border-box; }
+header .description { color: #555; font-size: 1.1em; margin-top: -0.5em; }
+a { color: #1a5fb4; } img { max-width: 100%; }
+pre { background: #f4f4f4; padding: 0.7em; overflow-x: auto; border-radius: 4px; font-size: 0.88em; }
+code { font-family: "DejaVu Sans Mono", monospace; font-size: 0.92em; }
+table { border-collapse: collapse; margin: 1em 0; } th, td { border: 1px solid #ccc; padding: 0.3em 0.6em; }
+blockquote { color: #555; border-left: 4px solid #ddd; margin-left: 0; padding-left: 1em; }
+math[display="block"] { margin: 0.8em 0; overflow-x: auto; }
+footer.pager { margin-top: 3em; border-top: 1px solid #ddd; padding-top: 1em; display: flex; justify-content: space-between; }
+"""
+
+
+def proc_notebooks() -> Path:
+    "Run nbdev's own processing (what Quarto would render) into _proc/."
+    subprocess.run(["nbdev-proc-nbs"], cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+    return ROOT / "_proc"
+
+
+def front_matter(nb) -> dict:
+    "The YAML front matter nbdev puts in the first raw cell (title, description, output-file)."
+    for c in nb.cells:
+        if c.cell_type == "raw" and c.source.startswith("---"):
+            return yaml.safe_load(c.source.strip().strip("-")) or {}
+    return {}
+
+
+def load_nb(path: Path):
+    "Read a processed notebook, dropping the cell metadata nbformat's schema rejects."
+    d = json.loads(path.read_text())
+    for c in d["cells"]:
+        c.get("metadata", {}).pop("execution", None)
+    return nbformat.from_dict(d)
+
+
+def page_name(path: Path, fm: dict) -> str:
+    return Path(fm.get("output-file") or (path.stem + ".html")).with_suffix(".html").name
+
+
+def fix_links(md: str, names: dict) -> str:
+    "Links between notebooks (`02_data.ipynb#x`) point at the rendered pages."
+    def sub(m):
+        target = names.get(m.group(1))
+        return f"]({target}{m.group(2) or ''})" if target else m.group(0)
+    return re.sub(r"\]\((?:\./)?([\w.-]+\.ipynb)(#[\w-]+)?\)", sub, md)
+
+
+def to_html(md: str) -> str:
+    r = subprocess.run(["pandoc", "--from", "markdown+tex_math_dollars+raw_html-implicit_figures", "--to", "html5",
+                        "--mathml", "--highlight-style", "pygments"],
+                       input=md, capture_output=True, text=True, check=True)
+    return r.stdout
+
+
+def highlight_css() -> str:
+    r = subprocess.run(["pandoc", "--standalone", "--from", "markdown", "--to", "html5", "--highlight-style", "pygments",
+                        "--metadata", "title=x"], input="```python\nx = 1\n```\n", capture_output=True, text=True, check=True)
+    m = re.findall(r"<style[^>]*>(.*?)</style>", r.stdout, re.S)
+    return "\n".join(s for s in m if "sourceCode" in s)
+
+
+def build(out: Path) -> list[dict]:
+    proc = proc_notebooks()
+    paths = sorted(proc.glob("*.ipynb"), key=lambda p: (p.stem != "index", p.stem))
+    nbs = [(p, load_nb(p)) for p in paths]
+    pages = []
+    for p, nb in nbs:
+        fm = front_matter(nb)
+        pages.append(dict(src=p.name, nb=nb, title=fm.get("title") or p.stem, description=fm.get("description", ""),
+                          out=page_name(p, fm)))
+    names = {pg["src"]: pg["out"] for pg in pages}
+    if out.exists(): shutil.rmtree(out)
+    out.mkdir(parents=True)
+    for extra in (proc / "images",):
+        if extra.exists(): shutil.copytree(extra, out / extra.name)
+    (out / "site.css").write_text(CSS + highlight_css())
+    exporter = MarkdownExporter()
+    manifest = []
+    for i, pg in enumerate(pages):
+        nb = pg["nb"]
+        nb.cells = [c for c in nb.cells if not (c.cell_type == "raw" and c.source.startswith("---"))]
+        stem = Path(pg["out"]).stem
+        md, res = exporter.from_notebook_node(nb, resources={"output_files_dir": f"{stem}_files"})
+        for name, data in res.get("outputs", {}).items():
+            f = out / name; f.parent.mkdir(parents=True, exist_ok=True); f.write_bytes(data)
+        body = to_html(fix_links(md, names))
+        nav = "".join(f'<li class="{"current" if q is pg else ""}"><a href="{q["out"]}">{q["title"]}</a></li>' for q in pages)
+        prev = f'<a href="{pages[i-1]["out"]}">← {pages[i-1]["title"]}</a>' if i > 0 else "<span></span>"
+        nxt = f'<a href="{pages[i+1]["out"]}">{pages[i+1]["title"]} →</a>' if i + 1 < len(pages) else "<span></span>"
+        desc = f'<p class="description">{pg["description"]}</p>' if pg["description"] else ""
+        (out / pg["out"]).write_text(PAGE.format(title=pg["title"], description=desc, nav=nav, body=body, pager=prev + nxt))
+        manifest.append(dict(page=pg["out"], notebook=pg["src"], title=pg["title"],
+                             images=body.count("<img"), math=body.count("<math")))
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    return manifest
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="docs", help="output folder (default: docs)")
+    a = ap.parse_args(argv)
+    manifest = build(ROOT / a.out)
+    for m in manifest:
+        print(f"{m['page']:28s} {m['images']:3d} figures {m['math']:4d} equations  ({m['title']})")
+    print(f"built {len(manifest)} pages into {a.out}/")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
