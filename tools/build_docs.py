@@ -24,6 +24,7 @@ from pathlib import Path
 import nbformat
 import yaml
 from nbconvert import MarkdownExporter
+from nbconvert.preprocessors import TagRemovePreprocessor
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,7 +65,8 @@ nav.sidebar { width: 250px; min-width: 250px; height: 100vh; position: sticky; t
 nav.sidebar a.brand { font-weight: bold; font-size: 1.2em; text-decoration: none; color: #224; }
 nav.sidebar ul { list-style: none; padding-left: 0; } nav.sidebar li { margin: 0.35em 0; }
 nav.sidebar li.current a { font-weight: bold; } nav .small, .small { color: #666; font-size: 0.85em; }
-main { max-width: 900px; padding: 1.5em 3em; box-sizing: border-box; }
+main { flex: 1; min-width: 0; max-width: 920px; padding: 1.5em 3em; box-sizing: border-box; }
+h1.title { font-size: 2em; margin-bottom: 0.2em; }
 header .description { color: #555; font-size: 1.1em; margin-top: -0.5em; }
 a { color: #1a5fb4; } img { max-width: 100%; }
 pre { background: #f4f4f4; padding: 0.7em; overflow-x: auto; border-radius: 4px; font-size: 0.88em; }
@@ -77,9 +79,19 @@ footer.pager { margin-top: 3em; border-top: 1px solid #ddd; padding-top: 1em; di
 
 
 def proc_notebooks() -> Path:
-    "Run nbdev's own processing (what Quarto would render) into _proc/."
-    subprocess.run(["nbdev-proc-nbs"], cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
-    return ROOT / "_proc"
+    """Run nbdev's own processing (what Quarto would render) into _proc/.
+
+    This is what `nbdev-proc-nbs` does, minus its first step: when Quarto is missing, that command
+    tries to download and install it, which cannot work here and is not wanted in CI."""
+    import os
+    from nbdev.config import get_config
+    from nbdev.quarto import refresh_quarto_yml, nbdev_sidebar
+    from nbdev.serve import proc_nbs
+    os.chdir(ROOT)
+    cfg = get_config()
+    refresh_quarto_yml()
+    nbdev_sidebar.__wrapped__(path=cfg.nbs_path)
+    return Path(proc_nbs(cfg.nbs_path, n_workers=2))
 
 
 def front_matter(nb) -> dict:
@@ -95,7 +107,17 @@ def load_nb(path: Path):
     d = json.loads(path.read_text())
     for c in d["cells"]:
         c.get("metadata", {}).pop("execution", None)
-    return nbformat.from_dict(d)
+        if c["cell_type"] == "code":
+            # Quarto reads and removes the `#| option` lines at the top of a cell; so do we
+            src = "".join(c["source"]).splitlines(True)
+            opts = {}
+            while src and src[0].startswith("#|"):
+                k, _, v = src.pop(0)[2:].partition(":"); opts[k.strip()] = v.strip()
+            c["source"] = "".join(src)
+            if opts.get("echo") == "false":      # e.g. nbdev's show_doc cells: output only
+                c.setdefault("metadata", {}).setdefault("tags", []).append("remove_input")
+    d.setdefault("metadata", {})["language_info"] = {"name": "python"}
+    return nbformat.reads(json.dumps(d), as_version=4)
 
 
 def page_name(path: Path, fm: dict) -> str:
@@ -117,11 +139,14 @@ def to_html(md: str) -> str:
     return r.stdout
 
 
-def highlight_css() -> str:
-    r = subprocess.run(["pandoc", "--standalone", "--from", "markdown", "--to", "html5", "--highlight-style", "pygments",
-                        "--metadata", "title=x"], input="```python\nx = 1\n```\n", capture_output=True, text=True, check=True)
-    m = re.findall(r"<style[^>]*>(.*?)</style>", r.stdout, re.S)
-    return "\n".join(s for s in m if "sourceCode" in s)
+# colours for pandoc's syntax-highlighting token classes
+HIGHLIGHT_CSS = """
+code span.kw, code span.cf, code span.im { color: #007020; font-weight: bold; } code span.dt { color: #902000; }
+code span.dv, code span.bn, code span.fl { color: #40a070; } code span.st, code span.vs, code span.ss { color: #4070a0; }
+code span.co { color: #60a0b0; font-style: italic; } code span.fu { color: #06287e; } code span.bu { color: #007020; }
+code span.op { color: #666; } code span.at { color: #7d9029; } code span.va { color: #19177c; }
+pre > code.sourceCode > span { display: inline; } div.sourceCode { margin: 0.6em 0; }
+"""
 
 
 def build(out: Path) -> list[dict]:
@@ -138,8 +163,9 @@ def build(out: Path) -> list[dict]:
     out.mkdir(parents=True)
     for extra in (proc / "images",):
         if extra.exists(): shutil.copytree(extra, out / extra.name)
-    (out / "site.css").write_text(CSS + highlight_css())
+    (out / "site.css").write_text(CSS + HIGHLIGHT_CSS)
     exporter = MarkdownExporter()
+    exporter.register_preprocessor(TagRemovePreprocessor(remove_input_tags={"remove_input"}, enabled=True), enabled=True)
     manifest = []
     for i, pg in enumerate(pages):
         nb = pg["nb"]
