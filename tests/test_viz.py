@@ -1,0 +1,371 @@
+"""Rendering, players and BVH export (longdancediff.viz): files, formats and failure cases."""
+import math
+import subprocess
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from longdancediff import viz
+from longdancediff.skeleton import JOINT_NAMES, SMPL_PARENTS, forward_kinematics, write_synthetic_smpl
+
+FPS = 60.0
+
+
+@pytest.fixture(scope="module")
+def dance():
+    return viz.procedural_dance(1.0, fps=FPS, seed=1)
+
+
+@pytest.fixture(scope="module")
+def wav(tmp_path_factory):
+    sf = pytest.importorskip("soundfile")
+    sr = 22050
+    t = np.arange(int(3 * sr)) / sr
+    click = (0.5 * np.sin(2 * np.pi * 1000 * t) * np.exp(-60 * (t % 0.5))).astype(np.float32)   # 120 BPM clicks
+    p = tmp_path_factory.mktemp("music") / "click.wav"
+    sf.write(p, click, sr)
+    return p
+
+
+def ffmpeg_info(path) -> str:
+    return subprocess.run([viz._ffmpeg(), "-i", str(path)], capture_output=True, text=True).stderr
+
+
+def frame_count(path) -> int:
+    import imageio_ffmpeg
+    return imageio_ffmpeg.count_frames_and_secs(str(path))[0]
+
+
+# ---------------------------------------------------------------- inputs
+
+def test_as_dance_accepts_every_form(dance, tmp_path):
+    J = dance["joints"]
+    class WithJoints:                     # stands in for sampling.Dance: anything with .joints
+        joints, fps, music = J, 30, None
+    np.savez(tmp_path / "d.npz", poses=dance["poses"], trans=dance["trans"], joints=J, fps=np.float32(FPS),
+             music=np.str_(""))
+    forms = [J, torch.from_numpy(J), {"joints": J}, {"poses": dance["poses"], "trans": dance["trans"]},
+             WithJoints(), tmp_path / "d.npz", str(tmp_path / "d.npz")]
+    for f in forms:
+        d = viz.as_dance(f)
+        np.testing.assert_allclose(d["joints"], J, atol=1e-5)
+        assert d["joints"].dtype == np.float32
+    assert viz.as_dance(WithJoints())["fps"] == 30.0
+    d = viz.as_dance(tmp_path / "d.npz")
+    assert d["fps"] == FPS and d["music"] is None and d["name"] == "d" and d["poses"].shape == (len(J), 24, 3)
+    flat = viz.as_dance({"poses": dance["poses"].reshape(-1, 72)})      # AIST++-style (T, 72) poses, no trans
+    assert flat["poses"].shape == (len(J), 24, 3) and np.allclose(flat["trans"], 0)
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.zeros((5, 23, 3)), r"expected \(T, 24, 3\)"),
+    ({"poses": np.zeros((5, 24, 3)), "trans": np.zeros((4, 3))}, r"expected \(5, 3\)"),
+    ({"joints": np.full((5, 24, 3), np.nan)}, "NaN"),
+    ({"fps": 60}, "nothing to draw"),
+    ({"joints": np.zeros((5, 24, 3)), "fps": 0}, "fps must be positive"),
+])
+def test_as_dance_rejects_bad_input(bad, match):
+    with pytest.raises(ValueError, match=match):
+        viz.as_dance(bad)
+
+
+def test_as_dance_file_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no.npz: no such dance file"):
+        viz.as_dance(tmp_path / "no.npz")
+    (tmp_path / "d.txt").write_text("x")
+    with pytest.raises(ValueError, match="unknown dance file type '.txt'"):
+        viz.as_dance(tmp_path / "d.txt")
+
+
+# ---------------------------------------------------------------- camera and figures
+
+def test_camera_sees_left_hand_on_the_right_from_the_front():
+    J = forward_kinematics(torch.zeros(24, 3))[0].numpy()
+    L, R = JOINT_NAMES.index("left_wrist"), JOINT_NAMES.index("right_wrist")
+    xy, _ = viz.Camera(azim=0, elev=0, dist=5).project(J, J[0])
+    assert xy[L, 0] > 0 > xy[R, 0]
+    xy, depth = viz.Camera(azim=90, elev=0, dist=5).project(J, J[0])     # from the body's left side
+    assert depth[L] < depth[R]                                             # the left hand is nearer
+
+
+def test_plot_pose_and_strip(dance):
+    import matplotlib.pyplot as plt
+    ax = viz.plot_pose(dance, 10)
+    assert len(ax.collections) >= 3          # grid, shadow, bones
+    with pytest.raises(ValueError, match="out of range"):
+        viz.plot_pose(dance, 10_000)
+    fig = viz.plot_strip([dance, dance["joints"]], n=3)
+    assert len(fig.axes) == 6
+    plt.close("all")
+
+
+# ---------------------------------------------------------------- videos
+
+def test_mp4_with_music_has_frames_audio_and_size(dance, wav, tmp_path):
+    out = viz.animate(dance, music=wav, out=tmp_path / "d.mp4", size=(160, 128), progress=False)
+    assert out == tmp_path / "d.mp4"
+    assert frame_count(out) == 60
+    info = ffmpeg_info(out)
+    assert "Audio: aac" in info and "160x128" in info and "60 fps" in info
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temporary files left
+
+
+def test_music_as_array_and_offset(dance, tmp_path):
+    sr = 16000
+    audio = np.sin(2 * np.pi * 440 * np.arange(sr * 2) / sr).astype(np.float32)
+    out = viz.animate(dance, music=(audio, sr), music_offset=0.5, out=tmp_path / "a.mp4", size=(128, 128),
+                      fps=30, progress=False)
+    assert frame_count(out) == 30 and "Audio: aac" in ffmpeg_info(out)
+
+
+def test_gif_frames_and_delays(dance, wav, tmp_path):
+    from PIL import Image
+    out = viz.animate(dance, out=tmp_path / "d.gif", size=(128, 96), progress=False)
+    with Image.open(out) as im:
+        assert (im.n_frames, im.info["duration"], im.size) == (20, 50, (128, 96))   # 20 fps by default
+    with pytest.warns(UserWarning) as rec:
+        viz.animate(dance, music=wav, out=tmp_path / "e.gif", fps=60, size=(64, 64), progress=False)
+    msgs = " ".join(str(w.message) for w in rec)
+    assert "25 fps" in msgs and "no sound" in msgs
+
+
+def test_side_by_side_is_time_synchronised(dance, tmp_path):
+    import imageio_ffmpeg
+    slow = dict(joints=dance["joints"][::2], fps=30.0)            # the same dance on a 30 fps clock
+    doubled = dict(joints=np.repeat(slow["joints"], 2, 0), fps=60.0)
+    short = dict(joints=dance["joints"][:15], fps=60.0)           # 0.25 s: holds its last pose
+    out = viz.side_by_side([doubled, slow, short], out=tmp_path / "s.mp4", size=(128, 128), progress=False)
+    assert frame_count(out) == 60
+    gen = imageio_ffmpeg.read_frames(str(out)); meta = next(gen)
+    assert meta["size"] == (384, 128)
+    st = viz._Stage([viz.as_dance(x) for x in (doubled, slow, short)], size=(128, 128), time_label=False)
+    assert st.index[59].tolist() == [59, 29, 14] and st.index[7].tolist() == [7, 3, 7]
+    img = st.draw(41)
+    assert np.array_equal(img[:, :128], img[:, 128:256])          # same pose at the same instant
+
+
+def test_animate_rejects_bad_requests(dance, tmp_path):
+    with pytest.raises(ValueError, match="unsupported output type '.avi'"):
+        viz.animate(dance, out=tmp_path / "d.avi")
+    with pytest.raises(ValueError, match="2 titles for 1 dances"):
+        viz.animate(dance, out=tmp_path / "d.mp4", titles=["a", "b"])
+    with pytest.raises(FileNotFoundError, match="no such music file"):
+        viz.animate(dance, music=tmp_path / "none.wav", out=tmp_path / "d.mp4")
+    with pytest.raises(ValueError, match="beats=True needs music"):
+        viz.animate(dance, out=tmp_path / "d.mp4", beats=True)
+    assert not list(tmp_path.iterdir())
+
+
+def test_failed_mux_leaves_no_file(dance, tmp_path):
+    bad = tmp_path / "bad.wav"; bad.write_bytes(b"this is not audio")
+    with pytest.raises(RuntimeError, match="could not add the music"):
+        viz.animate(dance, music=bad, out=tmp_path / "d.mp4", size=(64, 64), progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.wav"]
+
+
+def test_beats_from_music(wav):
+    beats = viz._beat_times(True, wav, 0.0)
+    assert len(beats) >= 3
+    np.testing.assert_allclose(np.median(np.diff(beats)), 0.5, atol=0.03)    # 120 BPM
+    np.testing.assert_allclose(viz._beat_times(True, wav, 0.25), beats - 0.25)
+
+
+def test_follow_camera_renders(dance, tmp_path):
+    far = viz.procedural_dance(1.0, travel=6.0)
+    out = viz.animate(far, out=tmp_path / "f.gif", follow=True, size=(96, 96), fps=10, progress=False)
+    assert out.exists()
+
+
+# ---------------------------------------------------------------- mesh
+
+def test_mesh_with_synthetic_smpl_and_fallback(dance, tmp_path, monkeypatch):
+    model = tmp_path / "model"; write_synthetic_smpl(model)
+    short = {k: (v[:4] if isinstance(v, np.ndarray) else v) for k, v in dance.items()}
+    d = viz.as_dance(short)
+    body = viz._body_for(model)
+    verts, faces = viz._mesh_for(d, body)
+    assert verts.shape == (4, 6890, 3) and faces.shape == (13776, 3)
+    assert np.isfinite(verts).all()
+    mesh = viz._Stage([d], size=(96, 96), meshes=[(verts, faces)]).draw(2).copy()
+    stick = viz._Stage([d], size=(96, 96)).draw(2).copy()
+    assert np.abs(mesh.astype(int) - stick).mean() > 1
+    monkeypatch.setenv("LDD_SMPL_DIR", str(model))                   # found through the environment
+    assert isinstance(viz._body_for(None), viz.SMPLBody)
+    monkeypatch.setenv("LDD_SMPL_DIR", str(tmp_path / "nothing"))
+    with pytest.warns(UserWarning, match="stick figure"):
+        out = viz.animate(short, out=tmp_path / "m.gif", size=(64, 64), progress=False)
+    assert out.exists()
+    monkeypatch.delenv("LDD_SMPL_DIR")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                                 # no model named: stick figure, silently
+        viz.animate(short, out=tmp_path / "n.gif", size=(64, 64), progress=False)
+    with pytest.warns(UserWarning, match="needs joint rotations"):
+        viz.animate(d["joints"], out=tmp_path / "j.gif", size=(64, 64), smpl_dir=model, progress=False)
+
+
+# ---------------------------------------------------------------- players
+
+def test_player_slider_redraws_and_has_a_still(dance):
+    p = viz.player(dance, size=(96, 96))
+    first = p._png
+    p.show(30)
+    assert p.value == 30 and p._png != first
+    bundle = p._repr_mimebundle_()
+    assert "image/png" in bundle and "text/plain" in bundle
+    if p.widget is not None:
+        assert "application/vnd.jupyter.widget-view+json" in bundle
+        p.slider.value = 5
+        assert p.value == 5 and p.caption.value == "0.08 s"
+
+
+def test_denoise_player(dance):
+    chunks = [dance["joints"][:20] + s * np.random.default_rng(0).standard_normal((20, 24, 3)).astype(np.float32)
+              for s in (0.3, 0.1, 0.0)]
+    p = viz.denoise_player(chunks, steps=[500, 250, 0], n_poses=4, past=dance["joints"][:10], size=(64, 80))
+    assert p.stage.n_frames == 3 and p.value == 2 and len(p.stage.panels) == 5
+    assert p.stage.labels[0] == "step 500 (1/3)"
+    with pytest.raises(ValueError, match="same length"):
+        viz.denoise_player([dance["joints"][:20], dance["joints"][:10]])
+    with pytest.raises(ValueError, match="2 step labels for 3 chunks"):
+        viz.denoise_player(chunks, steps=[1, 2])
+
+
+# ---------------------------------------------------------------- BVH
+
+def _rot(axis, deg):
+    "Elementary rotation, written out here independently of the module."
+    a = math.radians(deg); c, s = math.cos(a), math.sin(a)
+    return {"X": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+            "Y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            "Z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+def _fk_from_pypi_bvh(path):
+    "Joint positions (T, J, 3) and names from the independent `bvh` reader, with textbook BVH kinematics."
+    bvh = pytest.importorskip("bvh")
+    mocap = bvh.Bvh(Path(path).read_text())
+    names = mocap.get_joints_names()
+    frames = np.array(mocap.frames, dtype=np.float64)
+    pos, glob, col = {}, {}, 0
+    T = mocap.nframes
+    out = np.zeros((T, len(names), 3))
+    layout = []
+    for n in names:
+        chans = mocap.joint_channels(n)
+        layout.append((n, chans, col)); col += len(chans)
+    assert col == frames.shape[1]
+    for t in range(T):
+        for k, (n, chans, c0) in enumerate(layout):
+            off = np.array(mocap.joint_offset(n), dtype=np.float64)
+            R, p = np.eye(3), off.copy()
+            for i, ch in enumerate(chans):
+                v = frames[t, c0 + i]
+                if ch.endswith("rotation"): R = R @ _rot(ch[0], v)
+                else: p["XYZ".index(ch[0])] = v
+            par = mocap.joint_parent(n)
+            if par is None: glob[n], pos[n] = R, p
+            else:
+                glob[n] = glob[par.name] @ R
+                pos[n] = pos[par.name] + glob[par.name] @ p
+            out[t, k] = pos[n]
+    return out, names, mocap
+
+
+@pytest.mark.parametrize("order, scale", [("ZXY", 1.0), ("XYZ", 1.0), ("ZXY", 100.0)])
+def test_bvh_parses_independently_and_reproduces_joints(dance, tmp_path, order, scale):
+    short = {k: (v[:24] if isinstance(v, np.ndarray) else v) for k, v in dance.items()}
+    path = viz.to_bvh(short, tmp_path / "d.bvh", order=order, scale=scale)
+    joints, names, mocap = _fk_from_pypi_bvh(path)
+    assert sorted(names) == sorted(JOINT_NAMES) and len(names) == 24
+    assert mocap.nframes == 24
+    assert abs(mocap.frame_time - 1 / 60) < 1e-7
+    assert mocap.joint_channels("pelvis") == ["Xposition", "Yposition", "Zposition"] + [f"{a}rotation" for a in order]
+    assert mocap.joint_channels("left_knee") == [f"{a}rotation" for a in order]
+    for j, n in enumerate(JOINT_NAMES):                              # the hierarchy is SMPL's
+        par = mocap.joint_parent(n)
+        assert (par.name if par is not None else None) == (JOINT_NAMES[SMPL_PARENTS[j]] if j else None)
+    ours = joints[:, [names.index(n) for n in JOINT_NAMES]] / scale
+    np.testing.assert_allclose(ours, short["joints"], atol=1e-4)
+
+
+def test_bvh_frame_time_and_round_trip(dance, tmp_path):
+    d30 = dict(dance, fps=30.0)
+    path = viz.to_bvh(d30, tmp_path / "d30.bvh")
+    assert "Frame Time: 0.03333333" in path.read_text()
+    back = viz.read_bvh(path)
+    assert back["names"] == list(JOINT_NAMES) and abs(back["fps"] - 30) < 1e-4
+    np.testing.assert_allclose(back["joints"], dance["joints"], atol=1e-4)
+    np.testing.assert_allclose(back["trans"], dance["trans"], atol=1e-5)
+    J2 = forward_kinematics(torch.from_numpy(back["poses"]), torch.from_numpy(back["trans"]))[0].numpy()
+    np.testing.assert_allclose(J2, dance["joints"], atol=1e-4)     # the axis-angle poses read back are the same rotations
+    np.testing.assert_allclose(viz.as_dance(path)["joints"], dance["joints"], atol=1e-4)
+
+
+def test_bvh_handles_large_rotations(tmp_path):
+    rng = np.random.default_rng(3)
+    poses = rng.uniform(-3, 3, size=(30, 24, 3)).astype(np.float32)          # up to ~300 degrees
+    trans = rng.normal(size=(30, 3)).astype(np.float32)
+    J = forward_kinematics(torch.from_numpy(poses), torch.from_numpy(trans))[0].numpy()
+    for order in ("ZXY", "XYZ", "YZX"):
+        back = viz.read_bvh(viz.to_bvh({"poses": poses, "trans": trans}, tmp_path / f"{order}.bvh", order=order))
+        np.testing.assert_allclose(back["joints"], J, atol=1e-4)
+
+
+def test_bvh_errors(dance, tmp_path):
+    with pytest.raises(ValueError, match="BVH needs joint rotations"):
+        viz.to_bvh(dance["joints"], tmp_path / "x.bvh")
+    with pytest.raises(ValueError, match="permutation of XYZ"):
+        viz.to_bvh(dance, tmp_path / "x.bvh", order="XXY")
+    good = viz.to_bvh(dance, tmp_path / "ok.bvh").read_text()
+    (tmp_path / "cut.bvh").write_text(good[: len(good) // 2])
+    with pytest.raises(ValueError, match="motion values, expected"):
+        viz.read_bvh(tmp_path / "cut.bvh")
+    (tmp_path / "not.bvh").write_text("hello")
+    with pytest.raises(ValueError, match="not a BVH file"):
+        viz.read_bvh(tmp_path / "not.bvh")
+    with pytest.raises(FileNotFoundError, match="no such BVH file"):
+        viz.read_bvh(tmp_path / "none.bvh")
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+# ---------------------------------------------------------------- render (the CLI's entry point)
+
+def test_render_video_strip_and_bvh(dance, wav, tmp_path):
+    a, b = tmp_path / "gt.npz", tmp_path / "gen.npz"
+    np.savez(a, **{k: v for k, v in dance.items()}, music=np.str_(str(wav)))
+    np.savez(b, **{k: v for k, v in dance.items()}, music=np.str_(""))
+    v = viz.render(a, out=tmp_path / "v.mp4", side_by_side=[b], fps=30, size=(96, 96), progress=False)
+    info = ffmpeg_info(v)
+    assert "Audio: aac" in info and "192x96" in info and frame_count(v) == 30   # stored music used
+    v2 = viz.render(b, music=wav, out=tmp_path / "v2.mp4", size=(64, 64), beats=True, progress=False)
+    assert "Audio: aac" in ffmpeg_info(v2)
+    v3 = viz.render(b, out=tmp_path / "v3.mp4", size=(64, 64), progress=False)
+    assert "Audio" not in ffmpeg_info(v3)
+    png = viz.render(a, out=tmp_path / "strip.png", side_by_side=[b], n=3)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    bvh = viz.render(a, out=tmp_path / "a.bvh")
+    np.testing.assert_allclose(viz.read_bvh(bvh)["joints"], dance["joints"], atol=1e-4)
+    with pytest.raises(ValueError, match="holds one dance"):
+        viz.render(a, out=tmp_path / "x.bvh", side_by_side=[b])
+
+
+def test_render_accepts_dance_objects_and_warns_on_missing_music(dance, tmp_path):
+    class Obj:
+        poses, trans, joints, fps, music = dance["poses"], dance["trans"], dance["joints"], FPS, str(tmp_path / "gone.wav")
+    with pytest.warns(UserWarning, match="does not exist; rendering without sound"):
+        out = viz.render(Obj(), out=tmp_path / "o.mp4", size=(64, 64), progress=False)
+    assert frame_count(out) == 60
+    with pytest.raises(FileNotFoundError, match="no such dance file"):
+        viz.render(tmp_path / "none.npz", out=tmp_path / "x.mp4")
+
+
+@pytest.mark.skipif(__import__("shutil").which("blender") is None, reason="blender is not installed")
+def test_blender_imports_our_bvh():
+    """Blender (headless, a few seconds) imports the BVH with the right frames, names and joint positions."""
+    import sys
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "check_blender_bvh.py"
+    r = subprocess.run([sys.executable, str(script), "--quick"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "SUMMARY check_blender_bvh: PASS" in r.stdout, r.stdout[-2000:] + r.stderr[-2000:]
