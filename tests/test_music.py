@@ -1,0 +1,393 @@
+"Tests of longdancediff.music that do not belong in the notebook: file formats, bad input, cache, edge cases."
+import shutil
+import subprocess
+import warnings
+
+import numpy as np
+import pytest
+import soundfile as sf
+import librosa
+
+from longdancediff import music as M
+from longdancediff.music import (SR, HOP, FPS, FEATURE_SETS, BEAT_COLUMN, GENRES, load_audio, write_wav,
+                                 music_features, n_frames, beat_column, beat_frames, detect_beats, estimate_tempo,
+                                 tempo_from_beats, music_window, synth_music, beat_f_measure, feature_slices)
+
+
+@pytest.fixture(scope="module")
+def clip():
+    "4 s of synthesized music at SR and its true beats."
+    audio, sr, beats = synth_music(110, 4.0, seed=3, genre="rock")
+    return audio, beats
+
+
+def _tone(sr, seconds, channels=1):
+    t = np.arange(int(sr * seconds)) / sr
+    y = 0.4 * np.sin(2 * np.pi * 330 * t) + 0.2 * np.sin(2 * np.pi * 495 * t)
+    return np.stack([y] * channels, 1) if channels > 1 else y
+
+
+# ---------------------------------------------------------------- loading: formats, rates, channels
+@pytest.mark.parametrize("ext,subtype", [("wav", "PCM_16"), ("wav", "FLOAT"), ("flac", "PCM_16"),
+                                         ("ogg", "VORBIS"), ("mp3", "MPEG_LAYER_III")])
+@pytest.mark.parametrize("sr,channels", [(44100, 2), (22050, 1), (48000, 2)])
+def test_load_formats(tmp_path, ext, subtype, sr, channels):
+    path = tmp_path / f"x.{ext}"
+    sf.write(path, _tone(sr, 1.5, channels), sr, subtype=subtype)
+    y, out_sr = load_audio(path)
+    assert out_sr == SR and y.dtype == np.float32 and y.ndim == 1
+    # lossy codecs add encoder delay/padding: allow a few thousand samples
+    tol = 10 if ext in ("wav", "flac") else 4000
+    assert abs(len(y) - round(1.5 * SR)) <= tol, len(y)
+    # the 330 Hz tone survives: the strongest spectral peak is there
+    spec = np.abs(np.fft.rfft(y[: SR]))
+    assert abs(np.fft.rfftfreq(SR, 1 / SR)[spec.argmax()] - 330) < 3
+
+
+def test_load_matches_librosa_load(tmp_path):
+    path = tmp_path / "x.flac"
+    sf.write(path, _tone(44100, 1.0, 2), 44100)
+    ours, _ = load_audio(path)
+    ref, _ = librosa.load(path, sr=SR)
+    np.testing.assert_array_equal(ours, ref)
+
+
+def test_lossless_formats_give_identical_features(tmp_path, clip):
+    q = np.round(clip[0] * 32767).astype(np.int16)   # the same 16-bit samples in both containers
+    sf.write(tmp_path / "a.wav", q, SR); sf.write(tmp_path / "a.flac", q, SR)
+    a = music_features(tmp_path / "a.wav", feature_set="toy")
+    b = music_features(tmp_path / "a.flac", feature_set="toy")
+    np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="ffmpeg not installed")
+def test_load_m4a_through_ffmpeg(tmp_path):
+    wav = write_wav(tmp_path / "a.wav", _tone(SR, 1.0).astype(np.float32))
+    m4a = tmp_path / "a.m4a"
+    subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-i", str(wav), "-c:a", "aac", str(m4a)], check=True)
+    y, sr = load_audio(m4a)
+    assert sr == SR and abs(len(y) - SR) < 4000
+
+
+def test_resampled_length_and_mono_mix(tmp_path):
+    left = _tone(24000, 2.0)
+    path = tmp_path / "s.wav"
+    sf.write(path, np.stack([left, -left], 1), 24000, subtype="FLOAT")  # channels cancel
+    y, _ = load_audio(path)
+    assert len(y) == round(2.0 * SR) and np.abs(y).max() < 1e-6
+
+
+# ---------------------------------------------------------------- bad input
+def test_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nope.wav: no such audio file"):
+        music_features(tmp_path / "nope.wav")
+    with pytest.raises(FileNotFoundError, match="nope.wav"):
+        music_features(tmp_path / "nope.wav", cache_dir=tmp_path / "c")
+
+
+def test_directory_is_not_audio(tmp_path):
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        load_audio(tmp_path)
+
+
+@pytest.mark.parametrize("name", ["notes.wav", "notes.mp3", "notes.txt"])
+def test_not_audio(tmp_path, name):
+    path = tmp_path / name
+    path.write_text("this is not audio\n" * 50)
+    with pytest.raises(ValueError, match=f"{name}: not a readable audio file"):
+        music_features(path)
+
+
+def test_empty_file(tmp_path):
+    path = tmp_path / "empty.wav"
+    sf.write(path, np.zeros(0), SR)
+    with pytest.raises(ValueError, match="empty.wav: audio file contains no samples"):
+        music_features(path)
+    (tmp_path / "zero.wav").write_bytes(b"")
+    with pytest.raises(ValueError, match="zero.wav"):
+        music_features(tmp_path / "zero.wav")
+
+
+@pytest.mark.parametrize("feature_set", list(FEATURE_SETS))
+def test_silence_warns_and_is_finite(tmp_path, feature_set):
+    path = write_wav(tmp_path / "quiet.wav", np.zeros(2 * SR, np.float32))
+    with pytest.warns(UserWarning, match="quiet.wav: audio is all silent"):
+        F = music_features(path, feature_set=feature_set)
+    assert F.shape == (120, FEATURE_SETS[feature_set]) and np.isfinite(F).all()
+    assert F[:, beat_column(feature_set)].sum() == 0
+    assert detect_beats(np.zeros(2 * SR, np.float32))[1].size == 0
+
+
+@pytest.mark.parametrize("signal", ["dc", "full_scale_noise", "single_click", "tiny"])
+def test_awkward_signals_are_finite(signal):
+    rng = np.random.default_rng(0)
+    y = {"dc": np.full(SR, 0.5), "full_scale_noise": np.clip(rng.standard_normal(SR), -1, 1),
+         "single_click": np.eye(1, SR, SR // 2)[0], "tiny": rng.standard_normal(SR) * 1e-9}[signal].astype(np.float32)
+    for fs in FEATURE_SETS:
+        F = music_features(y, feature_set=fs)
+        assert F.shape == (60, FEATURE_SETS[fs]) and np.isfinite(F).all(), fs
+
+
+def test_short_clip_against_model_window(tmp_path, clip):
+    audio, _ = clip
+    path = write_wav(tmp_path / "short.wav", audio[: 2 * SR])
+    with pytest.raises(ValueError, match=r"short.wav: clip is 120 frames .* shorter than the 240-frame"):
+        music_features(path, min_frames=240)
+    assert music_features(path, min_frames=120).shape[0] == 120
+    # also when the features come from the cache
+    music_features(path, cache_dir=tmp_path / "c")
+    with pytest.raises(ValueError, match="short.wav: clip is 120 frames"):
+        music_features(path, cache_dir=tmp_path / "c", min_frames=240)
+
+
+def test_shortest_clip():
+    y = np.random.default_rng(1).standard_normal(4 * HOP).astype(np.float32) * 0.1
+    for fs in FEATURE_SETS:
+        assert music_features(y, feature_set=fs).shape == (4, FEATURE_SETS[fs])
+    with pytest.raises(ValueError, match="shorter than the 4-frame"):
+        music_features(y[: 3 * HOP])
+
+
+def test_bad_arrays():
+    with pytest.raises(ValueError, match="NaN or inf"):
+        music_features(np.full(SR, np.nan, np.float32))
+    with pytest.raises(ValueError, match="floating-point"):
+        music_features(np.ones(SR, np.int16))
+    with pytest.raises(ValueError, match="channels"):
+        music_features(np.zeros((20, 20, 20), np.float32))
+    with pytest.raises(ValueError, match="unknown feature set"):
+        music_features(np.zeros(SR, np.float32), feature_set="mel")
+
+
+def test_sr_for_files_is_refused(tmp_path, clip):
+    path = write_wav(tmp_path / "a.wav", clip[0])
+    with pytest.raises(ValueError, match="sr is for arrays"):
+        music_features(path, sr=22050)
+
+
+# ---------------------------------------------------------------- exactness of the fast path
+@pytest.mark.parametrize("n", [4 * HOP, 30 * HOP + 7, 31 * HOP, 32 * HOP, 2 * SR + 11])
+def test_fast_hpss_is_bit_identical_to_librosa(n):
+    y = (np.random.default_rng(n).standard_normal(n) * 0.1).astype(np.float32)
+    y[: n // 3] = 0  # exact zeros exercise the soft-mask's zero split
+    for ours, ref in zip(M._hpss(y), librosa.effects.hpss(y)):
+        np.testing.assert_array_equal(ours, ref)
+
+
+def test_paper_features_equal_reference_extraction(clip):
+    y = clip[0]
+    mel_db = librosa.power_to_db(librosa.feature.melspectrogram(y=y, sr=SR), ref=np.max)
+    mfcc = librosa.feature.mfcc(S=mel_db)
+    yh, yp = librosa.effects.hpss(y)
+    env = librosa.onset.onset_strength(y=yp, aggregate=np.median, sr=SR)
+    _, beats = librosa.beat.beat_track(onset_envelope=env, sr=SR, hop_length=HOP)
+    onehot = np.zeros(len(env)); onehot[beats] = 1
+    ref = np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), librosa.feature.chroma_cqt(y=yh, sr=SR, n_octaves=7),
+                          env[None], onehot[None], librosa.feature.tempogram(onset_envelope=env, sr=SR, hop_length=HOP)]).T
+    F = music_features(y)
+    assert len(ref) == len(F) + 1  # librosa's extra frame centred on the last sample is dropped
+    np.testing.assert_array_equal(F, ref[:-1].astype(np.float32))
+
+
+# ---------------------------------------------------------------- frames and alignment
+@pytest.mark.parametrize("seconds", [0.5, 1.0, 2.37, 3.999, 4.0])
+def test_frame_count(seconds):
+    y = np.random.default_rng(0).standard_normal(int(round(seconds * SR))).astype(np.float32) * 0.1
+    assert music_features(y, feature_set="toy").shape[0] == n_frames(seconds) == int(round(seconds * SR)) // HOP
+
+
+def test_array_at_other_rate_is_resampled(clip):
+    audio, _ = clip
+    y22 = librosa.resample(audio, orig_sr=SR, target_sr=22050)
+    F = music_features(y22, sr=22050, feature_set="toy")
+    assert F.shape[0] == n_frames(len(y22) / 22050)
+    assert abs(F.shape[0] - n_frames(4.0)) <= 1
+
+
+def test_feature_layout():
+    sl = feature_slices("paper")
+    assert [(k, s.start, s.stop) for k, s in sl.items()] == [
+        ("mfcc", 0, 20), ("mfcc_delta", 20, 40), ("chroma_cqt", 40, 52), ("onset", 52, 53), ("beat", 53, 54),
+        ("tempogram", 54, 438)]
+    assert BEAT_COLUMN == 53 and FEATURE_SETS["paper"] == 438 and FEATURE_SETS["baseline"] == 35
+
+
+def test_feature_values_have_the_expected_ranges(clip):
+    F = music_features(clip[0])
+    sl = feature_slices()
+    chroma = F[:, sl["chroma_cqt"]]
+    assert chroma.min() >= 0 and np.allclose(chroma.max(1), 1, atol=1e-5)  # inf-normalized per frame
+    assert set(np.unique(F[:, BEAT_COLUMN])) == {0.0, 1.0}
+    assert F[:, sl["onset"]].min() >= 0
+    assert np.allclose(F[:, sl["tempogram"]].max(1)[5:-5], 1, atol=1e-5)  # tempogram is max-normalized
+
+
+def test_baseline_set_matches_edge_style_extraction(clip):
+    y = clip[0]
+    F = music_features(y, feature_set="baseline")
+    env = librosa.onset.onset_strength(y=y, sr=SR)
+    mfcc = librosa.feature.mfcc(y=y, sr=SR, n_mfcc=20)
+    np.testing.assert_allclose(F[:, 0], env[: len(F)], rtol=1e-6)
+    np.testing.assert_allclose(F[:, 1:21], mfcc.T[: len(F)], rtol=1e-5, atol=1e-4)
+    peaks = librosa.onset.onset_detect(onset_envelope=env, sr=SR)
+    assert set(np.flatnonzero(F[:, 33])) == set(peaks[peaks < len(F)])
+
+
+def test_toy_set_is_a_subset_of_paper(clip):
+    P, T = music_features(clip[0]), music_features(clip[0], feature_set="toy")
+    np.testing.assert_array_equal(T[:, 14], P[:, 52])
+    np.testing.assert_array_equal(T[:, 15], P[:, 53])
+    np.testing.assert_array_equal(T[:, :14], P[:, :14])
+
+
+# ---------------------------------------------------------------- cache
+def test_cache_hit_does_not_recompute(tmp_path, clip, monkeypatch):
+    path = write_wav(tmp_path / "a.wav", clip[0])
+    F = music_features(path, cache_dir=tmp_path / "c", feature_set="toy")
+    def boom(*a, **k): raise AssertionError("recomputed")
+    monkeypatch.setattr(M, "_extract", boom)
+    np.testing.assert_array_equal(music_features(path, cache_dir=tmp_path / "c", feature_set="toy"), F)
+    with pytest.raises(AssertionError, match="recomputed"):  # another setting is another entry
+        music_features(path, cache_dir=tmp_path / "c", feature_set="baseline")
+
+
+def test_cache_invalidated_by_content_and_settings(tmp_path, clip, monkeypatch):
+    audio = clip[0]
+    path = tmp_path / "a.wav"
+    write_wav(path, audio)
+    a = music_features(path, cache_dir=tmp_path / "c", feature_set="toy")
+    write_wav(path, audio[::-1].copy())                  # same name and length, new content
+    b = music_features(path, cache_dir=tmp_path / "c", feature_set="toy")
+    assert not np.array_equal(a, b)
+    np.testing.assert_array_equal(b, music_features(path, feature_set="toy"))
+    monkeypatch.setattr(M, "FEATURE_VERSION", M.FEATURE_VERSION + 1)
+    n_before = len(list((tmp_path / "c").glob("*.npy")))
+    music_features(path, cache_dir=tmp_path / "c", feature_set="toy")
+    assert len(list((tmp_path / "c").glob("*.npy"))) == n_before + 1
+
+
+def test_cache_for_arrays_and_rates(tmp_path, clip):
+    audio = clip[0][: 2 * SR]
+    k1 = M._key(audio, None, "toy")
+    assert k1 == M._key(audio.copy(), SR, "toy")
+    assert k1 != M._key(audio, 22050, "toy")
+    assert k1 != M._key(audio * 0.5, None, "toy")
+    F = music_features(audio, cache_dir=tmp_path, feature_set="toy")
+    np.testing.assert_array_equal(music_features(audio, cache_dir=tmp_path, feature_set="toy"), F)
+
+
+def test_corrupt_cache_is_recomputed(tmp_path, clip):
+    path = write_wav(tmp_path / "a.wav", clip[0][: 2 * SR])
+    F = music_features(path, cache_dir=tmp_path / "c", feature_set="toy")
+    (entry,) = (tmp_path / "c").glob("*.npy")
+    entry.write_bytes(entry.read_bytes()[:100])
+    np.testing.assert_array_equal(music_features(path, cache_dir=tmp_path / "c", feature_set="toy"), F)
+    assert not [p for p in (tmp_path / "c").iterdir() if p.name.endswith(".tmp")]
+
+
+# ---------------------------------------------------------------- beats and tempo
+def test_detect_beats_matches_feature_column(clip):
+    F = music_features(clip[0])
+    _, times = detect_beats(clip[0])
+    np.testing.assert_array_equal(np.round(times * FPS).astype(int), beat_frames(F))
+
+
+@pytest.mark.parametrize("genre", GENRES)
+def test_detected_tempo_per_genre(genre):
+    audio, _, truth = synth_music(96, 10.0, seed=5, genre=genre)
+    bpm, beats = detect_beats(audio)
+    assert abs(bpm / 96 - 1) < 0.02
+    assert beat_f_measure(truth, beats) >= 0.8
+    assert estimate_tempo(audio) == bpm
+
+
+def test_tempo_from_beats_is_robust_to_missing_and_jittered_beats():
+    rng = np.random.default_rng(0)
+    t = 0.3 + np.arange(40) * 60 / 133 + rng.normal(0, 0.008, 40)
+    assert abs(tempo_from_beats(np.delete(t, [3, 17, 18, 30])) - 133) < 0.5
+    assert tempo_from_beats([]) == 0.0
+    # 3 minutes of beats rounded to 60-fps frames: no drift in the beat count, no tilt from a bad last beat
+    q = np.round((0.2 + np.arange(354) * 60 / 118.3) * FPS) / FPS
+    assert abs(tempo_from_beats(q) - 118.3) < 0.05
+    assert abs(tempo_from_beats(np.r_[q[:-1], q[-1] - 0.3]) - 118.3) < 0.05
+
+
+def test_beat_frames_checks_shape():
+    with pytest.raises(ValueError, match="expected"):
+        beat_frames(np.zeros((10, 35)))
+    F = np.zeros((10, 35)); F[[2, 7], 34] = 1
+    np.testing.assert_array_equal(beat_frames(F, "baseline"), [2, 7])
+
+
+def test_beat_f_measure_agrees_with_mir_eval():
+    mir_eval = pytest.importorskip("mir_eval")
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        ref = np.sort(rng.uniform(0, 30, rng.integers(5, 60)))
+        est = np.sort(np.concatenate([ref[rng.random(len(ref)) < 0.8] + rng.normal(0, 0.05, 1),
+                                      rng.uniform(0, 30, rng.integers(0, 10))]))
+        expect = mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref), mir_eval.beat.trim_beats(est), 0.07)
+        assert beat_f_measure(ref, est) == pytest.approx(expect)
+
+
+# ---------------------------------------------------------------- music_window
+def test_music_window_padding_policy():
+    F = np.arange(50, dtype=np.float32).reshape(10, 5) + 1
+    np.testing.assert_array_equal(music_window(F, 2, 3), F[2:5])
+    w = music_window(F, 8, 5)
+    np.testing.assert_array_equal(w[:2], F[8:]); assert not w[2:].any()
+    w = music_window(F, -3, 5)
+    assert not w[:3].any(); np.testing.assert_array_equal(w[3:], F[:2])
+    assert not music_window(F, 20, 4).any() and music_window(F, 20, 4).shape == (4, 5)
+    with pytest.raises(ValueError, match="outside the clip"):
+        music_window(F, 8, 5, pad="error")
+    with pytest.raises(ValueError, match="pad must be"):
+        music_window(F, 0, 5, pad="edge")
+    w = music_window(F, 0, 3); w[:] = 0
+    assert F[0, 0] == 1  # a copy, not a view
+
+
+# ---------------------------------------------------------------- synthesizer and writing
+def test_synth_music_contract():
+    for bpm in (80, 135):
+        audio, sr, beats = synth_music(bpm, 7.5, seed=2)
+        assert audio.dtype == np.float32 and audio.shape == (int(7.5 * SR),) and sr == SR
+        assert np.isfinite(audio).all() and 0.5 < np.abs(audio).max() <= 0.9 + 1e-6
+        assert beats[0] >= 0 and beats[-1] < 7.5 and beats[0] < 60 / bpm
+        np.testing.assert_allclose(np.diff(beats), 60 / bpm)
+        assert len(beats) == int(np.floor((7.5 - beats[0]) * bpm / 60)) + 1
+
+
+def test_synth_music_seeds_genres_and_rates():
+    a = synth_music(100, 3, seed=1, genre="jazz")[0]
+    assert np.array_equal(a, synth_music(100, 3, seed=1, genre="jazz")[0])
+    assert not np.array_equal(a, synth_music(100, 3, seed=2, genre="jazz")[0])
+    assert not np.array_equal(a, synth_music(100, 3, seed=1, genre="house")[0])
+    audio, sr, _ = synth_music(100, 2, seed=1, sr=22050)
+    assert sr == 22050 and len(audio) == 44100
+    with pytest.raises(ValueError, match="bpm"):
+        synth_music(10, 3)
+    with pytest.raises(ValueError, match="unknown genre"):
+        synth_music(100, 3, genre="polka")
+
+
+def test_genres_sound_different():
+    "Mean MFCCs separate the timbres better than the seed does."
+    means = {g: [music_features(synth_music(110, 4, seed=s, genre=g)[0], feature_set="toy")[:, 1:14].mean(0)
+                 for s in (1, 2)] for g in GENRES}
+    within = np.mean([np.linalg.norm(a - b) for a, b in means.values()])
+    between = np.mean([np.linalg.norm(means[g][0] - means[h][0]) for g in GENRES for h in GENRES if g < h])
+    assert between > 2 * within
+
+
+def test_write_wav_atomic_and_checked(tmp_path):
+    y = synth_music(100, 1, seed=0)[0]
+    p = write_wav(tmp_path / "sub" / "a.wav", y)
+    assert p.exists() and sf.info(p).samplerate == SR
+    with pytest.raises(ValueError, match="exceed"):
+        write_wav(tmp_path / "b.wav", y * 2)
+    with pytest.raises(ValueError, match="mono"):
+        write_wav(tmp_path / "b.wav", np.stack([y, y]))
+    with pytest.raises(Exception):
+        write_wav(tmp_path / "b.unknownext", y)
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["sub"]  # nothing half-written left behind
