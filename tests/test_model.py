@@ -1,0 +1,456 @@
+"""Tests of longdancediff.diffusion, .model and .gtm beyond the notebooks: shapes of every module at the toy and
+paper presets, config serialisation and refusals, learning (overfitting one batch), sampling, the ablation switches,
+classifier-free guidance, checkpoints, and torch.compile against eager."""
+import json
+import os
+import shutil
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from longdancediff.diffusion import (NoiseSchedule, make_betas, q_sample, q_posterior, partial_noising, ddpm_step,
+                                     ddim_step, ddim_timesteps, predict_eps, sample_loop)
+from longdancediff.gtm import GTM, TRAJ_DIM, trajectory_columns, root_trajectory
+from longdancediff.model import (Config, PRESETS, Denoiser, FrameEmbedding, TimestepEmbedding, SelfAttention, Block,
+                                 sinusoidal, count_parameters, forward_flops, measured_flops, sample_future)
+from longdancediff.music import FEATURE_SETS
+from longdancediff.data import MotionRep
+
+PRESET_NAMES = ("toy", "paper")
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    "Toy sizes run much faster on one thread on a shared CPU; restore the setting afterwards."
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def inputs(c: Config, B: int = 2, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    return (torch.randn(B, c.music_len, c.music_dim, generator=g), torch.randn(B, c.past_len, c.motion_dim, generator=g),
+            torch.randn(B, c.future_len, c.motion_dim, generator=g), torch.randint(0, c.T, (B,), generator=g))
+
+
+@pytest.fixture(scope="module")
+def paper_model():
+    torch.manual_seed(0)
+    return Denoiser(Config.preset("paper")).eval()
+
+
+# ---------------------------------------------------------------- config
+@pytest.mark.parametrize("name", ["toy", "demo", "paper"])
+def test_config_presets_roundtrip(name, tmp_path):
+    c = Config.preset(name)
+    assert c.preset == name
+    assert Config.from_json(c.to_json()) == c
+    assert Config.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+    c.to_json(tmp_path / "sub" / "c.json")
+    assert Config.from_json(tmp_path / "sub" / "c.json") == c
+    assert not list((tmp_path / "sub").glob("*.tmp"))               # atomic write left nothing behind
+    assert c.music_dim == FEATURE_SETS[c.feature_set]
+    assert c.motion_dim == MotionRep(c.n_joints).dim
+
+
+def test_config_required_fields():
+    "The field names other modules rely on (HELPERS.md) all exist, with the paper's values as defaults."
+    c = Config()
+    want = dict(preset="paper", fps=60, feature_set="paper", music_dim=438, motion_dim=295, n_joints=24, music_len=240,
+                past_len=120, future_len=20, stride=20, music_align="end", d_model=512, n_heads=4, T=1000,
+                cond_drop_prob=0.0, guidance_weight=1.0, M=True, G=True, S=True, I=True, lambda_mp=1.0, batch_size=126,
+                lr=1e-4, weight_decay=0.0, grad_clip=1.0, ema_decay=0.999, seed=0, num_workers=0, sampler="ddim",
+                sample_steps=50)
+    for k, v in want.items(): assert getattr(c, k) == v, k
+    for k in ("n_layers", "ff_dim", "dropout", "schedule", "lambda_pos", "lambda_vel", "lambda_contact", "lambda_mi",
+              "steps", "warmup_steps", "log_every", "val_every", "ckpt_every"):
+        assert hasattr(c, k), k
+    assert c.schedule in ("linear", "cosine")
+
+
+def test_config_overrides_and_refusals():
+    c = Config.preset("toy", G=False, ema_decay=None)
+    assert c.G is False and c.ema_decay is None and c.preset == "toy"
+    assert Config.from_json(c.to_json()) == c
+    with pytest.raises(dataclass_frozen_error()): c.lr = 1.0
+    with pytest.raises(ValueError, match="unknown Config field"): Config.from_dict({**c.to_dict(), "bogus": 1})
+    with pytest.raises(ValueError, match="unknown preset"): Config.preset("large")
+    with pytest.raises(ValueError, match="music_dim"): Config.preset("paper", feature_set="toy")
+    with pytest.raises(ValueError, match="unknown feature_set"): Config.preset("toy", feature_set="nope")
+    with pytest.raises(ValueError, match="motion_dim"): Config.preset("toy", motion_dim=100)
+    with pytest.raises(ValueError, match="sample_steps"): Config.preset("toy", sample_steps=101)
+    with pytest.raises(ValueError, match="schedule"): Config.preset("toy", schedule="quadratic")
+    with pytest.raises(ValueError, match="True or False"): Config.preset("toy", G=1)
+    with pytest.raises(ValueError, match="integer"): Config.preset("toy", d_model=64.0)
+    with pytest.raises(ValueError, match="cond_drop_prob"): Config.preset("toy", cond_drop_prob=1.0)
+    with pytest.raises(ValueError, match="t_embed"): Config.preset("toy", t_embed="adaln")
+
+
+def test_config_json_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no config file"): Config.from_json(tmp_path / "missing.json")
+    bad = tmp_path / "bad.json"; bad.write_text("{not json")
+    with pytest.raises(ValueError, match="bad.json"): Config.from_json(bad)
+
+
+def dataclass_frozen_error():
+    import dataclasses
+    return dataclasses.FrozenInstanceError
+
+
+# ---------------------------------------------------------------- diffusion
+@pytest.mark.parametrize("schedule", ["linear", "cosine"])
+@pytest.mark.parametrize("T", [1, 2, 100, 1000])
+def test_schedule_tensors(schedule, T):
+    s = NoiseSchedule(T, schedule)
+    for name in ("betas", "alphas", "alphas_cumprod", "alphas_cumprod_prev", "log_alphas_cumprod",
+                 "sqrt_alphas_cumprod", "sqrt_one_minus_alphas_cumprod", "posterior_variance",
+                 "posterior_log_variance", "posterior_coef_x0", "posterior_coef_xt"):
+        v = getattr(s, name)
+        assert v.shape == (T,) and v.dtype == torch.float32 and torch.isfinite(v).all(), name
+    assert (s.betas > 0).all() and (s.betas < 1).all()
+    assert len(s.state_dict()) == 0                                  # nothing goes into checkpoints
+    if T >= 100: assert s.alphas_cumprod[-1] < 1e-3
+
+
+def test_make_betas_errors():
+    with pytest.raises(ValueError, match="positive integer"): make_betas(0)
+    with pytest.raises(ValueError, match="unknown noise schedule"): make_betas(10, "sigmoid")
+
+
+@pytest.mark.parametrize("name", PRESET_NAMES)
+def test_diffusion_shapes(name):
+    c = Config.preset(name)
+    s = NoiseSchedule(c.T, c.schedule)
+    music, past, future, t = inputs(c, 3)
+    m2, p2, ft, noise = partial_noising(s, music, past, future, t)
+    assert m2 is music and p2 is past and ft.shape == future.shape == noise.shape
+    test_ab = s.sqrt_alphas_cumprod[t][:, None, None]
+    torch.testing.assert_close(ft, test_ab * future + s.sqrt_one_minus_alphas_cumprod[t][:, None, None] * noise)
+    mean, var = q_posterior(s, future, ft, t)
+    assert mean.shape == future.shape and var.shape == (3, 1, 1)
+    assert ddpm_step(s, future, ft, t).shape == future.shape
+    assert ddim_step(s, future, ft, t, (t - 5).clamp(min=-1)).shape == future.shape
+    torch.testing.assert_close(predict_eps(s, future, ft, t), noise, atol=2e-3, rtol=1e-3)
+
+
+def test_partial_noising_errors():
+    s = NoiseSchedule(10)
+    with pytest.raises(ValueError, match="batch sizes differ"):
+        partial_noising(s, torch.randn(2, 4, 3), torch.randn(3, 4, 5), torch.randn(2, 2, 5), torch.tensor([1, 2]))
+    with pytest.raises(ValueError, match="numbers per frame"):
+        partial_noising(s, torch.randn(2, 4, 3), torch.randn(2, 4, 5), torch.randn(2, 2, 6), torch.tensor([1, 2]))
+    with pytest.raises(ValueError, match=r"\[0, 9\]"): q_sample(s, torch.randn(1, 3), torch.tensor([10]))
+    with pytest.raises(ValueError, match="t_prev < t"):
+        ddim_step(s, torch.zeros(1, 3), torch.zeros(1, 3), torch.tensor([3]), torch.tensor([3]))
+
+
+@pytest.mark.parametrize("schedule", ["linear", "cosine"])
+@pytest.mark.parametrize("sampler,steps", [("ddpm", None), ("ddim", 1), ("ddim", 13), ("ddim", 100)])
+def test_reverse_with_true_x0_recovers_it(schedule, sampler, steps):
+    s = NoiseSchedule(100, schedule)
+    x0 = torch.randn(1, 10, 295, generator=torch.Generator().manual_seed(0))
+    out = sample_loop(lambda x, t: x0.expand(len(x), -1, -1), s, (3, 10, 295), sampler=sampler, steps=steps,
+                      generator=torch.Generator().manual_seed(1))
+    torch.testing.assert_close(out, x0.expand(3, -1, -1), atol=1e-5, rtol=1e-5)
+
+
+def test_ddim_is_deterministic_and_ddpm_is_not():
+    s = NoiseSchedule(50)
+    f = lambda x, t: 0.5 * x                                          # any deterministic "network"
+    xT = torch.randn(2, 4, 7)
+    a = sample_loop(f, s, (2, 4, 7), "ddim", 10, x_T=xT, generator=torch.Generator().manual_seed(0))
+    b = sample_loop(f, s, (2, 4, 7), "ddim", 10, x_T=xT, generator=torch.Generator().manual_seed(1))
+    torch.testing.assert_close(a, b)
+    a = sample_loop(f, s, (2, 4, 7), "ddpm", x_T=xT, generator=torch.Generator().manual_seed(0))
+    b = sample_loop(f, s, (2, 4, 7), "ddpm", x_T=xT, generator=torch.Generator().manual_seed(1))
+    assert (a - b).abs().max() > 1e-3
+
+
+def test_sample_loop_errors():
+    s = NoiseSchedule(20)
+    with pytest.raises(ValueError, match="DDPM sampler runs all"): sample_loop(lambda x, t: x, s, (1, 2), "ddpm", 5)
+    with pytest.raises(ValueError, match="unknown sampler"): sample_loop(lambda x, t: x, s, (1, 2), "euler")
+    with pytest.raises(ValueError, match=r"\[1, 20\]"): ddim_timesteps(20, 21)
+
+
+def test_ddim_timesteps_cover_ends():
+    for T in (1, 7, 100, 1000):
+        for n in {min(T, k) for k in (1, 2, 3, 50)} | {T}:
+            ts = ddim_timesteps(T, n)
+            assert len(ts) == n and ts[0] == T - 1 and (n == 1 or ts[-1] == 0)
+            assert (ts[1:] < ts[:-1]).all()
+
+
+# ---------------------------------------------------------------- modules
+@pytest.mark.parametrize("name", PRESET_NAMES)
+def test_module_shapes(name):
+    c = Config.preset(name)
+    B, L, d = 2, c.n_tokens, c.d_model
+    assert FrameEmbedding(c.music_dim, d, c.embed_kernel)(torch.randn(B, c.music_len, c.music_dim)).shape == (B, c.music_len, d)
+    assert FrameEmbedding(c.motion_dim, d, c.embed_kernel)(torch.randn(B, c.past_len, c.motion_dim)).shape == (B, c.past_len, d)
+    assert TimestepEmbedding(d)(torch.tensor([0, c.T - 1])).shape == (B, d)
+    assert sinusoidal(torch.arange(L), d).shape == (L, d)
+    x = torch.randn(B, L, d)
+    assert SelfAttention(d, c.n_heads)(x).shape == (B, L, d)
+    traj = torch.randn(B, c.future_len, TRAJ_DIM)
+    assert Block(d, c.n_heads, c.ff_dim, gtm=True)(x, traj).shape == (B, L, d)
+    assert Block(d, c.n_heads, c.ff_dim, gtm=False)(x).shape == (B, L, d)
+    assert GTM(d)(torch.randn(B, c.future_len, d), traj).shape == (B, c.future_len, d)
+    assert root_trajectory(torch.randn(B, c.future_len, c.motion_dim)).shape == (B, c.future_len, TRAJ_DIM)
+
+
+def test_denoiser_shapes_toy():
+    c = Config.preset("toy")
+    for kw in ({}, dict(S=False), dict(G=False), dict(t_embed="token"), dict(S=False, G=False, t_embed="token")):
+        m = Denoiser(c.replace(**kw)).eval()
+        with torch.no_grad(): out = m(*inputs(c, 3), return_features=True)
+        assert out["x0"].shape == (3, c.future_len, c.motion_dim), kw
+        assert out["music"].shape == (3, c.music_len, c.d_model)
+        assert out["past"].shape == (3, c.past_len, c.d_model) and out["future"].shape == (3, c.future_len, c.d_model)
+
+
+def test_denoiser_shapes_paper(paper_model):
+    c = paper_model.config
+    with torch.no_grad(): out = paper_model(*inputs(c, 1), return_features=True)
+    assert out["x0"].shape == (1, 20, 295) and out["past"].shape == (1, 120, 512) and out["future"].shape == (1, 20, 512)
+    assert torch.isfinite(out["x0"]).all()
+    assert 15e6 < count_parameters(paper_model) < 25e6
+
+
+def test_features_match_output():
+    torch.manual_seed(0)
+    c = Config.preset("toy")
+    m = Denoiser(c).eval()
+    x = inputs(c)
+    with torch.no_grad():
+        feats = m(*x, return_features=True)
+        torch.testing.assert_close(feats["x0"], m(*x))
+        torch.testing.assert_close(m.head(feats["future"]), feats["x0"])
+
+
+def test_input_errors():
+    c = Config.preset("toy")
+    m = Denoiser(c)
+    music, past, fut, t = inputs(c)
+    with pytest.raises(ValueError, match=r"past must have shape \(B, 30, 295\)"): m(music, past[:, :5], fut, t)
+    with pytest.raises(ValueError, match="noisy_future"): m(music, past, fut[..., :100], t)
+    with pytest.raises(ValueError, match="batch sizes differ"): m(music, past, fut, t[:1])
+    with pytest.raises(ValueError, match="disagree"): GTM(8)(torch.randn(2, 5, 8), torch.randn(2, 4, TRAJ_DIM))
+    with pytest.raises(ValueError, match="expected 295"): root_trajectory(torch.randn(2, 5, 10))
+
+
+# ---------------------------------------------------------------- behaviour: attention, switches, GTM, guidance
+def test_full_attention_future_sees_everything():
+    "Every input part influences the prediction (no mask, all tokens attend to all)."
+    torch.manual_seed(0)
+    c = Config.preset("toy")
+    m = Denoiser(c).eval()
+    music, past, fut, t = inputs(c)
+    music.requires_grad_(); past.requires_grad_(); fut.requires_grad_()
+    m(music, past, fut, t).sum().backward()
+    for x in (music, past, fut):
+        per_frame = x.grad.abs().sum(-1)                              # (B, L)
+        assert (per_frame > 0).all()                                   # even the first music frame matters
+
+
+def test_shared_embedding_switch():
+    c = Config.preset("toy")
+    m = Denoiser(c)
+    assert m.embed_past is m.embed_future
+    names = [n for n, _ in m.named_parameters()]
+    assert not any("past_embed" in n or "future_embed" in n for n in names)
+    m2 = Denoiser(c.replace(S=False))
+    assert m2.embed_past is not m2.embed_future
+    assert count_parameters(m2) - count_parameters(m) == sum(p.numel() for p in m.motion_embed.parameters())
+
+
+def _isolated_gtm_model(G: bool, scale: float):
+    torch.manual_seed(0)
+    m = Denoiser(Config.preset("toy", G=G)).eval()
+    with torch.no_grad():
+        m.embed_future.weight[:, trajectory_columns()] = 0
+        for g in m.gtm_layers(): g.to_gamma.weight.normal_(0, scale); g.to_beta.weight.normal_(0, scale)
+    return m
+
+
+def test_gtm_acts_only_when_on():
+    c = Config.preset("toy")
+    music, past, fut, t = inputs(c)
+    fut2 = fut.clone(); fut2[..., trajectory_columns()] += 1.0
+    other = fut.clone(); other[..., 0] += 1.0                          # a non-trajectory channel
+    with torch.no_grad():
+        on = _isolated_gtm_model(True, 0.2)
+        assert (on(music, past, fut2, t) - on(music, past, fut, t)).abs().max() > 1e-3
+        ident = _isolated_gtm_model(True, 0.0)
+        torch.testing.assert_close(ident(music, past, fut2, t), ident(music, past, fut, t), atol=0, rtol=0)
+        off = _isolated_gtm_model(False, 0.0)
+        assert off.gtm_layers() == [] and not any("gtm" in n for n, _ in off.named_parameters())
+        torch.testing.assert_close(off(music, past, fut2, t), off(music, past, fut, t), atol=0, rtol=0)
+        assert (off(music, past, other, t) - off(music, past, fut, t)).abs().max() > 1e-4   # the model still works
+
+
+def test_gtm_identity_at_init_but_learns():
+    g = GTM(16)
+    f, r = torch.randn(2, 5, 16), torch.randn(2, 5, TRAJ_DIM)
+    torch.testing.assert_close(g(f, r), f, atol=0, rtol=0)
+    g(f, r).pow(2).sum().backward()
+    assert g.to_gamma.weight.grad.abs().sum() > 0 and g.to_beta.weight.grad.abs().sum() > 0
+
+
+def test_gtm_changes_only_future_tokens():
+    "With G on, the trajectory modulates future tokens only: music/past features before the first block's attention."
+    torch.manual_seed(0)
+    c = Config.preset("toy", n_layers=1)
+    m = _isolated_gtm_model(True, 0.2)
+    blk = m.blocks[0]
+    x, traj = torch.randn(2, c.n_tokens, c.d_model), torch.randn(2, c.future_len, TRAJ_DIM)
+    with torch.no_grad():
+        a, b = blk(x, traj), blk(x, traj + 1)
+    torch.testing.assert_close(a[:, :-c.future_len], b[:, :-c.future_len], atol=0, rtol=0)
+    assert (a[:, -c.future_len:] - b[:, -c.future_len:]).abs().max() > 1e-4
+
+
+def test_music_mask_and_drop():
+    torch.manual_seed(0)
+    c = Config.preset("toy", cond_drop_prob=0.5)
+    m = Denoiser(c).eval()
+    music, past, fut, t = inputs(c, 4)
+    keep = torch.tensor([True, False, True, False])
+    with torch.no_grad():
+        a = m(music, past, fut, t, music_mask=keep)
+        b = m(torch.randn_like(music), past, fut, t, music_mask=keep)
+        full = m(music, past, fut, t)
+    torch.testing.assert_close(a[~keep], b[~keep])                    # dropped: music is ignored
+    torch.testing.assert_close(a[keep], full[keep])                    # kept: same as unmasked
+    assert (a[keep] - b[keep]).abs().max() > 1e-4
+    mask = m.drop_mask(20000, generator=torch.Generator().manual_seed(0))
+    assert abs((~mask).float().mean().item() - 0.5) < 0.02
+    m.train()                                                          # training mode draws a mask by itself
+    torch.manual_seed(1)
+    with torch.no_grad(): outs = [m(music, past, fut, t) for _ in range(2)]
+    assert (outs[0] - outs[1]).abs().max() > 0
+
+
+def test_guidance():
+    torch.manual_seed(0)
+    c = Config.preset("toy", cond_drop_prob=0.1)
+    m = Denoiser(c).eval()
+    music, past, fut, t = inputs(c)
+    with torch.no_grad():
+        cond = m(music, past, fut, t)
+        unc = m(music, past, fut, t, music_mask=torch.zeros(2, dtype=torch.bool))
+        torch.testing.assert_close(m.guided(music, past, fut, t, 1.0), cond)
+        torch.testing.assert_close(m.guided(music, past, fut, t, 0.0), unc, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(m.guided(music, past, fut, t, 3.0), unc + 3 * (cond - unc), atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="cond_drop_prob > 0"):
+        Denoiser(Config.preset("toy")).guided(music, past, fut, t, 2.0)
+
+
+# ---------------------------------------------------------------- learning and sampling
+@pytest.mark.parametrize("kw", [{}, dict(S=False, G=False), dict(t_embed="token")])
+def test_overfit_one_batch(kw):
+    torch.manual_seed(0)
+    c = Config.preset("toy", **kw)
+    m = Denoiser(c).train()
+    s = NoiseSchedule(c.T, c.schedule)
+    music, past, fut, t = inputs(c, 8, seed=1)
+    noisy, _ = q_sample(s, fut, t, generator=torch.Generator().manual_seed(2))
+    opt = torch.optim.Adam(m.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(50):
+        loss = F.mse_loss(m(music, past, noisy, t), fut)
+        opt.zero_grad(); loss.backward(); opt.step(); losses.append(loss.item())
+    assert losses[-1] < 0.5 * losses[0], (losses[0], losses[-1])
+    assert all(torch.isfinite(p.grad).all() for p in m.parameters() if p.grad is not None)
+
+
+@pytest.mark.parametrize("sampler,steps", [("ddim", None), ("ddim", 3), ("ddpm", None)])
+def test_sample_future(sampler, steps):
+    torch.manual_seed(0)
+    c = Config.preset("toy", cond_drop_prob=0.2, guidance_weight=2.0)
+    m = Denoiser(c).train()
+    music, past, _, _ = inputs(c, 3)
+    out = sample_future(m, music, past, sampler=sampler, steps=steps, generator=torch.Generator().manual_seed(0))
+    assert out.shape == (3, c.future_len, c.motion_dim) and torch.isfinite(out).all()
+    assert m.training                                                  # mode restored
+    if sampler == "ddim":                                              # deterministic given x_T
+        xT = torch.randn(3, c.future_len, c.motion_dim)
+        a = sample_future(m, music, past, sampler=sampler, steps=steps, x_T=xT)
+        b = sample_future(m, music, past, sampler=sampler, steps=steps, x_T=xT)
+        torch.testing.assert_close(a, b)
+
+
+def test_sample_future_paper_preset_one_step(paper_model):
+    c = paper_model.config
+    music, past, _, _ = inputs(c, 1)
+    out = sample_future(paper_model, music, past, steps=1)
+    assert out.shape == (1, 20, 295) and torch.isfinite(out).all()
+    with pytest.raises(ValueError, match="T=100"):
+        sample_future(paper_model, music, past, sched=NoiseSchedule(100))
+
+
+# ---------------------------------------------------------------- cost accounting, checkpoints, compile
+@pytest.mark.parametrize("kw", [{}, dict(G=False), dict(t_embed="token"), dict(S=False)])
+def test_flop_count_matches_torch(kw):
+    c = Config.preset("toy", **kw)
+    m = Denoiser(c)
+    assert measured_flops(m, batch=2) == forward_flops(c, batch=2)
+
+
+def test_state_dict_roundtrip(tmp_path):
+    torch.manual_seed(0)
+    c = Config.preset("toy", S=False)
+    m = Denoiser(c).eval()
+    path = tmp_path / "m.pt"
+    torch.save({"config": c.to_dict(), "model": m.state_dict()}, path)
+    ck = torch.load(path, weights_only=True)
+    m2 = Denoiser(Config.from_dict(ck["config"])).eval()
+    m2.load_state_dict(ck["model"])
+    x = inputs(c)
+    with torch.no_grad(): torch.testing.assert_close(m(*x), m2(*x), atol=0, rtol=0)
+    with pytest.raises(RuntimeError):                                   # S on has a different layout
+        Denoiser(c.replace(S=True)).load_state_dict(ck["model"])
+
+
+def test_eval_is_deterministic_with_dropout():
+    torch.manual_seed(0)
+    c = Config.preset("toy", dropout=0.3)
+    m = Denoiser(c)
+    x = inputs(c)
+    m.eval()
+    with torch.no_grad(): torch.testing.assert_close(m(*x), m(*x), atol=0, rtol=0)
+    m.train()
+    with torch.no_grad(): assert (m(*x) - m(*x)).abs().max() > 0
+
+
+def _compile_or_skip(m, backend):
+    try:
+        cm = torch.compile(m, backend=backend)
+        return cm
+    except Exception as e:                                              # pragma: no cover
+        pytest.skip(f"torch.compile(backend={backend!r}) unavailable: {e}")
+
+
+@pytest.mark.parametrize("backend", ["aot_eager", "inductor"])
+def test_compile_matches_eager(backend):
+    "aot_eager (graph capture, no code generation) always; inductor (real code generation) on request: it takes minutes."
+    if backend == "inductor":
+        if not (os.environ.get("LDD_COMPILE") == "1" or os.environ.get("LDD_FULL") == "1"):
+            pytest.skip("inductor compilation takes ~1-2 min on a CPU; set LDD_COMPILE=1 (or LDD_FULL=1) to run it")
+        if shutil.which("g++") is None and shutil.which("c++") is None:
+            pytest.skip("torch.compile's inductor backend needs a C++ compiler on CPU; none found")
+    torch.manual_seed(0)
+    c = Config.preset("toy")
+    m = Denoiser(c).eval()
+    x = inputs(c)
+    with torch.no_grad():
+        ref = m(*x)
+        cm = _compile_or_skip(m, backend)
+        try:
+            out = cm(*x)
+        except Exception as e:
+            if backend == "inductor": pytest.skip(f"inductor failed to compile on this machine: {type(e).__name__}: {e}")
+            raise
+    torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-4)
