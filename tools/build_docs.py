@@ -47,9 +47,12 @@ PAGE = """<!DOCTYPE html>
 // Self-check read by tools/check_docs.py: did every figure load and every equation render?
 window.addEventListener("load", () => {{
   const imgs = [...document.images], maths = [...document.querySelectorAll("math")];
+  // an equation is rendered when it takes up space; an inline one split over two lines has several boxes
+  const shown = m => [m, ...m.querySelectorAll("*")].some(e => [...e.getClientRects()].some(b => b.width > 0 && b.height > 0));
   const r = {{title: document.title, images: imgs.length,
              images_ok: imgs.filter(i => i.complete && i.naturalWidth > 0).length,
-             math: maths.length, math_ok: maths.filter(m => m.getBoundingClientRect().width > 0).length,
+             math: maths.length, math_ok: maths.filter(shown).length,
+             math_bad: maths.filter(m => !shown(m)).slice(0, 5).map(m => m.textContent.slice(0, 60)),
              raw_tex: /\\$\\$|\\\\frac|\\\\mathcal/.test(document.querySelector("main").innerText)}};
   const el = document.createElement("script"); el.type = "application/json"; el.id = "ldd-check";
   el.textContent = JSON.stringify(r); document.body.appendChild(el);
@@ -116,6 +119,14 @@ def load_nb(path: Path):
             c["source"] = "".join(src)
             if opts.get("echo") == "false":      # e.g. nbdev's show_doc cells: output only
                 c.setdefault("metadata", {}).setdefault("tags", []).append("remove_input")
+        for o in c.get("outputs", []):
+            data = o.get("data", {})
+            if "text/html" in data:
+                # hand HTML outputs (tables, videos) to pandoc as a raw block, so that it does not re-wrap
+                # their lines into paragraphs and break the markup
+                html = "".join(data.pop("text/html"))
+                data.pop("text/markdown", None)
+                data["text/markdown"] = "\n```{=html}\n" + html.replace("```", "&#96;&#96;&#96;") + "\n```\n"
     d.setdefault("metadata", {})["language_info"] = {"name": "python"}
     return nbformat.reads(json.dumps(d), as_version=4)
 

@@ -79,7 +79,7 @@ def main(argv):
             exp = manifest.get(page.name, {})
             if "error" in r: problems.append(f"{page.name}: {r['error']}"); continue
             if r["images_ok"] != r["images"]: problems.append(f"{page.name}: {r['images'] - r['images_ok']} of {r['images']} figures did not load")
-            if r["math_ok"] != r["math"]: problems.append(f"{page.name}: {r['math'] - r['math_ok']} of {r['math']} equations not rendered")
+            if r["math_ok"] != r["math"]: problems.append(f"{page.name}: {r['math'] - r['math_ok']} of {r['math']} equations not rendered: {r.get('math_bad')}")
             if r["math"] < exp.get("math", 0): problems.append(f"{page.name}: expected {exp['math']} equations, the browser shows {r['math']}")
             if r["raw_tex"]: problems.append(f"{page.name}: raw TeX is visible in the text")
             print(f"{page.name:28s} loads; {r['images_ok']}/{r['images']} figures, {r['math_ok']}/{r['math']} equations")
