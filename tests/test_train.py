@@ -12,8 +12,11 @@ from longdancediff.model import Config
 torch.set_num_threads(1)
 
 # A very small network on the toy windows: each step takes a few tens of milliseconds.
+# The perceptual weights are pinned at 1: with the presets' 0.01 the MI heads' gradients in these 6 tiny steps are
+# close to float noise, and Adam (which divides by the gradient's own size) turns summation-order noise into steps,
+# so 1 and 2 processes would differ for a reason that has nothing to do with DDP (as for the attention key bias).
 TINY = dict(d_model=32, n_layers=1, ff_dim=64, batch_size=8, log_every=1, val_every=4, ckpt_every=3,
-            dropout=0.0, warmup_steps=2, ema_decay=0.9)
+            dropout=0.0, warmup_steps=2, ema_decay=0.9, lambda_vel=1.0, lambda_contact=1.0)
 
 
 def tiny(**kw) -> Config:
