@@ -1,0 +1,49 @@
+"""Package a trained run as the bundled demo model and write the bundled demo track.
+
+    longdancediff make-toy-data toy_data --n 64 --seconds 30 --seed 0
+    longdancediff train --data toy_data --preset demo --out runs/demo --threads 2
+    python tools/pack_demo.py runs/demo
+
+writes `longdancediff/assets/demo.pt` (the EMA weights, configuration and normalization statistics; no
+optimizer state, so it is a few MB) and `longdancediff/assets/demo.ogg` (a synthesized toy track).
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+from longdancediff.music import synth_music, write_wav
+from longdancediff.train import load_checkpoint, save_checkpoint
+
+ASSETS = Path(__file__).resolve().parents[1] / "longdancediff" / "assets"
+TRACK = dict(bpm=110, seconds=20, seed=7, genre="house")   # the demo track: 20 s of toy house at 110 BPM
+
+
+def pack(run: Path, out: Path = ASSETS / "demo.pt") -> Path:
+    ck = load_checkpoint(run)
+    weights = ck["ema"] if ck.get("ema") is not None else ck["model"]
+    state = {"config": ck["config"].to_dict(), "step": ck["step"],
+             "model": {k: v.detach().clone().float().contiguous() for k, v in weights.items()},
+             "ema": None, "mi": None, "optimizer": None, "normalizer": ck["normalizer"].state_dict(),
+             "source": f"EMA weights of {run} at step {ck['step']}"}
+    return save_checkpoint(out, state)
+
+
+def track(out: Path = ASSETS / "demo.ogg") -> Path:
+    audio, sr, _ = synth_music(TRACK["bpm"], TRACK["seconds"], seed=TRACK["seed"], genre=TRACK["genre"])
+    return write_wav(out, audio, sr)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run", type=Path, help="a run directory (or checkpoint.pt) from `longdancediff train`")
+    a = ap.parse_args(argv)
+    ck = pack(a.run)
+    tr = track()
+    for p in (ck, tr):
+        print(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
