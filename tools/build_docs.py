@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
-<title>{title} – longdancediff</title>
+<title>{plain_title} – longdancediff</title>
 <link rel="stylesheet" href="site.css">
 </head><body>
 <nav class="sidebar"><a class="brand" href="index.html">longdancediff</a>
@@ -160,6 +160,14 @@ pre > code.sourceCode > span { display: inline; } div.sourceCode { margin: 0.6em
 """
 
 
+def inline_md(text: str) -> str:
+    "Titles and descriptions are Markdown too: escape them and render `code` and *emphasis*."
+    import html
+    t = html.escape(str(text), quote=False)
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    return re.sub(r"(?<![*\w])\*([^*]+)\*(?![*\w])", r"<em>\1</em>", t)
+
+
 def build(out: Path) -> list[dict]:
     proc = proc_notebooks()
     paths = sorted(proc.glob("*.ipynb"), key=lambda p: (p.stem != "index", p.stem))
@@ -167,7 +175,8 @@ def build(out: Path) -> list[dict]:
     pages = []
     for p, nb in nbs:
         fm = front_matter(nb)
-        pages.append(dict(src=p.name, nb=nb, title=fm.get("title") or p.stem, description=fm.get("description", ""),
+        pages.append(dict(src=p.name, nb=nb, title=inline_md(fm.get("title") or p.stem),
+                          description=inline_md(fm.get("description", "")),
                           out=page_name(p, fm)))
     names = {pg["src"]: pg["out"] for pg in pages}
     if out.exists(): shutil.rmtree(out)
@@ -190,7 +199,7 @@ def build(out: Path) -> list[dict]:
         prev = f'<a href="{pages[i-1]["out"]}">← {pages[i-1]["title"]}</a>' if i > 0 else "<span></span>"
         nxt = f'<a href="{pages[i+1]["out"]}">{pages[i+1]["title"]} →</a>' if i + 1 < len(pages) else "<span></span>"
         desc = f'<p class="description">{pg["description"]}</p>' if pg["description"] else ""
-        (out / pg["out"]).write_text(PAGE.format(title=pg["title"], description=desc, nav=nav, body=body, pager=prev + nxt))
+        (out / pg["out"]).write_text(PAGE.format(title=pg["title"], plain_title=re.sub(r"<[^>]+>", "", pg["title"]), description=desc, nav=nav, body=body, pager=prev + nxt))
         manifest.append(dict(page=pg["out"], notebook=pg["src"], title=pg["title"],
                              images=body.count("<img"), math=body.count("<math")))
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
