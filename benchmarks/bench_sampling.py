@@ -5,9 +5,13 @@ Speed: real-time factor (RTF = seconds of dance per wall-clock second) of `gener
 and 20 steps, and of the whole `longdancediff dance` command (start-up, music features, generation, writing) for a
 20 s dance with the default settings (target: under 60 s wall); the paper preset for one chunk, extrapolated to a
 20 s dance. Memory: peak RSS of a child process generating a 20 s and a 120 s dance (target: within 10 %).
-Quality (needs a trained checkpoint: the bundled demo one or --checkpoint): over 60 s of generation to a synthesized
-song, freezing rate, Beat Align and foot sliding next to a toy ground-truth dance to the same song (targets: freezing
-rate at most 5 points above the ground truth's, Beat Align within 10 % of it, no NaN, root within a 5 m circle).
+Quality (needs a trained checkpoint: the bundled demo one or --checkpoint): over 60 s of generation to each of four
+synthesized songs (95, 110, 125, 140 BPM), freezing rate, Beat Align, foot sliding and seam jerk next to the toy
+ground-truth dance to the same song and to a chance level (the truth of another song, scored against this song's beats);
+means over the songs (targets: freezing rate at most 5 points above the ground truth's, Beat Align within 10 % of it,
+no NaN, root within a 5 m circle). Several tempi, none with a beat period that is a multiple of the 20-frame chunk: at
+120 BPM (30 frames) every second beat falls on a chunk boundary, and a model whose speed dips at its boundaries scores
+well above chance without hearing the music.
 
 Speed and memory do not depend on the weights: without a trained checkpoint an untrained demo-preset model is timed.
 
@@ -119,28 +123,51 @@ def cli_wall(ckpt: Path, seconds: float, tmp: Path) -> float:
     return wall
 
 
-def quality(dm: DanceModel, seconds: float, bpm: float = 120.0) -> dict:
-    "Metrics of a generated dance and of a toy ground-truth dance to the same synthesized song."
+QUALITY_BPMS = (95.0, 110.0, 125.0, 140.0)   # beat periods of 37.9, 32.7, 28.8 and 25.7 frames: none a multiple of the chunk
+
+
+def _metrics(j: np.ndarray, tr: np.ndarray, beats: np.ndarray, chunk: int, offset: int) -> dict:
+    from longdancediff.metrics import freezing_rate, beat_align, foot_sliding, boundary_jerk
+    finite = bool(np.isfinite(j).all())
+    nan = float("nan")
+    return dict(finite=finite,
+                freezing=freezing_rate(j) if finite else nan,
+                beat_align=beat_align(j, beats) if finite else nan,
+                foot_sliding=foot_sliding(j) if finite else nan,
+                boundary_jerk=boundary_jerk(j, chunk, offset) if finite else nan,
+                root_radius=float(np.linalg.norm((tr - tr[0])[:, [0, 2]], axis=1).max()) if finite else nan)
+
+
+def quality(dm: DanceModel, seconds: float, bpms=QUALITY_BPMS, guidance: float | None = None) -> dict:
+    """Metrics of a generated dance, of the toy ground-truth dance to the same synthesized song, and of the
+    ground truth of the next song in `bpms` measured against this song's beats (a dance that ignores this music:
+    the chance level), for each tempo in `bpms`; and their means over the tempi."""
     from longdancediff.music import synth_music, music_features, beat_column
     from longdancediff.data import toy_dance, frame_loudness
-    from longdancediff.metrics import freezing_rate, beat_align, foot_sliding
     c = dm.config
-    audio, sr, beat_times = synth_music(bpm, seconds, seed=7)
-    feats = music_features(audio, sr, feature_set=c.feature_set)
-    n = len(feats)
-    gt = toy_dance(beat_times, n, seed=7, loudness=frame_loudness(audio, sr, n))
-    t0 = time.perf_counter()
-    d = generate(dm, feats, seed=0)
-    wall = time.perf_counter() - t0
-    beats = np.flatnonzero(feats[:, beat_column(c.feature_set)] > 0.5)
-    out = {"wall": wall, "frames": n}
-    for name, j, tr in (("gen", d.joints, d.trans), ("gt", gt.joints, gt.trans)):
-        finite = bool(np.isfinite(j).all())
-        out[name] = dict(finite=finite,
-                         freezing=freezing_rate(j) if finite else float("nan"),
-                         beat_align=beat_align(j, beats) if finite else float("nan"),
-                         foot_sliding=foot_sliding(j) if finite else float("nan"),
-                         root_radius=float(np.linalg.norm((tr - tr[0])[:, [0, 2]], axis=1).max()) if finite else float("nan"))
+    songs = []
+    for i, bpm in enumerate(bpms):
+        audio, sr, beat_times = synth_music(bpm, seconds, seed=7 + i)
+        feats = music_features(audio, sr, feature_set=c.feature_set)
+        n = len(feats)
+        gt = toy_dance(beat_times, n, seed=7 + i, loudness=frame_loudness(audio, sr, n))
+        songs.append((bpm, feats, gt, np.flatnonzero(feats[:, beat_column(c.feature_set)] > 0.5)))
+    out = {"wall": 0.0, "frames": 0, "per_bpm": {}}
+    for i, (bpm, feats, gt, beats) in enumerate(songs):
+        t0 = time.perf_counter()
+        d = generate(dm, feats, seed=0, guidance=guidance)
+        out["wall"] += time.perf_counter() - t0; out["frames"] += len(d)
+        other = songs[(i + 1) % len(songs)][2]
+        n = min(len(d), len(other.joints))
+        ch, off = d.meta["chunk"], d.meta["chunk_offset"]
+        out["per_bpm"][bpm] = {"gen": _metrics(d.joints, d.trans, beats, ch, off),
+                               "gt": _metrics(gt.joints, gt.trans, beats, ch, off),
+                               "chance": _metrics(other.joints[:n], other.trans[:n], beats[beats < n], ch, off)}
+    for who in ("gen", "gt", "chance"):
+        rows = [r[who] for r in out["per_bpm"].values()]
+        out[who] = {k: (all(r[k] for r in rows) if k == "finite" else
+                        max(r[k] for r in rows) if k == "root_radius" else float(np.mean([r[k] for r in rows])))
+                    for k in rows[0]}
     return out
 
 
@@ -149,6 +176,7 @@ def main():
     ap.add_argument("--quick", action="store_true", help="short dances (5 s speed runs, 20 s quality run)")
     ap.add_argument("--checkpoint", help="trained checkpoint for the quality part (default: the bundled demo checkpoint)")
     ap.add_argument("--no-quality", action="store_true", help="skip the quality part")
+    ap.add_argument("--guidance", type=float, help="classifier-free guidance weight for the quality part (default: the model's)")
     args = ap.parse_args()
     _threads("auto")                                                     # what `longdancediff dance` does
     print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {os.cpu_count()} CPU(s), load average "
@@ -201,18 +229,28 @@ def main():
         print(f"\n[quality] skipped: no trained checkpoint ({ckpt} is missing; pass --checkpoint)")
         summary.append("quality skipped (no checkpoint)")
     else:
-        q = quality(dm, q_s)
-        g, t = q["gen"], q["gt"]
-        print(f"\n[quality] {q_s:g} s to a synthesized 120 BPM song ({q['frames']} frames, generated in {q['wall']:.0f} s)")
-        print(f"  {'':14s} {'freezing':>9s} {'BeatAlign':>9s} {'slide mm/f':>10s} {'root radius m':>13s} {'finite':>6s}")
-        for name, r in (("generated", g), ("toy truth", t)):
-            print(f"  {name:14s} {r['freezing'] * 100:8.1f}% {r['beat_align']:9.3f} {r['foot_sliding']:10.2f} {r['root_radius']:13.2f} {str(r['finite']):>6s}")
+        q = quality(dm, q_s, guidance=args.guidance)
+        g, t, ch = q["gen"], q["gt"], q["chance"]
+        w = c.guidance_weight if args.guidance is None else args.guidance
+        print(f"\n[quality] {q_s:g} s to each of {len(q['per_bpm'])} synthesized songs at "
+              f"{', '.join(f'{b:g}' for b in q['per_bpm'])} BPM ({q['frames']} frames in all, generated in {q['wall']:.0f} s; "
+              f"{c.sampler.upper()} {c.sample_steps}, guidance {w:g})")
+        print("  Beat Align per tempo:  " + "   ".join(f"{b:g} BPM: {r['gen']['beat_align']:.3f} (truth {r['gt']['beat_align']:.3f}, "
+                                                      f"chance {r['chance']['beat_align']:.3f})" for b, r in q["per_bpm"].items()))
+        print(f"  means over the tempi:")
+        print(f"  {'':22s} {'freezing':>9s} {'BeatAlign':>9s} {'slide mm/f':>10s} {'root radius m':>13s} {'seam jerk':>9s} {'finite':>6s}")
+        for name, r in (("generated", g), ("toy truth", t), ("chance (other song)", ch)):
+            print(f"  {name:22s} {r['freezing'] * 100:8.1f}% {r['beat_align']:9.3f} {r['foot_sliding']:10.2f} {r['root_radius']:13.2f} "
+                  f"{r['boundary_jerk']:9.2f} {str(r['finite']):>6s}")
+        print("  chance: the toy truth of the next song, scored against this song's beats (a dance that ignores the music).")
+        print("  seam jerk: metrics.boundary_jerk, mean jerk at the chunk boundaries over mean jerk inside the chunks "
+              "(1 = seamless; the truth is measured on the same grid). root radius: the largest over the songs.")
         checks = {"freezing <= gt + 5 pts": g["freezing"] <= t["freezing"] + 0.05,
                   "beat align within 10 %": abs(g["beat_align"] / t["beat_align"] - 1) <= 0.10,
                   "no NaN": g["finite"], "root within 5 m": g["root_radius"] <= 5.0}
         for k, ok in checks.items(): print(f"  {'PASS' if ok else 'FAIL'}  {k}")
         summary.append(f"quality {sum(checks.values())}/{len(checks)} pass (freeze {g['freezing'] * 100:.1f}% vs {t['freezing'] * 100:.1f}%, "
-                       f"BA {g['beat_align']:.3f} vs {t['beat_align']:.3f})")
+                       f"BA {g['beat_align']:.3f} vs {t['beat_align']:.3f}, chance {ch['beat_align']:.3f}; seam jerk {g['boundary_jerk']:.2f})")
 
     print("\nbench_sampling: " + "; ".join(summary))
 

@@ -333,6 +333,29 @@ def test_music_mask_and_drop():
     assert (outs[0] - outs[1]).abs().max() > 0
 
 
+def test_past_mask_and_drop():
+    torch.manual_seed(0)
+    c = Config.preset("toy", past_drop_prob=0.5, dropout=0.0)
+    m = Denoiser(c).eval()
+    music, past, fut, t = inputs(c, 4)
+    keep = torch.tensor([True, False, True, False])
+    with torch.no_grad():
+        a = m(music, past, fut, t, past_mask=keep)
+        b = m(music, torch.randn_like(past), fut, t, past_mask=keep)
+        full = m(music, past, fut, t)
+    torch.testing.assert_close(a[~keep], b[~keep])                    # hidden: the past is ignored
+    torch.testing.assert_close(a[keep], full[keep])                    # shown: same as unmasked
+    assert (a[keep] - b[keep]).abs().max() > 1e-4
+    m.train()                                                          # training mode hides pasts by itself
+    torch.manual_seed(1)
+    with torch.no_grad():
+        hidden = [bool((m(music, past, fut, t) - m(music, past + 5, fut, t)).abs().amax((1, 2)).lt(1e-6).any()) for _ in range(8)]
+    assert any(hidden)
+    with pytest.raises(ValueError, match="past_drop_prob"): Config.preset("toy", past_drop_prob=1.0)
+    with pytest.raises(ValueError, match="past_drop_prob=0"):
+        Denoiser(Config.preset("toy")).eval()(music, past, fut, t, past_mask=keep)
+
+
 def test_guidance():
     torch.manual_seed(0)
     c = Config.preset("toy", cond_drop_prob=0.1)

@@ -11,7 +11,7 @@ import librosa
 from longdancediff import music as M
 from longdancediff.music import (SR, HOP, FPS, FEATURE_SETS, BEAT_COLUMN, GENRES, load_audio, write_wav,
                                  music_features, n_frames, beat_column, beat_frames, detect_beats, estimate_tempo,
-                                 tempo_from_beats, music_window, synth_music, beat_f_measure, feature_slices)
+                                 tempo_from_beats, music_window, synth_music, beat_f_measure, feature_slices, beat_phase)
 
 
 @pytest.fixture(scope="module")
@@ -238,6 +238,26 @@ def test_toy_set_is_a_subset_of_paper(clip):
     np.testing.assert_array_equal(T[:, 14], P[:, 52])
     np.testing.assert_array_equal(T[:, 15], P[:, 53])
     np.testing.assert_array_equal(T[:, :14], P[:, :14])
+
+
+def test_toy_phase_set_extends_toy_with_the_phase_of_its_beats(clip):
+    T, P = music_features(clip[0], feature_set="toy"), music_features(clip[0], feature_set="toy_phase")
+    np.testing.assert_array_equal(P[:, :16], T)
+    sl = feature_slices("toy_phase")["beat_phase"]
+    assert beat_column("toy_phase") == beat_column("toy") == 15 and (sl.start, sl.stop) == (16, 18)
+    np.testing.assert_allclose(np.hypot(P[:, 16], P[:, 17]), 1.0, atol=1e-5)      # a point on the circle every frame
+    beats = beat_frames(P, "toy_phase")
+    np.testing.assert_allclose(P[beats, 16:18], np.tile([0.0, 1.0], (len(beats), 1)), atol=1e-4)
+
+
+def test_beat_phase_between_and_beyond_beats():
+    onehot = np.zeros(200, np.float32); onehot[[40, 80, 130]] = 1           # periods 40 and 50: median 45
+    ph = np.arctan2(*beat_phase(onehot)) / (2 * np.pi) % 1.0
+    np.testing.assert_allclose(ph[[60, 105]], [0.5, 0.5], atol=1e-6)         # halfway through each beat
+    np.testing.assert_allclose(ph[40 - 9], 1 - 9 / 45, atol=1e-6)            # before the first beat: median period
+    np.testing.assert_allclose(ph[130 + 9], 9 / 45, atol=1e-6)               # after the last one too
+    for few in (np.zeros(50), np.eye(1, 50, 10)[0]):                        # no period: no phase
+        np.testing.assert_array_equal(beat_phase(few), np.zeros((2, 50), np.float32))
 
 
 # ---------------------------------------------------------------- cache
