@@ -1,5 +1,5 @@
 """Command-line tests for `longdancediff` (the console entry point and `longdancediff.cli.main`)."""
-import importlib.util, os, pickle, shutil, subprocess, sys
+import importlib.util, json, os, pickle, shutil, subprocess, sys
 from pathlib import Path
 
 import numpy as np
@@ -245,6 +245,15 @@ def test_make_toy_data_and_train_and_evaluate(tmp_path, capsys):
     assert (data / "motions").is_dir() and len(list((data / "motions").glob("*.pkl"))) >= 3
     code, out, err = run("make-toy-data", str(data), "--n", "3", "--seconds", "3", "--quiet", capsys=capsys)
     assert code == 1 and "--overwrite" in err
+    code, out, err = run("make-toy-data", str(tmp_path / "steady"), "--n", "2", "--seconds", "3", "--tempo-spread", "0",
+                         "--tempo-jump", "0", "--quiet", capsys=capsys)
+    assert code == 0, err
+    info = json.loads((tmp_path / "steady" / "toy_info.json").read_text())
+    assert info["tempo_spread"] == info["tempo_jump"] == 0
+    saved = json.loads((data / "toy_info.json").read_text())
+    assert (saved["tempo_spread"], saved["tempo_jump"]) == (0.15, 0.5)
+    code, out, err = run("make-toy-data", str(tmp_path / "bad"), "--n", "2", "--tempo-spread", "0.9", "--quiet", capsys=capsys)
+    assert code == 1 and "tempo_spread" in err and "Traceback" not in err and not (tmp_path / "bad").exists()
     code, out, err = run("train", "--data", str(data), "--out", str(tmp_path / "run"), "--preset", "toy", "--steps", "2",
                          "--set", "val_every=1000", "--set", "sample_steps=2", "--quiet", "--threads", "1", capsys=capsys)
     assert code == 0, err
@@ -258,7 +267,6 @@ def test_make_toy_data_and_train_and_evaluate(tmp_path, capsys):
     code, out, err = run("evaluate", "--pred", str(pred), "--gt", str(data / "motions"), "--seconds", "2", "--allow-short",
                          "--quiet", "--out", str(tmp_path / "metrics.json"), capsys=capsys)
     assert code == 0, err
-    import json
     res = json.loads((tmp_path / "metrics.json").read_text())
     assert "generated" in res and "ground_truth" in res
 

@@ -2,6 +2,7 @@
 
 Failure cases and integration checks that do not belong in the notebook `02_data`."""
 import hashlib
+import json
 import os
 import pickle
 import shutil
@@ -260,6 +261,33 @@ def test_make_toy_dataset_overwrite_replaces(tmp_path):
     old = _digest(out)
     D.make_toy_dataset(out, n=2, seconds=3, seed=5, progress=False, overwrite=True)
     assert _digest(out) != old and len(D.AISTPP(out, "all")) == 2
+
+
+def test_toy_pieces_change_tempo_and_the_dances_follow(tmp_path):
+    out = D.make_toy_dataset(tmp_path / "toy", n=4, seconds=24, seed=2, progress=False, dances_per_music=1)
+    info = json.loads((out / "toy_info.json").read_text())
+    assert (info["tempo_spread"], info["tempo_jump"], info["version"]) == (0.15, 0.5, D.TOY_VERSION)
+    assert info["section_bars"] == [1, 3]
+    moved = jumped = 0
+    for mid, m in info["music"].items():
+        length = np.diff(m["beats"]) * m["bpm"] / 60                         # in beats at the id's tempo
+        assert np.all((length > 0.5 / 1.15 - 1e-4) & (length < 1.5 / 0.85 + 1e-4)), mid
+        moved += np.ptp(length[np.abs(np.log(length)) < 0.2]) > 0.05         # tempo changes
+        jumped += np.any(np.abs(np.log(length)) > 0.25)                      # held or cut-short beats
+    assert moved >= 3 and jumped >= 3
+    for seq in D.AISTPP(out, "all"):                                        # and each dance keeps to its beats
+        m = seq.load_motion()
+        J = forward_kinematics(torch.from_numpy(m.poses.reshape(-1, 24, 3)), torch.from_numpy(m.trans))[0].numpy()
+        beats = np.round(np.array(info["music"][seq.music_id]["beats"]) * 60).astype(int)
+        assert D.dance_checks(J, beats)["beat_hits"] >= 0.8, seq.name
+    steady = D.make_toy_dataset(tmp_path / "steady", n=2, seconds=8, seed=2, progress=False, tempo_spread=0, tempo_jump=0)
+    for m in json.loads((steady / "toy_info.json").read_text())["music"].values():
+        np.testing.assert_allclose(np.diff(m["beats"]), 60 / m["bpm"], atol=2e-6)
+    with pytest.raises(ValueError, match="tempo_spread"):
+        D.make_toy_dataset(tmp_path / "bad", n=2, seconds=3, progress=False, tempo_spread=0.5)
+    with pytest.raises(ValueError, match="tempo_jump"):
+        D.make_toy_dataset(tmp_path / "bad", n=2, seconds=3, progress=False, tempo_jump=0.6)
+    assert not (tmp_path / "bad").exists()
 
 
 def test_toy_data_dir_is_cached(tmp_path):

@@ -11,7 +11,8 @@ import librosa
 from longdancediff import music as M
 from longdancediff.music import (SR, HOP, FPS, FEATURE_SETS, BEAT_COLUMN, GENRES, load_audio, write_wav,
                                  music_features, n_frames, beat_column, beat_frames, detect_beats, estimate_tempo,
-                                 tempo_from_beats, music_window, synth_music, beat_f_measure, feature_slices, beat_phase)
+                                 tempo_from_beats, music_window, synth_music, beat_f_measure, feature_slices, beat_phase,
+                                 tempo_sections)
 
 
 @pytest.fixture(scope="module")
@@ -236,8 +237,9 @@ def test_baseline_set_matches_edge_style_extraction(clip):
 def test_toy_set_is_a_subset_of_paper(clip):
     P, T = music_features(clip[0]), music_features(clip[0], feature_set="toy")
     np.testing.assert_array_equal(T[:, 14], P[:, 52])
-    np.testing.assert_array_equal(T[:, 15], P[:, 53])
     np.testing.assert_array_equal(T[:, :14], P[:, :14])
+    # the toy beat column is the local-tempo tracker's (the paper's column 53 is the global one's)
+    np.testing.assert_array_equal(beat_frames(T, "toy"), np.round(detect_beats(clip[0], varying=True)[1] * FPS).astype(int))
 
 
 def test_toy_phase_set_extends_toy_with_the_phase_of_its_beats(clip):
@@ -310,6 +312,18 @@ def test_detect_beats_matches_feature_column(clip):
     F = music_features(clip[0])
     _, times = detect_beats(clip[0])
     np.testing.assert_array_equal(np.round(times * FPS).astype(int), beat_frames(F))
+
+
+def test_local_tempo_tracker_follows_tempo_changes():
+    "A piece whose tempo moves by up to 20 %: the global tracker slips, the local one (the toy sets') keeps up."
+    audio, _, truth = synth_music(130, 30, seed=43, genre="jazz", tempo_spread=0.2)
+    assert np.ptp(60 / np.diff(truth)) > 20                                  # the tempo really moves (BPM)
+    f_global, f_local = (beat_f_measure(truth, detect_beats(audio, varying=v)[1]) for v in (False, True))
+    assert f_local >= 0.97 and f_local > f_global
+    T = music_features(audio, feature_set="toy")
+    assert beat_f_measure(truth, beat_frames(T, "toy") / FPS) == f_local
+    steady, _, st = synth_music(96, 10.0, seed=5, genre="rock")             # and it does no harm at one tempo
+    assert beat_f_measure(st, detect_beats(steady, varying=True)[1]) >= 0.9
 
 
 @pytest.mark.parametrize("genre", GENRES)
@@ -389,6 +403,39 @@ def test_synth_music_seeds_genres_and_rates():
         synth_music(10, 3)
     with pytest.raises(ValueError, match="unknown genre"):
         synth_music(100, 3, genre="polka")
+
+
+def test_tempo_changes_fall_on_bar_lines_within_the_spread():
+    for spread, bars in ((0.15, (2, 4)), (0.3, (1, 1))):
+        audio, sr, beats = synth_music(100, 40, seed=4, tempo_spread=spread, section_bars=bars)
+        assert audio.shape == (40 * SR,) and beats[0] >= 0 and beats[-1] < 40
+        bpm = 60 / np.diff(beats)
+        assert np.all(np.abs(bpm / 100 - 1) <= spread + 1e-9)
+        np.testing.assert_allclose(bpm[:4 * bars[0]], 100)                   # the first section at the given tempo
+        starts = np.r_[0, np.flatnonzero(np.abs(np.diff(bpm)) > 1e-6) + 1]    # first beat of each section
+        assert len(starts) >= 5 and np.all(starts % 4 == 0)
+        gaps = np.diff(starts) // 4
+        assert gaps.min() >= bars[0] and gaps.max() <= bars[1]
+        for a, b in zip(starts, np.r_[starts[1:], len(bpm)]):                 # steady inside a section
+            np.testing.assert_allclose(bpm[a:b], bpm[a])
+    lengths = np.diff(tempo_sections(100, 120, 0.1, 0.0, seed=9, bars=(1, 2), jump=0.5)) * 100 / 60
+    odd = np.flatnonzero(np.abs(lengths - 1) > 1e-6)                          # jumps: held or cut-short beats
+    np.testing.assert_allclose(np.unique(np.round(lengths, 6)), [0.5, 1.0, 1.5])
+    assert np.all(odd % 4 == 3) and 10 <= len(odd)                            # a bar's last beat, at about 2/3 of the changes
+    a1, _, b1 = synth_music(100, 6, seed=4, tempo_spread=0.15)
+    a2, _, b2 = synth_music(100, 6, seed=4, tempo_spread=0.15)
+    assert np.array_equal(a1, a2) and np.array_equal(b1, b2)                  # seeded
+    assert np.array_equal(synth_music(100, 6, seed=4)[0], synth_music(100, 6, seed=4, tempo_spread=0.0)[0])
+    for bad, match in ((dict(tempo_spread=1.0), "tempo_spread"), (dict(tempo_spread=-0.1), "tempo_spread"),
+                       (dict(tempo_jump=1.0), "tempo_jump"),
+                       (dict(bpm=220, tempo_spread=0.2), r"leaves \[40, 240\]")):
+        with pytest.raises(ValueError, match=match):
+            synth_music(**{"bpm": 100, "seconds": 3, **bad})
+    with pytest.raises(ValueError, match="section bars"):
+        tempo_sections(100, 10, 0.0, 0.1, bars=(0, 2))
+    t = tempo_sections(120, 10, 0.25, 0.0, bars=(1, 1))                       # no spread: a steady grid from t0
+    np.testing.assert_allclose(t, 0.25 + 0.5 * np.arange(len(t)))
+    assert t[-1] >= 10 - 0.5
 
 
 def test_genres_sound_different():
