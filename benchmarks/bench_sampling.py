@@ -6,8 +6,9 @@ and 20 steps, and of the whole `longdancediff dance` command (start-up, music fe
 20 s dance with the default settings (target: under 60 s wall); the paper preset for one chunk, extrapolated to a
 20 s dance. Memory: peak RSS of a child process generating a 20 s and a 120 s dance (target: within 10 %).
 Quality (needs a trained checkpoint: the bundled demo one or --checkpoint): over 60 s of generation to each of four
-synthesized songs (starting at 95, 110, 125, 140 BPM, and changing tempo every 2-4 bars like the toy dataset's
-pieces; --tempo-spread 0 for steady songs), freezing rate, Beat Align, foot sliding and seam jerk next to the toy
+synthesized songs (starting at 95, 110, 125, 140 BPM, and changing tempo every 1-3 bars, with held or cut-short
+beats, like the toy dataset's pieces; --tempo-spread 0 --tempo-jump 0 for steady songs), freezing rate, Beat Align,
+foot sliding, seam jerk and the median interval between kinematic beats (the tempo the body keeps) next to the toy
 ground-truth dance to the same song and to a chance level (the truth of another song, scored against this song's beats);
 means over the songs (targets: freezing rate at most 5 points above the ground truth's, Beat Align within 10 % of it,
 no NaN, root within a 5 m circle). Several tempi, none with a beat period that is a multiple of the 20-frame chunk: at
@@ -129,9 +130,12 @@ QUALITY_BPMS = (95.0, 110.0, 125.0, 140.0)   # beat periods of 37.9, 32.7, 28.8 
 
 def _metrics(j: np.ndarray, tr: np.ndarray, beats: np.ndarray, chunk: int, offset: int) -> dict:
     from longdancediff.metrics import freezing_rate, beat_align, foot_sliding, boundary_jerk
+    from longdancediff.data import kinematic_beats
     finite = bool(np.isfinite(j).all())
     nan = float("nan")
+    kb = kinematic_beats(j) if finite else np.array([])
     return dict(finite=finite,
+                beat_every=float(np.median(np.diff(kb))) if len(kb) > 1 else nan,
                 freezing=freezing_rate(j) if finite else nan,
                 beat_align=beat_align(j, beats) if finite else nan,
                 foot_sliding=foot_sliding(j) if finite else nan,
@@ -140,22 +144,24 @@ def _metrics(j: np.ndarray, tr: np.ndarray, beats: np.ndarray, chunk: int, offse
 
 
 def quality(dm: DanceModel, seconds: float, bpms=QUALITY_BPMS, guidance: float | None = None,
-            tempo_spread: float | None = None) -> dict:
+            tempo_spread: float | None = None, tempo_jump: float | None = None) -> dict:
     """Metrics of a generated dance, of the toy ground-truth dance to the same synthesized song, and of the
     ground truth of the next song in `bpms` measured against this song's beats (a dance that ignores this music:
     the chance level), for each tempo in `bpms`; and their means over the tempi."""
     from longdancediff.music import synth_music, music_features, beat_column
-    from longdancediff.data import toy_dance, frame_loudness, TOY_TEMPO_SPREAD
+    from longdancediff.data import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
     c = dm.config
     spread = TOY_TEMPO_SPREAD if tempo_spread is None else tempo_spread
+    jump = TOY_TEMPO_JUMP if tempo_jump is None else tempo_jump
     songs = []
     for i, bpm in enumerate(bpms):
-        audio, sr, beat_times = synth_music(bpm, seconds, seed=7 + i, tempo_spread=spread)
+        audio, sr, beat_times = synth_music(bpm, seconds, seed=7 + i, tempo_spread=spread, tempo_jump=jump,
+                                            section_bars=TOY_SECTION_BARS)
         feats = music_features(audio, sr, feature_set=c.feature_set)
         n = len(feats)
         gt = toy_dance(beat_times, n, seed=7 + i, loudness=frame_loudness(audio, sr, n))
         songs.append((bpm, feats, gt, np.flatnonzero(feats[:, beat_column(c.feature_set)] > 0.5)))
-    out = {"wall": 0.0, "frames": 0, "per_bpm": {}, "tempo_spread": spread}
+    out = {"wall": 0.0, "frames": 0, "per_bpm": {}, "tempo_spread": spread, "tempo_jump": jump}
     for i, (bpm, feats, gt, beats) in enumerate(songs):
         t0 = time.perf_counter()
         d = generate(dm, feats, seed=0, guidance=guidance)
@@ -181,6 +187,7 @@ def main():
     ap.add_argument("--no-quality", action="store_true", help="skip the quality part")
     ap.add_argument("--guidance", type=float, help="classifier-free guidance weight for the quality part (default: the model's)")
     ap.add_argument("--tempo-spread", type=float, help="tempo changes of the quality songs (default: the toy dataset's 0.15)")
+    ap.add_argument("--tempo-jump", type=float, help="held or cut-short beats of the quality songs (default: the toy dataset's 0.5)")
     args = ap.parse_args()
     _threads("auto")                                                     # what `longdancediff dance` does
     print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {os.cpu_count()} CPU(s), load average "
@@ -233,14 +240,17 @@ def main():
         print(f"\n[quality] skipped: no trained checkpoint ({ckpt} is missing; pass --checkpoint)")
         summary.append("quality skipped (no checkpoint)")
     else:
-        q = quality(dm, q_s, guidance=args.guidance, tempo_spread=args.tempo_spread)
+        q = quality(dm, q_s, guidance=args.guidance, tempo_spread=args.tempo_spread,
+                    tempo_jump=args.tempo_jump)
         g, t, ch = q["gen"], q["gt"], q["chance"]
         w = c.guidance_weight if args.guidance is None else args.guidance
         print(f"\n[quality] {q_s:g} s to each of {len(q['per_bpm'])} synthesized songs at "
-              f"{', '.join(f'{b:g}' for b in q['per_bpm'])} BPM, tempo spread {q['tempo_spread']:g} ({q['frames']} frames in all, generated in {q['wall']:.0f} s; "
+              f"{', '.join(f'{b:g}' for b in q['per_bpm'])} BPM, tempo spread {q['tempo_spread']:g}, jump {q['tempo_jump']:g} ({q['frames']} frames in all, generated in {q['wall']:.0f} s; "
               f"{c.sampler.upper()} {c.sample_steps}, guidance {w:g})")
         print("  Beat Align per tempo:  " + "   ".join(f"{b:g} BPM: {r['gen']['beat_align']:.3f} (truth {r['gt']['beat_align']:.3f}, "
                                                       f"chance {r['chance']['beat_align']:.3f})" for b, r in q["per_bpm"].items()))
+        print("  kinematic beat every (median frames):  " + "   ".join(
+            f"{b:g} BPM: {r['gen']['beat_every']:.1f} (truth {r['gt']['beat_every']:.1f})" for b, r in q["per_bpm"].items()))
         print(f"  means over the tempi:")
         print(f"  {'':22s} {'freezing':>9s} {'BeatAlign':>9s} {'slide mm/f':>10s} {'root radius m':>13s} {'seam jerk':>9s} {'finite':>6s}")
         for name, r in (("generated", g), ("toy truth", t), ("chance (other song)", ch)):
