@@ -201,7 +201,8 @@ def main():
     dm = load_dance_model(ckpt) if trained else untrained("demo")
     c = dm.config
     print(f"\n[speed] {'trained ' + str(ckpt) if trained else 'untrained demo-preset model'}: preset {c.preset}, "
-          f"d_model {c.d_model}, {c.n_layers} layers, {c.n_tokens} tokens, chunk {c.future_len} frames")
+          f"d_model {c.d_model}, {c.n_layers} layers, {c.n_tokens} tokens, chunk {c.future_len} frames, guidance {c.guidance_weight:g}"
+          f"{' (two network passes a step)' if c.guidance_weight != 1 else ''}")
     for steps in (50, 20):
         wall, r = rtf(dm, speed_s, steps)
         print(f"  generate, DDIM {steps:2d}: {speed_s:g} s of dance in {wall:6.1f} s wall, RTF {r:5.2f}"

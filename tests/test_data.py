@@ -400,3 +400,47 @@ def test_window_arguments_are_checked(toy):
         D.DanceWindows(toy, "train", stride=0, progress=False)
     with pytest.raises(ValueError, match="unknown music_align"):
         D.DanceWindows(toy, "train", music_align="middle", progress=False)
+
+
+# ---------------------------------------------------------------- phase jitter
+def test_retime_interpolates_and_keeps_the_motion_consistent(toy, feature_cache):
+    ds = D.DanceWindows(toy, "train", cache_dir=feature_cache, progress=False, **TOY)
+    x, sl = ds.motions[0], D.MotionRep().slices
+    np.testing.assert_allclose(D.retime(x, np.arange(40, 90)), x[40:90], atol=1e-5)
+    np.testing.assert_allclose(D.retime(x, np.arange(40, 90) - 2.0), x[38:88], atol=1e-5)
+    y = D.retime(x, np.linspace(40, 60, 50))                          # slow motion: 20 frames read over 50
+    pos = y[:, sl["positions"]]
+    np.testing.assert_allclose(y[1:, sl["velocities"]], (pos[1:] - pos[:-1]) * 60, atol=1e-4)
+    assert np.abs(y[1:, sl["velocities"]]).mean() < 0.6 * np.abs(x[40:60, sl["velocities"]]).mean()
+    assert set(np.unique(y[:, sl["contacts"]])) <= {0.0, 1.0}
+    np.testing.assert_array_equal(D.retime(x, [-5.0, -4.0]), D.retime(x, [0.0, 0.0]))   # clamped to the clip
+    with pytest.raises(ValueError, match="at least 2 frames"): D.retime(x, [3.0])
+
+
+@pytest.mark.parametrize("delta", [-6.5, 3.0])
+def test_jittered_windows_are_off_the_beat_and_catch_up(toy, feature_cache, delta):
+    kw = dict(cache_dir=feature_cache, progress=False, **TOY)
+    plain = D.DanceWindows(toy, "train", **kw)
+    jit = D.DanceWindows(toy, "train", phase_jitter=8, jitter_seed=5, **kw)
+    i = len(plain) // 2
+    a, b = plain[i], jit[i]
+    assert "delta" not in a and -8 <= b["delta"] <= 8
+    torch.testing.assert_close(b["music"], a["music"])
+    k, s = b["seq"], b["start"]
+    want = D.retime(jit.motions[k], D.jitter_times(s, 30, 10, b["delta"]))
+    np.testing.assert_allclose(torch.cat([b["past"], b["future"]]).numpy(), want, atol=1e-6)
+    # the past is the plain motion shifted by delta; the last future frame is where it always was
+    t = D.jitter_times(s, 30, 10, delta)
+    np.testing.assert_allclose(t[:30] - np.arange(s - 30, s), delta)
+    assert t[-1] == s + 9 and np.all(np.diff(t) > 0)
+    nv = D.MotionRep().slices["velocities"].start
+    np.testing.assert_allclose(b["future"][-1, :nv].numpy(), a["future"][-1, :nv].numpy(), atol=1e-5)
+    # one offset per item and epoch, the same in a second dataset with the same seed, new in the next epoch
+    again = D.DanceWindows(toy, "train", phase_jitter=8, jitter_seed=5, **kw)
+    assert again[i]["delta"] == b["delta"]
+    deltas = np.array([jit[j]["delta"] for j in range(len(jit))])
+    assert deltas.std() > 3 and np.abs(deltas).max() <= 8
+    jit.set_epoch(1)
+    assert not np.allclose([jit[j]["delta"] for j in range(len(jit))], deltas)
+    with pytest.raises(ValueError, match="phase_jitter must be in"):
+        D.DanceWindows(toy, "train", phase_jitter=10, **kw)

@@ -371,6 +371,40 @@ def test_guidance():
         Denoiser(Config.preset("toy")).guided(music, past, fut, t, 2.0)
 
 
+@pytest.mark.parametrize("align", ["end", "start", "center"])
+def test_aligned_music_reaches_the_motion_token_of_its_frame(align):
+    from longdancediff.data import music_span
+    torch.manual_seed(0)
+    c = Config.preset("toy", aligned_music=True, embed_kernel=1, music_align=align, cond_drop_prob=0.1, dropout=0.0)
+    m = Denoiser(c).eval()
+    music, past, fut, t = inputs(c, 3)
+    a, _ = music_span(0, c.music_len, c.past_len, c.future_len, align)
+    with torch.no_grad():
+        feats = m(music, past, fut, t, return_features=True)
+        for frame in (-c.past_len, -1, 0, c.future_len - 1):          # first and last past frame, first and last future frame
+            mu = music.clone(); mu[:, frame - a] += 1.0
+            emb = m.music_to_motion(m.music_embed(mu)) - m.music_to_motion(m.music_embed(music))
+            got = torch.cat([emb[:, m._past_at], emb[:, m._future_at]], 1).abs().sum(-1).gt(0)
+            assert got.any(0).nonzero().flatten().tolist() == [frame + c.past_len]
+        off = torch.zeros(3, dtype=torch.bool)
+        torch.testing.assert_close(m(music, past, fut, t, music_mask=off), m(music * 3 + 1, past, fut, t, music_mask=off))
+        plain = Denoiser(c.replace(aligned_music=False)).eval()
+        assert set(m.state_dict()) - set(plain.state_dict()) == {"music_to_motion.weight", "music_to_motion.bias"}
+    assert feats["x0"].shape == (3, c.future_len, c.motion_dim)
+    with pytest.raises(ValueError, match="aligned_music needs music for every motion frame"):
+        Config.preset("toy", aligned_music=True, music_len=39)
+    Config.preset("toy", aligned_music=True, music_len=40)            # exactly past + future is enough
+
+
+def test_configs_saved_before_new_fields_still_load():
+    d = Config.preset("demo").to_dict()
+    for k in ("aligned_music", "phase_jitter"): d.pop(k)
+    old = Config.from_dict(d)
+    assert old.aligned_music is False and old.phase_jitter == 0.0
+    assert Config.preset("paper").aligned_music is False and Config.preset("paper").phase_jitter == 0.0
+    with pytest.raises(ValueError, match="phase_jitter must be in"): Config.preset("demo", phase_jitter=20.0)
+
+
 # ---------------------------------------------------------------- learning and sampling
 @pytest.mark.parametrize("kw", [{}, dict(S=False, G=False), dict(t_embed="token")])
 def test_overfit_one_batch(kw):
@@ -415,7 +449,7 @@ def test_sample_future_paper_preset_one_step(paper_model):
 
 
 # ---------------------------------------------------------------- cost accounting, checkpoints, compile
-@pytest.mark.parametrize("kw", [{}, dict(G=False), dict(t_embed="token"), dict(S=False)])
+@pytest.mark.parametrize("kw", [{}, dict(G=False), dict(t_embed="token"), dict(S=False), dict(aligned_music=True)])
 def test_flop_count_matches_torch(kw):
     c = Config.preset("toy", **kw)
     m = Denoiser(c)

@@ -128,6 +128,21 @@ def test_stop_and_resume_equals_uninterrupted(toy, reference, tmp_path):
     assert [r["loss"] for r in T.read_log(tmp_path)] == [r["loss"] for r in T.read_log(ref_out)]
 
 
+def test_phase_jitter_is_train_only_and_resumes_exactly(toy, reference, tmp_path):
+    data, feats = toy
+    c = tiny(steps=12, phase_jitter=3.0)
+    tr, val, _ = T.build_datasets(c, data, cache_dir=feats)
+    assert tr.phase_jitter == 3.0 and val.phase_jitter == 0.0 and tr.jitter_seed == c.seed
+    T.train(c, data, tmp_path / "full", progress=False, cache_dir=feats)
+    T.train(c, data, tmp_path / "part", progress=False, cache_dir=feats, stop_after=7)
+    T.train(c, data, tmp_path / "part", resume=True, progress=False, cache_dir=feats)
+    a, b = T.load_checkpoint(tmp_path / "part"), T.load_checkpoint(tmp_path / "full")
+    for k in ("model", "ema", "mi"): assert states_equal(a[k], b[k]), k
+    losses = [r["loss"] for r in T.read_log(tmp_path / "full")]
+    assert [r["loss"] for r in T.read_log(tmp_path / "part")] == losses
+    assert losses != [r["loss"] for r in T.read_log(reference[0])][:12]   # the jitter changed what was trained on
+
+
 def test_kill_and_resume(toy, reference, tmp_path):
     "SIGKILL a training process after its first checkpoint; --resume finishes it exactly like an uninterrupted run."
     data, feats = toy

@@ -20,10 +20,11 @@ ASSETS = Path(__file__).resolve().parents[1] / "longdancediff" / "assets"
 TRACK = dict(bpm=110, seconds=20, seed=7, genre="house")   # the demo track: 20 s of toy house at 110 BPM
 
 
-def pack(run: Path, out: Path = ASSETS / "demo.pt") -> Path:
+def pack(run: Path, out: Path = ASSETS / "demo.pt", guidance: float | None = None) -> Path:
     ck = load_checkpoint(run)
     weights = ck["ema"] if ck.get("ema") is not None else ck["model"]
-    state = {"config": ck["config"].to_dict(), "step": ck["step"],
+    config = ck["config"] if guidance is None else ck["config"].replace(guidance_weight=guidance)
+    state = {"config": config.to_dict(), "step": ck["step"],
              "model": {k: v.detach().clone().float().contiguous() for k, v in weights.items()},
              "ema": None, "mi": None, "optimizer": None, "normalizer": ck["normalizer"].state_dict(),
              "source": f"EMA weights of {run} at step {ck['step']}"}
@@ -38,8 +39,10 @@ def track(out: Path = ASSETS / "demo.ogg") -> Path:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run", type=Path, help="a run directory (or checkpoint.pt) from `longdancediff train`")
+    ap.add_argument("--guidance", type=float, help="store this sampling guidance weight with the model instead of the "
+                    "run's (a sampling setting: training never reads it)")
     a = ap.parse_args(argv)
-    ck = pack(a.run)
+    ck = pack(a.run, guidance=a.guidance)
     tr = track()
     for p in (ck, tr):
         print(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
