@@ -6,13 +6,15 @@ Docs: https://longdancediff.github.io/longdancediff/cli.html.md"""
 
 # %% ../nbs/12_cli.ipynb #79166397
 from __future__ import annotations
-import argparse, importlib, json, os, sys, traceback
+import argparse, errno, importlib, inspect, json, math, os, pickle, re, sys, traceback
 from pathlib import Path
 
 # %% auto #0
-__all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'DANCE_FORMATS', 'COMMANDS', 'EPILOG', 'CLIError',
-           'need', 'bundled_checkpoint', 'bundled_music', 'write_dance', 'cmd_dance', 'cmd_train', 'cmd_evaluate',
-           'cmd_toy', 'cmd_render', 'cmd_skeleton', 'build_parser', 'main']
+__all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'MAX_SECONDS', 'MAX_DANCES', 'MAX_SAMPLE_STEPS',
+           'MAX_TRAIN_STEPS', 'MAX_GUIDANCE', 'MAX_SEED', 'MAX_THREADS', 'MAX_FPS', 'MAX_FRAMES', 'MAX_TOY_DANCES',
+           'MAX_TOY_SECONDS', 'MAX_CONFIG_BYTES', 'NAME_MAX', 'DANCE_FORMATS', 'COMMANDS', 'EPILOG', 'CLIError', 'need',
+           'bundled_checkpoint', 'bundled_music', 'write_dances', 'write_dance', 'cmd_dance', 'cmd_train',
+           'cmd_evaluate', 'cmd_toy', 'cmd_render', 'cmd_skeleton', 'build_parser', 'main']
 
 # %% ../nbs/12_cli.ipynb #2dff060f
 PROG = "longdancediff"
@@ -68,70 +70,142 @@ def bundled_music() -> Path:
         if p.exists(): return p
     raise CLIError(f"the bundled demo track {_asset(DEMO_MUSIC)}.wav is missing; pass --music FILE")
 
+# %% ../nbs/12_cli.ipynb #a1b2c302
+# Caps on the numeric options. Each is far above any real use and is there so that a typo (--n 1000000000,
+# --seconds 1e12) is refused at once instead of asking for an absurd allocation.
+MAX_SECONDS = 4 * 3600.0      # a dance or an evaluation at most 4 h: an hour-long song fits with room to spare
+MAX_DANCES = 256              # dance --n: dances made in one batched pass, each with its own windows in memory
+MAX_SAMPLE_STEPS = 10_000     # dance --steps: every preset has T = 1000 diffusion steps, DDIM takes at most T
+MAX_TRAIN_STEPS = 100_000_000 # train --steps: the paper's schedule is well under a million
+MAX_GUIDANCE = 50.0           # dance --guidance: useful weights are 1-5; far beyond, the dance is noise
+MAX_SEED = 2**31 - 1          # seeds are non-negative and, with seed + i for --n dances, stay within 32 bits
+MAX_THREADS = 1024            # --threads: no machine this runs on has more cores
+MAX_FPS = 1000.0              # render --fps, evaluate --fps: AIST++ is 60 fps, video players top out far below
+MAX_FRAMES = int(MAX_SECONDS * MAX_FPS)   # options counted in frames (--seam-blend, evaluate --n-frames, --chunk)
+MAX_TOY_DANCES = 10_000       # make-toy-data --n: the toy set has 40 by default
+MAX_TOY_SECONDS = 600.0       # make-toy-data --seconds: real AIST++ sequences are at most a few minutes
+MAX_CONFIG_BYTES = 1 << 20    # train --config: a Config is a few hundred bytes of JSON
+NAME_MAX = 255                # bytes in one file name on the usual file systems (ext4, APFS, NTFS)
+
+def _number(lo=None, hi=None, *, integer: bool = False, lo_open: bool = False, hi_open: bool = False):
+    "An argparse type: a finite number (an integer if `integer`) in [lo, hi] (open ends if asked), checked by `check_number`."
+    what = "an integer" if integer else "a number"
+    def conv(s: str):
+        try: v = int(s) if integer else float(s)
+        except (ValueError, OverflowError): raise argparse.ArgumentTypeError(f"{s!r} is not {what}") from None
+        from longdancediff.files import check_number      # here, not at the top: --help must not load numpy and torch
+        try: return check_number(repr(s), v, lo, hi, lo_open=lo_open, hi_open=hi_open, integer=integer)
+        except ValueError as e: raise argparse.ArgumentTypeError(str(e)) from None
+    conv.__name__ = what
+    return conv
+
+# %% ../nbs/12_cli.ipynb #a1b2c305
+def _input_file(path, what: str) -> Path:
+    "`path` as an existing, readable file; otherwise the error that names it (missing, a directory, unreadable)."
+    p = Path(path)
+    if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a {what}")
+    if not p.exists(): raise FileNotFoundError(f"{p}: no such {what}")
+    if not p.is_file(): raise ValueError(f"{p}: is not a regular file (a {what} was expected)")
+    if not os.access(p, os.R_OK): raise PermissionError(f"{p}: no permission to read this {what}")
+    return p
+
+def _input_dir(path, what: str, option: str) -> Path:
+    "`path` as an existing directory, or the error that names it."
+    p = Path(path)
+    if not p.exists(): raise FileNotFoundError(f"{p}: no such {what} ({option})")
+    if not p.is_dir(): raise NotADirectoryError(f"{p}: is a file, not a directory; {option} expects a {what}")
+    return p
+
+def _writable_dir(p: Path):
+    "Raise if the directory that would hold `p` cannot be made or written: its nearest existing ancestor is a file or read-only."
+    anc = Path(os.path.abspath(p)).parent
+    while not anc.exists() and anc != anc.parent: anc = anc.parent
+    if not anc.is_dir(): raise NotADirectoryError(f"{p}: cannot write here: {anc} is a file, not a directory")
+    if not os.access(anc, os.W_OK | os.X_OK): raise PermissionError(f"{p}: cannot write here: no permission to write in {anc}")
+
+def _check_outputs(paths, overwrite: bool) -> list[Path]:
+    "Check every output before any work: a short enough name, a writable place, and no existing file unless `overwrite`."
+    from longdancediff.files import refuse_existing
+    paths = [Path(p) for p in paths]
+    for p in paths:
+        n = len(os.fsencode(p.name))
+        if n > NAME_MAX: raise ValueError(f"{p.name[:40]}...: the file name is {n} bytes long; file systems allow at most {NAME_MAX}")
+        refuse_existing(p, overwrite, hint="use --overwrite to replace it")
+        _writable_dir(p)
+    return paths
+
 # %% ../nbs/12_cli.ipynb #a95e274a
-def _common(p: argparse.ArgumentParser, device: bool = False):
+def _common(p: argparse.ArgumentParser, device: bool = False, overwrite: str | None = None):
     "Options every subcommand accepts (those a module's own argument builder already added are left as they are)."
     have = p._option_string_actions
     if "--debug" not in have:
         p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show the full traceback when something fails")
     if "--quiet" not in have: p.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS, help="no progress bars")
+    if overwrite and "--overwrite" not in have: p.add_argument("--overwrite", action="store_true", help=overwrite)
     if device:
-        p.add_argument("--device", default="auto", help="torch device: auto (cuda if available, else cpu), cpu, cuda, cuda:1, ...")
+        p.add_argument("--device", default="auto", help="torch device: auto (cuda if available, else cpu), cpu, cuda, cuda:1, mps")
 
 def _device(name: str) -> str:
-    "Resolve `--device`; `auto` means cuda when torch sees a GPU."
+    "Resolve `--device` and check that the device is there; `auto` means cuda when torch sees a GPU, else cpu."
     import torch
     if name == "auto": return "cuda" if torch.cuda.is_available() else "cpu"
-    try: torch.device(name)
-    except RuntimeError as e: raise CLIError(f"--device {name!r}: {e}", code=2) from e
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise CLIError(f"--device {name}: torch sees no CUDA GPU on this machine; use --device cpu")
+    try: dev = torch.device(name)
+    except (RuntimeError, ValueError, TypeError) as e:
+        raise CLIError(f"--device {name!r} is not a torch device; use auto, cpu, cuda, cuda:N or mps", code=2) from None
+    why = None
+    if dev.type == "cuda":
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if n == 0: why = "torch sees no CUDA GPU on this machine"
+        elif dev.index is not None and dev.index >= n: why = f"this machine has {n} CUDA GPU(s), numbered 0 to {n - 1}"
+    elif dev.type == "mps":
+        mps = getattr(torch.backends, "mps", None)
+        if mps is None or not mps.is_available(): why = "torch sees no Apple MPS device on this machine"
+    elif dev.type != "cpu":
+        try: torch.empty(1, device=dev)
+        except Exception as e: why = _one_line(e)
+    if why: raise CLIError(f"--device: device {name!r} is not available: {why}; use --device cpu or auto")
     return name
 
-def _threads(spec: str):
+def _threads_arg(s: str):
+    "An argparse type for `--threads`: `auto` or a number of threads in [1, MAX_THREADS]."
+    return "auto" if s == "auto" else _number(1, MAX_THREADS, integer=True)(s)
+_threads_arg.__name__ = "thread count"
+
+def _threads(spec):
     "Apply `--threads`: a number, or `auto` (half the cores, 1 to 4; left alone when OMP_NUM_THREADS is set)."
     import torch
     if spec == "auto":
         if "OMP_NUM_THREADS" in os.environ: return
-        n = max(1, min(4, (os.cpu_count() or 2) // 2))
-    else:
-        try: n = int(spec)
-        except ValueError: raise CLIError(f"--threads {spec!r}: expected a number or 'auto'", code=2) from None
-        if n < 1: raise CLIError(f"--threads {spec!r}: must be >= 1", code=2)
-    torch.set_num_threads(n)
-
-def _positive(kind):
-    "An argparse type: a number > 0."
-    what = {int: "an integer", float: "a number"}[kind]
-    def conv(s):
-        try: v = kind(s)
-        except ValueError: raise argparse.ArgumentTypeError(f"{s!r} is not {what}")
-        if not v > 0: raise argparse.ArgumentTypeError(f"{s!r} must be > 0")
-        return v
-    conv.__name__ = f"positive {kind.__name__}"
-    return conv
+        spec = max(1, min(4, (os.cpu_count() or 2) // 2))
+    torch.set_num_threads(int(spec))
 
 # %% ../nbs/12_cli.ipynb #35edc2b8
 DANCE_FORMATS = ("npz", "pkl", "mp4", "gif", "bvh")
 
 def _add_dance(p):
     p.add_argument("--music", help="music file (wav, mp3, ...); default: the bundled demo track")
-    p.add_argument("--seconds", type=_positive(float), help="length of the dance; default: the whole music")
+    p.add_argument("--seconds", type=_number(0, MAX_SECONDS, lo_open=True), help="length of the dance; default: the whole music")
     p.add_argument("--out", default="dance", help="output path: a stem (writes every --format) or a file name with its suffix")
     p.add_argument("--format", default="npz,pkl", help=f"comma-separated formats for a stem --out, from {','.join(DANCE_FORMATS)}")
-    p.add_argument("--checkpoint", help="model checkpoint (.pt); default: the bundled demo checkpoint")
+    p.add_argument("--checkpoint", help="model checkpoint (.pt) or a run directory holding checkpoint.pt; default: the bundled demo checkpoint")
     p.add_argument("--sampler", choices=("ddim", "ddpm"), help="reverse process; default: the checkpoint's config")
-    p.add_argument("--steps", type=_positive(int), help="DDIM steps (DDPM always takes T); default: the checkpoint's config")
-    p.add_argument("--guidance", type=float, help="classifier-free guidance weight (only for models trained with music dropout)")
-    p.add_argument("--seam-blend", type=int, metavar="FRAMES",
+    p.add_argument("--steps", type=_number(1, MAX_SAMPLE_STEPS, integer=True),
+                   help="DDIM steps (DDPM always takes T); default: the checkpoint's config")
+    p.add_argument("--guidance", type=_number(0, MAX_GUIDANCE),
+                   help="classifier-free guidance weight (only for models trained with music dropout); default: the model's")
+    p.add_argument("--eta", type=_number(0, 1), default=0.0, help="DDIM noise: 0 is deterministic DDIM, 1 is DDPM-like")
+    p.add_argument("--seam-blend", type=_number(0, MAX_FRAMES, integer=True), metavar="FRAMES",
                    help="fade out each chunk's jump from its past over this many frames, 0 = off (default: the model's)")
-    p.add_argument("--seed", type=int, default=0, help="random seed; dance i of --n uses seed+i")
-    p.add_argument("--n", type=_positive(int), default=1, help="how many dances (different seeds) to make in one batched pass")
+    p.add_argument("--seed", type=_number(0, MAX_SEED, integer=True), default=0, help="random seed; dance i of --n uses seed+i")
+    p.add_argument("--n", type=_number(1, MAX_DANCES, integer=True), default=1,
+                   help="how many dances (different seeds) to make in one batched pass")
     p.add_argument("--seed-motion", help="dance file (.npz or AIST++ .pkl) whose last 2 s start the dance; default: a neutral idle")
     p.add_argument("--keep-seed", action="store_true", help="the seed motion is the first 2 s of the dance (default: it comes before the music)")
-    p.add_argument("--threads", default="auto", help="CPU threads for torch; auto: half the cores, at most 4 (small models run "
-                                                     "fastest on few threads, especially on a busy machine)")
-    _common(p, device=True)
+    p.add_argument("--threads", type=_threads_arg, default="auto",
+                   help="CPU threads for torch; auto: half the cores, at most 4 (small models run "
+                        "fastest on few threads, especially on a busy machine)")
+    _common(p, device=True, overwrite="replace existing output files (all of them are written first, then swapped in together); "
+                                      "without it, any existing output stops the command before it starts")
 
 def _dance_outputs(out: str, formats: str, n: int) -> list[dict[str, Path]]:
     "For each of `n` dances, the file to write per format."
@@ -143,98 +217,177 @@ def _dance_outputs(out: str, formats: str, n: int) -> list[dict[str, Path]]:
     bad = [f for f in fmts if f not in DANCE_FORMATS]
     if bad or not fmts:
         raise CLIError(f"unknown output format {', '.join(bad) or '(none)'}; choose from {', '.join(DANCE_FORMATS)}", code=2)
+    if len(set(fmts)) < len(fmts): raise CLIError(f"--format {formats!r}: a format is named twice", code=2)
     stems = [stem] if n == 1 else [stem.with_name(f"{stem.name}_{i}") for i in range(n)]
     return [{f: s.with_name(s.name + "." + f) for f in fmts} for s in stems]
 
 # %% ../nbs/12_cli.ipynb #6476c16b
-def write_dance(dance, paths: dict[str, Path], music: str | None = None) -> list[Path]:
-    "Write one `Dance` to every path in `paths` (format -> path); returns the paths written."
-    written = []
-    for fmt, path in paths.items():
-        if fmt in ("npz", "pkl"):
-            dance.save(path)
-        elif fmt in ("mp4", "gif"):
-            viz = need("viz", f"writing {fmt} video")
-            viz.animate(dance, music=music if fmt == "mp4" else None, out=path)      # a GIF has no sound
-        elif fmt == "bvh":
-            viz = need("viz", "writing BVH")
-            viz.to_bvh(dance, path)
-        written.append(Path(path))
-    return written
+def _check_dance(dance, label: str):
+    "Refuse to write a dance with NaN or infinite poses, translations or joints."
+    import numpy as np
+    for k in ("poses", "trans", "joints"):
+        a = getattr(dance, k, None)
+        if a is not None and not np.isfinite(np.asarray(a, dtype=np.float64)).all():
+            raise ValueError(f"{label}: the generated {k} hold NaN or infinity; nothing was written")
+
+def write_dances(dances: list, outputs: list[dict[str, Path]], music: str | None = None, overwrite: bool = True,
+                 progress: bool = False) -> list[Path]:
+    "Write each `Dance` to its paths (`outputs[i]`: format -> path), all files or none; returns the paths written."
+    from longdancediff.files import atomic_paths
+    for i, (dance, paths) in enumerate(zip(dances, outputs)): _check_dance(dance, str(next(iter(paths.values())).with_suffix("")))
+    every = [p for paths in outputs for p in paths.values()]
+    with atomic_paths(every, overwrite=overwrite, hint="use --overwrite to replace it") as tmp:
+        for dance, paths in zip(dances, outputs):
+            for fmt, path in paths.items():
+                if fmt in ("npz", "pkl"):
+                    dance.save(tmp[Path(path)])
+                elif fmt in ("mp4", "gif"):
+                    viz = need("viz", f"writing {fmt} video")
+                    viz.animate(dance, music=music if fmt == "mp4" else None, out=tmp[Path(path)], progress=progress)  # a GIF has no sound
+                elif fmt == "bvh":
+                    need("viz", "writing BVH").to_bvh(dance, tmp[Path(path)])
+    return every
+
+def write_dance(dance, paths: dict[str, Path], music: str | None = None, overwrite: bool = True) -> list[Path]:
+    "Write one `Dance` to every path in `paths` (format -> path), all or none; returns the paths written."
+    return write_dances([dance], [paths], music=music, overwrite=overwrite)
 
 # %% ../nbs/12_cli.ipynb #9691473d
+def _checkpoint(arg) -> Path:
+    "The checkpoint file of `--checkpoint` (a `.pt` file, or a run directory holding `checkpoint.pt`), or the bundled one."
+    if not arg: return bundled_checkpoint()
+    p = Path(arg)
+    if p.is_dir():
+        if (p / "checkpoint.pt").is_file(): return p / "checkpoint.pt"
+        raise IsADirectoryError(f"{p}: is a directory without checkpoint.pt; pass a checkpoint file (.pt) or a run directory")
+    return _input_file(p, "checkpoint")
+
+def _music_span(music: Path, config, seconds: float | None):
+    """What `generate` reads as the music: the file itself, or, when `seconds` is given and the music module can read
+    part of a file (`duration=`), the features of only the span that dance needs: its frames plus one music window."""
+    if seconds is None: return music
+    mm = need("music", "'dance'")
+    if "duration" not in inspect.signature(mm.music_features).parameters: return music
+    span = seconds + config.music_len / config.fps + 1.0
+    feats = mm.music_features(music, feature_set=config.feature_set, duration=span)
+    if len(feats) < round(seconds * config.fps):
+        raise ValueError(f"{music} is {len(feats) / config.fps:.2f} s long; cannot make a {seconds:.2f} s dance to it")
+    return feats
+
 def cmd_dance(args) -> int:
     "Run `longdancediff dance`."
-    outputs = _dance_outputs(args.out, args.format, args.n)          # check the request before any heavy work
-    ckpt = Path(args.checkpoint) if args.checkpoint else bundled_checkpoint()
-    if not ckpt.is_file(): raise FileNotFoundError(f"{ckpt}: no such checkpoint")
-    music = Path(args.music) if args.music else bundled_music()
-    if not music.is_file(): raise FileNotFoundError(f"{music}: no such music file")
-    if args.seed_motion and not Path(args.seed_motion).is_file():
-        raise FileNotFoundError(f"{args.seed_motion}: no such seed motion file")
+    outputs = _dance_outputs(args.out, args.format, args.n)          # check the whole request before any heavy work
+    _check_outputs([p for o in outputs for p in o.values()], args.overwrite)
+    if args.seed + args.n - 1 > MAX_SEED:
+        raise CLIError(f"--seed {args.seed} with --n {args.n}: seeds up to {args.seed + args.n - 1} exceed {MAX_SEED}", code=2)
+    ckpt = _checkpoint(args.checkpoint)
+    music = _input_file(args.music, "music file") if args.music else bundled_music()
+    if args.seed_motion: _input_file(args.seed_motion, "seed motion file")
+    device = _device(args.device)
     sampling = need("sampling", "'dance'")
     quiet = getattr(args, "quiet", False)
     _threads(args.threads)
-    model = sampling.load_dance_model(ckpt, device=_device(args.device))
+    model = sampling.load_dance_model(ckpt, device=device)
     if not quiet: print(f"{music.name}: computing music features ({model.config.feature_set} set), then dancing", file=sys.stderr)
-    dances = sampling.generate(model, music, seconds=args.seconds, seed_motion=args.seed_motion, keep_seed=args.keep_seed,
-                               steps=args.steps, sampler=args.sampler, guidance=args.guidance, seam_blend=args.seam_blend,
-                               seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed,
-                               progress=not quiet)
+    dances = sampling.generate(model, _music_span(music, model.config, args.seconds), seconds=args.seconds,
+                               seed_motion=args.seed_motion, keep_seed=args.keep_seed, steps=args.steps, sampler=args.sampler,
+                               guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend,
+                               seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed, progress=not quiet)
     dances = dances if isinstance(dances, list) else [dances]
+    for d in dances: d.music = str(music)
+    write_dances(dances, outputs, music=str(music), overwrite=args.overwrite, progress=not quiet)
     for dance, paths in zip(dances, outputs):
-        for p in write_dance(dance, paths, music=str(music)):
-            print(f"wrote {p} ({dance.seconds:.1f} s, {len(dance)} frames)")
+        for p in paths.values(): print(f"wrote {p} ({dance.seconds:.1f} s, {len(dance)} frames)")
     return 0
 
 # %% ../nbs/12_cli.ipynb #10c42f0d
+def _finite(v) -> bool:
+    "Whether a parsed `--set` value holds no NaN or infinity (also inside lists and dicts, and as a numeric string)."
+    if isinstance(v, float): return math.isfinite(v)
+    if isinstance(v, str):
+        try: return math.isfinite(float(v))
+        except (ValueError, OverflowError): return True      # an ordinary string
+    if isinstance(v, list): return all(map(_finite, v))
+    if isinstance(v, dict): return all(map(_finite, v.values()))
+    return True
+
 def _parse_set(items: list[str]) -> dict:
     "`['lr=3e-4', 'G=false', 'schedule=linear']` -> `{'lr': 0.0003, 'G': False, 'schedule': 'linear'}`."
     out = {}
     for it in items or []:
         k, sep, v = it.partition("=")
         if not sep or not k.strip(): raise CLIError(f"--set {it!r}: expected KEY=VALUE", code=2)
-        try: out[k.strip()] = json.loads(v)
-        except json.JSONDecodeError: out[k.strip()] = v
+        try: val = json.loads(v)
+        except (json.JSONDecodeError, RecursionError): val = v
+        if not _finite(val): raise CLIError(f"--set {it!r}: {k.strip()} must be finite, got {v}", code=2)
+        out[k.strip()] = val
     return out
 
 # %% ../nbs/12_cli.ipynb #f1e01ad1
 def _add_train(p):
     p.add_argument("--data", required=True, help="dataset directory (the toy dataset or aist_plusplus_final)")
-    p.add_argument("--out", required=True, help="run directory for checkpoints and logs")
+    p.add_argument("--out", required=True, help="run directory for checkpoints and logs; one that holds a checkpoint is refused without --resume")
     p.add_argument("--preset", default="demo", choices=("toy", "demo", "paper"), help="Config preset")
     p.add_argument("--config", help="a Config JSON file (replaces --preset)")
-    p.add_argument("--steps", type=_positive(int), help="training steps (overrides the preset)")
+    p.add_argument("--steps", type=_number(1, MAX_TRAIN_STEPS, integer=True), help="training steps (overrides the preset)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a Config field; repeatable")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
-    p.add_argument("--threads", type=_positive(int), help="CPU threads for torch; default: torch's choice")
+    p.add_argument("--allow-new-data", action="store_true",
+                   help="with --resume: continue even though --data differs from the dataset the run was started on")
+    p.add_argument("--threads", type=_number(1, MAX_THREADS, integer=True), help="CPU threads for torch; default: torch's choice")
     _common(p, device=True)
+
+def _config(model, args, overrides: dict):
+    "The run's `Config`: from `--config` or `--preset`, with the `--set` overrides (a bad override is a command-line error)."
+    if args.config:
+        path = _input_file(args.config, "config file")
+        size = path.stat().st_size
+        if size > MAX_CONFIG_BYTES: raise ValueError(f"{path}: {size} bytes is too large for a Config JSON (at most {MAX_CONFIG_BYTES})")
+        try: config = model.Config.from_json(path.read_text())
+        except (ValueError, TypeError, KeyError, RecursionError) as e:
+            raise ValueError(f"{path}: not a valid Config JSON ({_one_line(e)})") from None
+        base = lambda **kw: config.replace(**kw) if kw else config
+    else:
+        base = lambda **kw: model.Config.preset(args.preset, **kw)
+    try: return base(**overrides)
+    except (ValueError, TypeError) as e:
+        if not overrides: raise
+        raise CLIError(f"--set: {_one_line(e)}", code=2) from None
 
 def cmd_train(args) -> int:
     "Run `longdancediff train`."
-    data = Path(args.data)
-    if not data.is_dir(): raise FileNotFoundError(f"{data}: no such dataset directory")
+    data = _input_dir(args.data, "dataset directory", "--data")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: is a file; --out expects a run directory")
+    _writable_dir(out / "checkpoint.pt")
+    if args.allow_new_data and not args.resume: raise CLIError("--allow-new-data only applies with --resume", code=2)
+    device = _device(args.device)
     overrides = _parse_set(args.set)
     if args.steps: overrides["steps"] = args.steps
     model = need("model", "'train'")
     import dataclasses
     unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(model.Config)})
     if unknown: raise CLIError(f"--set: unknown Config field(s) {', '.join(unknown)}", code=2)
-    if args.config:
-        cfg_path = Path(args.config)
-        if not cfg_path.is_file(): raise FileNotFoundError(f"{cfg_path}: no such config file")
-        config = model.Config.from_json(cfg_path.read_text())
-        if overrides: config = config.replace(**overrides)
-    else:
-        config = model.Config.preset(args.preset, **overrides)
+    config = _config(model, args, overrides)
     train = need("train", "'train'")
-    res = train.train(config, data, Path(args.out), resume=args.resume, device=_device(args.device),
-                      progress=not getattr(args, "quiet", False), threads=args.threads)
+    extra = {}
+    if args.allow_new_data:           # passed only when asked, so that the command runs with either version of train()
+        if "allow_new_data" not in inspect.signature(train.train).parameters:
+            raise CLIError("--allow-new-data is not supported by this version of the training module")
+        extra["allow_new_data"] = True
+    res = train.train(config, data, out, resume=args.resume, device=device,
+                      progress=not getattr(args, "quiet", False), threads=args.threads, **extra)
     if int(os.environ.get("RANK", "0")) == 0:       # under torchrun, only rank 0 reports
         print(f"trained {config.preset} preset to step {res.step}; checkpoint {res.checkpoint}")
     return 0
 
 # %% ../nbs/12_cli.ipynb #f58e5d36
+# ranges of the numeric options the metrics module defines; any other numeric option is at least checked to be finite
+_EVALUATE_RANGES = {"seconds": dict(lo=0, hi=MAX_SECONDS, lo_open=True), "n_frames": dict(lo=1, hi=MAX_FRAMES),
+                    "fps": dict(lo=0, hi=MAX_FPS, lo_open=True), "chunk": dict(lo=1, hi=MAX_FRAMES),
+                    "chunk_offset": dict(lo=0, hi=MAX_FRAMES), "freeze_pose_mm": dict(lo=0), "freeze_trans_mm": dict(lo=0),
+                    "freeze_smooth": dict(lo=0, hi=MAX_FRAMES), "norm_eps": dict(lo=0, hi=1e6)}
+
 def _add_evaluate(p):
     "The metrics module defines `evaluate`'s options (`add_evaluate_args`), so the two cannot drift apart."
     try:
@@ -243,7 +396,15 @@ def _add_evaluate(p):
     except ImportError as e:          # keep the subcommand visible; running it explains what is missing
         p.set_defaults(_missing=str(e))
         p.add_argument("rest", nargs=argparse.REMAINDER, help="(the metrics module is not available here)")
-    _common(p)
+    _common(p, overwrite="replace existing metrics.csv and metrics.json at --out (nothing else is touched)")
+    _harden(p, _EVALUATE_RANGES)
+
+def _metrics_outputs(out) -> list[Path]:
+    "The two files `evaluate --out` writes: `metrics.csv` and `metrics.json` in a directory, or beside a .csv/.json path."
+    out = Path(out)
+    if out.suffix.lower() in (".json", ".csv"): return [out.with_suffix(".csv"), out.with_suffix(".json")]
+    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: is a file; --out expects a directory or a .json/.csv path")
+    return [out / "metrics.csv", out / "metrics.json"]
 
 def cmd_evaluate(args) -> int:
     "Run `longdancediff evaluate`."
@@ -251,7 +412,8 @@ def cmd_evaluate(args) -> int:
         raise CLIError(f"'evaluate' needs the module longdancediff.metrics, which is not available here ({args._missing})")
     for name in ("pred", "gt", "music"):
         d = getattr(args, name, None)
-        if d is not None and not Path(d).exists(): raise FileNotFoundError(f"{d}: no such directory (--{name})")
+        if d is not None: _input_dir(d, "directory", f"--{name}")
+    if getattr(args, "out", None): _check_outputs(_metrics_outputs(args.out), args.overwrite)
     metrics = need("metrics", "'evaluate'")
     metrics.evaluate_from_args(args)
     return 0
@@ -259,32 +421,39 @@ def cmd_evaluate(args) -> int:
 # %% ../nbs/12_cli.ipynb #4ef93b62
 def _add_toy(p):
     p.add_argument("out", help="directory to write the toy dataset to (AIST++ layout)")
-    p.add_argument("--n", type=_positive(int), default=40, help="number of dance sequences")
-    p.add_argument("--seconds", type=_positive(float), default=20.0, help="length of each sequence")
-    p.add_argument("--seed", type=int, default=0, help="random seed")
-    p.add_argument("--tempo-spread", type=float, default=None, metavar="F",
+    p.add_argument("--n", type=_number(1, MAX_TOY_DANCES, integer=True), default=40, help="number of dance sequences")
+    p.add_argument("--seconds", type=_number(2, MAX_TOY_SECONDS), default=20.0, help="length of each sequence")
+    p.add_argument("--seed", type=_number(0, MAX_SEED, integer=True), default=0, help="random seed")
+    p.add_argument("--tempo-spread", type=_number(0, 1), default=None, metavar="F",
                    help="how far each piece's tempo changes, every 1-3 bars, as a fraction of its BPM (default 0.15)")
-    p.add_argument("--tempo-jump", type=float, default=None, metavar="F",
+    p.add_argument("--tempo-jump", type=_number(0, 1), default=None, metavar="F",
                    help="beats before a tempo change may be held or cut short by F beats (default 0.5); "
                         "--tempo-spread 0 --tempo-jump 0 gives steady pieces")
-    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists and is not empty")
+    p.add_argument("--overwrite", action="store_true",
+                   help="if OUT is a toy dataset this command wrote before, delete it with everything in it and write "
+                        "the new one in its place; any other non-empty directory is refused, never deleted")
     _common(p)
 
 def cmd_toy(args) -> int:
     "Run `longdancediff make-toy-data`."
+    out = Path(args.out)
+    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: is a file; make-toy-data writes a directory")
+    _writable_dir(out / "toy_info.json")
     data = need("data", "'make-toy-data'")
     try:
         spread = data.TOY_TEMPO_SPREAD if args.tempo_spread is None else args.tempo_spread
         jump = data.TOY_TEMPO_JUMP if args.tempo_jump is None else args.tempo_jump
-        out = data.make_toy_dataset(Path(args.out), n=args.n, seconds=args.seconds, seed=args.seed,
+        out = data.make_toy_dataset(out, n=args.n, seconds=args.seconds, seed=args.seed,
                                     progress=not getattr(args, "quiet", False), overwrite=args.overwrite,
                                     tempo_spread=spread, tempo_jump=jump)
-    except FileExistsError as e: raise CLIError(f"{e}; use --overwrite") from e
+    except FileExistsError as e: raise CLIError(f"{e}; use --overwrite" if not args.overwrite else str(e)) from e
     except ValueError as e: raise CLIError(str(e)) from e
     print(f"wrote {args.n} toy dances of {args.seconds:g} s to {out}")
     return 0
 
 # %% ../nbs/12_cli.ipynb #30201f2b
+_RENDER_SUFFIXES = (".mp4", ".mov", ".mkv", ".gif", ".png", ".pdf", ".svg", ".bvh")
+
 def _add_render(p):
     p.add_argument("dance", help="dance file: .npz (ours), AIST++ .pkl or .bvh")
     p.add_argument("--out", help="output: .mp4/.mov/.mkv or .gif (video), .png/.pdf/.svg (a strip of poses), .bvh; "
@@ -293,12 +462,12 @@ def _add_render(p):
     p.add_argument("--side-by-side", nargs="+", metavar="DANCE", default=[], help="more dance files drawn next to the first, in time")
     p.add_argument("--beats", action="store_true", help="flash the floor on the music's beats")
     p.add_argument("--follow", action="store_true", help="camera follows the dancer")
-    p.add_argument("--fps", type=_positive(float), help="video frame rate; default: the dance's (20 for GIF)")
-    _common(p)
+    p.add_argument("--fps", type=_number(0, MAX_FPS, lo_open=True), help="video frame rate; default: the dance's (20 for GIF)")
+    _common(p, overwrite="replace the --out file if it exists (written under a temporary name, then swapped in)")
 
 def _render_input(path: Path, sampling):
     "A dance file as something the renderer takes: our loader for AIST++ pickles, the path itself otherwise."
-    if not path.is_file(): raise FileNotFoundError(f"{path}: no such dance file")
+    _input_file(path, "dance file")
     if path.suffix.lower() == ".pkl":
         d = sampling.Dance.load(path)
         return {"poses": d.poses, "trans": d.trans, "joints": d.joints, "fps": d.fps, "name": path.stem}
@@ -306,40 +475,41 @@ def _render_input(path: Path, sampling):
 
 def cmd_render(args) -> int:
     "Run `longdancediff render`."
-    src = Path(args.dance)
-    if not src.is_file(): raise FileNotFoundError(f"{src}: no such dance file")
-    if args.music and not Path(args.music).is_file(): raise FileNotFoundError(f"{args.music}: no such music file")
+    src = _input_file(args.dance, "dance file")
+    for p in args.side_by_side: _input_file(p, "dance file")
+    if args.music: _input_file(args.music, "music file")
     out = Path(args.out) if args.out else src.with_suffix(".mp4")
     suffix = out.suffix.lower()
-    if suffix not in (".mp4", ".mov", ".mkv", ".gif", ".png", ".pdf", ".svg", ".bvh"):
+    if suffix not in _RENDER_SUFFIXES:
         raise CLIError(f"{out}: cannot render to {suffix or 'a file without suffix'}; "
                        "use .mp4, .mov, .mkv, .gif, .png, .pdf, .svg or .bvh", code=2)
+    if suffix == ".bvh" and args.side_by_side: raise CLIError("a BVH file holds one dance; drop --side-by-side", code=2)
+    _check_outputs([out], args.overwrite)
     sampling = need("sampling", "'render'")
     viz = need("viz", "'render'")
+    from longdancediff.files import atomic_path
     inputs = [_render_input(Path(p), sampling) for p in [src, *args.side_by_side]]
-    if suffix == ".bvh":
-        if args.side_by_side: raise CLIError("a BVH file holds one dance; drop --side-by-side", code=2)
-        viz.to_bvh(inputs[0], out)
-    elif suffix in (".png", ".pdf", ".svg"):
-        import matplotlib; matplotlib.use("Agg")
-        fig = viz.plot_strip(inputs, titles=[Path(p).stem for p in [src, *args.side_by_side]] if args.side_by_side else None)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.tmp{out.suffix}")
-        try: fig.savefig(tmp, dpi=100); os.replace(tmp, out)
-        finally:
-            if tmp.exists(): tmp.unlink()
-    else:
+    titles = [Path(p).stem for p in [src, *args.side_by_side]] if args.side_by_side else None
+    music = beats = None
+    if suffix not in (".bvh", ".png", ".pdf", ".svg"):
         music = args.music
         if music is None:
             first = viz.as_dance(inputs[0])
             if first.get("music") and Path(first["music"]).is_file(): music = first["music"]
-        beats = None
         if args.beats:
             if music is None: raise CLIError("--beats needs the music: pass --music", code=2)
             beats = need("music", "--beats").detect_beats(music)[1]             # beat times, s
-        viz.animate(inputs if args.side_by_side else inputs[0], music=music if suffix != ".gif" else None, out=out,
-                    fps=args.fps, titles=[Path(p).stem for p in [src, *args.side_by_side]] if args.side_by_side else None,
-                    beats=beats, follow=args.follow, progress=not getattr(args, "quiet", False))
+    with atomic_path(out, overwrite=args.overwrite, hint="use --overwrite to replace it") as tmp:
+        if suffix == ".bvh": viz.to_bvh(inputs[0], tmp)
+        elif suffix in (".png", ".pdf", ".svg"):
+            import matplotlib; matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+            fig = viz.plot_strip(inputs, titles=titles)
+            try: fig.savefig(tmp, dpi=100, format=suffix[1:])
+            finally: plt.close(fig)
+        else:
+            viz.animate(inputs if args.side_by_side else inputs[0], music=music if suffix != ".gif" else None, out=tmp,
+                        fps=args.fps, titles=titles, beats=beats, follow=args.follow, progress=not getattr(args, "quiet", False))
     print(f"wrote {out}")
     return 0
 
@@ -348,31 +518,33 @@ def _add_skeleton(p):
     p.add_argument("--out", default="skeleton.png", help="image file to write (.png, .pdf, .svg)")
     p.add_argument("--view", default="both", choices=("front", "side", "both"), help="which view(s) to draw")
     p.add_argument("--no-labels", action="store_true", help="leave out the joint names")
-    _common(p)
+    _common(p, overwrite="replace the --out image if it exists")
 
 def cmd_skeleton(args) -> int:
     "Run `longdancediff skeleton`."
+    out = Path(args.out)
+    fmt = out.suffix[1:].lower()
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    fig = plt.figure()
+    kinds = fig.canvas.get_supported_filetypes(); plt.close(fig)
+    if fmt not in kinds:
+        raise CLIError(f"{out}: cannot write this image format ({fmt or 'no suffix'}); use one of .{', .'.join(sorted(kinds))}", code=2)
+    _check_outputs([out], args.overwrite)
     skeleton = need("skeleton", "'skeleton'")
-    out = Path(args.out)
+    from longdancediff.files import atomic_path
     views = ("front", "side") if args.view == "both" else (args.view,)
     fig, axs = plt.subplots(1, len(views), figsize=(4 + 3 * len(views), 6), squeeze=False,
                             gridspec_kw={"width_ratios": [2 if v == "front" else 1 for v in views]})
-    for ax, view in zip(axs[0], views):
-        labels = not args.no_labels and (view == "front" or len(views) == 1)   # side labels overlap when both are drawn
-        skeleton.plot_skeleton(ax=ax, view=view, labels=labels); ax.set_title(f"SMPL rest skeleton, {view}")
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp{out.suffix}")
     try:
-        fig.savefig(tmp, dpi=120); os.replace(tmp, out)
-    except ValueError as e:
-        raise CLIError(f"{out}: cannot write this image format ({e})", code=2) from e
-    finally:
-        plt.close(fig)
-        if tmp.exists(): tmp.unlink()
+        for ax, view in zip(axs[0], views):
+            labels = not args.no_labels and (view == "front" or len(views) == 1)   # side labels overlap when both are drawn
+            skeleton.plot_skeleton(ax=ax, view=view, labels=labels); ax.set_title(f"SMPL rest skeleton, {view}")
+        fig.tight_layout()
+        with atomic_path(out, overwrite=args.overwrite, hint="use --overwrite to replace it") as tmp:
+            fig.savefig(tmp, dpi=120, format=fmt)
+    finally: plt.close(fig)
     print(f"wrote {out}")
     return 0
 
@@ -396,7 +568,14 @@ EPILOG = """examples:
   longdancediff render dance.npz --out dance.mp4
   longdancediff skeleton --out skeleton.png
 
-Each command has its own --help. Errors are one line; add --debug for the traceback."""
+Each command has its own --help. Existing files are never replaced without --overwrite.
+Errors are one line; add --debug (anywhere on the line) for the traceback."""
+
+def _harden(p: argparse.ArgumentParser, ranges: dict | None = None):
+    "Give every plain `float`/`int` option of `p` a converter that refuses NaN, infinity and values outside `ranges[dest]`."
+    for a in p._actions:
+        if a.type in (float, int):
+            a.type = _number(integer=a.type is int, **(ranges or {}).get(a.dest, {}))
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The `longdancediff` argument parser with all subcommands. Given the command line `argv`, only the chosen
@@ -410,7 +589,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", title="commands")
     for name, (help_, add, run) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_, description=help_[0].upper() + help_[1:] + ".", formatter_class=_Formatter)
-        if argv is None or name == chosen or name not in _HEAVY: add(sp)
+        if argv is None or name == chosen or name not in _HEAVY: add(sp); _harden(sp)
         sp.set_defaults(func=run)
     return p
 
@@ -420,31 +599,68 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 _USER_ERRORS = (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError,
                 ValueError, FloatingPointError)
 
+# what makes each command need less memory
+_MEMORY_HINTS = {"dance": "try a shorter --seconds or a smaller --n", "train": "try a smaller batch (--set batch_size=...)",
+                 "evaluate": "try a shorter --seconds", "make-toy-data": "try a smaller --n or --seconds",
+                 "render": "try a lower --fps or a shorter dance"}
+
+# messages of torch and its drivers that mean the device, not our code, failed
+_DEVICE_FAILURE = re.compile(r"CUDA error|CUDA driver|no CUDA GPUs|not compiled with CUDA|CUDA-capable device|NVIDIA driver|"
+                             r"cudaGetDeviceCount|MPS backend|device-side assert", re.I)
+
 def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split()) or type(e).__name__
+
+def _raised_by_us(e: BaseException) -> bool:
+    "Whether `e` was raised on purpose (a `raise` statement) inside this package: a validator's refusal, not a bug."
+    import linecache
+    tb = e.__traceback__
+    while tb is not None and tb.tb_next is not None: tb = tb.tb_next
+    if tb is None: return False
+    f = tb.tb_frame.f_code.co_filename
+    return Path(f).resolve().parent == Path(__file__).resolve().parent and "raise " in linecache.getline(f, tb.tb_lineno)
+
+def _user_message(e: BaseException, command: str | None) -> str | None:
+    "The one-line message for a failure the user can fix, or None when `e` is a bug."
+    name = type(e).__name__
+    if isinstance(e, MemoryError) or name == "OutOfMemoryError":
+        hint = _MEMORY_HINTS.get(command, "try a smaller job")
+        return f"out of memory while running '{command or PROG}'; {hint}"
+    if isinstance(e, OSError) and e.filename is not None and e.strerror:
+        if e.errno == errno.ENAMETOOLONG:
+            return f"{Path(e.filename).name[:40]}...: file name too long for the file system (at most {NAME_MAX} bytes)"
+        return f"{e.filename}: {e.strerror}" + (f" (and {e.filename2})" if e.filename2 else "")
+    if isinstance(e, _USER_ERRORS) or isinstance(e, OSError): return _one_line(e)
+    if isinstance(e, OverflowError): return f"a number is too large: {_one_line(e)}"
+    if isinstance(e, pickle.UnpicklingError): return f"not a readable pickle: {_one_line(e)}"
+    if isinstance(e, TypeError) and _raised_by_us(e): return _one_line(e)
+    if isinstance(e, (RuntimeError, AssertionError)) and _DEVICE_FAILURE.search(str(e)):
+        return f"the torch device failed: {_one_line(e)}; try --device cpu"
+    return None
 
 def main(argv: list[str] | None = None) -> int:
     "Run the `longdancediff` command with `argv` (default: `sys.argv[1:]`); returns the exit status."
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
-    where = PROG
+    where, command = PROG, None
     try:
         parser = build_parser(argv)
         args = parser.parse_args(argv)
+        debug = debug or getattr(args, "debug", False)
         if args.command is None:
             parser.print_help(sys.stderr); return 2
-        where = f"{PROG} {args.command}"
+        where, command = f"{PROG} {args.command}", args.command
         return int(args.func(args) or 0)
     except CLIError as e:
         if debug: traceback.print_exc()
         print(f"{e.where or where}: error: {_one_line(e)}", file=sys.stderr); return e.code
     except KeyboardInterrupt:
         print(f"{where}: interrupted", file=sys.stderr); return 130
-    except _USER_ERRORS as e:
-        if debug: traceback.print_exc()
-        print(f"{where}: error: {_one_line(e)}", file=sys.stderr); return 1
     except Exception as e:
         if debug: traceback.print_exc()
+        msg = _user_message(e, command)
+        if msg is not None:
+            print(f"{where}: error: {msg}", file=sys.stderr); return 1
         print(f"{where}: internal error: {type(e).__name__}: {_one_line(e)}"
               + ("" if debug else " (rerun with --debug for the traceback)"), file=sys.stderr)
         return 1

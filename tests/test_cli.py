@@ -72,7 +72,7 @@ def test_no_command_prints_help_and_fails(capsys):
 
 @pytest.mark.parametrize("argv, code, text", [
     (["frobnicate"], 2, "invalid choice: 'frobnicate'"),
-    (["dance", "--steps", "0"], 2, "argument --steps: '0' must be > 0"),
+    (["dance", "--steps", "0"], 2, "argument --steps: '0' must be an integer in [1, 10000]"),
     (["dance", "--seconds", "abc"], 2, "argument --seconds: 'abc' is not a number"),
     (["dance", "--sampler", "euler"], 2, "argument --sampler: invalid choice"),
     (["dance", "--out", "x.wav"], 2, "unknown output format wav"),
@@ -80,7 +80,7 @@ def test_no_command_prints_help_and_fails(capsys):
     (["train", "--data", "/no/such/dir", "--out", "x"], 1, "/no/such/dir: no such dataset directory"),
     (["train", "--data", ".", "--out", "x", "--set", "lr"], 2, "--set 'lr': expected KEY=VALUE"),
     (["train", "--data", ".", "--out", "x", "--set", "lrr=1"], 2, "--set: unknown Config field(s) lrr"),
-    (["train", "--data", ".", "--out", "x", "--set", "lr=-1"], 1, "lr must be > 0"),
+    (["train", "--data", ".", "--out", "x", "--set", "lr=-1"], 2, "--set: Config(demo): lr must be > 0"),
     (["evaluate", "--pred", "/no/pred", "--gt", "/no/gt"], 1, "/no/pred: no such directory (--pred)"),
     (["evaluate", "/no/pred"], 2, "the following arguments are required: --pred, --gt"),
     (["render", "/no/such.npz"], 1, "/no/such.npz: no such dance file"),
@@ -289,3 +289,221 @@ def test_missing_demo_track_asks_for_music(tiny, monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(cli, "_asset", lambda rel: Path(ck) if rel == cli.DEMO_CHECKPOINT else tmp_path / "absent" / rel)
     code, out, err = run("dance", capsys=capsys)
     assert code == 1 and "demo track" in err and "--music" in err
+
+
+# ---------------------------------------------------------------- hostile input
+
+@pytest.mark.parametrize("argv, option", [
+    (["dance", "--guidance", "nan"], "--guidance"), (["dance", "--guidance", "inf"], "--guidance"),
+    (["dance", "--eta", "nan"], "--eta"), (["dance", "--eta", "1.5"], "--eta"),
+    (["dance", "--seconds", "inf"], "--seconds"), (["dance", "--seconds", "1e999"], "--seconds"),
+    (["dance", "--seconds", "-2"], "--seconds"), (["dance", "--steps", "0"], "--steps"),
+    (["dance", "--n", "1000000000"], "--n"), (["dance", "--n", "10**9"], "--n"), (["dance", "--seed", "-1"], "--seed"),
+    (["dance", "--seam-blend", "-1"], "--seam-blend"), (["dance", "--threads", "0"], "--threads"),
+    (["render", "x.npz", "--fps", "nan"], "--fps"), (["render", "x.npz", "--fps", "0"], "--fps"),
+    (["make-toy-data", "d", "--tempo-spread", "inf"], "--tempo-spread"), (["make-toy-data", "d", "--seconds", "nan"], "--seconds"),
+    (["make-toy-data", "d", "--n", "99999999"], "--n"),
+    (["train", "--data", ".", "--out", "r", "--steps", "0"], "--steps"),
+    (["train", "--data", ".", "--out", "r", "--set", "lr=nan"], "--set"),
+    (["train", "--data", ".", "--out", "r", "--set", "lr=Infinity"], "--set"),
+    (["train", "--data", ".", "--out", "r", "--set", "lr=1e999"], "--set"),
+    (["evaluate", "--pred", ".", "--gt", ".", "--fps", "nan"], "--fps"),
+    (["evaluate", "--pred", ".", "--gt", ".", "--seconds", "inf"], "--seconds"),
+    (["evaluate", "--pred", ".", "--gt", ".", "--freeze-pose-mm", "nan"], "--freeze-pose-mm"),
+    (["evaluate", "--pred", ".", "--gt", ".", "--n-frames", "0"], "--n-frames"),
+])
+def test_bad_numbers_exit_2_naming_the_option(argv, option, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(*argv, capsys=capsys)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and option in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_directory_given_as_a_file(tmp_path, capsys):
+    code, out, err = run("dance", "--checkpoint", str(tmp_path), capsys=capsys)
+    assert code == 1 and "is a directory" in err and "no such" not in err
+    code, out, err = run("render", str(tmp_path), capsys=capsys)
+    assert code == 1 and f"{tmp_path}: is a directory, not a dance file" in err
+    code, out, err = run("train", "--data", str(tmp_path), "--out", str(tmp_path / "r"), "--config", str(tmp_path), capsys=capsys)
+    assert code == 1 and "is a directory, not a config file" in err
+    f = tmp_path / "file"; f.write_text("x")
+    code, out, err = run("train", "--data", str(f), "--out", str(tmp_path / "r"), capsys=capsys)
+    assert code == 1 and "is a file, not a directory" in err
+    code, out, err = run("skeleton", "--out", str(f / "s.png"), capsys=capsys)
+    assert code == 1 and "is a file, not a directory" in err and len(err.strip().splitlines()) == 1
+
+
+def test_music_directory_is_a_directory(tiny, tmp_path, capsys):
+    ck, _ = tiny
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(tmp_path), "--out", str(tmp_path / "d"), capsys=capsys)
+    assert code == 1 and f"{tmp_path}: is a directory, not a music file" in err
+
+
+@pytest.mark.parametrize("device, code, text", [
+    ("garbage", 2, "--device 'garbage' is not a torch device"), ("tpu", 2, "--device 'tpu' is not a torch device"),
+    ("cuda:7", 1, "device 'cuda:7' is not available"), ("mps", 1, "device 'mps' is not available")])
+def test_bad_device_is_refused_before_any_work(device, code, text, tiny, tmp_path, capsys):
+    import torch
+    if device == "cuda:7" and torch.cuda.device_count() > 7: pytest.skip("this machine has 8 GPUs")
+    ck, song = tiny
+    got, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--device", device, "--out", str(tmp_path / "d"),
+                        capsys=capsys)
+    assert got == code and text in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_cuda_is_named(monkeypatch):
+    import torch
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(cli.CLIError, match="device 'cuda' is not available: torch sees no CUDA GPU"): cli._device("cuda")
+    assert cli._device("auto") == "cpu" and cli._device("cpu") == "cpu"
+
+
+@pytest.mark.parametrize("where", ["front", "back", "middle"])
+def test_debug_works_anywhere(where, capsys):
+    argv = {"front": ["--debug", "render", "/no/such.npz"], "back": ["render", "/no/such.npz", "--debug"],
+            "middle": ["render", "--debug", "/no/such.npz"]}[where]
+    code, out, err = run(*argv, capsys=capsys)
+    assert code == 1 and "Traceback" in err and err.strip().endswith("/no/such.npz: no such dance file")
+
+
+@pytest.mark.parametrize("exc, text", [
+    (MemoryError(), "out of memory while running 'skeleton'"),
+    (OSError(28, "No space left on device", "/x/out.png"), "/x/out.png: No space left on device"),
+    (OSError(30, "Read-only file system", "/ro/out.png"), "/ro/out.png: Read-only file system"),
+    (OSError(13, "Permission denied", "/root/out.png"), "/root/out.png: Permission denied"),
+    (OSError(36, "File name too long", "/x/" + "y" * 300), "file name too long"),
+    (OverflowError("int too large to convert"), "a number is too large"),
+    (pickle.UnpicklingError("invalid load key"), "not a readable pickle"),
+    (RuntimeError("CUDA error: out of memory"), "the torch device failed"),
+])
+def test_user_errors_are_not_internal(exc, text, monkeypatch, capsys):
+    def boom(args): raise exc
+    monkeypatch.setitem(COMMANDS, "skeleton", (COMMANDS["skeleton"][0], COMMANDS["skeleton"][1], boom))
+    code, out, err = run("skeleton", capsys=capsys)
+    assert code == 1 and len(err.strip().splitlines()) == 1
+    assert text in err and "internal error" not in err, err
+
+
+def test_memory_error_of_dance_says_what_to_shrink(monkeypatch, capsys):
+    def boom(args): raise MemoryError()
+    monkeypatch.setitem(COMMANDS, "dance", (COMMANDS["dance"][0], COMMANDS["dance"][1], boom))
+    code, out, err = run("dance", capsys=capsys)
+    assert code == 1 and "out of memory while running 'dance'; try a shorter --seconds or a smaller --n" in err
+
+
+def test_our_type_errors_are_user_errors_others_are_bugs(monkeypatch, capsys):
+    from longdancediff.files import as_float_tensor
+    def ours(args): as_float_tensor("text", "poses")
+    def theirs(args): return None + 1
+    for f, internal in ((ours, False), (theirs, True)):
+        monkeypatch.setitem(COMMANDS, "skeleton", (COMMANDS["skeleton"][0], COMMANDS["skeleton"][1], f))
+        code, out, err = run("skeleton", capsys=capsys)
+        assert code == 1 and ("internal error: TypeError" in err) == internal, err
+
+
+def test_outputs_are_refused_and_untouched_then_overwritten(tmp_path, capsys):
+    out = tmp_path / "s.png"; out.write_bytes(b"keep me")
+    code, o, err = run("skeleton", "--out", str(out), capsys=capsys)
+    assert code == 1 and f"{out}: already exists; use --overwrite" in err and out.read_bytes() == b"keep me"
+    code, o, err = run("skeleton", "--out", str(out), "--overwrite", capsys=capsys)
+    assert code == 0 and out.read_bytes()[:4] == b"\x89PNG"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.png"]
+
+
+def test_dance_refuses_existing_outputs_before_work(tiny, tmp_path, capsys):
+    ck, song = tiny
+    (tmp_path / "d.pkl").write_bytes(b"old")
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--out", str(tmp_path / "d"),
+                         "--quiet", capsys=capsys)
+    assert code == 1 and "d.pkl: already exists; use --overwrite" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.pkl"] and (tmp_path / "d.pkl").read_bytes() == b"old"
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--out", str(tmp_path / "d"),
+                         "--quiet", "--overwrite", capsys=capsys)
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "d.pkl"] and (tmp_path / "d.pkl").read_bytes() != b"old"
+
+
+def test_one_failing_format_leaves_no_file(tiny, tmp_path, monkeypatch, capsys):
+    ck, song = tiny
+    from longdancediff import viz
+    def broken(dance, path, **kw): Path(path).write_text("half"); raise ValueError(f"{path}: the BVH writer broke")
+    monkeypatch.setattr(viz, "to_bvh", broken)
+    (tmp_path / "d.npz").write_bytes(b"old")
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--out", str(tmp_path / "d"),
+                         "--format", "npz,pkl,bvh", "--n", "2", "--overwrite", "--quiet", capsys=capsys)
+    assert code == 1 and "the BVH writer broke" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"] and (tmp_path / "d.npz").read_bytes() == b"old"
+
+
+def test_long_output_names_work(tiny, tmp_path, capsys):
+    ck, song = tiny
+    stem = tmp_path / ("x" * 250)
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--out", str(stem),
+                         "--format", "npz,pkl", "--quiet", capsys=capsys)
+    assert code == 0, err
+    assert sorted(len(p.name) for p in tmp_path.iterdir()) == [254, 254]
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--out", str(stem),
+                         "--n", "2", "--quiet", capsys=capsys)                 # x..._0.npz would be 256 bytes: refused at once
+    assert code == 1 and "bytes long" in err and len(list(tmp_path.iterdir())) == 2
+    code, out, err = run("skeleton", "--out", str(tmp_path / ("s" * 251 + ".png")), capsys=capsys)
+    assert code == 0, err
+
+
+def test_dance_checkpoint_may_be_a_run_directory(tiny, tmp_path, capsys):
+    ck, song = tiny
+    run_dir = tmp_path / "run"; run_dir.mkdir(); shutil.copy(ck, run_dir / "checkpoint.pt")
+    code, out, err = run("dance", "--checkpoint", str(run_dir), "--music", str(song), "--seconds", "1",
+                         "--out", str(tmp_path / "d.npz"), "--quiet", capsys=capsys)
+    assert code == 0, err
+
+
+def test_dance_reads_only_the_music_it_needs(tiny, tmp_path, monkeypatch, capsys):
+    "When the music module can read part of a file, dance asks for the dance's length plus one music window."
+    ck, song = tiny
+    from longdancediff import music as mm
+    seen = {}
+    real = mm.music_features
+    def partial(path, sr=None, feature_set="paper", cache_dir=None, min_frames=0, duration=None):
+        seen["duration"] = duration
+        return real(path, feature_set=feature_set)
+    monkeypatch.setattr(mm, "music_features", partial)
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1",
+                         "--out", str(tmp_path / "d.npz"), "--quiet", capsys=capsys)
+    assert code == 0, err
+    from longdancediff.model import Config
+    c = Config.preset("toy")
+    assert seen["duration"] == pytest.approx(1 + c.music_len / c.fps + 1)
+    from longdancediff.sampling import Dance
+    assert Dance.load(tmp_path / "d.npz").music == str(song)
+
+
+def test_evaluate_refuses_existing_metrics(tmp_path, capsys):
+    (tmp_path / "metrics.json").write_text("{}")
+    code, out, err = run("evaluate", "--pred", str(tmp_path), "--gt", str(tmp_path), "--out", str(tmp_path), capsys=capsys)
+    assert code == 1 and "metrics.json: already exists; use --overwrite" in err
+    assert (tmp_path / "metrics.json").read_text() == "{}"
+
+
+def test_render_refuses_existing_output(tiny, tmp_path, capsys):
+    ck, song = tiny
+    assert run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--out", str(tmp_path / "d.npz"),
+               "--quiet", capsys=capsys)[0] == 0
+    (tmp_path / "d.bvh").write_text("old")
+    code, out, err = run("render", str(tmp_path / "d.npz"), "--out", str(tmp_path / "d.bvh"), capsys=capsys)
+    assert code == 1 and "already exists; use --overwrite" in err and (tmp_path / "d.bvh").read_text() == "old"
+    code, out, err = run("render", str(tmp_path / "d.npz"), "--out", str(tmp_path / "d.bvh"), "--overwrite", capsys=capsys)
+    assert code == 0 and (tmp_path / "d.bvh").read_text().startswith("HIERARCHY")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.bvh", "d.npz"]
+
+
+def test_train_allow_new_data_needs_resume(tmp_path, capsys):
+    code, out, err = run("train", "--data", str(tmp_path), "--out", str(tmp_path / "r"), "--allow-new-data", capsys=capsys)
+    assert code == 2 and "--allow-new-data only applies with --resume" in err
+
+
+def test_make_toy_data_help_says_what_overwrite_deletes(capsys):
+    code, out, err = run("make-toy-data", "--help", capsys=capsys)
+    text = " ".join(out.split())
+    assert code == 0 and "delete it with everything in it" in text and "never deleted" in text
