@@ -100,9 +100,14 @@ def _number(lo=None, hi=None, *, integer: bool = False, lo_open: bool = False, h
     return conv
 
 # %% ../nbs/12_cli.ipynb #a1b2c305
+def _path(path) -> Path:
+    "`path` as a `Path`, refusing a NUL byte (which no file system allows in a name)."
+    if "\x00" in str(path): raise ValueError(f"{str(path)!r}: a file name cannot contain a NUL byte")
+    return Path(path)
+
 def _input_file(path, what: str) -> Path:
     "`path` as an existing, readable file; otherwise the error that names it (missing, a directory, unreadable)."
-    p = Path(path)
+    p = _path(path)
     if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a {what}")
     if not p.exists(): raise FileNotFoundError(f"{p}: no such {what}")
     if not p.is_file(): raise ValueError(f"{p}: is not a regular file (a {what} was expected)")
@@ -111,7 +116,7 @@ def _input_file(path, what: str) -> Path:
 
 def _input_dir(path, what: str, option: str) -> Path:
     "`path` as an existing directory, or the error that names it."
-    p = Path(path)
+    p = _path(path)
     if not p.exists(): raise FileNotFoundError(f"{p}: no such {what} ({option})")
     if not p.is_dir(): raise NotADirectoryError(f"{p}: is a file, not a directory; {option} expects a {what}")
     return p
@@ -126,7 +131,7 @@ def _writable_dir(p: Path):
 def _check_outputs(paths, overwrite: bool) -> list[Path]:
     "Check every output before any work: a short enough name, a writable place, and no existing file unless `overwrite`."
     from longdancediff.files import refuse_existing
-    paths = [Path(p) for p in paths]
+    paths = [_path(p) for p in paths]
     for p in paths:
         n = len(os.fsencode(p.name))
         if n > NAME_MAX: raise ValueError(f"{p.name[:40]}...: the file name is {n} bytes long; file systems allow at most {NAME_MAX}")
@@ -150,7 +155,7 @@ def _device(name: str) -> str:
     import torch
     if name == "auto": return "cuda" if torch.cuda.is_available() else "cpu"
     try: dev = torch.device(name)
-    except (RuntimeError, ValueError, TypeError) as e:
+    except (RuntimeError, ValueError, TypeError):
         raise CLIError(f"--device {name!r} is not a torch device; use auto, cpu, cuda, cuda:N or mps", code=2) from None
     why = None
     if dev.type == "cuda":
@@ -209,7 +214,8 @@ def _add_dance(p):
 
 def _dance_outputs(out: str, formats: str, n: int) -> list[dict[str, Path]]:
     "For each of `n` dances, the file to write per format."
-    out = Path(out)
+    raw, out = str(out), _path(out)
+    if out.name in ("", ".", ".."): raise CLIError(f"--out {raw!r}: expected a file name or a stem such as 'dance'", code=2)
     if out.suffix:
         fmts, stem = [out.suffix[1:].lower()], out.with_suffix("")
     else:
@@ -618,7 +624,8 @@ def _raised_by_us(e: BaseException) -> bool:
     while tb is not None and tb.tb_next is not None: tb = tb.tb_next
     if tb is None: return False
     f = tb.tb_frame.f_code.co_filename
-    return Path(f).resolve().parent == Path(__file__).resolve().parent and "raise " in linecache.getline(f, tb.tb_lineno)
+    ours = Path(importlib.import_module("longdancediff").__file__).resolve().parent
+    return Path(f).resolve().parent == ours and "raise " in linecache.getline(f, tb.tb_lineno)
 
 def _user_message(e: BaseException, command: str | None) -> str | None:
     "The one-line message for a failure the user can fix, or None when `e` is a bug."
@@ -627,6 +634,8 @@ def _user_message(e: BaseException, command: str | None) -> str | None:
         hint = _MEMORY_HINTS.get(command, "try a smaller job")
         return f"out of memory while running '{command or PROG}'; {hint}"
     if isinstance(e, OSError) and e.filename is not None and e.strerror:
+        if Path(str(e.filename)).name.startswith(".ldd-"):       # one of our temporary files: name the place instead
+            return f"{Path(str(e.filename)).parent}: cannot write a file here ({e.strerror})"
         if e.errno == errno.ENAMETOOLONG:
             return f"{Path(e.filename).name[:40]}...: file name too long for the file system (at most {NAME_MAX} bytes)"
         return f"{e.filename}: {e.strerror}" + (f" (and {e.filename2})" if e.filename2 else "")

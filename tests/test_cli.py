@@ -259,6 +259,10 @@ def test_make_toy_data_and_train_and_evaluate(tmp_path, capsys):
     assert code == 0, err
     ck = tmp_path / "run" / "checkpoint.pt"
     assert ck.is_file() and "step 2" in out
+    before = ck.read_bytes()
+    code, out, err = run("train", "--data", str(data), "--out", str(tmp_path / "run"), "--preset", "toy", "--steps", "2",
+                         "--quiet", capsys=capsys)                            # an existing run is never restarted over
+    assert code == 1 and "--resume" in err and ck.read_bytes() == before
     pred = tmp_path / "pred"; pred.mkdir()
     wav = sorted((data / "all_musics").glob("*.wav"))[0]
     code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(wav), "--out", str(pred / wav.stem), "--format", "pkl",
@@ -507,3 +511,32 @@ def test_make_toy_data_help_says_what_overwrite_deletes(capsys):
     code, out, err = run("make-toy-data", "--help", capsys=capsys)
     text = " ".join(out.split())
     assert code == 0 and "delete it with everything in it" in text and "never deleted" in text
+
+
+def test_unwritable_output_place_is_named(tmp_path, monkeypatch, capsys):
+    "Where the output's folder may not be written (checked with os.access, as root always may), the command stops first."
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if Path(p) == tmp_path else real(p, mode, **kw))
+    code, out, err = run("skeleton", "--out", str(tmp_path / "new" / "s.png"), capsys=capsys)
+    assert code == 1 and f"no permission to write in {tmp_path}" in err and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv, code, text", [
+    (["dance", "--out", ""], 2, "--out '': expected a file name or a stem"),
+    (["dance", "--out", "."], 2, "expected a file name or a stem"),
+    (["dance", "--out", "a\x00b"], 1, "cannot contain a NUL byte"),
+    (["skeleton", "--out", "a\x00b.png"], 1, "cannot contain a NUL byte"),
+    (["render", "a\x00b.npz"], 1, "cannot contain a NUL byte"),
+])
+def test_odd_paths_are_named(argv, code, text, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    got, out, err = run(*argv, capsys=capsys)
+    assert got == code and text in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_temporary_file_is_reported_by_its_place(monkeypatch, capsys):
+    def boom(args): raise FileNotFoundError(2, "No such file or directory", "/proc/.ldd-1-abc.tmp.png")
+    monkeypatch.setitem(COMMANDS, "skeleton", (COMMANDS["skeleton"][0], COMMANDS["skeleton"][1], boom))
+    code, out, err = run("skeleton", capsys=capsys)
+    assert code == 1 and "/proc: cannot write a file here (No such file or directory)" in err
