@@ -129,14 +129,16 @@ def _writable_dir(p: Path):
     if not os.access(anc, os.W_OK | os.X_OK): raise PermissionError(f"{p}: cannot write here: no permission to write in {anc}")
 
 def _check_outputs(paths, overwrite: bool) -> list[Path]:
-    "Check every output before any work: a short enough name, a writable place, and no existing file unless `overwrite`."
-    from longdancediff.files import refuse_existing
+    """Check every output before any work: a short enough name, a writable place, and no existing file unless
+    `overwrite`. Temporary files that a killed earlier run left in those folders are removed."""
+    from longdancediff.files import refuse_existing, remove_stale_temps
     paths = [_path(p) for p in paths]
     for p in paths:
         n = len(os.fsencode(p.name))
         if n > NAME_MAX: raise ValueError(f"{p.name[:40]}...: the file name is {n} bytes long; file systems allow at most {NAME_MAX}")
         refuse_existing(p, overwrite, hint="use --overwrite to replace it")
         _writable_dir(p)
+    for d in {p.parent for p in paths}: remove_stale_temps(d)
     return paths
 
 # %% ../nbs/12_cli.ipynb #a95e274a

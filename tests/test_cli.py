@@ -540,3 +540,13 @@ def test_a_failed_temporary_file_is_reported_by_its_place(monkeypatch, capsys):
     monkeypatch.setitem(COMMANDS, "skeleton", (COMMANDS["skeleton"][0], COMMANDS["skeleton"][1], boom))
     code, out, err = run("skeleton", capsys=capsys)
     assert code == 1 and "/proc: cannot write a file here (No such file or directory)" in err
+
+
+def test_stale_temporary_files_are_cleaned(tmp_path, capsys):
+    "A temporary file left by a killed run (its process is gone) is removed by the next command writing there; others stay."
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
+    stale, mine = tmp_path / f".ldd-{dead}-abcdef.tmp.png", tmp_path / "keep.txt"
+    stale.write_bytes(b"half"); mine.write_text("mine")
+    code, out, err = run("skeleton", "--out", str(tmp_path / "s.png"), capsys=capsys)
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt", "s.png"]
