@@ -6,10 +6,11 @@ Docs: https://longdancediff.github.io/longdancediff/train.html.md"""
 
 # %% ../nbs/08_train.ipynb #60ed58e1
 from __future__ import annotations
-import json, math, os, time, warnings
+import hashlib, json, math, os, pickle, re, time, warnings, zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.nn as nn
 import torch.distributed as dist
@@ -20,12 +21,15 @@ from .diffusion import NoiseSchedule, q_sample
 from .data import DanceWindows, Normalizer
 from .losses import motion_losses
 from .mi import MILoss
+from .files import atomic_path, remove_stale_temps, check_number
 
 # %% auto #0
-__all__ = ['CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'LOG_NAME', 'RESUME_MAY_CHANGE', 'RunNormalizer',
-           'default_cache_dir', 'build_datasets', 'step_seed', 'step_draws', 'epoch_batches', 'TrainObjective', 'mi_lr',
-           'lr_at', 'EMA', 'save_checkpoint', 'load_checkpoint', 'load_model', 'read_log', 'plot_losses', 'DistInfo',
-           'dist_info', 'NonFiniteLossError', 'TrainResult', 'validation_loss', 'train']
+__all__ = ['CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'MAX_CHECKPOINT_BYTES', 'MAX_CHECKPOINT_MEMBERS',
+           'MAX_PICKLE_BYTES', 'LOG_NAME', 'MAX_LOG_BYTES', 'RESUME_MAY_CHANGE', 'RunNormalizer', 'default_cache_dir',
+           'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed', 'step_draws', 'epoch_batches',
+           'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'save_checkpoint', 'expected_shapes', 'check_fit',
+           'load_checkpoint', 'load_model', 'read_log', 'plot_losses', 'DistInfo', 'dist_info', 'pick_device',
+           'NonFiniteLossError', 'TrainResult', 'validation_loss', 'train']
 
 # %% ../nbs/08_train.ipynb #7461be1b
 class RunNormalizer:
@@ -50,7 +54,8 @@ def build_datasets(config: Config, data_dir, normalizer: RunNormalizer | None = 
     """Training windows, validation windows (None without a usable `val` split) and the normalizer: fitted on the
     training split, or the given one (a resumed run keeps its statistics)."""
     data_dir = Path(data_dir)
-    if not data_dir.is_dir(): raise FileNotFoundError(f"{data_dir}: no such dataset directory")
+    if not data_dir.exists(): raise FileNotFoundError(f"{data_dir}: no such dataset directory")
+    if not data_dir.is_dir(): raise NotADirectoryError(f"{data_dir}: not a directory; expected a dataset directory")
     kw = dict(music_len=config.music_len, past_len=config.past_len, future_len=config.future_len, stride=config.stride,
               music_align=config.music_align, feature_set=config.feature_set,
               cache_dir=default_cache_dir() if cache_dir is None else cache_dir, progress=progress)
@@ -66,6 +71,51 @@ def build_datasets(config: Config, data_dir, normalizer: RunNormalizer | None = 
         warnings.warn(f"{data_dir}: no validation windows ({e}); training without validation loss")
         val_ds = None
     return train_ds, val_ds, normalizer
+
+# %% ../nbs/08_train.ipynb #dad7f976
+def _size(p) -> int:
+    try: return Path(p).stat().st_size
+    except OSError: return -1
+
+def data_fingerprint(train_ds, val_ds=None) -> dict | None:
+    """What a run trains on, cheaply: for each split the sorted `[name, motion bytes, music bytes]` of its sequences,
+    and a SHA-256 over them (`sha256`). None for datasets that do not list their sequences (anything but `DanceWindows`)."""
+    splits = {}
+    for split, ds in (("train", train_ds), ("val", val_ds)):
+        seqs = [] if ds is None else getattr(ds, "sequences", None)
+        if seqs is None or not all(hasattr(s, "motion_path") and hasattr(s, "music_path") for s in seqs): return None
+        splits[split] = sorted([str(s.name), _size(s.motion_path), _size(s.music_path)] for s in seqs)
+    return {"sha256": hashlib.sha256(json.dumps(splits).encode()).hexdigest(), **splits}
+
+def _check_fingerprint(fp, path) -> dict | None:
+    "A checkpoint's stored fingerprint, checked for shape (it is read from a file); None stays None."
+    if fp is None: return None
+    ok = isinstance(fp, dict) and isinstance(fp.get("sha256"), str) and all(
+        isinstance(fp.get(s), list) and all(isinstance(r, (list, tuple)) and len(r) == 3 and isinstance(r[0], str)
+                                            and all(isinstance(n, int) for n in r[1:]) for r in fp[s]) for s in ("train", "val"))
+    if not ok: raise ValueError(f"{path}: its data fingerprint is malformed (expected sha256, train, val lists of [name, bytes, bytes])")
+    return fp
+
+def data_changes(old: dict, new: dict) -> list[str]:
+    "What differs between two fingerprints, in words: sequences new, missing or changed in size, per split."
+    out = []
+    for split in ("train", "val"):
+        a = {r[0]: tuple(r[1:]) for r in old[split]}; b = {r[0]: tuple(r[1:]) for r in new[split]}
+        for what, names in (("new", sorted(set(b) - set(a))), ("missing", sorted(set(a) - set(b))),
+                            ("changed in size", sorted(k for k in set(a) & set(b) if a[k] != b[k]))):
+            if names: out.append(f"{len(names)} {split} sequence(s) {what} (first: {names[0]})")
+    if not out and old["sha256"] != new["sha256"]: out.append("the sequence lists differ")
+    return out
+
+def _stats_differ(normalizer: RunNormalizer, train_ds) -> bool:
+    "Whether statistics fitted afresh on `train_ds`'s frames differ from `normalizer`'s (False if it keeps no frames)."
+    motions, music = getattr(train_ds, "motions", None), getattr(train_ds, "music", None)
+    if not motions or not music: return False
+    for old, frames in ((normalizer.motion, motions), (normalizer.music, music)):
+        new = Normalizer.fit(frames, old.eps)
+        if new.dim != old.dim or not (np.allclose(new.mean, old.mean, rtol=1e-6, atol=1e-9)
+                                      and np.allclose(new.raw_std, old.raw_std, rtol=1e-6, atol=1e-9)): return True
+    return False
 
 # %% ../nbs/08_train.ipynb #efd50171
 def step_seed(seed: int, step: int, stream: int = 0) -> int:
@@ -144,36 +194,142 @@ class EMA:
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_FORMAT = "longdancediff-checkpoint"
 CHECKPOINT_VERSION = 1
+MAX_CHECKPOINT_BYTES = 16 << 30    # the paper model's checkpoint (19M weights, EMA, two Adam moments) is about 0.3 GB
+MAX_CHECKPOINT_MEMBERS = 100_000   # torch.save writes one zip member per tensor storage: about 1000 for the paper model
+MAX_PICKLE_BYTES = 64 << 20        # the structure part (data.pkl): some 100 KB, most of it AIST++'s sequence list
 
-def save_checkpoint(path, state: dict) -> Path:
-    "Write `state` (tensors and plain containers) to `path` atomically; returns the path."
-    path = Path(path); path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+def _first_nonfinite(obj, name: str = "") -> str | None:
+    "The dotted name of the first non-finite float (tensor or number) inside nested dicts/lists/tuples, else None."
+    todo = [(name, obj)]
+    while todo:
+        n, o = todo.pop()
+        if isinstance(o, torch.Tensor):
+            if o.is_floating_point() and o.numel() and not bool(torch.isfinite(o).all()): return n
+        elif isinstance(o, float):
+            if not math.isfinite(o): return n
+        elif isinstance(o, dict): todo.extend(reversed([(f"{n}.{k}" if n else str(k), v) for k, v in o.items()]))
+        elif isinstance(o, (list, tuple)): todo.extend(reversed([(f"{n}[{i}]", v) for i, v in enumerate(o)]))
+    return None
+
+def save_checkpoint(path, state: dict, overwrite: bool = True) -> Path:
+    "Write `state` (tensors and plain containers) to `path` atomically, refusing non-finite values; returns the path."
+    path = Path(path)
+    bad = _first_nonfinite(state)
+    if bad is not None: raise ValueError(f"{path}: refusing to write a checkpoint with non-finite values in {bad}")
+    with atomic_path(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as fh:
             torch.save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **state}, fh)
             fh.flush(); os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists(): tmp.unlink()
+    return path
+
+# %% ../nbs/08_train.ipynb #88013474
+def _short(e: BaseException, n: int = 200) -> str:
+    "An exception's message on one line, at most `n` characters."
+    s = " ".join(str(e).split())
+    return s if len(s) <= n else s[:n - 3] + "..."
+
+def _refusal(e: BaseException) -> str:
+    "The line of a `weights_only` refusal that says what was refused."
+    lines = [l.strip() for l in str(e).splitlines() if l.strip()]
+    hit = [l for l in lines if "GLOBAL" in l or "Unsupported" in l or "WeightsUnpickler" in l]
+    return _short(hit[0] if hit else (lines[-1] if lines else type(e).__name__))
+
+def _read_checkpoint_file(path: Path, map_location) -> object:
+    "`torch.load` (weights only, memory-mapped) after checking that `path` is a plain torch.save zip of bounded size."
+    size = path.stat().st_size
+    if size == 0: raise ValueError(f"{path}: empty file, not a checkpoint")
+    if size > MAX_CHECKPOINT_BYTES:
+        raise ValueError(f"{path}: {size / 2**30:.3g} GiB, over the {MAX_CHECKPOINT_BYTES / 2**30:.3g} GiB limit for a checkpoint")
+    if not zipfile.is_zipfile(path): raise ValueError(f"{path}: not a checkpoint: not a zip archive written by torch.save")
+    try:
+        with zipfile.ZipFile(path) as zf: infos = zf.infolist()
+    except Exception as e: raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {_short(e)})") from None
+    if len(infos) > MAX_CHECKPOINT_MEMBERS:
+        raise ValueError(f"{path}: {len(infos)} archive members, over the limit of {MAX_CHECKPOINT_MEMBERS} for a checkpoint")
+    pkl = [i for i in infos if i.filename.endswith("/data.pkl")]
+    if not pkl: raise ValueError(f"{path}: not a checkpoint: a zip archive without the data.pkl member torch.save writes")
+    if any(i.compress_type != zipfile.ZIP_STORED for i in infos):
+        raise ValueError(f"{path}: not a checkpoint: it has compressed members, torch.save stores them uncompressed")
+    if pkl[0].file_size > MAX_PICKLE_BYTES:
+        raise ValueError(f"{path}: its data.pkl is {pkl[0].file_size} bytes, over the limit of {MAX_PICKLE_BYTES}")
+    try: return torch.load(path, map_location=map_location, weights_only=True, mmap=True)
+    except pickle.UnpicklingError as e: raise ValueError(f"{path}: refused: {_refusal(e)}") from None
+    except Exception as e: raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {_short(e)})") from None
+
+# %% ../nbs/08_train.ipynb #1d017e04
+def _is_state(sd) -> bool:
+    "A state dict: `{str: tensor}`."
+    return isinstance(sd, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items())
+
+def expected_shapes(config: Config) -> tuple[dict, dict | None]:
+    "Shapes of the denoiser's and the MI heads' (None when I is off) state dicts for `config`, built on the meta device (no memory)."
+    with torch.device("meta"):
+        model = Denoiser(config)
+        mi = MILoss.from_config(config) if config.I else None
+    shapes = lambda m: {k: tuple(v.shape) for k, v in m.state_dict().items()}
+    return shapes(model), (shapes(mi) if mi is not None else None)
+
+def check_fit(path, sd: dict, shapes: dict, what: str = "weights"):
+    "Raise a one-line `ValueError` naming `path` and the first missing, unexpected or misshapen entry of `sd`."
+    more = lambda l: f" (and {len(l) - 1} more)" if len(l) > 1 else ""
+    missing = [k for k in shapes if k not in sd]
+    if missing: raise ValueError(f"{path}: {what} do not fit the config: missing {missing[0]}{more(missing)}")
+    extra = [k for k in sd if k not in shapes]
+    if extra: raise ValueError(f"{path}: {what} do not fit the config: unexpected {extra[0]}{more(extra)}")
+    for k, s in shapes.items():
+        if tuple(sd[k].shape) != s:
+            raise ValueError(f"{path}: {what} do not fit the config: first mismatch {k}: checkpoint {tuple(sd[k].shape)} vs model {s}")
+
+# %% ../nbs/08_train.ipynb #f2656343
+def _checkpoint_path(path) -> Path:
+    "The checkpoint file meant by `path`: the file itself, or a run directory's `checkpoint.pt`."
+    path = Path(path)
+    if path.is_dir():
+        if not (path / CHECKPOINT_NAME).exists():
+            raise IsADirectoryError(f"{path}: is a directory without a {CHECKPOINT_NAME}; give a checkpoint file or a run directory")
+        path = path / CHECKPOINT_NAME
+        if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a checkpoint file")
+    if not path.exists(): raise FileNotFoundError(f"{path}: no such checkpoint")
     return path
 
 def load_checkpoint(path, map_location="cpu") -> dict:
-    """A checkpoint as a dict, loaded with `weights_only=True`: `config` (a `Config`), `step`, `model`, `ema`, `mi`,
-    `optimizer` (state dicts or None), `normalizer` (a `RunNormalizer`). A directory means its `checkpoint.pt`."""
-    path = Path(path)
-    if path.is_dir(): path = path / CHECKPOINT_NAME
-    if not path.is_file(): raise FileNotFoundError(f"{path}: no such checkpoint")
-    try: ck = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as e: raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
+    """A checkpoint as a dict, loaded with `weights_only=True` and memory-mapped: `config` (a `Config`), `step`, `model`,
+    `ema`, `mi`, `optimizer` (state dicts or None), `normalizer` (a `RunNormalizer`), `data` (fingerprint or None).
+    A directory means its `checkpoint.pt`. Everything is checked: the config, the weights' shapes against it, finiteness."""
+    path = _checkpoint_path(path)
+    ck = _read_checkpoint_file(path, map_location)
     if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path}: not a longdancediff checkpoint")
     if ck.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {ck.get('version')}, this code reads version {CHECKPOINT_VERSION}")
+        raise ValueError(f"{path}: checkpoint version {ck.get('version')!r}, this code reads version {CHECKPOINT_VERSION}")
     missing = [k for k in ("config", "step", "model", "normalizer") if k not in ck]
     if missing: raise ValueError(f"{path}: checkpoint lacks {missing}")
-    ck["config"] = Config.from_dict(ck["config"])
-    ck["normalizer"] = RunNormalizer.from_state_dict(ck["normalizer"])
+    step = ck["step"]
+    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+        raise ValueError(f"{path}: step must be an integer >= 0, got {step!r}")
+    if not isinstance(ck["config"], dict): raise ValueError(f"{path}: config must be a dict of settings, got {type(ck['config']).__name__}")
+    try: ck["config"] = Config.from_dict(ck["config"])
+    except Exception as e: raise ValueError(f"{path}: its config is not valid: {_short(e, 300)}") from None
+    try: ck["normalizer"] = RunNormalizer.from_state_dict(ck["normalizer"])
+    except Exception as e: raise ValueError(f"{path}: its normalizer is not valid ({type(e).__name__}: {_short(e)})") from None
+    c, nz = ck["config"], ck["normalizer"]
+    if (nz.motion.dim, nz.music.dim) != (c.motion_dim, c.music_dim):
+        raise ValueError(f"{path}: its normalizer has {nz.motion.dim} / {nz.music.dim} numbers (motion / music), "
+                         f"the config {c.motion_dim} / {c.music_dim}")
+    for k in ("model", "ema", "mi"):
+        if (k == "model" or ck.get(k) is not None) and not _is_state(ck[k]):
+            raise ValueError(f"{path}: {k} must be a dict of named tensors")
+    if ck.get("optimizer") is not None and not (isinstance(ck["optimizer"], dict) and {"state", "param_groups"} <= set(ck["optimizer"])):
+        raise ValueError(f"{path}: optimizer must be an optimizer state dict (state, param_groups)")
+    shapes, mi_shapes = expected_shapes(c)
+    check_fit(path, ck["model"], shapes)
+    if ck.get("ema") is not None: check_fit(path, ck["ema"], shapes, "EMA weights")
+    if (ck.get("mi") is None) != (mi_shapes is None):
+        raise ValueError(f"{path}: the MI heads' weights are {'missing' if mi_shapes else 'present'} but the config has I={c.I}")
+    if mi_shapes is not None: check_fit(path, ck["mi"], mi_shapes, "MI-head weights")
+    bad = _first_nonfinite({k: ck.get(k) for k in ("model", "ema", "mi", "optimizer")})
+    if bad is not None: raise ValueError(f"{path}: refused: non-finite values in {bad}")
+    ck["data"] = _check_fingerprint(ck.get("data"), path)
     return ck
 
 def load_model(path, ema: bool = True, device="cpu") -> tuple[Denoiser, Config, RunNormalizer]:
@@ -186,19 +342,46 @@ def load_model(path, ema: bool = True, device="cpu") -> tuple[Denoiser, Config, 
 # %% ../nbs/08_train.ipynb #13d30b4e
 import matplotlib.pyplot as plt
 LOG_NAME = "log.jsonl"
+MAX_LOG_BYTES = 256 << 20     # 200k steps logged at every step, ~500 bytes a line, is 100 MB
+
+def _log_lines(p: Path) -> list[tuple[int, str, dict]]:
+    "`(line number, text, row)` of every line of the log `p`, checked; a torn last line is dropped with a warning."
+    if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a training log")
+    if not p.is_file(): raise FileNotFoundError(f"{p}: no training log")
+    size = p.stat().st_size
+    if size > MAX_LOG_BYTES: raise ValueError(f"{p}: {size} bytes, over the limit of {MAX_LOG_BYTES} for a training log")
+    try: text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e: raise ValueError(f"{p}: not a text log (byte {e.start} is not UTF-8)") from None
+    lines = text.split("\n")
+    out, last = [], 0
+    for i, line in enumerate(lines, 1):
+        if not line.strip(): continue
+        try: row = json.loads(line)
+        except (json.JSONDecodeError, RecursionError) as e:
+            if i == len(lines):          # no newline after it: the write of this line was cut short
+                warnings.warn(f"{p}: line {i}: dropped an incomplete last line (the run stopped while writing it)")
+                break
+            raise ValueError(f"{p}: line {i}: not a JSON log line ({_short(e, 80)})") from None
+        if not isinstance(row, dict): raise ValueError(f"{p}: line {i}: expected a JSON object, got {type(row).__name__}")
+        s = row.get("step")
+        if isinstance(s, bool) or not isinstance(s, int) or s < 1: raise ValueError(f"{p}: line {i}: step must be an integer >= 1, got {s!r}")
+        if s <= last: raise ValueError(f"{p}: line {i}: step {s} after step {last}; a log's steps increase")
+        for k, v in row.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{p}: line {i}: {k} must be a finite number, got {v!r}")
+        out.append((i, line, row)); last = s
+    return out
 
 def read_log(run_dir) -> list[dict]:
-    "The log lines of a run directory (or a `log.jsonl` path) as dicts."
+    "The log lines of a run directory (or a `log.jsonl` path) as dicts; a malformed line is an error naming it."
     p = Path(run_dir); p = p / LOG_NAME if p.is_dir() else p
-    if not p.is_file(): raise FileNotFoundError(f"{p}: no training log")
-    return [json.loads(l) for l in p.read_text().splitlines() if l.strip()]
+    return [row for _, _, row in _log_lines(p)]
 
 def _truncate_log(path: Path, step: int):
-    "Keep only the log lines up to `step` (atomically)."
+    "Keep only the log lines up to `step` (atomically); `step` 0 empties it without reading it."
     if not path.exists(): return
-    keep = [l for l in path.read_text().splitlines() if l.strip() and json.loads(l)["step"] <= step]
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text("".join(l + "\n" for l in keep)); os.replace(tmp, path)
+    keep = [] if step == 0 else [line for _, line, row in _log_lines(path) if row["step"] <= step]
+    with atomic_path(path) as tmp: tmp.write_text("".join(l + "\n" for l in keep))
 
 # %% ../nbs/08_train.ipynb #296135ee
 def plot_losses(log: list[dict], terms=("loss", "recon", "mp"), ax=None, title: str | None = None, val: bool = True):
@@ -233,11 +416,31 @@ def dist_info() -> DistInfo:
     "Read `RANK`, `WORLD_SIZE`, `LOCAL_RANK` (set by torchrun)."
     return DistInfo(int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1)), int(os.environ.get("LOCAL_RANK", 0)))
 
+def pick_device(device=None, info: DistInfo = DistInfo()) -> torch.device:
+    """The device to train on: `cuda:LOCAL_RANK` if there is a GPU, else the CPU, for `device=None`; otherwise `device`
+    ('cpu', 'cuda', 'cuda:N', 'mps' or a `torch.device`) if it is usable here, else a `ValueError` saying why."""
+    if device is None: return torch.device(f"cuda:{info.local_rank}" if torch.cuda.is_available() else "cpu")
+    if not isinstance(device, (str, torch.device)):
+        raise TypeError(f"device must be a name such as 'cpu' or 'cuda:0' or a torch.device, got {type(device).__name__}")
+    try: d = torch.device(device)
+    except (RuntimeError, ValueError): raise ValueError(f"device {str(device)!r} is not a device name (expected 'cpu', 'cuda', 'cuda:N' or 'mps')") from None
+    if d.type == "cpu": return d
+    if d.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {str(device)!r} is not available here (torch finds no usable GPU: "
+                             f"{'a CPU-only build of torch' if torch.version.cuda is None else 'no GPU or no driver'}); use device='cpu'")
+        n, i = torch.cuda.device_count(), info.local_rank if d.index is None else d.index
+        if i >= n: raise ValueError(f"device {str(device)!r} is not available here (cuda:{i} asked for, {n} GPU(s): cuda:0 to cuda:{n - 1})")
+        return torch.device("cuda", i)
+    if d.type == "mps":
+        if not (hasattr(torch.backends, "mps") and torch.backends.mps.is_available()):
+            raise ValueError(f"device {str(device)!r} is not available here (no Apple GPU); use device='cpu'")
+        return d
+    raise ValueError(f"device {str(device)!r} cannot train here; use 'cpu', 'cuda', 'cuda:N' or 'mps'")
+
 def _setup(info: DistInfo, device) -> torch.device:
     "Pick the device and join the process group if distributed."
-    if device is None:
-        device = f"cuda:{info.local_rank}" if torch.cuda.is_available() else "cpu"
-    device = torch.device(device)
+    device = pick_device(device, info)
     if device.type == "cuda": torch.cuda.set_device(device)
     if info.enabled and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
@@ -255,19 +458,28 @@ def _all_mean(x: torch.Tensor, info: DistInfo) -> torch.Tensor:
     return x
 
 # %% ../nbs/08_train.ipynb #aede45db
-class NonFiniteLossError(FloatingPointError):
-    "A loss term or the gradient norm became NaN or inf; the run stopped before saving anything from that step."
+class NonFiniteLossError(FloatingPointError, ValueError):
+    "A loss term, the gradient norm or the trained state became NaN or inf; the run stopped before saving anything from that step."
 
-def _check_finite(terms: dict[str, torch.Tensor], step: int, info: DistInfo, ckpt: Path):
+def _last_good(ckpt: Path) -> str:
+    return f"the last checkpoint {ckpt} is intact" if ckpt.exists() else "no checkpoint was written"
+
+def _check_finite(terms: dict[str, torch.Tensor], step: int, info: DistInfo, ckpt: Path, what: str = "loss term"):
     names = list(terms)
     vals = torch.stack([terms[k].detach().float().reshape(()).cpu() for k in names])
     bad = _all_max((~torch.isfinite(vals)).float(), info)
     if bad.any():
         which = [n for n, b in zip(names, bad.tolist()) if b]
         shown = ", ".join(f"{n!r} = {vals[names.index(n)].item()}" for n in which)
-        last = f"the last checkpoint {ckpt} is intact" if ckpt.exists() else "no checkpoint was written"
-        raise NonFiniteLossError(f"step {step}: non-finite loss term {shown} (first bad term: {which[0]!r}); "
-                                 f"training stopped without saving this step; {last}")
+        raise NonFiniteLossError(f"step {step}: non-finite {what} {shown} (first bad term: {which[0]!r}); "
+                                 f"training stopped without saving this step; {_last_good(ckpt)}")
+
+def _check_state(state: dict, step: int, info: DistInfo, ckpt: Path):
+    "Stop (on every rank) if the weights, EMA, MI heads or optimizer moments about to be saved hold NaN or inf."
+    bad = _first_nonfinite({k: state[k] for k in ("model", "ema", "mi", "optimizer")})
+    if _all_max(torch.tensor([float(bad is not None)]), info).item():
+        raise NonFiniteLossError(f"step {step}: non-finite values in {bad or 'another process state'} "
+                                 f"(the training diverged); nothing was saved; {_last_good(ckpt)}")
 
 # %% ../nbs/08_train.ipynb #184ad1cf
 RESUME_MAY_CHANGE = ("steps", "log_every", "val_every", "ckpt_every", "num_workers")
@@ -282,12 +494,72 @@ class TrainResult:
     examples_per_s: float = float("nan")
     stopped: bool = False
 
-def _check_resume(old: Config, new: Config, path: Path):
+def _check_resume(old: Config, new: Config, path: Path, step: int | None = None):
+    "Refuse to resume a run at `path` (its checkpoint at `step`) with a configuration that changes the computation or does not go further."
     a, b = old.to_dict(), new.to_dict()
     diff = [k for k in a if a[k] != b.get(k) and k not in RESUME_MAY_CHANGE]
     if diff:
         raise ValueError(f"{path}: cannot resume with a different configuration; changed: "
                          + ", ".join(f"{k} ({a[k]!r} -> {b[k]!r})" for k in diff))
+    if step is not None and new.steps <= step:
+        raise ValueError(f"{path}: cannot resume to steps={new.steps}: the checkpoint is already at step {step}; "
+                         f"ask for more steps (--steps) to train further")
+
+def _check_same_data(ck: dict, path: Path, data_dir, train_ds, fingerprint: dict | None, allow_new_data: bool):
+    "Refuse (or, with `allow_new_data`, warn) when the data differs from the data the checkpoint was trained on."
+    old = ck.get("data")
+    if old is None:
+        warnings.warn(f"{path}: the checkpoint records no data fingerprint (a run from an older version); "
+                      "cannot check that the data is the one it was trained on"); return
+    if fingerprint is None:
+        warnings.warn(f"{path}: the given datasets do not list their sequences; cannot check that they are the run's data"); return
+    diffs = data_changes(old, fingerprint) if old["sha256"] != fingerprint["sha256"] else []
+    if _stats_differ(ck["normalizer"], train_ds):
+        diffs.append("the training frames' statistics differ from the run's normalizer")
+    if not diffs: return
+    msg = f"{data_dir}: not the data the run in {path.parent} was trained on: " + "; ".join(diffs)
+    if allow_new_data: warnings.warn(msg + "; continuing with the run's normalization statistics (allow_new_data=True)")
+    else: raise ValueError(msg + "; pass allow_new_data=True (--allow-new-data) to continue on it with the run's normalization statistics")
+
+def _check_training_numbers(config: Config):
+    "Every float setting the loop uses, finite and in range, before any work (whatever built the config)."
+    if not isinstance(config, Config): raise TypeError(f"config must be a Config, got {type(config).__name__}")
+    check_number("lr", config.lr, 0, 1, lo_open=True)
+    if config.mi_lr is not None: check_number("mi_lr", config.mi_lr, 0, 1, lo_open=True)
+    check_number("weight_decay", config.weight_decay, 0, None)
+    try: check_number("grad_clip", config.grad_clip, 0, None)
+    except ValueError as e: raise ValueError(f"{e} (0 turns clipping off)") from None
+    if config.ema_decay is not None: check_number("ema_decay", config.ema_decay, 0, 1, lo_open=True, hi_open=True)
+    for k in ("lambda_pos", "lambda_vel", "lambda_contact", "lambda_mp", "lambda_mi"): check_number(k, getattr(config, k), 0, None)
+    for k in ("dropout", "cond_drop_prob", "past_drop_prob"): check_number(k, getattr(config, k), 0, 1, hi_open=True)
+
+def _load_optimizer(opt: torch.optim.Optimizer, sd: dict, path: Path):
+    "Load an optimizer state from a checkpoint, checking that it fits the parameters and has sane settings."
+    try: opt.load_state_dict(sd)
+    except Exception as e: raise ValueError(f"{path}: the optimizer state does not fit the model ({_short(e)})") from None
+    for gi, g in enumerate(opt.param_groups):
+        for k in ("weight_decay", "eps"): check_number(f"{path}: optimizer group {gi} {k}", g.get(k), 0, None)
+        b = g.get("betas")
+        if not (isinstance(b, (list, tuple)) and len(b) == 2):
+            raise ValueError(f"{path}: optimizer group {gi} betas must be two numbers in [0, 1), got {b!r}")
+        for x in b: check_number(f"{path}: optimizer group {gi} betas", x, 0, 1, hi_open=True)
+        for p in g["params"]:
+            for k, v in opt.state.get(p, {}).items():
+                if isinstance(v, torch.Tensor) and v.ndim and tuple(v.shape) != tuple(p.shape):
+                    raise ValueError(f"{path}: the optimizer state does not fit the model: {k} {tuple(v.shape)} vs parameter {tuple(p.shape)}")
+
+_LEGACY_TEMP = re.compile(r"^\.(checkpoint\.pt|log\.jsonl)\.tmp-(\d+)$")   # names older versions used
+
+def _clean_temps(out: Path) -> list[Path]:
+    "Remove temporary files of dead writers in `out` (this version's and older versions')."
+    removed = remove_stale_temps(out)
+    for p in (out.iterdir() if out.is_dir() else []):
+        m = _LEGACY_TEMP.match(p.name)
+        if m and p.is_file() and int(m.group(2)) != os.getpid():
+            try: os.kill(int(m.group(2)), 0)
+            except ProcessLookupError: p.unlink(missing_ok=True); removed.append(p)
+            except OSError: pass
+    return removed
 
 @torch.no_grad()
 def validation_loss(objective: TrainObjective, val_ds, config: Config, device, info: DistInfo = DistInfo(),
@@ -313,21 +585,32 @@ def validation_loss(objective: TrainObjective, val_ds, config: Config, device, i
 
 # %% ../nbs/08_train.ipynb #f4f8559a
 def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, progress: bool = True,
-          stop_after: int | None = None, cache_dir=None, threads: int | None = None, datasets=None) -> TrainResult:
+          stop_after: int | None = None, cache_dir=None, threads: int | None = None, datasets=None,
+          allow_new_data: bool = False) -> TrainResult:
     """Train a `Denoiser` on the dataset at `data_dir`, writing checkpoints and a log to `out_dir`.
-    Single process, or one process per rank under `torchrun` (DDP). `resume` continues from `out_dir/checkpoint.pt`.
-    `stop_after`: stop after that step without a final checkpoint (simulates a kill). `datasets`: an optional
-    `(train_ds, val_ds, normalizer)` instead of reading `data_dir`."""
+    Single process, or one process per rank under `torchrun` (DDP). `resume` continues from `out_dir/checkpoint.pt`
+    (to a larger `steps`, on the same data unless `allow_new_data`). `stop_after`: stop after that step without a
+    final checkpoint (simulates a kill). `datasets`: an optional `(train_ds, val_ds, normalizer)` instead of reading `data_dir`."""
     from tqdm.auto import tqdm
-    if threads: torch.set_num_threads(int(threads))
+    _check_training_numbers(config)
+    for k, v in dict(resume=resume, allow_new_data=allow_new_data, progress=progress).items():
+        if not isinstance(v, bool): raise TypeError(f"{k} must be True or False, got {v!r}")
+    if stop_after is not None: stop_after = check_number("stop_after", stop_after, 1, None, integer=True)
+    if threads is not None: threads = check_number("threads", threads, 1, 4096, integer=True)
+    if datasets is not None and not (isinstance(datasets, (tuple, list)) and len(datasets) == 3):
+        raise TypeError("datasets must be a (train_ds, val_ds, normalizer) tuple")
+    out = Path(out_dir); ckpt_path = out / CHECKPOINT_NAME; log_path = out / LOG_NAME
+    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: not a directory; give a run directory for --out")
     info = dist_info()
     device = _setup(info, device)
-    out = Path(out_dir); ckpt_path = out / CHECKPOINT_NAME; log_path = out / LOG_NAME
+    if threads: torch.set_num_threads(threads)
+    if info.is_main: _clean_temps(out)          # what a run killed while writing left behind
+    if ckpt_path.is_dir(): raise IsADirectoryError(f"{ckpt_path}: is a directory, not a checkpoint file")
     ck = None
-    if ckpt_path.exists():
+    if ckpt_path.exists() or ckpt_path.is_symlink():
         if not resume: raise FileExistsError(f"{out}: already holds a checkpoint; pass resume=True (--resume) to continue it or choose another directory")
         ck = load_checkpoint(ckpt_path, map_location="cpu")
-        _check_resume(ck["config"], config, ckpt_path)
+        _check_resume(ck["config"], config, ckpt_path, ck["step"])
     elif resume and info.is_main: print(f"{ckpt_path}: no checkpoint yet, starting from step 0")
     start = ck["step"] if ck is not None else 0
 
@@ -338,6 +621,8 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
                                                       progress=progress and info.is_main)
         if info.enabled and info.is_main: dist.barrier()
     else: train_ds, val_ds, normalizer = datasets
+    fingerprint = data_fingerprint(train_ds, val_ds)
+    if ck is not None: _check_same_data(ck, ckpt_path, data_dir, train_ds, fingerprint, allow_new_data)
     W, r = info.world_size, info.rank
     n_per_epoch = len(epoch_batches(len(train_ds), config, 0, W, r))
     if n_per_epoch == 0:
@@ -352,10 +637,13 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
     opt = torch.optim.AdamW(groups, lr=config.lr, weight_decay=config.weight_decay)
     ema = EMA(objective.model, config.ema_decay) if config.ema_decay is not None else None
     if ck is not None:
-        objective.model.load_state_dict(ck["model"])
+        objective.model.load_state_dict(ck["model"])          # shapes checked by load_checkpoint
         if objective.mi is not None: objective.mi.load_state_dict(ck["mi"])
-        opt.load_state_dict(ck["optimizer"])
-        if ema is not None: ema.load_state_dict(ck["ema"])
+        if ck.get("optimizer") is None: raise ValueError(f"{ckpt_path}: holds no optimizer state; it cannot be resumed")
+        _load_optimizer(opt, ck["optimizer"], ckpt_path)
+        if ema is not None:
+            if ck.get("ema") is None: raise ValueError(f"{ckpt_path}: holds no EMA weights but the config has ema_decay={config.ema_decay}")
+            ema.load_state_dict(ck["ema"])
     if ema is not None: ema.shadow = {k: v.to(device) for k, v in ema.shadow.items()}
     net = nn.parallel.DistributedDataParallel(objective, device_ids=[device.index] if device.type == "cuda" else None) \
           if info.enabled else objective
@@ -364,13 +652,14 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
         return {"step": step, "config": config.to_dict(), "model": objective.model.state_dict(),
                 "mi": objective.mi.state_dict() if objective.mi is not None else None,
                 "ema": ema.state_dict() if ema is not None else None, "optimizer": opt.state_dict(),
-                "normalizer": normalizer.state_dict(), "world_size": W, "torch_version": str(torch.__version__)}
+                "normalizer": normalizer.state_dict(), "data": fingerprint, "world_size": W,
+                "torch_version": str(torch.__version__)}
 
     if info.is_main:
         out.mkdir(parents=True, exist_ok=True)
-        config.to_json(out / "config.json")
+        with atomic_path(out / "config.json") as tmp: tmp.write_text(config.to_json())
         _truncate_log(log_path, start)
-    end = config.steps if stop_after is None else min(config.steps, int(stop_after))
+    end = config.steps if stop_after is None else min(config.steps, stop_after)
     history, loader, loader_epoch = [], None, None
     bar = tqdm(total=config.steps, initial=start, desc="train", disable=not (progress and info.is_main))
     t0, done = time.perf_counter(), 0
@@ -394,7 +683,7 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
             opt.zero_grad(set_to_none=True)
             terms["loss"].backward()
             gn = torch.nn.utils.clip_grad_norm_(params, config.grad_clip if config.grad_clip else float("inf"))
-            _check_finite({"grad_norm": gn}, step + 1, info, ckpt_path)
+            _check_finite({"grad_norm": gn}, step + 1, info, ckpt_path, "gradient norm")
             opt.step()
             if ema is not None: ema.update(objective.model, step)
             done += 1
@@ -406,15 +695,19 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
                 row = {"step": s, "epoch": epoch, "lr": lr_at(config, step), **dict(zip(names, vals)), "grad_norm": float(gn),
                        "elapsed_s": round(time.perf_counter() - t0, 4)}
                 if val_ds is not None and (s % config.val_every == 0 or s == config.steps):
-                    row.update(validation_loss(objective, val_ds, config, device, info))
+                    val = validation_loss(objective, val_ds, config, device, info)
+                    if val: _check_finite({k: torch.tensor(v) for k, v in val.items()}, s, info, ckpt_path, "validation loss term")
+                    row.update(val)
                 if info.is_main:
-                    logf.write(json.dumps(row) + "\n"); logf.flush()
+                    logf.write(json.dumps(row, allow_nan=False) + "\n"); logf.flush()
                     bar.set_postfix({k: f"{row[k]:.3g}" for k in ("loss", "recon", "mp", "mi", "val_loss") if k in row})
                 history.append(row)
             bar.update(1)
-            if (s % config.ckpt_every == 0 or s == config.steps) and info.is_main:
-                save_checkpoint(ckpt_path, state(s))
-            if info.enabled and (s % config.ckpt_every == 0 or s == config.steps): dist.barrier()
+            if s % config.ckpt_every == 0 or s == config.steps:
+                st = state(s)
+                _check_state(st, s, info, ckpt_path)              # every rank: all stop together
+                if info.is_main: save_checkpoint(ckpt_path, st)
+                if info.enabled: dist.barrier()
     finally:
         bar.close()
         if logf is not None: logf.close()
