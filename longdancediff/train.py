@@ -324,9 +324,9 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     shapes, mi_shapes = expected_shapes(c)
     check_fit(path, ck["model"], shapes)
     if ck.get("ema") is not None: check_fit(path, ck["ema"], shapes, "EMA weights")
-    if (ck.get("mi") is None) != (mi_shapes is None):
-        raise ValueError(f"{path}: the MI heads' weights are {'missing' if mi_shapes else 'present'} but the config has I={c.I}")
-    if mi_shapes is not None: check_fit(path, ck["mi"], mi_shapes, "MI-head weights")
+    if ck.get("mi") is not None:          # optional: sampling does not need the MI heads (the bundled model has none)
+        if mi_shapes is None: raise ValueError(f"{path}: holds MI-head weights but the config has I=False")
+        check_fit(path, ck["mi"], mi_shapes, "MI-head weights")
     bad = _first_nonfinite({k: ck.get(k) for k in ("model", "ema", "mi", "optimizer")})
     if bad is not None: raise ValueError(f"{path}: refused: non-finite values in {bad}")
     ck["data"] = _check_fingerprint(ck.get("data"), path)
@@ -638,7 +638,9 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
     ema = EMA(objective.model, config.ema_decay) if config.ema_decay is not None else None
     if ck is not None:
         objective.model.load_state_dict(ck["model"])          # shapes checked by load_checkpoint
-        if objective.mi is not None: objective.mi.load_state_dict(ck["mi"])
+        if objective.mi is not None:
+            if ck.get("mi") is None: raise ValueError(f"{ckpt_path}: holds no MI-head weights (config I=True); it cannot be resumed")
+            objective.mi.load_state_dict(ck["mi"])
         if ck.get("optimizer") is None: raise ValueError(f"{ckpt_path}: holds no optimizer state; it cannot be resumed")
         _load_optimizer(opt, ck["optimizer"], ckpt_path)
         if ema is not None:

@@ -1,5 +1,5 @@
 """Training-loop tests: checkpoints, resuming after a kill, NaN handling, and 2-process DDP (gloo) vs one process."""
-import json, os, signal, subprocess, sys, time
+import json, os, pickle, re, shutil, signal, subprocess, sys, time, zipfile
 from pathlib import Path
 
 import pytest
@@ -81,7 +81,7 @@ def test_log_has_every_step_once_and_validation(reference):
 def test_load_checkpoint_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such checkpoint"): T.load_checkpoint(tmp_path / "nope.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match="not a readable checkpoint"): T.load_checkpoint(tmp_path / "junk.pt")
+    with pytest.raises(ValueError, match="junk.pt: not a checkpoint: not a zip archive"): T.load_checkpoint(tmp_path / "junk.pt")
     torch.save({"hello": torch.zeros(1)}, tmp_path / "other.pt")
     with pytest.raises(ValueError, match="not a longdancediff checkpoint"): T.load_checkpoint(tmp_path / "other.pt")
 
@@ -93,7 +93,8 @@ class _Evil:
 def test_load_checkpoint_refuses_code(tmp_path):
     "A crafted checkpoint that would run code under plain pickle is refused by weights_only loading."
     torch.save({"format": T.CHECKPOINT_FORMAT, "version": 1, "model": _Evil()}, tmp_path / "evil.pt")
-    with pytest.raises(ValueError, match="not a readable checkpoint"): T.load_checkpoint(tmp_path / "evil.pt")
+    with pytest.raises(ValueError, match=r"evil.pt: refused: .*posix.system") as e: T.load_checkpoint(tmp_path / "evil.pt")
+    assert "\n" not in str(e.value)
 
 
 def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
@@ -188,12 +189,15 @@ def test_resume_refuses_changed_config(toy, reference):
         T.train(tiny(steps=30, lr=5e-3), data, out, resume=True, progress=False, cache_dir=feats)
 
 
-def test_resume_of_finished_run_is_a_no_op(toy, reference):
+def test_resume_refuses_steps_at_or_below_the_checkpoint(toy, reference):
+    "A resume that would not go further is refused, naming both numbers, and nothing in the run changes."
     data, feats = toy
     out, _ = reference
-    before = (out / "checkpoint.pt").stat().st_mtime_ns
-    res = T.train(tiny(steps=30), data, out, resume=True, progress=False, cache_dir=feats)
-    assert res.step == 30 and res.history == [] and (out / "checkpoint.pt").stat().st_mtime_ns == before
+    before = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.iterdir()}
+    for steps in (30, 20):
+        with pytest.raises(ValueError, match=rf"steps={steps}: the checkpoint is already at step 30"):
+            T.train(tiny(steps=steps), data, out, resume=True, progress=False, cache_dir=feats)
+    assert {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.iterdir()} == before
 
 
 # ---------------------------------------------------------------- NaN
@@ -279,3 +283,238 @@ def test_too_little_data_is_a_clear_error(toy, tmp_path):
 def test_missing_data_dir(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such dataset directory"):
         T.train(tiny(), tmp_path / "nothing", tmp_path / "out", progress=False)
+
+
+# ---------------------------------------------------------------- hostile input
+
+
+def run_copy(reference, tmp_path) -> Path:
+    "A copy of the finished 30-step reference run, to resume or damage without touching the shared one."
+    out = tmp_path / "run"
+    shutil.copytree(reference[0], out)
+    return out
+
+
+def one_line_error(exc_type, fn, match):
+    with pytest.raises(exc_type, match=match) as e: fn()
+    assert "\n" not in str(e.value), str(e.value)
+    return str(e.value)
+
+
+def raw_checkpoint(run_dir) -> dict:
+    return torch.load(Path(run_dir) / "checkpoint.pt", weights_only=True)
+
+
+def test_checkpoint_records_the_data_fingerprint(toy, reference):
+    data, feats = toy
+    ck = T.load_checkpoint(reference[0])
+    tr, val, _ = T.build_datasets(tiny(), data, cache_dir=feats)
+    assert ck["data"] == T.data_fingerprint(tr, val)
+    assert [r[0] for r in ck["data"]["train"]] == sorted(s.name for s in tr.sequences)
+    assert all(r[1] > 0 and r[2] > 0 for r in ck["data"]["train"] + ck["data"]["val"])
+
+
+def test_resume_refuses_other_data_unless_allowed(toy, reference, tmp_path):
+    data, feats = toy
+    out = run_copy(reference, tmp_path)
+    other = tmp_path / "other"; shutil.copytree(data, other)
+    split = other / "splits" / "crossmodal_train.txt"
+    names = split.read_text().split()
+    split.write_text("\n".join(names[1:]) + "\n")
+    before = (out / "checkpoint.pt").read_bytes(), (out / "config.json").read_text(), (out / "log.jsonl").read_text()
+    trained_on = [r[0] for r in T.load_checkpoint(out)["data"]["train"]]
+    msg = one_line_error(ValueError, lambda: T.train(tiny(steps=32), other, out, resume=True, progress=False, cache_dir=feats),
+                         r"not the data the run in .* was trained on")
+    assert f"1 train sequence(s) missing (first: {names[0]})" in msg
+    assert "allow_new_data=True (--allow-new-data)" in msg
+    assert ((out / "checkpoint.pt").read_bytes(), (out / "config.json").read_text(), (out / "log.jsonl").read_text()) == before
+    with pytest.warns(UserWarning, match="continuing with the run's normalization statistics"):
+        res = T.train(tiny(steps=32), other, out, resume=True, progress=False, cache_dir=feats, allow_new_data=True)
+    assert res.step == 32 and [r[0] for r in T.load_checkpoint(out)["data"]["train"]] == [n for n in trained_on if n != names[0]]
+
+
+def test_resume_refuses_same_files_with_other_statistics(toy, reference, tmp_path):
+    "Same names and sizes (the fingerprint agrees) but other frames: the refitted statistics catch it."
+    data, feats = toy
+    out = run_copy(reference, tmp_path)
+    ck = T.load_checkpoint(out)
+    tr, val, _ = T.build_datasets(tiny(), data, ck["normalizer"], cache_dir=feats)
+    tr.motions[0] = tr.motions[0] * 1.5
+    one_line_error(ValueError, lambda: T.train(tiny(steps=31), data, out, resume=True, progress=False,
+                                               datasets=(tr, val, ck["normalizer"])),
+                   r"statistics differ from the run's normalizer.*--allow-new-data")
+
+
+def test_old_checkpoint_without_fingerprint_resumes_with_a_warning(toy, reference, tmp_path):
+    data, feats = toy
+    out = run_copy(reference, tmp_path)
+    raw = raw_checkpoint(out); del raw["data"]; torch.save(raw, out / "checkpoint.pt")
+    with pytest.warns(UserWarning, match="records no data fingerprint"):
+        res = T.train(tiny(steps=31), data, out, resume=True, progress=False, cache_dir=feats)
+    assert res.step == 31 and T.load_checkpoint(out)["data"] is not None
+
+
+def test_stale_temporary_files_are_removed_at_the_start(toy, tmp_path):
+    data, feats = toy
+    dead = subprocess.Popen([sys.executable, "-c", "pass"]); dead.wait()
+    out = tmp_path / "run"; out.mkdir()
+    stale = [out / f".ldd-{dead.pid}-abcdef.tmp.pt", out / f".checkpoint.pt.tmp-{dead.pid}"]
+    mine = out / f".ldd-{os.getpid()}-abcdef.tmp.pt"               # a live writer's file stays
+    for p in stale + [mine]: p.write_bytes(b"half")
+    T.train(tiny(steps=3), data, out, progress=False, cache_dir=feats)
+    assert not any(p.exists() for p in stale) and mine.exists()
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["checkpoint.pt", "config.json", "log.jsonl"]
+
+
+def test_non_finite_state_is_never_saved(toy, tmp_path, monkeypatch):
+    "The loss stays finite but the EMA weights go NaN: the run stops at the checkpoint step and writes no checkpoint."
+    data, feats = toy
+    real = T.EMA.update
+    def poisoned(self, module, step):
+        real(self, module, step)
+        if step == 1: next(iter(self.shadow.values())).fill_(float("nan"))
+    monkeypatch.setattr(T.EMA, "update", poisoned)
+    msg = one_line_error(T.NonFiniteLossError, lambda: T.train(tiny(steps=6), data, tmp_path, progress=False, cache_dir=feats),
+                         r"step 3: non-finite values in ema\.")
+    assert "no checkpoint was written" in msg and isinstance(T.NonFiniteLossError(""), ValueError)
+    assert not (tmp_path / "checkpoint.pt").exists()
+    with pytest.raises(ValueError, match="refusing to write a checkpoint with non-finite values in w"):
+        T.save_checkpoint(tmp_path / "c.pt", {"w": torch.tensor([1.0, float("inf")])})
+    assert not (tmp_path / "c.pt").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".ldd-")]
+
+
+def _bypass(config: Config, **kw) -> Config:
+    "A config with fields set past its own validation (as a hand-edited or older checkpoint could hold)."
+    for k, v in kw.items(): object.__setattr__(config, k, v)
+    return config
+
+
+@pytest.mark.parametrize("field,value,match", [("grad_clip", -1.0, r"grad_clip must be a finite number in \[0, inf\], got -1.0 \(0 turns clipping off\)"),
+                                               ("lr", float("nan"), "lr must be"), ("lambda_mi", float("inf"), "lambda_mi must be"),
+                                               ("weight_decay", -0.1, "weight_decay must be")])
+def test_bad_training_numbers_are_refused_before_work(toy, tmp_path, field, value, match):
+    data, feats = toy
+    one_line_error(ValueError, lambda: T.train(_bypass(tiny(steps=3), **{field: value}), data, tmp_path / "run",
+                                               progress=False, cache_dir=feats), match)
+    assert not (tmp_path / "run").exists()
+
+
+def test_unusable_devices(toy, tmp_path):
+    data, feats = toy
+    one_line_error(ValueError, lambda: T.pick_device("cuda:99"), r"device 'cuda:99' is not available here \(")
+    one_line_error(ValueError, lambda: T.pick_device("warp-drive"), "device 'warp-drive' is not a device name")
+    one_line_error(ValueError, lambda: T.pick_device("meta"), "device 'meta' cannot train here")
+    with pytest.raises(TypeError, match="device must be"): T.pick_device(3)
+    assert T.pick_device("cpu") == torch.device("cpu")
+    if not torch.cuda.is_available():
+        one_line_error(ValueError, lambda: T.train(tiny(steps=3), data, tmp_path / "run", device="cuda", progress=False,
+                                                   cache_dir=feats), r"device 'cuda' is not available here \(")
+        assert not (tmp_path / "run").exists()
+
+
+def test_load_checkpoint_refuses_non_checkpoints(tmp_path):
+    cases = {"empty.pt": b"", "noise.pt": os.urandom(4096)}
+    for name, content in cases.items(): (tmp_path / name).write_bytes(content)
+    one_line_error(ValueError, lambda: T.load_checkpoint(tmp_path / "empty.pt"), "empty.pt: empty file, not a checkpoint")
+    one_line_error(ValueError, lambda: T.load_checkpoint(tmp_path / "noise.pt"), "noise.pt: not a checkpoint")
+    with zipfile.ZipFile(tmp_path / "zip.pt", "w") as z: z.writestr("archive/other.txt", "hello")
+    one_line_error(ValueError, lambda: T.load_checkpoint(tmp_path / "zip.pt"), "zip.pt: not a checkpoint: a zip archive without the data.pkl")
+    (tmp_path / "pickle.pt").write_bytes(pickle.dumps({"format": T.CHECKPOINT_FORMAT}))
+    one_line_error(ValueError, lambda: T.load_checkpoint(tmp_path / "pickle.pt"), "pickle.pt: not a checkpoint")
+    one_line_error(IsADirectoryError, lambda: T.load_checkpoint(tmp_path), "is a directory without a checkpoint.pt")
+    (tmp_path / "d" / "checkpoint.pt").mkdir(parents=True)
+    one_line_error(IsADirectoryError, lambda: T.load_checkpoint(tmp_path / "d"), "is a directory, not a checkpoint file")
+
+
+def test_load_checkpoint_refuses_compressed_and_torn_archives(reference, tmp_path):
+    src = reference[0] / "checkpoint.pt"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(tmp_path / "deflated.pt", "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist(): zout.writestr(info.filename, zin.read(info))
+    one_line_error(ValueError, lambda: T.load_checkpoint(tmp_path / "deflated.pt"), "deflated.pt: not a checkpoint: it has compressed members")
+    (tmp_path / "half.pt").write_bytes(src.read_bytes()[: src.stat().st_size // 2])
+    one_line_error(ValueError, lambda: T.load_checkpoint(tmp_path / "half.pt"), "half.pt: not a checkpoint")
+
+
+def test_load_checkpoint_checks_contents(reference, tmp_path):
+    out = reference[0]
+    def saved(name, edit):
+        raw = raw_checkpoint(out); edit(raw); torch.save(raw, tmp_path / name); return tmp_path / name
+    def nan_weight(raw): k = next(iter(raw["model"])); raw["model"][k] = raw["model"][k].clone().fill_(float("nan"))
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("nan.pt", nan_weight)), r"nan.pt: refused: non-finite values in model\.")
+    def nan_adam(raw): s = next(iter(raw["optimizer"]["state"].values())); s["exp_avg"] = s["exp_avg"] * float("inf")
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("adam.pt", nan_adam)), r"refused: non-finite values in optimizer\.state\.")
+    def wider(raw): raw["config"]["d_model"], raw["config"]["ff_dim"] = 64, 128
+    one_line_error(ValueError, lambda: T.load_model(saved("wide.pt", wider)),
+                         r"wide.pt: weights do not fit the config: first mismatch null_music: checkpoint \(32,\) vs model \(64,\)$")
+    def missing(raw): raw["model"].pop(next(iter(raw["model"])))
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("missing.pt", missing)), "weights do not fit the config: missing ")
+    def extra(raw): raw["ema"]["surprise.weight"] = torch.zeros(2)
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("extra.pt", extra)), "EMA weights do not fit the config: unexpected surprise.weight")
+    def typo(raw): raw["config"]["d_modle"] = 32
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("typo.pt", typo)), r"typo.pt: its config is not valid: .*d_modle")
+    def huge(raw): raw["config"]["n_heads"] = 5
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("heads.pt", huge)), "heads.pt: its config is not valid")
+    def step(raw): raw["step"] = -4
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("step.pt", step)), "step.pt: step must be an integer >= 0")
+    def norm(raw): raw["normalizer"]["motion"]["mean"] = torch.zeros(7)
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("norm.pt", norm)), "norm.pt: its normalizer")
+    def fingerprint(raw): raw["data"] = {"sha256": 3}
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("fp.pt", fingerprint)), "fp.pt: its data fingerprint is malformed")
+    def model_kind(raw): raw["model"] = [1, 2]
+    one_line_error(ValueError, lambda: T.load_checkpoint(saved("kind.pt", model_kind)), "kind.pt: model must be a dict of named tensors")
+
+
+def test_resume_refuses_an_unfitting_optimizer_state(toy, reference, tmp_path):
+    data, feats = toy
+    out = run_copy(reference, tmp_path)
+    raw = raw_checkpoint(out)
+    s = next(iter(raw["optimizer"]["state"].values())); s["exp_avg"] = torch.zeros(3, 3)
+    torch.save(raw, out / "checkpoint.pt")
+    one_line_error(ValueError, lambda: T.train(tiny(steps=31), data, out, resume=True, progress=False, cache_dir=feats),
+                   r"checkpoint.pt: the optimizer state does not fit the model")
+
+
+def test_malformed_logs(reference, tmp_path):
+    text = (reference[0] / "log.jsonl").read_text()
+    log = tmp_path / "log.jsonl"
+    log.write_text(text + '{"step": 31, "loss": 0.')
+    with pytest.warns(UserWarning, match=r"line 31: dropped an incomplete last line"):
+        assert [r["step"] for r in T.read_log(log)] == list(range(1, 31))
+    lines = text.splitlines()
+    for bad, match in [("garbage", "line 3: not a JSON log line"), ("[1, 2]", "line 3: expected a JSON object, got list"),
+                       ('{"step": "3"}', "line 3: step must be an integer >= 1, got '3'"),
+                       ('{"step": 1}', "line 3: step 1 after step 2"),
+                       ('{"step": 3, "loss": NaN}', "line 3: loss must be a finite number, got nan"),
+                       ('{"step": 3, "loss": "low"}', "line 3: loss must be a finite number, got 'low'"),
+                       ("[" * 100000, "line 3: not a JSON log line")]:
+        log.write_text("\n".join(lines[:2] + [bad] + lines[3:]) + "\n")
+        one_line_error(ValueError, lambda: T.read_log(log), rf"log.jsonl: {re.escape(match)}")
+    log.write_bytes(b'{"step": 1}\n\xff\xfe\n')
+    one_line_error(ValueError, lambda: T.read_log(log), "log.jsonl: not a text log")
+    (tmp_path / "r" / "log.jsonl").mkdir(parents=True)
+    one_line_error(IsADirectoryError, lambda: T.read_log(tmp_path / "r"), "log.jsonl: is a directory")
+
+
+def test_resume_repairs_a_torn_log_line_and_refuses_a_damaged_one(toy, reference, tmp_path):
+    data, feats = toy
+    out = run_copy(reference, tmp_path)
+    with open(out / "log.jsonl", "a") as fh: fh.write('{"step": 31, "lo')
+    with pytest.warns(UserWarning, match="dropped an incomplete last line"):
+        T.train(tiny(steps=31), data, out, resume=True, progress=False, cache_dir=feats)
+    assert logged_steps(out) == list(range(1, 32))
+    lines = (out / "log.jsonl").read_text().splitlines()
+    (out / "log.jsonl").write_text("\n".join(lines[:4] + ["}{"] + lines[4:]) + "\n")
+    before = (out / "checkpoint.pt").read_bytes()
+    one_line_error(ValueError, lambda: T.train(tiny(steps=32), data, out, resume=True, progress=False, cache_dir=feats),
+                   r"log.jsonl: line 5: not a JSON log line")
+    assert (out / "checkpoint.pt").read_bytes() == before
+
+
+def test_paths_of_the_wrong_kind(toy, tmp_path):
+    data, feats = toy
+    f = tmp_path / "file"; f.write_text("x")
+    one_line_error(NotADirectoryError, lambda: T.train(tiny(steps=3), f, tmp_path / "out", progress=False), "file: not a directory")
+    one_line_error(NotADirectoryError, lambda: T.train(tiny(steps=3), data, f, progress=False, cache_dir=feats), "file: not a directory")
+    (tmp_path / "run" / "checkpoint.pt").mkdir(parents=True)
+    one_line_error(IsADirectoryError, lambda: T.train(tiny(steps=3), data, tmp_path / "run", resume=True, progress=False,
+                                                      cache_dir=feats), "checkpoint.pt: is a directory")
