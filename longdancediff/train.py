@@ -196,7 +196,8 @@ CHECKPOINT_FORMAT = "longdancediff-checkpoint"
 CHECKPOINT_VERSION = 1
 MAX_CHECKPOINT_BYTES = 16 << 30    # the paper model's checkpoint (19M weights, EMA, two Adam moments) is about 0.3 GB
 MAX_CHECKPOINT_MEMBERS = 100_000   # torch.save writes one zip member per tensor storage: about 1000 for the paper model
-MAX_PICKLE_BYTES = 64 << 20        # the structure part (data.pkl): some 100 KB, most of it AIST++'s sequence list
+MAX_PICKLE_BYTES = 4 << 20         # the structure part (data.pkl): about 100 KB with AIST++'s sequence list; its
+                                   # objects take ~10x the bytes in memory, so 4 MB bounds them to a few tens of MB
 
 def _first_nonfinite(obj, name: str = "") -> str | None:
     "The dotted name of the first non-finite float (tensor or number) inside nested dicts/lists/tuples, else None."
@@ -446,15 +447,20 @@ def _setup(info: DistInfo, device) -> torch.device:
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     return device
 
+def _on_backend(x: torch.Tensor) -> torch.Tensor:
+    "A copy of `x` where the process group can reduce it: the GPU for NCCL (which cannot reduce CPU tensors), else the CPU."
+    return x.to(torch.device("cuda", torch.cuda.current_device()) if dist.get_backend() == "nccl" else "cpu", copy=True)
+
 def _all_max(x: torch.Tensor, info: DistInfo) -> torch.Tensor:
-    "Element-wise maximum over processes (identity when not distributed)."
+    "Element-wise maximum over processes (identity when not distributed); returned on `x`'s device."
     if info.enabled:
-        x = x.clone(); dist.all_reduce(x, op=dist.ReduceOp.MAX)
+        y = _on_backend(x); dist.all_reduce(y, op=dist.ReduceOp.MAX); x = y.to(x.device)
     return x
 
 def _all_mean(x: torch.Tensor, info: DistInfo) -> torch.Tensor:
+    "Element-wise mean over processes (identity when not distributed); returned on `x`'s device."
     if info.enabled:
-        x = x.clone(); dist.all_reduce(x); x /= info.world_size
+        y = _on_backend(x); dist.all_reduce(y); x = (y / info.world_size).to(x.device)
     return x
 
 # %% ../nbs/08_train.ipynb #aede45db
@@ -535,9 +541,12 @@ def _check_training_numbers(config: Config):
 
 def _load_optimizer(opt: torch.optim.Optimizer, sd: dict, path: Path):
     "Load an optimizer state from a checkpoint, checking that it fits the parameters and has sane settings."
+    names = [g.get("name") for g in opt.param_groups]
     try: opt.load_state_dict(sd)
     except Exception as e: raise ValueError(f"{path}: the optimizer state does not fit the model ({_short(e)})") from None
     for gi, g in enumerate(opt.param_groups):
+        if g.get("name") != names[gi]:
+            raise ValueError(f"{path}: optimizer group {gi} is named {g.get('name')!r}, expected {names[gi]!r}")
         for k in ("weight_decay", "eps"): check_number(f"{path}: optimizer group {gi} {k}", g.get(k), 0, None)
         b = g.get("betas")
         if not (isinstance(b, (list, tuple)) and len(b) == 2):
@@ -659,8 +668,8 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
 
     if info.is_main:
         out.mkdir(parents=True, exist_ok=True)
+        _truncate_log(log_path, start)               # first: a damaged log stops the run before anything is written
         with atomic_path(out / "config.json") as tmp: tmp.write_text(config.to_json())
-        _truncate_log(log_path, start)
     end = config.steps if stop_after is None else min(config.steps, stop_after)
     history, loader, loader_epoch = [], None, None
     bar = tqdm(total=config.steps, initial=start, desc="train", disable=not (progress and info.is_main))

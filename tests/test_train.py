@@ -472,6 +472,14 @@ def test_resume_refuses_an_unfitting_optimizer_state(toy, reference, tmp_path):
     torch.save(raw, out / "checkpoint.pt")
     one_line_error(ValueError, lambda: T.train(tiny(steps=31), data, out, resume=True, progress=False, cache_dir=feats),
                    r"checkpoint.pt: the optimizer state does not fit the model")
+    raw = raw_checkpoint(reference[0]); raw["optimizer"]["param_groups"][0]["eps"] = -1.0
+    torch.save(raw, out / "checkpoint.pt")
+    one_line_error(ValueError, lambda: T.train(tiny(steps=31), data, out, resume=True, progress=False, cache_dir=feats),
+                   r"checkpoint.pt: optimizer group 0 eps must be a finite number")
+    raw = raw_checkpoint(reference[0]); del raw["optimizer"]["param_groups"][0]["name"]
+    torch.save(raw, out / "checkpoint.pt")
+    one_line_error(ValueError, lambda: T.train(tiny(steps=31), data, out, resume=True, progress=False, cache_dir=feats),
+                   r"checkpoint.pt: optimizer group 0 is named None, expected 'model'")
 
 
 def test_malformed_logs(reference, tmp_path):
@@ -504,10 +512,10 @@ def test_resume_repairs_a_torn_log_line_and_refuses_a_damaged_one(toy, reference
     assert logged_steps(out) == list(range(1, 32))
     lines = (out / "log.jsonl").read_text().splitlines()
     (out / "log.jsonl").write_text("\n".join(lines[:4] + ["}{"] + lines[4:]) + "\n")
-    before = (out / "checkpoint.pt").read_bytes()
+    before = (out / "checkpoint.pt").read_bytes(), (out / "config.json").read_text()
     one_line_error(ValueError, lambda: T.train(tiny(steps=32), data, out, resume=True, progress=False, cache_dir=feats),
                    r"log.jsonl: line 5: not a JSON log line")
-    assert (out / "checkpoint.pt").read_bytes() == before
+    assert ((out / "checkpoint.pt").read_bytes(), (out / "config.json").read_text()) == before
 
 
 def test_paths_of_the_wrong_kind(toy, tmp_path):
