@@ -526,3 +526,18 @@ def test_paths_of_the_wrong_kind(toy, tmp_path):
     (tmp_path / "run" / "checkpoint.pt").mkdir(parents=True)
     one_line_error(IsADirectoryError, lambda: T.train(tiny(steps=3), data, tmp_path / "run", resume=True, progress=False,
                                                       cache_dir=feats), "checkpoint.pt: is a directory")
+
+
+def test_a_tensor_declaring_more_than_its_storage_is_refused_without_allocating(tmp_path):
+    "A crafted data.pkl gives a 4-number tensor the size 10^9: memory-mapped loading refuses it instead of allocating 4 GB."
+    torch.save({"w": torch.zeros(4)}, tmp_path / "small.pt")
+    with zipfile.ZipFile(tmp_path / "small.pt") as z: members = {n: z.read(n) for n in z.namelist()}
+    key = next(n for n in members if n.endswith("data.pkl"))
+    pkl = members[key]; i = pkl.find(b"K\x04\x85")                    # the pickled size tuple (4,)
+    assert i > 0
+    members[key] = pkl[:i] + b"J" + (10 ** 9).to_bytes(4, "little") + b"\x85" + pkl[i + 3:]
+    with zipfile.ZipFile(tmp_path / "huge.pt", "w", zipfile.ZIP_STORED) as z:
+        for n, b in members.items(): z.writestr(n, b)
+    t0 = time.perf_counter()
+    one_line_error(ValueError, lambda: T.load_checkpoint(tmp_path / "huge.pt"), "huge.pt: not a readable checkpoint")
+    assert time.perf_counter() - t0 < 5
