@@ -7,7 +7,7 @@ Docs: https://longdancediff.github.io/longdancediff/metrics.html.md"""
 
 # %% ../nbs/10_metrics.ipynb #8bedc210
 from __future__ import annotations
-import csv, io, json, math, os, pickle, re, tempfile, warnings
+import argparse, csv, io, json, math, os, pickle, re, tempfile, warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -20,14 +20,17 @@ from scipy.spatial.distance import pdist
 from tqdm.auto import tqdm
 
 from .data import safe_pickle_load
+from .files import atomic_paths, check_number, load_array, refuse_existing
 from .skeleton import (CONTACT_HEIGHT_TOL, FOOT_JOINTS, JOINT_NAMES, METRIC_JOINT_NAMES,
                                     N_JOINTS, forward_kinematics, rest_joints)
 
 # %% auto #0
-__all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'KINETIC_FEATURE_NAMES', 'HL', 'SW', 'HW', 'GEO_TIME_PER_FRAME',
-           'GEOMETRIC_FEATURES', 'GEOMETRIC_FEATURE_NAMES', 'NORM_EPS', 'BEAT_COLUMN', 'FREEZE_WINDOW', 'FREEZE_SMOOTH',
-           'FREEZE_POSE_MM', 'FREEZE_TRANS_MM', 'TABLE_KEYS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'PAPER_TABLE1',
-           'BAILANDO_GT', 'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features',
+__all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_FPS', 'MAX_ABS_POSITION', 'MAX_KINETIC_WINDOW',
+           'KINETIC_FEATURE_NAMES', 'HL', 'SW', 'HW', 'GEO_TIME_PER_FRAME', 'GEOMETRIC_FEATURES',
+           'GEOMETRIC_FEATURE_NAMES', 'NORM_EPS', 'MAX_NORM_EPS', 'MAX_FEATURE_DIM', 'MAX_ABS_FEATURE', 'BEAT_COLUMN',
+           'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM', 'FREEZE_TRANS_MM', 'MAX_FREEZE_MM',
+           'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'MAX_LIST_BYTES',
+           'PAPER_TABLE1', 'BAILANDO_GT', 'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features',
            'kinetic_features_corrected', 'geometric_features', 'kinetic_features_loop', 'geometric_features_loop',
            'normalize_features', 'frechet_distance', 'fid', 'diversity', 'diversity_loop', 'motion_beats',
            'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate', 'pfc', 'foot_sliding', 'boundary_jerk',
@@ -40,27 +43,61 @@ EVAL_FPS = 60.0        # frames per second of the benchmark
 EVAL_SECONDS = 20.0    # evaluation length in seconds
 EVAL_FRAMES = 1200     # = EVAL_SECONDS * EVAL_FPS
 
+MAX_FPS = 1000.0             # highest frame rate accepted: motion capture runs at up to a few hundred fps
+MAX_ABS_POSITION = 1e6       # metres; no dance is a thousand km wide, and the bound keeps every difference, square
+                             # and cube the metrics take (up to fps^3 times a position) far from float64 overflow
+
+def _real_array(x, name: str, what: str = "a float array or tensor") -> np.ndarray:
+    "`x` (numpy, torch of any real dtype, nested lists) as a numpy array; TypeError naming `name` for anything else."
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu()
+        if x.is_complex() or x.dtype == torch.bool:
+            raise TypeError(f"{name}: expected {what} of real numbers, got a tensor of dtype {x.dtype}")
+        return (x.double() if x.is_floating_point() else x).numpy()   # bfloat16 has no numpy twin
+    try: a = np.asarray(x)
+    except Exception: raise TypeError(f"{name}: expected {what}, got {type(x).__name__} that is not a rectangular array") from None
+    if a.dtype == object or a.dtype.kind not in "iuf":
+        raise TypeError(f"{name}: expected {what} of real numbers, got {type(x).__name__} of dtype {a.dtype}")
+    return a
+
+def _check_positions(x: np.ndarray, name: str, axis_frames: int = 0):
+    "ValueError naming `name` and the first bad frame if `x` holds NaN, inf or a coordinate beyond MAX_ABS_POSITION."
+    bad = ~np.isfinite(x)
+    if bad.any():
+        t = int(np.argwhere(bad)[0, axis_frames])
+        raise ValueError(f"{name}: {int(bad.sum())} non-finite values (NaN or inf), the first in frame {t}")
+    big = np.abs(x) > MAX_ABS_POSITION
+    if big.any():
+        raise ValueError(f"{name}: joint positions must lie within +-{MAX_ABS_POSITION:g} m, got {float(np.abs(x).max()):.3g} "
+                         f"in frame {int(np.argwhere(big)[0, axis_frames])}")
+
 def as_joints(x, name: str = "dance", min_frames: int = 1) -> np.ndarray:
-    "Joint positions `(T, 24, 3)` or `(T, 72)` (numpy or torch) -> float64 `(T, 24, 3)`; ValueError naming `name` otherwise."
-    if isinstance(x, torch.Tensor): x = x.detach().cpu().numpy()
-    x = np.asarray(x)
-    if x.dtype == object or not np.issubdtype(x.dtype, np.number) or np.iscomplexobj(x):
-        raise ValueError(f"{name}: joint positions must be a real numeric array, got dtype {x.dtype}")
+    """Joint positions `(T, 24, 3)` or `(T, 72)` (numpy or torch, any real dtype) -> float64 `(T, 24, 3)`;
+    TypeError for what is not a real array, ValueError naming `name` for a wrong shape, NaN/inf or too few frames."""
+    x = _real_array(x, name, "joint positions (T, 24, 3) as a float array or tensor")
     if x.ndim == 2 and x.shape[1] == 3 * N_JOINTS: x = x.reshape(len(x), N_JOINTS, 3)
     if x.ndim != 3 or x.shape[1:] != (N_JOINTS, 3):
         raise ValueError(f"{name}: joint positions of shape {tuple(x.shape)}; expected (T, 24, 3) or (T, 72)")
-    bad = ~np.isfinite(x)
-    if bad.any():
-        t = int(np.argwhere(bad)[0, 0])
-        raise ValueError(f"{name}: {int(bad.sum())} non-finite values (NaN or inf), the first in frame {t}")
+    _check_positions(x, name)
     if len(x) < min_frames:
         raise ValueError(f"{name}: {len(x)} frames; this needs at least {min_frames}")
     return x.astype(np.float64)
+
+def _joint_batch(x, min_frames: int, what: str) -> np.ndarray:
+    "Joint positions `(..., T, 24, 3)` (numpy or torch) -> float64, checked; `what` names the features in errors."
+    P = _real_array(x, "joint positions", "joint positions (..., T, 24, 3) as a float array or tensor")
+    if P.ndim < 3 or P.shape[-2:] != (N_JOINTS, 3): raise ValueError(f"joint positions of shape {P.shape}: expected (..., T, 24, 3)")
+    if P.shape[-3] < min_frames: raise ValueError(f"{what} need at least {min_frames} frames, got {P.shape[-3]}")
+    _check_positions(P, "joint positions", axis_frames=P.ndim - 3)
+    return P.astype(np.float64)
+
+def _fps(fps) -> float: return check_number("fps", fps, 0, MAX_FPS, lo_open=True)
 
 def prepare_dance(joints, n_frames: int | None = EVAL_FRAMES, name: str = "dance") -> np.ndarray:
     "The benchmark convention: first `n_frames` of `(T, 24, 3)` (all if None), root of frame 0 moved to the origin -> `(n_frames, 24, 3)` float64."
     j = as_joints(joints, name)
     if n_frames is not None:
+        n_frames = check_number("n_frames", n_frames, 1, integer=True)
         if len(j) < n_frames:
             raise ValueError(f"{name}: {len(j)} frames, shorter than the evaluation length of {n_frames} frames; "
                              "evaluate with a smaller length, or pass allow_short=True to evaluate every dance at the shortest length")
@@ -120,15 +157,19 @@ def _window_sum(x: np.ndarray, w: int, n_out: int) -> tuple[np.ndarray, np.ndarr
         c += ones[w + j: w + j + n_out]
     return s, c
 
+MAX_KINETIC_WINDOW = 120   # frames each side of the velocity average (the benchmark uses 2); bounds the padding it allocates
+
+def _kinetic_args(fps, window, accel) -> tuple[float, int]:
+    if accel not in ("reference", "corrected"): raise ValueError(f"accel={accel!r}: use 'reference' or 'corrected'")
+    return _fps(fps), check_number("window", window, 0, MAX_KINETIC_WINDOW, integer=True)
+
 def kinetic_features(joints, fps: float = EVAL_FPS, window: int = 2, accel: str = "reference") -> np.ndarray:
     """Kinetic features `(..., 72)` float32 of joint positions `(..., T, 24, 3)`: per joint (SMPL order)
     horizontal kinetic energy, vertical kinetic energy, energy expenditure. `accel="reference"` keeps the
     reference code's precedence slip (published numbers), `"corrected"` fixes it."""
-    P = np.asarray(joints, dtype=np.float64)
-    if P.ndim < 3 or P.shape[-2:] != (N_JOINTS, 3): raise ValueError(f"joint positions of shape {P.shape}: expected (..., T, 24, 3)")
+    fps, window = _kinetic_args(fps, window, accel)
+    P = _joint_batch(joints, 3, "kinetic features")
     T = P.shape[-3]
-    if T < 3: raise ValueError(f"kinetic features need at least 3 frames, got {T}")
-    if accel not in ("reference", "corrected"): raise ValueError(f"accel={accel!r}: use 'reference' or 'corrected'")
     dt = 1.0 / fps
     vs, vc = _window_sum(P[..., 1:, :, :] - P[..., :-1, :, :], window, T - 1)    # frames i = 1..T-1
     v = vs / (vc[:, None, None] * dt)
@@ -221,9 +262,7 @@ def _norm(a): return np.linalg.norm(a, axis=-1)
 def geometric_features(joints, per_frame: bool = False) -> np.ndarray:
     """Geometric features of joint positions `(..., T, 24, 3)`: the fraction of frames 1..T-1 in which each
     of the 32 relations holds, `(..., 32)` float32; with `per_frame`, the booleans `(..., T-1, 32)`."""
-    P = np.asarray(joints, dtype=np.float64)
-    if P.ndim < 3 or P.shape[-2:] != (N_JOINTS, 3): raise ValueError(f"joint positions of shape {P.shape}: expected (..., T, 24, 3)")
-    if P.shape[-3] < 2: raise ValueError(f"geometric features need at least 2 frames, got {P.shape[-3]}")
+    P = _joint_batch(joints, 2, "geometric features")
     cur, prev = _with_special_points(P[..., 1:, :, :]), _with_special_points(P[..., :-1, :, :])
     out = np.zeros(P.shape[:-3] + (P.shape[-3] - 1, len(GEOMETRIC_FEATURES)), dtype=bool)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -255,6 +294,7 @@ def geometric_features(joints, per_frame: bool = False) -> np.ndarray:
 # %% ../nbs/10_metrics.ipynb #a44f82f6
 def kinetic_features_loop(joints, fps: float = EVAL_FPS, window: int = 2, accel: str = "reference") -> np.ndarray:
     "Oracle for `kinetic_features`: the definition as loops, one dance `(T, 24, 3)` -> `(72,)` float32."
+    fps, window = _kinetic_args(fps, window, accel)
     p = as_joints(joints, min_frames=3); T = len(p); dt = 1.0 / fps
     feats = []
     for j in range(N_JOINTS):
@@ -318,22 +358,40 @@ def geometric_features_loop(joints) -> np.ndarray:
 # %% ../nbs/10_metrics.ipynb #b7f1e596
 NORM_EPS = 1e-10  # added to the ground truth's std before dividing (the reference's value)
 
-def normalize_features(gt: np.ndarray, *others: np.ndarray, eps: float = NORM_EPS):
-    "Normalize `gt (N, D)` and each of `others (M, D)` with gt's per-dimension mean and std (+`eps`); returns the tuple."
-    gt = np.asarray(gt, dtype=np.float64)
-    mean, std = gt.mean(axis=0), gt.std(axis=0)
-    return tuple((np.asarray(x, dtype=np.float64) - mean) / (std + eps) for x in (gt,) + others)
+MAX_NORM_EPS = 1e3       # a larger eps would flatten every feature to its mean
+MAX_FEATURE_DIM = 4096   # FID takes the square root of a D x D matrix; the benchmark's features have 72 and 32
+MAX_ABS_FEATURE = 1e100  # squares and products of larger values overflow float64
 
-def _check_feature_set(x, name: str) -> np.ndarray:
-    x = np.asarray(x, dtype=np.float64)
-    if x.ndim != 2: raise ValueError(f"{name}: features of shape {x.shape}; expected (N, D), one row per dance")
-    if len(x) < 2: raise ValueError(f"{name}: {len(x)} dance(s); FID and diversity need at least 2 dances")
+def _norm_eps(eps) -> float: return check_number("norm_eps", eps, 0, MAX_NORM_EPS, lo_open=True)
+
+def _check_feature_set(x, name: str, min_rows: int = 2) -> np.ndarray:
+    x = _real_array(x, name, "features (N, D) as a float array or tensor").astype(np.float64)
+    if x.ndim != 2 or x.shape[1] < 1: raise ValueError(f"{name}: features of shape {x.shape}; expected (N, D), one row per dance")
+    if x.shape[1] > MAX_FEATURE_DIM: raise ValueError(f"{name}: {x.shape[1]} feature dimensions, more than the limit of {MAX_FEATURE_DIM}")
+    if len(x) < min_rows: raise ValueError(f"{name}: {len(x)} dance(s); FID and diversity need at least {min_rows} dances")
     if not np.isfinite(x).all(): raise ValueError(f"{name}: features contain NaN or inf")
+    if (np.abs(x) > MAX_ABS_FEATURE).any(): raise ValueError(f"{name}: features must lie within +-{MAX_ABS_FEATURE:g}")
     return x
 
+def normalize_features(gt: np.ndarray, *others: np.ndarray, eps: float = NORM_EPS):
+    "Normalize `gt (N, D)` and each of `others (M, D)` with gt's per-dimension mean and std (+`eps`); returns the tuple."
+    eps = _norm_eps(eps)
+    gt = _check_feature_set(gt, "reference features", min_rows=1)
+    others = [_check_feature_set(x, f"features {i}", min_rows=1) for i, x in enumerate(others)]
+    for i, x in enumerate(others):
+        if x.shape[1] != gt.shape[1]: raise ValueError(f"features {i}: {x.shape[1]} dimensions, the reference has {gt.shape[1]}")
+    mean, std = gt.mean(axis=0), gt.std(axis=0)
+    out = tuple((x - mean) / (std + eps) for x in [gt] + others)
+    if not all(np.isfinite(x).all() for x in out):
+        raise ValueError(f"norm_eps={eps:g}: normalized features overflow; raise norm_eps")
+    return out
+
 def frechet_distance(a: np.ndarray, b: np.ndarray, eps: float = 1e-5) -> float:
-    "Fréchet distance between Gaussians fitted to `a (N, D)` and `b (M, D)` (no normalization)."
+    """Fréchet distance between Gaussians fitted to `a (N, D)` and `b (M, D)` (no normalization). Rounding can leave
+    a tiny negative number for (nearly) identical sets; it is reported as 0."""
+    eps = check_number("eps", eps, 0, 1, lo_open=True)
     a, b = _check_feature_set(a, "first set"), _check_feature_set(b, "second set")
+    if a.shape[1] != b.shape[1]: raise ValueError(f"feature sizes differ: first set {a.shape[1]}, second set {b.shape[1]}")
     mu1, mu2 = a.mean(0), b.mean(0)
     s1, s2 = np.atleast_2d(np.cov(a, rowvar=False)), np.atleast_2d(np.cov(b, rowvar=False))
     with warnings.catch_warnings():
@@ -344,10 +402,15 @@ def frechet_distance(a: np.ndarray, b: np.ndarray, eps: float = 1e-5) -> float:
             covmean = linalg.sqrtm((s1 + off) @ (s2 + off))
     covmean = np.real(covmean)
     diff = mu1 - mu2
-    return float(diff @ diff + np.trace(s1) + np.trace(s2) - 2 * np.trace(covmean))
+    d = float(diff @ diff + np.trace(s1) + np.trace(s2) - 2 * np.trace(covmean))
+    if not math.isfinite(d):
+        raise ValueError(f"Fréchet distance: not finite for feature sets of {len(a)} and {len(b)} dances in {a.shape[1]} dimensions "
+                         f"(the covariance square root failed even with eps={eps:g})")
+    return max(d, 0.0)
 
 def fid(pred_feats: np.ndarray, gt_feats: np.ndarray, normalize: bool = True, norm_eps: float = NORM_EPS) -> float:
     "FID between generated `(N, D)` and ground-truth `(M, D)` features, both normalized by the ground truth's statistics (std + `norm_eps`)."
+    norm_eps = _norm_eps(norm_eps)
     pred = _check_feature_set(pred_feats, "generated features"); gt = _check_feature_set(gt_feats, "ground-truth features")
     if pred.shape[1] != gt.shape[1]: raise ValueError(f"feature sizes differ: generated {pred.shape[1]}, ground truth {gt.shape[1]}")
     if normalize:
@@ -360,15 +423,21 @@ def fid(pred_feats: np.ndarray, gt_feats: np.ndarray, normalize: bool = True, no
 
 def diversity(feats: np.ndarray, ref: np.ndarray | None = None, norm_eps: float = NORM_EPS) -> float:
     "Dist: mean Euclidean distance over all pairs of `feats (N, D)`, after normalizing with `ref`'s (the ground truth's) statistics if given."
+    norm_eps = _norm_eps(norm_eps)
     x = _check_feature_set(feats, "features")
-    if ref is not None: x = normalize_features(_check_feature_set(ref, "reference features"), x, eps=norm_eps)[1]
-    return float(pdist(x).mean())
+    if ref is not None:
+        ref = _check_feature_set(ref, "reference features")
+        if ref.shape[1] != x.shape[1]: raise ValueError(f"feature sizes differ: features {x.shape[1]}, reference {ref.shape[1]}")
+        x = normalize_features(ref, x, eps=norm_eps)[1]
+    d = float(pdist(x).mean())
+    if not math.isfinite(d): raise ValueError(f"diversity: the distances overflow (features up to {float(np.abs(x).max()):.3g})")
+    return d
 
 def diversity_loop(feats: np.ndarray, ref: np.ndarray | None = None) -> float:
     "Oracle for `diversity`: the double loop over pairs."
-    x = np.asarray(feats, dtype=np.float64)
+    x = _check_feature_set(feats, "features")
     if ref is not None:
-        ref = np.asarray(ref, dtype=np.float64); x = (x - ref.mean(0)) / (ref.std(0) + 1e-10)
+        ref = _check_feature_set(ref, "reference features"); x = (x - ref.mean(0)) / (ref.std(0) + 1e-10)
     n, dist = len(x), 0.0
     for i in range(n):
         for j in range(i + 1, n): dist += np.linalg.norm(x[i] - x[j])
@@ -377,8 +446,14 @@ def diversity_loop(feats: np.ndarray, ref: np.ndarray | None = None) -> float:
 # %% ../nbs/10_metrics.ipynb #d059f707
 BEAT_COLUMN = 53  # beat one-hot in the 438-d music features
 
+MAX_SMOOTH = 100.0  # frames; Gaussian smoothing allocates a kernel of about 8 sigma, and 100 frames is already over 1 s
+
+def _smooth_sigma(name, sigma) -> float: return check_number(name, sigma, 0, MAX_SMOOTH)
+
 def motion_beats(joints, sigma: float = 5.0) -> tuple[np.ndarray, int]:
-    "Kinematic beats of `(T, 24, 3)`: frame indices of the local minima of the smoothed mean joint speed, and the speed curve's length T-1."
+    """Kinematic beats of `(T, 24, 3)`: frame indices of the local minima of the smoothed mean joint speed, and the
+    speed curve's length T-1. A still dance has no minimum: no beats."""
+    sigma = _smooth_sigma("sigma", sigma)
     p = as_joints(joints, min_frames=2)
     speed = np.sqrt(((p[1:] - p[:-1]) ** 2).sum(-1)).mean(-1)
     return argrelextrema(gaussian_filter(speed, sigma), np.less)[0], len(speed)
@@ -386,22 +461,37 @@ def motion_beats(joints, sigma: float = 5.0) -> tuple[np.ndarray, int]:
 def music_beats(music, n_frames: int | None = None, beat_column: int = BEAT_COLUMN) -> np.ndarray:
     """Music beat frames from features `(T, D)` (nonzero entries of `beat_column`), a boolean mask `(T,)`
     or integer beat frames `(K,)`; only frames `< n_frames` if given."""
-    m = music.detach().cpu().numpy() if isinstance(music, torch.Tensor) else np.asarray(music)
+    beat_column = check_number("beat_column", beat_column, 0, integer=True)
+    if n_frames is not None: n_frames = check_number("n_frames", n_frames, 0, integer=True)
+    if isinstance(music, torch.Tensor):
+        music = music.detach().cpu()
+        m = music.numpy() if music.dtype == torch.bool or not music.is_floating_point() else music.double().numpy()
+    else:
+        try: m = np.asarray(music)
+        except Exception: raise TypeError(f"music: expected features (T, D), a beat mask (T,) or beat frames (K,), got {type(music).__name__}") from None
+    if m.dtype == object or m.dtype.kind not in "biuf":
+        raise TypeError(f"music: expected a numeric array or tensor, got {type(music).__name__} of dtype {m.dtype}")
     if m.ndim == 2:
         if m.shape[1] <= beat_column: raise ValueError(f"music features of shape {m.shape}: no beat column {beat_column}")
-        beats = np.flatnonzero(m[:, beat_column].astype(bool))
+        col = m[:, beat_column]
+        if col.dtype.kind == "f" and not np.isfinite(col).all(): raise ValueError(f"music features: the beat column {beat_column} holds NaN or inf")
+        beats = np.flatnonzero(col.astype(bool))
     elif m.ndim == 1 and m.dtype == bool: beats = np.flatnonzero(m)
-    elif m.ndim == 1 and np.issubdtype(m.dtype, np.integer): beats = np.unique(m)
+    elif m.ndim == 1 and m.dtype.kind in "iu":
+        if len(m) and m.min() < 0: raise ValueError(f"music beat frames must be >= 0, got {int(m.min())}")
+        beats = np.unique(m)
     else: raise ValueError(f"music of shape {m.shape}, dtype {m.dtype}: pass features (T, D), a boolean beat mask (T,) or integer beat frames (K,)")
     return beats[beats < n_frames] if n_frames is not None else beats
 
 def beat_align(joints, music, average: str = "music", sigma: float = 3.0, beat_column: int = BEAT_COLUMN) -> float:
     """Beat Align Score of one dance `(T, 24, 3)` against `music` (see `music_beats`); `average="music"` (the tables'
-    convention) averages over music beats, `"motion"` over kinematic beats (FACT's original)."""
+    convention) averages over music beats, `"motion"` over kinematic beats (FACT's original). Music without a beat in
+    the dance's span (zero-length music included) is a ValueError; a dance that never pauses scores 0."""
+    if average not in ("music", "motion"): raise ValueError(f"average={average!r}: use 'music' or 'motion'")
+    sigma = check_number("sigma", sigma, 0, MAX_SMOOTH * 10, lo_open=True)
     kb, n = motion_beats(joints)
     mb = music_beats(music, n, beat_column)
     if len(mb) == 0: raise ValueError(f"no music beats within the dance's first {n} frames")
-    if average not in ("music", "motion"): raise ValueError(f"average={average!r}: use 'music' or 'motion'")
     if len(kb) == 0: return 0.0          # the dance never pauses: no kinematic beat to align
     a, b = (mb, kb) if average == "music" else (kb, mb)
     d2 = ((a[:, None] - b[None, :]) ** 2).min(1)
@@ -412,9 +502,15 @@ FREEZE_WINDOW = 60        # frames per sub-sequence (1 s at 60 fps)
 FREEZE_SMOOTH = 3.0       # Gaussian sigma in frames applied over time before differencing
 FREEZE_POSE_MM = 0.3      # tau_pose: mean root-relative joint change, mm per frame
 FREEZE_TRANS_MM = 0.3     # tau_trans: root change, mm per frame
+MAX_FREEZE_MM = 1e4       # 10 m per frame: far above any motion, so larger thresholds only mean a mistake
+
+def _freeze_thresholds(pose_mm, trans_mm) -> tuple[float, float]:
+    return (check_number("pose_mm", pose_mm, 0, MAX_FREEZE_MM), check_number("trans_mm", trans_mm, 0, MAX_FREEZE_MM))
 
 def freeze_stats(joints, window: int = FREEZE_WINDOW, smooth: float = FREEZE_SMOOTH) -> tuple[np.ndarray, np.ndarray]:
     "Per 60-frame sub-sequence of `(T, 24, 3)`: mean pose change and mean root change in mm per frame, two arrays `(T // window,)`."
+    window = check_number("window", window, 2, integer=True)   # one frame has no change to measure
+    smooth = _smooth_sigma("smooth", smooth)
     p = as_joints(joints, min_frames=window)
     if smooth > 0: p = gaussian_filter1d(p, smooth, axis=0, mode="nearest")
     n = len(p) // window
@@ -427,6 +523,7 @@ def freeze_stats(joints, window: int = FREEZE_WINDOW, smooth: float = FREEZE_SMO
 def freezing_rate(joints, window: int = FREEZE_WINDOW, pose_mm: float = FREEZE_POSE_MM, trans_mm: float = FREEZE_TRANS_MM,
                   smooth: float = FREEZE_SMOOTH, per_window: bool = False):
     "Fraction of frozen 60-frame sub-sequences of one dance `(T, 24, 3)`; with `per_window`, the booleans `(T // window,)`."
+    pose_mm, trans_mm = _freeze_thresholds(pose_mm, trans_mm)
     d_pose, d_trans = freeze_stats(joints, window, smooth)
     frozen = (d_pose <= pose_mm) & (d_trans <= trans_mm)
     return frozen if per_window else float(frozen.mean())
@@ -434,7 +531,7 @@ def freezing_rate(joints, window: int = FREEZE_WINDOW, pose_mm: float = FREEZE_P
 # %% ../nbs/10_metrics.ipynb #ff65e1c5
 def pfc(joints, fps: float = EVAL_FPS) -> float:
     "EDGE's Physical Foot Contact score of one dance `(T, 24, 3)` (not yet multiplied by 10 000; lower is better)."
-    p = as_joints(joints, min_frames=3); dt = 1.0 / fps
+    p = as_joints(joints, min_frames=3); dt = 1.0 / _fps(fps)
     root_v = (p[1:, 0] - p[:-1, 0]) / dt
     root_a = (root_v[1:] - root_v[:-1]) / dt                          # (T-2, 3)
     root_a[:, 1] = np.maximum(root_a[:, 1], 0)                        # y is up
@@ -453,19 +550,27 @@ def _contacts(p: np.ndarray, floor: float | None, height_tol: float) -> np.ndarr
     floor = y.min() if floor is None else floor
     return (y - floor) < flat + height_tol
 
+MAX_HEIGHT_TOL = 10.0  # metres; a tolerance taller than a house counts every frame as contact
+
+def _contact_args(floor, height_tol) -> tuple[float | None, float]:
+    floor = None if floor is None else check_number("floor", floor, -MAX_ABS_POSITION, MAX_ABS_POSITION)
+    return floor, check_number("height_tol", height_tol, 0, MAX_HEIGHT_TOL)
+
 def foot_sliding(joints, floor: float | None = None, height_tol: float = CONTACT_HEIGHT_TOL) -> float:
-    "Mean horizontal speed (mm per frame) of foot joints in contact in two consecutive frames, for one dance `(T, 24, 3)`; NaN without contact."
+    """Mean horizontal speed (mm per frame) of foot joints in contact in two consecutive frames, for one dance
+    `(T, 24, 3)`. A dance whose feet never touch the floor has no sliding to measure: ValueError."""
+    floor, height_tol = _contact_args(floor, height_tol)
     p = as_joints(joints, min_frames=2)
     c = _contacts(p, floor, height_tol)
     both = c[1:] & c[:-1]
-    if not both.any(): return float("nan")
+    if not both.any(): raise ValueError(f"foot sliding: no foot joint touches the floor in two consecutive frames (floor {'lowest point' if floor is None else floor}, tolerance {height_tol:g} m)")
     disp = np.linalg.norm(p[1:, FOOT_JOINTS][..., [0, 2]] - p[:-1, FOOT_JOINTS][..., [0, 2]], axis=-1)
     return float(disp[both].mean() * 1000)
 
 def _boundary_mask(n_stencils: int, chunk: int, offset: int | None) -> np.ndarray:
     "Stencil s covers frames s..s+3; True where a chunk boundary b (first frame of a chunk) lies in s+1..s+3."
-    if chunk < 1: raise ValueError(f"chunk={chunk}: must be at least 1 frame")
-    offset = chunk if offset is None else offset
+    chunk = check_number("chunk", chunk, 1, integer=True)
+    offset = chunk if offset is None else check_number("offset", offset, 0, integer=True)
     T = n_stencils + 3
     mask = np.zeros(n_stencils, dtype=bool)
     for b in range(offset, T, chunk):
@@ -474,7 +579,9 @@ def _boundary_mask(n_stencils: int, chunk: int, offset: int | None) -> np.ndarra
 
 def boundary_jerk(joints, chunk: int, offset: int | None = None, fps: float = EVAL_FPS, return_parts: bool = False):
     """Mean jerk at chunk boundaries over mean jerk inside chunks for one dance `(T, 24, 3)` (1 = seamless);
-    with `return_parts`, also the two means in m/s^3."""
+    with `return_parts`, also the two means in m/s^3. A dance without jerk anywhere is seamless (1); jerk at the
+    boundaries but none inside makes the ratio unbounded: ValueError."""
+    fps = _fps(fps)
     p = as_joints(joints, min_frames=4)
     j = p[3:] - 3 * p[2:-1] + 3 * p[1:-2] - p[:-3]                   # stencils s = 0..T-4 over frames s..s+3
     mag = np.linalg.norm(j, axis=-1).mean(-1) * fps ** 3
@@ -482,17 +589,22 @@ def boundary_jerk(joints, chunk: int, offset: int | None = None, fps: float = EV
     if not mask.any() or mask.all():
         raise ValueError(f"a dance of {len(p)} frames with chunk={chunk}, offset={offset}: need both boundary and interior frames")
     at, inside = float(mag[mask].mean()), float(mag[~mask].mean())
-    ratio = at / inside if inside > 0 else float("nan")
+    if inside > 0: ratio = at / inside
+    elif at == 0: ratio = 1.0
+    else: raise ValueError(f"boundary jerk: no jerk inside the chunks but {at:.3g} m/s^3 at their boundaries; the ratio is unbounded")
     return (ratio, at, inside) if return_parts else ratio
 
 # %% ../nbs/10_metrics.ipynb #496aba97
 def beat_align_loop(joints, music, average: str = "music", sigma: float = 3.0, beat_column: int = BEAT_COLUMN) -> float:
     "Oracle for `beat_align`: speed per frame, filter, minima and nearest beats in loops."
+    if average not in ("music", "motion"): raise ValueError(f"average={average!r}: use 'music' or 'motion'")
+    sigma = check_number("sigma", sigma, 0, MAX_SMOOTH * 10, lo_open=True)
     p = as_joints(joints, min_frames=2)
     speed = np.array([np.mean([np.linalg.norm(p[t + 1, j] - p[t, j]) for j in range(N_JOINTS)]) for t in range(len(p) - 1)])
     sm = gaussian_filter(speed, 5.0)
     kb = [t for t in range(1, len(sm) - 1) if sm[t] < sm[t - 1] and sm[t] < sm[t + 1]]
     mb = [int(b) for b in music_beats(music, len(sm), beat_column)]
+    if not mb: raise ValueError(f"no music beats within the dance's first {len(sm)} frames")
     if not kb: return 0.0
     src, dst = (mb, kb) if average == "music" else (kb, mb)
     return sum(math.exp(-min((k - b) ** 2 for k in dst) / (2 * sigma ** 2)) for b in src) / len(src)
@@ -500,6 +612,8 @@ def beat_align_loop(joints, music, average: str = "music", sigma: float = 3.0, b
 def freezing_rate_loop(joints, window: int = FREEZE_WINDOW, pose_mm: float = FREEZE_POSE_MM, trans_mm: float = FREEZE_TRANS_MM,
                        smooth: float = FREEZE_SMOOTH) -> float:
     "Oracle for `freezing_rate`: sub-sequences and frames in loops (same temporal smoothing)."
+    window, smooth = check_number("window", window, 2, integer=True), _smooth_sigma("smooth", smooth)
+    pose_mm, trans_mm = _freeze_thresholds(pose_mm, trans_mm)
     p = as_joints(joints, min_frames=window)
     if smooth > 0: p = gaussian_filter1d(p, smooth, axis=0, mode="nearest")
     frozen = []
@@ -514,7 +628,7 @@ def freezing_rate_loop(joints, window: int = FREEZE_WINDOW, pose_mm: float = FRE
 
 def pfc_loop(joints, fps: float = EVAL_FPS) -> float:
     "Oracle for `pfc`: frame by frame."
-    p = as_joints(joints, min_frames=3); dt = 1.0 / fps
+    p = as_joints(joints, min_frames=3); dt = 1.0 / _fps(fps)
     acc = []
     for t in range(1, len(p) - 1):
         a = ((p[t + 1, 0] - p[t, 0]) / dt - (p[t, 0] - p[t - 1, 0]) / dt) / dt
@@ -530,6 +644,7 @@ def pfc_loop(joints, fps: float = EVAL_FPS) -> float:
 
 def foot_sliding_loop(joints, floor: float | None = None, height_tol: float = CONTACT_HEIGHT_TOL) -> float:
     "Oracle for `foot_sliding`: frame by frame, foot joint by foot joint."
+    floor, height_tol = _contact_args(floor, height_tol)
     p = as_joints(joints, min_frames=2)
     rest = rest_joints()
     low = min(rest[j, 1] for j in FOOT_JOINTS)
@@ -537,28 +652,60 @@ def foot_sliding_loop(joints, floor: float | None = None, height_tol: float = CO
     touching = lambda t, j: p[t, j, 1] - floor < (rest[j, 1] - low) + height_tol
     moves = [np.linalg.norm(p[t, j][[0, 2]] - p[t - 1, j][[0, 2]]) for t in range(1, len(p)) for j in FOOT_JOINTS
              if touching(t, j) and touching(t - 1, j)]
-    return 1000 * sum(moves) / len(moves) if moves else float("nan")
+    if not moves: raise ValueError("foot sliding: no foot joint touches the floor in two consecutive frames")
+    return 1000 * sum(moves) / len(moves)
 
 def boundary_jerk_loop(joints, chunk: int, offset: int | None = None, fps: float = EVAL_FPS) -> float:
     "Oracle for `boundary_jerk`: stencil by stencil."
+    fps, chunk = _fps(fps), check_number("chunk", chunk, 1, integer=True)
     p = as_joints(joints, min_frames=4)
-    offset = chunk if offset is None else offset
+    offset = chunk if offset is None else check_number("offset", offset, 0, integer=True)
     bounds = [b for b in range(offset, len(p), chunk) if b > 0]
     at, inside = [], []
     for s in range(len(p) - 3):
         jerk = np.mean([np.linalg.norm(p[s + 3, j] - 3 * p[s + 2, j] + 3 * p[s + 1, j] - p[s, j]) for j in range(N_JOINTS)]) * fps ** 3
         (at if any(s < b <= s + 3 for b in bounds) else inside).append(jerk)
-    return (sum(at) / len(at)) / (sum(inside) / len(inside))
+    if not at or not inside: raise ValueError(f"a dance of {len(p)} frames with chunk={chunk}, offset={offset}: need both boundary and interior frames")
+    a, i = sum(at) / len(at), sum(inside) / len(inside)
+    if i == 0:
+        if a == 0: return 1.0
+        raise ValueError("boundary jerk: no jerk inside the chunks but some at their boundaries; the ratio is unbounded")
+    return a / i
 
 # %% ../nbs/10_metrics.ipynb #98175f81
 TABLE_KEYS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing", "PFC", "FootSliding", "BoundaryJerk")
 
 def _dance_list(dances, label: str) -> list:
-    if isinstance(dances, torch.Tensor): dances = dances.detach().cpu().numpy()
-    if isinstance(dances, np.ndarray):
+    if isinstance(dances, (np.ndarray, torch.Tensor)):
         if dances.ndim == 4 or (dances.ndim == 3 and dances.shape[-1] == 3 * N_JOINTS): return list(dances)
-        raise ValueError(f"{label}: an array of shape {dances.shape}; expected (N, T, 24, 3), (N, T, 72) or a list of dances")
+        raise ValueError(f"{label}: an array of shape {tuple(dances.shape)}; expected (N, T, 24, 3), (N, T, 72) or a list of dances")
+    if isinstance(dances, (str, bytes, os.PathLike, dict)) or not hasattr(dances, "__iter__"):
+        raise TypeError(f"{label}: expected a list of dances (T, 24, 3) or an array (N, T, 24, 3), got {type(dances).__name__}")
     return list(dances)
+
+MAX_EVAL_SECONDS = 36000.0   # ten hours: far beyond any dance, small enough that seconds * fps stays an exact integer
+
+def _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm, freeze_smooth,
+                  ba_average, norm_eps) -> dict:
+    "Every numeric option of `evaluate` checked (finite, in range) before any work; returns them validated."
+    if accel not in ("reference", "corrected"): raise ValueError(f"accel={accel!r}: use 'reference' or 'corrected'")
+    if ba_average not in ("music", "motion"): raise ValueError(f"ba_average={ba_average!r}: use 'music' or 'motion'")
+    pose_mm, trans_mm = _freeze_thresholds(freeze_pose_mm, freeze_trans_mm)
+    return dict(seconds=check_number("seconds", seconds, 0, MAX_EVAL_SECONDS, lo_open=True),
+                n_frames=None if n_frames is None else check_number("n_frames", n_frames, 1, int(MAX_EVAL_SECONDS * MAX_FPS), integer=True),
+                fps=_fps(fps), accel=accel, chunk=None if chunk is None else check_number("chunk", chunk, 1, integer=True),
+                chunk_offset=None if chunk_offset is None else check_number("chunk_offset", chunk_offset, 0, integer=True),
+                freeze_pose_mm=pose_mm, freeze_trans_mm=trans_mm, freeze_smooth=_smooth_sigma("freeze_smooth", freeze_smooth),
+                ba_average=ba_average, norm_eps=_norm_eps(norm_eps))
+
+def _check_finite(obj, where: str):
+    "ValueError naming the first NaN or inf in a result (nested dicts and lists); None means 'not computed' and is fine."
+    if isinstance(obj, dict):
+        for k, v in obj.items(): _check_finite(v, f"{where}.{k}")
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj): _check_finite(v, f"{where}[{i}]")
+    elif isinstance(obj, (float, np.floating)) and not math.isfinite(obj):
+        raise ValueError(f"{where}: the result is {float(obj)}, not a finite number; nothing is written")
 
 def _eval_length(sets: dict, n_frames: int, allow_short: bool) -> int:
     "The common evaluation length; ValueError naming short dances unless allow_short."
@@ -579,10 +726,18 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
              pred_names: Sequence[str] | None = None, gt_names: Sequence[str] | None = None) -> dict:
     """Table 1's metrics of generated dances `pred` against ground truth `gt` (each a list of `(T, 24, 3)` /
     `(T, 72)` arrays or an array `(N, T, 24, 3)`); `music`: one entry per generated dance (features `(T, 438)`,
-    beat frames, or None), or None for no Beat Align. Returns a dict with TABLE_KEYS (None where not computed)."""
+    beat frames, or None), or None for no Beat Align. Returns a dict with TABLE_KEYS (None where not computed:
+    BeatAlign without music, FootSliding when no generated dance touches the floor, BoundaryJerk without `chunk`);
+    every number in it is finite, or it raises ValueError."""
+    o = _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm, freeze_smooth,
+                      ba_average, norm_eps)
+    seconds, n_frames, fps, chunk, chunk_offset = o["seconds"], o["n_frames"], o["fps"], o["chunk"], o["chunk_offset"]
+    freeze_pose_mm, freeze_trans_mm, freeze_smooth, norm_eps = o["freeze_pose_mm"], o["freeze_trans_mm"], o["freeze_smooth"], o["norm_eps"]
     pred, gt = _dance_list(pred, "generated dances"), _dance_list(gt, "ground-truth dances")
     pred_names = list(pred_names) if pred_names is not None else [f"generated dance {i}" for i in range(len(pred))]
     gt_names = list(gt_names) if gt_names is not None else [f"ground-truth dance {i}" for i in range(len(gt))]
+    for label, names, js in (("pred_names", pred_names, pred), ("gt_names", gt_names, gt)):
+        if len(names) != len(js): raise ValueError(f"{label}: {len(names)} names for {len(js)} dances; give one per dance")
     for label, js in (("generated", pred), ("ground-truth", gt)):
         if len(js) < 2: raise ValueError(f"{len(js)} {label} dance(s): FID and diversity need at least 2 dances in each set")
     pred = [as_joints(j, n) for j, n in zip(pred, pred_names)]
@@ -609,11 +764,21 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
     frozen = np.concatenate([freezing_rate(p, pose_mm=freeze_pose_mm, trans_mm=freeze_trans_mm, smooth=freeze_smooth, per_window=True) for p in P])
     res["Freezing"] = float(frozen.mean())
     res["PFC"] = float(np.mean([pfc(p, fps) for p in P]) * 1e4)
-    fs = [foot_sliding(p) for p in P]
-    res["FootSliding"] = float(np.nanmean(fs)) if not all(np.isnan(fs)) else float("nan")
-    res["BoundaryJerk"] = None if chunk is None else float(np.mean([boundary_jerk(p, chunk, chunk_offset, fps) for p in P]))
+    fs = []
+    for p in P:                                    # dances that never touch the floor have no sliding to average
+        try: fs.append(foot_sliding(p))
+        except ValueError: pass
+    res["FootSliding"] = float(np.mean(fs)) if fs else None
+    if chunk is None: res["BoundaryJerk"] = None
+    else:
+        bj = []
+        for p, nm in zip(P, pred_names):
+            try: bj.append(boundary_jerk(p, chunk, chunk_offset, fps))
+            except ValueError as e: raise ValueError(f"{nm}: {e}") from None
+        res["BoundaryJerk"] = float(np.mean(bj))
     res.update(n_pred=len(P), n_gt=len(G), n_frames=n, fps=fps, kinetic_accel=accel, norm_eps=norm_eps,
                freeze=dict(window=FREEZE_WINDOW, pose_mm=freeze_pose_mm, trans_mm=freeze_trans_mm, smooth=freeze_smooth))
+    _check_finite(res, "evaluate")
     return res
 
 # %% ../nbs/10_metrics.ipynb #2ab3c2f8
@@ -621,14 +786,22 @@ DANCE_SUFFIXES = (".npz", ".pkl", ".npy")
 AUDIO_SUFFIXES = (".wav", ".mp3", ".flac", ".ogg", ".m4a")
 
 def _safe_pickle_load(path):
-    "Load a pickle of numpy arrays and plain containers with the data module's restricted unpickler; ValueError naming the file for anything else."
+    """The data module's restricted unpickler; a refusal that is not yet a ValueError (its `UnsafePickleError` is a
+    `pickle.UnpicklingError`) becomes one, so callers see only the library's error types."""
     try: return safe_pickle_load(path)
-    except (pickle.UnpicklingError, ValueError) as e:       # UnsafePickleError is an UnpicklingError
-        msg = str(e)
-        raise ValueError(msg if str(path) in msg else f"{path}: not a pickle of numpy arrays ({msg})") from None
+    except pickle.UnpicklingError as e:
+        if isinstance(e, ValueError): raise
+        msg = str(e).removeprefix(f"{path}: ")
+        raise ValueError(f"{path}: refused: not a pickle of numpy arrays ({msg})") from None
+
+def _float_field(x, what: str, name: str) -> np.ndarray:
+    "A loaded field as float64, or ValueError naming the file (a string, an object, a ragged list...)."
+    try: a = _real_array(x, f"{name}: {what}")
+    except TypeError as e: raise ValueError(str(e)) from None
+    return a.astype(np.float64)
 
 def _fk_joints(poses, trans, name) -> np.ndarray:
-    poses, trans = np.asarray(poses, dtype=np.float64), np.asarray(trans, dtype=np.float64)
+    poses, trans = _float_field(poses, "poses", name), _float_field(trans, "translation", name)
     if poses.ndim == 2 and poses.shape[1] == 3 * N_JOINTS: poses = poses.reshape(len(poses), N_JOINTS, 3)
     if poses.ndim != 3 or poses.shape[1:] != (N_JOINTS, 3): raise ValueError(f"{name}: poses of shape {poses.shape}; expected (T, 24, 3) or (T, 72) axis-angle")
     if trans.shape != (len(poses), 3): raise ValueError(f"{name}: translation of shape {trans.shape}; expected ({len(poses)}, 3)")
@@ -637,36 +810,51 @@ def _fk_joints(poses, trans, name) -> np.ndarray:
     return forward_kinematics(torch.from_numpy(poses), torch.from_numpy(trans))[0].numpy()
 
 def load_dance(path, fps: float = EVAL_FPS) -> np.ndarray:
-    "Joint positions `(T, 24, 3)` float64 of a dance file: our `.npz`, an AIST++ motion `.pkl`, or a joint array `.npy`."
+    """Joint positions `(T, 24, 3)` float64 of a dance file: our `.npz`, an AIST++ motion `.pkl`, or a joint array `.npy`.
+    Arrays are read only after their headers are checked (`load_array`), pickles with the restricted unpickler."""
     path = Path(path); name = str(path)
+    if path.is_dir(): raise IsADirectoryError(f"{name}: is a directory, not a dance file")
     if not path.is_file(): raise FileNotFoundError(f"{name}: no such dance file")
+    fps = _fps(fps)
     suf = path.suffix.lower()
     if suf == ".npz":
-        try: z = np.load(path, allow_pickle=False)
-        except Exception as e: raise ValueError(f"{name}: not a readable .npz ({e})") from None
-        with z:
-            keys = set(z.files)
-            if "fps" in keys and abs(float(z["fps"]) - fps) > 1e-6:
-                raise ValueError(f"{name}: dance at {float(z['fps']):g} fps, evaluation at {fps:g} fps; resample it first")
-            if "joints" in keys: return as_joints(z["joints"], name)
-            if "poses" in keys and "trans" in keys: return as_joints(_fk_joints(z["poses"], z["trans"], name), name)
-            raise ValueError(f"{name}: .npz with keys {sorted(keys)}; expected 'joints', or 'poses' and 'trans'")
+        z = load_array(path)
+        if not isinstance(z, dict): raise ValueError(f"{name}: a single .npy array, not an .npz archive; expected 'joints', or 'poses' and 'trans'")
+        keys = set(z)
+        if "fps" in keys:
+            f = np.asarray(z["fps"]).reshape(-1)
+            if f.size != 1 or not np.isfinite(f[0]) or not f[0] > 0: raise ValueError(f"{name}: fps {f[:3].tolist()} is not one positive number")
+            if abs(float(f[0]) - fps) > 1e-6:
+                raise ValueError(f"{name}: dance at {float(f[0]):g} fps, evaluation at {fps:g} fps; resample it first")
+        if "joints" in keys: return as_joints(_float_field(z["joints"], "joints", name), name)
+        if "poses" in keys and "trans" in keys: return as_joints(_fk_joints(z["poses"], z["trans"], name), name)
+        raise ValueError(f"{name}: .npz with keys {sorted(keys)}; expected 'joints', or 'poses' and 'trans'")
     if suf == ".pkl":
         d = _safe_pickle_load(path)
         if not isinstance(d, dict) or "smpl_poses" not in d or "smpl_trans" not in d:
             got = sorted(d) if isinstance(d, dict) else type(d).__name__
             raise ValueError(f"{name}: expected an AIST++ motion dict with smpl_poses, smpl_trans, smpl_scaling; got {got}")
-        trans = np.asarray(d["smpl_trans"], dtype=np.float64)
+        trans = _float_field(d["smpl_trans"], "smpl_trans", name)
         if "smpl_scaling" in d:
-            scale = np.asarray(d["smpl_scaling"], dtype=np.float64).reshape(-1)
-            if scale.size != 1 or not np.isfinite(scale).all() or scale[0] == 0: raise ValueError(f"{name}: smpl_scaling {scale} is not one nonzero number")
+            scale = _float_field(d["smpl_scaling"], "smpl_scaling", name).reshape(-1)
+            if scale.size != 1 or not np.isfinite(scale).all() or scale[0] == 0: raise ValueError(f"{name}: smpl_scaling {scale[:3]} is not one nonzero number")
             trans = trans / scale[0]
         return as_joints(_fk_joints(d["smpl_poses"], trans, name), name)
     if suf == ".npy":
-        try: x = np.load(path, allow_pickle=False)
-        except ValueError as e: raise ValueError(f"{name}: holds Python objects or is unreadable ({e}); expected a joint array (T, 24, 3) or (T, 72)") from None
+        x = load_array(path)
+        if isinstance(x, dict): raise ValueError(f"{name}: an .npz archive, not a .npy array; expected a joint array (T, 24, 3) or (T, 72)")
         return as_joints(x, name)
     raise ValueError(f"{name}: unknown dance format {suf!r}; expected one of {DANCE_SUFFIXES}")
+
+MAX_LIST_BYTES = 16 << 20   # a split or ignore list names a few thousand sequences: well under a megabyte
+
+def _names_in(path: Path) -> set[str]:
+    "The non-empty lines of a text list (split or ignore list), read within MAX_LIST_BYTES."
+    size = path.stat().st_size
+    if size > MAX_LIST_BYTES: raise ValueError(f"{path}: {size} bytes, more than the limit of {MAX_LIST_BYTES} for a list of sequence names")
+    try: text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e: raise ValueError(f"{path}: not a UTF-8 text list of sequence names ({e.reason} at byte {e.start})") from None
+    return {l.strip() for l in text.splitlines() if l.strip()}
 
 def _dance_files(d: Path) -> list[Path]:
     return sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in DANCE_SUFFIXES and not f.name.startswith("."))
@@ -675,15 +863,18 @@ def list_dances(directory, split: str = "test") -> list[Path]:
     """The dance files (.npz, .pkl, .npy) inside `directory`, sorted by name. A dataset in the AIST++ layout
     (`motions/`, optionally `splits/crossmodal_<split>.txt` and `ignore_list.txt`) gives its `split` sequences."""
     d = Path(directory)
-    if not d.is_dir(): raise FileNotFoundError(f"{d}: no such directory of dances")
+    if not d.exists(): raise FileNotFoundError(f"{d}: no such directory of dances")
+    if not d.is_dir(): raise NotADirectoryError(f"{d}: is a file, not a directory of dances")
+    if not isinstance(split, str) or not re.fullmatch(r"[A-Za-z0-9_-]{1,64}", split):
+        raise ValueError(f"split must be a name such as 'test' (letters, digits, '_' or '-'), got {split!r}")
     files = _dance_files(d)
     if not files and (d / "motions").is_dir():
         files = _dance_files(d / "motions")
         split_file = d / "splits" / f"crossmodal_{split}.txt"
         if split_file.is_file():
-            keep = {l.strip() for l in split_file.read_text().splitlines() if l.strip()}
+            keep = _names_in(split_file)
             ignore = d / "ignore_list.txt"
-            if ignore.is_file(): keep -= {l.strip() for l in ignore.read_text().splitlines() if l.strip()}
+            if ignore.is_file(): keep -= _names_in(ignore)
             files = [f for f in files if f.stem in keep]
             if not files: raise ValueError(f"{d}: none of the sequences in {split_file} is in {d / 'motions'}")
     if not files: raise ValueError(f"{d}: no dance files ({', '.join(DANCE_SUFFIXES)}) in this directory (or in its motions/)")
@@ -694,6 +885,8 @@ _MUSIC_ID = re.compile(r"(?:^|_)(m[A-Z]{2}\d)(?:_|$)")
 def find_music(dance_path, music_dir) -> Path | None:
     "The music file for a dance: `<stem>.npy`/audio in `music_dir`, else one named by the AIST++ music id in the stem (e.g. mBR0); None if neither."
     stem, d = Path(dance_path).stem, Path(music_dir)
+    if not d.exists(): raise FileNotFoundError(f"{d}: no such music directory")
+    if not d.is_dir(): raise NotADirectoryError(f"{d}: is a file, not a directory of music")
     keys = [stem] + [m.group(1) for m in _MUSIC_ID.finditer(stem)]
     for key in keys:
         for suf in (".npy",) + AUDIO_SUFFIXES:
@@ -702,19 +895,32 @@ def find_music(dance_path, music_dir) -> Path | None:
     return None
 
 def load_music(path, fps: float = EVAL_FPS) -> np.ndarray:
-    "Music features `(T, D)` for Beat Align: a `.npy` feature array as is, or audio through `longdancediff.music.music_features`."
+    """Music features `(T, D)` for Beat Align: a `.npy` feature array as is (read after its header is checked), or audio
+    through `longdancediff.music.music_features`. Empty or non-finite features are a ValueError."""
     path = Path(path)
+    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a music file")
+    if not path.exists(): raise FileNotFoundError(f"{path}: no such music file")
+    fps = _fps(fps)
     if path.suffix.lower() == ".npy":
-        try: m = np.load(path, allow_pickle=False)
-        except ValueError as e: raise ValueError(f"{path}: unreadable music features ({e})") from None
+        m = load_array(path)
+        if isinstance(m, dict): raise ValueError(f"{path}: an .npz archive, not a .npy array of music features")
         if m.ndim != 2 or m.shape[1] <= BEAT_COLUMN: raise ValueError(f"{path}: music features of shape {m.shape}; expected (T, 438) with the beat one-hot at column {BEAT_COLUMN}")
-        return m
+        return _checked_music(m, path)
     try:
         from longdancediff.music import music_features
     except ImportError:
         raise ValueError(f"{path}: audio needs longdancediff.music.music_features, which is not available; give music features (.npy) instead") from None
     if abs(fps - 60.0) > 1e-6: raise ValueError(f"{path}: music features from audio are at 60 fps, the evaluation is at {fps:g} fps")
-    return np.asarray(music_features(str(path), feature_set="paper"))
+    try: m = np.asarray(music_features(str(path), feature_set="paper"))
+    except (ValueError, TypeError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError): raise
+    except Exception as e: raise ValueError(f"{path}: unreadable audio ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+    return _checked_music(m, path)
+
+def _checked_music(m: np.ndarray, path) -> np.ndarray:
+    if m.dtype.kind not in "biuf": raise ValueError(f"{path}: music features of dtype {m.dtype}; expected numbers")
+    if len(m) == 0: raise ValueError(f"{path}: music features with no frames")
+    if m.dtype.kind == "f" and not np.isfinite(m).all(): raise ValueError(f"{path}: music features contain NaN or inf")
+    return m
 
 # %% ../nbs/10_metrics.ipynb #6f0a7d10
 PAPER_TABLE1: dict = {  # LongDanceDiff, Table 1 (AIST++ test set, 20 s); Freezing as a fraction; None = not reported
@@ -774,46 +980,49 @@ def format_table(result: dict) -> str:
             "paper (AIST++) rows are the published numbers, not computed here."]
     return "\n".join(out)
 
-def _write_atomic(path: Path, text: str):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f: f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp): os.unlink(tmp)
-        raise
-
 def _out_paths(out) -> tuple[Path, Path]:
     out = Path(out)
     if out.suffix.lower() in (".json", ".csv"): return out.with_suffix(".csv"), out.with_suffix(".json")
+    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: is a file; give a directory or a .json/.csv path for the results")
     return out / "metrics.csv", out / "metrics.json"
 
-def write_results(result: dict, out) -> tuple[Path, Path]:
-    "Write the table as CSV and the whole result as JSON (atomically); returns the two paths."
+def write_results(result: dict, out, overwrite: bool = True) -> tuple[Path, Path]:
+    """Write the table as CSV and the whole result as JSON, both or neither (`atomic_paths`); returns the two paths.
+    A NaN or inf anywhere in `result` is a ValueError before anything is written; existing files are replaced only
+    with `overwrite` (FileExistsError otherwise)."""
+    if not isinstance(result, dict) or not {"generated", "ground_truth", "settings"} <= set(result):
+        raise TypeError(f"result: expected the dict that evaluate_dirs returns, got {type(result).__name__}")
+    _check_finite({k: result[k] for k in ("generated", "ground_truth", "settings")}, "result")
     csv_path, json_path = _out_paths(out)
     buf = io.StringIO()
     wr = csv.DictWriter(buf, fieldnames=["row", "source", *TABLE_KEYS]); wr.writeheader()
-    for r in table_rows(result): wr.writerow({k: ("" if v is None or (isinstance(v, float) and not np.isfinite(v)) else v) for k, v in r.items()})
-    _write_atomic(csv_path, buf.getvalue())
-    _write_atomic(json_path, json.dumps(_clean(dict(result, rows=table_rows(result))), indent=1, allow_nan=False) + "\n")
+    for r in table_rows(result): wr.writerow({k: ("" if v is None else v) for k, v in r.items()})
+    text = json.dumps(_clean(dict(result, rows=table_rows(result))), indent=1, allow_nan=False) + "\n"
+    with atomic_paths([csv_path, json_path], overwrite=overwrite) as tmp:
+        tmp[csv_path].write_text(buf.getvalue(), newline="")
+        tmp[json_path].write_text(text)
     return csv_path, json_path
 
 def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float = EVAL_SECONDS, n_frames: int | None = None,
                   fps: float = EVAL_FPS, allow_short: bool = False, accel: str = "reference", chunk: int | None = None,
                   chunk_offset: int | None = None, freeze_pose_mm: float = FREEZE_POSE_MM, freeze_trans_mm: float = FREEZE_TRANS_MM,
                   freeze_smooth: float = FREEZE_SMOOTH, ba_average: str = "music", norm_eps: float = NORM_EPS, split: str = "test",
-                  verbose: bool = True, progress: bool | None = None) -> dict:
+                  verbose: bool = True, progress: bool | None = None, overwrite: bool = True) -> dict:
     """Evaluate the dances in `pred_dir` against those in `gt_dir` (.npz / AIST++ .pkl / .npy, or an AIST++-layout
     dataset's `split`), with music from `music_dir` for Beat Align; print the table (ours beside the paper's rows)
-    when `verbose`, and write CSV + JSON to `out`. Returns a dict: generated, ground_truth, paper, settings, rows."""
+    when `verbose`, and write CSV + JSON to `out` (existing files replaced only with `overwrite`). Every option is
+    checked before any file is read. Returns a dict: generated, ground_truth, paper, settings, rows."""
+    _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm, freeze_smooth,
+                  ba_average, norm_eps)
+    if out is not None: refuse_existing(_out_paths(out), overwrite, "pass overwrite=True (--overwrite) to replace it")
     progress = verbose if progress is None else progress
     pred_files, gt_files = list_dances(pred_dir, split), list_dances(gt_dir, split)
     read = lambda files, label: [load_dance(f, fps) for f in tqdm(files, desc=f"reading {label}", disable=not progress, leave=False)]
     pred, gt = read(pred_files, "generated"), read(gt_files, "ground truth")
     pred_music = gt_music = None
     if music_dir is not None:
-        if not Path(music_dir).is_dir(): raise FileNotFoundError(f"{music_dir}: no such music directory")
+        if not Path(music_dir).exists(): raise FileNotFoundError(f"{music_dir}: no such music directory")
+        if not Path(music_dir).is_dir(): raise NotADirectoryError(f"{music_dir}: is a file, not a directory of music")
         cache = {}
         def music_for(f):
             m = find_music(f, music_dir)
@@ -846,32 +1055,44 @@ def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float 
     result["rows"] = table_rows(result)
     if verbose: print(format_table(result))
     if out is not None:
-        paths = write_results(result, out)
+        paths = write_results(result, out, overwrite=overwrite)
         if verbose: print("wrote", *paths)
     return result
 
 # %% ../nbs/10_metrics.ipynb #554fd1e3
+def _number_option(kind, lo=None, hi=None, lo_open=False):
+    "An argparse type: a finite `kind` (int or float) in range, checked with `check_number`; bad values exit 2."
+    def conv(s):
+        try: v = kind(s) if kind is int else float(s)
+        except ValueError: raise argparse.ArgumentTypeError(f"{s!r} is not {'an integer' if kind is int else 'a number'}") from None
+        try: return check_number("value", v, lo, hi, lo_open=lo_open, integer=kind is int)
+        except ValueError as e: raise argparse.ArgumentTypeError(str(e).replace("value must be", "must be")) from None
+    conv.__name__ = kind.__name__
+    return conv
+
 def add_evaluate_args(parser):
-    "Add the `evaluate` subcommand's options to an argparse parser; returns the parser."
+    "Add the `evaluate` subcommand's options to an argparse parser (numbers checked for range and finiteness); returns the parser."
     parser.add_argument("--pred", required=True, help="directory of generated dances (.npz, AIST++ .pkl, or joint arrays .npy)")
     parser.add_argument("--gt", required=True, help="directory of ground-truth dances (same formats)")
     parser.add_argument("--music", default=None, help="directory of music features (.npy, (T, 438)) or audio, named like the dance or its AIST++ music id")
     parser.add_argument("--out", default=None, help="directory for metrics.csv and metrics.json (or a .json/.csv path)")
-    parser.add_argument("--seconds", type=float, default=EVAL_SECONDS, help="evaluation length in seconds (default 20)")
-    parser.add_argument("--n-frames", type=int, default=None, help="evaluation length in frames (overrides --seconds)")
-    parser.add_argument("--fps", type=float, default=EVAL_FPS, help="frame rate of the dances (default 60)")
+    parser.add_argument("--seconds", type=_number_option(float, 0, MAX_EVAL_SECONDS, lo_open=True), default=EVAL_SECONDS, help="evaluation length in seconds (default 20)")
+    parser.add_argument("--n-frames", type=_number_option(int, 1), default=None, help="evaluation length in frames (overrides --seconds)")
+    parser.add_argument("--fps", type=_number_option(float, 0, MAX_FPS, lo_open=True), default=EVAL_FPS, help="frame rate of the dances (default 60)")
     parser.add_argument("--allow-short", action="store_true", help="evaluate every dance at the shortest dance's length instead of failing")
     parser.add_argument("--kinetic", choices=("reference", "corrected"), default="reference",
                         help="kinetic acceleration: 'reference' (published numbers, with the precedence slip) or 'corrected'")
-    parser.add_argument("--chunk", type=int, default=None, help="frames per generated chunk, for the boundary-jerk measure")
-    parser.add_argument("--chunk-offset", type=int, default=None, help="first chunk boundary (frame), default = --chunk")
-    parser.add_argument("--freeze-pose-mm", type=float, default=FREEZE_POSE_MM, help="freezing threshold on pose change, mm/frame")
-    parser.add_argument("--freeze-trans-mm", type=float, default=FREEZE_TRANS_MM, help="freezing threshold on root change, mm/frame")
-    parser.add_argument("--freeze-smooth", type=float, default=FREEZE_SMOOTH, help="Gaussian smoothing (frames) before the freezing differences")
+    parser.add_argument("--chunk", type=_number_option(int, 1), default=None, help="frames per generated chunk, for the boundary-jerk measure")
+    parser.add_argument("--chunk-offset", type=_number_option(int, 0), default=None, help="first chunk boundary (frame), default = --chunk")
+    parser.add_argument("--freeze-pose-mm", type=_number_option(float, 0, MAX_FREEZE_MM), default=FREEZE_POSE_MM, help="freezing threshold on pose change, mm/frame")
+    parser.add_argument("--freeze-trans-mm", type=_number_option(float, 0, MAX_FREEZE_MM), default=FREEZE_TRANS_MM, help="freezing threshold on root change, mm/frame")
+    parser.add_argument("--freeze-smooth", type=_number_option(float, 0, MAX_SMOOTH), default=FREEZE_SMOOTH, help="Gaussian smoothing (frames) before the freezing differences")
     parser.add_argument("--ba-average", choices=("music", "motion"), default="music", help="Beat Align averaged over music beats (tables) or kinematic beats (FACT)")
-    parser.add_argument("--norm-eps", type=float, default=NORM_EPS, help="added to the ground truth's feature std before normalizing (1e-10 = reference; raise for tiny toy sets)")
+    parser.add_argument("--norm-eps", type=_number_option(float, 0, MAX_NORM_EPS, lo_open=True), default=NORM_EPS, help="added to the ground truth's feature std before normalizing (1e-10 = reference; raise for tiny toy sets)")
     parser.add_argument("--split", default="test", help="split to read when --pred/--gt is an AIST++-layout dataset directory")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    if "--overwrite" not in parser._option_string_actions:
+        parser.add_argument("--overwrite", action="store_true", help="replace metrics.csv/metrics.json if they exist (default: refuse)")
     return parser
 
 def evaluate_from_args(args) -> dict:
@@ -879,4 +1100,5 @@ def evaluate_from_args(args) -> dict:
     return evaluate_dirs(args.pred, args.gt, args.music, args.out, seconds=args.seconds, n_frames=args.n_frames, fps=args.fps,
                          allow_short=args.allow_short, accel=args.kinetic, chunk=args.chunk, chunk_offset=args.chunk_offset,
                          freeze_pose_mm=args.freeze_pose_mm, freeze_trans_mm=args.freeze_trans_mm, freeze_smooth=args.freeze_smooth,
-                         ba_average=args.ba_average, norm_eps=args.norm_eps, split=args.split, progress=not args.quiet)
+                         ba_average=args.ba_average, norm_eps=args.norm_eps, split=args.split, progress=not args.quiet,
+                         overwrite=getattr(args, "overwrite", False))

@@ -58,7 +58,10 @@ def test_other_metrics_match_loops(name):
         np.testing.assert_allclose(M.beat_align(j, music, avg), M.beat_align_loop(j, music, avg), rtol=1e-9)
     assert M.freezing_rate(j) == M.freezing_rate_loop(j)
     np.testing.assert_allclose(M.pfc(j), M.pfc_loop(j), rtol=1e-6)
-    np.testing.assert_allclose(M.foot_sliding(j), M.foot_sliding_loop(j), rtol=1e-6)
+    try: fs = M.foot_sliding(j)
+    except ValueError:                                              # no foot contact: the oracle refuses too
+        with pytest.raises(ValueError, match="no foot joint touches the floor"): M.foot_sliding_loop(j)
+    else: np.testing.assert_allclose(fs, M.foot_sliding_loop(j), rtol=1e-6)
     for chunk, off in ((20, None), (20, 120), (7, 3)):
         np.testing.assert_allclose(M.boundary_jerk(j, chunk, off), M.boundary_jerk_loop(j, chunk, off), rtol=1e-6)
 
@@ -151,7 +154,8 @@ def test_pfc_foot_sliding_boundary_jerk_known_answers():
     assert M.pfc(stand) == 0.0 and M.foot_sliding(stand) == 0.0
     glide = stand + np.arange(T)[:, None, None] * np.array([0.0, 0, 0.003])
     np.testing.assert_allclose(M.foot_sliding(glide), 3.0, rtol=1e-9)
-    assert np.isnan(M.foot_sliding(glide, floor=-10.0))             # far above the floor: no contact
+    with pytest.raises(ValueError, match="no foot joint touches the floor"):
+        M.foot_sliding(glide, floor=-10.0)                          # far above the floor: no contact, no sliding to measure
     d = M.procedural_dance("dance", 600).astype(np.float64)
     seams = d.copy()
     for s in range(20, 600, 20): seams[s:] += 0.01
