@@ -22,10 +22,13 @@ from matplotlib.colors import to_rgb, to_rgba_array
 
 from .skeleton import (JOINT_NAMES, SMPL_PARENTS, SMPL_OFFSETS, N_JOINTS, SKELETON_BONES,
                                     forward_kinematics, axis_angle_to_matrix, matrix_to_axis_angle, SMPLBody)
+from .files import atomic_path, check_number, refuse_existing, temp_path
 
 # %% auto #0
-__all__ = ['STYLE', 'procedural_dance', 'as_dance', 'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player',
-           'player', 'denoise_player', 'to_bvh', 'read_bvh', 'render']
+__all__ = ['MAX_FPS', 'MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES',
+           'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES', 'procedural_dance', 'as_dance', 'Camera',
+           'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player', 'player', 'denoise_player', 'to_bvh',
+           'read_bvh', 'save_figure', 'render']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
 def procedural_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: float = 120.0,
@@ -66,12 +69,31 @@ def _field(d, key):
     if isinstance(d, Mapping): return d.get(key)
     return getattr(d, key, None)
 
+MAX_FPS = 1000.0        # frame rates above this are a mistake (motion capture runs at up to a few hundred fps)
+MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
+
 def _array(x, what: str, src: str) -> np.ndarray:
-    a = x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
-    if not np.issubdtype(a.dtype, np.number): raise ValueError(f"{src}: `{what}` is not numeric (dtype {a.dtype})")
-    a = a.astype(np.float32)
+    "`x` (numpy, torch of any real dtype, nested lists) as float32; TypeError if not numbers, ValueError for NaN, inf or absurd values."
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu()
+        if x.is_complex() or x.dtype == torch.bool: raise TypeError(f"{src}: `{what}` must be real numbers, got a tensor of dtype {x.dtype}")
+        a = x.float().numpy()                                   # float16/bfloat16/float64/int all become float32
+    else:
+        try: a = np.asarray(x)
+        except Exception: raise TypeError(f"{src}: `{what}` must be a numeric array or tensor, got {type(x).__name__} that is not rectangular") from None
+        if a.dtype == object or a.dtype.kind not in "iuf":
+            raise TypeError(f"{src}: `{what}` must be a float array or tensor, got {type(x).__name__} of dtype {a.dtype}")
+    with np.errstate(over="ignore"): a = a.astype(np.float32)
     if not np.isfinite(a).all(): raise ValueError(f"{src}: `{what}` contains NaN or infinite values")
+    if a.size and np.abs(a).max() > MAX_ABS_VALUE: raise ValueError(f"{src}: `{what}` has values beyond +-{MAX_ABS_VALUE:g} (got {float(np.abs(a).max()):.3g})")
     return a
+
+def _fps_value(f, src: str) -> float:
+    "One frame rate in (0, MAX_FPS]; ValueError naming `src` otherwise."
+    try: a = np.asarray(f.detach().cpu() if isinstance(f, torch.Tensor) else f, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError): raise ValueError(f"{src}: fps must be a number in (0, {MAX_FPS:g}], got {f!r}") from None
+    if a.size != 1: raise ValueError(f"{src}: fps must be one number in (0, {MAX_FPS:g}], got {a.size} values")
+    return check_number(f"{src}: fps", a[0], 0, MAX_FPS, lo_open=True)
 
 def _load_aist(path: Path) -> dict:
     "An AIST++ motion pickle through the data module's restricted loader (imported only when needed)."
@@ -92,15 +114,20 @@ def as_dance(dance, fps: float | None = None) -> dict:
     src, name = type(dance).__name__, None
     if isinstance(dance, (str, os.PathLike)):
         path = Path(dance); src, name = str(path), path.stem
+        if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a dance file")
         if not path.exists(): raise FileNotFoundError(f"{path}: no such dance file")
         suf = path.suffix.lower()
         if suf == ".npz":
-            with np.load(path, allow_pickle=False) as z: dance = {k: z[k] for k in z.files}
+            from longdancediff.metrics import load_npz       # headers checked: numbers or text, bounded, not truncated
+            dance = load_npz(path)
         elif suf == ".bvh": dance = read_bvh(path)
         elif suf == ".pkl": dance = _load_aist(path)
         else: raise ValueError(f"{path}: unknown dance file type {suf!r} (expected .npz, .bvh or an AIST++ .pkl)")
-    if isinstance(dance, (np.ndarray, torch.Tensor)): dance = {"joints": dance}
+    if isinstance(dance, (np.ndarray, torch.Tensor, list)): dance = {"joints": dance}
     joints, poses, trans = (_field(dance, k) for k in ("joints", "poses", "trans"))
+    if joints is None and poses is None and not isinstance(dance, Mapping):
+        raise TypeError(f"dance: expected joint positions (T, 24, 3) as a numpy array or torch tensor, a dict or object with "
+                        f"`joints` or `poses` + `trans`, or a dance file path; got {src}")
     out = {}
     if poses is not None:
         poses = _array(poses, "poses", src)
@@ -118,11 +145,11 @@ def as_dance(dance, fps: float | None = None) -> dict:
     if joints.shape == (N_JOINTS, 3): joints = joints[None]
     if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 3):
         raise ValueError(f"{src}: `joints` has shape {joints.shape}, expected (T, 24, 3)")
+    if len(joints) == 0: raise ValueError(f"{src}: `joints` has no frames, nothing to draw")
     if poses is not None and len(poses) != len(joints):
         raise ValueError(f"{src}: {len(poses)} frames of `poses` but {len(joints)} of `joints`")
     f = fps if fps is not None else _field(dance, "fps")
-    f = 60.0 if f is None else float(np.asarray(f))
-    if not f > 0: raise ValueError(f"{src}: fps must be positive, got {f}")
+    f = 60.0 if f is None else _fps_value(f, src)
     music = _field(dance, "music")
     music = None if music is None or str(np.asarray(music)) in ("", "None") else str(np.asarray(music))
     name = name or _field(dance, "name")
@@ -136,6 +163,12 @@ class Camera:
     azim: float = 30.0
     elev: float = 12.0
     dist: float | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "azim", check_number("azim", self.azim, -1e6, 1e6))
+        object.__setattr__(self, "elev", check_number("elev", self.elev, -90, 90, lo_open=True, hi_open=True))
+        if self.dist is not None and not (isinstance(self.dist, (int, float)) and math.isinf(self.dist) and self.dist > 0):
+            object.__setattr__(self, "dist", check_number("dist", self.dist, 0, 1e6, lo_open=True))
 
     def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         "Unit vectors `(3,)`: screen right, screen up, and back (from the target towards the camera)."
@@ -316,6 +349,8 @@ def plot_pose(dance, frame: int = 0, ax=None, camera: Camera | None = None, titl
               trail: float = 0.0, figsize=(4, 4)):
     "Draw frame `frame` of a dance (joints `(T, 24, 3)`, one pose `(24, 3)`, dict, object or file) into `ax` (a new figure if None); returns the axes."
     d = as_dance(dance); cam = camera or Camera()
+    frame = check_number("frame", frame, integer=True)
+    trail = check_number("trail", trail, 0, 3600)
     if not -len(d["joints"]) <= frame < len(d["joints"]):
         raise ValueError(f"frame {frame} out of range for a dance of {len(d['joints'])} frames")
     frame = frame % len(d["joints"])
@@ -332,7 +367,13 @@ def plot_strip(dances, n: int = 6, frames: Sequence[int] | None = None, camera: 
     all with the same camera and scale; returns the matplotlib figure."""
     import matplotlib.pyplot as plt
     ds = [as_dance(x) for x in (dances if isinstance(dances, (list, tuple)) else [dances])]
+    if not ds: raise ValueError("plot_strip needs at least one dance")
+    if len(ds) > MAX_PANELS: raise ValueError(f"{len(ds)} dances: at most {MAX_PANELS} rows fit one picture")
     T = min(len(d["joints"]) for d in ds)
+    n = check_number("n", n, 1, MAX_PANELS, integer=True)
+    if frames is not None:
+        frames = [check_number("frames", f, integer=True) for f in frames]
+        if not 1 <= len(frames) <= MAX_PANELS: raise ValueError(f"frames: {len(frames)} given; pass 1 to {MAX_PANELS}")
     frames = list(np.linspace(0, T - 1, n).round().astype(int)) if frames is None else list(frames)
     if any(not 0 <= f < T for f in frames): raise ValueError(f"frames {frames} out of range for {T} frames")
     cam = camera or Camera()
@@ -356,6 +397,14 @@ def _frame_index(lengths: Sequence[int], fpss: Sequence[float], fps_out: float) 
 
 def _even16(n: int) -> int: return max(16, int(math.ceil(n / 16)) * 16)
 
+MAX_PANEL_PIXELS = 4096   # per side of one panel: 4K; bounds the canvas (and its memory) a crafted size could ask for
+MAX_PANELS = 64
+
+def _panel_size(size) -> tuple[int, int]:
+    "`size` as (width, height) whole pixels in [16, MAX_PANEL_PIXELS]; ValueError/TypeError otherwise."
+    if not isinstance(size, (tuple, list)) or len(size) != 2: raise TypeError(f"size: expected (width, height) in pixels, got {size!r}")
+    return tuple(check_number(f"size[{i}]", s, 16, MAX_PANEL_PIXELS, integer=True) for i, s in enumerate(size))
+
 class _Stage:
     """A figure of panels with a fixed pixel size; `draw(k)` renders output frame `k` and returns its RGBA
     pixels `(H, W, 4)` uint8 (a view that the next draw overwrites)."""
@@ -365,6 +414,8 @@ class _Stage:
                  refs: Sequence | None = None, time_label: bool = True, labels: Sequence[str] | None = None):
         self.dances = list(dances); P = len(self.dances)
         if P == 0: raise ValueError("nothing to render: no dances given")
+        if P > MAX_PANELS: raise ValueError(f"{P} dances: at most {MAX_PANELS} panels fit one picture")
+        size = _panel_size(size)
         self.fps = float(fps_out or self.dances[0]["fps"])
         self.index = _frame_index([len(d["joints"]) for d in self.dances], [d["fps"] for d in self.dances], self.fps) if index is None else np.asarray(index)
         self.labels = labels
@@ -435,7 +486,9 @@ def _music_file(music, tmpdir: str) -> Path | None:
     if music is None: return None
     if isinstance(music, (tuple, list)) and len(music) == 2 and not isinstance(music[0], (str, os.PathLike)):
         import soundfile as sf
-        audio, sr = np.asarray(music[0], dtype=np.float32), int(music[1])
+        audio = _array(music[0], "audio", "music")
+        sr = check_number("music sample rate", music[1], 1, 768000, integer=True)
+        if audio.ndim not in (1, 2) or audio.size == 0: raise ValueError(f"music: audio of shape {audio.shape}; expected (n,) or (channels, n) samples")
         p = Path(tmpdir) / "music.wav"; sf.write(p, audio.T if audio.ndim == 2 and audio.shape[0] <= 2 else audio, sr); return p
     p = Path(music)
     if not p.exists(): raise FileNotFoundError(f"{p}: no such music file")
@@ -453,26 +506,22 @@ def _beat_times(beats, music, music_offset: float) -> np.ndarray | None:
         else: y, sr = librosa.load(str(music), sr=None, mono=True)
         _, frames = librosa.beat.beat_track(y=y, sr=sr, units="time")
         return np.asarray(frames, dtype=np.float64) - music_offset
-    return np.asarray(beats, dtype=np.float64)
+    b = _array(beats, "beats", "beats").astype(np.float64).reshape(-1)
+    return b
 
 def _mux(video: Path, audio: Path, out: Path, offset: float):
     cmd = [_ffmpeg(), "-y", "-v", "error", "-i", str(video), "-ss", f"{offset:.6f}", "-i", str(audio),
            "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-b:a", "160k", "-shortest", str(out)]
     r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0: raise RuntimeError(f"ffmpeg could not add the music {audio} to {out.name}: {r.stderr.strip()[-800:]}")
+    if r.returncode != 0:     # the audio file is the input ffmpeg could not read: a bad value, not a broken program
+        raise ValueError(f"{audio}: ffmpeg could not add the music to {out.name}: {' '.join(r.stderr.split())[-300:]}")
 
-def _as_new_file(path):
-    "Give a temporary file from `mkstemp` (mode 0600) the permissions a newly created file gets under the umask."
-    mask = os.umask(0); os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
-
-def _write(stage: _Stage, out: Path, music_path: Path | None, music_offset: float, quality: float, progress: bool, gif_step: int = 1):
-    "Encode all frames of `stage` to `out` (.mp4/.mov/.mkv or .gif), atomically."
+def _write(stage: _Stage, out: Path, music_path: Path | None, music_offset: float, quality: float, progress: bool,
+           gif_step: int = 1, overwrite: bool = True):
+    "Encode all frames of `stage` to `out` (.mp4/.mov/.mkv or .gif), whole or not at all (`atomic_path`)."
     from tqdm.auto import tqdm
-    out.parent.mkdir(parents=True, exist_ok=True)
     suffix = out.suffix.lower()
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=suffix, dir=out.parent); os.close(fd); _as_new_file(tmp); tmp = Path(tmp)
-    try:
+    with atomic_path(out, overwrite=overwrite) as tmp:
         frames = range(stage.n_frames)
         bar = tqdm(frames, desc=f"render {out.name}", unit="frame", disable=not progress, leave=False)
         if suffix == ".gif":
@@ -489,13 +538,9 @@ def _write(stage: _Stage, out: Path, music_path: Path | None, music_offset: floa
                 for k in bar: w.send(stage.draw(k))
             finally: w.close()
             if music_path is not None:
-                fd, tmp2 = tempfile.mkstemp(prefix=f".{out.stem}.a.", suffix=suffix, dir=out.parent); os.close(fd); _as_new_file(tmp2)
-                try: _mux(tmp, music_path, Path(tmp2), music_offset); os.replace(tmp2, tmp)
-                finally:
-                    if os.path.exists(tmp2): os.remove(tmp2)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists(): tmp.unlink()
+                tmp2 = temp_path(out)                      # ffmpeg cannot mux in place: a second temporary, same directory
+                try: _mux(tmp, music_path, tmp2, music_offset); os.replace(tmp2, tmp)
+                finally: tmp2.unlink(missing_ok=True)
     return out
 
 # %% ../nbs/11_visualize.ipynb #4cdd4aff
@@ -521,11 +566,13 @@ def _mesh_for(d: dict, body: SMPLBody | None, chunk: int = 256):
 
 # %% ../nbs/11_visualize.ipynb #cb5cc370
 _VIDEO = (".mp4", ".mov", ".mkv")
+MAX_VIDEO_SECONDS = 6 * 3600.0   # six hours; hour-long songs fit with room to spare
+MAX_VIDEO_FRAMES = 2_000_000     # over nine hours at 60 fps; a dance with a tiny fps would otherwise ask for billions
 
 def animate(dance, music=None, out: str | os.PathLike = "dance.mp4", *, fps: float | None = None, size=(640, 480),
             camera: Camera | None = None, titles: Sequence[str] | None = None, beats=None, music_offset: float = 0.0,
             trail: float = 2.0, follow: bool = False, smpl_dir=None, ncols: int | None = None,
-            clock: bool = True, quality: float = 6, progress: bool = True) -> Path:
+            clock: bool = True, quality: float = 6, progress: bool = True, overwrite: bool = True) -> Path:
     """Render a dance, or a list of dances side by side and time-synchronised, to `out` (.mp4/.mov/.mkv or .gif).
 
     `dance`: joints `(T, 24, 3)`, a dict/object with `joints` (or `poses` + `trans`), an `.npz`/`.bvh` path, or a list
@@ -533,13 +580,21 @@ def animate(dance, music=None, out: str | os.PathLike = "dance.mp4", *, fps: flo
     (default: the first dance's; 20 for GIF). `size`: pixels per panel (rounded to multiples of 16). `beats`: beat
     times in s, or True to detect them in `music`, for floor flashes. `smpl_dir`: SMPL model files for the body mesh
     (default `$LDD_SMPL_DIR`; stick figure without them). `clock`: print the time in a corner. `quality`: 0-10 for
-    ffmpeg. Returns the path written."""
+    ffmpeg. The file is written whole or not at all; an existing one is replaced only with `overwrite`. Returns the path written."""
     out = Path(out); suffix = out.suffix.lower()
     if suffix not in _VIDEO + (".gif",): raise ValueError(f"{out}: unsupported output type {suffix!r}; use .mp4, .mov, .mkv or .gif")
+    refuse_existing(out, overwrite, "pass overwrite=True to replace it")
+    music_offset = check_number("music_offset", music_offset, -MAX_VIDEO_SECONDS, MAX_VIDEO_SECONDS)
+    trail = check_number("trail", trail, 0, MAX_VIDEO_SECONDS)
+    quality = check_number("quality", quality, 0, 10)
+    if ncols is not None: ncols = check_number("ncols", ncols, 1, MAX_PANELS, integer=True)
     ds = [as_dance(x) for x in (dance if isinstance(dance, (list, tuple)) else [dance])]
     if titles is not None and len(titles) != len(ds): raise ValueError(f"{len(titles)} titles for {len(ds)} dances")
     if fps is None: fps = 20.0 if suffix == ".gif" else ds[0]["fps"]
-    if not fps > 0: raise ValueError(f"fps must be positive, got {fps}")
+    fps = check_number("fps", fps, 0, MAX_FPS, lo_open=True)
+    longest = max(len(d["joints"]) / d["fps"] for d in ds)
+    if longest * fps > MAX_VIDEO_FRAMES:
+        raise ValueError(f"{out}: {longest:.0f} s at {fps:g} fps is {longest * fps:.0f} video frames, more than the limit of {MAX_VIDEO_FRAMES}")
     if suffix == ".gif":
         if fps > 25: warnings.warn(f"GIF frame delays are in 1/100 s and browsers slow down fast GIFs: rendering at 25 fps instead of {fps}"); fps = 25.0
         if music is not None: warnings.warn(f"{out.name}: GIF has no sound; the music is not included")
@@ -550,7 +605,7 @@ def animate(dance, music=None, out: str | os.PathLike = "dance.mp4", *, fps: flo
         bt = _beat_times(beats, music, music_offset)
         stage = _Stage(ds, fps_out=fps, size=size, camera=camera, titles=titles, beats=bt, trail=trail,
                        follow=follow, meshes=meshes, ncols=ncols, time_label=clock)
-        return _write(stage, out, mpath, music_offset, quality, progress)
+        return _write(stage, out, mpath, music_offset, quality, progress, overwrite=overwrite)
 
 def side_by_side(dances: Sequence, music=None, out: str | os.PathLike = "comparison.mp4", titles: Sequence[str] | None = None, **kwargs) -> Path:
     "Render two or more dances next to each other, time-synchronised, with the same camera and scale; see `animate` for the options."
@@ -652,11 +707,15 @@ def _euler(R: np.ndarray, order: str) -> np.ndarray:
         e = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler(order.upper(), degrees=False).reshape(T, J, 3)
     return np.degrees(np.unwrap(e, axis=0))
 
-def to_bvh(dance, path: str | os.PathLike, order: str = "ZXY", scale: float = 1.0, fps: float | None = None) -> Path:
+def to_bvh(dance, path: str | os.PathLike, order: str = "ZXY", scale: float = 1.0, fps: float | None = None,
+           overwrite: bool = True) -> Path:
     """Write a dance with rotations (`poses (T, 24, 3)` axis-angle and `trans (T, 3)`, from a dict, object or `.npz`)
     as a BVH file: the SMPL hierarchy with `SMPL_OFFSETS`, Euler channels in `order` (default ZXY: `R = Rz Rx Ry`),
-    degrees, positions in metres times `scale`, frame time `1/fps`. Returns the path."""
+    degrees, positions in metres times `scale`, frame time `1/fps`. Written whole or not at all; an existing file is
+    replaced only with `overwrite` (FileExistsError otherwise). Returns the path."""
+    if not isinstance(order, str): raise TypeError(f"order: expected a string such as 'ZXY', got {type(order).__name__}")
     order = order.upper()
+    scale = check_number("scale", scale, 0, 1e6, lo_open=True)
     if sorted(order) != ["X", "Y", "Z"]: raise ValueError(f"order {order!r}: expected a permutation of XYZ such as 'ZXY'")
     d = as_dance(dance, fps)
     if "poses" not in d:
@@ -683,11 +742,11 @@ def to_bvh(dance, path: str | os.PathLike, order: str = "ZXY", scale: float = 1.
     T = len(ang)
     lines += ["MOTION", f"Frames: {T}", f"Frame Time: {1.0 / d['fps']:.8f}"]
     motion = np.concatenate([d["trans"].astype(np.float64) * scale, ang[:, dfs].reshape(T, -1)], 1)   # (T, 3 + 72)
+    if not np.isfinite(motion).all(): raise ValueError(f"{path}: the BVH motion would hold NaN or inf; nothing written")
     body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in motion)
-    path = Path(path); path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(lines) + "\n" + body + "\n")
-    os.replace(tmp, path)
+    path = Path(path)
+    with atomic_path(path, overwrite=overwrite) as tmp:
+        tmp.write_text("\n".join(lines) + "\n" + body + "\n")
     return path
 
 # %% ../nbs/11_visualize.ipynb #b3ec43d5
@@ -697,48 +756,122 @@ def _axis_rot(axis: str, deg: np.ndarray) -> np.ndarray:
     m = {"X": [l, o, o, o, c, -s, o, s, c], "Y": [c, o, s, o, l, o, -s, o, c], "Z": [c, -s, o, s, c, o, o, o, l]}[axis]
     return np.stack(m, -1).reshape(*a.shape, 3, 3)
 
+MAX_BVH_BYTES = 256 << 20        # an hour of 24-joint motion at 60 fps is about 160 MB of text
+MAX_BVH_JOINTS = 1024            # SMPL has 24 joints, rigs with fingers a few hundred
+MAX_BVH_JOINT_FRAMES = 4_000_000 # frames x joints; forward kinematics keeps ~200 bytes each (800 MB at the limit,
+                                 # 46 minutes of a 24-joint dance at 60 fps)
+_CHANNEL_NAMES = {f"{a}{k}" for a in "XYZ" for k in ("position", "rotation")}
+
+def _bvh_hierarchy(path: Path, tok: list) -> tuple[list, list, list, list]:
+    "Parse the HIERARCHY tokens `[(token, line)]` into names, parents, offsets and channels; ValueError naming the line."
+    pos = 0
+    def take(what: str):
+        nonlocal pos
+        if pos >= len(tok):
+            raise ValueError(f"{path}: line {tok[-1][1] if tok else 1}: the hierarchy ends before {what} (is MOTION missing?)")
+        pos += 1; return tok[pos - 1]
+    def number(what: str, ln: int) -> float:
+        t, l = take(what)
+        try: v = float(t)
+        except ValueError: raise ValueError(f"{path}: line {l}: {what} must be a number, got {t[:40]!r}") from None
+        if not math.isfinite(v) or abs(v) > MAX_ABS_VALUE: raise ValueError(f"{path}: line {l}: {what} must be a finite number within +-{MAX_ABS_VALUE:g}, got {t[:40]!r}")
+        return v
+    t, ln = take("HIERARCHY")
+    if t.upper() != "HIERARCHY": raise ValueError(f"{path}: not a BVH file (does not start with HIERARCHY)")
+    names, parents, offsets, channels, stack = [], [], [], [], []
+    while pos < len(tok):
+        t, ln = take("a joint")
+        if t in ("ROOT", "JOINT"):
+            if (t == "ROOT") != (not stack): raise ValueError(f"{path}: line {ln}: {t} {'inside a joint' if stack else 'outside any ROOT'}")
+            if len(names) >= MAX_BVH_JOINTS: raise ValueError(f"{path}: line {ln}: more than {MAX_BVH_JOINTS} joints")
+            names.append(take("the joint's name")[0]); parents.append(stack[-1] if stack else -1); channels.append([]); offsets.append(np.zeros(3))
+            if take("'{'")[0] != "{": raise ValueError(f"{path}: line {ln}: expected '{{' after {t} {names[-1]}")
+            stack.append(len(names) - 1)
+        elif t == "End":
+            if not stack: raise ValueError(f"{path}: line {ln}: End Site outside any joint")
+            take("Site")
+            if take("'{'")[0] != "{": raise ValueError(f"{path}: line {ln}: expected '{{' after End Site")
+            depth = 1
+            while depth:                   # skip the end site's block
+                s = take("'}'")[0]; depth += s == "{"; depth -= s == "}"
+        elif t == "OFFSET":
+            if not stack: raise ValueError(f"{path}: line {ln}: OFFSET outside any joint")
+            offsets[stack[-1]] = np.array([number("OFFSET", ln) for _ in range(3)])
+        elif t == "CHANNELS":
+            if not stack: raise ValueError(f"{path}: line {ln}: CHANNELS outside any joint")
+            n, _ = take("the channel count")
+            if not n.isdigit() or int(n) > 6: raise ValueError(f"{path}: line {ln}: CHANNELS count must be 0 to 6, got {n[:20]!r}")
+            chs = [take("a channel name")[0] for _ in range(int(n))]
+            bad = [c for c in chs if c[:1].upper() + c[1:].lower() not in _CHANNEL_NAMES]
+            if bad: raise ValueError(f"{path}: line {ln}: unknown channel {bad[0][:40]!r} of joint {names[stack[-1]]}; expected Xposition ... Zrotation")
+            channels[stack[-1]] = chs
+        elif t == "}":
+            if not stack: raise ValueError(f"{path}: line {ln}: unbalanced braces in the hierarchy")
+            stack.pop()
+        else: raise ValueError(f"{path}: line {ln}: unexpected token {t[:40]!r} in the hierarchy")
+    if stack: raise ValueError(f"{path}: unbalanced braces in the hierarchy")
+    if not names: raise ValueError(f"{path}: the hierarchy has no joints")
+    return names, parents, offsets, channels
+
+def _bvh_motion(path: Path, lines: list, start: int, C: int, J: int) -> tuple[np.ndarray, float]:
+    "Parse the MOTION section from line index `start` (after MOTION): `(motion (T, C), frame_time)`, checked before allocating."
+    rows = [(i + 1, l) for i, l in enumerate(lines[start:], start) if l.strip()]
+    def header(k: int, words: int, label: str) -> str:
+        if k >= len(rows) or rows[k][1].split()[:words] != label.split():
+            ln = rows[k][0] if k < len(rows) else len(lines)
+            raise ValueError(f"{path}: line {ln}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')")
+        rest = rows[k][1].split()[words:]
+        if len(rest) != 1: raise ValueError(f"{path}: line {rows[k][0]}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')")
+        return rest[0]
+    n, dt = header(0, 1, "Frames:"), header(1, 2, "Frame Time:")
+    if not n.isdigit() or int(n) < 1: raise ValueError(f"{path}: line {rows[0][0]}: Frames must be a positive integer, got {n[:40]!r}")
+    T = int(n)
+    try: frame_time = float(dt)
+    except ValueError: frame_time = float("nan")
+    if not (math.isfinite(frame_time) and 1.0 / MAX_FPS <= frame_time <= 3600):
+        raise ValueError(f"{path}: line {rows[1][0]}: Frame Time must be a number of seconds in [{1 / MAX_FPS:g}, 3600], got {dt[:40]!r}")
+    data = rows[2:]
+    if len(data) < T: raise ValueError(f"{path}: truncated: the header declares {T} frames, the file holds {len(data)} lines of motion")
+    if len(data) > T: raise ValueError(f"{path}: line {data[T][0]}: more lines of motion than the {T} frames the header declares")
+    if T * J > MAX_BVH_JOINT_FRAMES: raise ValueError(f"{path}: {T} frames x {J} joints, more than the limit of {MAX_BVH_JOINT_FRAMES}")
+    for ln, l in data:
+        k = len(l.split())
+        if k != C: raise ValueError(f"{path}: line {ln}: {k} motion values, expected {C} (one per channel)")
+    try: motion = np.array(" ".join(l for _, l in data).split(), dtype=np.float64).reshape(T, C)
+    except ValueError:
+        for ln, l in data:
+            try: [float(v) for v in l.split()]
+            except ValueError: raise ValueError(f"{path}: line {ln}: motion values must be numbers, got {l.strip()[:60]!r}") from None
+        raise
+    bad = ~np.isfinite(motion) | (np.abs(np.nan_to_num(motion, nan=0.0)) > MAX_ABS_VALUE)
+    if bad.any():
+        raise ValueError(f"{path}: line {data[int(np.argwhere(bad)[0, 0])][0]}: motion values must be finite numbers within +-{MAX_ABS_VALUE:g}")
+    return motion, frame_time
+
 def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> dict:
     """Parse a BVH file and run its forward kinematics. Returns `names`, `parents`, `offsets (J, 3)`, `channels`,
     `fps`, `motion (T, C)`, `rotations (T, J, 3, 3)` (local), `trans (T, 3)` and `joints (T, J, 3)` (positions divided
-    by `scale`); for the 24 SMPL joint names, in SMPL order with `poses (T, 24, 3)` axis-angle as well."""
+    by `scale`); for the 24 SMPL joint names, in SMPL order with `poses (T, 24, 3)` axis-angle as well. Sizes are
+    checked before anything is allocated; a malformed file is a ValueError naming the file and the line."""
     path = Path(path)
+    scale = check_number("scale", scale, 0, 1e6, lo_open=True)
+    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a BVH file")
     if not path.exists(): raise FileNotFoundError(f"{path}: no such BVH file")
-    tok = path.read_text().split(); pos = 0
-    def take():
-        nonlocal pos
-        if pos >= len(tok): raise ValueError(f"{path}: unexpected end of file in the hierarchy")
-        pos += 1; return tok[pos - 1]
-    if take().upper() != "HIERARCHY": raise ValueError(f"{path}: not a BVH file (does not start with HIERARCHY)")
-    names, parents, offsets, channels, stack = [], [], [], [], []
-    while True:
-        t = take()
-        if t in ("ROOT", "JOINT"):
-            names.append(take()); parents.append(stack[-1] if stack else -1); channels.append([]); offsets.append(np.zeros(3))
-            if take() != "{": raise ValueError(f"{path}: expected '{{' after {t} {names[-1]}")
-            stack.append(len(names) - 1)
-        elif t == "End":
-            take(); depth = 0
-            while True:                    # skip the end site's block
-                s = take(); depth += s == "{"; depth -= s == "}"
-                if depth == 0: break
-        elif t == "OFFSET": offsets[stack[-1]] = np.array([float(take()) for _ in range(3)])
-        elif t == "CHANNELS": channels[stack[-1]] = [take() for _ in range(int(take()))]
-        elif t == "}":
-            stack.pop()
-        elif t == "MOTION": break
-        else: raise ValueError(f"{path}: unexpected token {t!r} in the hierarchy")
-    if stack: raise ValueError(f"{path}: unbalanced braces in the hierarchy")
-    try:
-        if take() != "Frames:": raise ValueError
-        T = int(take())
-        if (take(), take()) != ("Frame", "Time:"): raise ValueError
-        frame_time = float(take())
-    except ValueError: raise ValueError(f"{path}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')") from None
-    C = sum(len(c) for c in channels)
-    vals = np.array(tok[pos:pos + T * C], dtype=np.float64)
-    if vals.size != T * C: raise ValueError(f"{path}: {vals.size} motion values, expected {T} frames x {C} channels")
-    motion = vals.reshape(T, C)
-    J = len(names); offsets = np.stack(offsets)
+    size = path.stat().st_size
+    if size > MAX_BVH_BYTES: raise ValueError(f"{path}: {size / 2**20:.0f} MiB, over the limit of {MAX_BVH_BYTES >> 20} MiB for a BVH file")
+    try: text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e: raise ValueError(f"{path}: not a BVH file (not text: {e.reason} at byte {e.start})") from None
+    lines = text.splitlines()
+    m = next((i for i, l in enumerate(lines) if l.split()[:1] == ["MOTION"]), None)
+    tok = [(t, i + 1) for i, l in enumerate(lines[:len(lines) if m is None else m]) for t in l.split()]
+    if tok and tok[0][0].upper() != "HIERARCHY": raise ValueError(f"{path}: not a BVH file (does not start with HIERARCHY)")
+    if m is None: raise ValueError(f"{path}: no MOTION section")
+    if len(lines[m].split()) != 1: raise ValueError(f"{path}: line {m + 1}: expected MOTION alone on its line")
+    names, parents, offsets, channels = _bvh_hierarchy(path, tok)
+    C, J = sum(len(c) for c in channels), len(names)
+    if C == 0: raise ValueError(f"{path}: the hierarchy declares no channels, so there is no motion")
+    motion, frame_time = _bvh_motion(path, lines, m + 1, C, J)
+    T = len(motion); offsets = np.stack(offsets)
     rot = np.tile(np.eye(3), (T, J, 1, 1)); loc = np.tile(offsets[None], (T, 1, 1))
     col = 0
     for j, chs in enumerate(channels):
@@ -746,13 +879,14 @@ def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> dict:
             v = motion[:, col]; col += 1
             axis, kind = ch[0].upper(), ch[1:].lower()
             if kind == "rotation": rot[:, j] = rot[:, j] @ _axis_rot(axis, v)
-            elif kind == "position": loc[:, j, "XYZ".index(axis)] = v if parents[j] < 0 else offsets[j, "XYZ".index(axis)] + v
-            else: raise ValueError(f"{path}: unknown channel {ch!r} of joint {names[j]}")
+            else: loc[:, j, "XYZ".index(axis)] = v if parents[j] < 0 else offsets[j, "XYZ".index(axis)] + v
     G = np.empty_like(rot); P = np.empty_like(loc)
     for j, p in enumerate(parents):
         if p < 0: G[:, j], P[:, j] = rot[:, j], loc[:, j]
         else:
             G[:, j] = G[:, p] @ rot[:, j]; P[:, j] = P[:, p] + (G[:, p] @ loc[:, j, :, None])[..., 0]
+    if not np.isfinite(P).all() or np.abs(P).max() / scale > MAX_ABS_VALUE:
+        raise ValueError(f"{path}: joint positions beyond +-{MAX_ABS_VALUE:g} m after forward kinematics")
     out = dict(names=names, parents=parents, offsets=offsets / scale, channels=channels, fps=1.0 / frame_time,
                motion=motion, rotations=rot, trans=P[:, 0] / scale, joints=(P / scale).astype(np.float32), name=path.stem)
     if sorted(names) == sorted(JOINT_NAMES):
@@ -762,42 +896,47 @@ def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> dict:
                    poses=matrix_to_axis_angle(torch.from_numpy(rot[:, idx])).numpy().astype(np.float32))
     return out
 
+
 # %% ../nbs/11_visualize.ipynb #00b8c610
 _FIGURES = (".png", ".pdf", ".svg", ".jpg")
 
-def _savefig(fig, out: Path) -> Path:
-    "Save a matplotlib figure atomically and close it."
+def save_figure(fig, out, dpi: float = 150, overwrite: bool = True) -> Path:
+    "Save a matplotlib figure to `out` (.png/.pdf/.svg/.jpg) whole or not at all, and close it; an existing file is replaced only with `overwrite`."
     import matplotlib.pyplot as plt
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent); os.close(fd); _as_new_file(tmp)
-    try: fig.savefig(tmp, dpi=150); os.replace(tmp, out)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp): os.remove(tmp)
+    out = Path(out)
+    try:
+        if out.suffix.lower() not in _FIGURES: raise ValueError(f"{out}: unsupported figure type {out.suffix!r}; use {', '.join(_FIGURES)}")
+        dpi = check_number("dpi", dpi, 10, 1200)
+        with atomic_path(out, overwrite=overwrite) as tmp: fig.savefig(tmp, dpi=dpi)
+    finally: plt.close(fig)
     return out
 
 def render(dance_path, music: str | os.PathLike | None = None, out: str | os.PathLike = "video.mp4",
            side_by_side: Sequence | None = None, fps: float = 60, titles: Sequence[str] | None = None,
            size=(640, 480), beats: bool = False, camera: Camera | None = None, follow: bool = False,
            smpl_dir: str | os.PathLike | None = None, music_offset: float = 0.0, n: int = 6,
-           progress: bool = True) -> Path:
+           progress: bool = True, overwrite: bool = True) -> Path:
     """Render `dance_path` (a dance file .npz/.bvh/AIST++ .pkl, or any dance `as_dance` takes) to `out`, by suffix:
     a video (.mp4/.mov/.mkv/.gif), a strip of `n` poses (.png/.pdf/.svg/.jpg), or .bvh. `side_by_side`: more dances
     (files or objects) as panels to the right (rows of a strip), time-synchronised. `music`: audio muxed into the
     video (default: the music path stored in the first dance, if that file exists). `fps`: output frame rate.
-    `titles`: one per panel (default: file names). `beats=True` flashes the floor on the music's beats. Returns `out`."""
+    `titles`: one per panel (default: file names). `beats=True` flashes the floor on the music's beats. The output is
+    written whole or not at all; an existing file is replaced only with `overwrite`. Returns `out`."""
+    out = Path(out); suffix = out.suffix.lower()
+    if suffix not in (".bvh",) + _FIGURES + _VIDEO + (".gif",):
+        raise ValueError(f"{out}: unsupported output type {suffix!r}; use .mp4, .mov, .mkv, .gif, .png, .pdf, .svg, .jpg or .bvh")
+    refuse_existing(out, overwrite, "pass overwrite=True to replace it")
     srcs = [dance_path] + list(side_by_side or [])
     ds = [as_dance(p) for p in srcs]
-    out = Path(out); suffix = out.suffix.lower()
     if titles is None and len(ds) > 1:
         titles = [Path(p).stem if isinstance(p, (str, os.PathLike)) else (d["name"] or f"dance {k + 1}") for k, (p, d) in enumerate(zip(srcs, ds))]
     if suffix == ".bvh":
         if len(ds) > 1: raise ValueError(f"{out}: a BVH file holds one dance; drop side_by_side")
-        return to_bvh(ds[0], out)
+        return to_bvh(ds[0], out, overwrite=overwrite)
     if suffix in _FIGURES:
-        return _savefig(plot_strip(ds, n=n, camera=camera, titles=titles), out)
+        return save_figure(plot_strip(ds, n=n, camera=camera, titles=titles), out, overwrite=overwrite)
     if music is None and ds[0]["music"] is not None:
         if Path(ds[0]["music"]).exists(): music = ds[0]["music"]
         else: warnings.warn(f"{ds[0]['name'] or 'dance'}: its music {ds[0]['music']} does not exist; rendering without sound")
     return animate(ds, music, out, fps=fps, size=size, titles=titles, beats=beats or None, camera=camera,
-                   follow=follow, smpl_dir=smpl_dir, music_offset=music_offset, progress=progress)
+                   follow=follow, smpl_dir=smpl_dir, music_offset=music_offset, progress=progress, overwrite=overwrite)

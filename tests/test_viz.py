@@ -65,7 +65,7 @@ def test_as_dance_accepts_every_form(dance, tmp_path):
     ({"poses": np.zeros((5, 24, 3)), "trans": np.zeros((4, 3))}, r"expected \(5, 3\)"),
     ({"joints": np.full((5, 24, 3), np.nan)}, "NaN"),
     ({"fps": 60}, "nothing to draw"),
-    ({"joints": np.zeros((5, 24, 3)), "fps": 0}, "fps must be positive"),
+    ({"joints": np.zeros((5, 24, 3)), "fps": 0}, "fps must be a finite number in"),
 ])
 def test_as_dance_rejects_bad_input(bad, match):
     with pytest.raises(ValueError, match=match):
@@ -161,7 +161,7 @@ def test_animate_rejects_bad_requests(dance, tmp_path):
 
 def test_failed_mux_leaves_no_file(dance, tmp_path):
     bad = tmp_path / "bad.wav"; bad.write_bytes(b"this is not audio")
-    with pytest.raises(RuntimeError, match="could not add the music"):
+    with pytest.raises(ValueError, match="bad.wav: ffmpeg could not add the music"):
         viz.animate(dance, music=bad, out=tmp_path / "d.mp4", size=(64, 64), progress=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.wav"]
 
@@ -321,7 +321,7 @@ def test_bvh_errors(dance, tmp_path):
         viz.to_bvh(dance, tmp_path / "x.bvh", order="XXY")
     good = viz.to_bvh(dance, tmp_path / "ok.bvh").read_text()
     (tmp_path / "cut.bvh").write_text(good[: len(good) // 2])
-    with pytest.raises(ValueError, match="motion values, expected"):
+    with pytest.raises(ValueError, match="truncated: the header declares"):
         viz.read_bvh(tmp_path / "cut.bvh")
     (tmp_path / "not.bvh").write_text("hello")
     with pytest.raises(ValueError, match="not a BVH file"):
