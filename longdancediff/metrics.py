@@ -504,8 +504,8 @@ FREEZE_POSE_MM = 0.3      # tau_pose: mean root-relative joint change, mm per fr
 FREEZE_TRANS_MM = 0.3     # tau_trans: root change, mm per frame
 MAX_FREEZE_MM = 1e4       # 10 m per frame: far above any motion, so larger thresholds only mean a mistake
 
-def _freeze_thresholds(pose_mm, trans_mm) -> tuple[float, float]:
-    return (check_number("pose_mm", pose_mm, 0, MAX_FREEZE_MM), check_number("trans_mm", trans_mm, 0, MAX_FREEZE_MM))
+def _freeze_thresholds(pose_mm, trans_mm, names=("pose_mm", "trans_mm")) -> tuple[float, float]:
+    return (check_number(names[0], pose_mm, 0, MAX_FREEZE_MM), check_number(names[1], trans_mm, 0, MAX_FREEZE_MM))
 
 def freeze_stats(joints, window: int = FREEZE_WINDOW, smooth: float = FREEZE_SMOOTH) -> tuple[np.ndarray, np.ndarray]:
     "Per 60-frame sub-sequence of `(T, 24, 3)`: mean pose change and mean root change in mm per frame, two arrays `(T // window,)`."
@@ -690,7 +690,7 @@ def _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pos
     "Every numeric option of `evaluate` checked (finite, in range) before any work; returns them validated."
     if accel not in ("reference", "corrected"): raise ValueError(f"accel={accel!r}: use 'reference' or 'corrected'")
     if ba_average not in ("music", "motion"): raise ValueError(f"ba_average={ba_average!r}: use 'music' or 'motion'")
-    pose_mm, trans_mm = _freeze_thresholds(freeze_pose_mm, freeze_trans_mm)
+    pose_mm, trans_mm = _freeze_thresholds(freeze_pose_mm, freeze_trans_mm, ("freeze_pose_mm", "freeze_trans_mm"))
     return dict(seconds=check_number("seconds", seconds, 0, MAX_EVAL_SECONDS, lo_open=True),
                 n_frames=None if n_frames is None else check_number("n_frames", n_frames, 1, int(MAX_EVAL_SECONDS * MAX_FPS), integer=True),
                 fps=_fps(fps), accel=accel, chunk=None if chunk is None else check_number("chunk", chunk, 1, integer=True),

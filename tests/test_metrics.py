@@ -413,3 +413,314 @@ def test_audio_music_through_the_music_module(tmp_path):
         warnings.simplefilter("ignore")
         res = M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "music", n_frames=240, verbose=False)
     assert 0.0 <= res["generated"]["BeatAlign"] <= 1.0
+
+
+# ---------------------------------------------------------------- hostile input: options
+J = random_walk(240, 11)
+FEATS = np.random.default_rng(0).normal(size=(6, 5))
+
+BAD_OPTIONS = [
+    ("fps", lambda v: M.kinetic_features(J, fps=v), [np.nan, np.inf, 0.0, -60.0, 1e9]),
+    ("window", lambda v: M.kinetic_features(J, window=v), [-1, 1.5, np.nan, 10**6]),
+    ("norm_eps", lambda v: M.fid(FEATS, FEATS + 1, norm_eps=v), [np.nan, np.inf, 0.0, -1e-10]),
+    ("norm_eps", lambda v: M.diversity(FEATS, FEATS, norm_eps=v), [np.nan, 0.0]),
+    ("eps", lambda v: M.frechet_distance(FEATS, FEATS, eps=v), [np.nan, np.inf, 0.0]),
+    ("sigma", lambda v: M.beat_align(J, beats(240), sigma=v), [np.nan, np.inf, 0.0, -3.0]),
+    ("sigma", lambda v: M.motion_beats(J, sigma=v), [np.nan, np.inf, -1.0, 1e9]),
+    ("beat_column", lambda v: M.beat_align(J, beats(240), beat_column=v), [-1, 2.5, np.nan]),
+    ("pose_mm", lambda v: M.freezing_rate(J, pose_mm=v), [np.nan, np.inf, -0.1]),
+    ("trans_mm", lambda v: M.freezing_rate(J, trans_mm=v), [np.nan, -1.0]),
+    ("smooth", lambda v: M.freezing_rate(J, smooth=v), [np.nan, np.inf, -1.0, 1e9]),
+    ("window", lambda v: M.freezing_rate(J, window=v), [1, 0, 2.5, np.nan]),
+    ("fps", lambda v: M.pfc(J, fps=v), [np.nan, 0.0]),
+    ("height_tol", lambda v: M.foot_sliding(J, height_tol=v), [np.nan, -0.1, 1e9]),
+    ("floor", lambda v: M.foot_sliding(J, floor=v), [np.nan, np.inf]),
+    ("chunk", lambda v: M.boundary_jerk(J, v), [0, -20, 2.5, np.nan]),
+    ("offset", lambda v: M.boundary_jerk(J, 20, v), [-1, 0.5]),
+    ("fps", lambda v: M.boundary_jerk(J, 20, fps=v), [np.inf, 0.0]),
+]
+
+
+@pytest.mark.parametrize("name,call,values", BAD_OPTIONS, ids=[f"{n}-{i}" for i, (n, _, _) in enumerate(BAD_OPTIONS)])
+def test_bad_numeric_options_are_refused_by_name(name, call, values):
+    for v in values:
+        with pytest.raises(ValueError, match=f"^{name} must be"):
+            call(v)
+
+
+@pytest.mark.parametrize("option,value", [("seconds", np.nan), ("seconds", np.inf), ("seconds", 0.0), ("seconds", -5.0),
+                                          ("fps", np.nan), ("fps", 0), ("norm_eps", 0.0), ("norm_eps", np.inf),
+                                          ("freeze_smooth", 1e12), ("freeze_pose_mm", np.nan), ("freeze_trans_mm", -1),
+                                          ("chunk", 0), ("chunk_offset", -3), ("n_frames", 0), ("n_frames", 1.5)])
+def test_evaluate_checks_options_before_any_work(option, value, tmp_path):
+    # the dances are not even valid: the option is refused first, and nothing is read from disk
+    with pytest.raises(ValueError, match=f"^{option} must be"):
+        M.evaluate(None, None, **{option: value})
+    with pytest.raises(ValueError, match=f"^{option} must be"):
+        M.evaluate_dirs(tmp_path / "missing", tmp_path / "missing", verbose=False, **{option: value})
+
+
+def test_evaluate_refuses_bad_choices_and_names():
+    d = [M.procedural_dance("dance", 120, seed=s) for s in range(2)]
+    with pytest.raises(ValueError, match="ba_average='fact'"):
+        M.evaluate(d, d, ba_average="fact")
+    with pytest.raises(ValueError, match="pred_names: 1 names for 2 dances"):
+        M.evaluate(d, d, n_frames=120, pred_names=["a"])
+    with pytest.raises(TypeError, match="generated dances: expected a list of dances"):
+        M.evaluate(5, d, n_frames=120)
+
+
+@pytest.mark.parametrize("argv", [["--seconds", "nan"], ["--seconds", "inf"], ["--seconds", "0"], ["--fps", "-60"],
+                                  ["--fps", "1e9"], ["--norm-eps", "0"], ["--chunk", "0"], ["--chunk", "2.5"],
+                                  ["--n-frames", "-1"], ["--freeze-smooth", "1e9"], ["--freeze-pose-mm", "nan"]])
+def test_evaluate_args_refuse_bad_numbers_with_exit_2(argv, capsys):
+    p = M.add_evaluate_args(argparse.ArgumentParser(prog="evaluate"))
+    with pytest.raises(SystemExit) as e:
+        p.parse_args(["--pred", "p", "--gt", "g", *argv])
+    assert e.value.code == 2
+    assert argv[0] in capsys.readouterr().err
+
+
+def test_evaluate_args_overwrite_flag():
+    p = M.add_evaluate_args(argparse.ArgumentParser())
+    assert p.parse_args(["--pred", "p", "--gt", "g"]).overwrite is False
+    assert p.parse_args(["--pred", "p", "--gt", "g", "--overwrite"]).overwrite is True
+    q = argparse.ArgumentParser(); q.add_argument("--overwrite", action="store_true")
+    M.add_evaluate_args(q)                                       # a parser that already has --overwrite keeps its own
+
+
+# ---------------------------------------------------------------- hostile input: arrays of any kind
+def test_metrics_accept_numpy_and_torch_of_any_float_dtype():
+    j = M.prepare_dance(M.procedural_dance("dance", 240, seed=4), None)
+    ref_k, ref_g = M.kinetic_features(j), M.geometric_features(j)
+    ref_b = M.beat_align(j, beats(240))
+    for x in (j.astype(np.float16), j.astype(np.float32), torch.from_numpy(j), torch.from_numpy(j).float(),
+              torch.from_numpy(j).half(), torch.from_numpy(j).bfloat16()):
+        tol = 0.05 if x.dtype in (np.float16, torch.float16, torch.bfloat16) else 1e-5
+        np.testing.assert_allclose(M.kinetic_features(x), ref_k, rtol=tol, atol=tol * ref_k.max())
+        assert M.geometric_features(x).shape == ref_g.shape
+        assert np.isfinite(M.beat_align(x, beats(240))) and np.isfinite(M.freezing_rate(x)) and np.isfinite(M.pfc(x))
+        assert M.as_joints(x).dtype == np.float64
+    assert M.beat_align(torch.from_numpy(j), torch.from_numpy(beats(240))) == ref_b
+    f = torch.from_numpy(FEATS)
+    assert M.fid(f.half(), f.bfloat16()) == pytest.approx(M.fid(FEATS, FEATS), abs=0.1)
+    assert M.diversity(f.float(), f) == pytest.approx(M.diversity(FEATS, FEATS), rel=1e-5)
+
+
+@pytest.mark.parametrize("bad,err,match", [
+    (np.array([["a"] * 3] * 24), TypeError, "dtype <U1"),
+    (np.zeros((10, 24, 3), dtype=object), TypeError, "dtype object"),
+    (torch.zeros(10, 24, 3, dtype=torch.complex64), TypeError, "complex64"),
+    ("dance.npz", TypeError, "dtype <U9"),
+    ([[1, 2], [3]], TypeError, "not a rectangular array"),
+    (np.zeros((10, 23, 3)), ValueError, r"shape \(10, 23, 3\)"),
+    (np.full((10, 24, 3), 1e7), ValueError, r"within \+-1e\+06 m"),
+])
+def test_as_joints_refuses_what_is_not_joint_positions(bad, err, match):
+    with pytest.raises(err, match=match):
+        M.as_joints(bad, "x")
+    with pytest.raises((err, ValueError)):
+        M.kinetic_features(bad)
+
+
+def test_features_refuse_bad_sets():
+    with pytest.raises(TypeError, match="generated features: expected features"):
+        M.fid(np.array([["a", "b"], ["c", "d"]]), FEATS)
+    with pytest.raises(ValueError, match="feature sizes differ"):
+        M.diversity(FEATS, FEATS[:, :3])
+    with pytest.raises(ValueError, match="features contain NaN"):
+        M.fid(np.where(FEATS > 1, np.nan, FEATS), FEATS)
+    with pytest.raises(ValueError, match="more than the limit of 4096"):
+        M.fid(np.zeros((2, 5000)), np.zeros((2, 5000)))
+    with pytest.raises(ValueError, match="within"):
+        M.diversity(np.full((3, 2), 1e200))
+
+
+# ---------------------------------------------------------------- hostile input: degenerate cases give defined values
+def test_degenerate_dances_give_defined_values():
+    still = np.broadcast_to(rest_joints(), (240, 24, 3)).astype(np.float64)
+    assert (M.kinetic_features(still, accel="corrected") == 0).all()
+    assert np.isfinite(M.kinetic_features(still)).all()         # the reference's precedence slip sees motion in stillness
+    assert np.isfinite(M.geometric_features(still)).all()
+    assert M.beat_align(still, beats(240)) == 0.0               # never pauses, never moves: no kinematic beat
+    assert M.freezing_rate(still) == 1.0
+    assert M.pfc(still) == 0.0 and M.foot_sliding(still) == 0.0
+    assert M.boundary_jerk(still, 20) == 1.0 == M.boundary_jerk_loop(still, 20)   # no jerk anywhere: seamless
+    spike = np.zeros((240, 24, 3)); spike[20:] = 1.0            # jerk only at the one boundary, exactly none inside
+    with pytest.raises(ValueError, match="ratio is unbounded"):
+        M.boundary_jerk(spike, 20, 20)
+    for f, n in ((M.kinetic_features, 3), (M.geometric_features, 2), (M.pfc, 3), (M.foot_sliding, 2), (M.freezing_rate, 60)):
+        with pytest.raises(ValueError, match=f"at least {n}"):
+            f(still[:1])
+
+
+def test_degenerate_feature_sets_give_defined_values():
+    a = np.random.default_rng(1).normal(size=(2, 72))
+    two = np.stack([a[0], a[0]])                                # two identical dances
+    assert M.fid(two, two) == 0.0 and M.diversity(two) == 0.0 and M.diversity(two, two) == 0.0
+    assert M.fid(a, a) == 0.0                                   # rounding below zero is reported as 0
+    few = np.random.default_rng(2).normal(size=(3, 72)), np.random.default_rng(3).normal(size=(4, 72))
+    d = M.fid(*few)                                              # fewer dances than feature dimensions
+    assert np.isfinite(d) and d >= 0
+    with pytest.raises(ValueError, match="at least 2 dances"):
+        M.fid(a[:1], a)
+
+
+def test_music_edge_cases():
+    with pytest.raises(ValueError, match="no music beats"):
+        M.beat_align(J, np.zeros((0, 438)))                     # zero-length music
+    m = beats(240); m[5, M.BEAT_COLUMN] = np.nan
+    with pytest.raises(ValueError, match="beat column 53 holds NaN"):
+        M.beat_align(J, m)
+    with pytest.raises(ValueError, match="must be >= 0"):
+        M.music_beats(np.array([-5, 10]))
+    with pytest.raises(TypeError, match="music: expected"):
+        M.music_beats(np.array(["x", "y"]))
+    assert list(M.music_beats(torch.tensor([3, 1, 3]))) == [1, 3]
+
+
+# ---------------------------------------------------------------- hostile input: files
+def _npy_header(path, shape, descr="<f8", data=b""):
+    with open(path, "wb") as fh:
+        np.lib.format.write_array_header_1_0(fh, {"descr": descr, "fortran_order": False, "shape": shape})
+        fh.write(data)
+    return path
+
+
+def test_load_dance_crafted_arrays(tmp_path):
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        M.load_dance(tmp_path)
+    (tmp_path / "dir.npz").mkdir()
+    with pytest.raises(IsADirectoryError, match="dir.npz: is a directory"):
+        M.load_dance(tmp_path / "dir.npz")
+    with pytest.raises(ValueError, match="huge.npy: declares shape .* over the limit"):
+        M.load_dance(_npy_header(tmp_path / "huge.npy", (10**9, 24, 3)))
+    with pytest.raises(ValueError, match="short.npy: truncated"):
+        M.load_dance(_npy_header(tmp_path / "short.npy", (100, 24, 3), data=b"\0" * 800))
+    np.save(tmp_path / "f16.npy", M.procedural_dance("dance", 100).astype(np.float16))
+    assert M.load_dance(tmp_path / "f16.npy").shape == (100, 24, 3)
+    with pytest.raises(ValueError, match="fps"):
+        M.load_dance(tmp_path / "f16.npy", fps=np.nan)
+    np.savez(tmp_path / "nanfps.npz", joints=np.zeros((100, 24, 3)), fps=np.nan)
+    with pytest.raises(ValueError, match="nanfps.npz: fps"):
+        M.load_dance(tmp_path / "nanfps.npz")
+    # our own dance files carry the music path and metadata as text: they load
+    np.savez(tmp_path / "ours.npz", joints=np.zeros((100, 24, 3)), fps=60.0, music=np.str_("song.wav"), meta=np.str_("{}"))
+    assert M.load_dance(tmp_path / "ours.npz").shape == (100, 24, 3)
+    np.savez(tmp_path / "strjoints.npz", joints=np.array(["a", "b"]))
+    with pytest.raises(ValueError, match="strjoints.npz: joints"):
+        M.load_dance(tmp_path / "strjoints.npz")
+    (tmp_path / "fake.npz").write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(ValueError, match="fake.npz"):
+        M.load_dance(tmp_path / "fake.npz")
+
+
+def test_load_npz_bounds(tmp_path):
+    import zipfile
+    with zipfile.ZipFile(tmp_path / "bomb.npz", "w") as z:
+        buf = __import__("io").BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (10**10,)})
+        z.writestr("joints.npy", buf.getvalue())
+    with pytest.raises(ValueError, match="over the limit"):
+        M.load_npz(tmp_path / "bomb.npz")
+    np.savez(tmp_path / "small.npz", joints=np.zeros((100, 24, 3)))
+    with pytest.raises(ValueError, match="over the limit"):
+        M.load_npz(tmp_path / "small.npz", max_bytes=1000)
+    with zipfile.ZipFile(tmp_path / "cut.npz", "w") as z:
+        buf = __import__("io").BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (1000,)})
+        z.writestr("joints.npy", buf.getvalue() + b"\0" * 16)
+    with pytest.raises(ValueError, match=r"cut.npz\[joints\]: truncated"):
+        M.load_npz(tmp_path / "cut.npz")
+    np.savez(tmp_path / "obj.npz", x=np.array([{}], dtype=object))
+    with pytest.raises(ValueError, match=r"obj.npz\[x\]: refused"):
+        M.load_npz(tmp_path / "obj.npz")
+
+
+def test_load_dance_crafted_pickles(tmp_path):
+    class Evil:
+        def __reduce__(self): return (os.system, ("true",))
+    with open(tmp_path / "evil.pkl", "wb") as f: pickle.dump({"smpl_poses": Evil()}, f)
+    with pytest.raises(ValueError, match="^.*evil.pkl: refused"):
+        M.load_dance(tmp_path / "evil.pkl")
+    with open(tmp_path / "strs.pkl", "wb") as f:
+        pickle.dump({"smpl_poses": "x" * 72, "smpl_trans": np.zeros((1, 3)), "smpl_scaling": np.ones(1)}, f)
+    with pytest.raises(ValueError, match="strs.pkl"):
+        M.load_dance(tmp_path / "strs.pkl")
+    with open(tmp_path / "nan.pkl", "wb") as f:
+        pickle.dump({"smpl_poses": np.full((5, 72), np.nan), "smpl_trans": np.zeros((5, 3)), "smpl_scaling": np.ones(1)}, f)
+    with pytest.raises(ValueError, match="nan.pkl: poses contain NaN"):
+        M.load_dance(tmp_path / "nan.pkl")
+    (tmp_path / "trunc.pkl").write_bytes(pickle.dumps({"smpl_poses": np.zeros((5, 72))})[:20])
+    with pytest.raises(ValueError, match="trunc.pkl"):
+        M.load_dance(tmp_path / "trunc.pkl")
+
+
+def test_list_dances_and_music_refuse_bad_paths(tmp_path):
+    (tmp_path / "file.npy").write_bytes(b"x")
+    with pytest.raises(NotADirectoryError, match="file.npy: is a file"):
+        M.list_dances(tmp_path / "file.npy")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="no dance files"):
+        M.list_dances(tmp_path / "empty")
+    with pytest.raises(ValueError, match="split must be a name"):
+        M.list_dances(tmp_path / "empty", split="../../etc/passwd")
+    ds = tmp_path / "aist"; (ds / "motions").mkdir(parents=True); (ds / "splits").mkdir()
+    np.save(ds / "motions" / "a.npy", np.zeros((100, 24, 3)))
+    (ds / "splits" / "crossmodal_test.txt").write_bytes(b"\xff\xfe\x00binary")
+    with pytest.raises(ValueError, match="not a UTF-8 text list"):
+        M.list_dances(ds)
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        M.load_music(tmp_path / "empty")
+    np.save(tmp_path / "none.npy", np.zeros((0, 438)))
+    with pytest.raises(ValueError, match="none.npy: music features with no frames"):
+        M.load_music(tmp_path / "none.npy")
+    m = beats(100); m[3, 7] = np.inf; np.save(tmp_path / "inf.npy", m)
+    with pytest.raises(ValueError, match="inf.npy: music features contain NaN or inf"):
+        M.load_music(tmp_path / "inf.npy")
+    with pytest.raises(ValueError, match="over the limit"):
+        M.load_music(_npy_header(tmp_path / "big.npy", (10**8, 438)))
+    with pytest.raises(NotADirectoryError, match="is a file, not a directory of music"):
+        M.find_music(tmp_path / "a.npy", tmp_path / "file.npy")
+
+
+# ---------------------------------------------------------------- hostile input: results
+def _fake_result(**gen):
+    g = {k: 1.0 for k in M.TABLE_KEYS}; g.update(n_pred=2, n_gt=2, **gen)
+    return dict(pred_dir="pred", gt_dir="gt", music_dir=None, generated=g, ground_truth=dict(g),
+                settings=dict(n_frames=120, fps=60.0, kinetic_accel="reference", ba_average="music", chunk=None,
+                              chunk_offset=None, norm_eps=1e-10, freeze=dict(window=60, pose_mm=0.3, trans_mm=0.3, smooth=3.0)))
+
+
+def test_write_results_all_or_nothing_and_finite(tmp_path):
+    out = tmp_path / "res"
+    for bad in (np.nan, np.inf, -np.inf):
+        with pytest.raises(ValueError, match="result.generated.FID_k: the result is .*not a finite number"):
+            M.write_results(_fake_result(FID_k=bad), out)
+        assert not out.exists() or not list(out.iterdir())
+    csv_path, json_path = M.write_results(_fake_result(FootSliding=None), out)
+    assert json.loads(json_path.read_text())["generated"]["FootSliding"] is None
+    before = json_path.read_text()
+    with pytest.raises(FileExistsError, match="metrics.csv: already exists"):
+        M.write_results(_fake_result(FID_k=2.0), out, overwrite=False)
+    assert json_path.read_text() == before
+    M.write_results(_fake_result(FID_k=2.0), out)                 # the default replaces, as before
+    assert json.loads(json_path.read_text())["generated"]["FID_k"] == 2.0
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.csv", "metrics.json"]   # no temporaries left
+    (tmp_path / "plain").write_text("x")
+    with pytest.raises(NotADirectoryError, match="plain: is a file"):
+        M.write_results(_fake_result(), tmp_path / "plain")
+    with pytest.raises(TypeError, match="result: expected the dict"):
+        M.write_results([1, 2], out)
+
+
+def test_evaluate_result_is_finite_and_foot_sliding_none_without_contact(tmp_path):
+    d = [M.procedural_dance("dance", 120, seed=s).astype(np.float64) for s in range(3)]
+    res = M.evaluate(d, d, n_frames=120, chunk=20)
+    for k in ("FID_k", "FID_g", "Dist_k", "Dist_g", "Freezing", "PFC", "FootSliding", "BoundaryJerk"):
+        assert np.isfinite(res[k]), k
+    assert res["FID_k"] >= 0 and res["FID_g"] >= 0
+    write_dirs(tmp_path)
+    M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", out=tmp_path / "out", n_frames=120, verbose=False)
+    with pytest.raises(FileExistsError, match="already exists"):
+        M.evaluate_dirs(tmp_path / "missing", tmp_path / "gt", out=tmp_path / "out", n_frames=120, verbose=False, overwrite=False)
