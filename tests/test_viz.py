@@ -369,3 +369,175 @@ def test_blender_imports_our_bvh():
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "check_blender_bvh.py"
     r = subprocess.run([sys.executable, str(script), "--quick"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and "SUMMARY check_blender_bvh: PASS" in r.stdout, r.stdout[-2000:] + r.stderr[-2000:]
+
+
+# ---------------------------------------------------------------- hostile input: dance-like inputs
+def test_as_dance_accepts_numpy_and_torch_of_any_float_dtype(dance):
+    J = dance["joints"]
+    for x in (J.astype(np.float16), J.astype(np.float64), torch.from_numpy(J).half(), torch.from_numpy(J).bfloat16(),
+              torch.from_numpy(J).double(), J.tolist()):
+        d = viz.as_dance(x)
+        assert d["joints"].dtype == np.float32 and d["joints"].shape == J.shape
+        np.testing.assert_allclose(d["joints"], J, atol=0.02)
+    d = viz.as_dance({"poses": torch.from_numpy(dance["poses"]).half(), "trans": torch.from_numpy(dance["trans"]).double()})
+    np.testing.assert_allclose(d["joints"], J, atol=0.02)
+    assert viz.as_dance(J, fps=np.float32(30))["fps"] == 30.0 and viz.as_dance({"joints": J, "fps": torch.tensor(25.0)})["fps"] == 25.0
+
+
+@pytest.mark.parametrize("bad,err,match", [
+    (np.zeros((5, 24, 3), dtype=object), TypeError, "dtype object"),
+    (np.array([["a"] * 3] * 24), TypeError, "dtype <U1"),
+    (torch.zeros(5, 24, 3, dtype=torch.complex64), TypeError, "complex64"),
+    (torch.zeros(5, 24, 3, dtype=torch.bool), TypeError, "bool"),
+    (5, TypeError, "expected joint positions"),
+    ({"joints": [[1, 2], [3]]}, TypeError, "not rectangular"),
+    ({"joints": np.zeros((0, 24, 3))}, ValueError, "no frames"),
+    ({"joints": np.full((5, 24, 3), 1e9)}, ValueError, r"beyond \+-1e\+06"),
+    ({"joints": np.full((5, 24, 3), 1e300)}, ValueError, "NaN or infinite"),
+    ({"joints": np.zeros((5, 24, 3)), "fps": np.nan}, ValueError, "fps must be a finite number"),
+    ({"joints": np.zeros((5, 24, 3)), "fps": np.inf}, ValueError, "fps must be a finite number"),
+    ({"joints": np.zeros((5, 24, 3)), "fps": [30, 60]}, ValueError, "fps must be one number"),
+    ({"joints": np.zeros((5, 24, 3)), "fps": "fast"}, ValueError, "fps must be"),
+])
+def test_as_dance_refuses_hostile_values(bad, err, match):
+    with pytest.raises(err, match=match):
+        viz.as_dance(bad)
+
+
+def test_as_dance_refuses_crafted_files(tmp_path):
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        viz.as_dance(tmp_path)
+    with open(tmp_path / "huge.npz", "wb") as f:
+        import zipfile, io
+        with zipfile.ZipFile(f, "w") as z:
+            buf = io.BytesIO()
+            np.lib.format.write_array_header_1_0(buf, {"descr": "<f4", "fortran_order": False, "shape": (10**10, 24, 3)})
+            z.writestr("joints.npy", buf.getvalue())
+    with pytest.raises(ValueError, match="over the limit"):
+        viz.as_dance(tmp_path / "huge.npz")
+    np.savez(tmp_path / "obj.npz", joints=np.array([None] * 3, dtype=object))
+    with pytest.raises(ValueError, match="refused"):
+        viz.as_dance(tmp_path / "obj.npz")
+    np.save(tmp_path / "single.npy", np.zeros((3, 24, 3)))
+    (tmp_path / "single.npz").write_bytes((tmp_path / "single.npy").read_bytes())
+    with pytest.raises(ValueError, match="single.npz: not an .npz archive"):
+        viz.as_dance(tmp_path / "single.npz")
+
+
+def test_camera_and_plot_options_are_checked(dance):
+    for kw, name in ((dict(elev=np.nan), "elev"), (dict(elev=90), "elev"), (dict(azim=np.inf), "azim"),
+                     (dict(dist=-1.0), "dist"), (dict(dist=np.nan), "dist")):
+        with pytest.raises(ValueError, match=f"^{name} must be"):
+            viz.Camera(**kw)
+    assert viz.Camera(dist=math.inf).dist == math.inf
+    with pytest.raises(ValueError, match="^n must be"):
+        viz.plot_strip(dance, n=0)
+    with pytest.raises(ValueError, match="^frame must be"):
+        viz.plot_pose(dance, frame=1.5)
+    with pytest.raises(ValueError, match=r"^size\[0\] must be"):
+        viz.player(dance, size=(10**6, 100))
+    with pytest.raises(ValueError, match="^beats"):
+        viz._beat_times([0.5, np.nan], None, 0.0)
+
+
+def test_animate_options_checked_before_rendering(dance, tmp_path):
+    out = tmp_path / "d.gif"
+    for kw, name in ((dict(fps=np.nan), "fps"), (dict(fps=0), "fps"), (dict(quality=np.inf), "quality"),
+                     (dict(music_offset=np.nan), "music_offset"), (dict(trail=-1), "trail"), (dict(ncols=0), "ncols")):
+        with pytest.raises(ValueError, match=f"^{name} must be"):
+            viz.animate(dance, out=out, progress=False, **kw)
+    with pytest.raises(ValueError, match="video frames, more than the limit"):
+        viz.animate({"joints": dance["joints"], "fps": 1e-3}, out=tmp_path / "d.mp4", fps=60, progress=False)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_writers_overwrite_only_when_asked(dance, tmp_path):
+    gif = viz.animate(dance, out=tmp_path / "d.gif", size=(64, 64), fps=5, progress=False)
+    before = gif.read_bytes()
+    with pytest.raises(FileExistsError, match="d.gif: already exists"):
+        viz.animate(dance, out=gif, size=(64, 64), fps=5, progress=False, overwrite=False)
+    bvh = viz.to_bvh(dance, tmp_path / "d.bvh")
+    with pytest.raises(FileExistsError, match="d.bvh: already exists"):
+        viz.to_bvh(dance, bvh, overwrite=False)
+    png = viz.render(dance, out=tmp_path / "d.png", n=2)
+    with pytest.raises(FileExistsError, match="d.png: already exists"):
+        viz.render(dance, out=png, n=2, overwrite=False)
+    with pytest.raises(ValueError, match="unsupported output type '.txt'"):
+        viz.render(dance, out=tmp_path / "d.txt")
+    import matplotlib.pyplot as plt
+    with pytest.raises(FileExistsError):
+        viz.save_figure(plt.figure(), png, overwrite=False)
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        viz.to_bvh(dance, tmp_path)
+    assert gif.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.bvh", "d.gif", "d.png"]     # no temporaries left
+    with pytest.raises(ValueError, match="^scale must be"):
+        viz.to_bvh(dance, tmp_path / "s.bvh", scale=np.nan)
+
+
+# ---------------------------------------------------------------- hostile input: BVH files
+def bvh_text(frames="2", frame_time="0.0333333", motion=("0 0 0 0 0 0 10 20 30", "0.1 0 0 5 0 0 10 20 30"),
+             channels="CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation", offset="OFFSET 0 1 0"):
+    return "\n".join(["HIERARCHY", "ROOT hips", "{", "  OFFSET 0 0 0", f"  {channels}", "  JOINT spine", "  {",
+                      f"    {offset}", "    CHANNELS 3 Zrotation Xrotation Yrotation", "    End Site", "    {",
+                      "      OFFSET 0 0.5 0", "    }", "  }", "}", "MOTION", f"Frames: {frames}",
+                      f"Frame Time: {frame_time}", *motion]) + "\n"
+
+
+def test_read_bvh_minimal_file(tmp_path):
+    (tmp_path / "ok.bvh").write_text(bvh_text())
+    b = viz.read_bvh(tmp_path / "ok.bvh")
+    assert b["names"] == ["hips", "spine"] and b["parents"] == [-1, 0] and b["motion"].shape == (2, 9)
+    assert b["joints"].shape == (2, 2, 3) and b["fps"] == pytest.approx(30.0, rel=1e-5)
+    np.testing.assert_allclose(b["trans"][1], [0.1, 0, 0])
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(frames="1000000000000"), "truncated: the header declares 1000000000000 frames, the file holds 2 lines"),
+    (dict(frames="3"), "truncated: the header declares 3 frames"),
+    (dict(frames="1"), "line 20: more lines of motion than the 1 frames"),
+    (dict(frames="0"), "line 17: Frames must be a positive integer"),
+    (dict(frames="-5"), "line 17: Frames must be a positive integer"),
+    (dict(frames="two"), "line 17: Frames must be"),
+    (dict(frame_time="0"), "line 18: Frame Time must be"),
+    (dict(frame_time="nan"), "line 18: Frame Time must be"),
+    (dict(frame_time="-0.01"), "line 18: Frame Time must be"),
+    (dict(motion=("0 0 0 0 0 0 10 20 30", "0 0 0 0 0")), "line 20: 5 motion values, expected 9"),
+    (dict(motion=("0 0 0 0 0 0 10 20 30", "0 0 0 0 0 0 10 20 30 40")), "line 20: 10 motion values, expected 9"),
+    (dict(motion=("0 0 0 0 0 0 10 20 30", "0 nan 0 0 0 0 10 20 30")), "line 20: motion values must be finite"),
+    (dict(motion=("0 0 0 inf 0 0 10 20 30", "0 0 0 0 0 0 10 20 30")), "line 19: motion values must be finite"),
+    (dict(motion=("0 0 0 1e300 0 0 10 20 30", "0 0 0 0 0 0 10 20 30")), "line 19: motion values must be finite"),
+    (dict(motion=("0 0 0 0 0 0 10 20 30", "0 x 0 0 0 0 10 20 30")), "line 20: motion values must be numbers"),
+    (dict(channels="CHANNELS 999999999 Xposition"), "line 5: CHANNELS count must be 0 to 6"),
+    (dict(channels="CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Wrotation"), "line 5: unknown channel 'Wrotation'"),
+    (dict(offset="OFFSET 0 nan 0"), "line 8: OFFSET must be a finite number"),
+    (dict(offset="OFFSET 0 1"), "line 9: OFFSET must be a number"),
+])
+def test_read_bvh_refuses_crafted_files(tmp_path, kw, match):
+    (tmp_path / "bad.bvh").write_text(bvh_text(**kw))
+    with pytest.raises(ValueError, match="bad.bvh: " + match):
+        viz.read_bvh(tmp_path / "bad.bvh")
+
+
+def test_read_bvh_refuses_malformed_structure(tmp_path):
+    good = bvh_text()
+    cases = {"no MOTION section": good.replace("MOTION", "MOTON").split("MOTON")[0],
+             "line 16: unbalanced braces": good.replace("}\nMOTION", "}\n}\nMOTION"),
+             "unbalanced braces in the hierarchy": good.replace("  }\n}\nMOTION", "  }\nMOTION"),
+             "line 2: OFFSET outside any joint": good.replace("ROOT hips", "OFFSET 0 0 0\nROOT hips"),
+             "line 6: ROOT inside a joint": good.replace("JOINT spine", "ROOT spine"),
+             "malformed MOTION header": good.replace("Frame Time:", "Frametime:"),
+             "the hierarchy declares no channels": good.replace("CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation", "CHANNELS 0").replace("CHANNELS 3 Zrotation Xrotation Yrotation", "CHANNELS 0")}
+    for match, text in cases.items():
+        (tmp_path / "bad.bvh").write_text(text)
+        with pytest.raises(ValueError, match=match):
+            viz.read_bvh(tmp_path / "bad.bvh")
+    (tmp_path / "bin.bvh").write_bytes(b"\xff\xfe\x00\x01HIERARCHY")
+    with pytest.raises(ValueError, match="bin.bvh: not a BVH file"):
+        viz.read_bvh(tmp_path / "bin.bvh")
+    (tmp_path / "dir.bvh").mkdir()
+    with pytest.raises(IsADirectoryError, match="dir.bvh: is a directory"):
+        viz.read_bvh(tmp_path / "dir.bvh")
+    (tmp_path / "ok.bvh").write_text(good)
+    with pytest.raises(ValueError, match="^scale must be"):
+        viz.read_bvh(tmp_path / "ok.bvh", scale=0)
