@@ -341,6 +341,14 @@ class _Panel:
         self.body.set_verts(tri[order]); self.body.set_facecolor(col[order])
 
 # %% ../nbs/11_visualize.ipynb #7d53f3f1
+MAX_PANEL_PIXELS = 4096   # per side of one panel: 4K; bounds the canvas (and its memory) a crafted size could ask for
+MAX_PANELS = 64
+
+def _panel_size(size) -> tuple[int, int]:
+    "`size` as (width, height) whole pixels in [16, MAX_PANEL_PIXELS]; ValueError/TypeError otherwise."
+    if not isinstance(size, (tuple, list)) or len(size) != 2: raise TypeError(f"size: expected (width, height) in pixels, got {size!r}")
+    return tuple(check_number(f"size[{i}]", s, 16, MAX_PANEL_PIXELS, integer=True) for i, s in enumerate(size))
+
 def _union_bounds(geos: Sequence[_Geo]) -> np.ndarray:
     b = np.stack([g.bounds for g in geos])
     return np.array([b[:, 0].min(0), b[:, 1].max(0)])
@@ -396,14 +404,6 @@ def _frame_index(lengths: Sequence[int], fpss: Sequence[float], fps_out: float) 
     return np.stack([np.minimum(np.floor(t * f + 1e-6).astype(int), n - 1) for n, f in zip(lengths, fpss)], -1)
 
 def _even16(n: int) -> int: return max(16, int(math.ceil(n / 16)) * 16)
-
-MAX_PANEL_PIXELS = 4096   # per side of one panel: 4K; bounds the canvas (and its memory) a crafted size could ask for
-MAX_PANELS = 64
-
-def _panel_size(size) -> tuple[int, int]:
-    "`size` as (width, height) whole pixels in [16, MAX_PANEL_PIXELS]; ValueError/TypeError otherwise."
-    if not isinstance(size, (tuple, list)) or len(size) != 2: raise TypeError(f"size: expected (width, height) in pixels, got {size!r}")
-    return tuple(check_number(f"size[{i}]", s, 16, MAX_PANEL_PIXELS, integer=True) for i, s in enumerate(size))
 
 class _Stage:
     """A figure of panels with a fixed pixel size; `draw(k)` renders output frame `k` and returns its RGBA
