@@ -108,6 +108,9 @@ def prepare_dance(joints, n_frames: int | None = EVAL_FRAMES, name: str = "dance
 def procedural_dance(kind: str = "dance", n_frames: int = 1200, fps: float = 60.0, bpm: float = 120.0,
                      seed: int = 0, jitter_mm: float = 0.0) -> np.ndarray:
     "A synthetic dance `(n_frames, 24, 3)` float32 from FK: `kind` is 'dance', 'sway' or 'hold'; `jitter_mm` adds white noise."
+    n_frames = check_number("n_frames", n_frames, 1, 10**7, integer=True)
+    fps, bpm = _fps(fps), check_number("bpm", bpm, 1, 1000)
+    jitter_mm = check_number("jitter_mm", jitter_mm, 0, 1e4)
     rng = np.random.default_rng(seed)
     # beat phase, 2 pi per beat; the beats fall a quarter frame after a frame (see Beat Align for why)
     ph = 2 * np.pi * bpm / 60.0 * (np.arange(n_frames) - 0.25) / fps

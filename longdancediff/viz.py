@@ -31,10 +31,15 @@ __all__ = ['MAX_FPS', 'MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS'
            'read_bvh', 'save_figure', 'render']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
+MAX_FPS = 1000.0        # frame rates above this are a mistake (motion capture runs at up to a few hundred fps)
+MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
+
 def procedural_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: float = 120.0,
                      travel: float = 0.6) -> dict:
     """A toy dance made of sinusoidal joint rotations: dict with `poses (T, 24, 3)` axis-angle,
     `trans (T, 3)`, `joints (T, 24, 3)` (forward kinematics) and `fps`; `T = round(seconds * fps)`."""
+    seconds, fps = check_number("seconds", seconds, 0, 3600, lo_open=True), check_number("fps", fps, 0, MAX_FPS, lo_open=True)
+    bpm, travel = check_number("bpm", bpm, 1, 1000), check_number("travel", travel, 0, 100)
     T = int(round(seconds * fps))
     if T < 1: raise ValueError(f"procedural_dance: {seconds} s at {fps} fps gives no frames")
     rng = np.random.default_rng(seed)
@@ -68,9 +73,6 @@ def _field(d, key):
     "Look `key` up in a mapping or as an attribute; None if absent."
     if isinstance(d, Mapping): return d.get(key)
     return getattr(d, key, None)
-
-MAX_FPS = 1000.0        # frame rates above this are a mistake (motion capture runs at up to a few hundred fps)
-MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
 
 def _array(x, what: str, src: str) -> np.ndarray:
     "`x` (numpy, torch of any real dtype, nested lists) as float32; TypeError if not numbers, ValueError for NaN, inf or absurd values."
@@ -349,6 +351,11 @@ def _panel_size(size) -> tuple[int, int]:
     if not isinstance(size, (tuple, list)) or len(size) != 2: raise TypeError(f"size: expected (width, height) in pixels, got {size!r}")
     return tuple(check_number(f"size[{i}]", s, 16, MAX_PANEL_PIXELS, integer=True) for i, s in enumerate(size))
 
+def _inches(name: str, size) -> tuple[float, float]:
+    "A figure or panel size (width, height) in inches, each in (0, 50]."
+    if not isinstance(size, (tuple, list)) or len(size) != 2: raise TypeError(f"{name}: expected (width, height) in inches, got {size!r}")
+    return tuple(check_number(f"{name}[{i}]", s, 0, 50, lo_open=True) for i, s in enumerate(size))
+
 def _union_bounds(geos: Sequence[_Geo]) -> np.ndarray:
     b = np.stack([g.bounds for g in geos])
     return np.array([b[:, 0].min(0), b[:, 1].max(0)])
@@ -358,6 +365,7 @@ def plot_pose(dance, frame: int = 0, ax=None, camera: Camera | None = None, titl
     "Draw frame `frame` of a dance (joints `(T, 24, 3)`, one pose `(24, 3)`, dict, object or file) into `ax` (a new figure if None); returns the axes."
     d = as_dance(dance); cam = camera or Camera()
     frame = check_number("frame", frame, integer=True)
+    figsize = _inches("figsize", figsize)
     trail = check_number("trail", trail, 0, 3600)
     if not -len(d["joints"]) <= frame < len(d["joints"]):
         raise ValueError(f"frame {frame} out of range for a dance of {len(d['joints'])} frames")
@@ -379,6 +387,7 @@ def plot_strip(dances, n: int = 6, frames: Sequence[int] | None = None, camera: 
     if len(ds) > MAX_PANELS: raise ValueError(f"{len(ds)} dances: at most {MAX_PANELS} rows fit one picture")
     T = min(len(d["joints"]) for d in ds)
     n = check_number("n", n, 1, MAX_PANELS, integer=True)
+    panel_size = _inches("panel_size", panel_size)
     if frames is not None:
         frames = [check_number("frames", f, integer=True) for f in frames]
         if not 1 <= len(frames) <= MAX_PANELS: raise ValueError(f"frames: {len(frames)} given; pass 1 to {MAX_PANELS}")
@@ -654,6 +663,7 @@ class Player:
 def player(dance, size=(480, 360), camera: Camera | None = None, trail: float = 2.0, beats=None,
            play_fps: float = 20.0) -> Player:
     "An interactive player (play/pause and frame slider) for one dance or a list of dances side by side."
+    play_fps, trail = check_number("play_fps", play_fps, 0, 120, lo_open=True), check_number("trail", trail, 0, 3600)
     ds = [as_dance(x) for x in (dance if isinstance(dance, (list, tuple)) else [dance])]
     return Player(_Stage(ds, size=size, camera=camera, trail=trail, beats=beats,
                          titles=[d["name"] for d in ds] if len(ds) > 1 else None), play_fps=play_fps)
@@ -663,6 +673,7 @@ def denoise_player(frames: Sequence, steps: Sequence[int] | None = None, n_poses
                    size=(160, 208), camera: Camera | None = None) -> Player:
     """A slider over denoising steps: `frames` is a sequence of S chunks, each joints `(T, 24, 3)` (or `(24, 3)`),
     noisiest first; `steps` labels them (e.g. the diffusion timesteps t); `past` `(P, 24, 3)` is shown as context."""
+    n_poses = check_number("n_poses", n_poses, 1, MAX_PANELS - 1, integer=True)
     chunks = [as_dance(f)["joints"] for f in frames]
     if not chunks: raise ValueError("denoise_player needs at least one chunk")
     T = len(chunks[-1])

@@ -724,3 +724,9 @@ def test_evaluate_result_is_finite_and_foot_sliding_none_without_contact(tmp_pat
     M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", out=tmp_path / "out", n_frames=120, verbose=False)
     with pytest.raises(FileExistsError, match="already exists"):
         M.evaluate_dirs(tmp_path / "missing", tmp_path / "gt", out=tmp_path / "out", n_frames=120, verbose=False, overwrite=False)
+
+
+def test_procedural_dance_options_are_checked():
+    for kw, name in ((dict(n_frames=0), "n_frames"), (dict(fps=np.nan), "fps"), (dict(bpm=np.inf), "bpm"), (dict(jitter_mm=-1), "jitter_mm")):
+        with pytest.raises(ValueError, match=f"^{name} must be"):
+            M.procedural_dance(**kw)

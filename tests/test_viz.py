@@ -541,3 +541,17 @@ def test_read_bvh_refuses_malformed_structure(tmp_path):
     (tmp_path / "ok.bvh").write_text(good)
     with pytest.raises(ValueError, match="^scale must be"):
         viz.read_bvh(tmp_path / "ok.bvh", scale=0)
+
+
+def test_toy_dance_and_player_options_are_checked(dance):
+    for kw, name in ((dict(seconds=np.nan), "seconds"), (dict(fps=np.inf), "fps"), (dict(bpm=0), "bpm"), (dict(travel=np.nan), "travel")):
+        with pytest.raises(ValueError, match=f"^{name} must be"):
+            viz.procedural_dance(**kw)
+    with pytest.raises(ValueError, match="^play_fps must be"):
+        viz.player(dance, play_fps=np.nan)
+    with pytest.raises(ValueError, match="^n_poses must be"):
+        viz.denoise_player([dance["joints"][:4]], n_poses=0)
+    with pytest.raises(ValueError, match=r"^panel_size\[0\] must be"):
+        viz.plot_strip(dance, panel_size=(1e6, 2))
+    with pytest.raises(ValueError, match=r"^figsize\[1\] must be"):
+        viz.plot_pose(dance, figsize=(4, np.inf))
