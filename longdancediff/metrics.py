@@ -1030,7 +1030,7 @@ def write_results(result: dict, out, overwrite: bool = True) -> tuple[Path, Path
     """Write the table as CSV and the whole result as JSON, both or neither (`atomic_paths`); returns the two paths.
     A NaN or inf anywhere in `result` is a ValueError before anything is written; existing files are replaced only
     with `overwrite` (FileExistsError otherwise)."""
-    if not isinstance(result, dict) or not {"generated", "ground_truth", "settings"} <= set(result):
+    if not isinstance(result, dict) or not {"pred_dir", "gt_dir", "generated", "ground_truth", "settings"} <= set(result):
         raise TypeError(f"result: expected the dict that evaluate_dirs returns, got {type(result).__name__}")
     _check_finite({k: result[k] for k in ("generated", "ground_truth", "settings")}, "result")
     csv_path, json_path = _out_paths(out)
