@@ -6,6 +6,7 @@ take a minute or two: they run only with LDD_BUILD_TEST=1 (`.ci/run` sets it in 
 """
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -96,7 +97,11 @@ def _run(cmd, cwd, env=None, timeout=900):
 def dists(tmp_path_factory):
     "(sdist, wheel): the sdist built from the source tree, the wheel built from the sdist (python -m build's default)."
     out = tmp_path_factory.mktemp("dist")
-    _run([sys.executable, "-m", "build", "--outdir", str(out), str(ROOT)], cwd=ROOT)
+    egg = ROOT / "longdancediff.egg-info"                               # the sdist step writes it into the tree
+    had_egg = egg.exists()
+    try: _run([sys.executable, "-m", "build", "--outdir", str(out), str(ROOT)], cwd=ROOT)
+    finally:
+        if not had_egg: shutil.rmtree(egg, ignore_errors=True)
     sdists, wheels = sorted(out.glob("*.tar.gz")), sorted(out.glob("*.whl"))
     assert len(sdists) == 1 and len(wheels) == 1, sorted(out.iterdir())
     return sdists[0], wheels[0]
