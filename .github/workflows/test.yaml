@@ -18,7 +18,9 @@ concurrency:
 jobs:
   test:
     runs-on: ubuntu-latest
-    container: python:3.11-bookworm
+    container:
+      image: python:3.11-bookworm
+      options: --shm-size=2g          # headless Chromium (the docs check) needs more than Docker's 64 MB /dev/shm
     timeout-minutes: 60
     env:
       # torch==2.13.0 then resolves to the CPU build (2.13.0+cpu) instead of the multi-GB CUDA one
