@@ -12,16 +12,19 @@ from typing import Callable
 import torch
 import torch.nn as nn
 
+from .files import check_number
+
 # %% auto #0
-__all__ = ['SCHEDULES', 'make_betas', 'NoiseSchedule', 'q_sample', 'partial_noising', 'q_posterior', 'ddpm_step', 'predict_eps',
-           'ddim_step', 'ddim_timesteps', 'sample_loop']
+__all__ = ['SCHEDULES', 'MAX_T', 'make_betas', 'NoiseSchedule', 'q_sample', 'partial_noising', 'q_posterior', 'ddpm_step',
+           'predict_eps', 'ddim_step', 'ddim_timesteps', 'sample_loop']
 
 # %% ../nbs/03_diffusion.ipynb #501ef7bb
 SCHEDULES = ("linear", "cosine")
+MAX_T = 10_000   # diffusion steps; the paper uses 1000, and every schedule tensor is (T,)
 
 def make_betas(T: int, schedule: str = "cosine") -> torch.Tensor:
     "The noise variances $\\beta_1..\\beta_T$ as a float64 tensor `(T,)` for a `linear` or `cosine` schedule."
-    if not isinstance(T, int) or T < 1: raise ValueError(f"T must be a positive integer, got {T!r}")
+    T = check_number("T", T, 1, MAX_T, integer=True)
     if schedule == "linear":
         scale = 1000.0 / T
         return torch.linspace(1e-4 * scale, min(0.02 * scale, 0.999), T, dtype=torch.float64)
@@ -116,6 +119,7 @@ def predict_eps(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t
 def ddim_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: torch.Tensor, t_prev: torch.Tensor,
               eta: float = 0.0, noise: torch.Tensor | None = None, generator: torch.Generator | None = None) -> torch.Tensor:
     "One DDIM step $x_t \\to x_{t_{prev}}$ (`t_prev < t`, `-1` = the end) from the predicted clean data `x0_pred` `(B, ...)`; `eta=0` is deterministic."
+    eta = check_number("eta", eta, 0, 1)
     t_prev = torch.as_tensor(t_prev, device=xt.device).long().expand(len(xt))
     if (t_prev >= torch.as_tensor(t, device=xt.device)).any(): raise ValueError("ddim_step needs t_prev < t")
     eps = predict_eps(sched, x0_pred, xt, t)
@@ -145,6 +149,11 @@ def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], s
     `denoise(x_t, t)` returns the predicted clean data; `sampler` is 'ddpm' (all `T` steps) or 'ddim' (`steps` <= T, default 50).
     `noise(shape)`: standard normal numbers of `shape` (default: `torch.randn` with `generator`)."""
     from tqdm.auto import tqdm
+    eta = check_number("eta", eta, 0, 1)
+    if sampler not in ("ddpm", "ddim"): raise ValueError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
+    if steps is not None: steps = check_number("steps", steps, 1, sched.T, integer=True)
+    if x_T is not None and tuple(x_T.shape) != tuple(shape):
+        raise ValueError(f"x_T has shape {tuple(x_T.shape)}, expected {tuple(shape)}")
     device = device if device is not None else sched.betas.device
     draw = (lambda shp: noise(shp).to(device)) if noise is not None else (lambda shp: torch.randn(shp, generator=generator, device=device))
     x = draw(shape) if x_T is None else x_T.to(device)
@@ -161,5 +170,6 @@ def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], s
             tb = torch.full((B,), t, device=device, dtype=torch.long)
             x = ddim_step(sched, denoise(x, tb), x, tb, torch.full((B,), s, device=device, dtype=torch.long),
                           eta=eta, noise=draw(shape) if eta > 0 else None)
-    else: raise ValueError(f"unknown sampler {sampler!r}; choose 'ddpm' or 'ddim'")
+    if not torch.isfinite(x).all():
+        raise FloatingPointError("sample_loop: the reverse process produced NaN or inf (the denoiser returned non-finite values)")
     return x

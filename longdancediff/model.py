@@ -6,22 +6,26 @@ Docs: https://longdancediff.github.io/longdancediff/model.html.md"""
 
 # %% ../nbs/04_model.ipynb #2a8f9232
 from __future__ import annotations
-import dataclasses, json, math, os, tempfile
+import dataclasses, json, math, numbers, os
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
 from .music import FEATURE_SETS
 from .data import MotionRep, music_span
-from .diffusion import NoiseSchedule, SCHEDULES, sample_loop
+from .diffusion import NoiseSchedule, SCHEDULES, MAX_T, sample_loop
+from .files import atomic_path, check_number, as_float_tensor
 from .gtm import GTM, TRAJ_DIM, root_trajectory
 
 # %% auto #0
-__all__ = ['PRESETS', 'Config', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'SelfAttention', 'Block', 'Denoiser',
-           'example_inputs', 'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
+__all__ = ['PRESETS', 'MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM', 'MAX_PARAMS',
+           'MAX_GUIDANCE', 'MAX_COUNT', 'MAX_CONFIG_BYTES', 'Config', 'check_config', 'FrameEmbedding', 'sinusoidal',
+           'TimestepEmbedding', 'SelfAttention', 'Block', 'Denoiser', 'example_inputs', 'count_parameters',
+           'forward_flops', 'measured_flops', 'sample_future']
 
 # %% ../nbs/04_model.ipynb #fef021fb
 @dataclass(frozen=True)
@@ -89,39 +93,8 @@ class Config:
     def __post_init__(self): self.validate()
 
     def validate(self):
-        "Raise `ValueError` naming the first inconsistent setting."
-        def bad(msg): raise ValueError(f"Config({self.preset}): {msg}")
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.type in ("bool",) and not isinstance(v, bool): bad(f"{f.name} must be True or False, got {v!r}")
-            if f.type in ("int",) and (isinstance(v, bool) or not isinstance(v, int)): bad(f"{f.name} must be an integer, got {v!r}")
-            if f.type in ("float",) and (isinstance(v, bool) or not isinstance(v, (int, float))): bad(f"{f.name} must be a number, got {v!r}")
-        if self.feature_set not in FEATURE_SETS: bad(f"unknown feature_set {self.feature_set!r}; known: {sorted(FEATURE_SETS)}")
-        if self.music_dim != FEATURE_SETS[self.feature_set]:
-            bad(f"music_dim={self.music_dim} but feature set {self.feature_set!r} has {FEATURE_SETS[self.feature_set]} numbers a frame")
-        if self.motion_dim != MotionRep(self.n_joints).dim:
-            bad(f"motion_dim={self.motion_dim} but {self.n_joints} joints give {MotionRep(self.n_joints).dim}")
-        for k in ("fps", "music_len", "past_len", "future_len", "stride", "d_model", "n_heads", "n_layers", "ff_dim", "T",
-                  "batch_size", "steps", "sample_steps", "log_every", "val_every", "ckpt_every", "mi_codes"):
-            if getattr(self, k) < 1: bad(f"{k} must be >= 1, got {getattr(self, k)}")
-        if self.d_model % self.n_heads or self.d_model % 2: bad(f"d_model={self.d_model} must be even and divisible by n_heads={self.n_heads}")
-        if self.embed_kernel < 1 or self.embed_kernel % 2 == 0: bad(f"embed_kernel must be odd, got {self.embed_kernel}")
-        if self.t_embed not in ("add", "token"): bad(f"t_embed must be 'add' or 'token', got {self.t_embed!r}")
-        if self.schedule not in SCHEDULES: bad(f"schedule must be one of {SCHEDULES}, got {self.schedule!r}")
-        if self.sampler not in ("ddim", "ddpm"): bad(f"sampler must be 'ddim' or 'ddpm', got {self.sampler!r}")
-        if self.sample_steps > self.T: bad(f"sample_steps={self.sample_steps} exceeds T={self.T}")
-        if not 0 <= self.seam_blend <= self.future_len: bad(f"seam_blend must be in [0, future_len={self.future_len}], got {self.seam_blend}")
-        if not 0 <= self.dropout < 1: bad(f"dropout must be in [0, 1), got {self.dropout}")
-        if not 0 <= self.cond_drop_prob < 1: bad(f"cond_drop_prob must be in [0, 1), got {self.cond_drop_prob}")
-        if not 0 <= self.past_drop_prob < 1: bad(f"past_drop_prob must be in [0, 1), got {self.past_drop_prob}")
-        if not 0 <= self.phase_jitter < self.future_len:
-            bad(f"phase_jitter must be in [0, future_len={self.future_len}) frames, got {self.phase_jitter}")
-        if self.aligned_music and self.music_len < self.past_len + self.future_len:
-            bad(f"aligned_music needs music for every motion frame: music_len={self.music_len} < past_len + future_len = "
-                f"{self.past_len + self.future_len}")
-        if self.ema_decay is not None and not 0 < self.ema_decay < 1: bad(f"ema_decay must be in (0, 1) or None, got {self.ema_decay}")
-        if self.lr <= 0: bad(f"lr must be > 0, got {self.lr}")
-        if self.warmup_steps < 0 or self.num_workers < 0: bad("warmup_steps and num_workers must be >= 0")
+        "Raise `ValueError` naming the first bad or inconsistent setting (see `check_config`)."
+        check_config(self)
 
     # -- construction and serialisation
     @classmethod
@@ -139,31 +112,36 @@ class Config:
     @classmethod
     def from_dict(cls, d: dict) -> "Config":
         "Inverse of `to_dict`; unknown keys are an error (a typo must not be silently ignored)."
+        if not isinstance(d, dict): raise TypeError(f"config must be a dict of fields, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown: raise ValueError(f"unknown Config field(s) {unknown}")
+        unknown = sorted(map(str, set(d) - known))
+        if unknown: raise ValueError(f"unknown Config field(s) {unknown}; known fields: {sorted(known)}")
         return cls(**d)
 
     def to_json(self, path: str | os.PathLike | None = None) -> str:
         "The config as JSON text; also written atomically to `path` if given."
         text = json.dumps(self.to_dict(), indent=1)
         if path is not None:
-            path = Path(path); path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            with os.fdopen(fd, "w") as fh: fh.write(text)
-            os.replace(tmp, path)
+            with atomic_path(path) as tmp: tmp.write_text(text)
         return text
 
     @classmethod
     def from_json(cls, text_or_path) -> "Config":
         "A config from JSON text or a `.json` file."
         s = str(text_or_path)
-        if not s.lstrip().startswith("{"):
-            p = Path(s)
-            if not p.is_file(): raise FileNotFoundError(f"no config file {p}")
-            try: return cls.from_dict(json.loads(p.read_text()))
-            except json.JSONDecodeError as e: raise ValueError(f"{p}: not valid JSON ({e})") from None
-        return cls.from_dict(json.loads(s))
+        if s.lstrip().startswith("{"):
+            try: return cls.from_dict(json.loads(s))
+            except json.JSONDecodeError as e: raise ValueError(f"config text: not valid JSON ({e})") from None
+        p = Path(s)
+        if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a config file")
+        if not p.is_file(): raise FileNotFoundError(f"{p}: no config file here")
+        if p.stat().st_size > MAX_CONFIG_BYTES:
+            raise ValueError(f"{p}: {p.stat().st_size} bytes is too large for a config (at most {MAX_CONFIG_BYTES})")
+        try: d = json.loads(p.read_bytes())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e: raise ValueError(f"{p}: not valid JSON ({e})") from None
+        if not isinstance(d, dict): raise ValueError(f"{p}: a config file holds a JSON object, got {type(d).__name__}")
+        try: return cls.from_dict(d)
+        except ValueError as e: raise ValueError(f"{p}: {e}") from None
 
     @property
     def n_tokens(self) -> int:
@@ -190,6 +168,78 @@ PRESETS: dict[str, dict] = {
                 batch_size=16, lr=1e-3, steps=300, warmup_steps=20, ema_decay=0.99,
                 log_every=20, val_every=100, ckpt_every=100, sample_steps=10),
 }
+
+# %% ../nbs/04_model.ipynb #75973c2f
+# Limits on a config's sizes (each far above the paper preset; a crafted checkpoint must not allocate gigabytes)
+MAX_D_MODEL = 4096            # token width (paper: 512)
+MAX_LAYERS = 64               # Transformer blocks (paper: 8)
+MAX_FF_DIM = 16384            # feed-forward width, 4 x the widest token (paper: 1024)
+MAX_WINDOW = 4096             # frames in one window, music, past or future: 68 s at 60 fps (paper: 240, 120, 20)
+MAX_TOKENS = 4096             # the Transformer's sequence; attention costs its square (paper: 380)
+MAX_FRAME_DIM = 4096          # numbers a frame of music or motion (paper: 438 and 295)
+MAX_PARAMS = 500_000_000      # estimated weights, 2 GB of float32 (paper: 19 M)
+MAX_GUIDANCE = 50.0           # classifier-free guidance weight (1 = plain conditional; useful values 1 to 5)
+MAX_COUNT = 10**9             # training steps, warm-up and logging intervals
+MAX_CONFIG_BYTES = 1 << 20    # a config file is about 1 kB of JSON
+
+_RANGES = dict(  # field: (lo, hi); integers where the field is one
+    fps=(1, 1000), music_dim=(1, MAX_FRAME_DIM), motion_dim=(1, MAX_FRAME_DIM), n_joints=(1, 256),
+    music_len=(1, MAX_WINDOW), past_len=(1, MAX_WINDOW), future_len=(1, MAX_WINDOW), stride=(1, MAX_WINDOW),
+    d_model=(2, MAX_D_MODEL), n_heads=(1, MAX_D_MODEL), n_layers=(1, MAX_LAYERS), ff_dim=(1, MAX_FF_DIM),
+    dropout=(0, 1), embed_kernel=(1, 31), T=(1, MAX_T), cond_drop_prob=(0, 1), past_drop_prob=(0, 1),
+    guidance_weight=(0, MAX_GUIDANCE), phase_jitter=(0, MAX_WINDOW), lambda_pos=(0, 1e6), lambda_vel=(0, 1e6),
+    lambda_contact=(0, 1e6), lambda_mp=(0, 1e6), lambda_mi=(0, 1e6), mi_codes=(1, 1024), mi_lr=(0, 1),
+    batch_size=(1, 65536), lr=(0, 1), weight_decay=(0, 10), steps=(1, MAX_COUNT), grad_clip=(0, 1e6),
+    ema_decay=(0, 1), warmup_steps=(0, MAX_COUNT), log_every=(1, MAX_COUNT), val_every=(1, MAX_COUNT),
+    ckpt_every=(1, MAX_COUNT), seed=(0, 2**63 - 1), num_workers=(0, 256), sample_steps=(1, MAX_T),
+    seam_blend=(0, MAX_WINDOW))
+_OPEN_BELOW, _OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "past_drop_prob", "ema_decay"}
+
+def _n_weights(c) -> int:
+    "About how many weights a `Denoiser` of config `c` has (embeddings, blocks, head)."
+    d = c.d_model
+    emb = (c.music_dim + c.motion_dim * (1 if c.S else 2)) * d * c.embed_kernel
+    block = 4 * d * d + 2 * d * c.ff_dim + (2 * TRAJ_DIM * d if c.G else 0)
+    return emb + 2 * d * d + c.n_layers * block + d * c.motion_dim
+
+def _check_types(c):
+    for f in fields(c):
+        v, ty = getattr(c, f.name), f.type
+        if ty == "bool" and not isinstance(v, bool): raise ValueError(f"{f.name} must be True or False, got {v!r}")
+        if ty == "int" and (isinstance(v, bool) or not isinstance(v, numbers.Integral)):
+            raise ValueError(f"{f.name} must be an integer, got {v!r}")
+        if ty.startswith("float") and not (v is None and "None" in ty) and (isinstance(v, bool) or not isinstance(v, numbers.Real)):
+            raise ValueError(f"{f.name} must be a number{' or None' if 'None' in ty else ''}, got {v!r}")
+        if ty == "str" and not isinstance(v, str): raise ValueError(f"{f.name} must be a string, got {v!r}")
+
+def check_config(c):
+    "Raise `ValueError` naming the first field of config `c` with a wrong type, a value out of range or an inconsistency."
+    _check_types(c)
+    if c.lr <= 0: raise ValueError(f"lr must be > 0, got {c.lr}")
+    for k, (lo, hi) in _RANGES.items():
+        if getattr(c, k) is not None:
+            check_number(k, getattr(c, k), lo, hi, lo_open=k in _OPEN_BELOW, hi_open=k in _OPEN_ABOVE,
+                         integer=isinstance(getattr(c, k), numbers.Integral))
+    def bad(msg): raise ValueError(msg)
+    if c.feature_set not in FEATURE_SETS: bad(f"feature_set {c.feature_set!r} is unknown; known: {sorted(FEATURE_SETS)}")
+    if c.music_dim != FEATURE_SETS[c.feature_set]:
+        bad(f"music_dim={c.music_dim} but feature set {c.feature_set!r} has {FEATURE_SETS[c.feature_set]} numbers a frame")
+    if c.motion_dim != MotionRep(c.n_joints).dim: bad(f"motion_dim={c.motion_dim} but {c.n_joints} joints give {MotionRep(c.n_joints).dim}")
+    if c.d_model % c.n_heads or c.d_model % 2: bad(f"d_model={c.d_model} must be even and divisible by n_heads={c.n_heads}")
+    if c.embed_kernel % 2 == 0: bad(f"embed_kernel must be odd, got {c.embed_kernel}")
+    if c.t_embed not in ("add", "token"): bad(f"t_embed must be 'add' or 'token', got {c.t_embed!r}")
+    if c.schedule not in SCHEDULES: bad(f"schedule must be one of {SCHEDULES}, got {c.schedule!r}")
+    if c.sampler not in ("ddim", "ddpm"): bad(f"sampler must be 'ddim' or 'ddpm', got {c.sampler!r}")
+    if c.sample_steps > c.T: bad(f"sample_steps={c.sample_steps} exceeds T={c.T}")
+    if c.seam_blend > c.future_len: bad(f"seam_blend must be in [0, future_len={c.future_len}], got {c.seam_blend}")
+    if c.phase_jitter >= c.future_len: bad(f"phase_jitter must be in [0, future_len={c.future_len}) frames, got {c.phase_jitter}")
+    if c.aligned_music and c.music_len < c.past_len + c.future_len:
+        bad(f"aligned_music needs music for every motion frame: music_len={c.music_len} < past_len + future_len = "
+            f"{c.past_len + c.future_len}")
+    if c.n_tokens > MAX_TOKENS: bad(f"music_len + past_len + future_len make {c.n_tokens} tokens, over the limit of {MAX_TOKENS}")
+    if _n_weights(c) > MAX_PARAMS:
+        bad(f"d_model={c.d_model}, n_layers={c.n_layers} and ff_dim={c.ff_dim} make about {_n_weights(c) / 1e6:.0f} M weights, "
+            f"over the limit of {MAX_PARAMS / 1e6:.0f} M")
 
 # %% ../nbs/04_model.ipynb #17646c4f
 class FrameEmbedding(nn.Module):
@@ -293,15 +343,27 @@ class Denoiser(nn.Module):
         "The GTM layers, one per block (empty when `G` is off)."
         return [b.gtm for b in self.blocks if b.gtm is not None]
 
-    def _check(self, music, past, noisy_future, t):
-        c = self.config
+    def _inputs(self, music, past, noisy_future, t):
+        "The inputs as tensors of the model's dtype and device, checked: shapes, batch sizes, finite values, `t` in [0, T-1]."
+        c, w = self.config, self.head.weight
+        out = []
         for name, x, L, D in (("music", music, c.music_len, c.music_dim), ("past", past, c.past_len, c.motion_dim),
                               ("noisy_future", noisy_future, c.future_len, c.motion_dim)):
-            if x.ndim != 3 or x.shape[1:] != (L, D):
-                raise ValueError(f"Denoiser: {name} must have shape (B, {L}, {D}), got {tuple(x.shape)}")
-        if not (len(music) == len(past) == len(noisy_future) == len(t)) or t.ndim != 1:
-            raise ValueError(f"Denoiser: batch sizes differ (music {len(music)}, past {len(past)}, "
-                             f"future {len(noisy_future)}, t {tuple(t.shape)})")
+            if not isinstance(x, (torch.Tensor, np.ndarray)) or x.dtype in (torch.bool, np.bool_) \
+                    or (isinstance(x, np.ndarray) and x.dtype.kind not in "iuf") or (isinstance(x, torch.Tensor) and x.is_complex()):
+                raise TypeError(f"{name} must be a real tensor or array of shape (B, {L}, {D}), got {type(x).__name__} "
+                                f"of dtype {getattr(x, 'dtype', None)}")
+            if x.ndim != 3 or tuple(x.shape[1:]) != (L, D): raise ValueError(f"{name} must have shape (B, {L}, {D}), got {tuple(x.shape)}")
+            x = torch.as_tensor(x).to(device=w.device, dtype=w.dtype)
+            if not torch.isfinite(x).all(): raise ValueError(f"{name} contains NaN or inf")
+            out.append(x)
+        t = torch.as_tensor(t, device=w.device)
+        if t.ndim != 1 or not (len(out[0]) == len(out[1]) == len(out[2]) == len(t)):
+            raise ValueError(f"batch sizes differ: music {len(out[0])}, past {len(out[1])}, noisy_future {len(out[2])}, "
+                             f"t {tuple(t.shape)}; t must have shape (B,)")
+        if t.is_complex() or not torch.isfinite(t).all() or ((t < 0) | (t > c.T - 1)).any():
+            raise ValueError(f"t must hold diffusion steps in [0, {c.T - 1}], got {t.tolist()[:8]}")
+        return (*out, t)
 
     def drop_mask(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
         "A random `music_mask` `(batch,)` for training: False (music dropped) with probability `cond_drop_prob`."
@@ -315,7 +377,7 @@ class Denoiser(nn.Module):
         With `return_features`, a dict `x0`, `music`, `past`, `future` (the last three the final-layer token features
         `(B, L, d_model)`)."""
         c = self.config
-        self._check(music, past, noisy_future, t)
+        music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
         m = self.music_embed(music)
         if music_mask is None and self.training and c.cond_drop_prob > 0: music_mask = self.drop_mask(len(music))
         if music_mask is not None:
@@ -347,7 +409,9 @@ class Denoiser(nn.Module):
     def guided(self, music, past, noisy_future, t, guidance_weight: float | None = None) -> torch.Tensor:
         "Classifier-free guided prediction $\\hat x_0^u + w(\\hat x_0^c - \\hat x_0^u)$ `(B, future_len, motion_dim)`; `w` defaults to the config's."
         w = self.config.guidance_weight if guidance_weight is None else guidance_weight
+        w = check_number("guidance_weight", w, 0, MAX_GUIDANCE)
         if w == 1.0: return self(music, past, noisy_future, t)
+        music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
         if self.config.cond_drop_prob == 0:
             raise ValueError(f"guidance_weight={w} needs a model trained with cond_drop_prob > 0 (this one has 0): "
                              "its null-music condition was never trained")
@@ -400,6 +464,8 @@ def sample_future(model: Denoiser, music: torch.Tensor, past: torch.Tensor, sche
     """One denoised future chunk `(B, future_len, motion_dim)` for `music` `(B, music_len, music_dim)` and `past`
     `(B, past_len, motion_dim)`. Defaults (sampler, steps, guidance) come from `model.config`."""
     c = model.config
+    eta = check_number("eta", eta, 0, 1)
+    if guidance_weight is not None: check_number("guidance_weight", guidance_weight, 0, MAX_GUIDANCE)
     dev = next(model.parameters()).device
     sched = NoiseSchedule(c.T, c.schedule).to(dev) if sched is None else sched
     if sched.T != c.T: raise ValueError(f"schedule has T={sched.T}, the model was configured with T={c.T}")
@@ -407,7 +473,7 @@ def sample_future(model: Denoiser, music: torch.Tensor, past: torch.Tensor, sche
     steps = (c.sample_steps if sampler == "ddim" else None) if steps is None else steps
     was_training = model.training; model.eval()
     try:
-        music, past = music.to(dev), past.to(dev)
+        music, past = torch.as_tensor(music).to(dev), torch.as_tensor(past).to(dev)
         denoise = lambda x, t: model.guided(music, past, x, t, guidance_weight)
         return sample_loop(denoise, sched, (len(music), c.future_len, c.motion_dim), sampler=sampler, steps=steps,
                            eta=eta, x_T=x_T, generator=generator, device=dev, progress=progress)

@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/skeleton.html.md"""
 
 # %% ../nbs/00_skeleton.ipynb #f7a523cd
 from __future__ import annotations
-import json, math, pickle
+import functools, json, math, pickle
 from importlib.resources import files
 from pathlib import Path
 
@@ -14,9 +14,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .files import as_float_tensor, atomic_path, check_number
+
 # %% auto #0
 __all__ = ['JOINT_NAMES', 'METRIC_JOINT_NAMES', 'SMPL_PARENTS', 'SMPL_OFFSETS', 'N_JOINTS', 'FOOT_JOINTS', 'SKELETON_BONES',
-           'CONTACT_HEIGHT_TOL', 'CONTACT_SPEED_TOL', 'rest_joints', 'plot_skeleton', 'axis_angle_to_matrix',
+           'AA_WRAP', 'CONTACT_HEIGHT_TOL', 'CONTACT_SPEED_TOL', 'rest_joints', 'plot_skeleton', 'axis_angle_to_matrix',
            'quaternion_to_matrix', 'matrix_to_quaternion', 'axis_angle_to_quaternion', 'quaternion_to_axis_angle',
            'matrix_to_axis_angle', 'matrix_to_rot6d', 'rot6d_to_matrix', 'axis_angle_to_rot6d', 'rot6d_to_axis_angle',
            'as_matrix', 'forward_kinematics', 'bone_lengths', 'joint_speeds', 'foot_contacts', 'SMPLBody',
@@ -39,7 +41,7 @@ del _SK
 # %% ../nbs/00_skeleton.ipynb #5986da1d
 def rest_joints(offsets: np.ndarray | None = None) -> np.ndarray:
     "Joint positions `(24, 3)` of the rest pose (all rotations identity, root at the origin); `offsets` default to SMPL's."
-    offsets = SMPL_OFFSETS if offsets is None else np.asarray(offsets, dtype=np.float32)
+    offsets = SMPL_OFFSETS if offsets is None else as_float_tensor(offsets, "offsets", (N_JOINTS, 3))[0].numpy()
     pos = np.zeros_like(offsets)
     for j, p in enumerate(SMPL_PARENTS):
         pos[j] = offsets[j] if p < 0 else pos[p] + offsets[j]
@@ -52,6 +54,7 @@ def plot_skeleton(joints: np.ndarray | None = None, ax=None, labels: bool = True
     "Draw one pose `(24, 3)` (default: the rest pose) as a labelled stick figure, `view` is 'front' (x-y) or 'side' (z-y)."
     joints = rest_joints() if joints is None else np.asarray(joints)
     if ax is None: _, ax = plt.subplots(figsize=(4, 5))
+    if view not in ("front", "side"): raise ValueError(f"view must be 'front' or 'side', got {view!r}")
     h = {"front": 0, "side": 2}[view]
     # In the front view we face the body (we look along -z), so its left (+x) is on our right.
     for p, j in SKELETON_BONES:
@@ -68,6 +71,34 @@ def plot_skeleton(joints: np.ndarray | None = None, ax=None, labels: bool = True
     ax.set_aspect("equal"); ax.set_xlabel({"front": "x (the body's left) →", "side": "z (forward) →"}[view]); ax.set_ylabel("y (up)")
     return ax
 
+# %% ../nbs/00_skeleton.ipynb #7d31495f
+def _work_dtype(x) -> torch.dtype:
+    "float64 for float64 input, else float32 (half precision is too coarse for a chain of rotations)."
+    return torch.float64 if getattr(x, "dtype", None) in (torch.float64, np.dtype("float64")) else torch.float32
+
+def _numpy_or_torch(name: str, tail: tuple):
+    "Decorator: the first argument, called `name`, may be numpy or torch of any real dtype with trailing shape `tail`; numpy in, numpy out."
+    def deco(fn):
+        @functools.wraps(fn)
+        def wrapper(x, *args, **kw):
+            t, was_numpy = as_float_tensor(x, name, (..., *tail), dtype=_work_dtype(x))
+            out = fn(t, *args, **kw)
+            return out.detach().cpu().numpy() if was_numpy else out
+        return wrapper
+    return deco
+
+AA_WRAP = 1e4   # radians; larger axis-angle vectors are wrapped to the same rotation below 2 pi before squaring
+
+def _wrap_large(aa: torch.Tensor) -> torch.Tensor:
+    "Axis-angle `(..., 3)` with every angle over `AA_WRAP` replaced by the same rotation at an angle in [0, 2 pi)."
+    m = aa.abs().amax(-1, keepdim=True)                              # (..., 1); scaled first: the square may overflow
+    big = m > AA_WRAP
+    if not bool(big.any()): return aa
+    u = aa / torch.where(big, m, torch.ones_like(m))
+    n = u.norm(dim=-1, keepdim=True)
+    ang = torch.remainder(m.double() * n.double(), 2 * math.pi).to(aa.dtype)
+    return torch.where(big, u / n * ang, aa)
+
 # %% ../nbs/00_skeleton.ipynb #7e5ad6ae
 def _skew(v: torch.Tensor) -> torch.Tensor:
     "Cross-product matrices `(..., 3, 3)` of vectors `(..., 3)`."
@@ -75,8 +106,10 @@ def _skew(v: torch.Tensor) -> torch.Tensor:
     o = torch.zeros_like(x)
     return torch.stack([o, -z, y, z, o, -x, -y, x, o], -1).reshape(*v.shape[:-1], 3, 3)
 
+@_numpy_or_torch("aa", (3,))
 def axis_angle_to_matrix(aa: torch.Tensor) -> torch.Tensor:
     "Axis-angle `(..., 3)` -> rotation matrices `(..., 3, 3)`."
+    aa = _wrap_large(aa)
     th2 = (aa * aa).sum(-1, keepdim=True)[..., None]            # (..., 1, 1)
     small = th2 < 1e-8
     th2_safe = torch.where(small, torch.ones_like(th2), th2)
@@ -88,6 +121,7 @@ def axis_angle_to_matrix(aa: torch.Tensor) -> torch.Tensor:
     return eye + a * K + b * (K @ K)
 
 # %% ../nbs/00_skeleton.ipynb #9d574b27
+@_numpy_or_torch("q", (4,))
 def quaternion_to_matrix(q: torch.Tensor) -> torch.Tensor:
     "Quaternions `(..., 4)` as `(w, x, y, z)` (any norm) -> rotation matrices `(..., 3, 3)`."
     w, x, y, z = F.normalize(q, dim=-1).unbind(-1)
@@ -97,9 +131,10 @@ def quaternion_to_matrix(q: torch.Tensor) -> torch.Tensor:
         2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
     ], -1).reshape(*q.shape[:-1], 3, 3)
 
+@_numpy_or_torch("R", (3, 3))
 def matrix_to_quaternion(R: torch.Tensor) -> torch.Tensor:
     "Rotation matrices `(..., 3, 3)` -> unit quaternions `(..., 4)` as `(w, x, y, z)` with `w >= 0`."
-    m = R.reshape(*R.shape[:-2], 9)
+    m = R.reshape(*R.shape[:-2], 9).clamp(-1, 1)                 # a rotation's entries; keeps sums of huge ones finite
     m00, m01, m02, m10, m11, m12, m20, m21, m22 = m.unbind(-1)
     # 4*c^2 for c in (w, x, y, z): the diagonal of the symmetric 4x4 that a rotation matrix defines
     sq = torch.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
@@ -117,8 +152,10 @@ def matrix_to_quaternion(R: torch.Tensor) -> torch.Tensor:
     return torch.where(q[..., :1] < 0, -q, q)
 
 # %% ../nbs/00_skeleton.ipynb #6d0b3707
+@_numpy_or_torch("aa", (3,))
 def axis_angle_to_quaternion(aa: torch.Tensor) -> torch.Tensor:
     "Axis-angle `(..., 3)` -> unit quaternions `(..., 4)` as `(w, x, y, z)`."
+    aa = _wrap_large(aa)
     th2 = (aa * aa).sum(-1, keepdim=True)
     small = th2 < 1e-8
     th = torch.where(small, torch.ones_like(th2), th2).sqrt()
@@ -126,6 +163,7 @@ def axis_angle_to_quaternion(aa: torch.Tensor) -> torch.Tensor:
     w = torch.where(small, 1 - th2 / 8, torch.cos(th / 2))
     return torch.cat([w, s * aa], -1)
 
+@_numpy_or_torch("q", (4,))
 def quaternion_to_axis_angle(q: torch.Tensor) -> torch.Tensor:
     "Quaternions `(..., 4)` as `(w, x, y, z)` -> axis-angle `(..., 3)` with angle in [0, pi]."
     q = F.normalize(q, dim=-1)
@@ -138,15 +176,18 @@ def quaternion_to_axis_angle(q: torch.Tensor) -> torch.Tensor:
     scale = torch.where(small, 2 / w.clamp(min=1e-12) * (1 - n2 / (3 * w.clamp(min=1e-12) ** 2)), th / n)
     return scale * v
 
+@_numpy_or_torch("R", (3, 3))
 def matrix_to_axis_angle(R: torch.Tensor) -> torch.Tensor:
     "Rotation matrices `(..., 3, 3)` -> axis-angle `(..., 3)`, through the quaternion (stable near pi)."
     return quaternion_to_axis_angle(matrix_to_quaternion(R))
 
 # %% ../nbs/00_skeleton.ipynb #fe6512a0
+@_numpy_or_torch("R", (3, 3))
 def matrix_to_rot6d(R: torch.Tensor) -> torch.Tensor:
     "Rotation matrices `(..., 3, 3)` -> 6D `(..., 6)`: first column then second column."
     return torch.cat([R[..., :, 0], R[..., :, 1]], -1)
 
+@_numpy_or_torch("d6", (6,))
 def rot6d_to_matrix(d6: torch.Tensor) -> torch.Tensor:
     "6D `(..., 6)` -> rotation matrices `(..., 3, 3)` by Gram-Schmidt on the two columns."
     a1, a2 = d6[..., :3], d6[..., 3:]
@@ -155,37 +196,54 @@ def rot6d_to_matrix(d6: torch.Tensor) -> torch.Tensor:
     b3 = torch.cross(b1, b2, dim=-1)
     return torch.stack([b1, b2, b3], -1)
 
+@_numpy_or_torch("aa", (3,))
 def axis_angle_to_rot6d(aa: torch.Tensor) -> torch.Tensor:
     "Axis-angle `(..., 3)` -> 6D `(..., 6)`."
     return matrix_to_rot6d(axis_angle_to_matrix(aa))
 
+@_numpy_or_torch("d6", (6,))
 def rot6d_to_axis_angle(d6: torch.Tensor) -> torch.Tensor:
     "6D `(..., 6)` -> axis-angle `(..., 3)`."
     return matrix_to_axis_angle(rot6d_to_matrix(d6))
 
 # %% ../nbs/00_skeleton.ipynb #ccbe7188
+def _rot_kind(rot) -> str:
+    "'matrix', '6d' or 'axis-angle' from the trailing shape of per-joint rotations; ValueError naming `rot` otherwise."
+    s = tuple(rot.shape)
+    if len(s) >= 3 and s[-3:] == (N_JOINTS, 3, 3): return "matrix"
+    if len(s) >= 2 and s[-2:] == (N_JOINTS, 6): return "6d"
+    if len(s) >= 2 and s[-2:] == (N_JOINTS, 3): return "axis-angle"
+    raise ValueError(f"rot: shape {s} is not (..., 24, 3) axis-angle, (..., 24, 6) 6D or (..., 24, 3, 3) matrices")
+
 def as_matrix(rot: torch.Tensor) -> torch.Tensor:
     "Per-joint rotations as axis-angle `(..., 24, 3)`, 6D `(..., 24, 6)` or matrices `(..., 24, 3, 3)` -> matrices `(..., 24, 3, 3)`."
+    if not isinstance(rot, torch.Tensor): rot = as_float_tensor(rot, "rot", dtype=_work_dtype(rot))[0]
+    _rot_kind(rot)
     if rot.ndim >= 3 and rot.shape[-2:] == (3, 3) and rot.shape[-3] == N_JOINTS: return rot
     if rot.shape[-1] == 6: return rot6d_to_matrix(rot)
     if rot.shape[-1] == 3 and rot.shape[-2] == N_JOINTS: return axis_angle_to_matrix(rot)
-    raise ValueError(f"rotations of shape {tuple(rot.shape)}: expected (..., 24, 3) axis-angle, (..., 24, 6) 6D or (..., 24, 3, 3) matrices")
 
 def forward_kinematics(rot: torch.Tensor, trans: torch.Tensor | None = None,
                        offsets: np.ndarray | torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Local joint rotations `(..., 24, 3 | 6 | 3x3)` and root translation `(..., 3)` ->
-    joint positions `(..., 24, 3)` and global rotations `(..., 24, 3, 3)`; `offsets` `(24, 3)` default to SMPL's."""
-    R = as_matrix(rot)
-    off = torch.as_tensor(SMPL_OFFSETS if offsets is None else offsets, dtype=R.dtype, device=R.device)
+    joint positions `(..., 24, 3)` and global rotations `(..., 24, 3, 3)`; `offsets` `(24, 3)` default to SMPL's.
+    Numpy or torch of any real dtype; numpy `rot` gives numpy results, float64 stays float64, the rest is float32."""
+    dt = _work_dtype(rot)
+    t, was_numpy = as_float_tensor(rot, "rot", dtype=dt)
+    _rot_kind(t)
+    R = as_matrix(t)
+    off = as_float_tensor(SMPL_OFFSETS if offsets is None else offsets, "offsets", (N_JOINTS, 3), dtype=dt)[0].to(R.device)
     if trans is None: trans = torch.zeros(R.shape[:-3] + (3,), dtype=R.dtype, device=R.device)
+    trans = as_float_tensor(trans, "trans", dtype=dt)[0].to(R.device)
     if trans.shape != R.shape[:-3] + (3,):
-        raise ValueError(f"root translation of shape {tuple(trans.shape)} does not match rotations {tuple(rot.shape)}: expected {tuple(R.shape[:-3]) + (3,)}")
+        raise ValueError(f"trans: shape {tuple(trans.shape)} does not match rotations {tuple(t.shape)}: expected {tuple(R.shape[:-3]) + (3,)}")
     G, P = [R[..., 0, :, :]], [trans.to(R.dtype)]
     for j in range(1, N_JOINTS):
         p = SMPL_PARENTS[j]
         G.append(G[p] @ R[..., j, :, :])
         P.append(P[p] + (G[p] @ off[j, :, None])[..., 0])
-    return torch.stack(P, -2), torch.stack(G, -3)
+    J, G = torch.stack(P, -2), torch.stack(G, -3)
+    return (J.detach().cpu().numpy(), G.detach().cpu().numpy()) if was_numpy else (J, G)
 
 # %% ../nbs/00_skeleton.ipynb #09d80451
 def bone_lengths(joints: torch.Tensor | np.ndarray):
@@ -202,6 +260,8 @@ CONTACT_SPEED_TOL = 0.3     # metres per second
 def joint_speeds(joints: torch.Tensor | np.ndarray, fps: float = 60.0):
     "Speed of every joint `(..., T, J)` in m/s from positions `(..., T, J, 3)`; frame 0 copies frame 1."
     lib = torch if isinstance(joints, torch.Tensor) else np
+    fps = check_number("fps", fps, 0, 1e4, lo_open=True)
+    if joints.ndim < 3 or joints.shape[-1] != 3: raise ValueError(f"joints: expected shape (..., T, J, 3), got {tuple(joints.shape)}")
     if joints.shape[-3] < 2: raise ValueError(f"need at least 2 frames for speeds, got {joints.shape[-3]}")
     d = joints[..., 1:, :, :] - joints[..., :-1, :, :]
     s = lib.sqrt((d * d).sum(-1)) * fps
@@ -211,6 +271,10 @@ def foot_contacts(joints: torch.Tensor | np.ndarray, fps: float = 60.0, floor: f
                   height_tol: float = CONTACT_HEIGHT_TOL, speed_tol: float = CONTACT_SPEED_TOL):
     "Foot-contact labels `(..., T, 4)` (0./1., order of `FOOT_JOINTS`) from joint positions `(..., T, 24, 3)`."
     lib = torch if isinstance(joints, torch.Tensor) else np
+    if joints.ndim < 3 or joints.shape[-2:] != (N_JOINTS, 3):
+        raise ValueError(f"joints: expected shape (..., T, 24, 3), got {tuple(joints.shape)}")
+    for k, v in (("height_tol", height_tol), ("speed_tol", speed_tol)): check_number(k, v, 0, 1e3)
+    if floor is not None and not isinstance(floor, (torch.Tensor, np.ndarray)): floor = check_number("floor", floor, -1e3, 1e3)
     feet = joints[..., FOOT_JOINTS, :]                                   # (..., T, 4, 3)
     rest = rest_joints()[list(FOOT_JOINTS), 1]
     flat = rest - rest.min()                                             # joint height when standing flat
@@ -228,6 +292,7 @@ class SMPLBody:
     "The licensed SMPL body model through `smplx`: `model_dir` holds `smpl/SMPL_NEUTRAL.pkl` (or MALE/FEMALE)."
     def __init__(self, model_dir: str | Path, gender: str = "neutral"):
         model_dir = Path(model_dir)
+        if gender not in ("neutral", "male", "female"): raise ValueError(f"gender must be 'neutral', 'male' or 'female', got {gender!r}")
         f = model_dir / "smpl" / f"SMPL_{gender.upper()}.pkl"
         if not f.exists():
             raise FileNotFoundError(f"{f}: no SMPL model file here (SMPLBody needs the licensed SMPL files; "
@@ -239,8 +304,11 @@ class SMPLBody:
     @torch.no_grad()
     def __call__(self, poses: np.ndarray | torch.Tensor, trans: np.ndarray | torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         "Axis-angle poses `(T, 72)` or `(T, 24, 3)` and translation `(T, 3)` -> joints `(T, 24, 3)`, vertices `(T, 6890, 3)`."
-        poses = torch.as_tensor(np.asarray(poses), dtype=torch.float32).reshape(-1, 72)
-        trans = torch.as_tensor(np.asarray(trans), dtype=torch.float32).reshape(-1, 3)
+        poses = as_float_tensor(poses, "poses")[0].cpu()
+        if poses.shape[1:] not in ((72,), (N_JOINTS, 3)) or poses.ndim not in (2, 3):
+            raise ValueError(f"poses: expected shape (T, 72) or (T, 24, 3), got {tuple(poses.shape)}")
+        poses = poses.reshape(-1, 72)
+        trans = as_float_tensor(trans, "trans", (len(poses), 3))[0].cpu()
         out = self.model(global_orient=poses[:, :3], body_pose=poses[:, 3:], transl=trans,
                          betas=torch.zeros(len(poses), self.model.num_betas))
         return out.joints[:, :N_JOINTS].numpy(), out.vertices.numpy()
@@ -248,6 +316,7 @@ class SMPLBody:
 # %% ../nbs/00_skeleton.ipynb #f750b6a6
 def write_synthetic_smpl(model_dir: str | Path, gender: str = "neutral", seed: int = 0) -> Path:
     "Write a synthetic model pickle in the SMPL format (real shapes, our skeleton) to `model_dir/smpl/SMPL_<GENDER>.pkl`."
+    if gender not in ("neutral", "male", "female"): raise ValueError(f"gender must be 'neutral', 'male' or 'female', got {gender!r}")
     rng = np.random.default_rng(seed)
     J = rest_joints().astype(np.float64)
     v = rng.normal(scale=0.3, size=(6890, 3)); v[:N_JOINTS] = J
@@ -259,8 +328,6 @@ def write_synthetic_smpl(model_dir: str | Path, gender: str = "neutral", seed: i
                  kintree_table=np.stack([parents, np.arange(N_JOINTS)]).astype(np.int64),
                  f=rng.integers(0, 6890, size=(13776, 3)).astype(np.int64))
     out = Path(model_dir) / "smpl" / f"SMPL_{gender.upper()}.pkl"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    with open(tmp, "wb") as fh: pickle.dump(model, fh, protocol=2)
-    tmp.replace(out)
+    with atomic_path(out) as tmp:
+        with open(tmp, "wb") as fh: pickle.dump(model, fh, protocol=2)
     return out

@@ -78,7 +78,7 @@ def test_config_overrides_and_refusals():
     with pytest.raises(ValueError, match="unknown Config field"): Config.from_dict({**c.to_dict(), "bogus": 1})
     with pytest.raises(ValueError, match="unknown preset"): Config.preset("large")
     with pytest.raises(ValueError, match="music_dim"): Config.preset("paper", feature_set="toy")
-    with pytest.raises(ValueError, match="unknown feature_set"): Config.preset("toy", feature_set="nope")
+    with pytest.raises(ValueError, match="feature_set .nope. is unknown"): Config.preset("toy", feature_set="nope")
     with pytest.raises(ValueError, match="motion_dim"): Config.preset("toy", motion_dim=100)
     with pytest.raises(ValueError, match="sample_steps"): Config.preset("toy", sample_steps=101)
     with pytest.raises(ValueError, match="schedule"): Config.preset("toy", schedule="quadratic")
@@ -115,7 +115,7 @@ def test_schedule_tensors(schedule, T):
 
 
 def test_make_betas_errors():
-    with pytest.raises(ValueError, match="positive integer"): make_betas(0)
+    with pytest.raises(ValueError, match=r"T must be an integer in \[1, 10000\], got 0"): make_betas(0)
     with pytest.raises(ValueError, match="unknown noise schedule"): make_betas(10, "sigmoid")
 
 
@@ -171,7 +171,7 @@ def test_ddim_is_deterministic_and_ddpm_is_not():
 def test_sample_loop_errors():
     s = NoiseSchedule(20)
     with pytest.raises(ValueError, match="DDPM sampler runs all"): sample_loop(lambda x, t: x, s, (1, 2), "ddpm", 5)
-    with pytest.raises(ValueError, match="unknown sampler"): sample_loop(lambda x, t: x, s, (1, 2), "euler")
+    with pytest.raises(ValueError, match="sampler must be 'ddpm' or 'ddim'"): sample_loop(lambda x, t: x, s, (1, 2), "euler")
     with pytest.raises(ValueError, match=r"\[1, 20\]"): ddim_timesteps(20, 21)
 
 
@@ -511,3 +511,120 @@ def test_compile_matches_eager(backend):
             if backend == "inductor": pytest.skip(f"inductor failed to compile on this machine: {type(e).__name__}: {e}")
             raise
     torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-4)
+
+
+# ---------------------------------------------------------------- hostile input
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize("field,value,message", [
+    ("lr", NAN, "lr must be a finite number"), ("lr", 0.0, "lr must be > 0"), ("lr", INF, "lr must be a finite number"),
+    ("mi_lr", -1e-3, "mi_lr must be"), ("grad_clip", -1.0, "grad_clip must be"), ("grad_clip", NAN, "grad_clip must be"),
+    ("grad_clip", None, "grad_clip must be a number"), ("weight_decay", -0.1, "weight_decay must be"),
+    ("dropout", NAN, "dropout must be"), ("cond_drop_prob", -0.1, "cond_drop_prob must be"),
+    ("past_drop_prob", INF, "past_drop_prob must be"), ("guidance_weight", INF, r"guidance_weight must be a finite number in \[0, 50\]"),
+    ("guidance_weight", 51.0, "guidance_weight must be"), ("guidance_weight", -1.0, "guidance_weight must be"),
+    ("lambda_pos", NAN, "lambda_pos must be"), ("lambda_mi", -1.0, "lambda_mi must be"), ("ema_decay", 1.0, "ema_decay must be"),
+    ("ema_decay", NAN, "ema_decay must be"), ("phase_jitter", NAN, "phase_jitter must be"), ("seed", -1, "seed must be"),
+    ("d_model", 1 << 20, "d_model must be an integer in"), ("n_layers", 10_000, "n_layers must be"),
+    ("ff_dim", 10**8, "ff_dim must be"), ("music_len", 10**6, "music_len must be"), ("past_len", 10**6, "past_len must be"),
+    ("future_len", 10**6, "future_len must be"), ("T", 10**7, "T must be"), ("n_joints", 10**6, "n_joints must be"),
+    ("embed_kernel", 10**5 + 1, "embed_kernel must be"), ("mi_codes", 10**7, "mi_codes must be"),
+    ("batch_size", 0, "batch_size must be"), ("steps", 2.0, "steps must be an integer"), ("fps", True, "fps must be an integer"),
+    ("schedule", 3, "schedule must be a string"), ("ema_decay", "0.9", "ema_decay must be a number or None")])
+def test_config_refuses_bad_numbers_by_name(field, value, message):
+    with pytest.raises(ValueError, match=message): Config.preset("toy", **{field: value})
+
+
+def test_config_size_limits_leave_the_paper_preset_room():
+    from longdancediff.model import _n_weights, MAX_PARAMS, MAX_TOKENS
+    c = Config.preset("paper")
+    assert _n_weights(c) < MAX_PARAMS / 20 and c.n_tokens < MAX_TOKENS / 10
+    assert abs(_n_weights(c) - count_parameters(Denoiser(c))) < 0.1 * count_parameters(Denoiser(c))   # the estimate is close
+    with pytest.raises(ValueError, match="M weights, over the limit"):
+        Config.preset("paper", d_model=4096, n_layers=64, ff_dim=16384)
+    with pytest.raises(ValueError, match="tokens, over the limit"):
+        Config.preset("paper", music_len=4000, past_len=200)
+    assert Config.preset("toy", grad_clip=0.0).grad_clip == 0.0            # 0 = no clipping
+    assert Config.preset("toy", ema_decay=None, mi_lr=None).mi_lr is None
+
+
+def test_crafted_checkpoint_config_is_refused_quickly(tmp_path):
+    import time
+    d = {**Config.preset("toy").to_dict(), "d_model": 4096, "n_heads": 4, "n_layers": 64, "ff_dim": 16384}
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="weights, over the limit"): Config.from_dict(d)
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_old_config_without_later_fields_still_loads():
+    d = Config.preset("toy").to_dict()
+    for k in ("seam_blend", "mi_lr", "phase_jitter", "aligned_music", "past_drop_prob"): d.pop(k)
+    assert Config.from_dict(d) == Config.preset("toy")
+
+
+def test_config_from_dict_and_json_refusals(tmp_path):
+    with pytest.raises(TypeError, match="config must be a dict"): Config.from_dict([1, 2])
+    with pytest.raises(ValueError, match=r"unknown Config field\(s\) \['d_modle'\]"):
+        Config.from_dict({**Config.preset("toy").to_dict(), "d_modle": 3})
+    with pytest.raises(IsADirectoryError, match="is a directory"): Config.from_json(tmp_path)
+    (tmp_path / "list.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match="list.json: a config file holds a JSON object"): Config.from_json(tmp_path / "list.json")
+    (tmp_path / "bin.json").write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(ValueError, match="bin.json: not valid JSON"): Config.from_json(tmp_path / "bin.json")
+    (tmp_path / "nan.json").write_text(json.dumps({"preset": "toy", **{k: v for k, v in PRESETS["toy"].items()}, "lr": NAN}))
+    with pytest.raises(ValueError, match="nan.json: lr must be a finite number"): Config.from_json(tmp_path / "nan.json")
+    with pytest.raises(ValueError, match="config text: not valid JSON"): Config.from_json("{nope")
+    c = Config.preset("toy"); out = tmp_path / "c.json"
+    c.to_json(out); c.replace(lr=2e-3).to_json(out)                          # atomic, replaces by default
+    assert Config.from_json(out).lr == 2e-3 and [p.name for p in tmp_path.iterdir() if p.name.startswith(".ldd-")] == []
+
+
+def test_denoiser_accepts_numpy_and_any_float_dtype():
+    import numpy as np
+    c = Config.preset("toy"); m = Denoiser(c).eval()
+    music, past, fut, t = inputs(c)
+    with torch.no_grad():
+        ref = m(music, past, fut, t)
+        for conv in (lambda x: x.double(), lambda x: x.double().numpy(), lambda x: x.numpy().astype(np.float32)):
+            torch.testing.assert_close(m(conv(music), conv(past), conv(fut), t), ref, atol=1e-5, rtol=0)
+        assert m(music.half(), past.half(), fut.half(), t).dtype == torch.float32
+
+
+@pytest.mark.parametrize("bad,message", [
+    (dict(music=torch.zeros(2, 60, 15)), r"music must have shape \(B, 60, 16\), got \(2, 60, 15\)"),
+    (dict(past=torch.zeros(2, 30)), r"past must have shape \(B, 30, 295\)"),
+    (dict(noisy_future=torch.full((2, 10, 295), NAN)), "noisy_future contains NaN or inf"),
+    (dict(music=torch.full((2, 60, 16), INF)), "music contains NaN or inf"),
+    (dict(t=torch.tensor([0, 100])), r"t must hold diffusion steps in \[0, 99\]"),
+    (dict(t=torch.tensor([0.0, NAN])), "t must hold diffusion steps"),
+    (dict(t=torch.tensor([[0, 1]])), "t must have shape"),
+])
+def test_denoiser_refuses_bad_inputs_by_name(bad, message):
+    c = Config.preset("toy"); m = Denoiser(c).eval()
+    args = dict(zip(("music", "past", "noisy_future", "t"), inputs(c)))
+    with torch.no_grad(), pytest.raises(ValueError, match=message): m(**{**args, **bad})
+
+
+def test_denoiser_refuses_non_arrays_and_bad_guidance():
+    c = Config.preset("toy", cond_drop_prob=0.1); m = Denoiser(c).eval()
+    music, past, fut, t = inputs(c)
+    with pytest.raises(TypeError, match="music must be a real tensor or array"): m(music.tolist(), past, fut, t)
+    with pytest.raises(TypeError, match="past must be a real tensor"): m(music, past.bool(), fut, t)
+    for w in (NAN, INF, -0.5, 51):
+        with pytest.raises(ValueError, match="guidance_weight must be a finite number in"): m.guided(music, past, fut, t, w)
+    with pytest.raises(ValueError, match="eta must be"): sample_future(m, music, past, eta=NAN)
+
+
+def test_diffusion_refuses_bad_settings():
+    s = NoiseSchedule(20)
+    den = lambda x, t: torch.zeros_like(x)
+    with pytest.raises(ValueError, match=r"eta must be a finite number in \[0, 1\]"): sample_loop(den, s, (1, 2), eta=NAN)
+    with pytest.raises(ValueError, match="eta must be"): sample_loop(den, s, (1, 2), eta=1.5)
+    with pytest.raises(ValueError, match="steps must be an integer"): sample_loop(den, s, (1, 2), steps=2.5)
+    with pytest.raises(ValueError, match="steps must be an integer"): sample_loop(den, s, (1, 2), steps=0)
+    with pytest.raises(ValueError, match=r"x_T has shape \(3, 2\)"): sample_loop(den, s, (1, 2), x_T=torch.zeros(3, 2))
+    with pytest.raises(FloatingPointError, match="NaN or inf"): sample_loop(lambda x, t: x * NAN, s, (1, 2), steps=3)
+    with pytest.raises(ValueError, match="eta must be"): ddim_step(s, torch.zeros(1, 2), torch.zeros(1, 2), torch.tensor([5]), torch.tensor([4]), eta=INF)
+    with pytest.raises(ValueError, match="T must be an integer"): NoiseSchedule(10**8)
+    with pytest.raises(ValueError, match="T must be an integer"): NoiseSchedule(2.5)
