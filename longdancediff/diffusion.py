@@ -141,6 +141,12 @@ def ddim_timesteps(T: int, n: int) -> torch.Tensor:
     return torch.linspace(T - 1, 0, n).round().long()
 
 # %% ../nbs/03_diffusion.ipynb #1b464c27
+def _finite(x: torch.Tensor, t: int) -> torch.Tensor:
+    "`x` unchanged if it is finite; a `FloatingPointError` naming the reverse step `t` otherwise."
+    if not torch.isfinite(x).all():
+        raise FloatingPointError(f"sample_loop: the reverse process produced NaN or inf at step t={t} (the denoiser returned non-finite values)")
+    return x
+
 def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], sched: NoiseSchedule, shape: tuple,
                 sampler: str = "ddim", steps: int | None = None, eta: float = 0.0, x_T: torch.Tensor | None = None,
                 generator: torch.Generator | None = None, device=None, progress: bool = False,
@@ -163,13 +169,11 @@ def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], s
         ts = list(range(sched.T - 1, -1, -1))
         for t in tqdm(ts, disable=not progress, desc="ddpm"):
             tb = torch.full((B,), t, device=device, dtype=torch.long)
-            x = ddpm_step(sched, denoise(x, tb), x, tb, noise=draw(shape))
+            x = _finite(ddpm_step(sched, denoise(x, tb), x, tb, noise=draw(shape)), t)
     elif sampler == "ddim":
         ts = ddim_timesteps(sched.T, min(50, sched.T) if steps is None else steps).tolist()
         for t, s in tqdm(list(zip(ts, ts[1:] + [-1])), disable=not progress, desc="ddim"):
             tb = torch.full((B,), t, device=device, dtype=torch.long)
-            x = ddim_step(sched, denoise(x, tb), x, tb, torch.full((B,), s, device=device, dtype=torch.long),
-                          eta=eta, noise=draw(shape) if eta > 0 else None)
-    if not torch.isfinite(x).all():
-        raise FloatingPointError("sample_loop: the reverse process produced NaN or inf (the denoiser returned non-finite values)")
+            x = _finite(ddim_step(sched, denoise(x, tb), x, tb, torch.full((B,), s, device=device, dtype=torch.long),
+                                  eta=eta, noise=draw(shape) if eta > 0 else None), t)
     return x

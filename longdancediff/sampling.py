@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/sampling.html.md"""
 
 # %% ../nbs/09_sampling.ipynb #51580226
 from __future__ import annotations
-import json, math, os, pickle, tempfile, zipfile
+import json, math, os, pickle, zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,34 +17,30 @@ from .skeleton import N_JOINTS, forward_kinematics, rest_joints
 from .data import Normalizer, encode_motion, decode_motion, music_span, load_aist_motion
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, sample_loop
+from .model import MAX_GUIDANCE
+from .files import as_float_tensor, atomic_path, check_number, load_array
 
 # %% auto #0
-__all__ = ['IDLE_SHOULDER', 'IDLE_BREATH_HZ', 'IDLE_SWAY', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts',
-           'chunk_music', 'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler',
-           'DanceModel', 'generate', 'load_dance_model']
+__all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_FPS', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'IDLE_SHOULDER', 'IDLE_BREATH_HZ',
+           'IDLE_SWAY', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts', 'chunk_music',
+           'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel',
+           'generate', 'load_dance_model']
 
 # %% ../nbs/09_sampling.ipynb #148c91d4
-def _as_f32(x, name: str, shape_tail: tuple, where: str = "Dance") -> np.ndarray:
-    "Check and convert one array of a dance."
-    x = np.asarray(x, dtype=np.float32)
-    if x.ndim != 1 + len(shape_tail) or tuple(x.shape[1:]) != shape_tail:
-        raise ValueError(f"{where}: {name} has shape {tuple(x.shape)}, expected (T, {', '.join(map(str, shape_tail))})")
-    return x
+MAX_DANCE_FRAMES = 2 * 3600 * 60       # two hours at 60 fps: an hour-long song with room (joints: 62 MB an hour)
+MAX_DANCE_FPS = 1000.0                 # motion capture runs at 30 to 240 fps
+MAX_DANCE_BYTES = MAX_DANCE_FRAMES * N_JOINTS * 3 * 8   # one float64 array of joints at the frame limit (249 MB)
+MAX_TEXT_BYTES = 1 << 20               # the music path and the meta JSON of a dance file (about 1 kB in practice)
 
-def _atomic_write(path: Path, write) -> Path:
-    "Call `write(fh)` on a temporary file next to `path`, then move it into place."
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh: write(fh)
-        umask = os.umask(0); os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)                  # mkstemp makes files private; a dance file is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp): os.unlink(tmp)
-        raise
-    return path
+def _as_f32(x, name: str, shape_tail: tuple, where: str = "Dance") -> np.ndarray:
+    "One array of a dance, numpy or torch of any real dtype, as finite float32 numpy `(T, *shape_tail)` (a view when it already is one)."
+    s = tuple(getattr(x, "shape", (None, *shape_tail)))
+    if len(s) != 1 + len(shape_tail) or s[1:] != shape_tail:
+        raise ValueError(f"{name}: expected shape (T, {', '.join(map(str, shape_tail))}), got {s}")
+    t, _ = as_float_tensor(x.detach() if isinstance(x, torch.Tensor) else x, name, (None, *shape_tail))
+    if len(t) > MAX_DANCE_FRAMES:
+        raise ValueError(f"{name}: {len(t)} frames, over the limit of {MAX_DANCE_FRAMES} ({MAX_DANCE_FRAMES // 216000} h at 60 fps)")
+    return t.cpu().numpy()
 
 # %% ../nbs/09_sampling.ipynb #d3df6eb4
 @dataclass
@@ -58,16 +54,18 @@ class Dance:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        self.fps = check_number("fps", self.fps, 0, MAX_DANCE_FPS, lo_open=True)
+        if self.music is not None and not isinstance(self.music, (str, os.PathLike)):
+            raise TypeError(f"music must be a path or None, got {type(self.music).__name__}")
+        if not isinstance(self.meta, dict): raise TypeError(f"meta must be a dict, got {type(self.meta).__name__}")
         self.poses = _as_f32(self.poses, "poses", (N_JOINTS, 3))
         self.trans = _as_f32(self.trans, "trans", (3,))
         if len(self.trans) != len(self.poses):
-            raise ValueError(f"Dance: {len(self.poses)} frames of poses but {len(self.trans)} of trans")
+            raise ValueError(f"trans: {len(self.poses)} frames of poses but {len(self.trans)} of trans")
         if self.joints is None: self.joints = joints_from_poses(self.poses, self.trans)
         self.joints = _as_f32(self.joints, "joints", (N_JOINTS, 3))
         if len(self.joints) != len(self.poses):
-            raise ValueError(f"Dance: {len(self.poses)} frames of poses but {len(self.joints)} of joints")
-        if not self.fps > 0: raise ValueError(f"Dance: fps must be positive, got {self.fps}")
-        self.fps = float(self.fps)
+            raise ValueError(f"joints: {len(self.poses)} frames of poses but {len(self.joints)} of joints")
         self.music = None if self.music is None else str(self.music)
 
     def __len__(self) -> int: return len(self.poses)
@@ -97,16 +95,28 @@ def joints_from_poses(poses: np.ndarray, trans: np.ndarray, block: int = 2048) -
     return out
 
 # %% ../nbs/09_sampling.ipynb #24dbdb58
-def _dance_save(self: Dance, path: str | Path) -> Path:
-    "Write the dance to `path`: `.npz` (our format) or `.pkl` (AIST++ motion format); atomic."
+def _text_array(s: str) -> np.ndarray:
+    "A string as a plain numeric array (its UTF-8 bytes), so that a dance file holds numbers only."
+    return np.frombuffer(s.encode("utf-8"), dtype=np.uint8).copy()
+
+def _dance_save(self: Dance, path: str | Path, overwrite: bool = True) -> Path:
+    "Write the dance to `path`: `.npz` (our format) or `.pkl` (AIST++ motion format); atomic, checked, never NaN."
     path = Path(path)
+    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory; give a dance file name (.npz or .pkl)")
+    if path.suffix not in (".npz", ".pkl"): raise ValueError(f"{path}: unknown dance format {path.suffix!r}; use .npz or .pkl (AIST++)")
+    try: d = Dance(self.poses, self.trans, self.joints, self.fps, self.music, self.meta)   # what may have changed since
+    except (ValueError, TypeError) as e: raise ValueError(f"{path}: refusing to write this dance: {e}") from None
     if path.suffix == ".npz":
-        arrays = dict(poses=self.poses, trans=self.trans, joints=self.joints, fps=np.float32(self.fps),
-                      music=np.str_(self.music or ""), meta=np.str_(json.dumps(self.meta, default=_json_default)))
-        return _atomic_write(path, lambda fh: np.savez(fh, **arrays))
-    if path.suffix == ".pkl":
-        return _atomic_write(path, lambda fh: pickle.dump(self.to_aist(), fh, protocol=4))
-    raise ValueError(f"{path}: unknown dance format {path.suffix!r}; use .npz or .pkl (AIST++)")
+        try: meta = json.dumps(d.meta, default=_json_default, allow_nan=False)
+        except (TypeError, ValueError) as e: raise ValueError(f"{path}: meta cannot be written as JSON ({e})") from None
+        arrays = dict(poses=d.poses, trans=d.trans, joints=d.joints, fps=np.float64(d.fps),
+                      music=_text_array(d.music or ""), meta=_text_array(meta))
+        with atomic_path(path, overwrite) as tmp:
+            with open(tmp, "wb") as fh: np.savez(fh, **arrays)
+    else:
+        with atomic_path(path, overwrite) as tmp:
+            with open(tmp, "wb") as fh: pickle.dump(d.to_aist(), fh, protocol=4)
+    return path
 
 def _dance_to_aist(self: Dance) -> dict:
     "The dance as an AIST++ motion dict: `smpl_poses` `(T, 72)`, `smpl_trans` `(T, 3)`, `smpl_scaling` `(1,)`."
@@ -122,25 +132,64 @@ def _json_default(o):
 Dance.save, Dance.to_aist = _dance_save, _dance_to_aist
 
 # %% ../nbs/09_sampling.ipynb #b08630d8
+def _read_old_npz(path: Path) -> dict:
+    "A dance `.npz` from before text was stored as bytes: numpy strings are allowed for `music` and `meta` only, headers checked first."
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                key = info.filename[:-4]
+                with zf.open(info) as fh:
+                    v = np.lib.format.read_magic(fh)
+                    read = np.lib.format.read_array_header_1_0 if v == (1, 0) else np.lib.format.read_array_header_2_0
+                    shape, _, dt = read(fh, max_header_size=10000)
+                n = math.prod(shape) * dt.itemsize
+                if not ((dt.kind in "biuf" and n <= MAX_DANCE_BYTES) or (dt.kind == "U" and key in ("music", "meta") and n <= MAX_TEXT_BYTES)):
+                    raise ValueError(f"{path}: member {key!r} of dtype {dt} and shape {shape} does not belong in a dance file")
+        with np.load(path, allow_pickle=False) as z: return {k: z[k] for k in z.files}
+    except ValueError as e:
+        if str(e).startswith(str(path)): raise
+        raise ValueError(f"{path}: not a readable dance .npz ({_first_line(e)})") from None
+    except Exception as e: raise ValueError(f"{path}: not a readable dance .npz ({type(e).__name__}: {_first_line(e)})") from None
+
+def _text_of(a, path: Path, key: str) -> str:
+    "The string stored under `key`: UTF-8 bytes (uint8) or, in older files, a numpy string."
+    if a is None: return ""
+    if a.dtype.kind == "U" and a.ndim == 0: return str(a)
+    if a.dtype == np.uint8 and a.ndim == 1 and a.size <= MAX_TEXT_BYTES:
+        try: return a.tobytes().decode("utf-8")
+        except UnicodeDecodeError: pass
+    raise ValueError(f"{path}: {key} is not a UTF-8 text of at most {MAX_TEXT_BYTES} bytes (dtype {a.dtype}, shape {a.shape})")
+
+def _dance_npz(cls, path: Path, fps: float) -> Dance:
+    try: arrays = load_array(path, max_bytes=MAX_DANCE_BYTES)
+    except ValueError as e:
+        if "is not a plain numeric array" not in str(e): raise
+        arrays = _read_old_npz(path)
+    if not isinstance(arrays, dict): raise ValueError(f"{path}: not a dance .npz archive (it holds one bare array)")
+    missing = {"poses", "trans"} - set(arrays)
+    if missing: raise ValueError(f"{path}: not a dance file, missing {sorted(missing)}; it has {sorted(arrays)}")
+    try: meta = json.loads(_text_of(arrays.get("meta"), path, "meta") or "{}")
+    except json.JSONDecodeError as e: raise ValueError(f"{path}: its meta is not JSON ({e})") from None
+    if not isinstance(meta, dict): raise ValueError(f"{path}: its meta is a JSON {type(meta).__name__}, expected an object")
+    music = _text_of(arrays.get("music"), path, "music")
+    if "fps" in arrays:
+        if arrays["fps"].size != 1: raise ValueError(f"{path}: fps must be one number, got shape {arrays['fps'].shape}")
+        fps = float(arrays["fps"].reshape(()))
+    try: return cls(arrays["poses"], arrays["trans"], arrays.get("joints"), fps, music or None, meta)
+    except (ValueError, TypeError) as e: raise ValueError(f"{path}: {e}") from None
+
 def _dance_load(cls, path: str | Path, fps: float = 60.0) -> Dance:
-    "Read a dance from `.npz` (ours) or `.pkl` (AIST++ motion, through the restricted unpickler)."
+    "Read a dance from `.npz` (ours; headers checked, no pickle) or `.pkl` (AIST++ motion, through the restricted unpickler)."
     path = Path(path)
+    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a dance file")
     if not path.exists(): raise FileNotFoundError(f"{path}: no such dance file")
-    if path.suffix == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as z: arrays = {k: z[k] for k in z.files}
-        except (OSError, EOFError, ValueError, zipfile.BadZipFile) as e:
-            raise ValueError(f"{path}: cannot read as a dance .npz ({_first_line(e)})") from e
-        missing = {"poses", "trans"} - set(arrays)
-        if missing: raise ValueError(f"{path}: not a dance file, missing {sorted(missing)}")
-        try: meta = json.loads(str(arrays["meta"])) if "meta" in arrays else {}
-        except json.JSONDecodeError as e: raise ValueError(f"{path}: its meta is not JSON ({e})") from e
-        music = str(arrays["music"]) if "music" in arrays else ""
-        return cls(arrays["poses"], arrays["trans"], arrays.get("joints"),
-                   float(arrays["fps"]) if "fps" in arrays else fps, music or None, meta)
+    fps = check_number("fps", fps, 0, MAX_DANCE_FPS, lo_open=True)
+    if path.suffix == ".npz": return _dance_npz(cls, path, fps)
     if path.suffix == ".pkl":
-        m = load_aist_motion(path)
-        return cls(m.poses, m.trans, None, m.fps, None, {"source": str(path)})
+        try: m = load_aist_motion(path)
+        except pickle.UnpicklingError as e: raise ValueError(str(e) if str(e).startswith(str(path)) else f"{path}: {e}") from None
+        try: return cls(m.poses, m.trans, None, m.fps, None, {"source": str(path)})
+        except (ValueError, TypeError) as e: raise ValueError(f"{path}: {e}") from None
     raise ValueError(f"{path}: unknown dance format {path.suffix!r}; use .npz or .pkl (AIST++)")
 
 def _first_line(e: BaseException) -> str: return (str(e).splitlines() or [type(e).__name__])[0]
@@ -171,11 +220,13 @@ def idle_motion(frames: int = 120, fps: float = 60.0) -> Dance:
 def as_seed(seed_motion, past_len: int, fps: float = 60.0) -> Dance:
     "The seed `Dance` of exactly `past_len` frames from None (idle), a `Dance` or a dance file; a longer seed keeps its last frames."
     if seed_motion is None: return idle_motion(past_len, fps)
+    if not isinstance(seed_motion, (Dance, str, os.PathLike)):
+        raise TypeError(f"seed_motion must be None, a Dance or a dance file, got {type(seed_motion).__name__}")
     seed = seed_motion if isinstance(seed_motion, Dance) else Dance.load(seed_motion)
     if abs(seed.fps - fps) > 1e-6:
-        raise ValueError(f"seed motion is at {seed.fps:g} fps but the model works at {fps:g} fps")
+        raise ValueError(f"seed_motion is at {seed.fps:g} fps but the model works at {fps:g} fps")
     if len(seed) < past_len:
-        raise ValueError(f"seed motion has {len(seed)} frames; the model needs at least past_len={past_len} "
+        raise ValueError(f"seed_motion has {len(seed)} frames; the model needs at least past_len={past_len} "
                          f"({past_len / fps:.1f} s)")
     return seed[len(seed) - past_len:]
 
@@ -232,10 +283,22 @@ def encode_seed(seed: Dance, motion_norm: Normalizer) -> torch.Tensor:
 
 def prepare_music(features: np.ndarray, music_norm: Normalizer | None) -> np.ndarray:
     "Music features `(N, music_dim)` as the network reads them (normalized with the training statistics, if any)."
-    f = np.asarray(features, dtype=np.float32)
-    return f if music_norm is None else music_norm.normalize(f).astype(np.float32)
+    f = as_float_tensor(features, "music features", (None, None))[0].numpy()
+    f = f if music_norm is None else music_norm.normalize(f).astype(np.float32)
+    if not np.isfinite(f).all(): raise ValueError("music features: not finite after normalization (the model's music statistics are broken)")
+    return f
 
 # %% ../nbs/09_sampling.ipynb #85a91ded
+def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None) -> tuple:
+    "`(sampler, steps, guidance, eta, seam_blend)` checked against config `c`, defaults filled in; `ValueError` naming the first bad one."
+    sampler = c.sampler if sampler is None else sampler
+    if sampler not in ("ddim", "ddpm"): raise ValueError(f"sampler must be 'ddim' or 'ddpm', got {sampler!r}")
+    steps = (c.sample_steps if sampler == "ddim" else c.T) if steps is None else check_number("steps", steps, 1, c.T, integer=True)
+    if guidance is not None: guidance = check_number("guidance", guidance, 0, MAX_GUIDANCE)
+    eta = check_number("eta", eta, 0, 1)
+    seam_blend = c.seam_blend if seam_blend is None else check_number("seam_blend", seam_blend, 0, c.future_len, integer=True)
+    return sampler, steps, guidance, eta, seam_blend
+
 class DanceSampler:
     "Auto-regressive generation of a batch of dances, one chunk per `step()`; `run()` does all and returns the `Dance`s."
     def __init__(self, model, motion_norm: Normalizer, music_norm: Normalizer | None, music: list[np.ndarray],
@@ -248,16 +311,12 @@ class DanceSampler:
             raise ValueError(f"batch sizes differ: {B} music, {len(n_frames)} lengths, {len(seeds)} seeds, {len(seed_motions)} seed motions")
         self.model, self.motion_norm = model.eval(), motion_norm
         self.device = next(model.parameters()).device
+        self.sampler, self.steps, self.guidance, self.eta, self.seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend)
+        self.keep_seed = bool(keep_seed)
+        self.n_frames = [check_number("n_frames", n, 1, MAX_DANCE_FRAMES, integer=True) for n in n_frames]
+        self.seeds = [check_number("seed", s, 0, 2**63 - 1, integer=True) for s in seeds]
         self.sched = NoiseSchedule(c.T, c.schedule).to(self.device)
-        self.sampler = c.sampler if sampler is None else sampler
-        if self.sampler not in ("ddim", "ddpm"): raise ValueError(f"unknown sampler {self.sampler!r}; choose 'ddim' or 'ddpm'")
-        self.steps = (c.sample_steps if self.sampler == "ddim" else c.T) if steps is None else int(steps)
-        self.guidance, self.eta, self.keep_seed = guidance, eta, keep_seed
-        self.seam_blend = c.seam_blend if seam_blend is None else int(seam_blend)
-        if not 0 <= self.seam_blend <= c.future_len:
-            raise ValueError(f"seam_blend={self.seam_blend}: must be between 0 (off) and the chunk length {c.future_len}")
         self.music = [prepare_music(m, music_norm) for m in music]
-        self.n_frames, self.seeds = [int(n) for n in n_frames], [int(s) for s in seeds]
         self.music_paths = music_paths or [None] * B
         self.gens = [torch.Generator().manual_seed(s) for s in self.seeds]
         self.starts = chunk_starts(max(self.n_frames), c.past_len, c.future_len, keep_seed)
@@ -286,8 +345,12 @@ class DanceSampler:
         if self.done: raise RuntimeError("all chunks are generated")
         c, s = self.config, int(self.starts[self.next])
         music = torch.from_numpy(np.stack([chunk_music(m, s, c) for m in self.music])).to(self.device)
-        x = denoise_chunk(self.model, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance, self.eta)
-        x = blend_seam(x, self.past, self.seam_blend)
+        try: x = denoise_chunk(self.model, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance, self.eta)
+        except FloatingPointError: x = None
+        if x is not None: x = blend_seam(x, self.past, self.seam_blend)
+        if x is None or not torch.isfinite(x).all():
+            raise FloatingPointError(f"generation produced NaN or inf at chunk {self.next} (frames {s} to {s + c.future_len - 1}); "
+                                     "nothing was returned or written")
         poses, trans, joints = decode_chunk(x, self.motion_norm)
         for i, n in enumerate(self.n_frames):
             k = max(0, min(c.future_len, n - s))
@@ -333,13 +396,15 @@ def _load_music(m, config, cache_dir=None) -> tuple[np.ndarray, str | None]:
     "Features `(N, music_dim)` and the path (if any) for a music file or a feature array."
     if isinstance(m, (str, os.PathLike)):
         p = Path(m)
+        if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a music file")
         if not p.is_file(): raise FileNotFoundError(f"{p}: no such music file")
         return music_features(p, feature_set=config.feature_set, cache_dir=cache_dir), str(p)
-    f = np.asarray(m, dtype=np.float32)
-    if f.ndim != 2 or f.shape[1] != config.music_dim:
-        raise ValueError(f"music features have shape {f.shape}; this model needs (N, {config.music_dim}) "
-                         f"(feature set {config.feature_set!r})")
-    return f, None
+    if isinstance(m, torch.Tensor): m = m.detach().cpu()
+    shape = tuple(getattr(m, "shape", ()))
+    if len(shape) != 2 or shape[1] != config.music_dim:
+        raise ValueError(f"music features: shape {shape}; this model needs (N, {config.music_dim}) "
+                         f"(feature set {config.feature_set!r}, {config.music_dim} numbers a frame)")
+    return as_float_tensor(m, "music features", (None, config.music_dim))[0].numpy(), None
 
 # %% ../nbs/09_sampling.ipynb #dccef37a
 def generate(model: DanceModel, music, seconds: float | list | None = None, seed_motion=None, steps: int | None = None,
@@ -353,20 +418,25 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
         raise TypeError(f"generate needs a DanceModel (the denoiser with its normalizers), got {type(model).__name__}; "
                         "see load_dance_model")
     c = model.config
+    sampler, steps, guidance, eta, seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend)   # before any work
     batched = any(isinstance(x, (list, tuple)) for x in (music, seed, seconds, seed_motion))
     B = max(len(x) if isinstance(x, (list, tuple)) else 1 for x in (music, seed, seconds, seed_motion))
+    secs = [None if s is None else check_number("seconds", s, 0, MAX_DANCE_FRAMES / c.fps, lo_open=True)
+            for s in _as_list(seconds, B, "seconds")]
+    rand = [check_number("seed", s, 0, 2**63 - 1, integer=True) for s in _as_list(seed, B, "seed")]
+    seeds = [as_seed(s, c.past_len, c.fps) for s in _as_list(seed_motion, B, "seed_motion")]
     loaded = [_load_music(m, c, cache_dir) for m in _as_list(music, B, "music")] if isinstance(music, (list, tuple)) \
              else [_load_music(music, c, cache_dir)] * B
     feats, paths = [f for f, _ in loaded], [p for _, p in loaded]
     n_frames = []
-    for f, sec, p in zip(feats, _as_list(seconds, B, "seconds"), paths):
-        n = len(f) if sec is None else int(round(float(sec) * c.fps))
-        if n < 1: raise ValueError(f"seconds={sec}: a dance needs at least one frame")
+    for f, sec, p in zip(feats, secs, paths):
+        n = len(f) if sec is None else int(round(sec * c.fps))
+        if n < 1: raise ValueError(f"seconds={sec}: a dance needs at least one frame ({1 / c.fps:.3g} s)")
         if n > len(f):
-            raise ValueError(f"{p or 'music'} is {len(f) / c.fps:.2f} s long; cannot make a {n / c.fps:.2f} s dance to it")
+            raise ValueError(f"{p or 'music features'}: {len(f)} frames ({len(f) / c.fps:.2f} s) at {c.fps} fps; "
+                             f"cannot make a {n / c.fps:.2f} s dance to it, which needs {n} frames")
         n_frames.append(n)
-    seeds = [as_seed(s, c.past_len, c.fps) for s in _as_list(seed_motion, B, "seed_motion")]
-    ds = DanceSampler(model.model, model.motion_norm, model.music_norm, feats, n_frames, _as_list(seed, B, "seed"), seeds,
+    ds = DanceSampler(model.model, model.motion_norm, model.music_norm, feats, n_frames, rand, seeds,
                       keep_seed=keep_seed, sampler=sampler, steps=steps, guidance=guidance, eta=eta,
                       music_paths=paths, seam_blend=seam_blend).run(progress)
     return ds if batched else ds[0]

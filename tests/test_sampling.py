@@ -64,13 +64,13 @@ def test_dance_pickle_loads_back_through_the_safe_loader(tmp_path):
 
 
 def test_dance_rejects_bad_input(tmp_path):
-    with pytest.raises(ValueError, match="expected .T, 24, 3."): Dance(np.zeros((5, 72)), np.zeros((5, 3)))
+    with pytest.raises(ValueError, match=r"poses: expected shape \(T, 24, 3\), got \(5, 72\)"): Dance(np.zeros((5, 72)), np.zeros((5, 3)))
     with pytest.raises(ValueError, match="5 frames of poses but 4"): Dance(np.zeros((5, 24, 3)), np.zeros((4, 3)))
     with pytest.raises(FileNotFoundError, match="no such dance file"): Dance.load(tmp_path / "none.npz")
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(ValueError, match="not a dance file"): Dance.load(tmp_path / "other.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="cannot read"): Dance.load(tmp_path / "junk.npz")
+    with pytest.raises(ValueError, match="junk.npz: not a readable"): Dance.load(tmp_path / "junk.npz")
     with pytest.raises(ValueError, match="use .npz or .pkl"): idle_motion(5).save(tmp_path / "d.csv")
 
 
@@ -166,7 +166,7 @@ def test_ddpm_and_guidance(toy):
     d = generate(toy, music(c, 0.5), sampler="ddpm")
     assert len(d) == 30 and d.meta["steps"] == c.T and np.isfinite(d.poses).all()
     with pytest.raises(ValueError, match="cond_drop_prob > 0"): generate(toy, music(c, 0.5), guidance=2.0)
-    with pytest.raises(ValueError, match="unknown sampler"): generate(toy, music(c, 0.5), sampler="euler")
+    with pytest.raises(ValueError, match="sampler must be 'ddim' or 'ddpm'"): generate(toy, music(c, 0.5), sampler="euler")
     cfg = DanceModel(Denoiser(Config.preset("toy", sample_steps=2, cond_drop_prob=0.1)).eval(), identity())
     g = generate(cfg, music(c, 0.5), guidance=2.0)
     assert np.isfinite(g.poses).all() and g.meta["guidance"] == 2.0
@@ -192,3 +192,149 @@ def test_chunks_continue_the_past(toy):
     ds.step(); before = ds.past.clone()
     ds.step()
     torch.testing.assert_close(ds.past[:, :-c.future_len], before[:, c.future_len:])
+
+
+# ---------------------------------------------------------------- hostile input
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize("kw,message", [
+    (dict(guidance=NAN), "guidance must be a finite number"), (dict(guidance=INF), "guidance must be"),
+    (dict(guidance=-1.0), "guidance must be"), (dict(eta=NAN), "eta must be a finite number in \\[0, 1\\]"),
+    (dict(eta=1.5), "eta must be"), (dict(seconds=0), "seconds must be a finite number in \\(0"),
+    (dict(seconds=-1.0), "seconds must be"), (dict(seconds=NAN), "seconds must be"), (dict(seconds=INF), "seconds must be"),
+    (dict(seconds=[1.0, NAN]), "seconds must be"), (dict(steps=0), "steps must be an integer"),
+    (dict(steps=2.5), "steps must be an integer"), (dict(steps="3"), "steps must be an integer"),
+    (dict(steps=10**6), "steps must be an integer in \\[1, 100\\]"), (dict(seed=-1), "seed must be an integer"),
+    (dict(seed=1.5), "seed must be"), (dict(seam_blend=99), "seam_blend must be an integer in \\[0, 10\\]"),
+    (dict(sampler="euler"), "sampler must be")])
+def test_generate_refuses_bad_settings_before_any_work(toy, kw, message):
+    # the music is a missing file: a settings error must come first, before any music is read
+    with pytest.raises(ValueError, match=message): generate(toy, "/no/such/music.wav", **kw)
+
+
+def test_generate_refuses_bad_music_features(toy):
+    c = toy.config
+    bad = music(c, 1); bad[5, 3] = np.nan
+    with pytest.raises(ValueError, match="music features: contains NaN or inf"): generate(toy, bad)
+    with pytest.raises(ValueError, match=r"music features: shape \(60, 438\); this model needs \(N, 16\)"):
+        generate(toy, np.zeros((60, 438), np.float32))
+    with pytest.raises(ValueError, match=r"music features: shape \(960,\)"): generate(toy, np.zeros(960, np.float32))
+    with pytest.raises(ValueError, match="60 frames .* needs 300 frames"): generate(toy, music(c, 1), seconds=5)
+    d = generate(toy, torch.from_numpy(music(c, 0.5)).double(), seconds=0.5)     # torch, float64: fine
+    assert len(d) == 30 and np.isfinite(d.joints).all()
+    with pytest.raises(IsADirectoryError, match="is a directory"): generate(toy, Path("/tmp"))
+
+
+def test_generate_refuses_bad_seed_motion(toy, tmp_path):
+    c = toy.config
+    with pytest.raises(TypeError, match="seed_motion must be None, a Dance or a dance file"): generate(toy, music(c, 1), seed_motion=3)
+    idle = idle_motion(c.past_len)
+    np.savez(tmp_path / "nan.npz", poses=np.where(np.arange(30)[:, None, None] == 3, np.nan, idle.poses), trans=idle.trans)
+    with pytest.raises(ValueError, match="nan.npz: poses: contains NaN or inf"): generate(toy, music(c, 1), seed_motion=tmp_path / "nan.npz")
+    with pytest.raises(ValueError, match="seed_motion is at 30 fps"):
+        generate(toy, music(c, 1), seed_motion=Dance(idle.poses, idle.trans, fps=30))
+
+
+def test_non_finite_chunk_stops_the_dance(toy, tmp_path):
+    import copy
+    broken = copy.deepcopy(toy.model)
+    with torch.no_grad(): broken.head.bias.fill_(INF)
+    with pytest.raises(FloatingPointError, match="generation produced NaN or inf at chunk 0"):
+        generate(DanceModel(broken, toy.motion_norm), music(toy.config, 1))
+
+
+@pytest.mark.parametrize("conv", [lambda a: torch.from_numpy(a), lambda a: torch.from_numpy(a).half(),
+                                  lambda a: a.astype(np.float16), lambda a: a.astype(np.float64)])
+def test_dance_takes_numpy_or_torch_of_any_float_dtype(conv):
+    rng = np.random.default_rng(0)
+    p, t = rng.normal(scale=0.3, size=(12, 24, 3)), rng.normal(size=(12, 3))
+    d = Dance(conv(p), conv(t))
+    assert d.poses.dtype == np.float32 and isinstance(d.joints, np.ndarray) and np.isfinite(d.joints).all()
+    np.testing.assert_allclose(d.poses, p, atol=2e-3)
+
+
+def test_dance_refuses_bad_fields():
+    p, t = np.zeros((5, 24, 3)), np.zeros((5, 3))
+    for fps in (0, -1, NAN, INF, 1e6):
+        with pytest.raises(ValueError, match="fps must be a finite number"): Dance(p, t, fps=fps)
+    with pytest.raises(ValueError, match="trans: contains NaN or inf"): Dance(p, np.full((5, 3), INF))
+    with pytest.raises(ValueError, match=r"joints: expected shape \(T, 24, 3\)"): Dance(p, t, joints=np.zeros((5, 23, 3)))
+    with pytest.raises(ValueError, match="joints: contains NaN"): Dance(p, t, joints=np.full((5, 24, 3), NAN))
+    with pytest.raises(TypeError, match="meta must be a dict"): Dance(p, t, meta=[1])
+    with pytest.raises(TypeError, match="music must be a path or None"): Dance(p, t, music=3)
+
+
+def test_save_refuses_non_finite_and_honours_overwrite(tmp_path):
+    d = idle_motion(10)
+    d.poses[2, 3, 0] = np.nan                                          # changed after it was made
+    for name in ("d.npz", "d.pkl"):
+        with pytest.raises(ValueError, match=f"{name}: refusing to write this dance: poses: contains NaN"): d.save(tmp_path / name)
+    assert list(tmp_path.iterdir()) == []
+    e = idle_motion(10); e.meta["x"] = NAN
+    with pytest.raises(ValueError, match="meta cannot be written as JSON"): e.save(tmp_path / "e.npz")
+    ok = idle_motion(10); ok.save(tmp_path / "ok.npz")
+    with pytest.raises(FileExistsError, match="already exists"): ok.save(tmp_path / "ok.npz", overwrite=False)
+    ok.save(tmp_path / "ok.npz")                                       # the default replaces, as before
+    with pytest.raises(IsADirectoryError, match="is a directory"): ok.save(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.npz"]
+
+
+def test_saved_npz_holds_plain_numbers_only(tmp_path):
+    from longdancediff.files import load_array
+    d = idle_motion(10); d.music = "sóng.wav"; d.save(tmp_path / "d.npz")
+    arrays = load_array(tmp_path / "d.npz")                             # the checked reader accepts it
+    assert all(a.dtype.kind in "biuf" for a in arrays.values())
+    e = Dance.load(tmp_path / "d.npz")
+    assert e.music == "sóng.wav" and e.meta == d.meta and e.fps == 60.0
+
+
+def test_old_npz_with_numpy_strings_still_loads(tmp_path):
+    d = idle_motion(10)
+    np.savez(tmp_path / "old.npz", poses=d.poses, trans=d.trans, joints=d.joints, fps=np.float32(50),
+             music=np.str_("a.wav"), meta=np.str_('{"seed": 1}'))
+    e = Dance.load(tmp_path / "old.npz")
+    assert (e.music, e.meta, e.fps) == ("a.wav", {"seed": 1}, 50.0)
+    np.savez(tmp_path / "strpose.npz", poses=np.array(["x"] * 3), trans=d.trans)
+    with pytest.raises(ValueError, match="strpose.npz: member 'poses' .* does not belong in a dance file"):
+        Dance.load(tmp_path / "strpose.npz")
+
+
+def test_load_refuses_crafted_files_quickly(tmp_path):
+    import time, zipfile
+    d = idle_motion(10)
+    with pytest.raises(IsADirectoryError, match="is a directory"): Dance.load(tmp_path)
+    np.savez(tmp_path / "obj.npz", poses=np.array([object()] * 3, dtype=object), trans=d.trans)
+    with pytest.raises(ValueError, match="obj.npz"): Dance.load(tmp_path / "obj.npz")
+    # a header declaring 10^12 frames in a tiny file
+    hdr = {"descr": "<f4", "fortran_order": False, "shape": (10**12, 24, 3)}
+    import io
+    buf = io.BytesIO(); np.lib.format.write_array_header_1_0(buf, hdr)
+    with zipfile.ZipFile(tmp_path / "huge.npz", "w") as zf:
+        zf.writestr("poses.npy", buf.getvalue() + b"\0" * 64); zf.writestr("trans.npy", buf.getvalue())
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="huge.npz"): Dance.load(tmp_path / "huge.npz")
+    assert time.perf_counter() - t0 < 2
+    np.savez(tmp_path / "meta.npz", poses=d.poses, trans=d.trans, meta=S._text_array("[1, 2]"))
+    with pytest.raises(ValueError, match="meta.npz: its meta is a JSON list"): Dance.load(tmp_path / "meta.npz")
+    np.savez(tmp_path / "bytes.npz", poses=d.poses, trans=d.trans, music=np.array([255, 254], np.uint8))
+    with pytest.raises(ValueError, match="bytes.npz: music is not a UTF-8 text"): Dance.load(tmp_path / "bytes.npz")
+    np.savez(tmp_path / "fps.npz", poses=d.poses, trans=d.trans, fps=np.array([60.0, 30.0]))
+    with pytest.raises(ValueError, match="fps.npz: fps must be one number"): Dance.load(tmp_path / "fps.npz")
+    np.savez(tmp_path / "fps0.npz", poses=d.poses, trans=d.trans, fps=np.float64(0))
+    with pytest.raises(ValueError, match="fps0.npz: fps must be a finite number"): Dance.load(tmp_path / "fps0.npz")
+    np.savez(tmp_path / "short.npz", poses=d.poses, trans=d.trans[:4])
+    with pytest.raises(ValueError, match="short.npz: trans: 10 frames of poses but 4"): Dance.load(tmp_path / "short.npz")
+    np.save(tmp_path / "bare.npy", d.poses); os.replace(tmp_path / "bare.npy", tmp_path / "bare.npz")
+    with pytest.raises(ValueError, match="bare.npz: not a dance .npz archive"): Dance.load(tmp_path / "bare.npz")
+
+
+def test_load_pickle_refusals(tmp_path):
+    class Evil:
+        def __reduce__(self): return (os.system, ("true",))
+    with open(tmp_path / "evil.pkl", "wb") as fh: pickle.dump({"smpl_poses": Evil()}, fh)
+    with pytest.raises(ValueError, match="evil.pkl"): Dance.load(tmp_path / "evil.pkl")
+    bad = dict(smpl_poses=np.full((5, 72), np.nan, np.float32), smpl_trans=np.zeros((5, 3), np.float32),
+               smpl_scaling=np.ones(1, np.float32))
+    with open(tmp_path / "nan.pkl", "wb") as fh: pickle.dump(bad, fh)
+    with pytest.raises(ValueError, match="nan.pkl"): Dance.load(tmp_path / "nan.pkl")
