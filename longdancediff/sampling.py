@@ -86,7 +86,9 @@ class Dance:
 # %% ../nbs/09_sampling.ipynb #169181c9
 def joints_from_poses(poses: np.ndarray, trans: np.ndarray, block: int = 2048) -> np.ndarray:
     "Joint positions `(T, 24, 3)` from axis-angle `poses` `(T, 24, 3)` and `trans` `(T, 3)` by our FK."
-    poses = np.asarray(poses, dtype=np.float32); trans = np.asarray(trans, dtype=np.float32)
+    poses = as_float_tensor(poses, "poses", (None, N_JOINTS, 3))[0].cpu().numpy()
+    trans = as_float_tensor(trans, "trans", (len(poses), 3))[0].cpu().numpy()
+    block = check_number("block", block, 1, MAX_DANCE_FRAMES, integer=True)
     out = np.empty((len(poses), N_JOINTS, 3), dtype=np.float32)
     with torch.no_grad():
         for a in range(0, len(poses), block):
@@ -203,6 +205,8 @@ IDLE_SWAY = 0.03           # radians of spine sway at the peak of a breath
 
 def idle_motion(frames: int = 120, fps: float = 60.0) -> Dance:
     "The built-in neutral idle seed: `frames` frames of standing with a breathing sway, feet on the floor `y = 0`."
+    frames = check_number("frames", frames, 1, MAX_DANCE_FRAMES, integer=True)
+    fps = check_number("fps", fps, 0, MAX_DANCE_FPS, lo_open=True)
     t = np.arange(frames, dtype=np.float32) / fps
     breath = np.sin(2 * np.pi * IDLE_BREATH_HZ * t).astype(np.float32)       # (T,)
     poses = np.zeros((frames, N_JOINTS, 3), dtype=np.float32)
@@ -233,6 +237,9 @@ def as_seed(seed_motion, past_len: int, fps: float = 60.0) -> Dance:
 # %% ../nbs/09_sampling.ipynb #bf0e77d1
 def chunk_starts(n_frames: int, past_len: int, future_len: int, keep_seed: bool = False) -> np.ndarray:
     "First dance frame of every generated chunk `(C,)`: from 0 (seed before the music) or `past_len` (seed kept), every `future_len`."
+    n_frames = check_number("n_frames", n_frames, 1, MAX_DANCE_FRAMES, integer=True)
+    past_len = check_number("past_len", past_len, 1, MAX_DANCE_FRAMES, integer=True)
+    future_len = check_number("future_len", future_len, 1, MAX_DANCE_FRAMES, integer=True)
     s0 = past_len if keep_seed else 0
     if n_frames <= s0:
         raise ValueError(f"a dance of {n_frames} frames is not longer than its {past_len}-frame seed; "

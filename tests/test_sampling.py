@@ -338,3 +338,13 @@ def test_load_pickle_refusals(tmp_path):
                smpl_scaling=np.ones(1, np.float32))
     with open(tmp_path / "nan.pkl", "wb") as fh: pickle.dump(bad, fh)
     with pytest.raises(ValueError, match="nan.pkl"): Dance.load(tmp_path / "nan.pkl")
+
+
+def test_small_helpers_check_their_numbers():
+    with pytest.raises(ValueError, match="future_len must be an integer"): chunk_starts(100, 30, 0)
+    with pytest.raises(ValueError, match="n_frames must be an integer"): chunk_starts(2.5, 30, 10)
+    with pytest.raises(ValueError, match="frames must be an integer"): idle_motion(0)
+    with pytest.raises(ValueError, match="fps must be a finite number"): idle_motion(10, fps=NAN)
+    with pytest.raises(ValueError, match=r"trans: expected shape \(3, 3\)"): S.joints_from_poses(np.zeros((3, 24, 3)), np.zeros((2, 3)))
+    j = S.joints_from_poses(torch.zeros(3, 24, 3, dtype=torch.float64), torch.zeros(3, 3))
+    assert j.shape == (3, 24, 3) and j.dtype == np.float32
