@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/model.html.md"""
 
 # %% ../nbs/04_model.ipynb #2a8f9232
 from __future__ import annotations
-import dataclasses, json, math, numbers, os
+import dataclasses, json, math, os
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -206,9 +206,9 @@ def _check_types(c):
     for f in fields(c):
         v, ty = getattr(c, f.name), f.type
         if ty == "bool" and not isinstance(v, bool): raise ValueError(f"{f.name} must be True or False, got {v!r}")
-        if ty == "int" and (isinstance(v, bool) or not isinstance(v, numbers.Integral)):
+        if ty == "int" and (isinstance(v, bool) or not isinstance(v, int)):          # plain Python numbers: they go to JSON
             raise ValueError(f"{f.name} must be an integer, got {v!r}")
-        if ty.startswith("float") and not (v is None and "None" in ty) and (isinstance(v, bool) or not isinstance(v, numbers.Real)):
+        if ty.startswith("float") and not (v is None and "None" in ty) and (isinstance(v, bool) or not isinstance(v, (int, float))):
             raise ValueError(f"{f.name} must be a number{' or None' if 'None' in ty else ''}, got {v!r}")
         if ty == "str" and not isinstance(v, str): raise ValueError(f"{f.name} must be a string, got {v!r}")
 
@@ -219,7 +219,7 @@ def check_config(c):
     for k, (lo, hi) in _RANGES.items():
         if getattr(c, k) is not None:
             check_number(k, getattr(c, k), lo, hi, lo_open=k in _OPEN_BELOW, hi_open=k in _OPEN_ABOVE,
-                         integer=isinstance(getattr(c, k), numbers.Integral))
+                         integer=isinstance(getattr(c, k), int))
     def bad(msg): raise ValueError(msg)
     if c.feature_set not in FEATURE_SETS: bad(f"feature_set {c.feature_set!r} is unknown; known: {sorted(FEATURE_SETS)}")
     if c.music_dim != FEATURE_SETS[c.feature_set]:
