@@ -32,7 +32,7 @@ MAX_DANCE_FPS = 1000.0                 # motion capture runs at 30 to 240 fps
 MAX_DANCE_BYTES = MAX_DANCE_FRAMES * N_JOINTS * 3 * 8   # one float64 array of joints at the frame limit (249 MB)
 MAX_TEXT_BYTES = 1 << 20               # the music path and the meta JSON of a dance file (about 1 kB in practice)
 
-def _as_f32(x, name: str, shape_tail: tuple, where: str = "Dance") -> np.ndarray:
+def _as_f32(x, name: str, shape_tail: tuple) -> np.ndarray:
     "One array of a dance, numpy or torch of any real dtype, as finite float32 numpy `(T, *shape_tail)` (a view when it already is one)."
     s = tuple(getattr(x, "shape", (None, *shape_tail)))
     if len(s) != 1 + len(shape_tail) or s[1:] != shape_tail:
