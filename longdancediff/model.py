@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/model.html.md"""
 
 # %% ../nbs/04_model.ipynb #2a8f9232
 from __future__ import annotations
-import dataclasses, json, math, os
+import dataclasses, difflib, json, math, os
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -100,12 +100,12 @@ class Config:
     @classmethod
     def from_preset(cls, name: str = "paper", **overrides) -> "Config":
         "The named preset (`toy`, `demo`, `paper`) with `overrides` applied; also spelled `Config.preset(name, ...)`."
-        if name not in PRESETS: raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
-        return cls(**{**PRESETS[name], "preset": name, **overrides})
+        if not isinstance(name, str) or name not in PRESETS: raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+        return cls.from_dict({**PRESETS[name], "preset": name, **overrides})
 
     def replace(self, **kw) -> "Config":
         "A copy with the given fields changed (validated)."
-        return dataclasses.replace(self, **kw)
+        return type(self).from_dict({**self.to_dict(), **kw})
 
     def to_dict(self) -> dict: return dataclasses.asdict(self)
 
@@ -115,7 +115,9 @@ class Config:
         if not isinstance(d, dict): raise TypeError(f"config must be a dict of fields, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = sorted(map(str, set(d) - known))
-        if unknown: raise ValueError(f"unknown Config field(s) {unknown}; known fields: {sorted(known)}")
+        if unknown:
+            near = difflib.get_close_matches(unknown[0], known, n=1)
+            raise ValueError(f"unknown Config field(s) {unknown}" + (f"; did you mean {near[0]!r}?" if near else ""))
         return cls(**d)
 
     def to_json(self, path: str | os.PathLike | None = None) -> str:
@@ -380,6 +382,9 @@ class Denoiser(nn.Module):
         music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
         m = self.music_embed(music)
         if music_mask is None and self.training and c.cond_drop_prob > 0: music_mask = self.drop_mask(len(music))
+        for name, mask in (("music_mask", music_mask), ("past_mask", past_mask)):
+            if mask is not None and tuple(mask.shape) != (len(music),):
+                raise ValueError(f"{name} must have shape (B,) = ({len(music)},), got {tuple(mask.shape)}")
         if music_mask is not None:
             m = torch.where(music_mask.to(m.device).bool()[:, None, None], m, self.null_music.to(m.dtype))
         p = self.embed_past(past)

@@ -628,3 +628,22 @@ def test_diffusion_refuses_bad_settings():
     with pytest.raises(ValueError, match="eta must be"): ddim_step(s, torch.zeros(1, 2), torch.zeros(1, 2), torch.tensor([5]), torch.tensor([4]), eta=INF)
     with pytest.raises(ValueError, match="T must be an integer"): NoiseSchedule(10**8)
     with pytest.raises(ValueError, match="T must be an integer"): NoiseSchedule(2.5)
+
+
+def test_unknown_fields_in_overrides_and_replace_name_the_field():
+    c = Config.preset("toy")
+    with pytest.raises(ValueError, match=r"unknown Config field\(s\) \['d_modle'\]; did you mean 'd_model'"): c.replace(d_modle=3)
+    with pytest.raises(ValueError, match=r"\['bogus'\]"): Config.preset("toy", bogus=1)
+    with pytest.raises(ValueError, match="unknown preset 3"): Config.preset(3)
+    with pytest.raises(ValueError, match="lr must be a finite number"): c.replace(lr=float("inf"))
+    assert c.replace(lr=2e-3) == Config.preset("toy", lr=2e-3)
+
+
+def test_masks_must_match_the_batch():
+    c = Config.preset("toy", cond_drop_prob=0.1, past_drop_prob=0.1); m = Denoiser(c).eval()
+    music, past, fut, t = inputs(c)
+    with torch.no_grad():
+        with pytest.raises(ValueError, match=r"music_mask must have shape \(B,\) = \(2,\), got \(3,\)"):
+            m(music, past, fut, t, music_mask=torch.ones(3, dtype=torch.bool))
+        with pytest.raises(ValueError, match="past_mask must have shape"):
+            m(music, past, fut, t, past_mask=torch.ones(2, 1, dtype=torch.bool))
