@@ -12,8 +12,8 @@ import numpy as np
 import torch
 
 # %% auto #0
-__all__ = ['TMP_PREFIX', 'MAX_ARRAY_BYTES', 'temp_path', 'refuse_existing', 'atomic_path', 'atomic_paths', 'remove_stale_temps',
-           'check_number', 'as_float_tensor', 'load_array']
+__all__ = ['TMP_PREFIX', 'MAX_ARRAY_BYTES', 'MAX_NPZ_MEMBERS', 'temp_path', 'refuse_existing', 'atomic_path', 'atomic_paths',
+           'remove_stale_temps', 'check_number', 'as_float_tensor', 'load_array']
 
 # %% ../nbs/00_files.ipynb #7b436d72
 TMP_PREFIX = ".ldd-"
@@ -149,10 +149,11 @@ def as_float_tensor(x, name: str, shape=(...,), finite: bool = True, dtype=torch
     return t, was_numpy
 
 # %% ../nbs/00_files.ipynb #8f1164af
-MAX_ARRAY_BYTES = 4 << 30
+MAX_ARRAY_BYTES = 4 << 30   # per file: far above any real motion, feature or dance file (see above)
+MAX_NPZ_MEMBERS = 256       # our archives hold about ten arrays; a crafted one could hold millions of headers
 
-def _check_header(fh, name: str, max_bytes: int, stored: int | None):
-    "Read a .npy header from `fh`; raise ValueError if it is not a plain numeric array of plausible size."
+def _check_header(fh, name: str, max_bytes: int, stored: int | None, text: bool = False):
+    "Read a .npy header from `fh`; raise ValueError unless it is a plain numeric (or, with `text`, string) array of plausible size."
     try:
         version = np.lib.format.read_magic(fh)
         read = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0,
@@ -161,8 +162,10 @@ def _check_header(fh, name: str, max_bytes: int, stored: int | None):
         shape, fortran, dtype = read(fh, max_header_size=10000)
     except Exception as e:
         raise ValueError(f"{name}: not a readable numpy array ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
-    if dtype.hasobject or dtype.fields is not None or dtype.kind not in "biuf":
-        raise ValueError(f"{name}: refused: dtype {dtype} is not a plain numeric array (object arrays would need pickle)")
+    kinds = "biufU" if text else "biuf"
+    if dtype.hasobject or dtype.fields is not None or dtype.kind not in kinds:
+        raise ValueError(f"{name}: refused: dtype {dtype} is not a plain {'numeric or text' if text else 'numeric'} array "
+                         "(object arrays would need pickle)")
     n = math.prod(shape) * dtype.itemsize
     if n > max_bytes:
         raise ValueError(f"{name}: declares shape {shape} of {dtype} ({n / 2**30:.3g} GiB), over the limit of {max_bytes / 2**30:.3g} GiB")
@@ -170,27 +173,33 @@ def _check_header(fh, name: str, max_bytes: int, stored: int | None):
         raise ValueError(f"{name}: truncated: the header declares {n} bytes of data, the file holds {max(stored - fh.tell(), 0)}")
     return shape, dtype
 
-def load_array(path, max_bytes: int = MAX_ARRAY_BYTES):
-    "Load a `.npy` (array) or `.npz` (dict of arrays) after checking every header: numeric dtypes only, at most `max_bytes` each."
+def _load_npz(path: Path, max_bytes: int, text: bool) -> dict:
+    try: zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as e: raise ValueError(f"{path}: not a readable .npz archive ({e})") from None
+    with zf:
+        members, total = zf.infolist(), 0
+        if len(members) > MAX_NPZ_MEMBERS: raise ValueError(f"{path}: {len(members)} members, over the limit of {MAX_NPZ_MEMBERS}")
+        for info in members:
+            if not info.filename.endswith(".npy"): raise ValueError(f"{path}: member {info.filename[:60]!r} is not a .npy array")
+            try:
+                with zf.open(info) as fh:   # file_size is the member's size uncompressed, so truncation shows either way
+                    shape, dtype = _check_header(fh, f"{path}[{info.filename[:-4]}]", max_bytes, info.file_size, text)
+            except (zipfile.BadZipFile, OSError, EOFError) as e: raise ValueError(f"{path}: not a readable .npz archive ({e})") from None
+            total += math.prod(shape) * dtype.itemsize
+            if total > max_bytes: raise ValueError(f"{path}: its arrays declare {total / 2**30:.3g} GiB together, over the limit of {max_bytes / 2**30:.3g} GiB")
+    try:
+        with np.load(path, allow_pickle=False) as z: return {k: z[k] for k in z.files}
+    except Exception as e: raise ValueError(f"{path}: not a readable .npz archive ({type(e).__name__}: {e})") from None
+
+def load_array(path, max_bytes: int = MAX_ARRAY_BYTES, text: bool = False):
+    """Load a `.npy` (array) or `.npz` (dict of arrays) after checking every header: numeric dtypes only (and
+    fixed-width strings if `text`), at most `max_bytes` in all, none truncated."""
     path = Path(path)
     if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not an array file")
     if not path.exists(): raise FileNotFoundError(f"{path}: no such file")
-    if zipfile.is_zipfile(path):
-        try: zf = zipfile.ZipFile(path)
-        except (zipfile.BadZipFile, OSError) as e: raise ValueError(f"{path}: not a readable .npz archive ({e})") from None
-        with zf:
-            total = 0
-            for info in zf.infolist():
-                if not info.filename.endswith(".npy"): raise ValueError(f"{path}: member {info.filename!r} is not a .npy array")
-                with zf.open(info) as fh:
-                    shape, dtype = _check_header(fh, f"{path}[{info.filename[:-4]}]", max_bytes,
-                                                 info.file_size if info.compress_type == zipfile.ZIP_STORED else None)
-                total += math.prod(shape) * dtype.itemsize
-                if total > max_bytes: raise ValueError(f"{path}: its arrays declare {total / 2**30:.3g} GiB together, over the limit of {max_bytes / 2**30:.3g} GiB")
-        try:
-            with np.load(path, allow_pickle=False) as z: return {k: z[k] for k in z.files}
-        except Exception as e: raise ValueError(f"{path}: not a readable .npz archive ({type(e).__name__}: {e})") from None
+    if zipfile.is_zipfile(path): return _load_npz(path, max_bytes, text)
+    if path.suffix.lower() == ".npz": raise ValueError(f"{path}: not an .npz archive (no zip directory)")
     with open(path, "rb") as fh:
-        _check_header(fh, str(path), max_bytes, os.fstat(fh.fileno()).st_size)
+        _check_header(fh, str(path), max_bytes, os.fstat(fh.fileno()).st_size, text)
     try: return np.load(path, allow_pickle=False)
     except Exception as e: raise ValueError(f"{path}: not a readable numpy array ({type(e).__name__}: {e})") from None

@@ -29,14 +29,14 @@ __all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_FPS', 'MAX_ABS_POSITI
            'KINETIC_FEATURE_NAMES', 'HL', 'SW', 'HW', 'GEO_TIME_PER_FRAME', 'GEOMETRIC_FEATURES',
            'GEOMETRIC_FEATURE_NAMES', 'NORM_EPS', 'MAX_NORM_EPS', 'MAX_FEATURE_DIM', 'MAX_ABS_FEATURE', 'BEAT_COLUMN',
            'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM', 'FREEZE_TRANS_MM', 'MAX_FREEZE_MM',
-           'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'MAX_NPZ_MEMBERS',
-           'MAX_LIST_BYTES', 'PAPER_TABLE1', 'BAILANDO_GT', 'as_joints', 'prepare_dance', 'procedural_dance',
-           'kinetic_features', 'kinetic_features_corrected', 'geometric_features', 'kinetic_features_loop',
-           'geometric_features_loop', 'normalize_features', 'frechet_distance', 'fid', 'diversity', 'diversity_loop',
-           'motion_beats', 'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate', 'pfc', 'foot_sliding',
-           'boundary_jerk', 'beat_align_loop', 'freezing_rate_loop', 'pfc_loop', 'foot_sliding_loop',
-           'boundary_jerk_loop', 'evaluate', 'load_npz', 'load_dance', 'list_dances', 'find_music', 'load_music',
-           'table_rows', 'format_table', 'write_results', 'evaluate_dirs', 'add_evaluate_args', 'evaluate_from_args']
+           'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'MAX_LIST_BYTES',
+           'PAPER_TABLE1', 'BAILANDO_GT', 'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features',
+           'kinetic_features_corrected', 'geometric_features', 'kinetic_features_loop', 'geometric_features_loop',
+           'normalize_features', 'frechet_distance', 'fid', 'diversity', 'diversity_loop', 'motion_beats',
+           'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate', 'pfc', 'foot_sliding', 'boundary_jerk',
+           'beat_align_loop', 'freezing_rate_loop', 'pfc_loop', 'foot_sliding_loop', 'boundary_jerk_loop', 'evaluate',
+           'load_dance', 'list_dances', 'find_music', 'load_music', 'table_rows', 'format_table', 'write_results',
+           'evaluate_dirs', 'add_evaluate_args', 'evaluate_from_args']
 
 # %% ../nbs/10_metrics.ipynb #2190821d
 EVAL_FPS = 60.0        # frames per second of the benchmark
@@ -797,44 +797,6 @@ def _safe_pickle_load(path):
         msg = str(e).removeprefix(f"{path}: ")
         raise ValueError(f"{path}: refused: not a pickle of numpy arrays ({msg})") from None
 
-MAX_NPZ_MEMBERS = 256   # our dance files hold about ten arrays
-
-def load_npz(path, max_bytes: int = MAX_ARRAY_BYTES) -> dict:
-    """The arrays of an `.npz` archive, read only after every member's header is checked: plain numbers or fixed-width
-    text (our dance files store the music path and metadata as text), at most `max_bytes` together, none truncated."""
-    path = Path(path)
-    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not an .npz archive")
-    if not path.exists(): raise FileNotFoundError(f"{path}: no such file")
-    if not zipfile.is_zipfile(path): raise ValueError(f"{path}: not an .npz archive (no zip directory)")
-    try: zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as e: raise ValueError(f"{path}: not a readable .npz archive ({e})") from None
-    with zf:
-        members = zf.infolist()
-        if len(members) > MAX_NPZ_MEMBERS: raise ValueError(f"{path}: {len(members)} members, more than the limit of {MAX_NPZ_MEMBERS}")
-        total = 0
-        for info in members:
-            key = f"{path}[{info.filename[:-4]}]"
-            if not info.filename.endswith(".npy"): raise ValueError(f"{path}: member {info.filename[:60]!r} is not a .npy array")
-            try:
-                with zf.open(info) as fh:
-                    version = np.lib.format.read_magic(fh)
-                    read = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0,
-                            (3, 0): np.lib.format.read_array_header_2_0}.get(version)
-                    if read is None: raise ValueError(f"unsupported .npy version {version}")
-                    shape, _, dtype = read(fh, max_header_size=10000)
-                    at = fh.tell()
-            except Exception as e:
-                raise ValueError(f"{key}: not a readable numpy array ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
-            if dtype.hasobject or dtype.fields is not None or dtype.kind not in "biufU":
-                raise ValueError(f"{key}: refused: dtype {dtype} is neither numbers nor text (object arrays would need pickle)")
-            n = math.prod(shape) * dtype.itemsize
-            total += n
-            if total > max_bytes: raise ValueError(f"{path}: its arrays declare {total / 2**30:.3g} GiB, over the limit of {max_bytes / 2**30:.3g} GiB")
-            if info.file_size - at < n: raise ValueError(f"{key}: truncated: the header declares {n} bytes of data, the member holds {max(info.file_size - at, 0)}")
-    try:
-        with np.load(path, allow_pickle=False) as z: return {k: z[k] for k in z.files}
-    except Exception as e: raise ValueError(f"{path}: not a readable .npz archive ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
-
 def _float_field(x, what: str, name: str) -> np.ndarray:
     "A loaded field as float64, or ValueError naming the file (a string, an object, a ragged list...)."
     try: a = _real_array(x, f"{name}: {what}")
@@ -859,7 +821,7 @@ def load_dance(path, fps: float = EVAL_FPS) -> np.ndarray:
     fps = _fps(fps)
     suf = path.suffix.lower()
     if suf == ".npz":
-        z = load_npz(path)
+        z = load_array(path, text=True)
         keys = set(z)
         if "fps" in keys:
             f = np.asarray(z["fps"]).reshape(-1)

@@ -97,10 +97,6 @@ def joints_from_poses(poses: np.ndarray, trans: np.ndarray, block: int = 2048) -
     return out
 
 # %% ../nbs/09_sampling.ipynb #24dbdb58
-def _text_array(s: str) -> np.ndarray:
-    "A string as a plain numeric array (its UTF-8 bytes), so that a dance file holds numbers only."
-    return np.frombuffer(s.encode("utf-8"), dtype=np.uint8).copy()
-
 def _dance_save(self: Dance, path: str | Path, overwrite: bool = True) -> Path:
     "Write the dance to `path`: `.npz` (our format) or `.pkl` (AIST++ motion format); atomic, checked, never NaN."
     path = Path(path)
@@ -112,7 +108,7 @@ def _dance_save(self: Dance, path: str | Path, overwrite: bool = True) -> Path:
         try: meta = json.dumps(d.meta, default=_json_default, allow_nan=False)
         except (TypeError, ValueError) as e: raise ValueError(f"{path}: meta cannot be written as JSON ({e})") from None
         arrays = dict(poses=d.poses, trans=d.trans, joints=d.joints, fps=np.float64(d.fps),
-                      music=_text_array(d.music or ""), meta=_text_array(meta))
+                      music=np.str_(d.music or ""), meta=np.str_(meta))
         with atomic_path(path, overwrite) as tmp:
             with open(tmp, "wb") as fh: np.savez(fh, **arrays)
     else:
@@ -134,39 +130,16 @@ def _json_default(o):
 Dance.save, Dance.to_aist = _dance_save, _dance_to_aist
 
 # %% ../nbs/09_sampling.ipynb #b08630d8
-def _read_old_npz(path: Path) -> dict:
-    "A dance `.npz` from before text was stored as bytes: numpy strings are allowed for `music` and `meta` only, headers checked first."
-    try:
-        with zipfile.ZipFile(path) as zf:
-            for info in zf.infolist():
-                key = info.filename[:-4]
-                with zf.open(info) as fh:
-                    v = np.lib.format.read_magic(fh)
-                    read = np.lib.format.read_array_header_1_0 if v == (1, 0) else np.lib.format.read_array_header_2_0
-                    shape, _, dt = read(fh, max_header_size=10000)
-                n = math.prod(shape) * dt.itemsize
-                if not ((dt.kind in "biuf" and n <= MAX_DANCE_BYTES) or (dt.kind == "U" and key in ("music", "meta") and n <= MAX_TEXT_BYTES)):
-                    raise ValueError(f"{path}: member {key!r} of dtype {dt} and shape {shape} does not belong in a dance file")
-        with np.load(path, allow_pickle=False) as z: return {k: z[k] for k in z.files}
-    except ValueError as e:
-        if str(e).startswith(str(path)): raise
-        raise ValueError(f"{path}: not a readable dance .npz ({_first_line(e)})") from None
-    except Exception as e: raise ValueError(f"{path}: not a readable dance .npz ({type(e).__name__}: {_first_line(e)})") from None
-
 def _text_of(a, path: Path, key: str) -> str:
-    "The string stored under `key`: UTF-8 bytes (uint8) or, in older files, a numpy string."
+    "The string stored under `key` (a numpy string of at most `MAX_TEXT_BYTES`), or '' if there is none."
     if a is None: return ""
-    if a.dtype.kind == "U" and a.ndim == 0: return str(a)
-    if a.dtype == np.uint8 and a.ndim == 1 and a.size <= MAX_TEXT_BYTES:
-        try: return a.tobytes().decode("utf-8")
-        except UnicodeDecodeError: pass
-    raise ValueError(f"{path}: {key} is not a UTF-8 text of at most {MAX_TEXT_BYTES} bytes (dtype {a.dtype}, shape {a.shape})")
+    if a.dtype.kind == "U" and a.ndim == 0 and a.nbytes <= 4 * MAX_TEXT_BYTES: return str(a)
+    raise ValueError(f"{path}: {key} is not a text of at most {MAX_TEXT_BYTES} characters (dtype {a.dtype}, shape {a.shape})")
 
 def _dance_npz(cls, path: Path, fps: float) -> Dance:
-    try: arrays = load_array(path, max_bytes=MAX_DANCE_BYTES)
-    except ValueError as e:
-        if "is not a plain numeric array" not in str(e): raise
-        arrays = _read_old_npz(path)
+    arrays = load_array(path, max_bytes=MAX_DANCE_BYTES, text=True)      # headers checked: numbers, or text for music and meta
+    text = [k for k, a in arrays.items() if a.dtype.kind == "U" and k not in ("music", "meta")] if isinstance(arrays, dict) else []
+    if text: raise ValueError(f"{path}: {text[0]} holds text; a dance file keeps text in 'music' and 'meta' only")
     if not isinstance(arrays, dict): raise ValueError(f"{path}: not a dance .npz archive (it holds one bare array)")
     missing = {"poses", "trans"} - set(arrays)
     if missing: raise ValueError(f"{path}: not a dance file, missing {sorted(missing)}; it has {sorted(arrays)}")

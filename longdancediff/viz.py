@@ -22,7 +22,7 @@ from matplotlib.colors import to_rgb, to_rgba_array
 
 from .skeleton import (JOINT_NAMES, SMPL_PARENTS, SMPL_OFFSETS, N_JOINTS, SKELETON_BONES,
                                     forward_kinematics, axis_angle_to_matrix, matrix_to_axis_angle, SMPLBody)
-from .files import atomic_path, check_number, refuse_existing, temp_path
+from .files import atomic_path, check_number, load_array, refuse_existing, temp_path
 
 # %% auto #0
 __all__ = ['MAX_FPS', 'MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES',
@@ -120,8 +120,7 @@ def as_dance(dance, fps: float | None = None) -> dict:
         if not path.exists(): raise FileNotFoundError(f"{path}: no such dance file")
         suf = path.suffix.lower()
         if suf == ".npz":
-            from longdancediff.metrics import load_npz       # headers checked: numbers or text, bounded, not truncated
-            dance = load_npz(path)
+            dance = load_array(path, text=True)              # headers checked: numbers or text, bounded, not truncated
         elif suf == ".bvh": dance = read_bvh(path)
         elif suf == ".pkl": dance = _load_aist(path)
         else: raise ValueError(f"{path}: unknown dance file type {suf!r} (expected .npz, .bvh or an AIST++ .pkl)")

@@ -615,28 +615,6 @@ def test_load_dance_crafted_arrays(tmp_path):
         M.load_dance(tmp_path / "fake.npz")
 
 
-def test_load_npz_bounds(tmp_path):
-    import zipfile
-    with zipfile.ZipFile(tmp_path / "bomb.npz", "w") as z:
-        buf = __import__("io").BytesIO()
-        np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (10**10,)})
-        z.writestr("joints.npy", buf.getvalue())
-    with pytest.raises(ValueError, match="over the limit"):
-        M.load_npz(tmp_path / "bomb.npz")
-    np.savez(tmp_path / "small.npz", joints=np.zeros((100, 24, 3)))
-    with pytest.raises(ValueError, match="over the limit"):
-        M.load_npz(tmp_path / "small.npz", max_bytes=1000)
-    with zipfile.ZipFile(tmp_path / "cut.npz", "w") as z:
-        buf = __import__("io").BytesIO()
-        np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (1000,)})
-        z.writestr("joints.npy", buf.getvalue() + b"\0" * 16)
-    with pytest.raises(ValueError, match=r"cut.npz\[joints\]: truncated"):
-        M.load_npz(tmp_path / "cut.npz")
-    np.savez(tmp_path / "obj.npz", x=np.array([{}], dtype=object))
-    with pytest.raises(ValueError, match=r"obj.npz\[x\]: refused"):
-        M.load_npz(tmp_path / "obj.npz")
-
-
 def test_load_dance_crafted_pickles(tmp_path):
     class Evil:
         def __reduce__(self): return (os.system, ("true",))

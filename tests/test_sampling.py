@@ -70,7 +70,7 @@ def test_dance_rejects_bad_input(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(ValueError, match="not a dance file"): Dance.load(tmp_path / "other.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="junk.npz: not a readable"): Dance.load(tmp_path / "junk.npz")
+    with pytest.raises(ValueError, match="junk.npz: not an .npz archive"): Dance.load(tmp_path / "junk.npz")
     with pytest.raises(ValueError, match="use .npz or .pkl"): idle_motion(5).save(tmp_path / "d.csv")
 
 
@@ -280,23 +280,24 @@ def test_save_refuses_non_finite_and_honours_overwrite(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.npz"]
 
 
-def test_saved_npz_holds_plain_numbers_only(tmp_path):
+def test_saved_npz_holds_numbers_and_text_only(tmp_path):
     from longdancediff.files import load_array
     d = idle_motion(10); d.music = "sóng.wav"; d.save(tmp_path / "d.npz")
-    arrays = load_array(tmp_path / "d.npz")                             # the checked reader accepts it
-    assert all(a.dtype.kind in "biuf" for a in arrays.values())
+    arrays = load_array(tmp_path / "d.npz", text=True)                  # the checked reader accepts it, no pickle
+    assert all(a.dtype.kind in "biuf" for k, a in arrays.items() if k not in ("music", "meta"))
+    assert arrays["music"].dtype.kind == arrays["meta"].dtype.kind == "U"
     e = Dance.load(tmp_path / "d.npz")
     assert e.music == "sóng.wav" and e.meta == d.meta and e.fps == 60.0
 
 
-def test_old_npz_with_numpy_strings_still_loads(tmp_path):
+def test_npz_with_numpy_strings_loads(tmp_path):
     d = idle_motion(10)
     np.savez(tmp_path / "old.npz", poses=d.poses, trans=d.trans, joints=d.joints, fps=np.float32(50),
              music=np.str_("a.wav"), meta=np.str_('{"seed": 1}'))
     e = Dance.load(tmp_path / "old.npz")
     assert (e.music, e.meta, e.fps) == ("a.wav", {"seed": 1}, 50.0)
     np.savez(tmp_path / "strpose.npz", poses=np.array(["x"] * 3), trans=d.trans)
-    with pytest.raises(ValueError, match="strpose.npz: member 'poses' .* does not belong in a dance file"):
+    with pytest.raises(ValueError, match="strpose.npz: poses holds text"):
         Dance.load(tmp_path / "strpose.npz")
 
 
@@ -315,10 +316,12 @@ def test_load_refuses_crafted_files_quickly(tmp_path):
     t0 = time.perf_counter()
     with pytest.raises(ValueError, match="huge.npz"): Dance.load(tmp_path / "huge.npz")
     assert time.perf_counter() - t0 < 2
-    np.savez(tmp_path / "meta.npz", poses=d.poses, trans=d.trans, meta=S._text_array("[1, 2]"))
+    np.savez(tmp_path / "meta.npz", poses=d.poses, trans=d.trans, meta=np.str_("[1, 2]"))
     with pytest.raises(ValueError, match="meta.npz: its meta is a JSON list"): Dance.load(tmp_path / "meta.npz")
     np.savez(tmp_path / "bytes.npz", poses=d.poses, trans=d.trans, music=np.array([255, 254], np.uint8))
-    with pytest.raises(ValueError, match="bytes.npz: music is not a UTF-8 text"): Dance.load(tmp_path / "bytes.npz")
+    with pytest.raises(ValueError, match="bytes.npz: music is not a text"): Dance.load(tmp_path / "bytes.npz")
+    np.savez(tmp_path / "text.npz", poses=d.poses, trans=d.trans, extra=np.str_("x"))
+    with pytest.raises(ValueError, match="text.npz: extra holds text"): Dance.load(tmp_path / "text.npz")
     np.savez(tmp_path / "fps.npz", poses=d.poses, trans=d.trans, fps=np.array([60.0, 30.0]))
     with pytest.raises(ValueError, match="fps.npz: fps must be one number"): Dance.load(tmp_path / "fps.npz")
     np.savez(tmp_path / "fps0.npz", poses=d.poses, trans=d.trans, fps=np.float64(0))
@@ -326,7 +329,7 @@ def test_load_refuses_crafted_files_quickly(tmp_path):
     np.savez(tmp_path / "short.npz", poses=d.poses, trans=d.trans[:4])
     with pytest.raises(ValueError, match="short.npz: trans: 10 frames of poses but 4"): Dance.load(tmp_path / "short.npz")
     np.save(tmp_path / "bare.npy", d.poses); os.replace(tmp_path / "bare.npy", tmp_path / "bare.npz")
-    with pytest.raises(ValueError, match="bare.npz: not a dance .npz archive"): Dance.load(tmp_path / "bare.npz")
+    with pytest.raises(ValueError, match="bare.npz: not an .npz archive"): Dance.load(tmp_path / "bare.npz")
 
 
 def test_load_pickle_refusals(tmp_path):
