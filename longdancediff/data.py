@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/data.html.md"""
 
 # %% ../nbs/02_data.ipynb #3e4557c2
 from __future__ import annotations
-import builtins, codecs, collections, importlib, json, math, os, pickle, re, shutil, tempfile, warnings
+import builtins, codecs, collections, importlib, io, json, math, os, pickle, re, secrets, shutil, warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -21,16 +21,18 @@ from tqdm.auto import tqdm
 from .skeleton import (N_JOINTS, FOOT_JOINTS, axis_angle_to_rot6d, rot6d_to_axis_angle,
                                     matrix_to_axis_angle, forward_kinematics, foot_contacts,
                                     rest_joints)
+from .files import atomic_path, check_number, load_array
 from .music import (FPS, GENRES as MUSIC_GENRES, _seed, music_features, music_window, synth_music,
-                                 write_wav, n_frames)
+                                 write_wav, n_frames, _check_set)
 
 # %% auto #0
-__all__ = ['AIST_FPS', 'AIST_GENRES', 'AIST_SPLITS', 'DOFS', 'MOVES', 'TOY_VERSION', 'TOY_TEMPO_SPREAD', 'TOY_SECTION_BARS',
-           'TOY_TEMPO_JUMP', 'MUSIC_ALIGNS', 'MotionRep', 'encode_motion', 'decode_motion', 'Normalizer',
-           'UnsafePickleError', 'safe_pickle_load', 'AISTMotion', 'load_aist_motion', 'music_bpm',
-           'parse_sequence_name', 'AISTSequence', 'AISTPP', 'Beat', 'Move', 'choreograph', 'solve_body', 'ToyDance',
-           'frame_loudness', 'toy_dance', 'kinematic_beats', 'dance_checks', 'make_toy_dataset', 'toy_data_dir',
-           'music_span', 'jitter_times', 'retime', 'DanceWindows']
+__all__ = ['MAX_NORMALIZER_BYTES', 'MAX_PICKLE_BYTES', 'AIST_FPS', 'AIST_GENRES', 'AIST_SPLITS', 'MAX_LIST_BYTES', 'DOFS',
+           'MOVES', 'TOY_VERSION', 'MAX_TOY_DANCES', 'MAX_TOY_SECONDS', 'TOY_TEMPO_SPREAD', 'TOY_SECTION_BARS',
+           'TOY_TEMPO_JUMP', 'TOY_MARKER', 'MUSIC_ALIGNS', 'MAX_WINDOW_FRAMES', 'MotionRep', 'encode_motion',
+           'decode_motion', 'Normalizer', 'UnsafePickleError', 'safe_pickle_load', 'AISTMotion', 'load_aist_motion',
+           'music_bpm', 'parse_sequence_name', 'AISTSequence', 'AISTPP', 'Beat', 'Move', 'choreograph', 'solve_body',
+           'ToyDance', 'frame_loudness', 'toy_dance', 'kinematic_beats', 'dance_checks', 'make_toy_dataset',
+           'toy_data_dir', 'music_span', 'jitter_times', 'retime', 'DanceWindows']
 
 # %% ../nbs/02_data.ipynb #bde28f70
 @dataclass(frozen=True)
@@ -102,14 +104,19 @@ def decode_motion(x, return_joints: bool = False):
     return tuple(out)
 
 # %% ../nbs/02_data.ipynb #286473ed
+MAX_NORMALIZER_BYTES: int = 64 << 20   # statistics of a few thousand numbers are KBs; 64 MB leaves room for any feature set
+
 class Normalizer:
     "Per-dimension standardization `(x - mean) / std` of vectors `(..., D)`; dimensions with std < `eps` are only centred."
     def __init__(self, mean, std, eps: float = 1e-4):
-        mean = np.asarray(mean, dtype=np.float64).ravel(); std = np.asarray(std, dtype=np.float64).ravel()
+        try: mean = np.asarray(mean, dtype=np.float64).ravel(); std = np.asarray(std, dtype=np.float64).ravel()
+        except (TypeError, ValueError): raise TypeError("Normalizer: mean and std must be numeric arrays (D,)") from None
         if mean.shape != std.shape: raise ValueError(f"Normalizer: mean {mean.shape} and std {std.shape} differ in size")
         if not (np.isfinite(mean).all() and np.isfinite(std).all()): raise ValueError("Normalizer: mean and std must be finite")
         if (std < 0).any(): raise ValueError("Normalizer: std must be >= 0")
-        self.mean, self.raw_std, self.eps = mean, std, float(eps)
+        if mean.size == 0: raise ValueError("Normalizer: mean and std are empty, expected (D,) with D >= 1")
+        eps = check_number("Normalizer eps", eps, 0, None, lo_open=True)
+        self.mean, self.raw_std, self.eps = mean, std, eps
         self.constant = std < self.eps                              # (D,) bool
         self.std = np.where(self.constant, 1.0, std)                # the scale actually used
 
@@ -170,26 +177,32 @@ class Normalizer:
     @classmethod
     def from_dict(cls, d: dict) -> "Normalizer": return cls(d["mean"], d["std"], d.get("eps", 1e-4))
 
-    def save(self, path) -> Path:
-        "Write the statistics to an `.npz` file, atomically."
-        path = Path(path); path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz"); os.close(fd)
-        try:
-            np.savez(tmp, mean=self.mean, std=self.raw_std, eps=np.float64(self.eps)); os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp): os.remove(tmp)
-            raise
+    def save(self, path, overwrite: bool = True) -> Path:
+        "Write the statistics to an `.npz` file, atomically (`overwrite=False`: refuse an existing file)."
+        path = Path(path)
+        with atomic_path(path, overwrite=overwrite) as tmp:
+            with open(tmp, "wb") as fh: np.savez(fh, mean=self.mean, std=self.raw_std, eps=np.float64(self.eps))
         return path
 
     @classmethod
     def load(cls, path) -> "Normalizer":
-        "Read statistics written by `save`."
-        with np.load(Path(path), allow_pickle=False) as z: return cls(z["mean"], z["std"], float(z["eps"]))
+        "Read statistics written by `save` (headers checked before anything is allocated)."
+        path = Path(path)
+        z = load_array(path, max_bytes=MAX_NORMALIZER_BYTES)
+        if not isinstance(z, dict) or not {"mean", "std", "eps"} <= set(z):
+            raise ValueError(f"{path}: not a normalizer file: expected arrays 'mean', 'std' and 'eps'"
+                             + (f", got {sorted(z)}" if isinstance(z, dict) else ", got a single array"))
+        if z["eps"].size != 1: raise ValueError(f"{path}: eps has {z['eps'].size} values, expected 1")
+        try: return cls(z["mean"], z["std"], float(z["eps"].ravel()[0]))
+        except (TypeError, ValueError) as e: raise ValueError(f"{path}: {e}") from None
 
     def __repr__(self): return f"Normalizer(dim={self.dim}, constant={int(self.constant.sum())})"
 
 # %% ../nbs/02_data.ipynb #98a287c6
-class UnsafePickleError(pickle.UnpicklingError):
+MAX_PICKLE_BYTES: int = 512 << 20   # a motion pickle of AIST++ is a few MB (minutes at 60 fps, 75 numbers a frame)
+_DECLARED_SLACK: int = 1 << 16      # bytes that arrays may declare beyond the file's own size (headers, scalars)
+
+class UnsafePickleError(ValueError, pickle.UnpicklingError):
     "A pickle asked for something other than numpy arrays and plain containers."
 
 _SAFE_BUILTINS = frozenset({"dict", "list", "tuple", "set", "frozenset", "bytes", "bytearray", "str", "int", "float",
@@ -208,30 +221,110 @@ def _safe_global(module: str, name: str):
         return getattr(importlib.import_module(f"{core}.{m.group(1)}"), name)
     return None
 
-class _SafeUnpickler(pickle.Unpickler):
-    def __init__(self, fh, name: str):
-        super().__init__(fh, encoding="latin1")          # latin1: numpy arrays written by Python 2
-        self._name = name
-    def find_class(self, module, name):
-        obj = _safe_global(module, name)
-        if obj is None:
-            raise UnsafePickleError(
-                f"{self._name}: refused to unpickle: it asks for '{module}.{name}'. Loading a pickle can run "
-                "arbitrary code, so only numpy arrays, dtypes and plain containers are admitted; "
-                "this file is not a plain AIST++ motion file")
-        return obj
-    def persistent_load(self, pid):
-        raise UnsafePickleError(f"{self._name}: refused to unpickle: it uses persistent ids, which motion files never do")
+# %% ../nbs/02_data.ipynb #554105eb
+_CORE = "numpy._core" if hasattr(np, "_core") else "numpy.core"
+_RECONSTRUCT = importlib.import_module(f"{_CORE}.multiarray")._reconstruct
+_SCALAR = importlib.import_module(f"{_CORE}.multiarray").scalar
+_FROMBUFFER = getattr(importlib.import_module(f"{_CORE}.numeric"), "_frombuffer", None)
 
-def safe_pickle_load(path):
-    "Unpickle `path` admitting only numpy arrays, dtypes and builtin containers; anything else raises `UnsafePickleError`."
+class _SafeUnpickler(pickle._Unpickler):
+    "Python's own unpickler (its opcodes can be overridden) with one door for globals and a size check on every array."
+    dispatch = dict(pickle._Unpickler.dispatch)
+
+    def __init__(self, fh, name: str, budget: int):
+        super().__init__(fh, encoding="latin1")          # latin1: numpy arrays written by Python 2
+        self._name, self._budget, self._declared = name, int(budget), 0
+
+    def find_class(self, module, name):
+        obj = _safe_global("builtins" if module == "__builtin__" else module, name)    # protocol 2 names Python 2's module
+        if obj is None:
+            raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays (it asks for '{module}.{name}')")
+        return obj
+
+    def persistent_load(self, pid):
+        raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays (it uses persistent ids)")
+
+    def _dtype(self, dtype) -> np.dtype:
+        try: dt = np.dtype(dtype)
+        except Exception: raise ValueError(f"{self._name}: not a readable pickle (a malformed dtype {dtype!r:.80})") from None
+        return dt
+
+    def _array(self, shape, dtype):
+        "Count an array of `shape` and `dtype` against the budget before numpy allocates it."
+        dt = self._dtype(dtype)
+        try: shape = (int(shape),) if isinstance(shape, (int, np.integer)) else tuple(int(s) for s in shape)
+        except Exception: raise ValueError(f"{self._name}: not a readable pickle (a malformed array shape {shape!r:.80})") from None
+        if any(s < 0 for s in shape): raise ValueError(f"{self._name}: not a readable pickle (a negative array shape {shape})")
+        n = math.prod(shape) * dt.itemsize
+        self._declared += n
+        if n > self._budget or self._declared > self._budget:
+            raise ValueError(f"{self._name}: refused: it declares an array of shape {shape} of {dt} ({n / 2**30:.3g} GiB), "
+                             f"more than its {self._budget - _DECLARED_SLACK} bytes can hold")
+
+    def _call(self, func, args, kwargs=None, new: bool = False):
+        "Call an admitted global (or, `new`, its `__new__`) after checking what it would allocate."
+        args, kwargs = tuple(args), dict(kwargs or {})
+        if func is np.ndarray: self._array(args[0] if args else kwargs.get("shape", ()), args[1] if len(args) > 1 else kwargs.get("dtype", float))
+        elif func is _RECONSTRUCT:
+            if len(args) != 3 or args[0] is not np.ndarray:
+                raise ValueError(f"{self._name}: not a readable pickle (an array reconstruction with unexpected arguments)")
+            self._array(args[1], args[2])
+        elif func is _FROMBUFFER and len(args) >= 3: self._array(args[2], args[1])
+        elif func is _SCALAR and args: self._dtype(args[0])
+        elif func is np.dtype and args: self._dtype(args[0])
+        elif func in (bytes, bytearray) and any(isinstance(a, (int, np.integer)) for a in args):
+            raise ValueError(f"{self._name}: refused: it asks for {func.__name__}({args[0]!r:.40}), a buffer of a given size")
+        elif func is codecs.encode and str(args[1] if len(args) > 1 else kwargs.get("encoding", "utf-8")).lower() not in ("latin1", "latin-1", "iso-8859-1"):
+            raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays (it asks for codecs.encode with {args[1:2]!r:.40})")
+        if new:
+            if not isinstance(func, type): raise ValueError(f"{self._name}: not a readable pickle (NEWOBJ of a non-class)")
+            return func.__new__(func, *args, **kwargs)
+        return func(*args, **kwargs)
+
+    def load_reduce(self):
+        args = self.stack.pop()
+        self.stack[-1] = self._call(self.stack[-1], args)
+    dispatch[pickle.REDUCE[0]] = load_reduce
+
+    def load_newobj(self):
+        args = self.stack.pop(); cls = self.stack.pop()
+        self.append(self._call(cls, args, new=True))
+    dispatch[pickle.NEWOBJ[0]] = load_newobj
+
+    def load_newobj_ex(self):
+        kwargs = self.stack.pop(); args = self.stack.pop(); cls = self.stack.pop()
+        self.append(self._call(cls, args, kwargs, new=True))
+    dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex
+
+    def _instantiate(self, klass, args):
+        self.append(self._call(klass, args))
+
+    def load_build(self):
+        state, inst = self.stack[-1], self.stack[-2]
+        if isinstance(inst, np.ndarray):                     # (version,) shape, dtype, fortran, data
+            st = state[1:] if isinstance(state, tuple) and len(state) == 5 else state
+            if not (isinstance(st, tuple) and len(st) == 4):
+                raise ValueError(f"{self._name}: not a readable pickle (an array with a malformed state)")
+            self._array(st[0], st[1])
+        super().load_build()
+    dispatch[pickle.BUILD[0]] = load_build
+
+def safe_pickle_load(path, max_bytes: int = MAX_PICKLE_BYTES):
+    """Unpickle `path` (at most `max_bytes`) admitting only numpy arrays, dtypes and builtin containers, and no array
+    larger than the file could hold; anything else raises `UnsafePickleError` or `ValueError`, naming the file."""
     path = Path(path)
-    if not path.exists(): raise FileNotFoundError(f"{path}: no such file")
     if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a pickle")
-    with open(path, "rb") as fh:
-        try: return _SafeUnpickler(fh, str(path)).load()
-        except UnsafePickleError: raise
-        except Exception as e: raise ValueError(f"{path}: not a readable pickle ({type(e).__name__}: {e})") from None
+    if not path.exists(): raise FileNotFoundError(f"{path}: no such file")
+    size = path.stat().st_size
+    if size > max_bytes:
+        raise ValueError(f"{path}: {size / 2**20:.0f} MB, over the limit of {max_bytes / 2**20:.0f} MB for a motion pickle")
+    with open(path, "rb") as fh: data = fh.read(max_bytes + 1)
+    try: return _SafeUnpickler(io.BytesIO(data), str(path), len(data) + _DECLARED_SLACK).load()
+    except (UnsafePickleError, ValueError) as e:
+        if str(e).startswith(str(path)): raise
+        raise ValueError(f"{path}: not a readable pickle (ValueError: {' '.join(str(e).split())[:200]})") from None
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable pickle ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
 
 # %% ../nbs/02_data.ipynb #f9b3fdc1
 AIST_FPS: float = 60.0
@@ -255,8 +348,11 @@ def load_aist_motion(path) -> AISTMotion:
         raise ValueError(f"{path}: unknown motion layout: missing {missing}; the file has keys {sorted(map(str, obj))}")
     arrs = {}
     for k in _AIST_KEYS:
-        try: arrs[k] = np.asarray(obj[k], dtype=np.float64)
-        except (TypeError, ValueError): raise ValueError(f"{path}: {k} is not numeric ({type(obj[k]).__name__})") from None
+        try:
+            a = np.asarray(obj[k])
+            if a.dtype.kind not in "biuf": raise TypeError
+            arrs[k] = a.astype(np.float64)
+        except Exception: raise ValueError(f"{path}: {k} is not a numeric array ({type(obj[k]).__name__})") from None
     poses, trans, scaling = arrs["smpl_poses"], arrs["smpl_trans"], arrs["smpl_scaling"]
     if poses.ndim == 2 and poses.shape[1] == 3 * N_JOINTS: poses = poses.reshape(-1, N_JOINTS, 3)
     if poses.ndim != 3 or poses.shape[1:] != (N_JOINTS, 3):
@@ -272,7 +368,10 @@ def load_aist_motion(path) -> AISTMotion:
             raise ValueError(f"{path}: {k} has NaN or inf in {len(f)} frame(s), first at frame {f[0]}")
     s = float(scaling.ravel()[0])
     if s <= 0: raise ValueError(f"{path}: smpl_scaling is {s}, expected a positive number")
-    return AISTMotion(poses.astype(np.float32), (trans / s).astype(np.float32), AIST_FPS)
+    trans = (trans / s).astype(np.float32)
+    if not np.isfinite(trans).all():
+        raise ValueError(f"{path}: smpl_scaling is {s:g}, so small that the translation in metres overflows")
+    return AISTMotion(poses.astype(np.float32), trans, AIST_FPS)
 
 # %% ../nbs/02_data.ipynb #cf9c70e6
 AIST_GENRES: dict[str, str] = {"BR": "break", "PO": "pop", "LO": "lock", "MH": "middle hip-hop",
@@ -318,9 +417,16 @@ class AISTSequence:
         "The motion, read safely (`load_aist_motion`)."
         return load_aist_motion(self.motion_path)
 
+MAX_LIST_BYTES: int = 16 << 20   # a split or ignore list of AIST++ is ~40 KB (one name a line)
+
 def _read_names(path: Path) -> list[str]:
     "Non-empty, non-comment lines of a split or ignore file."
-    return [l.strip() for l in path.read_text().splitlines() if l.strip() and not l.lstrip().startswith("#")]
+    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, expected a list of sequence names")
+    if path.stat().st_size > MAX_LIST_BYTES:
+        raise ValueError(f"{path}: {path.stat().st_size} bytes, over the limit of {MAX_LIST_BYTES >> 20} MB for a list of sequence names")
+    try: text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError: raise ValueError(f"{path}: not a text file of sequence names (not UTF-8)") from None
+    return [l.strip() for l in text.splitlines() if l.strip() and not l.lstrip().startswith("#")]
 
 _MUSIC_EXTS = (".wav", ".mp3", ".flac", ".ogg")
 
@@ -330,6 +436,7 @@ class AISTPP:
         if on_error not in ("raise", "skip"): raise ValueError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
         root = Path(root)
         if not root.exists(): raise FileNotFoundError(f"{root}: no such dataset directory")
+        if not root.is_dir(): raise NotADirectoryError(f"{root}: is a file, expected a dataset directory (aist_plusplus_final/)")
         if not (root / "motions").is_dir() and (root / "aist_plusplus_final" / "motions").is_dir():
             root = root / "aist_plusplus_final"
         if not (root / "motions").is_dir():
@@ -342,7 +449,9 @@ class AISTPP:
             if s not in AIST_SPLITS: raise ValueError(f"unknown split {s!r}; choose from {AIST_SPLITS} or 'all'")
             f = root / "splits" / f"crossmodal_{s}.txt"
             if not f.exists(): raise FileNotFoundError(f"{f}: split file missing")
-            names += [(n, f) for n in _read_names(f)]
+            listed = _read_names(f)
+            if not listed: raise ValueError(f"{f}: the split lists no sequences")
+            names += [(n, f) for n in listed]
         ign = root / "ignore_list.txt"
         if ign.exists(): ignored = set(_read_names(ign))
         else:
@@ -367,6 +476,7 @@ class AISTPP:
     def _find_music_dir(self, music_dir) -> Path:
         if music_dir is not None:
             d = Path(music_dir)
+            if d.exists() and not d.is_dir(): raise NotADirectoryError(f"{d}: is a file, expected the music directory")
             if not d.is_dir(): raise FileNotFoundError(f"{d}: music directory not found")
             return d
         cands = [self.root / "all_musics", self.root / "wavs", self.root.parent / "all_musics", self.root.parent / "wavs"]
@@ -785,6 +895,8 @@ def dance_checks(joints: np.ndarray, beat_frames, fps: float = 60.0, tol: int = 
 
 # %% ../nbs/02_data.ipynb #8b19e4d3
 TOY_VERSION = 2
+MAX_TOY_DANCES: int = 10_000     # the default is 64; ten thousand is more than AIST++'s 1408 and still hours, not days
+MAX_TOY_SECONDS: float = 600.0   # ten minutes a dance: longer than any AIST++ sequence
 TOY_TEMPO_SPREAD: float = 0.15   # the toy pieces' tempo changes: up to 15 % either way,
 TOY_SECTION_BARS: tuple[int, int] = (1, 3)   # every 1 to 3 bars,
 TOY_TEMPO_JUMP: float = 0.5     # and the beat before a change is held or cut short by half a beat (or neither)
@@ -811,17 +923,64 @@ def _dynamics(audio: np.ndarray, sr: int, beat_times: np.ndarray, rng, levels=(0
     return (audio * gain).astype(np.float32)
 
 
+TOY_MARKER = ".longdancediff-toy-data"   # in every toy dataset; only a directory holding it is ever replaced
+_TOY_TMP = ".ldd-toydata-"               # sibling directories a build writes into: .ldd-toydata-<pid>-<hex>[-old]
+_TOY_ENTRIES = {"motions": ".pkl", "all_musics": ".wav", "splits": ".txt",
+                "ignore_list.txt": None, "toy_info.json": None, TOY_MARKER: None}
+
+def _toy_temp(parent: Path, old: bool = False) -> Path:
+    return parent / f"{_TOY_TMP}{os.getpid()}-{secrets.token_hex(3)}{'-old' if old else ''}"
+
+def _not_toy(d: Path) -> str | None:
+    "None if directory `d` is a toy dataset this function made (its marker, and only what it writes); else the reason."
+    if not (d / TOY_MARKER).is_file():
+        try: legacy = json.loads((d / "toy_info.json").read_text())["generator"] == "longdancediff.data.make_toy_dataset"
+        except Exception: legacy = False                  # sets written before the marker existed carry toy_info.json
+        if not legacy: return f"it has no {TOY_MARKER} file"
+    for p in d.iterdir():
+        if p.name not in _TOY_ENTRIES: return f"it holds {p.name!r}, which make_toy_dataset does not write"
+        suffix = _TOY_ENTRIES[p.name]
+        if p.is_symlink() or (suffix is None) != p.is_file():
+            return f"{p.name!r} is not the {'file' if suffix is None else 'folder'} make_toy_dataset writes"
+        if suffix is not None:
+            for q in p.iterdir():
+                if q.is_symlink() or not q.is_file() or q.suffix != suffix:
+                    return f"it holds {p.name}/{q.name}, which make_toy_dataset does not write"
+    return None
+
+def _check_target(out: Path, overwrite: bool):
+    "Refuse an `out` that may not be written: a file, a symbolic link, a non-empty directory (a foreign one even with `overwrite`)."
+    if out.is_symlink(): raise FileExistsError(f"{out}: is a symbolic link; give the path of a directory to write")
+    if not out.exists(): return
+    if not out.is_dir(): raise NotADirectoryError(f"{out}: exists and is not a directory")
+    if not any(out.iterdir()): return
+    if not overwrite: raise FileExistsError(f"{out}: exists and is not empty (pass overwrite=True to replace it)")
+    why = _not_toy(out)
+    if why: raise FileExistsError(f"{out}: does not look like a toy dataset made by make_toy_dataset ({why}), so it is not replaced")
+
+def _remove_stale_builds(parent: Path) -> list[Path]:
+    "Delete build directories in `parent` left by toy-dataset writers that died; returns them."
+    removed = []
+    for p in parent.iterdir():
+        if not p.name.startswith(_TOY_TMP) or p.is_symlink() or not p.is_dir(): continue
+        pid = p.name[len(_TOY_TMP):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid(): continue
+        try: os.kill(int(pid), 0); continue                 # its writer is still running
+        except ProcessLookupError: pass
+        except (PermissionError, OverflowError, OSError): continue
+        if (p / TOY_MARKER).is_file() or not any(p.iterdir()):
+            shutil.rmtree(p, ignore_errors=True); removed.append(p)
+    return removed
+
 def _commit_dir(tmp: Path, out: Path, overwrite: bool):
-    "Move the finished `tmp` directory to `out` (replacing it if `overwrite`)."
-    old = None
-    if out.exists():
-        if any(out.iterdir()):
-            if not overwrite: raise FileExistsError(f"{out}: exists and is not empty (pass overwrite=True to replace it)")
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, old)
-        else: out.rmdir()
-    os.replace(tmp, out)
-    if old is not None: shutil.rmtree(old, ignore_errors=True)
+    "Move the finished `tmp` directory to `out`: into a new or empty place, or replacing a toy dataset if `overwrite`."
+    _check_target(out, overwrite)                           # again: someone may have written there meanwhile
+    if out.exists() and any(out.iterdir()):
+        old = _toy_temp(out.parent, old=True)
+        os.replace(out, old)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else: os.replace(tmp, out)                              # a directory may be renamed onto an empty one
 
 def make_toy_dataset(out, n: int = 64, seconds: float = 30.0, seed: int = 0, progress: bool = True,
                      overwrite: bool = False, dances_per_music: int = 2, tempo_spread: float = TOY_TEMPO_SPREAD,
@@ -831,13 +990,13 @@ def make_toy_dataset(out, n: int = 64, seconds: float = 30.0, seed: int = 0, pro
     may be held or cut short by `tempo_jump` beats (both 0: steady).
     Deterministic for a `seed`. Returns `out`."""
     out = Path(out)
-    if int(n) < 1: raise ValueError(f"make_toy_dataset: n must be >= 1, got {n}")
-    if not seconds >= 2: raise ValueError(f"make_toy_dataset: seconds must be >= 2, got {seconds}")
-    if dances_per_music < 1: raise ValueError(f"make_toy_dataset: dances_per_music must be >= 1, got {dances_per_music}")
-    if not 0 <= tempo_spread <= 0.4: raise ValueError(f"make_toy_dataset: tempo_spread must be in [0, 0.4], got {tempo_spread}")
-    if not 0 <= tempo_jump <= 0.5: raise ValueError(f"make_toy_dataset: tempo_jump must be in [0, 0.5], got {tempo_jump}")
-    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not overwrite)):
-        raise FileExistsError(f"{out}: exists and is not empty (pass overwrite=True to replace it)")
+    n = check_number("make_toy_dataset: n", n, 1, MAX_TOY_DANCES, integer=True)
+    seconds = check_number("make_toy_dataset: seconds", seconds, 2, MAX_TOY_SECONDS)
+    seed = check_number("make_toy_dataset: seed", seed, 0, 2**63 - 1, integer=True)
+    dances_per_music = check_number("make_toy_dataset: dances_per_music", dances_per_music, 1, MAX_TOY_DANCES, integer=True)
+    tempo_spread = check_number("make_toy_dataset: tempo_spread", tempo_spread, 0, 0.4)
+    tempo_jump = check_number("make_toy_dataset: tempo_jump", tempo_jump, 0, 0.5)
+    _check_target(out, overwrite)
     n, T, codes = int(n), n_frames(seconds), list(AIST_GENRES)
     rng = np.random.default_rng(seed)
     n_music = min(6 * len(codes), max(1, math.ceil(n / dances_per_music)))
@@ -850,8 +1009,12 @@ def make_toy_dataset(out, n: int = 64, seconds: float = 30.0, seed: int = 0, pro
     split_of = {music_ids[m]: ("test" if j < n_hold else "val" if j < 2 * n_hold else "train")
                 for j, m in enumerate(rng.permutation(n_music))}
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
+    _remove_stale_builds(out.parent)
+    tmp = _toy_temp(out.parent)
     try:
+        os.mkdir(tmp)                                   # mode 0777 minus the umask, like any new directory
+        (tmp / TOY_MARKER).write_text(json.dumps({"made_by": "longdancediff.data.make_toy_dataset", "version": TOY_VERSION,
+                                                  "seed": seed, "n": n, "seconds": seconds}) + "\n")
         for sub in ("motions", "splits", "all_musics"): (tmp / sub).mkdir()
         bar = tqdm(total=n_music + n, desc="toy dataset", unit="file", disable=not progress)
         info = {"generator": "longdancediff.data.make_toy_dataset", "version": TOY_VERSION, "seed": seed, "n": n,
@@ -959,6 +1122,8 @@ def retime(x: np.ndarray, times: np.ndarray, fps: float = FPS) -> np.ndarray:
     return y[1:].astype(np.float32)
 
 # %% ../nbs/02_data.ipynb #7676f624
+MAX_WINDOW_FRAMES: int = 100_000   # 28 minutes at 60 fps: longer than any dance; bounds the memory of one item
+
 class DanceWindows(Dataset):
     "Training examples of (music, past motion, future motion) cut from the sequences of one AIST++ (or toy) split."
     def __init__(self, data, split: str = "train", music_len: int = 240, past_len: int = 120, future_len: int = 20,
@@ -966,9 +1131,11 @@ class DanceWindows(Dataset):
                  motion_norm: Normalizer | None = None, music_norm: Normalizer | None = None, music_dir=None,
                  on_error: str = "raise", progress: bool = True, phase_jitter: float = 0.0, jitter_seed: int = 0):
         for k, v in dict(music_len=music_len, past_len=past_len, future_len=future_len, stride=stride).items():
-            if int(v) != v or v < 1: raise ValueError(f"DanceWindows: {k} must be a positive integer, got {v}")
-        if not 0 <= phase_jitter < future_len:
+            try: check_number(k, v, 1, MAX_WINDOW_FRAMES, integer=True)
+            except ValueError: raise ValueError(f"DanceWindows: {k} must be a positive integer (at most {MAX_WINDOW_FRAMES}), got {v!r}") from None
+        if not (isinstance(phase_jitter, (int, float, np.number)) and 0 <= phase_jitter < future_len):
             raise ValueError(f"DanceWindows: phase_jitter must be in [0, future_len={future_len}) frames, got {phase_jitter}")
+        _check_set(feature_set)
         self.phase_jitter, self.jitter_seed, self.epoch = float(phase_jitter), int(jitter_seed), 0
         if music_align not in MUSIC_ALIGNS: raise ValueError(f"unknown music_align {music_align!r}; choose one of {MUSIC_ALIGNS}")
         if on_error not in ("raise", "skip"): raise ValueError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
@@ -997,7 +1164,9 @@ class DanceWindows(Dataset):
         if self.skipped:
             warnings.warn(f"{self.data.root}: skipped {len(self.skipped)} of {len(self.data.sequences)} sequences of "
                           f"split {self.data.split!r}; first: {self.skipped[0][1]}")
-        if not self.motions: raise ValueError(f"{self.data.root}: no usable sequences in split {self.data.split!r}")
+        if not self.motions:
+            why = f"; first: {self.skipped[0][1]}" if self.skipped else ""
+            raise ValueError(f"{self.data.root}: no usable sequences in split {self.data.split!r}{why}")
         self.index = np.array([(i, s) for i, x in enumerate(self.motions)
                                for s in range(self.past_len, len(x) - self.future_len + 1, self.stride)], dtype=np.int64)
         self.set_normalizers(motion_norm, music_norm)

@@ -6,16 +6,20 @@ Docs: https://longdancediff.github.io/longdancediff/music.html.md"""
 
 # %% ../nbs/01_music.ipynb #1cadf338
 from __future__ import annotations
-import hashlib, json, os, tempfile, warnings
+import hashlib, json, math, os, warnings
 from pathlib import Path
 
 import numpy as np
 import scipy.ndimage
 import soundfile as sf
 import librosa
+import torch
+
+from .files import atomic_path, check_number, load_array
 
 # %% auto #0
-__all__ = ['SR', 'HOP', 'FPS', 'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'GENRES', 'n_frames', 'frame_times',
+__all__ = ['SR', 'HOP', 'FPS', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE', 'MAX_CHANNELS', 'MAX_AUDIO_SECONDS', 'MAX_SAMPLE_PEAK',
+           'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'SPAN_CONTEXT', 'GENRES', 'n_frames', 'frame_times',
            'load_audio', 'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'music_features',
            'tempo_from_beats', 'detect_beats', 'estimate_tempo', 'onset_envelope', 'beat_frames', 'music_window',
            'tempo_sections', 'synth_music', 'beat_f_measure']
@@ -36,6 +40,14 @@ def frame_times(n: int) -> np.ndarray:
     return np.arange(int(n)) / FPS
 
 # %% ../nbs/01_music.ipynb #9c92aae4
+MIN_SAMPLE_RATE: int = 1_000       # Hz; below any real recording (telephone audio is 8 kHz)
+MAX_SAMPLE_RATE: int = 384_000     # Hz; the highest rate studio converters offer
+MAX_CHANNELS: int = 64             # surround and ambisonic files have a few dozen; libsndfile itself stops at 1024
+MAX_AUDIO_SECONDS: float = 3 * 3600.0  # hour-long songs and DJ sets fit; 3 h mono at 30720 Hz is 1.3 GB of float32
+MAX_SAMPLE_PEAK: float = 1e4       # float files may go past full scale (1.0), not 10 000 times; far larger overflows the power spectrum
+_BLOCK = 1 << 16                   # frames read from disk at a time (mixed to mono block by block)
+_RESAMPLE_MARGIN = 0.1             # s of extra audio read on each side of a span, so resampling edges fall outside it
+
 def _to_mono(y: np.ndarray, name: str) -> np.ndarray:
     "Average channels: accepts (n,), librosa's (C, n) or soundfile's (n, C) with C <= 8."
     y = np.asarray(y)
@@ -49,51 +61,150 @@ def _resample(y: np.ndarray, orig_sr: int, sr: int) -> np.ndarray:
     if orig_sr == sr: return y
     return librosa.resample(y, orig_sr=orig_sr, target_sr=sr, res_type="soxr_hq")
 
-def load_audio(path, sr: int = SR) -> tuple[np.ndarray, int]:
-    "Read an audio file to mono float32 at `sr` Hz. Returns (audio (n,), sr)."
-    path = Path(path)
-    if not path.exists(): raise FileNotFoundError(f"{path}: no such audio file")
-    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not an audio file")
+def _check_samples(y: np.ndarray, name: str):
+    "Refuse NaN, inf and absurd amplitudes in mono audio `y` (n,)."
+    if not np.isfinite(y).all():
+        raise ValueError(f"{name}: audio contains NaN or inf samples ({int((~np.isfinite(y)).sum())} of {y.size})")
+    peak = float(np.abs(y).max()) if y.size else 0.0
+    if peak > MAX_SAMPLE_PEAK:
+        raise ValueError(f"{name}: samples reach {peak:.3g}, expected audio in [-1, 1] "
+                         f"(at most {MAX_SAMPLE_PEAK:g}); scale the audio first")
+
+# %% ../nbs/01_music.ipynb #2cae9efb
+def _check_header(path: Path, rate, channels, frames):
+    "Refuse a file whose header declares an implausible rate, channel count or duration (before reading any samples)."
+    if not (isinstance(rate, (int, np.integer)) and MIN_SAMPLE_RATE <= rate <= MAX_SAMPLE_RATE):
+        raise ValueError(f"{path}: the header declares a sample rate of {rate} Hz, expected "
+                         f"{MIN_SAMPLE_RATE} to {MAX_SAMPLE_RATE} Hz")
+    if not 1 <= channels <= MAX_CHANNELS:
+        raise ValueError(f"{path}: the header declares {channels} channels, expected 1 to {MAX_CHANNELS}")
+    if frames is not None and frames / rate > MAX_AUDIO_SECONDS:
+        raise ValueError(f"{path}: the header declares {frames / rate / 3600:.3g} hours of audio, "
+                         f"over the limit of {MAX_AUDIO_SECONDS / 3600:g} hours")
+
+def _wav_data_frames(path: Path) -> tuple[int, int] | None:
+    """(frames the `data` chunk of a RIFF/WAVE file declares, frames the file holds), or None for other files and
+    for streamed WAVs whose size field was never filled in (0 or 0xFFFFFFFF)."""
+    with open(path, "rb") as fh:
+        head = fh.read(12)
+        if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"WAVE": return None
+        size, align = os.fstat(fh.fileno()).st_size, None
+        for _ in range(64):                                   # a WAV has a handful of chunks before its data
+            ch = fh.read(8)
+            if len(ch) < 8: return None
+            cid, n = ch[:4], int.from_bytes(ch[4:], "little")
+            if cid == b"fmt ":
+                fmt = fh.read(min(n, 16))
+                if len(fmt) >= 14: align = int.from_bytes(fmt[12:14], "little")
+                fh.seek(n - len(fmt) + (n & 1), 1)
+            elif cid == b"data":
+                if not align or n in (0, 0xFFFFFFFF): return None
+                return n // align, max(size - fh.tell(), 0) // align
+            else: fh.seek(n + (n & 1), 1)
+    return None
+
+# %% ../nbs/01_music.ipynb #ecb1dbe7
+def _read_soundfile(path: Path, start: int, stop: int | None, declared: int) -> np.ndarray:
+    "Frames [start, stop) of a libsndfile-readable file, mixed to mono block by block: (n,) float32."
+    want = (declared if stop is None else min(stop, declared)) - start
+    out, n, failed = [], 0, None
     try:
-        y, orig_sr = sf.read(str(path), dtype="float32", always_2d=True)
-        y = y.T                                     # (C, n)
-    except Exception as e_sf:                        # not a libsndfile format: try audioread (ffmpeg)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                y, orig_sr = librosa.load(str(path), sr=None, mono=False)
-            y = np.atleast_2d(y)
-        except Exception as e_ar:
-            raise ValueError(f"{path}: not a readable audio file (soundfile: {e_sf}; audioread: {type(e_ar).__name__} {e_ar})") from None
-    if y.size == 0: raise ValueError(f"{path}: audio file contains no samples")
-    y = y.mean(axis=0) if y.shape[0] > 1 else y[0]
-    if not np.isfinite(y).all(): raise ValueError(f"{path}: audio contains NaN or inf samples")
-    return _resample(np.ascontiguousarray(y, dtype=np.float32), int(orig_sr), int(sr)).astype(np.float32), int(sr)
+        with sf.SoundFile(str(path)) as f:
+            if start: f.seek(start)
+            while n < want:
+                try: b = f.read(min(_BLOCK, want - n), dtype="float32", always_2d=True)
+                except Exception as e: failed = e; break       # libsndfile gives up where the data ends
+                if len(b) == 0: break
+                out.append(b.mean(axis=1) if b.shape[1] > 1 else b[:, 0]); n += len(b)
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable audio file ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+    if n < want:
+        why = f" ({type(failed).__name__}: {' '.join(str(failed).split())[:120]})" if failed is not None else ""
+        raise ValueError(f"{path}: truncated: the header declares {declared} frames, only {start + n} could be read{why}")
+    return np.concatenate(out) if out else np.zeros(0, np.float32)
+
+def _audioread_header(path: Path) -> int:
+    "Rate of a file libsndfile cannot read (m4a, ...), opened with audioread (ffmpeg), after checking its header."
+    try:
+        import audioread
+        with audioread.audio_open(str(path)) as f: rate, channels, dur = int(f.samplerate), int(f.channels), f.duration
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable audio file ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+    _check_header(path, rate, channels, int(dur * rate) if dur and math.isfinite(dur) else None)
+    return rate
+
+def _read_audioread(path: Path, start_s: float, seconds: float | None) -> np.ndarray:
+    "`seconds` (None: to the end, at most `MAX_AUDIO_SECONDS`) from `start_s` of a file through audioread: mono (n,) float32."
+    if seconds is None: seconds = MAX_AUDIO_SECONDS - start_s          # a lying header cannot make it read more
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            y, _ = librosa.load(str(path), sr=None, mono=False, offset=start_s, duration=seconds)
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable audio file ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+    y = np.atleast_2d(y)
+    return (y.mean(axis=0) if y.shape[0] > 1 else y[0]).astype(np.float32)
+
+def load_audio(path, sr: int = SR, offset: float = 0.0, duration: float | None = None) -> tuple[np.ndarray, int]:
+    """Read an audio file to mono float32 at `sr` Hz: all of it, or `duration` seconds from `offset` seconds
+    (only those frames, and 0.1 s around them, are read from disk). Returns (audio (n,), sr)."""
+    sr = check_number("sr", sr, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE, integer=True)
+    offset = check_number("offset", offset, 0, MAX_AUDIO_SECONDS)
+    if duration is not None: duration = check_number("duration", duration, 0, MAX_AUDIO_SECONDS, lo_open=True)
+    path = Path(path)
+    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not an audio file")
+    if not path.exists(): raise FileNotFoundError(f"{path}: no such audio file")
+    try: info = sf.info(str(path))
+    except Exception: info = None                                       # not a libsndfile format
+    if info is not None:
+        rate, frames = int(info.samplerate), int(info.frames)
+        _check_header(path, rate, info.channels, frames)
+        held = _wav_data_frames(path) if info.format.startswith("WAV") else None
+        if held is not None and held[1] < held[0]:
+            raise ValueError(f"{path}: truncated: the header declares {held[0]} frames ({held[0] / rate:.2f} s), "
+                             f"the file holds {held[1]} ({held[1] / rate:.2f} s)")
+    # output samples [k0, k1) at sr; read from an input frame whose time is a whole number of output samples,
+    # so that the resampled span equals the same samples of the whole file resampled
+    k0 = round(offset * sr); k1 = None if duration is None else k0 + max(1, round(duration * sr))
+    def plan(rate):
+        g = math.gcd(rate, sr); p_in, p_out = rate // g, sr // g
+        m = 0 if rate == sr else round(_RESAMPLE_MARGIN * sr)
+        a = max(0, k0 - m) // p_out
+        return a * p_in, a * p_out, None if k1 is None else -(-(k1 + m) // p_out) * p_in
+    if info is not None:
+        s_in, q, e_in = plan(rate)
+        if s_in >= frames and frames > 0:
+            raise ValueError(f"{path}: offset {offset:g} s is at or past the end of the audio ({frames / rate:.3f} s)")
+        y = _read_soundfile(path, s_in, e_in, frames)
+    else:
+        rate = _audioread_header(path)
+        s_in, q, e_in = plan(rate)
+        y = _read_audioread(path, s_in / rate, None if e_in is None else (e_in - s_in) / rate)
+    if y.size == 0:
+        if offset > 0: raise ValueError(f"{path}: offset {offset:g} s is at or past the end of the audio")
+        raise ValueError(f"{path}: audio file contains no samples")
+    _check_samples(y, str(path))
+    out = _resample(np.ascontiguousarray(y, dtype=np.float32), rate, sr)[k0 - q:None if k1 is None else k1 - q]
+    if out.size == 0: raise ValueError(f"{path}: offset {offset:g} s is at or past the end of the audio")
+    return np.ascontiguousarray(out, dtype=np.float32), sr
 
 # %% ../nbs/01_music.ipynb #2f1619df
-def _as_new_file(path):
-    "Give a temporary file from `mkstemp` (mode 0600) the permissions a newly created file gets under the umask."
-    mask = os.umask(0); os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
-
-def write_wav(path, audio: np.ndarray, sr: int = SR, subtype: str | None = None) -> Path:
-    "Write mono `audio` (n,) in [-1, 1] atomically; format from the suffix (wav, flac, ogg, mp3). Returns the path."
+def write_wav(path, audio: np.ndarray, sr: int = SR, subtype: str | None = None, overwrite: bool = True) -> Path:
+    """Write mono `audio` (n,) in [-1, 1] atomically; format from the suffix (wav, flac, ogg, mp3). Returns the path.
+    `overwrite=False`: refuse (`FileExistsError`) if `path` exists."""
     path = Path(path)
-    audio = np.asarray(audio, dtype=np.float32)
+    sr = check_number("sr", sr, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE, integer=True)
+    try: audio = np.asarray(audio, dtype=np.float32)
+    except (TypeError, ValueError): raise TypeError(f"{path}: write_wav expects a float array (n,), got {type(audio).__name__}") from None
     if audio.ndim != 1: raise ValueError(f"{path}: write_wav expects mono audio (n,), got shape {audio.shape}")
     if not np.isfinite(audio).all(): raise ValueError(f"{path}: audio contains NaN or inf")
     if audio.size and np.abs(audio).max() > 1.0:
         raise ValueError(f"{path}: samples exceed [-1, 1] (peak {np.abs(audio).max():.3f}); scale the audio first")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    _as_new_file(tmp)
-    os.close(fd)
-    try:
-        sf.write(tmp, audio, int(sr), subtype=subtype)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp): os.remove(tmp)
-        raise
+    with atomic_path(path, overwrite=overwrite) as tmp:
+        try: sf.write(tmp, audio, sr, subtype=subtype)
+        except (TypeError, ValueError, sf.LibsndfileError) as e:
+            raise ValueError(f"{path}: cannot write audio as {path.suffix or 'a file without suffix'} "
+                             f"with subtype {subtype} ({' '.join(str(e).split())[:120]}); use .wav, .flac, .ogg or .mp3") from None
     return path
 
 # %% ../nbs/01_music.ipynb #0aff3b09
@@ -214,6 +325,7 @@ _EXTRACTORS = {"paper": _paper, "baseline": _baseline, "toy": _toy, "toy_phase":
 # %% ../nbs/01_music.ipynb #fedfd3e1
 _MIN_AUDIO_FRAMES = 4
 _QUIET_WARNINGS = ("n_fft=.* is too large", "Trying to estimate tuning")
+SPAN_CONTEXT: float = 4.0   # s analysed on each side of a requested span: more than half the tempogram's 6.4 s window
 
 def _settings(feature_set: str) -> dict:
     return {"set": feature_set, "sr": SR, "hop": HOP, "version": FEATURE_VERSION, "librosa": librosa.__version__}
@@ -224,32 +336,48 @@ def _file_digest(path: Path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""): h.update(chunk)
     return h.hexdigest()
 
-def _as_audio(path_or_audio, sr) -> tuple[np.ndarray, str]:
-    "(mono audio at SR, a name for messages) from a path or an array sampled at `sr` (default SR)."
+_EXPECTED = "floating-point samples in [-1, 1]: a float numpy array or torch tensor of shape (n,) or (channels, n)"
+
+def _as_array(x) -> np.ndarray:
+    "Audio given as an array or tensor, as float32 numpy; `TypeError` for integers, objects and other things."
+    if isinstance(x, torch.Tensor):
+        if not x.is_floating_point(): raise TypeError(f"audio array: expected {_EXPECTED}, got a tensor of dtype {x.dtype}")
+        return x.detach().to("cpu", torch.float32).numpy()
+    try: y = np.asarray(x)
+    except Exception: raise TypeError(f"audio array: expected {_EXPECTED}, got {type(x).__name__}") from None
+    if y.dtype.kind != "f": raise TypeError(f"audio array: expected {_EXPECTED}, got {type(x).__name__} of dtype {y.dtype}")
+    return y.astype(np.float32, copy=False)
+
+def _as_audio(path_or_audio, sr, offset: float = 0.0, duration: float | None = None) -> tuple[np.ndarray, str]:
+    "(mono audio at SR, a name for messages) from a path or an array sampled at `sr` (default SR); optionally a span."
     if isinstance(path_or_audio, (str, os.PathLike)):
         path = Path(path_or_audio)
         if sr is not None and sr != SR: raise ValueError(f"{path}: sr is for arrays; files are always resampled to {SR} Hz")
-        return load_audio(path, SR)[0], str(path)
+        return load_audio(path, SR, offset=offset, duration=duration)[0], str(path)
     name = "audio array"
-    y = np.asarray(path_or_audio)
-    if y.dtype.kind != "f": raise ValueError(f"{name}: expected floating-point samples in [-1, 1], got dtype {y.dtype}")
-    y = _to_mono(y.astype(np.float32), name)
+    sr = SR if sr is None else check_number("sr", sr, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE, integer=True)
+    y = _to_mono(_as_array(path_or_audio), name)
     if y.size == 0: raise ValueError(f"{name}: contains no samples")
-    if not np.isfinite(y).all(): raise ValueError(f"{name}: contains NaN or inf samples")
-    return _resample(np.ascontiguousarray(y), int(sr or SR), SR).astype(np.float32), name
+    _check_samples(y, name)
+    y = _resample(np.ascontiguousarray(y), sr, SR).astype(np.float32)
+    k0 = round(offset * SR)
+    if offset > 0 and k0 >= len(y): raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the audio ({len(y) / SR:.3f} s)")
+    return y[k0:None if duration is None else k0 + max(1, round(duration * SR))], name
 
 def _name(path_or_audio) -> str:
     return str(path_or_audio) if isinstance(path_or_audio, (str, os.PathLike)) else "audio array"
 
-def _key(path_or_audio, sr, feature_set: str) -> str:
-    "Cache key: SHA-256 of the settings and of the file bytes (or the array's shape, rate and samples)."
+def _key(path_or_audio, sr, feature_set: str, span=None) -> str:
+    "Cache key: SHA-256 of the settings, the span if any, and the file bytes (or the array's shape, rate and samples)."
     h = hashlib.sha256(json.dumps(_settings(feature_set), sort_keys=True).encode())
+    if span is not None: h.update(f"|frames {span[0]} {span[1]}".encode())
     if isinstance(path_or_audio, (str, os.PathLike)):
         p = Path(path_or_audio)
+        if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not an audio file")
         if not p.is_file(): raise FileNotFoundError(f"{p}: no such audio file")
         h.update(_file_digest(p).encode())
     else:
-        a = np.ascontiguousarray(np.asarray(path_or_audio, dtype=np.float32))
+        a = np.ascontiguousarray(path_or_audio)
         h.update(f"{a.shape}|{int(sr or SR)}".encode()); h.update(a.tobytes())
     return h.hexdigest()[:32]
 
@@ -273,38 +401,57 @@ def _extract(y: np.ndarray, name: str, feature_set: str, min_frames: int) -> np.
     return F
 
 def _load_cached(path: Path, feature_set: str) -> np.ndarray | None:
-    "A cached array, or None when missing or unreadable (then it is recomputed and overwritten)."
+    "A cached array, or None when missing, unreadable or implausible (then it is recomputed and overwritten)."
     if not path.is_file(): return None
-    try: F = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError): return None
-    ok = F.ndim == 2 and F.shape[1] == FEATURE_SETS[feature_set] and F.dtype == np.float32 and np.isfinite(F).all()
+    D = FEATURE_SETS[feature_set]
+    try: F = load_array(path, max_bytes=int(MAX_AUDIO_SECONDS * FPS + 1) * D * 4)
+    except ValueError: return None
+    ok = isinstance(F, np.ndarray) and F.ndim == 2 and F.shape[1] == D and F.dtype == np.float32 and np.isfinite(F).all()
     return F if ok else None
 
 def _save_atomic(path: Path, F: np.ndarray):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".", suffix=".npy.tmp"); os.close(fd); _as_new_file(tmp)
-    try:
+    with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh: np.save(fh, F, allow_pickle=False)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp): os.remove(tmp)
-        raise
+
+def _span(offset, duration) -> tuple[int, int | None]:
+    "(first frame, number of frames or None for 'to the end') of `offset`/`duration` in seconds, rounded to whole frames."
+    offset = check_number("offset", offset, 0, MAX_AUDIO_SECONDS)
+    if duration is not None: duration = check_number("duration", duration, 0, MAX_AUDIO_SECONDS, lo_open=True)
+    return round(offset * FPS), None if duration is None else max(1, round(duration * FPS))
 
 def music_features(path_or_audio, sr: int | None = None, feature_set: str = "paper",
-                   cache_dir=None, min_frames: int = 0) -> np.ndarray:
+                   cache_dir=None, min_frames: int = 0, offset: float = 0.0, duration: float | None = None) -> np.ndarray:
     """Frame-level music features (T, D) float32; frame k is at time k/60 s; T = (samples at 30720 Hz) // 512.
-    `path_or_audio`: a file path, or a float array (n,) / (C, n) sampled at `sr` (default `SR`).
+    `path_or_audio`: a file path, or a float array (n,) / (C, n) (numpy or torch) sampled at `sr` (default `SR`).
+    `offset`, `duration` (seconds, rounded to whole frames): only the frames of that span (row 0 is at `offset`),
+    analysed with `SPAN_CONTEXT` seconds of music on each side; only that part of a file is read.
     `min_frames`: refuse clips shorter than this (the model's music window). `cache_dir`: on-disk cache."""
     _check_set(feature_set)
+    min_frames = check_number("min_frames", min_frames, 0, None, integer=True)
+    start, n = _span(offset, duration)
+    spanned = start > 0 or n is not None
+    name = _name(path_or_audio)
+    if not isinstance(path_or_audio, (str, os.PathLike)): path_or_audio = _as_array(path_or_audio)
     cache = None
     if cache_dir is not None:
-        cache = Path(cache_dir) / f"{feature_set}-{_key(path_or_audio, sr, feature_set)}.npy"
+        cache = Path(cache_dir) / f"{feature_set}-{_key(path_or_audio, sr, feature_set, (start, n) if spanned else None)}.npy"
         F = _load_cached(cache, feature_set)
         if F is not None:
-            _check_length(len(F), _name(path_or_audio), min_frames)
+            _check_length(len(F), name, min_frames)
             return F
-    y, name = _as_audio(path_or_audio, sr)
-    F = _extract(y, name, feature_set, min_frames)
+    if not spanned:
+        y, name = _as_audio(path_or_audio, sr)
+        F = _extract(y, name, feature_set, min_frames)
+    else:
+        ctx = round(SPAN_CONTEXT * FPS)
+        lo = max(0, start - ctx)
+        try: y, name = _as_audio(path_or_audio, sr, offset=lo / FPS, duration=None if n is None else (start + n + ctx - lo) / FPS)
+        except ValueError as e:
+            if "at or past the end" not in str(e): raise
+            raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the music") from None
+        F = _extract(y, name, feature_set, 0)[start - lo:None if n is None else start - lo + n]
+        if len(F) == 0: raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the music")
+        _check_length(len(F), name, min_frames)
     if cache is not None: _save_atomic(cache, F)
     return F
 

@@ -1,12 +1,19 @@
 "Tests of longdancediff.music that do not belong in the notebook: file formats, bad input, cache, edge cases."
+import json
+import math
+import os
+import re
 import shutil
+import struct
 import subprocess
+import sys
 import warnings
 
 import numpy as np
 import pytest
 import soundfile as sf
 import librosa
+import torch
 
 from longdancediff import music as M
 from longdancediff.music import (SR, HOP, FPS, FEATURE_SETS, BEAT_COLUMN, GENRES, load_audio, write_wav,
@@ -152,7 +159,7 @@ def test_shortest_clip():
 def test_bad_arrays():
     with pytest.raises(ValueError, match="NaN or inf"):
         music_features(np.full(SR, np.nan, np.float32))
-    with pytest.raises(ValueError, match="floating-point"):
+    with pytest.raises(TypeError, match="floating-point"):
         music_features(np.ones(SR, np.int16))
     with pytest.raises(ValueError, match="channels"):
         music_features(np.zeros((20, 20, 20), np.float32))
@@ -455,6 +462,205 @@ def test_write_wav_atomic_and_checked(tmp_path):
         write_wav(tmp_path / "b.wav", y * 2)
     with pytest.raises(ValueError, match="mono"):
         write_wav(tmp_path / "b.wav", np.stack([y, y]))
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError, match="b.unknownext: cannot write audio"):
         write_wav(tmp_path / "b.unknownext", y)
+    with pytest.raises(FileExistsError, match="a.wav: already exists"):
+        write_wav(p, y, overwrite=False)
     assert sorted(x.name for x in tmp_path.iterdir()) == ["sub"]  # nothing half-written left behind
+
+
+
+# ---------------------------------------------------------------- hostile files: headers, truncation, limits
+def _wav_bytes(rate=44100, ch=1, data=b"\0" * 1000, declared=None):
+    "A PCM-16 WAV whose header may declare more data than it holds."
+    n = len(data) if declared is None else declared
+    fmt = struct.pack("<HHIIHH", 1, ch, rate, (rate * ch * 2) % 2**32, (2 * ch) % 2**16, 16)
+    return (b"RIFF" + struct.pack("<I", (36 + n) % 2**32) + b"WAVE" + b"fmt " + struct.pack("<I", 16) + fmt
+            + b"data" + struct.pack("<I", n % 2**32) + data)
+
+
+def _flac_declaring(tmp_path, name, total_samples):
+    "A real 1000-sample FLAC whose STREAMINFO claims `total_samples`."
+    sf.write(tmp_path / "small.flac", np.zeros(1000, np.float32), 44100)
+    b = bytearray((tmp_path / "small.flac").read_bytes())
+    v = int.from_bytes(b[18:26], "big")
+    b[18:26] = ((v & ~((1 << 36) - 1)) | total_samples).to_bytes(8, "big")
+    (tmp_path / name).write_bytes(b)
+    return tmp_path / name
+
+
+_PROBE = r"""
+import json, resource, sys, time, warnings
+warnings.simplefilter("ignore")
+from longdancediff.music import music_features
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+out = {}
+for path in sys.argv[1:]:
+    t = time.time()
+    try: music_features(path); err = None
+    except Exception as e: err = [type(e).__name__, str(e)]
+    out[path] = [time.time() - t, (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024, err]
+print(json.dumps(out))
+"""
+
+
+def _probe(paths):
+    "Run music_features on each path in a fresh process: {path: [seconds, peak RSS growth in MB, [type, message]]}."
+    r = subprocess.run([sys.executable, "-c", _PROBE, *map(str, paths)], capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_crafted_audio_headers_fail_fast_with_little_memory(tmp_path):
+    whole = tmp_path / "whole.wav"
+    sf.write(whole, 0.1 * np.sin(np.arange(SR) / 10), SR, subtype="PCM_16")
+    cases = {
+        "rate.wav": (_wav_bytes(rate=2_000_000_000), "the header declares a sample rate of 2000000000 Hz"),
+        "slow.wav": (_wav_bytes(rate=10), "the header declares a sample rate of 10 Hz"),
+        "channels.wav": (_wav_bytes(ch=1000), "the header declares 1000 channels"),
+        "half.wav": (whole.read_bytes()[:SR + 44], f"truncated: the header declares {SR} frames ({SR / SR:.2f} s), the file holds {SR // 2}"),
+    }
+    for name, (blob, _) in cases.items(): (tmp_path / name).write_bytes(blob)
+    _flac_declaring(tmp_path, "ages.flac", (1 << 36) - 1)
+    cases["ages.flac"] = (None, "the header declares 433 hours of audio, over the limit of 3 hours")
+    _flac_declaring(tmp_path, "short.flac", 2 * 3600 * 44100)
+    cases["short.flac"] = (None, f"truncated: the header declares {2 * 3600 * 44100} frames")
+    res = _probe([tmp_path / n for n in cases])
+    for name, (_, msg) in cases.items():
+        secs, mb, err = res[str(tmp_path / name)]
+        assert err is not None and err[0] == "ValueError", (name, err)
+        assert err[1].startswith(str(tmp_path / name) + ": ") and msg in err[1], (name, err[1])
+        assert secs < 10 and mb < 300, (name, secs, mb)
+
+
+def test_streamed_wav_without_a_size_is_read(tmp_path):
+    "ffmpeg writing to a pipe leaves the data size at 0xFFFFFFFF: not truncation, just unknown."
+    data = (np.sin(np.arange(4 * HOP * 10) / 7) * 8000).astype("<i2").tobytes()
+    (tmp_path / "pipe.wav").write_bytes(_wav_bytes(rate=SR, data=data, declared=0xFFFFFFFF))
+    y, _ = load_audio(tmp_path / "pipe.wav")
+    assert len(y) == 4 * HOP * 10
+
+
+def test_absurd_arguments_are_refused(tmp_path):
+    path = write_wav(tmp_path / "a.wav", np.zeros(SR, np.float32))
+    for kw, msg in [(dict(sr=0), "sr must be an integer in [1000, 384000]"), (dict(sr=float("nan")), "sr must be"),
+                    (dict(offset=-1), "offset must be a finite number"), (dict(offset=float("inf")), "offset must be"),
+                    (dict(duration=0), "duration must be a finite number in (0, 10800]"),
+                    (dict(duration=float("nan")), "duration must be"), (dict(offset=2.0), "a.wav: offset 2 s is at or past the end")]:
+        with pytest.raises(ValueError, match=re.escape(msg)):
+            load_audio(path, **kw)
+    with pytest.raises(ValueError, match="min_frames must be an integer"):
+        music_features(path, min_frames=float("inf"))
+
+
+# ---------------------------------------------------------------- spans
+@pytest.mark.parametrize("rate", [SR, 44100, 22050, 48000])
+def test_a_span_equals_the_same_samples_of_the_whole_file(tmp_path, rate):
+    t = np.arange(6 * rate) / rate
+    path = tmp_path / "x.wav"
+    sf.write(path, 0.4 * np.sin(2 * np.pi * 330 * t) * np.sin(2 * np.pi * 0.5 * t), rate, subtype="FLOAT")
+    whole, _ = load_audio(path)
+    part, _ = load_audio(path, offset=1.37, duration=2.5)
+    k = round(1.37 * SR)
+    assert len(part) == round(2.5 * SR)
+    np.testing.assert_allclose(part, whole[k:k + len(part)], atol=1e-5)
+    tail, _ = load_audio(path, offset=5.0, duration=3.0)                 # runs past the end: what there is
+    np.testing.assert_allclose(tail, whole[5 * SR:], atol=1e-5)
+
+
+def test_a_span_reads_only_its_frames_from_disk(tmp_path, monkeypatch):
+    path = tmp_path / "long.wav"
+    sf.write(path, np.zeros(60 * 44100, np.float32), 44100, subtype="PCM_16")
+    read = []
+    class Counting(sf.SoundFile):
+        def read(self, frames=-1, *a, **k):
+            out = super().read(frames, *a, **k); read.append(len(out)); return out
+    monkeypatch.setattr(M.sf, "SoundFile", Counting)
+    y, _ = load_audio(path, offset=30.0, duration=2.0)
+    assert len(y) == 2 * SR
+    assert sum(read) <= 2.2 * 44100 + 1, sum(read)                       # 2 s and 0.1 s on each side, of 60 s
+
+
+def test_span_features_match_the_full_analysis(tmp_path):
+    audio, _, _ = synth_music(105, 14, seed=5, genre="house")
+    path = write_wav(tmp_path / "song.wav", audio)
+    full = music_features(path, feature_set="toy")
+    span = music_features(path, feature_set="toy", offset=6.0, duration=3.0)
+    assert span.shape == (180, FEATURE_SETS["toy"])
+    rows = slice(360, 540)
+    np.testing.assert_allclose(span[:, 1:14], full[rows, 1:14], atol=1e-3)   # MFCC 1-13: unchanged
+    c0 = span[:, 0] - full[rows, 0]
+    np.testing.assert_allclose(c0, c0.mean(), atol=1e-3)                    # MFCC 0: a constant shift at most
+    onset = full[rows, 14]
+    assert np.abs(span[:, 14] - onset).max() < 0.1 * onset.max()
+    start = music_features(path, feature_set="toy", duration=3.0)            # a span from the start
+    np.testing.assert_allclose(start[:, 1:14], full[:180, 1:14], atol=1e-3)
+    with pytest.raises(ValueError, match="song.wav: offset 20 s is at or past the end"):
+        music_features(path, offset=20.0, duration=1.0)
+    with pytest.raises(ValueError, match="shorter than the 240-frame"):
+        music_features(path, feature_set="toy", duration=3.0, min_frames=240)
+    arr = music_features(load_audio(path)[0], feature_set="toy", offset=6.0, duration=3.0)  # arrays take spans too
+    np.testing.assert_allclose(arr, span, atol=1e-3)
+
+
+def test_spans_have_their_own_cache_entries(tmp_path, clip):
+    path = write_wav(tmp_path / "a.wav", clip[0])
+    cache = tmp_path / "c"
+    a = music_features(path, feature_set="toy", cache_dir=cache)
+    b = music_features(path, feature_set="toy", cache_dir=cache, offset=1.0, duration=1.0)
+    assert len(list(cache.glob("*.npy"))) == 2 and b.shape == (60, 16)
+    np.testing.assert_array_equal(music_features(path, feature_set="toy", cache_dir=cache, offset=1.0, duration=1.0), b)
+    assert a.shape[0] == 240
+
+
+# ---------------------------------------------------------------- arrays of any kind
+def test_any_float_array_or_tensor_is_accepted(clip):
+    y = clip[0][: 2 * SR]
+    ref = music_features(y, feature_set="toy")
+    for x in (y.astype(np.float64), torch.from_numpy(y), torch.from_numpy(y).double(), y.tolist()):
+        np.testing.assert_allclose(music_features(x, feature_set="toy"), ref, atol=1e-4)
+    half = music_features(y.astype(np.float16), feature_set="toy")
+    assert half.shape == ref.shape and np.isfinite(half).all()
+    assert np.isfinite(music_features(torch.from_numpy(y).bfloat16(), feature_set="toy")).all()
+
+
+@pytest.mark.parametrize("bad", [np.ones(SR, np.int16), np.ones(SR, np.int32), np.ones(SR, bool), np.ones(SR, np.complex64),
+                                 np.array(["a"] * SR), np.array([None] * SR), torch.ones(SR, dtype=torch.int16), None, {"a": 1}])
+def test_integers_and_garbage_are_a_type_error(bad):
+    with pytest.raises(TypeError, match="expected floating-point samples in \\[-1, 1\\]"):
+        music_features(bad)
+
+
+@pytest.mark.parametrize("bad,msg", [(np.full(SR, np.inf, np.float32), "NaN or inf"),
+                                     (np.full(SR, 1e30, np.float32), "samples reach 1e\\+30"),
+                                     (np.zeros((3, 3, SR), np.float32), "channels")])
+def test_bad_sample_values_are_a_value_error(bad, msg):
+    with pytest.raises(ValueError, match=msg):
+        music_features(bad)
+    with pytest.raises(ValueError, match="sr must be an integer"):
+        music_features(np.zeros(SR, np.float32), sr=float("inf"))
+
+
+@pytest.mark.parametrize("frames", [4, 5, 9])
+def test_never_nan_for_finite_input(frames):
+    rng = np.random.default_rng(frames)
+    n = frames * HOP + 17
+    signals = {"silence": np.zeros(n), "dc": np.full(n, -0.8), "noise": rng.uniform(-1, 1, n), "tiny": rng.standard_normal(n) * 1e-30,
+               "loud": rng.uniform(-1, 1, n) * 1e4, "nyquist": np.resize([1.0, -1.0], n)}
+    for name, y in signals.items():
+        for fs in FEATURE_SETS:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                F = music_features(y.astype(np.float32), feature_set=fs)
+            assert F.shape == (frames, FEATURE_SETS[fs]) and np.isfinite(F).all(), (name, fs)
+
+
+def test_a_crafted_cache_file_is_recomputed_not_loaded(tmp_path, clip):
+    path = write_wav(tmp_path / "a.wav", clip[0][: 2 * SR])
+    F = music_features(path, cache_dir=tmp_path / "c", feature_set="toy")
+    (entry,) = (tmp_path / "c").glob("*.npy")
+    header = {"descr": "<f4", "fortran_order": False, "shape": (10**9, 16)}    # 64 GB declared, 128 bytes held
+    with open(entry, "wb") as fh: np.lib.format.write_array_header_1_0(fh, header)
+    np.testing.assert_array_equal(music_features(path, cache_dir=tmp_path / "c", feature_set="toy"), F)
+    np.testing.assert_array_equal(np.load(entry), F)                          # and the entry was rewritten
