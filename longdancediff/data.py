@@ -368,7 +368,7 @@ def load_aist_motion(path) -> AISTMotion:
             raise ValueError(f"{path}: {k} has NaN or inf in {len(f)} frame(s), first at frame {f[0]}")
     s = float(scaling.ravel()[0])
     if s <= 0: raise ValueError(f"{path}: smpl_scaling is {s}, expected a positive number")
-    trans = (trans / s).astype(np.float32)
+    with np.errstate(over="ignore"): trans = (trans / s).astype(np.float32)
     if not np.isfinite(trans).all():
         raise ValueError(f"{path}: smpl_scaling is {s:g}, so small that the translation in metres overflows")
     return AISTMotion(poses.astype(np.float32), trans, AIST_FPS)
@@ -449,9 +449,10 @@ class AISTPP:
             if s not in AIST_SPLITS: raise ValueError(f"unknown split {s!r}; choose from {AIST_SPLITS} or 'all'")
             f = root / "splits" / f"crossmodal_{s}.txt"
             if not f.exists(): raise FileNotFoundError(f"{f}: split file missing")
-            listed = _read_names(f)
-            if not listed: raise ValueError(f"{f}: the split lists no sequences")
-            names += [(n, f) for n in listed]
+            names += [(n, f) for n in _read_names(f)]
+        if not names:
+            raise ValueError(f"{f if len(splits) == 1 else root / 'splits'}: the split{'s' if len(splits) > 1 else ''} "
+                             f"{', '.join(splits)} list{'' if len(splits) > 1 else 's'} no sequences")
         ign = root / "ignore_list.txt"
         if ign.exists(): ignored = set(_read_names(ign))
         else:

@@ -5,8 +5,11 @@ import hashlib
 import json
 import os
 import pickle
+import re
 import shutil
 import subprocess
+import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -128,8 +131,9 @@ def test_crafted_pickles_are_refused_and_never_run(tmp_path, attack):
                "subprocess.call": (subprocess.call, (["touch", str(marker)],))}[attack]
     f = tmp_path / "evil.pkl"
     f.write_bytes(pickle.dumps({"smpl_poses": _Reduce(*payload), "smpl_trans": np.zeros((2, 3))}))
-    with pytest.raises(D.UnsafePickleError, match="refused to unpickle") as e:
+    with pytest.raises(D.UnsafePickleError, match="refused: not a pickle of numpy arrays \\(it asks for '") as e:
         D.safe_pickle_load(f)
+    assert isinstance(e.value, ValueError)
     assert str(f) in str(e.value)
     with pytest.raises(D.UnsafePickleError):
         D.load_aist_motion(f)
@@ -165,7 +169,15 @@ def test_corrupt_pickle_is_a_clear_error(tmp_path):
     ({"smpl_poses": np.zeros((4, 72)), "smpl_trans": np.full((4, 3), np.inf), "smpl_scaling": np.array([1.0])}, "smpl_trans has NaN or inf in 4"),
     ({"smpl_poses": np.zeros((4, 72)), "smpl_trans": np.zeros((4, 3)), "smpl_scaling": np.array([1.0, 2.0])}, "expected 1"),
     ({"poses": np.zeros((4, 72))}, "unknown motion layout: missing"),
-    ({"smpl_poses": "abc", "smpl_trans": np.zeros((4, 3)), "smpl_scaling": np.array([1.0])}, "not numeric"),
+    ({"smpl_poses": "abc", "smpl_trans": np.zeros((4, 3)), "smpl_scaling": np.array([1.0])}, "not a numeric array"),
+    ({"smpl_poses": np.full((4, 72), np.nan), "smpl_trans": np.zeros((4, 3)), "smpl_scaling": np.array([1.0])}, "smpl_poses has NaN or inf in 4 frame"),
+    ({"smpl_poses": np.zeros((4, 72)), "smpl_trans": np.zeros((4, 3)), "smpl_scaling": np.array([-2.0])}, "expected a positive"),
+    ({"smpl_poses": np.zeros((4, 72)), "smpl_trans": np.zeros((4, 3)), "smpl_scaling": np.array([np.inf])}, "smpl_scaling has NaN or inf"),
+    ({"smpl_poses": np.zeros((4, 72)), "smpl_trans": np.ones((4, 3)), "smpl_scaling": np.array([1e-320])}, "translation in metres overflows"),
+    ({"smpl_poses": np.zeros((0, 72)), "smpl_trans": np.zeros((0, 3)), "smpl_scaling": np.array([1.0])}, "only 0 frame"),
+    ({"smpl_poses": np.zeros((4, 70)), "smpl_trans": np.zeros((4, 3)), "smpl_scaling": np.array([1.0])}, "expected \\(N, 72\\)"),
+    ({"smpl_poses": np.zeros((4, 72), complex), "smpl_trans": np.zeros((4, 3)), "smpl_scaling": np.array([1.0])}, "not a numeric array"),
+    ([np.zeros((4, 72))], "expected a dict"),
 ])
 def test_bad_motion_files_name_the_file(tmp_path, obj, msg):
     f = tmp_path / "gBR_sBM_cAll_d04_mBR0_ch02.pkl"
@@ -178,7 +190,7 @@ def test_bad_motion_files_name_the_file(tmp_path, obj, msg):
 # ---------------------------------------------------------------- the AIST++ index on the toy set
 
 def test_toy_set_has_the_aist_layout(toy):
-    assert sorted(p.name for p in toy.iterdir()) == ["all_musics", "ignore_list.txt", "motions", "splits", "toy_info.json"]
+    assert sorted(p.name for p in toy.iterdir()) == [D.TOY_MARKER, "all_musics", "ignore_list.txt", "motions", "splits", "toy_info.json"]
     assert sorted(p.name for p in (toy / "splits").iterdir()) == [f"crossmodal_{s}.txt" for s in ("test", "train", "val")]
     raw = pickle.loads(next((toy / "motions").iterdir()).read_bytes())
     assert set(raw) >= {"smpl_poses", "smpl_trans", "smpl_scaling"}
@@ -444,3 +456,212 @@ def test_jittered_windows_are_off_the_beat_and_catch_up(toy, feature_cache, delt
     assert not np.allclose([jit[j]["delta"] for j in range(len(jit))], deltas)
     with pytest.raises(ValueError, match="phase_jitter must be in"):
         D.DanceWindows(toy, "train", phase_jitter=10, **kw)
+
+
+
+# ---------------------------------------------------------------- hostile pickles: sizes, and fast failure
+class _Call:
+    "Pickles as a call of `f(*args)` (and a state for BUILD) without calling it."
+    def __init__(self, f, *args, state=None): self.f, self.args, self.state = f, args, state
+    def __reduce__(self): return (self.f, self.args) if self.state is None else (self.f, self.args, self.state)
+
+
+_PICKLE_PROBE = r"""
+import json, resource, sys, time
+from longdancediff.data import load_aist_motion
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+out = {}
+for path in sys.argv[1:]:
+    t = time.time()
+    try: load_aist_motion(path); err = None
+    except Exception as e: err = [type(e).__name__, str(e)]
+    out[path] = [time.time() - t, (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024, err]
+print(json.dumps(out))
+"""
+
+
+def test_crafted_pickles_fail_fast_with_little_memory(tmp_path):
+    from numpy.lib.format import dtype_to_descr  # noqa: F401  (numpy present; the reconstruct path below is numpy's own)
+    core = "numpy._core" if hasattr(np, "_core") else "numpy.core"
+    reco = __import__(f"{core}.multiarray", fromlist=["_reconstruct"])._reconstruct
+    tb = 10**12 // 8                                                     # doubles in a terabyte
+    raw = {"os.pkl": b"cos\nsystem\n(S'touch /tmp/never-ldd'\ntR.",     # GLOBAL os.system, as a hand-written pickle
+           "memo.pkl": b"\x80\x02r\xff\xff\xff\x7f.",                  # LONG_BINPUT with an index of 2**31 (and nothing to put)
+           "bytes8.pkl": b"\x80\x04\x8e\x00\x00\x00\x00\x00\x01\x00\x00."}  # BINBYTES8 declaring 2**40 bytes
+    for name, blob in raw.items(): (tmp_path / name).write_bytes(blob)
+    crafted = {"ndarray.pkl": _Call(np.ndarray, (tb,), "f8"),
+               "state.pkl": _Call(reco, np.ndarray, (0,), b"b", state=(1, (tb,), np.dtype("f8"), False, b"")),
+               "strides.pkl": _Call(np.ndarray, (tb,), "f8", b"12345678", 0, (0,)),   # a 1 TB view of 8 bytes
+               "bytes.pkl": _Call(bytes, 10**12), "bytearray.pkl": _Call(bytearray, 10**12)}
+    for name, obj in crafted.items():
+        (tmp_path / name).write_bytes(pickle.dumps({"smpl_poses": obj, "smpl_trans": np.zeros((2, 3))}, protocol=4))
+    expect = {"os.pkl": "refused: not a pickle of numpy arrays (it asks for 'os.system')",
+              "memo.pkl": "not a readable pickle", "bytes8.pkl": "not a readable pickle",
+              "ndarray.pkl": "refused: it declares an array of shape (125000000000,) of float64 (931 GiB)",
+              "state.pkl": "refused: it declares an array of shape (125000000000,)",
+              "strides.pkl": "refused: it declares an array of shape (125000000000,)",
+              "bytes.pkl": "refused: it asks for bytes(1000000000000)", "bytearray.pkl": "refused: it asks for bytearray("}
+    paths = [tmp_path / n for n in expect]
+    r = subprocess.run([sys.executable, "-c", _PICKLE_PROBE, *map(str, paths)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    for p in paths:
+        secs, mb, err = res[str(p)]
+        assert err is not None and err[0] in ("ValueError", "UnsafePickleError"), (p.name, err)
+        assert err[1].startswith(f"{p}: ") and expect[p.name] in err[1], (p.name, err[1])
+        assert secs < 10 and mb < 300, (p.name, secs, mb)
+    assert not Path("/tmp/never-ldd").exists()
+
+
+def test_pickle_file_size_is_checked_before_reading(tmp_path):
+    f = tmp_path / "big.pkl"
+    f.write_bytes(pickle.dumps({"smpl_poses": np.zeros((100, 72))}))
+    with pytest.raises(ValueError, match="big.pkl: 0 MB, over the limit of 0 MB"):
+        D.safe_pickle_load(f, max_bytes=1000)
+    assert D.MAX_PICKLE_BYTES >= 64 << 20                                # real motions (a few MB) load
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        D.safe_pickle_load(tmp_path)
+
+
+def test_a_long_real_sized_motion_loads(tmp_path):
+    "Ten minutes at 60 fps in float64, larger than any AIST++ sequence, well inside the limits."
+    T = 10 * 60 * 60
+    f = tmp_path / "long.pkl"
+    f.write_bytes(pickle.dumps({"smpl_poses": np.zeros((T, 72)), "smpl_trans": np.zeros((T, 3)),
+                                "smpl_scaling": np.array([90.0]), "smpl_loss": 1.0}, protocol=2))
+    m = D.load_aist_motion(f)
+    assert m.poses.shape == (T, 24, 3)
+
+
+# ---------------------------------------------------------------- the toy writer never deletes what it did not make
+def test_overwrite_refuses_a_users_directory_and_deletes_nothing(tmp_path):
+    home = tmp_path / "home"; (home / "docs").mkdir(parents=True)
+    (home / "docs" / "thesis.tex").write_text("years of work"); (home / "notes.txt").write_text("mine")
+    before = _digest(home)
+    with pytest.raises(FileExistsError, match="does not look like a toy dataset made by make_toy_dataset") as e:
+        D.make_toy_dataset(home, n=2, seconds=3, progress=False, overwrite=True)
+    assert str(home) in str(e.value)
+    assert _digest(home) == before and sorted(p.name for p in tmp_path.iterdir()) == ["home"]
+
+
+def test_overwrite_refuses_toy_data_with_a_foreign_file(tmp_path):
+    out = D.make_toy_dataset(tmp_path / "toy", n=2, seconds=3, progress=False)
+    (out / "motions" / "my_own_capture.bvh").write_text("HIERARCHY")
+    before = _digest(out)
+    with pytest.raises(FileExistsError, match="motions/my_own_capture.bvh"):
+        D.make_toy_dataset(out, n=2, seconds=3, seed=1, progress=False, overwrite=True)
+    assert _digest(out) == before
+
+
+def test_toy_writer_fills_an_empty_directory_and_refuses_a_file(tmp_path):
+    empty = tmp_path / "empty"; empty.mkdir()
+    D.make_toy_dataset(empty, n=2, seconds=3, progress=False)
+    assert (empty / D.TOY_MARKER).is_file() and len(D.AISTPP(empty, "all")) == 2
+    mask = os.umask(0); os.umask(mask)
+    for d in [empty, empty / "motions", empty / "all_musics"]:
+        assert d.stat().st_mode & 0o777 == 0o777 & ~mask, oct(d.stat().st_mode)   # not 0700
+    assert (empty / "toy_info.json").stat().st_mode & 0o777 == 0o666 & ~mask
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(NotADirectoryError, match="file: exists and is not a directory"):
+        D.make_toy_dataset(tmp_path / "file", n=2, seconds=3, progress=False, overwrite=True)
+    (tmp_path / "link").symlink_to(empty)
+    with pytest.raises(FileExistsError, match="is a symbolic link"):
+        D.make_toy_dataset(tmp_path / "link", n=2, seconds=3, progress=False, overwrite=True)
+    assert (empty / D.TOY_MARKER).is_file()
+
+
+def test_cli_overwrite_of_a_users_directory_is_refused(tmp_path, capsys):
+    from longdancediff.cli import main
+    home = tmp_path / "home"; home.mkdir(); (home / "keep.txt").write_text("mine")
+    try: code = main(["make-toy-data", str(home), "--n", "2", "--seconds", "3", "--overwrite", "--quiet"])
+    except SystemExit as e: code = e.code
+    err = capsys.readouterr().err
+    assert code == 1, (code, err)
+    assert err.startswith("longdancediff make-toy-data: error: ") and "does not look like a toy dataset" in err
+    assert "Traceback" not in err
+    assert (home / "keep.txt").read_text() == "mine" and sorted(p.name for p in home.iterdir()) == ["keep.txt"]
+
+
+def test_a_killed_build_leaves_nothing_and_is_cleaned_up(tmp_path):
+    out = tmp_path / "toy"
+    code = (f"from longdancediff.data import make_toy_dataset; "
+            f"make_toy_dataset({str(out)!r}, n=400, seconds=30, progress=False)")
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not list((tmp_path).glob(".ldd-toydata-*/all_musics/*.wav")): time.sleep(0.2)
+        assert list(tmp_path.glob(".ldd-toydata-*")), "the build never started"
+    finally:
+        proc.kill(); proc.wait()
+    assert not out.exists()                                              # no half dataset where it was asked for
+    (tmp_path / ".ldd-toydata-notapid-000000").mkdir()                   # not ours: kept
+    D.make_toy_dataset(out, n=2, seconds=3, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".ldd-toydata-notapid-000000", "toy"]
+
+
+def test_toy_arguments_are_checked():
+    for kw, msg in [(dict(n=0), "n must be an integer in [1, 10000]"), (dict(n=float("nan")), "n must be an integer"),
+                    (dict(seconds=float("inf")), "seconds must be a finite number in [2, 600]"),
+                    (dict(seed=-1), "seed must be an integer"), (dict(tempo_spread=float("nan")), "tempo_spread must be"),
+                    (dict(dances_per_music=0), "dances_per_music must be")]:
+        with pytest.raises(ValueError, match=re.escape(msg)):
+            D.make_toy_dataset("/nonexistent/never", **{"progress": False, **kw})
+
+
+# ---------------------------------------------------------------- dataset paths and splits
+def test_dataset_paths_name_what_is_wrong(toy, tmp_path):
+    with pytest.raises(FileNotFoundError, match="nowhere: no such dataset directory"):
+        D.AISTPP(tmp_path / "nowhere")
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(NotADirectoryError, match="afile: is a file, expected a dataset directory"):
+        D.DanceWindows(tmp_path / "afile", progress=False, **TOY)
+    root = _copy(toy, tmp_path)
+    (root / "splits" / "crossmodal_val.txt").write_text("# nothing here\n\n")
+    with pytest.raises(ValueError, match="crossmodal_val.txt: the split val lists no sequences"):
+        D.AISTPP(root, "val")
+    (root / "splits" / "crossmodal_test.txt").write_bytes(b"\xff\xfe\x00binary")
+    with pytest.raises(ValueError, match="crossmodal_test.txt: not a text file"):
+        D.AISTPP(root, "test")
+    (root / "splits" / "crossmodal_test.txt").unlink(); (root / "splits" / "crossmodal_test.txt").mkdir()
+    with pytest.raises(IsADirectoryError, match="crossmodal_test.txt: is a directory"):
+        D.AISTPP(root, "test")
+    with pytest.raises(NotADirectoryError, match="afile: is a file, expected the music directory"):
+        D.AISTPP(root, "train", music_dir=tmp_path / "afile")
+
+
+def test_sequences_shorter_than_a_window_name_the_file(toy, feature_cache):
+    with pytest.warns(UserWarning):
+        with pytest.raises(ValueError, match=r"no usable sequences in split 'train'; first: .*\.pkl: \d+ frames .*shorter than one window") as e:
+            D.DanceWindows(toy, "train", music_len=60, past_len=3000, future_len=20, feature_set="toy",
+                           cache_dir=feature_cache, progress=False)
+    assert str(toy) in str(e.value)
+    for k, v in [("stride", float("inf")), ("past_len", float("nan")), ("music_len", 10**9)]:
+        with pytest.raises(ValueError, match=f"{k} must be a positive integer"):
+            D.DanceWindows(toy, "train", progress=False, **{**TOY, k: v})
+    with pytest.raises(ValueError, match="phase_jitter must be in"):
+        D.DanceWindows(toy, "train", progress=False, phase_jitter=float("nan"), **TOY)
+    with pytest.raises(ValueError, match="unknown feature set"):
+        D.DanceWindows(toy, "train", progress=False, **{**TOY, "feature_set": "nope"})
+
+
+def test_normalizer_files_are_checked_before_loading(tmp_path):
+    n = D.Normalizer.fit(np.random.default_rng(0).normal(size=(50, 4)))
+    p = n.save(tmp_path / "n.npz")
+    np.testing.assert_array_equal(D.Normalizer.load(p).mean, n.mean)
+    with pytest.raises(FileExistsError, match="n.npz: already exists"):
+        n.save(p, overwrite=False)
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(ValueError, match="other.npz: not a normalizer file"):
+        D.Normalizer.load(tmp_path / "other.npz")
+    huge = tmp_path / "huge.npz"
+    import zipfile
+    with zipfile.ZipFile(huge, "w") as z:
+        with z.open("mean.npy", "w") as fh:
+            np.lib.format.write_array_header_1_0(fh, {"descr": "<f8", "fortran_order": False, "shape": (10**10,)})
+    with pytest.raises(ValueError, match="huge.npz"):
+        D.Normalizer.load(huge)
+    np.savez(tmp_path / "nan.npz", mean=np.zeros(3), std=np.ones(3), eps=np.array(np.nan))
+    with pytest.raises(ValueError, match="nan.npz: Normalizer eps must be a finite number"):
+        D.Normalizer.load(tmp_path / "nan.npz")
+    with pytest.raises(IsADirectoryError):
+        D.Normalizer.load(tmp_path)
