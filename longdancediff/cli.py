@@ -270,18 +270,6 @@ def _checkpoint(arg) -> Path:
         raise IsADirectoryError(f"{p}: is a directory without checkpoint.pt; pass a checkpoint file (.pt) or a run directory")
     return _input_file(p, "checkpoint")
 
-def _music_span(music: Path, config, seconds: float | None):
-    """What `generate` reads as the music: the file itself, or, when `seconds` is given and the music module can read
-    part of a file (`duration=`), the features of only the span that dance needs: its frames plus one music window."""
-    if seconds is None: return music
-    mm = need("music", "'dance'")
-    if "duration" not in inspect.signature(mm.music_features).parameters: return music
-    span = seconds + config.music_len / config.fps + 1.0
-    feats = mm.music_features(music, feature_set=config.feature_set, duration=span)
-    if len(feats) < round(seconds * config.fps):
-        raise ValueError(f"{music} is {len(feats) / config.fps:.2f} s long; cannot make a {seconds:.2f} s dance to it")
-    return feats
-
 def cmd_dance(args) -> int:
     "Run `longdancediff dance`."
     outputs = _dance_outputs(args.out, args.format, args.n)          # check the whole request before any heavy work
@@ -297,7 +285,7 @@ def cmd_dance(args) -> int:
     _threads(args.threads)
     model = sampling.load_dance_model(ckpt, device=device)
     if not quiet: print(f"{music.name}: computing music features ({model.config.feature_set} set), then dancing", file=sys.stderr)
-    dances = sampling.generate(model, _music_span(music, model.config, args.seconds), seconds=args.seconds,
+    dances = sampling.generate(model, music, seconds=args.seconds,
                                seed_motion=args.seed_motion, keep_seed=args.keep_seed, steps=args.steps, sampler=args.sampler,
                                guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend,
                                seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed, progress=not quiet)
@@ -379,10 +367,7 @@ def cmd_train(args) -> int:
     config = _config(model, args, overrides)
     train = need("train", "'train'")
     extra = {}
-    if args.allow_new_data:           # passed only when asked, so that the command runs with either version of train()
-        if "allow_new_data" not in inspect.signature(train.train).parameters:
-            raise CLIError("--allow-new-data is not supported by this version of the training module")
-        extra["allow_new_data"] = True
+    if args.allow_new_data: extra["allow_new_data"] = True
     res = train.train(config, data, out, resume=args.resume, device=device,
                       progress=not getattr(args, "quiet", False), threads=args.threads, **extra)
     if int(os.environ.get("RANK", "0")) == 0:       # under torchrun, only rank 0 reports

@@ -372,13 +372,15 @@ def _as_list(x, B: int, name: str) -> list:
     if len(x) != B: raise ValueError(f"{name}: {len(x)} values for a batch of {B} dances")
     return list(x)
 
-def _load_music(m, config, cache_dir=None) -> tuple[np.ndarray, str | None]:
-    "Features `(N, music_dim)` and the path (if any) for a music file or a feature array."
+def _load_music(m, config, cache_dir=None, seconds: float | None = None) -> tuple[np.ndarray, str | None]:
+    """Features `(N, music_dim)` and the path (if any) for a music file or a feature array. For a file and a dance of
+    `seconds`, only the span the dance hears is analysed: its frames and one music window beyond."""
     if isinstance(m, (str, os.PathLike)):
         p = Path(m)
         if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a music file")
         if not p.is_file(): raise FileNotFoundError(f"{p}: no such music file")
-        return music_features(p, feature_set=config.feature_set, cache_dir=cache_dir), str(p)
+        duration = None if seconds is None else seconds + config.music_len / config.fps
+        return music_features(p, feature_set=config.feature_set, cache_dir=cache_dir, duration=duration), str(p)
     if isinstance(m, torch.Tensor): m = m.detach().cpu()
     shape = tuple(getattr(m, "shape", ()))
     if len(shape) != 2 or shape[1] != config.music_dim:
@@ -405,8 +407,9 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
             for s in _as_list(seconds, B, "seconds")]
     rand = [check_number("seed", s, 0, 2**63 - 1, integer=True) for s in _as_list(seed, B, "seed")]
     seeds = [as_seed(s, c.past_len, c.fps) for s in _as_list(seed_motion, B, "seed_motion")]
-    loaded = [_load_music(m, c, cache_dir) for m in _as_list(music, B, "music")] if isinstance(music, (list, tuple)) \
-             else [_load_music(music, c, cache_dir)] * B
+    longest = None if None in secs else max(secs)
+    loaded = [_load_music(m, c, cache_dir, s) for m, s in zip(_as_list(music, B, "music"), secs)] \
+             if isinstance(music, (list, tuple)) else [_load_music(music, c, cache_dir, longest)] * B
     feats, paths = [f for f, _ in loaded], [p for _, p in loaded]
     n_frames = []
     for f, sec, p in zip(feats, secs, paths):

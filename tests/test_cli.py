@@ -464,21 +464,21 @@ def test_dance_checkpoint_may_be_a_run_directory(tiny, tmp_path, capsys):
 
 
 def test_dance_reads_only_the_music_it_needs(tiny, tmp_path, monkeypatch, capsys):
-    "When the music module can read part of a file, dance asks for the dance's length plus one music window."
+    "dance analyses only the dance's length plus one music window of the file."
     ck, song = tiny
-    from longdancediff import music as mm
+    from longdancediff import sampling
     seen = {}
-    real = mm.music_features
-    def partial(path, sr=None, feature_set="paper", cache_dir=None, min_frames=0, duration=None):
+    real = sampling.music_features
+    def partial(path, feature_set="paper", cache_dir=None, duration=None, **kw):
         seen["duration"] = duration
-        return real(path, feature_set=feature_set)
-    monkeypatch.setattr(mm, "music_features", partial)
+        return real(path, feature_set=feature_set, duration=duration)
+    monkeypatch.setattr(sampling, "music_features", partial)
     code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1",
                          "--out", str(tmp_path / "d.npz"), "--quiet", capsys=capsys)
     assert code == 0, err
     from longdancediff.model import Config
     c = Config.preset("toy")
-    assert seen["duration"] == pytest.approx(1 + c.music_len / c.fps + 1)
+    assert seen["duration"] == pytest.approx(1 + c.music_len / c.fps)
     from longdancediff.sampling import Dance
     assert Dance.load(tmp_path / "d.npz").music == str(song)
 
