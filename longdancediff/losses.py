@@ -26,7 +26,7 @@ def recon_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 def motion_joints(x: torch.Tensor, rep: MotionRep | None = None) -> torch.Tensor:
     "Joint positions `(..., T, 24, 3)` by FK of the 6D rotations and root translation of denormalized motion `(..., T, 295)`."
     rep = rep or MotionRep()
-    return forward_kinematics(rep.part(x, "rot6d"), rep.part(x, "root"))[0]
+    return forward_kinematics(rep.part(x, "rot6d"), rep.part(x, "root"), check=False)[0]   # the losses are checked instead
 
 def _joints(x: torch.Tensor, rep: MotionRep | None) -> torch.Tensor:
     "Accept either motion vectors `(..., T, D)` or joint positions `(..., T, J, 3)`."

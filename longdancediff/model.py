@@ -372,14 +372,16 @@ class Denoiser(nn.Module):
         return torch.rand(batch, generator=generator, device=self.pos.device) >= self.config.cond_drop_prob
 
     def forward(self, music: torch.Tensor, past: torch.Tensor, noisy_future: torch.Tensor, t: torch.Tensor,
-                music_mask: torch.Tensor | None = None, return_features: bool = False, past_mask: torch.Tensor | None = None):
+                music_mask: torch.Tensor | None = None, return_features: bool = False, past_mask: torch.Tensor | None = None,
+                check: bool = True):
         """Predicted clean future `(B, future_len, motion_dim)`. `music_mask` `(B,)` bool: False replaces that sample's
         music by the learned null condition; None keeps all music, except in training mode with `cond_drop_prob > 0`,
         where a random mask is drawn. `past_mask` `(B,)` bool does the same for the past motion (`past_drop_prob`).
         With `return_features`, a dict `x0`, `music`, `past`, `future` (the last three the final-layer token features
-        `(B, L, d_model)`)."""
+        `(B, L, d_model)`). `check=False` skips the input checks (shapes, dtypes, finite values), for callers that
+        have made their inputs themselves and check their own results, such as the training loop."""
         c = self.config
-        music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
+        if check: music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
         m = self.music_embed(music)
         if music_mask is None and self.training and c.cond_drop_prob > 0: music_mask = self.drop_mask(len(music))
         for name, mask in (("music_mask", music_mask), ("past_mask", past_mask)):
@@ -422,7 +424,8 @@ class Denoiser(nn.Module):
                              "its null-music condition was never trained")
         B = len(music)
         mask = torch.cat([torch.ones(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)]).to(music.device)
-        out = self(music.repeat(2, 1, 1), past.repeat(2, 1, 1), noisy_future.repeat(2, 1, 1), t.repeat(2), music_mask=mask)
+        out = self(music.repeat(2, 1, 1), past.repeat(2, 1, 1), noisy_future.repeat(2, 1, 1), t.repeat(2), music_mask=mask,
+                   check=False)
         x0_c, x0_u = out[:B], out[B:]
         return x0_u + w * (x0_c - x0_u)
 

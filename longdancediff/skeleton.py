@@ -81,7 +81,8 @@ def _numpy_or_torch(name: str, tail: tuple):
     def deco(fn):
         @functools.wraps(fn)
         def wrapper(x, *args, **kw):
-            t, was_numpy = as_float_tensor(x, name, (..., *tail), dtype=_work_dtype(x))
+            # torch tensors are the model's own numbers: not scanned for NaN here (a sync per call on a GPU); FK checks its inputs
+            t, was_numpy = as_float_tensor(x, name, (..., *tail), dtype=_work_dtype(x), finite=not isinstance(x, torch.Tensor))
             out = fn(t, *args, **kw)
             return out.detach().cpu().numpy() if was_numpy else out
         return wrapper
@@ -224,17 +225,18 @@ def as_matrix(rot: torch.Tensor) -> torch.Tensor:
     if rot.shape[-1] == 3 and rot.shape[-2] == N_JOINTS: return axis_angle_to_matrix(rot)
 
 def forward_kinematics(rot: torch.Tensor, trans: torch.Tensor | None = None,
-                       offsets: np.ndarray | torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                       offsets: np.ndarray | torch.Tensor | None = None, check: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
     """Local joint rotations `(..., 24, 3 | 6 | 3x3)` and root translation `(..., 3)` ->
     joint positions `(..., 24, 3)` and global rotations `(..., 24, 3, 3)`; `offsets` `(24, 3)` default to SMPL's.
-    Numpy or torch of any real dtype; numpy `rot` gives numpy results, float64 stays float64, the rest is float32."""
+    Numpy or torch of any real dtype; numpy `rot` gives numpy results, float64 stays float64, the rest is float32.
+    `check=False` skips the scan for NaN and inf (a loss that checks its own value need not pay for it twice)."""
     dt = _work_dtype(rot)
-    t, was_numpy = as_float_tensor(rot, "rot", dtype=dt)
+    t, was_numpy = as_float_tensor(rot, "rot", dtype=dt, finite=check)
     _rot_kind(t)
     R = as_matrix(t)
     off = as_float_tensor(SMPL_OFFSETS if offsets is None else offsets, "offsets", (N_JOINTS, 3), dtype=dt)[0].to(R.device)
     if trans is None: trans = torch.zeros(R.shape[:-3] + (3,), dtype=R.dtype, device=R.device)
-    trans = as_float_tensor(trans, "trans", dtype=dt)[0].to(R.device)
+    trans = as_float_tensor(trans, "trans", dtype=dt, finite=check)[0].to(R.device)
     if trans.shape != R.shape[:-3] + (3,):
         raise ValueError(f"trans: shape {tuple(trans.shape)} does not match rotations {tuple(t.shape)}: expected {tuple(R.shape[:-3]) + (3,)}")
     G, P = [R[..., 0, :, :]], [trans.to(R.dtype)]

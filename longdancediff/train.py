@@ -156,7 +156,7 @@ class TrainObjective(nn.Module):
         "Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`, noise like future."
         c = self.config
         noisy, _ = q_sample(self.sched, future, t, noise)
-        x0 = self.model(music, past, noisy, t, music_mask=music_mask, past_mask=past_mask)
+        x0 = self.model(music, past, noisy, t, music_mask=music_mask, past_mask=past_mask, check=False)   # the loss is checked instead
         terms = motion_losses(x0, future, config=c, normalizer=self.normalizer)
         if self.mi is not None:
             terms["mi"] = self.mi(past, x0)

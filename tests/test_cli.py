@@ -80,7 +80,7 @@ def test_no_command_prints_help_and_fails(capsys):
     (["train", "--data", "/no/such/dir", "--out", "x"], 1, "/no/such/dir: no such dataset directory"),
     (["train", "--data", ".", "--out", "x", "--set", "lr"], 2, "--set 'lr': expected KEY=VALUE"),
     (["train", "--data", ".", "--out", "x", "--set", "lrr=1"], 2, "--set: unknown Config field(s) lrr"),
-    (["train", "--data", ".", "--out", "x", "--set", "lr=-1"], 2, "--set: Config(demo): lr must be > 0"),
+    (["train", "--data", ".", "--out", "x", "--set", "lr=-1"], 2, "--set: lr must be > 0, got -1"),
     (["evaluate", "--pred", "/no/pred", "--gt", "/no/gt"], 1, "/no/pred: no such directory (--pred)"),
     (["evaluate", "/no/pred"], 2, "the following arguments are required: --pred, --gt"),
     (["render", "/no/such.npz"], 1, "/no/such.npz: no such dance file"),

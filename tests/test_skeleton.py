@@ -75,8 +75,11 @@ def test_huge_angle_is_wrapped_to_the_same_rotation():
 def test_rotations_refuse_wrong_shapes_and_nan():
     with pytest.raises(ValueError, match=r"q: expected shape \(\.\.\., 4\), got \(2, 3\)"):
         sk.quaternion_to_matrix(torch.zeros(2, 3))
-    with pytest.raises(ValueError, match="R: contains NaN"):
-        sk.matrix_to_quaternion(torch.full((3, 3), float("nan")))
+    with pytest.raises(ValueError, match="R: contains NaN"):                     # numpy from outside is scanned
+        sk.matrix_to_quaternion(np.full((3, 3), np.nan))
+    with pytest.raises(ValueError, match="rot: contains NaN"):                   # and FK scans torch inputs too
+        sk.forward_kinematics(torch.full((2, 24, 3), float("nan")))
+    assert torch.isnan(sk.matrix_to_quaternion(torch.full((3, 3), float("nan")))).all()   # torch inside the model: NaN in, NaN out
 
 
 def test_speeds_and_contacts_check_their_numbers():
