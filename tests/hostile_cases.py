@@ -1,0 +1,1043 @@
+"""A catalogue of hostile inputs for the `longdancediff` command and its Python API, and the rules every case must obey.
+
+Each case is a small function `build(world, d) -> Spec` that crafts its input inside the empty directory `d` and
+returns the command line (or the Python call) plus what must hold afterwards. `run_case` runs it (in this process, or
+in a fresh child process whose wall time and peak memory are measured) and `judge` lists what went wrong; an empty
+list means the case behaved. `tests/test_hostile.py` runs the catalogue under pytest, `benchmarks/hostile.py` prints
+a table of it.
+
+The rules (the hostile-input contract):
+- a failure exits 1 (2 for a command-line syntax or option-value error) with exactly one line on stderr that starts
+  with "longdancediff", holds no traceback and no "internal error", and names the culprit (file, option or field);
+- nothing is written, changed or deleted in the case's directory (no stray temporary files either), unless the case
+  says which outputs may change;
+- every case finishes within `MAX_SECONDS`; a child process stays within `RSS_GROWTH_MB` of a normal run's peak
+  memory and under `MAX_RSS_MB`.
+"""
+from __future__ import annotations
+
+import contextlib, dataclasses, hashlib, io, json, math, os, pickle, resource, shutil, struct, subprocess, sys, time
+import warnings, zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+MAX_SECONDS = 20.0          # every hostile input must be refused (or handled) within this much CPU time (user + sys:
+                            # on a busy shared machine wall time says more about the neighbours than about the code)
+RSS_GROWTH_MB = 300         # a child may use this much more memory than a normal `dance` run at its peak
+MAX_RSS_MB = 1024           # and never more than this in all
+CHILD_AS_LIMIT = 4 << 30    # address-space cap of a child process, so a runaway allocation cannot hurt the machine
+CHILD_KILL_SECONDS = 45     # a child still running after this wall time is killed (and the case fails on time)
+CLASSES = {                 # benchmark rows: class id -> title
+    "control": "0 control (normal runs)",
+    "data_lost": "1 data lost",
+    "garbage": "2 garbage with exit 0",
+    "resources": "3 unbounded resources",
+    "messages": "4 internal errors / unclear messages",
+    "api": "5 public API",
+}
+TRAIN_ARGS = ["--preset", "toy", "--set", "val_every=1000", "--set", "sample_steps=2", "--quiet", "--threads", "1"]
+
+
+# ---------------------------------------------------------------- what a case returns and what a run gives
+
+@dataclass
+class Spec:
+    "What to run and what must hold afterwards."
+    argv: list | None = None            # the command line after `longdancediff`
+    call: Callable | None = None        # or a Python call (class 5): returns a value, or raises
+    codes: tuple = (1,)                 # allowed exit codes
+    names: tuple = ()                   # the culprit: stderr must contain at least one of these
+    must: tuple = ()                    # stderr must contain each of these (a tuple item: any one of its strings)
+    writes: tuple = ()                  # paths under the case directory that may appear or change (prefixes)
+    env: dict = field(default_factory=dict)   # extra environment variables for the run
+    check: Callable | None = None       # check(result) -> list of problems, for what the standard checks miss
+    raises: tuple = ()                  # a `call` must raise one of these (empty: it must return)
+    skip: str | None = None             # a reason not to run the case here
+
+
+@dataclass
+class Result:
+    code: object = None                 # exit code (None for a Python call)
+    out: str = ""
+    err: str = ""
+    wall: float = 0.0
+    cpu: float = 0.0                    # CPU seconds (user + sys) of the run
+    rss_mb: float | None = None         # peak resident memory of the child process (None when run in this process)
+    value: object = None                # what a `call` returned
+    exc: BaseException | None = None    # what a `call` raised
+    killed: bool = False
+
+
+@dataclass
+class Case:
+    cls: str
+    name: str
+    build: Callable
+    child: bool = False                 # run in a child process (its memory and time are measured)
+    bench_only: bool = False            # a variant only the benchmark runs
+
+    @property
+    def id(self) -> str: return f"{self.cls}-{self.name}"
+
+
+CASES: list[Case] = []
+
+def case(cls: str, name: str, child: bool = False, bench_only: bool = False):
+    "Register a case builder."
+    assert cls in CLASSES, cls
+    def deco(fn):
+        CASES.append(Case(cls, name, fn, child, bench_only)); return fn
+    return deco
+
+
+# ---------------------------------------------------------------- the shared world: a tiny model, song, data, run
+
+@dataclass
+class World:
+    root: Path
+    ck: Path            # an untrained toy-preset checkpoint (2 DDIM steps)
+    song: Path          # a 3 s synthesized song
+    toy: Path           # a toy dataset (6 dances of 3 s: one music each for train, val and test), made by the command
+    toy2: Path          # another toy dataset (another seed)
+    run: Path           # a run trained 2 steps on `toy`
+    dance_npz: Path     # a 2 s dance in our format
+    dance_pkl: Path     # the same in the AIST++ format
+    pred: Path          # a directory of "generated" dances for evaluate (copies of the toy motions)
+    cache: Path         # $LDD_CACHE for every run
+    baseline_rss_mb: float | None = None
+
+    def env(self) -> dict:
+        return {"LDD_CACHE": str(self.cache)}
+
+
+def _quiet_main(argv: list[str]):
+    from longdancediff.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        code = main(argv)
+    if code != 0: raise RuntimeError(f"setting up the world: longdancediff {' '.join(argv)} failed: {err.getvalue()}")
+
+
+def build_world(root, measure_baseline: bool = True) -> World:
+    "Make (once) everything the cases start from under `root`."
+    root = Path(root); root.mkdir(parents=True, exist_ok=True)
+    cache = root / "cache"; cache.mkdir(exist_ok=True)
+    os.environ["LDD_CACHE"] = str(cache)
+    import torch
+    from longdancediff.model import Config, Denoiser
+    from longdancediff.data import Normalizer
+    from longdancediff.train import save_checkpoint, RunNormalizer
+    from longdancediff.music import synth_music, write_wav
+    from longdancediff.sampling import Dance, idle_motion
+    torch.manual_seed(0)
+    c = Config.preset("toy", sample_steps=2)
+    norm = RunNormalizer(Normalizer(np.zeros(c.motion_dim), np.ones(c.motion_dim)),
+                         Normalizer(np.zeros(c.music_dim), np.ones(c.music_dim)))
+    ck = root / "tiny.pt"
+    if not ck.exists():
+        save_checkpoint(ck, {"config": c.to_dict(), "step": 0, "model": Denoiser(c).state_dict(), "ema": None,
+                             "mi": None, "optimizer": None, "normalizer": norm.state_dict()})
+    song = root / "song.wav"
+    if not song.exists():
+        audio, sr, _ = synth_music(120, 3.0, seed=0)
+        write_wav(song, audio, sr)
+    toy, toy2 = root / "toy", root / "toy2"
+    for d, seed in ((toy, 0), (toy2, 1)):
+        if not (d / "toy_info.json").exists():
+            _quiet_main(["make-toy-data", str(d), "--n", "6", "--seconds", "3", "--seed", str(seed), "--quiet"])
+    run = root / "run"
+    if not (run / "checkpoint.pt").exists():
+        _quiet_main(["train", "--data", str(toy), "--out", str(run), "--steps", "2", *TRAIN_ARGS])
+    dance = Dance(idle_motion(120).poses, idle_motion(120).trans, fps=60.0)
+    dance_npz, dance_pkl = root / "dance.npz", root / "dance.pkl"
+    if not dance_npz.exists(): dance.save(dance_npz)
+    if not dance_pkl.exists(): dance.save(dance_pkl)
+    pred = root / "pred"
+    if not pred.exists():
+        tmp = root / "pred-tmp"; shutil.rmtree(tmp, ignore_errors=True); tmp.mkdir()
+        for f in sorted((toy / "motions").glob("*.pkl")): shutil.copy(f, tmp / f.name)
+        tmp.rename(pred)
+    w = World(root, ck, song, toy, toy2, run, dance_npz, dance_pkl, pred, cache)
+    if measure_baseline:
+        bfile = root / "baseline.json"
+        if bfile.exists(): w.baseline_rss_mb = json.loads(bfile.read_text())["rss_mb"]
+        else:
+            d = root / "baseline"; shutil.rmtree(d, ignore_errors=True); d.mkdir()
+            r = run_child(dance_argv(w, d), d, w.env())
+            if r.code != 0: raise RuntimeError(f"the baseline dance run failed: {r.err}")
+            w.baseline_rss_mb = r.rss_mb
+            bfile.write_text(json.dumps({"rss_mb": r.rss_mb, "wall": r.wall}))
+    return w
+
+
+# ---------------------------------------------------------------- command lines
+
+def dance_argv(w: World, d: Path, *extra, out: str = "d", fmt: str = "npz") -> list[str]:
+    return ["dance", "--checkpoint", str(w.ck), "--music", str(w.song), "--seconds", "1", "--out", str(d / out),
+            "--format", fmt, "--quiet", "--threads", "1", *map(str, extra)]
+
+def eval_argv(w: World, d: Path, *extra, pred: Path | None = None, out: str = "metrics.json") -> list[str]:
+    return ["evaluate", "--pred", str(pred or w.pred), "--gt", str(w.toy / "motions"), "--seconds", "2", "--allow-short",
+            "--norm-eps", "1e-3", "--quiet", "--out", str(d / out), *map(str, extra)]
+
+def train_argv(data: Path, out: Path, *extra) -> list[str]:
+    return ["train", "--data", str(data), "--out", str(out), *TRAIN_ARGS, *map(str, extra)]
+
+def render_argv(src: Path, out: Path, *extra) -> list[str]:
+    return ["render", str(src), "--out", str(out), "--quiet", *map(str, extra)]
+
+
+# ---------------------------------------------------------------- crafted files
+
+def npy_header(shape, descr: str = "<f4") -> bytes:
+    "A version-1.0 .npy header (magic, length, dict) declaring `shape` of `descr`, with no data after it."
+    d = repr({"descr": descr, "fortran_order": False, "shape": tuple(shape)}).encode("latin1")
+    pad = 64 - (10 + len(d) + 1) % 64
+    d = d + b" " * pad + b"\n"
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(d)) + d
+
+def write_npz_members(path: Path, members: dict) -> Path:
+    "An .npz (stored, not compressed) whose members are the given raw .npy bytes."
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as z:
+        for k, b in members.items(): z.writestr(k + ".npy", b)
+    return path
+
+def wav_bytes(frames: int, data: bytes, sr: int = 22050, channels: int = 1, bits: int = 16) -> bytes:
+    "A PCM WAV whose header declares `frames` frames (sizes wrap at 32 bits) followed by `data`."
+    block = channels * bits // 8
+    size = min(frames * block, 0xFFFFFFFF - 36)
+    return (b"RIFF" + struct.pack("<I", 36 + size) + b"WAVE" + b"fmt " + struct.pack("<IHHIIHH", 16, 1, channels, sr % 2**32,
+            (sr * block) % 2**32, block, bits) + b"data" + struct.pack("<I", size) + data)
+
+class _Reconstruct:
+    "Pickles as a numpy array whose state declares `shape` of float64 but carries `data`."
+    def __init__(self, shape, data=b""): self.shape, self.data = shape, data
+    def __reduce__(self):
+        try: from numpy._core.multiarray import _reconstruct
+        except ImportError: from numpy.core.multiarray import _reconstruct
+        return (_reconstruct, (np.ndarray, (0,), b"b"), (1, self.shape, np.dtype("<f8"), False, self.data))
+
+class _System:
+    "Pickles as a call of os.system(cmd)."
+    def __init__(self, cmd): self.cmd = cmd
+    def __reduce__(self): return (os.system, (self.cmd,))
+
+def write_checkpoint(path: Path, w: World, **config_changes) -> Path:
+    "A checkpoint with the tiny model's weights whose config is changed (without building the model it describes)."
+    import torch
+    ck = torch.load(w.ck, map_location="cpu", weights_only=True)
+    ck["config"] = dict(ck["config"], **config_changes)
+    torch.save(ck, path)
+    return path
+
+def dead_pid() -> int:
+    "The id of a process that has just ended."
+    p = subprocess.Popen(["true"]); p.wait()
+    return p.pid
+
+def copy_run(w: World, d: Path) -> Path:
+    run = d / "run"; shutil.copytree(w.run, run)
+    return run
+
+def checkpoint_step(path: Path) -> int:
+    import torch
+    return int(torch.load(path, map_location="cpu", weights_only=True)["step"])
+
+
+# ---------------------------------------------------------------- snapshots: nothing written, changed or deleted
+
+def snapshot(d: Path) -> dict:
+    "Every file and directory under `d` (hidden ones too): relative path -> content digest ('dir' for directories)."
+    snap = {}
+    for base, dirs, files in os.walk(d):
+        for n in dirs:
+            p = Path(base, n); snap[str(p.relative_to(d))] = "dir"
+        for n in files:
+            p = Path(base, n)
+            try: snap[str(p.relative_to(d))] = hashlib.sha1(p.read_bytes()).hexdigest() if p.is_file() else "special"
+            except OSError: snap[str(p.relative_to(d))] = "unreadable"
+    return snap
+
+def _allowed(rel: str, writes) -> bool:
+    return any(rel == w or rel.startswith(w.rstrip("/") + "/") for w in writes)
+
+def compare(before: dict, after: dict, writes=()) -> list[str]:
+    "What changed between two snapshots, outside the allowed `writes`."
+    problems = []
+    new = [k for k in after if k not in before and not _allowed(k, writes)]
+    gone = [k for k in before if k not in after and not _allowed(k, writes)]
+    changed = [k for k in before if k in after and before[k] != after[k] and not _allowed(k, writes)]
+    if new: problems.append(f"wrote {len(new)} path(s): {', '.join(sorted(new)[:4])}")
+    if gone: problems.append(f"deleted {len(gone)} path(s): {', '.join(sorted(gone)[:4])}")
+    if changed: problems.append(f"changed {len(changed)} file(s): {', '.join(sorted(changed)[:4])}")
+    return problems
+
+def leftover_temps(d: Path) -> list[str]:
+    "Temporary files under `d` that a writer left behind."
+    return sorted(str(p.relative_to(d)) for p in Path(d).rglob("*")
+                  if p.name.startswith(".ldd-") or ".tmp" in p.name or ".old-" in p.name)
+
+
+# ---------------------------------------------------------------- running a case
+
+def _show_warnings(ws) -> str:
+    return "".join(warnings.formatwarning(x.message, x.category, x.filename, x.lineno, None) for x in ws)
+
+def _default_filters():
+    "The warning filters a fresh Python process starts with (deprecations hidden, the rest shown once)."
+    warnings.simplefilter("default")
+    for cat in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+        warnings.filterwarnings("ignore", category=cat)
+
+@contextlib.contextmanager
+def _environ(env: dict, cwd: Path):
+    old = {k: os.environ.get(k) for k in env}
+    here = os.getcwd()
+    os.environ.update({k: str(v) for k, v in env.items()}); os.chdir(cwd)
+    try: yield
+    finally:
+        os.chdir(here)
+        for k, v in old.items():
+            if v is None: os.environ.pop(k, None)
+            else: os.environ[k] = v
+
+def run_in_process(argv: list[str], cwd: Path, env: dict) -> Result:
+    "`longdancediff.cli.main(argv)` in this process, its stdout, stderr and warnings captured."
+    from longdancediff import cli
+    out, err = io.StringIO(), io.StringIO()
+    t0, c0 = time.perf_counter(), time.process_time()
+    with _environ(env, cwd), warnings.catch_warnings(record=True) as ws, \
+            contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        _default_filters()
+        try: code = cli.main(list(argv))
+        except SystemExit as e: code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+        except BaseException as e:         # main itself must never raise
+            code = f"raised {type(e).__name__}"; err.write(f"(main raised {type(e).__name__}: {e})\n")
+    try:
+        import matplotlib.pyplot as plt; plt.close("all")
+    except Exception: pass
+    return Result(code, out.getvalue(), _show_warnings(ws) + err.getvalue(), time.perf_counter() - t0, time.process_time() - c0)
+
+CHILD_CODE = "import sys; from longdancediff.cli import main; sys.exit(main(sys.argv[1:]))"
+
+def _limit_child():
+    resource.setrlimit(resource.RLIMIT_AS, (CHILD_AS_LIMIT, CHILD_AS_LIMIT))
+
+def run_child(argv: list[str], cwd: Path, env: dict, timeout: float = CHILD_KILL_SECONDS) -> Result:
+    "The command in a fresh Python process (as the console script runs it): exit code, output, wall time, peak RSS."
+    envs = dict(os.environ, **{k: str(v) for k, v in env.items()})
+    with open(Path(cwd) / ".." / f".{Path(cwd).name}.out", "w+") as fo, open(Path(cwd) / ".." / f".{Path(cwd).name}.err", "w+") as fe:
+        t0 = time.perf_counter()
+        p = subprocess.Popen([sys.executable, "-c", CHILD_CODE, *argv], cwd=cwd, env=envs, stdout=fo, stderr=fe,
+                             preexec_fn=_limit_child)
+        killed = False
+        while True:
+            pid, status, ru = os.wait4(p.pid, os.WNOHANG)
+            if pid: break
+            if time.perf_counter() - t0 > timeout:
+                p.kill(); pid, status, ru = os.wait4(p.pid, 0); killed = True; break
+            time.sleep(0.02)
+        wall = time.perf_counter() - t0
+        p.returncode = os.waitstatus_to_exitcode(status)
+        fo.seek(0); fe.seek(0)
+        out, err = fo.read(), fe.read()
+    for f in (fo.name, fe.name): os.unlink(f)
+    return Result(p.returncode, out, err, wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024, killed=killed)
+
+def run_case(c: Case, w: World, d: Path, child: bool | None = None) -> tuple[Spec, Result]:
+    "Build case `c` in the empty directory `d`, snapshot it, run it; returns the spec and the result (with `before`)."
+    d = Path(d); d.mkdir(parents=True, exist_ok=True)
+    spec = c.build(w, d)
+    if spec.skip: return spec, Result()
+    before = snapshot(d)
+    if spec.call is not None:
+        t0, c0 = time.perf_counter(), time.process_time()
+        with _environ(spec.env, d), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try: r = Result(value=spec.call())
+            except BaseException as e: r = Result(exc=e)
+        r.wall, r.cpu = time.perf_counter() - t0, time.process_time() - c0
+    else:
+        env = dict(w.env(), **spec.env)
+        r = (run_child if (c.child if child is None else child) else run_in_process)(spec.argv, d, env)
+    r.before, r.after, r.dir = before, snapshot(d), d
+    return spec, r
+
+
+# ---------------------------------------------------------------- what must hold
+
+def rss_limit(w: World) -> float:
+    base = w.baseline_rss_mb or 400.0
+    return min(MAX_RSS_MB, base + RSS_GROWTH_MB)
+
+def _has(text: str, item) -> bool:
+    alts = item if isinstance(item, tuple) else (item,)
+    return any(a.lower() in text.lower() for a in alts)
+
+def judge(spec: Spec, r: Result, w: World | None = None) -> list[str]:
+    "The ways the run broke the contract (empty: it behaved)."
+    if spec.call is not None: return _judge_call(spec, r)
+    p = []
+    if r.killed: p.append(f"still running after {CHILD_KILL_SECONDS} s (killed)")
+    if r.code not in spec.codes: p.append(f"exit {r.code}, expected {' or '.join(map(str, spec.codes))}")
+    if r.code != 0 and 0 not in spec.codes:
+        lines = [l for l in r.err.splitlines() if l.strip()]
+        first = lines[0] if lines else ""
+        if len(lines) != 1: p.append(f"{len(lines)} lines on stderr, expected 1: {r.err.strip()[-300:]!r}")
+        if lines and not first.startswith("longdancediff"): p.append(f"stderr does not start with 'longdancediff': {first[:200]!r}")
+        if "Traceback" in r.err: p.append("traceback on stderr")
+        if "internal error" in r.err: p.append(f"internal error: {first[:300]!r}")
+        if spec.names and not any(_has(r.err, n) for n in spec.names):
+            p.append(f"the message names none of {list(spec.names)}: {first[:300]!r}")
+        for m in spec.must:
+            if not _has(r.err, m): p.append(f"the message lacks {m!r}: {first[:300]!r}")
+    if hasattr(r, "before"): p += compare(r.before, r.after, spec.writes)
+    if r.cpu > MAX_SECONDS: p.append(f"took {r.cpu:.1f} s of CPU ({r.wall:.1f} s wall; limit {MAX_SECONDS:g} s)")
+    if r.rss_mb is not None and w is not None and r.rss_mb > rss_limit(w):
+        p.append(f"peak RSS {r.rss_mb:.0f} MB (limit {rss_limit(w):.0f} MB: normal run {w.baseline_rss_mb or 0:.0f} + {RSS_GROWTH_MB})")
+    if spec.check is not None:
+        try: p += spec.check(r)
+        except Exception as e: p.append(f"check failed: {type(e).__name__}: {e}")
+    return p
+
+def _judge_call(spec: Spec, r: Result) -> list[str]:
+    p = []
+    if spec.raises:
+        if r.exc is None: p.append(f"returned {type(r.value).__name__}, expected {'/'.join(e.__name__ for e in spec.raises)}")
+        elif not isinstance(r.exc, spec.raises):
+            p.append(f"raised {type(r.exc).__name__}: {str(r.exc)[:200]}, expected {'/'.join(e.__name__ for e in spec.raises)}")
+        else:
+            for m in spec.must:
+                if not _has(str(r.exc), m): p.append(f"the message lacks {m!r}: {str(r.exc)[:200]!r}")
+    elif r.exc is not None: p.append(f"raised {type(r.exc).__name__}: {' '.join(str(r.exc).split())[:200]}")
+    elif spec.check is not None:
+        try: p += spec.check(r)
+        except Exception as e: p.append(f"check failed: {type(e).__name__}: {e}")
+    if hasattr(r, "before"): p += compare(r.before, r.after, spec.writes)
+    if r.cpu > MAX_SECONDS: p.append(f"took {r.cpu:.1f} s of CPU (limit {MAX_SECONDS:g} s)")
+    return p
+
+
+# ================================================================ class 0: control runs (must succeed)
+
+@case("control", "dance_writes_npz_and_pkl")
+def _(w, d):
+    def check(r):
+        from longdancediff.sampling import Dance
+        x = Dance.load(d / "d.npz")
+        return [] if len(x) == 60 and np.isfinite(x.joints).all() else [f"bad dance: {x}"]
+    return Spec(dance_argv(w, d, fmt="npz,pkl"), codes=(0,), writes=("d.npz", "d.pkl"), check=check)
+
+@case("control", "dance_in_child", child=True)
+def _(w, d):
+    return Spec(dance_argv(w, d), codes=(0,), writes=("d.npz",))
+
+@case("control", "evaluate_writes_metrics")
+def _(w, d):
+    def check(r):
+        res = json.loads((d / "metrics.json").read_text())
+        return [] if "generated" in res else ["metrics.json has no 'generated'"]
+    return Spec(eval_argv(w, d), codes=(0,), writes=("metrics.json", "metrics.csv"), check=check)
+
+@case("control", "render_png")
+def _(w, d):
+    return Spec(render_argv(w.dance_npz, d / "strip.png"), codes=(0,), writes=("strip.png",))
+
+@case("control", "skeleton_png")
+def _(w, d):
+    return Spec(["skeleton", "--out", str(d / "s.png"), "--quiet"], codes=(0,), writes=("s.png",))
+
+@case("control", "missing_music_is_one_line")
+def _(w, d):
+    return Spec(dance_argv(w, d, "--music", d / "nope.wav"), codes=(1,), names=("nope.wav",))
+
+@case("control", "unknown_option_exits_2")
+def _(w, d):
+    return Spec(dance_argv(w, d, "--frobnicate"), codes=(2,), names=("--frobnicate",))
+
+
+# ================================================================ class 1: data lost
+
+def _user_file(p: Path, text: bytes = b"my own precious file\n") -> Path:
+    p.parent.mkdir(parents=True, exist_ok=True); p.write_bytes(text); return p
+
+@case("data_lost", "dance_npz_exists")
+def _(w, d):
+    _user_file(d / "d.npz")
+    return Spec(dance_argv(w, d), names=("d.npz",), must=("overwrite",))
+
+@case("data_lost", "dance_pkl_exists_npz_not_written")
+def _(w, d):
+    _user_file(d / "d.pkl")
+    return Spec(dance_argv(w, d, fmt="npz,pkl"), names=("d.pkl",), must=("overwrite",))
+
+@case("data_lost", "dance_batch_second_exists")
+def _(w, d):
+    _user_file(d / "d_1.npz")
+    return Spec(dance_argv(w, d, "--n", 2), names=("d_1.npz",), must=("overwrite",))
+
+@case("data_lost", "dance_overwrite_replaces")
+def _(w, d):
+    _user_file(d / "d.npz")
+    def check(r):
+        from longdancediff.sampling import Dance
+        return [] if len(Dance.load(d / "d.npz")) == 60 else ["d.npz was not replaced by the dance"]
+    return Spec(dance_argv(w, d, "--overwrite"), codes=(0,), writes=("d.npz",), check=check)
+
+@case("data_lost", "evaluate_json_exists")
+def _(w, d):
+    _user_file(d / "metrics.json", b'{"mine": 1}\n')
+    return Spec(eval_argv(w, d), names=("metrics.json",), must=("overwrite",))
+
+@case("data_lost", "evaluate_csv_exists_json_not_written")
+def _(w, d):
+    _user_file(d / "res" / "metrics.csv", b"mine\n")
+    return Spec(eval_argv(w, d, out="res"), names=("metrics.csv",), must=("overwrite",))
+
+@case("data_lost", "render_png_exists")
+def _(w, d):
+    _user_file(d / "strip.png")
+    return Spec(render_argv(w.dance_npz, d / "strip.png"), names=("strip.png",), must=("overwrite",))
+
+@case("data_lost", "render_bvh_exists")
+def _(w, d):
+    _user_file(d / "d.bvh")
+    return Spec(render_argv(w.dance_npz, d / "d.bvh"), names=("d.bvh",), must=("overwrite",))
+
+@case("data_lost", "skeleton_out_exists")
+def _(w, d):
+    _user_file(d / "s.png")
+    return Spec(["skeleton", "--out", str(d / "s.png"), "--quiet"], names=("s.png",), must=("overwrite",))
+
+@case("data_lost", "toy_data_exists")
+def _(w, d):
+    shutil.copytree(w.toy, d / "toy")
+    return Spec(["make-toy-data", str(d / "toy"), "--n", "2", "--seconds", "2", "--quiet"], names=("toy",), must=("overwrite",))
+
+@case("data_lost", "toy_overwrite_user_dir")
+def _(w, d):
+    _user_file(d / "mine" / "notes.txt")
+    return Spec(["make-toy-data", str(d / "mine"), "--n", "2", "--seconds", "2", "--overwrite", "--quiet"], names=("mine",))
+
+@case("data_lost", "toy_overwrite_toy_dir_with_user_file")
+def _(w, d):
+    shutil.copytree(w.toy, d / "toy"); _user_file(d / "toy" / "notes.txt")
+    return Spec(["make-toy-data", str(d / "toy"), "--n", "2", "--seconds", "2", "--overwrite", "--quiet"], names=("toy",))
+
+@case("data_lost", "toy_overwrite_replaces_with_normal_permissions")
+def _(w, d):
+    shutil.copytree(w.toy, d / "toy")
+    def check(r):
+        p = []
+        info = json.loads((d / "toy" / "toy_info.json").read_text())
+        if (info.get("n"), info.get("seed")) != (2, 5): p.append(f"not replaced: toy_info n={info.get('n')} seed={info.get('seed')}")
+        mask = os.umask(0); os.umask(mask)
+        for x in [d / "toy", *(d / "toy").rglob("*")]:
+            want = (0o777 if x.is_dir() else 0o666) & ~mask
+            if x.stat().st_mode & 0o777 != want:
+                p.append(f"{x.relative_to(d)} has mode {x.stat().st_mode & 0o777:o}, expected {want:o}"); break
+        if leftover_temps(d): p.append(f"left {leftover_temps(d)[:3]}")
+        return p
+    return Spec(["make-toy-data", str(d / "toy"), "--n", "2", "--seconds", "2", "--seed", "5", "--overwrite", "--quiet"],
+                codes=(0,), writes=("toy",), check=check)
+
+@case("data_lost", "train_resume_steps_equal")
+def _(w, d):
+    run = copy_run(w, d)
+    return Spec(train_argv(w.toy, run, "--steps", 2, "--resume"), names=("step",))
+
+@case("data_lost", "train_resume_steps_below")
+def _(w, d):
+    run = copy_run(w, d)
+    return Spec(train_argv(w.toy, run, "--steps", 1, "--resume"), names=("step",))
+
+@case("data_lost", "train_existing_run_without_resume")
+def _(w, d):
+    run = copy_run(w, d)
+    return Spec(train_argv(w.toy, run, "--steps", 3), names=("run",), must=("--resume",))
+
+def _broken_ffmpeg(d: Path) -> dict:
+    b = d / "bin"; b.mkdir()
+    exe = b / "ffmpeg"; exe.write_text("#!/bin/sh\necho 'ffmpeg: broken on purpose' >&2\nexit 1\n"); exe.chmod(0o755)
+    return {"PATH": f"{b}{os.pathsep}{os.environ.get('PATH', '')}", "IMAGEIO_FFMPEG_EXE": str(exe)}
+
+@case("data_lost", "dance_npz_mp4_ffmpeg_fails")
+def _(w, d):
+    return Spec(dance_argv(w, d, fmt="npz,mp4"), names=("d.mp4", "ffmpeg", "mp4"), env=_broken_ffmpeg(d))
+
+@case("data_lost", "dance_npz_mp4_target_is_a_directory")
+def _(w, d):
+    (d / "d.mp4").mkdir()
+    return Spec(dance_argv(w, d, fmt="npz,mp4"), names=("d.mp4",), must=("is a directory",))
+
+@case("data_lost", "dance_npz_unwritable_dir", bench_only=False)
+def _(w, d):
+    o = d / "ro"; o.mkdir(); o.chmod(0o555)
+    if os.access(o, os.W_OK): return Spec(skip="running as root: a read-only directory is writable")
+    return Spec(dance_argv(w, d, out="ro/d", fmt="npz,pkl"), names=("ro",), check=lambda r: (o.chmod(0o755), [])[1])
+
+@case("data_lost", "train_resume_removes_stale_temp")
+def _(w, d):
+    run = copy_run(w, d)
+    stale = run / f".ldd-{dead_pid()}-abc.tmp.pt"; stale.write_bytes(b"half a checkpoint")
+    def check(r):
+        p = []
+        if stale.exists(): p.append(f"{stale.name} is still there")
+        if (run / "checkpoint.pt").exists() and checkpoint_step(run / "checkpoint.pt") != 3: p.append("checkpoint is not at step 3")
+        return p
+    return Spec(train_argv(w.toy, run, "--steps", 3, "--resume"), codes=(0,), writes=("run",), check=check)
+
+
+# ================================================================ class 2: garbage with exit 0
+
+for _v in ("inf", "nan", "-inf"):
+    @case("garbage", f"dance_guidance_{_v}")
+    def _(w, d, v=_v): return Spec(dance_argv(w, d, "--guidance", v), codes=(1, 2), names=("guidance",))
+
+@case("garbage", "dance_eta_nan")
+def _(w, d): return Spec(dance_argv(w, d, "--eta", "nan"), codes=(1, 2), names=("eta",))
+
+@case("garbage", "dance_seconds_inf")
+def _(w, d): return Spec(dance_argv(w, d, "--seconds", "inf"), codes=(1, 2), names=("seconds",))
+
+@case("garbage", "dance_seconds_nan")
+def _(w, d): return Spec(dance_argv(w, d, "--seconds", "nan"), codes=(1, 2), names=("seconds",))
+
+@case("garbage", "dance_seam_blend_negative")
+def _(w, d): return Spec(dance_argv(w, d, "--seam-blend", "-5"), codes=(1, 2), names=("seam",))
+
+@case("garbage", "dance_seed_motion_nan")
+def _(w, d):
+    poses = np.zeros((120, 24, 3), np.float32); poses[50, 3] = np.nan
+    np.savez(d / "seed.npz", poses=poses, trans=np.zeros((120, 3), np.float32))
+    return Spec(dance_argv(w, d, "--seed-motion", d / "seed.npz"), names=("seed.npz",))
+
+@case("garbage", "dance_seed_motion_inf_pkl")
+def _(w, d):
+    poses = np.zeros((120, 72), np.float32); poses[7, 0] = np.inf
+    with open(d / "seed.pkl", "wb") as fh:
+        pickle.dump({"smpl_poses": poses, "smpl_trans": np.zeros((120, 3), np.float32), "smpl_scaling": np.ones(1, np.float32)}, fh)
+    return Spec(dance_argv(w, d, "--seed-motion", d / "seed.pkl"), names=("seed.pkl",))
+
+for _k, _v in (("grad_clip", "-1"), ("lr", "nan"), ("lr", "1e400"), ("dropout", "nan"), ("guidance_weight", "Infinity"),
+               ("cond_drop_prob", "-0.5")):
+    @case("garbage", f"train_set_{_k}_{_v.lstrip('-')}{'_neg' if _v.startswith('-') else ''}")
+    def _(w, d, k=_k, v=_v): return Spec(train_argv(w.toy, d / "run", "--steps", 1, "--set", f"{k}={v}"), codes=(1, 2), names=(k,))
+
+@case("garbage", "dance_wav_cut_in_half")
+def _(w, d):
+    import soundfile as sf
+    sr, n = 22050, 22050 * 2
+    t = np.arange(n) / sr
+    sf.write(d / "cut.wav", (0.3 * np.sin(2 * np.pi * 220 * t)).astype(np.float32), sr, subtype="PCM_16")
+    raw = (d / "cut.wav").read_bytes()
+    held = (len(raw) - 44) // 2 // 2                      # frames left after cutting the data in half
+    (d / "cut.wav").write_bytes(raw[:44 + held * 2])
+    secs = held / sr
+    def check(r):
+        if r.code == 0:     # a warning must give the real length
+            if "cut.wav" not in r.err or not any(s in r.err for s in (str(held), f"{secs:.1f} s", f"{secs:.2f} s", f"{secs:.3f}")):
+                return [f"exit 0 without a warning naming cut.wav and its real length ({held} frames, {secs:.2f} s): {r.err[-300:]!r}"]
+        return []
+    return Spec(["dance", "--checkpoint", str(w.ck), "--music", str(d / "cut.wav"), "--out", str(d / "d"), "--format", "npz",
+                 "--quiet", "--threads", "1"], codes=(0, 1), names=("cut.wav",), must=("truncat",),
+                writes=("d.npz",), check=check)
+
+for _opt, _v in (("--seconds", "inf"), ("--fps", "nan"), ("--freeze-pose-mm", "inf"), ("--freeze-trans-mm", "nan"),
+                 ("--freeze-smooth", "-inf"), ("--norm-eps", "nan"), ("--n-frames", "-5"), ("--chunk", "0")):
+    @case("garbage", f"evaluate_{_opt.lstrip('-').replace('-', '_')}_{_v.lstrip('-')}")
+    def _(w, d, opt=_opt, v=_v):
+        return Spec(eval_argv(w, d, opt, v), codes=(1, 2), names=(opt, opt.lstrip("-"), opt.lstrip("-").replace("-", "_")))
+
+@case("garbage", "train_resume_on_other_dataset")
+def _(w, d):
+    run = copy_run(w, d)
+    return Spec(train_argv(w.toy2, run, "--steps", 3, "--resume"), codes=(1, 2), names=("toy2", "data"), must=("--allow-new-data",))
+
+@case("garbage", "train_resume_on_other_dataset_allowed")
+def _(w, d):
+    run = copy_run(w, d)
+    return Spec(train_argv(w.toy2, run, "--steps", 3, "--resume", "--allow-new-data"), codes=(0,), writes=("run",),
+                check=lambda r: [] if checkpoint_step(run / "checkpoint.pt") == 3 else ["checkpoint is not at step 3"])
+
+@case("garbage", "toy_data_tempo_spread_nan")
+def _(w, d):
+    return Spec(["make-toy-data", str(d / "t"), "--n", "2", "--seconds", "2", "--tempo-spread", "nan", "--quiet"],
+                codes=(1, 2), names=("tempo", "spread"))
+
+@case("garbage", "render_fps_inf")
+def _(w, d): return Spec(render_argv(w.dance_npz, d / "x.gif", "--fps", "inf"), codes=(1, 2), names=("fps",))
+
+
+# ================================================================ class 3: unbounded resources (child processes)
+
+@case("resources", "wav_declares_2g_frames", child=True)
+def _(w, d):
+    (d / "big.wav").write_bytes(wav_bytes(2**31, bytes(4000), bits=8))
+    return Spec(dance_argv(w, d, "--music", d / "big.wav"), names=("big.wav",))
+
+@case("resources", "wav_declares_4ghz", child=True)
+def _(w, d):
+    (d / "fast.wav").write_bytes(wav_bytes(20000, bytes(40000), sr=4_000_000_000))
+    return Spec(dance_argv(w, d, "--music", d / "fast.wav"), names=("fast.wav",))
+
+@case("resources", "wav_declares_65000_channels", child=True)
+def _(w, d):
+    (d / "wide.wav").write_bytes(wav_bytes(4, bytes(65000 * 4), channels=65000, bits=8))
+    return Spec(dance_argv(w, d, "--music", d / "wide.wav"), names=("wide.wav",))
+
+HUGE_DANCE = (2**34, 24, 3)          # 1.2e12 values: 4.9 TB of float32
+
+@case("resources", "seed_motion_npz_declares_huge", child=True)
+def _(w, d):
+    write_npz_members(d / "seed.npz", {"poses": npy_header(HUGE_DANCE), "trans": npy_header(HUGE_DANCE[:1] + (3,))})
+    return Spec(dance_argv(w, d, "--seed-motion", d / "seed.npz"), names=("seed.npz",))
+
+@case("resources", "seed_motion_npy_declares_2e40", child=True)
+def _(w, d):
+    (d / "seed.npy").write_bytes(npy_header((2**40,)))
+    return Spec(dance_argv(w, d, "--seed-motion", d / "seed.npy"), codes=(1, 2), names=("seed.npy",))
+
+@case("resources", "evaluate_pred_npy_declares_huge", child=True)
+def _(w, d):
+    (d / "pred").mkdir(); (d / "pred" / "big.npy").write_bytes(npy_header(HUGE_DANCE))
+    return Spec(eval_argv(w, d, pred=d / "pred"), names=("big.npy",))
+
+@case("resources", "evaluate_music_npy_declares_huge", child=True)
+def _(w, d):
+    (d / "music").mkdir()
+    for f in sorted(w.pred.iterdir()): (d / "music" / f"{f.stem}.npy").write_bytes(npy_header((2**40 // 438 + 1, 438)))
+    return Spec(eval_argv(w, d, "--music", d / "music"), names=(".npy",))
+
+@case("resources", "render_npz_declares_huge", child=True)
+def _(w, d):
+    write_npz_members(d / "big.npz", {"joints": npy_header(HUGE_DANCE), "poses": npy_header(HUGE_DANCE),
+                                      "trans": npy_header(HUGE_DANCE[:1] + (3,))})
+    return Spec(render_argv(d / "big.npz", d / "x.png"), names=("big.npz",))
+
+@case("resources", "pkl_reconstruct_declares_1tb", child=True)
+def _(w, d):
+    with open(d / "big.pkl", "wb") as fh:
+        pickle.dump({"smpl_poses": _Reconstruct((1_900_000_000, 72)), "smpl_trans": _Reconstruct((1_900_000_000, 3)),
+                     "smpl_scaling": np.ones(1, np.float32)}, fh, protocol=4)
+    return Spec(render_argv(d / "big.pkl", d / "x.png"), names=("big.pkl",))
+
+@case("resources", "seed_motion_pkl_declares_1tb", child=True, bench_only=True)
+def _(w, d):
+    with open(d / "big.pkl", "wb") as fh:
+        pickle.dump({"smpl_poses": _Reconstruct((1_900_000_000, 72)), "smpl_trans": np.zeros((10, 3)),
+                     "smpl_scaling": np.ones(1, np.float32)}, fh, protocol=4)
+    return Spec(dance_argv(w, d, "--seed-motion", d / "big.pkl"), names=("big.pkl",))
+
+@case("resources", "checkpoint_d_model_1e6", child=True)
+def _(w, d):
+    write_checkpoint(d / "big.pt", w, d_model=10**6, ff_dim=10**6)
+    return Spec(dance_argv(w, d, "--checkpoint", d / "big.pt"), names=("big.pt",))
+
+@case("resources", "checkpoint_1e5_layers", child=True)
+def _(w, d):
+    write_checkpoint(d / "deep.pt", w, n_layers=10**5)
+    return Spec(dance_argv(w, d, "--checkpoint", d / "deep.pt"), names=("deep.pt",))
+
+@case("resources", "checkpoint_T_1e9", child=True, bench_only=True)
+def _(w, d):
+    write_checkpoint(d / "long.pt", w, T=10**9)
+    return Spec(dance_argv(w, d, "--checkpoint", d / "long.pt"), names=("long.pt",))
+
+@case("resources", "bvh_declares_1e9_frames", child=True)
+def _(w, d):
+    hier = ("HIERARCHY\nROOT hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+            " End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 1000000000\nFrame Time: 0.0166667\n")
+    (d / "big.bvh").write_text(hier + "0 0 0 0 0 0\n" * 3)
+    return Spec(render_argv(d / "big.bvh", d / "x.png"), names=("big.bvh",))
+
+@case("resources", "toy_data_seconds_1e9", child=True)
+def _(w, d):
+    return Spec(["make-toy-data", str(d / "t"), "--n", "1", "--seconds", "1e9", "--quiet"], codes=(1, 2), names=("seconds",))
+
+@case("resources", "train_set_d_model_1e6", child=True)
+def _(w, d):
+    return Spec(train_argv(w.toy, d / "run", "--steps", 1, "--set", "d_model=1000000", "--set", "ff_dim=1000000"),
+                codes=(1, 2), names=("d_model",))
+
+
+# ================================================================ class 4: internal errors / unclear messages
+
+@case("messages", "dance_guidance_1e400")
+def _(w, d): return Spec(dance_argv(w, d, "--guidance", "1e400"), codes=(1, 2), names=("guidance",))
+
+LONG = 250                       # a file name of 250 characters (the usual limit is 255)
+
+@case("messages", "dance_250_char_name")
+def _(w, d):
+    name = "d" * (LONG - 4)
+    return Spec(dance_argv(w, d, out=name), codes=(0,), writes=(name + ".npz",),
+                check=lambda r: [] if (d / (name + ".npz")).is_file() else ["the dance was not written"])
+
+@case("messages", "skeleton_250_char_name")
+def _(w, d):
+    name = "s" * (LONG - 4) + ".png"
+    return Spec(["skeleton", "--out", str(d / name), "--quiet"], codes=(0,), writes=(name,))
+
+@case("messages", "render_250_char_name")
+def _(w, d):
+    name = "r" * (LONG - 4) + ".png"
+    return Spec(render_argv(w.dance_npz, d / name), codes=(0,), writes=(name,))
+
+@case("messages", "evaluate_250_char_name")
+def _(w, d):
+    name = "m" * (LONG - 5) + ".json"
+    return Spec(eval_argv(w, d, out=name), codes=(0,), writes=(name, name[:-5] + ".csv"))
+
+@case("messages", "skeleton_300_char_name")
+def _(w, d):
+    name = "s" * 296 + ".png"
+    return Spec(["skeleton", "--out", str(d / name), "--quiet"], names=(name[:60],))
+
+@case("messages", "checkpoint_weights_do_not_fit")
+def _(w, d):
+    write_checkpoint(d / "bad.pt", w, d_model=32, ff_dim=64)
+    return Spec(dance_argv(w, d, "--checkpoint", d / "bad.pt"), names=("bad.pt",), must=("weights",))
+
+def _evil(d: Path, name: str = "evil.pkl") -> Path:
+    p = d / name
+    with open(p, "wb") as fh: pickle.dump({"smpl_poses": _System(f"touch {d / 'PWNED'}")}, fh, protocol=4)
+    return p
+
+@case("messages", "render_pickle_asks_for_os_system")
+def _(w, d): return Spec(render_argv(_evil(d), d / "x.png"), names=("evil.pkl",), must=("refused",))
+
+@case("messages", "seed_motion_pickle_asks_for_os_system")
+def _(w, d): return Spec(dance_argv(w, d, "--seed-motion", _evil(d)), names=("evil.pkl",), must=("refused",))
+
+@case("messages", "evaluate_pickle_asks_for_os_system")
+def _(w, d):
+    (d / "pred").mkdir(); _evil(d / "pred")
+    return Spec(eval_argv(w, d, pred=d / "pred"), names=("evil.pkl",), must=("refused",))
+
+@case("messages", "train_torn_log")
+def _(w, d):
+    run = copy_run(w, d)
+    with open(run / "log.jsonl", "a") as fh: fh.write('{"step": 3, "loss": 0.')
+    return Spec(train_argv(w.toy, run, "--steps", 3, "--resume"), names=("log.jsonl",))
+
+@case("messages", "train_config_json_garbage")
+def _(w, d):
+    (d / "c.json").write_text('{"lr": ')
+    return Spec(["train", "--data", str(w.toy), "--out", str(d / "run"), "--config", str(d / "c.json"), "--quiet"], codes=(1, 2), names=("c.json",))
+
+@case("messages", "dance_device_cuda_without_gpu")
+def _(w, d):
+    import torch
+    if torch.cuda.is_available(): return Spec(skip="this machine has a CUDA GPU")
+    return Spec(dance_argv(w, d, "--device", "cuda"), codes=(1, 2), names=("--device", "cuda"))
+
+@case("messages", "dance_device_garbage")
+def _(w, d): return Spec(dance_argv(w, d, "--device", "garbage"), codes=(1, 2), names=("garbage",))
+
+@case("messages", "train_device_garbage")
+def _(w, d): return Spec(train_argv(w.toy, d / "run", "--steps", 1, "--device", "garbage"), codes=(1, 2), names=("garbage",))
+
+@case("messages", "music_is_a_directory")
+def _(w, d):
+    (d / "songs").mkdir()
+    return Spec(dance_argv(w, d, "--music", d / "songs"), names=("songs",), must=("is a directory",))
+
+@case("messages", "checkpoint_is_a_directory")
+def _(w, d):
+    (d / "ckdir").mkdir()
+    return Spec(dance_argv(w, d, "--checkpoint", d / "ckdir"), names=("ckdir",), must=(("is a directory", "checkpoint.pt"),))
+
+@case("messages", "render_dance_is_a_directory")
+def _(w, d):
+    (d / "dd.npz").mkdir()
+    return Spec(render_argv(d / "dd.npz", d / "x.png"), names=("dd.npz",), must=("is a directory",))
+
+@case("messages", "seed_motion_is_a_directory")
+def _(w, d):
+    (d / "sm.npz").mkdir()
+    return Spec(dance_argv(w, d, "--seed-motion", d / "sm.npz"), names=("sm.npz",), must=("is a directory",))
+
+def _random(p: Path, n: int = 4096) -> Path:
+    p.write_bytes(np.random.default_rng(abs(hash(p.name)) % 2**32).bytes(n)); return p
+
+def _zip_of_random(p: Path) -> Path:
+    with zipfile.ZipFile(p, "w") as z: z.writestr("data.pkl", np.random.default_rng(1).bytes(512))
+    return p
+
+for _kind, _make in (("random", _random), ("empty", lambda p: (p.write_bytes(b""), p)[1])):
+    @case("messages", f"checkpoint_{_kind}_bytes")
+    def _(w, d, make=_make): return Spec(dance_argv(w, d, "--checkpoint", make(d / "c.pt")), names=("c.pt",))
+    @case("messages", f"music_{_kind}_bytes")
+    def _(w, d, make=_make): return Spec(dance_argv(w, d, "--music", make(d / "m.wav")), names=("m.wav",))
+    @case("messages", f"render_pkl_{_kind}_bytes")
+    def _(w, d, make=_make): return Spec(render_argv(make(d / "p.pkl"), d / "x.png"), names=("p.pkl",))
+    @case("messages", f"render_npz_{_kind}_bytes")
+    def _(w, d, make=_make): return Spec(render_argv(make(d / "z.npz"), d / "x.png"), names=("z.npz",))
+    @case("messages", f"render_bvh_{_kind}_bytes")
+    def _(w, d, make=_make): return Spec(render_argv(make(d / "b.bvh"), d / "x.png"), names=("b.bvh",))
+    @case("messages", f"seed_motion_{_kind}_bytes")
+    def _(w, d, make=_make): return Spec(dance_argv(w, d, "--seed-motion", make(d / "s.npz")), names=("s.npz",))
+    @case("messages", f"evaluate_pred_{_kind}_bytes")
+    def _(w, d, make=_make):
+        (d / "pred").mkdir(); make(d / "pred" / "e.npz")
+        return Spec(eval_argv(w, d, pred=d / "pred"), names=("e.npz",))
+
+@case("messages", "checkpoint_zip_of_garbage")
+def _(w, d): return Spec(dance_argv(w, d, "--checkpoint", _zip_of_random(d / "z.pt")), names=("z.pt",))
+
+@case("messages", "music_wav_header_only")
+def _(w, d):
+    (d / "h.wav").write_bytes(wav_bytes(0, b""))
+    return Spec(dance_argv(w, d, "--music", d / "h.wav"), names=("h.wav",))
+
+
+# ================================================================ class 5: public API
+
+def _finite(x) -> bool:
+    import torch
+    if isinstance(x, torch.Tensor): return bool(torch.isfinite(x.float()).all())
+    return bool(np.isfinite(np.asarray(x, dtype=np.float64)).all())
+
+def _returns_finite(shape=None):
+    def check(r):
+        v = r.value[0] if isinstance(r.value, tuple) else r.value
+        p = [] if _finite(v) else ["the result holds NaN or inf"]
+        if shape is not None and tuple(np.shape(v)) != tuple(shape): p.append(f"result shape {tuple(np.shape(v))}, expected {shape}")
+        return p
+    return check
+
+def _inputs():
+    import torch
+    rng = np.random.default_rng(0)
+    poses = (rng.normal(0, 0.3, (40, 24, 3))).astype(np.float64)
+    trans = rng.normal(0, 0.1, (40, 3))
+    return {"numpy_float64": (poses, trans), "numpy_float32": (poses.astype(np.float32), trans.astype(np.float32)),
+            "numpy_float16": (poses.astype(np.float16), trans.astype(np.float16)),
+            "torch_float32": (torch.from_numpy(poses).float(), torch.from_numpy(trans).float()),
+            "torch_float16": (torch.from_numpy(poses).half(), torch.from_numpy(trans).half()),
+            "torch_float64": (torch.from_numpy(poses), torch.from_numpy(trans))}
+
+for _kind in ("numpy_float64", "numpy_float16", "torch_float16", "torch_float64"):
+    @case("api", f"forward_kinematics_{_kind}")
+    def _(w, d, kind=_kind):
+        from longdancediff.skeleton import forward_kinematics
+        rot, trans = _inputs()[kind]
+        return Spec(call=lambda: forward_kinematics(rot, trans), check=_returns_finite((40, 24, 3)))
+
+    @case("api", f"dance_{_kind}")
+    def _(w, d, kind=_kind):
+        from longdancediff.sampling import Dance
+        rot, trans = _inputs()[kind]
+        return Spec(call=lambda: Dance(rot, trans).joints, check=_returns_finite((40, 24, 3)))
+
+@case("api", "forward_kinematics_wrong_shape")
+def _(w, d):
+    from longdancediff.skeleton import forward_kinematics
+    return Spec(call=lambda: forward_kinematics(np.zeros((40, 23, 3)), np.zeros((40, 3))), raises=(ValueError, TypeError), must=("24",))
+
+@case("api", "forward_kinematics_nan")
+def _(w, d):
+    from longdancediff.skeleton import forward_kinematics
+    import torch
+    rot = torch.zeros(5, 24, 3); rot[2, 4, 0] = float("nan")
+    return Spec(call=lambda: forward_kinematics(rot), raises=(ValueError,), must=(("nan", "finite"),))
+
+@case("api", "dance_wrong_shape")
+def _(w, d):
+    from longdancediff.sampling import Dance
+    return Spec(call=lambda: Dance(np.zeros((40, 23, 3)), np.zeros((40, 3))), raises=(ValueError, TypeError), must=("24",))
+
+@case("api", "dance_nan_poses")
+def _(w, d):
+    from longdancediff.sampling import Dance
+    p = np.zeros((40, 24, 3)); p[3, 3, 1] = np.nan
+    return Spec(call=lambda: Dance(p, np.zeros((40, 3))), raises=(ValueError,), must=("poses",))
+
+def _audio(kind: str):
+    import torch
+    from longdancediff.music import SR
+    y = (0.3 * np.sin(2 * np.pi * 220 * np.arange(SR) / SR)).astype(np.float64)
+    return {"numpy_float64": y, "numpy_float16": y.astype(np.float16), "torch_float32": torch.from_numpy(y).float(),
+            "torch_float16": torch.from_numpy(y).half()}[kind]
+
+for _kind in ("numpy_float64", "numpy_float16", "torch_float32", "torch_float16"):
+    @case("api", f"music_features_{_kind}")
+    def _(w, d, kind=_kind):
+        from longdancediff.music import music_features, SR
+        y = _audio(kind)
+        return Spec(call=lambda: music_features(y, sr=SR, feature_set="toy"), check=_returns_finite())
+
+@case("api", "music_features_wrong_shape")
+def _(w, d):
+    from longdancediff.music import music_features, SR
+    return Spec(call=lambda: music_features(np.zeros((3, 4, 1000), np.float32), sr=SR, feature_set="toy"),
+                raises=(ValueError, TypeError), must=("shape",))
+
+@case("api", "music_features_nan")
+def _(w, d):
+    from longdancediff.music import music_features, SR
+    y = np.zeros(SR, np.float32); y[5] = np.nan
+    return Spec(call=lambda: music_features(y, sr=SR, feature_set="toy"), raises=(ValueError,), must=(("nan", "finite"),))
+
+def _joints(kind: str, n: int = 240, seed: int = 0):
+    import torch
+    from longdancediff.metrics import procedural_dance
+    j = procedural_dance("dance", n_frames=n, seed=seed).astype(np.float64)
+    return {"numpy_float64": j, "numpy_float16": j.astype(np.float16), "torch_float32": torch.from_numpy(j).float(),
+            "torch_float16": torch.from_numpy(j).half()}[kind]
+
+def _finite_table(r):
+    from longdancediff.metrics import TABLE_KEYS
+    bad = [k for k in TABLE_KEYS if isinstance(r.value.get(k), float) and not math.isfinite(r.value[k])]
+    return [f"NaN/inf in {bad}"] if bad else []
+
+for _kind in ("numpy_float64", "numpy_float16", "torch_float32", "torch_float16"):
+    @case("api", f"evaluate_{_kind}")
+    def _(w, d, kind=_kind):
+        from longdancediff.metrics import evaluate
+        pred = [_joints(kind, seed=s) for s in (1, 2)]
+        gt = [_joints("numpy_float64", seed=s) for s in (3, 4, 5)]
+        return Spec(call=lambda: evaluate(pred, gt, n_frames=200, norm_eps=1e-3), check=_finite_table)
+
+    @case("api", f"metric_functions_{_kind}")
+    def _(w, d, kind=_kind):
+        from longdancediff import metrics as M
+        j = _joints(kind)
+        def call():
+            return [M.kinetic_features(j), M.geometric_features(j), M.pfc(j), M.foot_sliding(j), M.freezing_rate(j)]
+        def check(r):
+            return [f"{n} gave NaN or inf" for n, v in zip(("kinetic", "geometric", "pfc", "foot_sliding", "freezing"), r.value)
+                    if not _finite(v[0] if isinstance(v, tuple) else v)]
+        return Spec(call=call, check=check)
+
+@case("api", "metric_wrong_shape")
+def _(w, d):
+    from longdancediff.metrics import kinetic_features
+    return Spec(call=lambda: kinetic_features(np.zeros((100, 23, 3))), raises=(ValueError, TypeError), must=("24",))
+
+@case("api", "evaluate_wrong_shape")
+def _(w, d):
+    from longdancediff.metrics import evaluate
+    return Spec(call=lambda: evaluate([np.zeros((300, 25, 3))] * 2, [_joints("numpy_float64")], n_frames=200),
+                raises=(ValueError, TypeError), must=("24",))
+
+@case("api", "metric_wrong_type")
+def _(w, d):
+    from longdancediff.metrics import pfc
+    return Spec(call=lambda: pfc("not a dance"), raises=(ValueError, TypeError))
+
+for _f, _v in (("lr", float("nan")), ("lr", float("inf")), ("guidance_weight", float("inf")), ("dropout", float("nan")),
+               ("grad_clip", -1.0), ("cond_drop_prob", float("nan"))):
+    @case("api", f"config_{_f}_{_v}")
+    def _(w, d, f=_f, v=_v):
+        from longdancediff.model import Config
+        return Spec(call=lambda: Config(**{f: v}), raises=(ValueError,), must=(f,))
+
+
+def selected(include_bench: bool = False) -> list[Case]:
+    return [c for c in CASES if include_bench or not c.bench_only]
