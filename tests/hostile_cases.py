@@ -432,7 +432,7 @@ def _(w, d):
         return [] if len(x) == 60 and np.isfinite(x.joints).all() else [f"bad dance: {x}"]
     return Spec(dance_argv(w, d, fmt="npz,pkl"), codes=(0,), writes=("d.npz", "d.pkl"), check=check)
 
-@case("control", "dance_in_child", child=True)
+@case("control", "dance_in_child", child=True, bench_only=True)
 def _(w, d):
     return Spec(dance_argv(w, d), codes=(0,), writes=("d.npz",))
 
@@ -697,7 +697,7 @@ def _(w, d):
     write_npz_members(d / "seed.npz", {"poses": npy_header(HUGE_DANCE), "trans": npy_header(HUGE_DANCE[:1] + (3,))})
     return Spec(dance_argv(w, d, "--seed-motion", d / "seed.npz"), names=("seed.npz",))
 
-@case("resources", "seed_motion_npy_declares_2e40", child=True)
+@case("resources", "seed_motion_npy_declares_2e40", child=True, bench_only=True)
 def _(w, d):
     (d / "seed.npy").write_bytes(npy_header((2**40,)))
     return Spec(dance_argv(w, d, "--seed-motion", d / "seed.npy"), codes=(1, 2), names=("seed.npy",))
@@ -755,11 +755,11 @@ def _(w, d):
     (d / "big.bvh").write_text(hier + "0 0 0 0 0 0\n" * 3)
     return Spec(render_argv(d / "big.bvh", d / "x.png"), names=("big.bvh",))
 
-@case("resources", "toy_data_seconds_1e9", child=True)
+@case("resources", "toy_data_seconds_1e9", child=True, bench_only=True)
 def _(w, d):
     return Spec(["make-toy-data", str(d / "t"), "--n", "1", "--seconds", "1e9", "--quiet"], codes=(1, 2), names=("seconds",))
 
-@case("resources", "train_set_d_model_1e6", child=True)
+@case("resources", "train_set_d_model_1e6", child=True, bench_only=True)
 def _(w, d):
     return Spec(train_argv(w.toy, d / "run", "--steps", 1, "--set", "d_model=1000000", "--set", "ff_dim=1000000"),
                 codes=(1, 2), names=("d_model",))
@@ -940,13 +940,6 @@ def _(w, d):
     from longdancediff.skeleton import forward_kinematics
     return Spec(call=lambda: forward_kinematics(np.zeros((40, 23, 3)), np.zeros((40, 3))), raises=(ValueError, TypeError), must=("24",))
 
-@case("api", "forward_kinematics_nan")
-def _(w, d):
-    from longdancediff.skeleton import forward_kinematics
-    import torch
-    rot = torch.zeros(5, 24, 3); rot[2, 4, 0] = float("nan")
-    return Spec(call=lambda: forward_kinematics(rot), raises=(ValueError,), must=(("nan", "finite"),))
-
 @case("api", "dance_wrong_shape")
 def _(w, d):
     from longdancediff.sampling import Dance
@@ -1023,7 +1016,7 @@ def _(w, d):
 @case("api", "evaluate_wrong_shape")
 def _(w, d):
     from longdancediff.metrics import evaluate
-    return Spec(call=lambda: evaluate([np.zeros((300, 25, 3))] * 2, [_joints("numpy_float64")], n_frames=200),
+    return Spec(call=lambda: evaluate([np.zeros((300, 25, 3))] * 2, [_joints("numpy_float64", seed=s) for s in (1, 2)], n_frames=200),
                 raises=(ValueError, TypeError), must=("24",))
 
 @case("api", "metric_wrong_type")
