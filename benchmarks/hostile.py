@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     world = H.build_world(root / "world")
     print(f"machine: {machine()}")
     print(f"world built in {time.perf_counter() - t0:.1f} s; a normal `dance` child peaks at {world.baseline_rss_mb:.0f} MB "
-          f"(limit per case {H.rss_limit(world):.0f} MB, {H.MAX_SECONDS:g} s)\n")
+          f"(limit per case {H.rss_limit(world):.0f} MB and {H.MAX_SECONDS:g} s of CPU)\n")
     rows, bad = {}, []
     for i, c in enumerate(cases):
         d = root / "cases" / c.id
