@@ -384,7 +384,7 @@ def judge(spec: Spec, r: Result, w: World | None = None) -> list[str]:
     p = []
     if r.killed: p.append(f"still running after {CHILD_KILL_SECONDS} s (killed)")
     if r.code not in spec.codes: p.append(f"exit {r.code}, expected {' or '.join(map(str, spec.codes))}")
-    if r.code != 0 and 0 not in spec.codes:
+    if r.code != 0:                    # a failure, expected or not, is one clean line
         lines = [l for l in r.err.splitlines() if l.strip()]
         first = lines[0] if lines else ""
         if len(lines) != 1: p.append(f"{len(lines)} lines on stderr, expected 1: {r.err.strip()[-300:]!r}")
@@ -639,6 +639,7 @@ def _(w, d):
     (d / "cut.wav").write_bytes(raw[:44 + held * 2])
     secs = held / sr
     def check(r):
+        if r.code != 0: return [f"wrote d.npz although it failed"] if (d / "d.npz").exists() else []
         if r.code == 0:     # a warning must give the real length
             if "cut.wav" not in r.err or not any(s in r.err for s in (str(held), f"{secs:.1f} s", f"{secs:.2f} s", f"{secs:.3f}")):
                 return [f"exit 0 without a warning naming cut.wav and its real length ({held} frames, {secs:.2f} s): {r.err[-300:]!r}"]
