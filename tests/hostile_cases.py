@@ -98,7 +98,7 @@ def case(cls: str, name: str, child: bool = False, bench_only: bool = False):
 @dataclass
 class World:
     root: Path
-    ck: Path            # an untrained toy-preset checkpoint (2 DDIM steps)
+    ck: Path            # an untrained toy-preset checkpoint (2 DDIM steps, music dropout so guidance is allowed)
     song: Path          # a 3 s synthesized song
     toy: Path           # a toy dataset (6 dances of 3 s: one music each for train, val and test), made by the command
     toy2: Path          # another toy dataset (another seed)
@@ -134,7 +134,7 @@ def build_world(root, measure_baseline: bool = True) -> World:
     from longdancediff.music import synth_music, write_wav
     from longdancediff.sampling import Dance, idle_motion
     torch.manual_seed(0)
-    c = Config.preset("toy", sample_steps=2)
+    c = Config.preset("toy", sample_steps=2, cond_drop_prob=0.1)    # trained-with-dropout config: guidance is allowed
     norm = RunNormalizer(Normalizer(np.zeros(c.motion_dim), np.ones(c.motion_dim)),
                          Normalizer(np.zeros(c.music_dim), np.ones(c.music_dim)))
     ck = root / "tiny.pt"
@@ -451,6 +451,26 @@ def _(w, d):
 def _(w, d):
     return Spec(["skeleton", "--out", str(d / "s.png"), "--quiet"], codes=(0,), writes=("s.png",))
 
+@case("control", "dance_guidance_2")
+def _(w, d): return Spec(dance_argv(w, d, "--guidance", "2"), codes=(0,), writes=("d.npz",))
+
+@case("control", "dance_bundled_demo_checkpoint")
+def _(w, d):
+    from importlib.resources import files
+    demo = Path(str(files("longdancediff").joinpath("assets/demo.pt")))
+    if not demo.is_file(): return Spec(skip="no bundled demo checkpoint")
+    return Spec(dance_argv(w, d, "--checkpoint", demo, "--steps", "2"), codes=(0,), writes=("d.npz",))
+
+@case("control", "render_two_minute_aist_pkl_to_bvh")
+def _(w, d):
+    "A real-sized AIST++ motion (2 min at 60 fps) is within every limit."
+    rng = np.random.default_rng(0)
+    with open(d / "long.pkl", "wb") as fh:
+        pickle.dump({"smpl_poses": rng.normal(0, 0.2, (7200, 72)).astype(np.float32),
+                     "smpl_trans": rng.normal(0, 10, (7200, 3)).astype(np.float32),
+                     "smpl_scaling": np.array([90.0], np.float32), "smpl_loss": 1.0}, fh, protocol=4)
+    return Spec(render_argv(d / "long.pkl", d / "long.bvh"), codes=(0,), writes=("long.bvh",))
+
 @case("control", "missing_music_is_one_line")
 def _(w, d):
     return Spec(dance_argv(w, d, "--music", d / "nope.wav"), codes=(1,), names=("nope.wav",))
@@ -596,19 +616,21 @@ def _(w, d):
 
 for _v in ("inf", "nan", "-inf"):
     @case("garbage", f"dance_guidance_{_v}")
-    def _(w, d, v=_v): return Spec(dance_argv(w, d, "--guidance", v), codes=(1, 2), names=("guidance",))
+    def _(w, d, v=_v): return Spec(dance_argv(w, d, f"--guidance={v}"), codes=(1, 2), names=("guidance",))
 
 @case("garbage", "dance_eta_nan")
-def _(w, d): return Spec(dance_argv(w, d, "--eta", "nan"), codes=(1, 2), names=("eta",))
+def _(w, d):
+    return Spec(dance_argv(w, d, "--eta=nan"), codes=(1, 2), names=("eta",),
+                check=lambda r: ["dance has no --eta option"] if "unrecognized arguments" in r.err else [])
 
 @case("garbage", "dance_seconds_inf")
-def _(w, d): return Spec(dance_argv(w, d, "--seconds", "inf"), codes=(1, 2), names=("seconds",))
+def _(w, d): return Spec(dance_argv(w, d, "--seconds=inf"), codes=(1, 2), names=("seconds",))
 
 @case("garbage", "dance_seconds_nan")
 def _(w, d): return Spec(dance_argv(w, d, "--seconds", "nan"), codes=(1, 2), names=("seconds",))
 
 @case("garbage", "dance_seam_blend_negative")
-def _(w, d): return Spec(dance_argv(w, d, "--seam-blend", "-5"), codes=(1, 2), names=("seam",))
+def _(w, d): return Spec(dance_argv(w, d, "--seam-blend=-5"), codes=(1, 2), names=("seam",))
 
 @case("garbage", "dance_seed_motion_nan")
 def _(w, d):
@@ -652,7 +674,7 @@ for _opt, _v in (("--seconds", "inf"), ("--fps", "nan"), ("--freeze-pose-mm", "i
                  ("--freeze-smooth", "-inf"), ("--norm-eps", "nan"), ("--n-frames", "-5"), ("--chunk", "0")):
     @case("garbage", f"evaluate_{_opt.lstrip('-').replace('-', '_')}_{_v.lstrip('-')}")
     def _(w, d, opt=_opt, v=_v):
-        return Spec(eval_argv(w, d, opt, v), codes=(1, 2), names=(opt, opt.lstrip("-"), opt.lstrip("-").replace("-", "_")))
+        return Spec(eval_argv(w, d, f"{opt}={v}"), codes=(1, 2), names=(opt, opt.lstrip("-"), opt.lstrip("-").replace("-", "_")))
 
 @case("garbage", "train_resume_on_other_dataset")
 def _(w, d):
@@ -671,7 +693,7 @@ def _(w, d):
                 codes=(1, 2), names=("tempo", "spread"))
 
 @case("garbage", "render_fps_inf")
-def _(w, d): return Spec(render_argv(w.dance_npz, d / "x.gif", "--fps", "inf"), codes=(1, 2), names=("fps",))
+def _(w, d): return Spec(render_argv(w.dance_npz, d / "x.gif", "--fps=inf"), codes=(1, 2), names=("fps",))
 
 
 # ================================================================ class 3: unbounded resources (child processes)
@@ -769,7 +791,7 @@ def _(w, d):
 # ================================================================ class 4: internal errors / unclear messages
 
 @case("messages", "dance_guidance_1e400")
-def _(w, d): return Spec(dance_argv(w, d, "--guidance", "1e400"), codes=(1, 2), names=("guidance",))
+def _(w, d): return Spec(dance_argv(w, d, "--guidance=1e400"), codes=(1, 2), names=("guidance",))
 
 LONG = 250                       # a file name of 250 characters (the usual limit is 255)
 
