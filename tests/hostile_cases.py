@@ -736,6 +736,20 @@ def _(w, d):
     for f in sorted(w.pred.iterdir()): (d / "music" / f"{f.stem}.npy").write_bytes(npy_header((2**40 // 438 + 1, 438)))
     return Spec(eval_argv(w, d, "--music", d / "music"), names=(".npy",))
 
+@case("resources", "train_feature_cache_npy_declares_huge", child=True)
+def _(w, d):
+    "Poisoned music-feature cache entries: each must be ignored (recomputed) or refused, never loaded."
+    try:
+        from longdancediff.music import _key, FEATURE_SETS
+        cache = d / "cache" / "features"; cache.mkdir(parents=True)
+        for wav in sorted((w.toy / "all_musics").glob("*.wav")):
+            (cache / f"toy-{_key(wav, None, 'toy')}.npy").write_bytes(npy_header((2**40 // FEATURE_SETS["toy"] + 1, FEATURE_SETS["toy"])))
+    except (ImportError, TypeError) as e: return Spec(skip=f"the feature cache's naming changed ({e})")
+    def check(r):
+        return ["left a run directory although it failed"] if r.code != 0 and (d / "run").exists() else []
+    return Spec(train_argv(w.toy, d / "run", "--steps", 1), codes=(0, 1), names=(".npy", "cache"), writes=("cache", "run"),
+                env={"LDD_CACHE": str(d / "cache")}, check=check)
+
 @case("resources", "render_npz_declares_huge", child=True)
 def _(w, d):
     write_npz_members(d / "big.npz", {"joints": npy_header(HUGE_DANCE), "poses": npy_header(HUGE_DANCE),
