@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/cli.html.md"""
 
 # %% ../nbs/12_cli.ipynb #79166397
 from __future__ import annotations
-import argparse, errno, importlib, inspect, json, math, os, pickle, re, sys, traceback
+import argparse, errno, importlib, json, math, os, pickle, re, sys, traceback, warnings
 from pathlib import Path
 
 # %% auto #0
@@ -247,14 +247,20 @@ def write_dances(dances: list, outputs: list[dict[str, Path]], music: str | None
     with atomic_paths(every, overwrite=overwrite, hint="use --overwrite to replace it") as tmp:
         for dance, paths in zip(dances, outputs):
             for fmt, path in paths.items():
-                if fmt in ("npz", "pkl"):
-                    dance.save(tmp[Path(path)])
-                elif fmt in ("mp4", "gif"):
-                    viz = need("viz", f"writing {fmt} video")
-                    viz.animate(dance, music=music if fmt == "mp4" else None, out=tmp[Path(path)], progress=progress)  # a GIF has no sound
-                elif fmt == "bvh":
-                    need("viz", "writing BVH").to_bvh(dance, tmp[Path(path)])
+                try: _write_format(dance, fmt, tmp[Path(path)], music, progress)
+                except (ValueError, OSError) as e:        # name the file the user asked for, not its temporary name
+                    msg = str(e).replace(str(tmp[Path(path)]), str(path)).replace(tmp[Path(path)].name, Path(path).name)
+                    if msg == str(e): raise
+                    raise (ValueError if isinstance(e, ValueError) else OSError)(msg) from e
     return every
+
+def _write_format(dance, fmt: str, path: Path, music: str | None, progress: bool):
+    "Write one dance in one format (`npz`, `pkl`, `mp4`, `gif`, `bvh`) to `path`."
+    if fmt in ("npz", "pkl"): dance.save(path)
+    elif fmt in ("mp4", "gif"):
+        viz = need("viz", f"writing {fmt} video")
+        viz.animate(dance, music=music if fmt == "mp4" else None, out=path, progress=progress)  # a GIF has no sound
+    elif fmt == "bvh": need("viz", "writing BVH").to_bvh(dance, path)
 
 def write_dance(dance, paths: dict[str, Path], music: str | None = None, overwrite: bool = True) -> list[Path]:
     "Write one `Dance` to every path in `paths` (format -> path), all or none; returns the paths written."
@@ -646,7 +652,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command is None:
             parser.print_help(sys.stderr); return 2
         where, command = f"{PROG} {args.command}", args.command
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():        # a warning is one line that says which command speaks, like an error
+            if not debug:
+                warnings.showwarning = lambda msg, cat, *a, **k: print(f"{where}: warning: {_one_line(msg)}", file=sys.stderr)
+            return int(args.func(args) or 0)
     except CLIError as e:
         if debug: traceback.print_exc()
         print(f"{e.where or where}: error: {_one_line(e)}", file=sys.stderr); return e.code

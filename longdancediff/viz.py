@@ -538,13 +538,17 @@ def _write(stage: _Stage, out: Path, music_path: Path | None, music_offset: floa
             imgs[0].save(tmp, save_all=True, append_images=imgs[1:], duration=int(round(1000 / stage.fps)), loop=0)
         else:
             import imageio_ffmpeg
-            w = imageio_ffmpeg.write_frames(str(tmp), stage.size, pix_fmt_in="rgba", fps=stage.fps, quality=quality,
-                                            macro_block_size=16, ffmpeg_log_level="error",
-                                            output_params=["-movflags", "+faststart"] if suffix in (".mp4", ".mov") else None)
-            w.send(None)
             try:
-                for k in bar: w.send(stage.draw(k))
-            finally: w.close()
+                w = imageio_ffmpeg.write_frames(str(tmp), stage.size, pix_fmt_in="rgba", fps=stage.fps, quality=quality,
+                                                macro_block_size=16, ffmpeg_log_level="error",
+                                                output_params=["-movflags", "+faststart"] if suffix in (".mp4", ".mov") else None)
+                w.send(None)
+                try:
+                    for k in bar: w.send(stage.draw(k))
+                finally: w.close()
+            except (ValueError, TypeError, KeyboardInterrupt): raise
+            except Exception as e:        # a missing or broken ffmpeg program: say which, in one line
+                raise OSError(f"{out}: the video encoder ({_ffmpeg()}) failed: {type(e).__name__}: {' '.join(str(e).split())[:200]}") from e
             if music_path is not None:
                 tmp2 = temp_path(out)                      # ffmpeg cannot mux in place: a second temporary, same directory
                 try: _mux(tmp, music_path, tmp2, music_offset); os.replace(tmp2, tmp)

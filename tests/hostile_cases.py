@@ -833,7 +833,7 @@ def _(w, d):
 @case("messages", "skeleton_300_char_name")
 def _(w, d):
     name = "s" * 296 + ".png"
-    return Spec(["skeleton", "--out", str(d / name), "--quiet"], names=(name[:60],))
+    return Spec(["skeleton", "--out", str(d / name), "--quiet"], names=(name[:30],), must=("300 bytes",))
 
 @case("messages", "checkpoint_weights_do_not_fit")
 def _(w, d):
@@ -858,9 +858,21 @@ def _(w, d):
 
 @case("messages", "train_torn_log")
 def _(w, d):
+    "A torn last line is what a kill during a log write leaves: it is dropped, with a warning naming the file."
     run = copy_run(w, d)
     with open(run / "log.jsonl", "a") as fh: fh.write('{"step": 3, "loss": 0.')
-    return Spec(train_argv(w.toy, run, "--steps", 3, "--resume"), names=("log.jsonl",))
+    def check(r):
+        ok = "warning:" in r.err and "log.jsonl" in r.err and "incomplete last line" in r.err and "Warning" not in r.err
+        return [] if ok else [f"no one-line warning about the torn line of log.jsonl: {r.err[-300:]!r}"]
+    return Spec(train_argv(w.toy, run, "--steps", 3, "--resume"), codes=(0,), writes=("run/",), check=check)
+
+@case("messages", "train_garbage_in_log")
+def _(w, d):
+    "Garbage before the last line is not a torn write: the run is refused, naming the file and the line."
+    run = copy_run(w, d)
+    lines = (run / "log.jsonl").read_text().splitlines(keepends=True)
+    (run / "log.jsonl").write_text("".join(["not json\n"] + lines))
+    return Spec(train_argv(w.toy, run, "--steps", 3, "--resume"), names=("log.jsonl",), must=("line 1",))
 
 @case("messages", "train_config_json_garbage")
 def _(w, d):
