@@ -16,7 +16,7 @@ import torch
 from .skeleton import N_JOINTS, forward_kinematics, rest_joints
 from .data import Normalizer, encode_motion, decode_motion, music_span, load_aist_motion
 from .music import music_features, music_window
-from .diffusion import NoiseSchedule, sample_loop
+from .diffusion import NoiseSchedule, sample_loop, q_sample
 from .model import MAX_GUIDANCE
 from .files import as_float_tensor, atomic_path, check_number, load_array
 
@@ -233,11 +233,18 @@ def _noise(gens: list[torch.Generator], shape: tuple, device) -> torch.Tensor:
 @torch.no_grad()
 def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[torch.Generator], sched: NoiseSchedule,
                   sampler: str = "ddim", steps: int | None = None, guidance: float | None = None,
-                  eta: float = 0.0) -> torch.Tensor:
-    "Clean future `(B, future_len, motion_dim)` (normalized) for `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`."
+                  eta: float = 0.0, known: tuple | None = None) -> torch.Tensor:
+    """Clean future `(B, future_len, motion_dim)` (normalized) for `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`.
+    `known` = `(target, weight, noise)` pulls the sample towards the clean `target` `(B, future_len, motion_dim)` by `weight`
+    (same shape, in [0, 1]; 1 holds it there), noised to each step's level with `noise(shape)` (inpainting: editing a dance)."""
     c = model.config
     if sampler == "ddim" and steps is None: steps = c.sample_steps
-    return sample_loop(lambda x, t: model.guided(music, past, x, t, guidance), sched, (len(past), c.future_len, c.motion_dim),
+    def denoise(x, t):
+        if known is None: return model.guided(music, past, x, t, guidance)
+        target, w, draw = known
+        x = torch.lerp(x, q_sample(sched, target, t, noise=draw(target.shape))[0], w)
+        return torch.lerp(model.guided(music, past, x, t, guidance), target, w)
+    return sample_loop(denoise, sched, (len(past), c.future_len, c.motion_dim),
                        sampler=sampler, steps=steps, eta=eta, device=past.device, noise=lambda shape: _noise(gens, shape[1:], past.device))
 
 # %% ../nbs/09_sampling.ipynb #410098cb
@@ -284,7 +291,7 @@ class DanceSampler:
     def __init__(self, model, motion_norm: Normalizer, music_norm: Normalizer | None, music: list[np.ndarray],
                  n_frames: list[int], seeds: list[int], seed_motions: list[Dance], keep_seed: bool = False,
                  sampler: str | None = None, steps: int | None = None, guidance: float | None = None, eta: float = 0.0,
-                 music_paths: list[str | None] | None = None, seam_blend: int | None = None):
+                 music_paths: list[str | None] | None = None, seam_blend: int | None = None, constraints: list | None = None):
         c = self.config = model.config
         B = len(music)
         if not (B == len(n_frames) == len(seeds) == len(seed_motions)):
@@ -299,6 +306,14 @@ class DanceSampler:
         self.music = [prepare_music(m, music_norm) for m in music]
         self.music_paths = music_paths or [None] * B
         self.gens = [torch.Generator().manual_seed(s) for s in self.seeds]
+        self.constraints = list(constraints) if constraints is not None else [None] * B     # given parts, or None
+        if len(self.constraints) != B: raise ValueError(f"constraints: {len(self.constraints)} for a batch of {B} dances")
+        for k, n in zip(self.constraints, self.n_frames):
+            if k is None: continue
+            if not callable(getattr(k, "chunk", None)): raise TypeError(f"constraints: expected an object with chunk(start, length), got {type(k).__name__}")
+            if getattr(k, "n_frames", n) != n or abs(getattr(k, "fps", c.fps) - c.fps) > 1e-6:
+                raise ValueError(f"constraints are for {k.n_frames} frames at {k.fps:g} fps; this dance has {n} frames at {c.fps:g} fps")
+        self.known_gens = [torch.Generator().manual_seed((s + 0x5EED) % 2**63) for s in self.seeds]  # noise of the given parts
         self.starts = chunk_starts(max(self.n_frames), c.past_len, c.future_len, keep_seed)
         self.next = 0
         N = max(self.n_frames)
@@ -325,9 +340,11 @@ class DanceSampler:
         if self.done: raise RuntimeError("all chunks are generated")
         c, s = self.config, int(self.starts[self.next])
         music = torch.from_numpy(np.stack([chunk_music(m, s, c) for m in self.music])).to(self.device)
-        try: x = denoise_chunk(self.model, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance, self.eta)
+        known = self.known(s)
+        try: x = denoise_chunk(self.model, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance, self.eta, known)
         except FloatingPointError: x = None
         if x is not None: x = blend_seam(x, self.past, self.seam_blend)
+        if x is not None and known is not None: x = torch.lerp(x, known[0], known[1])   # the given parts exactly, seam blend or not
         if x is None or not torch.isfinite(x).all():
             raise FloatingPointError(f"generation produced NaN or inf at chunk {self.next} (frames {s} to {s + c.future_len - 1}); "
                                      "nothing was returned or written")
@@ -338,6 +355,17 @@ class DanceSampler:
         self.past = torch.cat([self.past[:, c.future_len:], x], 1)      # slide: the new chunk becomes the newest past
         self.next += 1
         return s
+
+    def known(self, s: int) -> tuple | None:
+        "The `(target, weight, noise)` of the given parts of the chunk starting at frame `s`, normalized; None if nothing is given there."
+        c, D = self.config, self.config.motion_dim
+        if all(k is None for k in self.constraints): return None
+        zero = np.zeros((c.future_len, D), np.float32)
+        parts = [k.chunk(s, c.future_len) if k is not None else (zero, zero) for k in self.constraints]
+        w = torch.from_numpy(np.stack([w for _, w in parts])).to(self.device)
+        if not (w > 0).any(): return None
+        target = torch.from_numpy(np.stack([self.motion_norm.normalize(t).astype(np.float32) for t, _ in parts])).to(self.device)
+        return torch.where(w > 0, target, 0.0), w, lambda shape: _noise(self.known_gens, shape[1:], self.device)
 
     def run(self, progress: bool = False) -> list[Dance]:
         "Generate all remaining chunks (with a progress bar if asked) and return the dances."
@@ -391,18 +419,21 @@ def _load_music(m, config, cache_dir=None, seconds: float | None = None) -> tupl
 # %% ../nbs/09_sampling.ipynb #dccef37a
 def generate(model: DanceModel, music, seconds: float | list | None = None, seed_motion=None, steps: int | None = None,
              sampler: str | None = None, guidance: float | None = None, seed: int | list = 0, keep_seed: bool = False,
-             eta: float = 0.0, cache_dir=None, progress: bool = False, seam_blend: int | None = None) -> Dance | list[Dance]:
+             eta: float = 0.0, cache_dir=None, progress: bool = False, seam_blend: int | None = None,
+             constraints=None) -> Dance | list[Dance]:
     """A dance for `music` (a file, or features `(N, music_dim)`), `seconds` long (default: the whole music).
     `seed_motion`: None (neutral idle), a `Dance` or a dance file. `sampler`/`steps`/`guidance`/`seam_blend` default to the
     model's config. Lists for `music`, `seed`, `seconds` or `seed_motion` make a batch and return a list of dances.
-    `cache_dir`: where music features of files are cached (see `music_features`)."""
+    `cache_dir`: where music features of files are cached (see `music_features`). `constraints`: the given parts of the
+    dance (keyframes, a body part, a root path): anything whose `chunk(start, length)` returns `(target, weight)`, each
+    `(length, motion_dim)`, in physical units and in [0, 1]; one for all dances or a list, one per dance."""
     if not isinstance(model, DanceModel):
         raise TypeError(f"generate needs a DanceModel (the denoiser with its normalizers), got {type(model).__name__}; "
                         "see load_dance_model")
     c = model.config
     sampler, steps, guidance, eta, seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend)   # before any work
-    batched = any(isinstance(x, (list, tuple)) for x in (music, seed, seconds, seed_motion))
-    B = max(len(x) if isinstance(x, (list, tuple)) else 1 for x in (music, seed, seconds, seed_motion))
+    batched = any(isinstance(x, (list, tuple)) for x in (music, seed, seconds, seed_motion, constraints))
+    B = max(len(x) if isinstance(x, (list, tuple)) else 1 for x in (music, seed, seconds, seed_motion, constraints))
     secs = [None if s is None else check_number("seconds", s, 0, MAX_DANCE_FRAMES / c.fps, lo_open=True)
             for s in _as_list(seconds, B, "seconds")]
     rand = [check_number("seed", s, 0, 2**63 - 1, integer=True) for s in _as_list(seed, B, "seed")]
@@ -421,7 +452,7 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
         n_frames.append(n)
     ds = DanceSampler(model.model, model.motion_norm, model.music_norm, feats, n_frames, rand, seeds,
                       keep_seed=keep_seed, sampler=sampler, steps=steps, guidance=guidance, eta=eta,
-                      music_paths=paths, seam_blend=seam_blend).run(progress)
+                      music_paths=paths, seam_blend=seam_blend, constraints=_as_list(constraints, B, "constraints")).run(progress)
     return ds if batched else ds[0]
 
 # %% ../nbs/09_sampling.ipynb #399115ef
