@@ -208,11 +208,27 @@ def _add_dance(p):
                    help="how many dances (different seeds) to make in one batched pass")
     p.add_argument("--seed-motion", help="dance file (.npz or AIST++ .pkl) whose last 2 s start the dance; default: a neutral idle")
     p.add_argument("--keep-seed", action="store_true", help="the seed motion is the first 2 s of the dance (default: it comes before the music)")
+    e = p.add_argument_group("editing", "give part of the dance and let the model dance the rest (needs --seconds)")
+    e.add_argument("--keyframes", metavar="FILE", help="dance file whose poses at the --at times are keyframes (or that holds one frame per time)")
+    e.add_argument("--at", type=_times, metavar="T1,T2,...", help="keyframe times in seconds")
+    e.add_argument("--key-root", choices=("height", "all", "none"), default="height", help="how much of the root each keyframe gives")
+    e.add_argument("--keep", metavar="PART", help="body part to take from --from: upper, lower, or comma-separated joint names")
+    e.add_argument("--from", dest="keep_from", metavar="FILE", help="dance file that gives the --keep body part (its frame i is frame i)")
+    e.add_argument("--path", metavar="FILE", help="root path to dance along: a dance file (its root) or a .npy of (M, 3) positions in metres")
+    e.add_argument("--span", type=_times, metavar="A,B", help="seconds of the dance that --keep and --path cover (default: all of it)")
+    e.add_argument("--ease", type=_number(0, 10), default=0.25, help="seconds over which the dance eases into and out of what is given")
     p.add_argument("--threads", type=_threads_arg, default="auto",
                    help="CPU threads for torch; auto: half the cores, at most 4 (small models run "
                         "fastest on few threads, especially on a busy machine)")
     _common(p, device=True, overwrite="replace existing output files (all of them are written first, then swapped in together); "
                                       "without it, any existing output stops the command before it starts")
+
+def _times(s: str) -> list[float]:
+    "An argparse type: comma-separated times in seconds, each a finite number in [0, MAX_SECONDS]."
+    conv = _number(0, MAX_SECONDS)
+    out = [conv(t.strip()) for t in s.split(",") if t.strip()]
+    if not out: raise argparse.ArgumentTypeError(f"{s!r}: expected times in seconds, such as 2,4.5")
+    return out
 
 def _dance_outputs(out: str, formats: str, n: int) -> list[dict[str, Path]]:
     "For each of `n` dances, the file to write per format."
@@ -276,9 +292,38 @@ def _checkpoint(arg) -> Path:
         raise IsADirectoryError(f"{p}: is a directory without checkpoint.pt; pass a checkpoint file (.pt) or a run directory")
     return _input_file(p, "checkpoint")
 
+def _check_edits(args) -> bool:
+    "Whether `dance` was asked to edit; usage errors (exit 2) for options that need each other."
+    pairs = (("--keyframes", args.keyframes, "--at", args.at), ("--keep", args.keep, "--from", args.keep_from))
+    for a, va, b, vb in pairs:
+        if (va is None) != (vb is None): raise CLIError(f"{a} and {b} go together: give both or neither", code=2)
+    if args.span is not None and args.keep is None and args.path is None: raise CLIError("--span applies to --keep or --path", code=2)
+    if args.span is not None and len(args.span) != 2: raise CLIError(f"--span: expected two times A,B, got {len(args.span)}", code=2)
+    editing = args.keyframes is not None or args.keep is not None or args.path is not None
+    if editing and args.seconds is None: raise CLIError("editing (--keyframes, --keep, --path) needs --seconds", code=2)
+    for name, f in (("keyframes", args.keyframes), ("--from dance", args.keep_from), ("path", args.path)):
+        if f is not None: _input_file(f, f"{name} file")
+    return editing
+
+def _constraints(args, config):
+    "The `Constraints` that `--keyframes/--at`, `--keep/--from` and `--path` ask for, for a dance of `--seconds`."
+    ed = need("editing", "editing a dance")
+    n = int(round(args.seconds * config.fps))
+    start, end = args.span if args.span is not None else (0.0, None)
+    parts = []
+    if args.keyframes: parts.append(ed.keyframes(args.keyframes, args.at, n, config.fps, root=args.key_root, ease=args.ease))
+    if args.keep: parts.append(ed.body_part(args.keep_from, args.keep, n, config.fps, start, end, ease=args.ease))
+    if args.path:
+        path = need("files", "reading a path").load_array(args.path) if Path(args.path).suffix == ".npy" else args.path
+        parts.append(ed.root_path(path, n, config.fps, start, end, ease=args.ease))
+    out = parts[0]
+    for p in parts[1:]: out = out | p
+    return out
+
 def cmd_dance(args) -> int:
     "Run `longdancediff dance`."
     outputs = _dance_outputs(args.out, args.format, args.n)          # check the whole request before any heavy work
+    editing = _check_edits(args)
     _check_outputs([p for o in outputs for p in o.values()], args.overwrite)
     if args.seed + args.n - 1 > MAX_SEED:
         raise CLIError(f"--seed {args.seed} with --n {args.n}: seeds up to {args.seed + args.n - 1} exceed {MAX_SEED}", code=2)
@@ -291,7 +336,8 @@ def cmd_dance(args) -> int:
     _threads(args.threads)
     model = sampling.load_dance_model(ckpt, device=device)
     if not quiet: print(f"{music.name}: computing music features ({model.config.feature_set} set), then dancing", file=sys.stderr)
-    dances = sampling.generate(model, music, seconds=args.seconds,
+    constraints = _constraints(args, model.config) if editing else None
+    dances = sampling.generate(model, music, seconds=args.seconds, constraints=constraints,
                                seed_motion=args.seed_motion, keep_seed=args.keep_seed, steps=args.steps, sampler=args.sampler,
                                guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend,
                                seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed, progress=not quiet)

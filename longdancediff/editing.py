@@ -169,13 +169,14 @@ def body_part(source, joints, n_frames: int, fps: float = 60.0, start: float = 0
               ease: float = EASE) -> Constraints:
     """The rotations of `joints` ('upper', 'lower' or names) given by `source` from `start` to `end` seconds (frame `i` of
     the source is frame `i` of the dance); 'lower' also gives the root translation. Eased in and out over `ease` s."""
+    ch = channels(joints, root="all" if joints == "lower" else "none")     # unknown joints are refused before any work
     d = _source(source, fps)
     a, b = _frame_range(start, end, n_frames, fps, "body part")
     if len(d) < b: raise ValueError(f"the source dance is {d.seconds:g} s long; the body part is asked for until {b / fps:g} s")
     rows = np.zeros((n_frames, MotionRep().dim), np.float32)
     rows[:b] = encode_motion(d.poses[:b], d.trans[:b], fps)
     given = np.zeros(n_frames, bool); given[a:b] = True
-    return _eased(rows, given, channels(joints, root="all" if joints == "lower" else "none"), int(round(ease * fps)), fps)
+    return _eased(rows, given, ch, int(round(ease * fps)), fps)
 
 # %% ../nbs/09a_editing.ipynb #41a8eb81
 def root_path(path, n_frames: int, fps: float = 60.0, start: float = 0.0, end: float | None = None,

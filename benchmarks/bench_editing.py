@@ -1,0 +1,96 @@
+#!/usr/bin/env python
+"""Benchmark of editing (longdancediff.editing): keyframes, a given upper body and a root path, made by a trained model.
+
+For each form and each of --seeds seeds (the source of the edit is another dance of the same model to the same music),
+over --seconds of the demo track (or --music):
+  * err: the largest difference at what is given (rotation-matrix entries for poses, metres for the root): ~1e-7 means
+    held exactly;
+  * free speed: mean speed (m/s) of what is not given (the legs for an upper-body edit, the body around the pelvis for
+    a path, every joint between keyframes) over the same in the free dance (1 = moves as much as an unedited dance);
+  * seam jerk: jerk within 3 frames of where a given span starts or ends over the jerk elsewhere (`seam_jerk`; 1 = as
+    smooth there as anywhere), beside the same for the free dance at the same frames;
+  * freezing: `freezing_rate` of the edited dance.
+A control row gives keyframes held hard (ease=0). Means with 95 % t-intervals over the seeds.
+
+    python benchmarks/bench_editing.py               # 5 seeds x 10 s, about 2 minutes on 2 cores
+    python benchmarks/bench_editing.py --seeds 3 --seconds 6
+"""
+import argparse, os, platform, time
+
+import numpy as np
+import torch
+from scipy import stats
+
+from longdancediff.cli import bundled_checkpoint, bundled_music
+from longdancediff.editing import body_part, constraint_edges, joint_indices, keyframes, root_path, seam_jerk
+from longdancediff.metrics import freezing_rate
+from longdancediff.music import music_features
+from longdancediff.sampling import generate, load_dance_model
+from longdancediff.skeleton import axis_angle_to_matrix
+
+
+def R(p): return axis_angle_to_matrix(torch.as_tensor(p)).numpy()
+
+def speed(j, fps): return float(np.linalg.norm(np.diff(j, axis=0), axis=-1).mean() * fps)
+
+def ci(xs) -> str:
+    xs = np.asarray(xs, float)
+    if len(xs) < 2: return f"{xs.mean():.3g}"
+    h = stats.t.ppf(0.975, len(xs) - 1) * xs.std(ddof=1) / np.sqrt(len(xs))
+    return f"{xs.mean():.3g} ± {h:.2g}"
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", default=None); ap.add_argument("--music", default=None)
+    ap.add_argument("--seeds", type=int, default=5); ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--threads", type=int, default=2)
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    print(f"machine: {platform.node()} | {os.cpu_count()} cores | torch {torch.__version__} | {a.threads} threads")
+    dm = load_dance_model(a.checkpoint or bundled_checkpoint()); c = dm.config; fps = c.fps
+    feats = music_features(a.music or bundled_music(), feature_set=c.feature_set, duration=a.seconds + c.music_len / fps)
+    N = int(round(a.seconds * fps)); S = a.seconds
+    tt = np.arange(N) / fps
+    times = [S * f for f in (0.25, 0.5, 0.75)]
+    ui, li = joint_indices("upper"), joint_indices("lower")
+    rows = {k: {m: [] for m in ("err", "free", "seam", "seam_free", "freeze")} for k in
+            ("keyframes", "upper body", "root path", "keyframes, ease=0 (control)")}
+    t0, n_dances = time.perf_counter(), 0
+    for s in range(a.seeds):
+        free, src = generate(dm, feats, seconds=S, seed=[100 + s, 200 + s])
+        path = np.stack([0.6 * np.sin(2 * np.pi * tt / S), np.full(N, free.trans[0, 1]), 0.3 * np.sin(4 * np.pi * tt / S)], 1)
+        edits = {"keyframes": keyframes(src, times, N), "upper body": body_part(src, "upper", N, start=0.1 * S, end=0.9 * S),
+                 "root path": root_path(path, N), "keyframes, ease=0 (control)": keyframes(src, times, N, ease=0)}
+        out = dict(zip(edits, generate(dm, feats, seconds=S, seed=100 + s, constraints=list(edits.values()))))
+        n_dances += 2 + len(edits)
+        for k, d in out.items():
+            r = rows[k]
+            if k.startswith("keyframes"):
+                f = [int(round(t * fps)) for t in times]
+                r["err"].append(max(np.abs(R(d.poses[f]) - R(src.poses[f])).max(), np.abs(d.trans[f, 1] - src.trans[f, 1]).max()))
+                r["free"].append(speed(d.joints, fps) / speed(free.joints, fps))
+            elif k == "upper body":
+                g = slice(int(0.1 * N), int(0.9 * N))
+                r["err"].append(np.abs(R(d.poses[g][:, ui]) - R(src.poses[g][:, ui])).max())
+                r["free"].append(speed(d.joints[g][:, li], fps) / speed(free.joints[g][:, li], fps))
+            else:
+                r["err"].append(np.abs(d.trans - path).max())
+                r["free"].append(speed(d.joints - d.joints[:, :1], fps) / speed(free.joints - free.joints[:, :1], fps))
+            e = constraint_edges(edits[k])
+            r["seam"].append(seam_jerk(d.joints, e)); r["seam_free"].append(seam_jerk(free.joints, e))
+            r["freeze"].append(freezing_rate(d.joints))
+    wall = time.perf_counter() - t0
+    print(f"\n{a.seeds} seeds x {S:g} s of {os.path.basename(str(a.music or bundled_music()))}; means with 95 % intervals\n")
+    print(f"{'form':30s} {'err at given':>14s} {'free speed':>14s} {'seam jerk':>14s} {'free dance there':>17s} {'freezing':>12s}")
+    for k, r in rows.items():
+        print(f"{k:30s} {np.max(r['err']):14.1e} {ci(r['free']):>14s} {ci(r['seam']):>14s} {ci(r['seam_free']):>17s} "
+              f"{ci(np.array(r['freeze']) * 100) + ' %':>12s}")
+    print(f"\n{n_dances} dances of {S:g} s in {wall:.0f} s ({n_dances * S / wall:.2f} s of dance per second)")
+    keep = {k: r for k, r in rows.items() if "control" not in k}
+    seams = ", ".join(f"{k} {np.mean(r['seam']):.2f}" for k, r in keep.items())
+    hard = np.mean(rows["keyframes, ease=0 (control)"]["seam"])
+    print(f"summary: given parts held to {max(max(r['err']) for r in keep.values()):.1e}; seam jerk {seams} "
+          f"(hard keyframes {hard:.2f}); freezing {max(max(r['freeze']) for r in keep.values()):.0%}")
+
+if __name__ == "__main__":
+    main()
