@@ -24,7 +24,7 @@ def demo():
     N = SECONDS * int(c.fps)
     free, source = generate(dm, feats, seconds=SECONDS, seed=[1, 2])
     t = np.arange(N) / c.fps
-    path = np.stack([0.5 * np.sin(2 * np.pi * t / SECONDS), np.full(N, free.trans[0, 1]), 0.25 * np.sin(4 * np.pi * t / SECONDS)], 1)
+    path = np.stack([0.25 * np.sin(2 * np.pi * t / SECONDS), np.full(N, free.trans[0, 1]), 0.12 * np.sin(4 * np.pi * t / SECONDS)], 1)
     edits = dict(keyframes=keyframes(source, [1.5, 3.0, 4.75], N), upper=body_part(source, "upper", N, start=1.0, end=5.0),
                  path=root_path(path, N))
     out = dict(zip(edits, generate(dm, feats, seconds=SECONDS, seed=1, constraints=list(edits.values()))))
@@ -55,8 +55,9 @@ def test_given_body_part_is_held_and_the_rest_moves(demo):
 def test_root_follows_the_path(demo):
     d = demo["out"]["path"]
     assert np.abs(d.trans - demo["path"]).max() < TOL
-    body = np.linalg.norm(np.diff(d.joints - d.joints[:, :1], axis=0), axis=-1).mean() * demo["fps"]
-    assert body > 0.1 and freezing_rate(d.joints) == 0.0
+    rel = np.linalg.norm(np.diff(d.joints - d.joints[:, :1], axis=0), axis=-1).mean(-1) * demo["fps"]   # (T-1,) m/s
+    assert rel.mean() > 0.1 and freezing_rate(d.joints) == 0.0
+    assert rel.max() < 5.0, f"the body jumps ({rel.max():.1f} m/s around the pelvis)"      # no glitch on a path the model knows
 
 
 @pytest.mark.parametrize("name", ["keyframes", "upper", "path"])
