@@ -12,7 +12,7 @@ from pathlib import Path
 # %% auto #0
 __all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'MAX_SECONDS', 'MAX_DANCES', 'MAX_SAMPLE_STEPS',
            'MAX_TRAIN_STEPS', 'MAX_GUIDANCE', 'MAX_SEED', 'MAX_THREADS', 'MAX_FPS', 'MAX_FRAMES', 'MAX_TOY_DANCES',
-           'MAX_TOY_SECONDS', 'MAX_CONFIG_BYTES', 'NAME_MAX', 'DANCE_FORMATS', 'COMMANDS', 'EPILOG', 'CLIError', 'need',
+           'MAX_TOY_SECONDS', 'NAME_MAX', 'DANCE_FORMATS', 'COMMANDS', 'EPILOG', 'CLIError', 'need',
            'bundled_checkpoint', 'bundled_music', 'write_dances', 'write_dance', 'cmd_dance', 'cmd_train',
            'cmd_evaluate', 'cmd_toy', 'cmd_render', 'cmd_skeleton', 'build_parser', 'main']
 
@@ -84,7 +84,6 @@ MAX_FPS = 1000.0              # render --fps, evaluate --fps: AIST++ is 60 fps, 
 MAX_FRAMES = int(MAX_SECONDS * MAX_FPS)   # options counted in frames (--seam-blend, evaluate --n-frames, --chunk)
 MAX_TOY_DANCES = 10_000       # make-toy-data --n: the toy set has 40 by default
 MAX_TOY_SECONDS = 600.0       # make-toy-data --seconds: real AIST++ sequences are at most a few minutes
-MAX_CONFIG_BYTES = 1 << 20    # train --config: a Config is a few hundred bytes of JSON
 NAME_MAX = 255                # bytes in one file name on the usual file systems (ext4, APFS, NTFS)
 
 def _number(lo=None, hi=None, *, integer: bool = False, lo_open: bool = False, hi_open: bool = False):
@@ -389,9 +388,7 @@ def _config(model, args, overrides: dict):
     "The run's `Config`: from `--config` or `--preset`, with the `--set` overrides (a bad override is a command-line error)."
     if args.config:
         path = _input_file(args.config, "config file")
-        size = path.stat().st_size
-        if size > MAX_CONFIG_BYTES: raise ValueError(f"{path}: {size} bytes is too large for a Config JSON (at most {MAX_CONFIG_BYTES})")
-        try: config = model.Config.from_json(path.read_text())
+        try: config = model.Config.from_json(path)                # bounded, UTF-8 and JSON checked there
         except (ValueError, TypeError, KeyError, RecursionError) as e:
             raise ValueError(f"{path}: not a valid Config JSON ({_one_line(e)})") from None
         base = lambda **kw: config.replace(**kw) if kw else config

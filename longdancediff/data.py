@@ -21,7 +21,7 @@ from tqdm.auto import tqdm
 from .skeleton import (N_JOINTS, FOOT_JOINTS, axis_angle_to_rot6d, rot6d_to_axis_angle,
                                     matrix_to_axis_angle, forward_kinematics, foot_contacts,
                                     rest_joints)
-from .files import atomic_path, check_number, load_array
+from .files import atomic_path, check_number, load_array, read_text
 from .music import (FPS, GENRES as MUSIC_GENRES, _seed, music_features, music_window, synth_music,
                                  write_wav, n_frames, _check_set)
 
@@ -30,9 +30,9 @@ __all__ = ['MAX_NORMALIZER_BYTES', 'MAX_PICKLE_BYTES', 'AIST_FPS', 'AIST_GENRES'
            'MOVES', 'TOY_VERSION', 'MAX_TOY_DANCES', 'MAX_TOY_SECONDS', 'TOY_TEMPO_SPREAD', 'TOY_SECTION_BARS',
            'TOY_TEMPO_JUMP', 'TOY_MARKER', 'MUSIC_ALIGNS', 'MAX_WINDOW_FRAMES', 'MotionRep', 'encode_motion',
            'decode_motion', 'Normalizer', 'UnsafePickleError', 'safe_pickle_load', 'AISTMotion', 'load_aist_motion',
-           'music_bpm', 'parse_sequence_name', 'AISTSequence', 'AISTPP', 'Beat', 'Move', 'choreograph', 'solve_body',
-           'ToyDance', 'frame_loudness', 'toy_dance', 'kinematic_beats', 'dance_checks', 'make_toy_dataset',
-           'toy_data_dir', 'music_span', 'jitter_times', 'retime', 'DanceWindows']
+           'music_bpm', 'parse_sequence_name', 'AISTSequence', 'read_names', 'AISTPP', 'Beat', 'Move', 'choreograph',
+           'solve_body', 'ToyDance', 'frame_loudness', 'toy_dance', 'kinematic_beats', 'dance_checks',
+           'make_toy_dataset', 'toy_data_dir', 'music_span', 'jitter_times', 'retime', 'DanceWindows']
 
 # %% ../nbs/02_data.ipynb #bde28f70
 @dataclass(frozen=True)
@@ -419,13 +419,9 @@ class AISTSequence:
 
 MAX_LIST_BYTES: int = 16 << 20   # a split or ignore list of AIST++ is ~40 KB (one name a line)
 
-def _read_names(path: Path) -> list[str]:
-    "Non-empty, non-comment lines of a split or ignore file."
-    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, expected a list of sequence names")
-    if path.stat().st_size > MAX_LIST_BYTES:
-        raise ValueError(f"{path}: {path.stat().st_size} bytes, over the limit of {MAX_LIST_BYTES >> 20} MB for a list of sequence names")
-    try: text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError: raise ValueError(f"{path}: not a text file of sequence names (not UTF-8)") from None
+def read_names(path: Path) -> list[str]:
+    "Non-empty, non-comment lines of a split or ignore file (at most `MAX_LIST_BYTES`)."
+    text = read_text(path, "a list of sequence names", MAX_LIST_BYTES)
     return [l.strip() for l in text.splitlines() if l.strip() and not l.lstrip().startswith("#")]
 
 _MUSIC_EXTS = (".wav", ".mp3", ".flac", ".ogg")
@@ -449,12 +445,12 @@ class AISTPP:
             if s not in AIST_SPLITS: raise ValueError(f"unknown split {s!r}; choose from {AIST_SPLITS} or 'all'")
             f = root / "splits" / f"crossmodal_{s}.txt"
             if not f.exists(): raise FileNotFoundError(f"{f}: split file missing")
-            names += [(n, f) for n in _read_names(f)]
+            names += [(n, f) for n in read_names(f)]
         if not names:
             raise ValueError(f"{f if len(splits) == 1 else root / 'splits'}: the split{'s' if len(splits) > 1 else ''} "
                              f"{', '.join(splits)} list{'' if len(splits) > 1 else 's'} no sequences")
         ign = root / "ignore_list.txt"
-        if ign.exists(): ignored = set(_read_names(ign))
+        if ign.exists(): ignored = set(read_names(ign))
         else:
             warnings.warn(f"{ign}: no ignore list; using every listed sequence"); ignored = set()
         self.music_dir = self._find_music_dir(music_dir)

@@ -13,7 +13,7 @@ import torch
 
 # %% auto #0
 __all__ = ['TMP_PREFIX', 'MAX_ARRAY_BYTES', 'MAX_NPZ_MEMBERS', 'temp_path', 'refuse_existing', 'atomic_path', 'atomic_paths',
-           'remove_stale_temps', 'check_number', 'as_float_tensor', 'load_array']
+           'remove_stale_temps', 'check_number', 'as_float_tensor', 'load_array', 'read_text']
 
 # %% ../nbs/00_files.ipynb #7b436d72
 TMP_PREFIX = ".ldd-"
@@ -203,3 +203,14 @@ def load_array(path, max_bytes: int = MAX_ARRAY_BYTES, text: bool = False):
         _check_header(fh, str(path), max_bytes, os.fstat(fh.fileno()).st_size, text)
     try: return np.load(path, allow_pickle=False)
     except Exception as e: raise ValueError(f"{path}: not a readable numpy array ({type(e).__name__}: {e})") from None
+
+# %% ../nbs/00_files.ipynb #9aec0a5e
+def read_text(path, what: str, max_bytes: int) -> str:
+    "The UTF-8 text of `path` (a `what`, for messages), refused when it is over `max_bytes` or not text."
+    path = Path(path)
+    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not {what}")
+    if not path.exists(): raise FileNotFoundError(f"{path}: no such file ({what})")
+    size = path.stat().st_size
+    if size > max_bytes: raise ValueError(f"{path}: {size} bytes, over the limit of {max_bytes} bytes for {what}")
+    try: return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e: raise ValueError(f"{path}: not {what}: not UTF-8 text ({e.reason} at byte {e.start})") from None

@@ -19,7 +19,7 @@ from scipy.signal import argrelextrema
 from scipy.spatial.distance import pdist
 from tqdm.auto import tqdm
 
-from .data import safe_pickle_load
+from .data import read_names, safe_pickle_load
 from .files import MAX_ARRAY_BYTES, atomic_paths, check_number, load_array, refuse_existing
 from .skeleton import (CONTACT_HEIGHT_TOL, FOOT_JOINTS, JOINT_NAMES, METRIC_JOINT_NAMES,
                                     N_JOINTS, forward_kinematics, rest_joints)
@@ -29,8 +29,8 @@ __all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_FPS', 'MAX_ABS_POSITI
            'KINETIC_FEATURE_NAMES', 'HL', 'SW', 'HW', 'GEO_TIME_PER_FRAME', 'GEOMETRIC_FEATURES',
            'GEOMETRIC_FEATURE_NAMES', 'NORM_EPS', 'MAX_NORM_EPS', 'MAX_FEATURE_DIM', 'MAX_ABS_FEATURE', 'BEAT_COLUMN',
            'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM', 'FREEZE_TRANS_MM', 'MAX_FREEZE_MM',
-           'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'MAX_LIST_BYTES',
-           'PAPER_TABLE1', 'BAILANDO_GT', 'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features',
+           'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'PAPER_TABLE1',
+           'BAILANDO_GT', 'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features',
            'kinetic_features_corrected', 'geometric_features', 'kinetic_features_loop', 'geometric_features_loop',
            'normalize_features', 'frechet_distance', 'fid', 'diversity', 'diversity_loop', 'motion_beats',
            'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate', 'pfc', 'foot_sliding', 'boundary_jerk',
@@ -848,15 +848,9 @@ def load_dance(path, fps: float = EVAL_FPS) -> np.ndarray:
         return as_joints(x, name)
     raise ValueError(f"{name}: unknown dance format {suf!r}; expected one of {DANCE_SUFFIXES}")
 
-MAX_LIST_BYTES = 16 << 20   # a split or ignore list names a few thousand sequences: well under a megabyte
-
 def _names_in(path: Path) -> set[str]:
-    "The non-empty lines of a text list (split or ignore list), read within MAX_LIST_BYTES."
-    size = path.stat().st_size
-    if size > MAX_LIST_BYTES: raise ValueError(f"{path}: {size} bytes, more than the limit of {MAX_LIST_BYTES} for a list of sequence names")
-    try: text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as e: raise ValueError(f"{path}: not a UTF-8 text list of sequence names ({e.reason} at byte {e.start})") from None
-    return {l.strip() for l in text.splitlines() if l.strip()}
+    "The names in a split or ignore list (the data module's reader: bounded, UTF-8, comments skipped)."
+    return set(read_names(path))
 
 def _dance_files(d: Path) -> list[Path]:
     return sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in DANCE_SUFFIXES and not f.name.startswith("."))

@@ -18,7 +18,7 @@ import torch.nn.functional as F
 from .music import FEATURE_SETS
 from .data import MotionRep, music_span
 from .diffusion import NoiseSchedule, SCHEDULES, MAX_T, sample_loop
-from .files import atomic_path, check_number, as_float_tensor
+from .files import atomic_path, check_number, as_float_tensor, read_text
 from .gtm import GTM, TRAJ_DIM, root_trajectory
 
 # %% auto #0
@@ -135,12 +135,8 @@ class Config:
             try: return cls.from_dict(json.loads(s))
             except json.JSONDecodeError as e: raise ValueError(f"config text: not valid JSON ({e})") from None
         p = Path(s)
-        if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a config file")
-        if not p.is_file(): raise FileNotFoundError(f"{p}: no config file here")
-        if p.stat().st_size > MAX_CONFIG_BYTES:
-            raise ValueError(f"{p}: {p.stat().st_size} bytes is too large for a config (at most {MAX_CONFIG_BYTES})")
-        try: d = json.loads(p.read_bytes())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e: raise ValueError(f"{p}: not valid JSON ({e})") from None
+        try: d = json.loads(read_text(p, "a config file", MAX_CONFIG_BYTES))
+        except json.JSONDecodeError as e: raise ValueError(f"{p}: not valid JSON ({e})") from None
         if not isinstance(d, dict): raise ValueError(f"{p}: a config file holds a JSON object, got {type(d).__name__}")
         try: return cls.from_dict(d)
         except ValueError as e: raise ValueError(f"{p}: {e}") from None

@@ -21,7 +21,7 @@ from .diffusion import NoiseSchedule, q_sample
 from .data import DanceWindows, Normalizer
 from .losses import motion_losses
 from .mi import MILoss
-from .files import atomic_path, remove_stale_temps, check_number
+from .files import atomic_path, remove_stale_temps, check_number, read_text
 
 # %% auto #0
 __all__ = ['CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'MAX_CHECKPOINT_BYTES', 'MAX_CHECKPOINT_MEMBERS',
@@ -347,12 +347,7 @@ MAX_LOG_BYTES = 256 << 20     # 200k steps logged at every step, ~500 bytes a li
 
 def _log_lines(p: Path) -> list[tuple[int, str, dict]]:
     "`(line number, text, row)` of every line of the log `p`, checked; a torn last line is dropped with a warning."
-    if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a training log")
-    if not p.is_file(): raise FileNotFoundError(f"{p}: no training log")
-    size = p.stat().st_size
-    if size > MAX_LOG_BYTES: raise ValueError(f"{p}: {size} bytes, over the limit of {MAX_LOG_BYTES} for a training log")
-    try: text = p.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as e: raise ValueError(f"{p}: not a text log (byte {e.start} is not UTF-8)") from None
+    text = read_text(p, "a training log", MAX_LOG_BYTES)
     lines = text.split("\n")
     out, last = [], 0
     for i, line in enumerate(lines, 1):

@@ -22,7 +22,7 @@ from matplotlib.colors import to_rgb, to_rgba_array
 
 from .skeleton import (JOINT_NAMES, SMPL_PARENTS, SMPL_OFFSETS, N_JOINTS, SKELETON_BONES,
                                     forward_kinematics, axis_angle_to_matrix, matrix_to_axis_angle, SMPLBody)
-from .files import atomic_path, check_number, load_array, refuse_existing, temp_path
+from .files import atomic_path, check_number, load_array, read_text, refuse_existing, temp_path
 
 # %% auto #0
 __all__ = ['MAX_FPS', 'MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES',
@@ -869,12 +869,7 @@ def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> dict:
     checked before anything is allocated; a malformed file is a ValueError naming the file and the line."""
     path = Path(path)
     scale = check_number("scale", scale, 0, 1e6, lo_open=True)
-    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a BVH file")
-    if not path.exists(): raise FileNotFoundError(f"{path}: no such BVH file")
-    size = path.stat().st_size
-    if size > MAX_BVH_BYTES: raise ValueError(f"{path}: {size / 2**20:.0f} MiB, over the limit of {MAX_BVH_BYTES >> 20} MiB for a BVH file")
-    try: text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as e: raise ValueError(f"{path}: not a BVH file (not text: {e.reason} at byte {e.start})") from None
+    text = read_text(path, "a BVH file", MAX_BVH_BYTES)
     lines = text.splitlines()
     m = next((i for i, l in enumerate(lines) if l.split()[:1] == ["MOTION"]), None)
     tok = [(t, i + 1) for i, l in enumerate(lines[:len(lines) if m is None else m]) for t in l.split()]

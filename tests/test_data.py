@@ -620,7 +620,7 @@ def test_dataset_paths_name_what_is_wrong(toy, tmp_path):
     with pytest.raises(ValueError, match="crossmodal_val.txt: the split val lists no sequences"):
         D.AISTPP(root, "val")
     (root / "splits" / "crossmodal_test.txt").write_bytes(b"\xff\xfe\x00binary")
-    with pytest.raises(ValueError, match="crossmodal_test.txt: not a text file"):
+    with pytest.raises(ValueError, match="crossmodal_test.txt: not a list of sequence names: not UTF-8"):
         D.AISTPP(root, "test")
     (root / "splits" / "crossmodal_test.txt").unlink(); (root / "splits" / "crossmodal_test.txt").mkdir()
     with pytest.raises(IsADirectoryError, match="crossmodal_test.txt: is a directory"):

@@ -646,7 +646,7 @@ def test_list_dances_and_music_refuse_bad_paths(tmp_path):
     ds = tmp_path / "aist"; (ds / "motions").mkdir(parents=True); (ds / "splits").mkdir()
     np.save(ds / "motions" / "a.npy", np.zeros((100, 24, 3)))
     (ds / "splits" / "crossmodal_test.txt").write_bytes(b"\xff\xfe\x00binary")
-    with pytest.raises(ValueError, match="not a UTF-8 text list"):
+    with pytest.raises(ValueError, match="not a list of sequence names: not UTF-8"):
         M.list_dances(ds)
     with pytest.raises(IsADirectoryError, match="is a directory"):
         M.load_music(tmp_path / "empty")

@@ -89,7 +89,7 @@ def test_config_overrides_and_refusals():
 
 
 def test_config_json_errors(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no config file"): Config.from_json(tmp_path / "missing.json")
+    with pytest.raises(FileNotFoundError, match="no such file"): Config.from_json(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"; bad.write_text("{not json")
     with pytest.raises(ValueError, match="bad.json"): Config.from_json(bad)
 
@@ -571,7 +571,7 @@ def test_config_from_dict_and_json_refusals(tmp_path):
     (tmp_path / "list.json").write_text("[1, 2]")
     with pytest.raises(ValueError, match="list.json: a config file holds a JSON object"): Config.from_json(tmp_path / "list.json")
     (tmp_path / "bin.json").write_bytes(b"\xff\xfe\x00")
-    with pytest.raises(ValueError, match="bin.json: not valid JSON"): Config.from_json(tmp_path / "bin.json")
+    with pytest.raises(ValueError, match="bin.json: not a config file: not UTF-8"): Config.from_json(tmp_path / "bin.json")
     (tmp_path / "nan.json").write_text(json.dumps({"preset": "toy", **{k: v for k, v in PRESETS["toy"].items()}, "lr": NAN}))
     with pytest.raises(ValueError, match="nan.json: lr must be a finite number"): Config.from_json(tmp_path / "nan.json")
     with pytest.raises(ValueError, match="config text: not valid JSON"): Config.from_json("{nope")

@@ -498,7 +498,7 @@ def test_malformed_logs(reference, tmp_path):
         log.write_text("\n".join(lines[:2] + [bad] + lines[3:]) + "\n")
         one_line_error(ValueError, lambda: T.read_log(log), rf"log.jsonl: {re.escape(match)}")
     log.write_bytes(b'{"step": 1}\n\xff\xfe\n')
-    one_line_error(ValueError, lambda: T.read_log(log), "log.jsonl: not a text log")
+    one_line_error(ValueError, lambda: T.read_log(log), "log.jsonl: not a training log: not UTF-8")
     (tmp_path / "r" / "log.jsonl").mkdir(parents=True)
     one_line_error(IsADirectoryError, lambda: T.read_log(tmp_path / "r"), "log.jsonl: is a directory")
 

@@ -326,7 +326,7 @@ def test_bvh_errors(dance, tmp_path):
     (tmp_path / "not.bvh").write_text("hello")
     with pytest.raises(ValueError, match="not a BVH file"):
         viz.read_bvh(tmp_path / "not.bvh")
-    with pytest.raises(FileNotFoundError, match="no such BVH file"):
+    with pytest.raises(FileNotFoundError, match="none.bvh: no such file"):
         viz.read_bvh(tmp_path / "none.bvh")
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
