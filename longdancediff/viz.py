@@ -22,7 +22,7 @@ from matplotlib.colors import to_rgb, to_rgba_array
 
 from .skeleton import (JOINT_NAMES, SMPL_PARENTS, SMPL_OFFSETS, N_JOINTS, SKELETON_BONES,
                                     forward_kinematics, axis_angle_to_matrix, matrix_to_axis_angle, SMPLBody)
-from .files import atomic_path, check_number, load_array, read_text, refuse_existing, temp_path
+from .files import TMP_PREFIX, atomic_path, check_number, load_array, read_text, refuse_existing, temp_path
 
 # %% auto #0
 __all__ = ['MAX_FPS', 'MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES',
@@ -531,7 +531,8 @@ def _write(stage: _Stage, out: Path, music_path: Path | None, music_offset: floa
     suffix = out.suffix.lower()
     with atomic_path(out, overwrite=overwrite) as tmp:
         frames = range(stage.n_frames)
-        bar = tqdm(frames, desc=f"render {out.name}", unit="frame", disable=not progress, leave=False)
+        shown = "video" if out.name.startswith(TMP_PREFIX) else out.name     # a caller's temporary name means nothing to a user
+        bar = tqdm(frames, desc=f"render {shown}", unit="frame", disable=not progress, leave=False)
         if suffix == ".gif":
             from PIL import Image as PILImage
             imgs = [PILImage.fromarray(stage.draw(k)[..., :3]).quantize(colors=64, method=PILImage.Quantize.FASTOCTREE) for k in bar]
