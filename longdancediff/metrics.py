@@ -788,15 +788,6 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
 DANCE_SUFFIXES = (".npz", ".pkl", ".npy")
 AUDIO_SUFFIXES = (".wav", ".mp3", ".flac", ".ogg", ".m4a")
 
-def _safe_pickle_load(path):
-    """The data module's restricted unpickler; a refusal that is not yet a ValueError (its `UnsafePickleError` is a
-    `pickle.UnpicklingError`) becomes one, so callers see only the library's error types."""
-    try: return safe_pickle_load(path)
-    except pickle.UnpicklingError as e:
-        if isinstance(e, ValueError): raise
-        msg = str(e).removeprefix(f"{path}: ")
-        raise ValueError(f"{path}: refused: not a pickle of numpy arrays ({msg})") from None
-
 def _float_field(x, what: str, name: str) -> np.ndarray:
     "A loaded field as float64, or ValueError naming the file (a string, an object, a ragged list...)."
     try: a = _real_array(x, f"{name}: {what}")
@@ -832,7 +823,7 @@ def load_dance(path, fps: float = EVAL_FPS) -> np.ndarray:
         if "poses" in keys and "trans" in keys: return as_joints(_fk_joints(z["poses"], z["trans"], name), name)
         raise ValueError(f"{name}: .npz with keys {sorted(keys)}; expected 'joints', or 'poses' and 'trans'")
     if suf == ".pkl":
-        d = _safe_pickle_load(path)
+        d = safe_pickle_load(path)          # refusals are ValueErrors naming the file
         if not isinstance(d, dict) or "smpl_poses" not in d or "smpl_trans" not in d:
             got = sorted(d) if isinstance(d, dict) else type(d).__name__
             raise ValueError(f"{name}: expected an AIST++ motion dict with smpl_poses, smpl_trans, smpl_scaling; got {got}")

@@ -161,8 +161,7 @@ def _dance_load(cls, path: str | Path, fps: float = 60.0) -> Dance:
     fps = check_number("fps", fps, 0, MAX_DANCE_FPS, lo_open=True)
     if path.suffix == ".npz": return _dance_npz(cls, path, fps)
     if path.suffix == ".pkl":
-        try: m = load_aist_motion(path)
-        except pickle.UnpicklingError as e: raise ValueError(str(e) if str(e).startswith(str(path)) else f"{path}: {e}") from None
+        m = load_aist_motion(path)                       # its refusals are ValueErrors that name the file
         try: return cls(m.poses, m.trans, None, m.fps, None, {"source": str(path)})
         except (ValueError, TypeError) as e: raise ValueError(f"{path}: {e}") from None
     raise ValueError(f"{path}: unknown dance format {path.suffix!r}; use .npz or .pkl (AIST++)")

@@ -14,6 +14,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from probes import probe
 import pytest
 import torch
 
@@ -466,20 +467,6 @@ class _Call:
     def __reduce__(self): return (self.f, self.args) if self.state is None else (self.f, self.args, self.state)
 
 
-_PICKLE_PROBE = r"""
-import json, resource, sys, time
-from longdancediff.data import load_aist_motion
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-out = {}
-for path in sys.argv[1:]:
-    t = time.time()
-    try: load_aist_motion(path); err = None
-    except Exception as e: err = [type(e).__name__, str(e)]
-    out[path] = [time.time() - t, (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024, err]
-print(json.dumps(out))
-"""
-
-
 def test_crafted_pickles_fail_fast_with_little_memory(tmp_path):
     from numpy.lib.format import dtype_to_descr  # noqa: F401  (numpy present; the reconstruct path below is numpy's own)
     core = "numpy._core" if hasattr(np, "_core") else "numpy.core"
@@ -502,9 +489,7 @@ def test_crafted_pickles_fail_fast_with_little_memory(tmp_path):
               "strides.pkl": "refused: it declares an array of shape (125000000000,)",
               "bytes.pkl": "refused: it asks for bytes(1000000000000)", "bytearray.pkl": "refused: it asks for bytearray("}
     paths = [tmp_path / n for n in expect]
-    r = subprocess.run([sys.executable, "-c", _PICKLE_PROBE, *map(str, paths)], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    res = json.loads(r.stdout.strip().splitlines()[-1])
+    res = probe("longdancediff.data.load_aist_motion", paths)
     for p in paths:
         secs, mb, err = res[str(p)]
         assert err is not None and err[0] in ("ValueError", "UnsafePickleError"), (p.name, err)

@@ -10,6 +10,7 @@ import sys
 import warnings
 
 import numpy as np
+from probes import probe
 import pytest
 import soundfile as sf
 import librosa
@@ -489,27 +490,9 @@ def _flac_declaring(tmp_path, name, total_samples):
     return tmp_path / name
 
 
-_PROBE = r"""
-import json, resource, sys, time, warnings
-warnings.simplefilter("ignore")
-from longdancediff.music import music_features
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-out = {}
-for path in sys.argv[1:]:
-    t = time.time()
-    try: music_features(path); err = None
-    except Exception as e: err = [type(e).__name__, str(e)]
-    out[path] = [time.time() - t, (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024, err]
-print(json.dumps(out))
-"""
-
-
 def _probe(paths):
-    "Run music_features on each path in a fresh process: {path: [seconds, peak RSS growth in MB, [type, message]]}."
-    r = subprocess.run([sys.executable, "-c", _PROBE, *map(str, paths)], capture_output=True, text=True, timeout=300,
-                       env={**os.environ, "OMP_NUM_THREADS": "1"})
-    assert r.returncode == 0, r.stderr[-2000:]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    "music_features on each path in a fresh process: {path: [seconds, peak RSS growth in MB, [type, message]]}."
+    return probe("longdancediff.music.music_features", paths)
 
 
 def test_crafted_audio_headers_fail_fast_with_little_memory(tmp_path):
