@@ -22,10 +22,10 @@ from .files import atomic_path, check_number, as_float_tensor, read_text
 from .gtm import GTM, TRAJ_DIM, root_trajectory
 
 # %% auto #0
-__all__ = ['PRESETS', 'MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM', 'MAX_PARAMS',
-           'MAX_GUIDANCE', 'MAX_COUNT', 'MAX_CONFIG_BYTES', 'Config', 'check_config', 'FrameEmbedding', 'sinusoidal',
-           'TimestepEmbedding', 'SelfAttention', 'Block', 'Denoiser', 'example_inputs', 'count_parameters',
-           'forward_flops', 'measured_flops', 'sample_future']
+__all__ = ['LEGACY', 'PRESETS', 'MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM',
+           'MAX_PARAMS', 'MAX_GUIDANCE', 'MAX_COUNT', 'MAX_CONFIG_BYTES', 'EMBED_PADDINGS', 'VEL_SPACES', 'MI_FORMS',
+           'Config', 'check_config', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'SelfAttention', 'Block',
+           'Denoiser', 'example_inputs', 'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
 
 # %% ../nbs/04_model.ipynb #fef021fb
 @dataclass(frozen=True)
@@ -50,6 +50,7 @@ class Config:
     ff_dim: int = 1024
     dropout: float = 0.1
     embed_kernel: int = 3            # width of the Conv1d embeddings (odd)
+    embed_padding: str = "zeros"     # how the Conv1d embeddings pad a window's ends: "zeros" | "replicate"
     t_embed: str = "add"             # "add": timestep embedding added to every token; "token": one extra token
     # diffusion
     T: int = 1000
@@ -66,10 +67,12 @@ class Config:
     I: bool = True                   # mutual-information term
     # loss weights
     lambda_pos: float = 1.0          # m^2 of joint-position error
+    vel_space: str = "fk"            # velocity loss (eq. 10) on "fk" joint positions or on the "rep"resentation
     lambda_vel: float = 0.01         # (m/s)^2 of joint-velocity error (3600x the per-frame numbers)
     lambda_contact: float = 0.01     # (m/s)^2 of planted-foot speed
     lambda_mp: float = 1.0
     lambda_mi: float = 0.1
+    mi_form: str = "code"            # the MI term (07_mi): "code" (code-MI estimator) | "vsd" (eq. 6 as printed)
     mi_codes: int = 8                # codes of the MI heads (07_mi)
     mi_lr: float | None = None       # learning rate of the MI heads; None = max(10 lr, 1e-3) (07_mi)
     # training
@@ -108,6 +111,12 @@ class Config:
         return type(self).from_dict({**self.to_dict(), **kw})
 
     def to_dict(self) -> dict: return dataclasses.asdict(self)
+
+    @classmethod
+    def from_stored(cls, d: dict) -> "Config":
+        "A config saved by an earlier version: fields it lacks take the value that version behaved with (`LEGACY`)."
+        if not isinstance(d, dict): raise TypeError(f"config must be a dict of fields, got {type(d).__name__}")
+        return cls.from_dict({**{k: v for k, v in LEGACY.items() if k not in d}, **d})
 
     @classmethod
     def from_dict(cls, d: dict) -> "Config":
@@ -153,6 +162,9 @@ class _PresetName:
         return obj.__dict__["preset"]
 
 Config.preset = _PresetName()
+
+# What a stored config that lacks a field meant: the behaviour before the field existed
+LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code")
 
 PRESETS: dict[str, dict] = {
     "paper": {},
@@ -210,6 +222,8 @@ def _check_types(c):
             raise ValueError(f"{f.name} must be a number{' or None' if 'None' in ty else ''}, got {v!r}")
         if ty == "str" and not isinstance(v, str): raise ValueError(f"{f.name} must be a string, got {v!r}")
 
+EMBED_PADDINGS, VEL_SPACES, MI_FORMS = ("zeros", "replicate"), ("fk", "rep"), ("code", "vsd")
+
 def check_config(c):
     "Raise `ValueError` naming the first field of config `c` with a wrong type, a value out of range or an inconsistency."
     _check_types(c)
@@ -225,6 +239,8 @@ def check_config(c):
     if c.motion_dim != MotionRep(c.n_joints).dim: bad(f"motion_dim={c.motion_dim} but {c.n_joints} joints give {MotionRep(c.n_joints).dim}")
     if c.d_model % c.n_heads or c.d_model % 2: bad(f"d_model={c.d_model} must be even and divisible by n_heads={c.n_heads}")
     if c.embed_kernel % 2 == 0: bad(f"embed_kernel must be odd, got {c.embed_kernel}")
+    for k, ok in (("embed_padding", EMBED_PADDINGS), ("vel_space", VEL_SPACES), ("mi_form", MI_FORMS)):
+        if getattr(c, k) not in ok: bad(f"{k} must be one of {ok}, got {getattr(c, k)!r}")
     if c.t_embed not in ("add", "token"): bad(f"t_embed must be 'add' or 'token', got {c.t_embed!r}")
     if c.schedule not in SCHEDULES: bad(f"schedule must be one of {SCHEDULES}, got {c.schedule!r}")
     if c.sampler not in ("ddim", "ddpm"): bad(f"sampler must be 'ddim' or 'ddpm', got {c.sampler!r}")

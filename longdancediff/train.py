@@ -309,7 +309,7 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     if isinstance(step, bool) or not isinstance(step, int) or step < 0:
         raise ValueError(f"{path}: step must be an integer >= 0, got {step!r}")
     if not isinstance(ck["config"], dict): raise ValueError(f"{path}: config must be a dict of settings, got {type(ck['config']).__name__}")
-    try: ck["config"] = Config.from_dict(ck["config"])
+    try: ck["config"] = Config.from_stored(ck["config"])
     except Exception as e: raise ValueError(f"{path}: its config is not valid: {_short(e, 300)}") from None
     try: ck["normalizer"] = RunNormalizer.from_state_dict(ck["normalizer"])
     except Exception as e: raise ValueError(f"{path}: its normalizer is not valid ({type(e).__name__}: {_short(e)})") from None
