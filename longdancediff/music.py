@@ -7,12 +7,15 @@ Docs: https://longdancediff.github.io/longdancediff/music.html.md"""
 # %% ../nbs/01_music.ipynb #1cadf338
 from __future__ import annotations
 import hashlib, json, math, os, warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import scipy.ndimage
 import soundfile as sf
 import librosa
+from librosa.core.pitch import _parabolic_interpolation
+import numba
 import torch
 
 from .files import atomic_path, check_number, load_array
@@ -219,16 +222,83 @@ def _median_1d(S: np.ndarray, size: int, axis: int) -> np.ndarray:
     out = scipy.ndimage.median_filter(P.ravel(), size=size, mode="reflect").reshape(P.shape)[:, h:-h]
     return np.ascontiguousarray(out if axis == 1 else out.T)
 
-def _hpss(y: np.ndarray, D: np.ndarray | None = None, kernel: int = 31) -> tuple[np.ndarray, np.ndarray]:
-    "librosa.effects.hpss(y) with fast median filters. `D`: precomputed `librosa.stft(y)`. Returns (harmonic (n,), percussive (n,))."
+@numba.njit(cache=True, nogil=True)
+def _running_median_rows(P, size, out):  # pragma: no cover  (compiled)
+    "Median of each `size`-long window of each row of `P` (R, L + size - 1), written to `out` (R, L)."
+    h = size // 2
+    w = np.empty(size, P.dtype)                      # the window, kept sorted
+    for r in range(P.shape[0]):
+        row = P[r]
+        for i in range(size): w[i] = row[i]
+        w.sort()
+        out[r, 0] = w[h]
+        for j in range(1, out.shape[1]):
+            old, new = row[j - 1], row[j + size - 1]
+            po = 0; pn = 0                           # ranks of the leaving and the entering value
+            for i in range(size):
+                po += w[i] < old
+                pn += w[i] < new
+            if new > old:                            # close the gap at po, open one just below new's place
+                for i in range(po, pn - 1): w[i] = w[i + 1]
+                w[pn - 1] = new
+            elif new < old:
+                for i in range(po, pn, -1): w[i] = w[i - 1]
+                w[pn] = new
+            out[r, j] = w[h]
+
+def _running_median(S: np.ndarray, size: int, axis: int) -> np.ndarray:
+    "`_median_1d` without Python's global lock (compiled), so that two can run at once. (F, T) -> (F, T)"
+    if S.shape[axis] < size: return _median_1d(S, size, axis)
+    h = size // 2
+    X = np.ascontiguousarray(S if axis == 1 else S.T)
+    P = np.pad(X, ((0, 0), (h, h)), mode="symmetric")
+    out = np.empty(X.shape, S.dtype)
+    _running_median_rows(P, size, out)
+    return out if axis == 1 else np.ascontiguousarray(out.T)
+
+@numba.njit(cache=True, nogil=True)
+def _masked_spectra(D, S, H, P, tiny):  # pragma: no cover  (compiled)
+    """Harmonic and percussive spectra `(S M_H) phase`, `(S M_P) phase` (F, T) complex64 from the STFT `D`, its
+    magnitude `S` and the two median-filtered magnitudes `H`, `P` (F, T) float32: librosa's `magphase` and
+    `softmask(power=2, split_zeros=True)`, operation for operation in float32, in one pass."""
+    Dh = np.empty_like(D); Dp = np.empty_like(D)
+    half, one, zero = np.float32(0.5), np.float32(1.0), np.float32(0.0)
+    for f in range(D.shape[0]):
+        for t in range(D.shape[1]):
+            s, h, p = S[f, t], H[f, t], P[f, t]
+            z = max(h, p)
+            if z < tiny:                             # both filtered magnitudes ~0: split evenly
+                mh = half; mp = half
+            else:
+                a = h / z; a = a * a
+                b = p / z; b = b * b
+                mh = a / (a + b); mp = b / (b + a)
+            zero_mag = one if s == 0 else zero       # magphase: phase 1 where the magnitude is 0
+            nz = s + zero_mag
+            d = D[f, t]
+            pr = d.real / nz + zero_mag; pi = d.imag / nz
+            m = s * mh; Dh[f, t] = complex(m * pr, m * pi)
+            m = s * mp; Dp[f, t] = complex(m * pr, m * pi)
+    return Dh, Dp
+
+_TINY32 = np.float32(np.finfo(np.float32).tiny)
+
+def _hpss(y: np.ndarray, D: np.ndarray | None = None, kernel: int = 31, S: np.ndarray | None = None,
+          pool: ThreadPoolExecutor | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """librosa.effects.hpss(y) (n,), bit for bit, fast. `D`: precomputed `librosa.stft(y)` (1025, T) and `S`: its magnitude;
+    `pool`: a one-thread executor that runs half the work beside this thread. Returns (harmonic (n,), percussive (n,))."""
     if D is None: D = librosa.stft(y)
-    S, phase = librosa.magphase(D)
-    harm, perc = _median_1d(S, kernel, axis=1), _median_1d(S, kernel, axis=0)
-    mask_h = librosa.util.softmask(harm, perc, power=2.0, split_zeros=True)
-    mask_p = librosa.util.softmask(perc, harm, power=2.0, split_zeros=True)
-    yh = librosa.istft((S * mask_h) * phase, dtype=y.dtype, length=len(y))
-    yp = librosa.istft((S * mask_p) * phase, dtype=y.dtype, length=len(y))
-    return yh, yp
+    if S is None: S = np.abs(D)
+    if pool is None: H, P = _median_1d(S, kernel, axis=1), _median_1d(S, kernel, axis=0)
+    else:
+        h = pool.submit(_running_median, S, kernel, 1)
+        P = _running_median(S, kernel, 0); H = h.result()
+    Dh, Dp = _masked_spectra(np.ascontiguousarray(D), np.ascontiguousarray(S), H, P, _TINY32)
+    if pool is None:
+        return librosa.istft(Dh, dtype=y.dtype, length=len(y)), librosa.istft(Dp, dtype=y.dtype, length=len(y))
+    h = pool.submit(librosa.istft, Dh, dtype=y.dtype, length=len(y))
+    yp = librosa.istft(Dp, dtype=y.dtype, length=len(y))
+    return h.result(), yp
 
 # %% ../nbs/01_music.ipynb #bc49dfc1
 _LAYOUTS: dict[str, tuple[tuple[str, int], ...]] = {
@@ -276,21 +346,53 @@ def _beat_onehot(env: np.ndarray, **kw) -> np.ndarray:
 def _percussive_onset(yp: np.ndarray) -> np.ndarray:
     return librosa.onset.onset_strength(y=yp, sr=SR, hop_length=HOP, aggregate=np.median)
 
-def _mfcc_db(D: np.ndarray, n_mfcc: int) -> np.ndarray:
-    S_db = librosa.power_to_db(librosa.feature.melspectrogram(S=np.abs(D) ** 2, sr=SR), ref=np.max)
+def _mfcc_db(S: np.ndarray, n_mfcc: int) -> np.ndarray:
+    "MFCC (n_mfcc, T) of the STFT magnitude `S` (1025, T): mel power spectrogram in dB relative to its maximum."
+    S_db = librosa.power_to_db(librosa.feature.melspectrogram(S=S ** 2, sr=SR), ref=np.max)
     return librosa.feature.mfcc(S=S_db, n_mfcc=n_mfcc)
 
-def _paper(y: np.ndarray) -> np.ndarray:
-    D = librosa.stft(y, hop_length=HOP)
-    mfcc = _mfcc_db(D, 20)
-    yh, yp = _hpss(y, D)
-    chroma = librosa.feature.chroma_cqt(y=yh, sr=SR, hop_length=HOP, n_octaves=7)
-    env = _percussive_onset(yp)
-    tempogram = librosa.feature.tempogram(onset_envelope=env, sr=SR, hop_length=HOP)
-    return np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), chroma, env[None],
-                           _beat_onehot(env)[None], tempogram], axis=0)
+def _tuning(y: np.ndarray, bins_per_octave: int = 36, fmin: float = 150.0, fmax: float = 4000.0,
+            n_fft: int = 2048, threshold: float = 0.1) -> float:
+    """`librosa.estimate_tuning(y=y, sr=SR, bins_per_octave=...)` (its defaults), with the peak picking done only on the
+    bins it reads. y (n,) -> tuning in fractions of a bin, in [-0.5, 0.5)."""
+    S = np.abs(librosa.stft(y, n_fft=n_fft, hop_length=n_fft // 4))                  # (1025, T), as piptrack's
+    freqs = librosa.fft_frequencies(sr=SR, n_fft=n_fft)
+    band = np.flatnonzero((fmin <= freqs) & (freqs < min(fmax, SR / 2)))
+    lo, hi = band[0] - 1, band[-1] + 2                                                # the band and its neighbours
+    B = S[lo:hi]
+    peak = librosa.util.localmax(B * (B > threshold * np.max(S, axis=-2)), axis=-2)[1:-1]
+    f, t = np.nonzero(peak)
+    shift = _parabolic_interpolation(B, axis=-2)[1:-1][f, t]
+    avg = np.gradient(B, axis=-2)[1:-1][f, t]
+    f = f + lo + 1                                                                    # bin numbers of the peaks
+    pitch = np.empty(len(f), np.float32); pitch[:] = (f + shift) * float(SR) / n_fft
+    mag = np.empty(len(f), np.float32); mag[:] = S[f, t] + 0.5 * avg * shift
+    keep = pitch > 0
+    thr = np.median(mag[keep]) if keep.any() else 0.0
+    return librosa.pitch_tuning(pitch[(mag >= thr) & keep], resolution=0.01, bins_per_octave=bins_per_octave)
 
-def _baseline(y: np.ndarray) -> np.ndarray:
+def _chroma(yh: np.ndarray) -> np.ndarray:
+    "Chroma CQT (12, T) of the harmonic part, 7 octaves: `chroma_cqt(y=yh, n_octaves=7)` with the tuning from `_tuning`."
+    return librosa.feature.chroma_cqt(y=yh, sr=SR, hop_length=HOP, n_octaves=7, tuning=_tuning(yh))
+
+def _paper(y: np.ndarray, workers: int = 1) -> np.ndarray:
+    "The 438 rows (438, T) of the paper set from audio `y` (n,) at SR; `workers` 1 or 2 threads, same result."
+    D = librosa.stft(y, hop_length=HOP)
+    S = np.abs(D)
+    pool = ThreadPoolExecutor(1) if workers > 1 else None
+    try:
+        yh, yp = _hpss(y, D, S=S, pool=pool)
+        chroma = pool.submit(_chroma, yh) if pool is not None else None
+        mfcc = _mfcc_db(S, 20)
+        env = _percussive_onset(yp)
+        tempogram = librosa.feature.tempogram(onset_envelope=env, sr=SR, hop_length=HOP)
+        beats = _beat_onehot(env)
+        chroma = chroma.result() if pool is not None else _chroma(yh)
+    finally:
+        if pool is not None: pool.shutdown()
+    return np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), chroma, env[None], beats[None], tempogram], axis=0)
+
+def _baseline(y: np.ndarray, workers: int = 1) -> np.ndarray:
     env = librosa.onset.onset_strength(y=y, sr=SR, hop_length=HOP)
     mfcc = librosa.feature.mfcc(y=y, sr=SR, n_mfcc=20, hop_length=HOP)
     chroma = librosa.feature.chroma_cens(y=y, sr=SR, hop_length=HOP, n_chroma=12)
@@ -311,12 +413,13 @@ def beat_phase(onehot: np.ndarray) -> np.ndarray:
     ph = np.interp(np.arange(T), knots, np.arange(len(knots), dtype=float)) % 1.0
     return np.stack([np.sin(2 * np.pi * ph), np.cos(2 * np.pi * ph)]).astype(np.float32)
 
-def _toy(y: np.ndarray) -> np.ndarray:
+def _toy(y: np.ndarray, workers: int = 1) -> np.ndarray:
     D = librosa.stft(y, hop_length=HOP)
-    env = _percussive_onset(_hpss(y, D)[1])
-    return np.concatenate([_mfcc_db(D, 14), env[None], _beat_onehot(env, varying=True)[None]], axis=0)
+    S = np.abs(D)
+    env = _percussive_onset(_hpss(y, D, S=S)[1])
+    return np.concatenate([_mfcc_db(S, 14), env[None], _beat_onehot(env, varying=True)[None]], axis=0)
 
-def _toy_phase(y: np.ndarray) -> np.ndarray:
+def _toy_phase(y: np.ndarray, workers: int = 1) -> np.ndarray:
     f = _toy(y)
     return np.concatenate([f, beat_phase(f[-1])], axis=0)
 
@@ -387,13 +490,13 @@ def _check_length(T: int, name: str, min_frames: int):
         raise ValueError(f"{name}: clip is {T} frames ({T / FPS:.3f} s), shorter than the "
                          f"{need}-frame ({need / FPS:.2f} s) music window required")
 
-def _extract(y: np.ndarray, name: str, feature_set: str, min_frames: int) -> np.ndarray:
+def _extract(y: np.ndarray, name: str, feature_set: str, min_frames: int, workers: int = 1) -> np.ndarray:
     T = len(y) // HOP
     _check_length(T, name, min_frames)
     if not np.any(y): warnings.warn(f"{name}: audio is all silent; features are constant and there are no beats")
     with warnings.catch_warnings():
         for msg in _QUIET_WARNINGS: warnings.filterwarnings("ignore", message=msg)
-        F = _EXTRACTORS[feature_set](y)
+        F = _EXTRACTORS[feature_set](y, workers)
     F = np.ascontiguousarray(F[:, :T].T, dtype=np.float32)     # drop librosa's extra end frame
     if F.shape != (T, FEATURE_SETS[feature_set]):
         raise RuntimeError(f"{name}: internal error, features have shape {F.shape}, expected {(T, FEATURE_SETS[feature_set])}")
@@ -420,13 +523,16 @@ def _span(offset, duration) -> tuple[int, int | None]:
     return round(offset * FPS), None if duration is None else max(1, round(duration * FPS))
 
 def music_features(path_or_audio, sr: int | None = None, feature_set: str = "paper",
-                   cache_dir=None, min_frames: int = 0, offset: float = 0.0, duration: float | None = None) -> np.ndarray:
+                   cache_dir=None, min_frames: int = 0, offset: float = 0.0, duration: float | None = None,
+                   workers: int = 1) -> np.ndarray:
     """Frame-level music features (T, D) float32; frame k is at time k/60 s; T = (samples at 30720 Hz) // 512.
     `path_or_audio`: a file path, or a float array (n,) / (C, n) (numpy or torch) sampled at `sr` (default `SR`).
     `offset`, `duration` (seconds, rounded to whole frames): only the frames of that span (row 0 is at `offset`),
     analysed with `SPAN_CONTEXT` seconds of music on each side; only that part of a file is read.
-    `min_frames`: refuse clips shorter than this (the model's music window). `cache_dir`: on-disk cache."""
+    `min_frames`: refuse clips shorter than this (the model's music window). `cache_dir`: on-disk cache.
+    `workers`: 1 or 2 threads for the paper set's analysis; the result is the same."""
     _check_set(feature_set)
+    workers = check_number("workers", workers, 1, 2, integer=True)
     min_frames = check_number("min_frames", min_frames, 0, None, integer=True)
     start, n = _span(offset, duration)
     spanned = start > 0 or n is not None
@@ -441,7 +547,7 @@ def music_features(path_or_audio, sr: int | None = None, feature_set: str = "pap
             return F
     if not spanned:
         y, name = _as_audio(path_or_audio, sr)
-        F = _extract(y, name, feature_set, min_frames)
+        F = _extract(y, name, feature_set, min_frames, workers)
     else:
         ctx = round(SPAN_CONTEXT * FPS)
         lo = max(0, start - ctx)
@@ -449,7 +555,7 @@ def music_features(path_or_audio, sr: int | None = None, feature_set: str = "pap
         except ValueError as e:
             if "at or past the end" not in str(e): raise
             raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the music") from None
-        F = _extract(y, name, feature_set, 0)[start - lo:None if n is None else start - lo + n]
+        F = _extract(y, name, feature_set, 0, workers)[start - lo:None if n is None else start - lo + n]
         if len(F) == 0: raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the music")
         _check_length(len(F), name, min_frames)
     if cache is not None: _save_atomic(cache, F)
