@@ -5,21 +5,25 @@ Accuracy: clips from `synth_music` spread over 80-135 BPM and all GENRES; beats 
 against the true beats, beat F-measure with a 70 ms window (mir_eval.beat.f_measure, which ignores
 the first 5 s, and our `beat_f_measure`), tempo error, octave errors (detected/true near 2, 1/2,
 3/2 or 2/3) counted separately.
-Speed: real-time factor (seconds of audio per wall second) of `music_features` on one clip read
-from a wav file, uncached and cached, per feature set; with --reference also the unoptimized
-reference pipeline (librosa.effects.hpss), for comparison.
+Speed: real-time factor (seconds of audio per second) of `music_features` on one clip read from a
+wav file, uncached and cached, per feature set; then the 438-d paper set from an array against the
+plain librosa pipeline (`reference_paper`, librosa's own HPSS, tuning and STFTs), both timed in the
+same process, with 1 and with 2 threads (each in a fresh process whose BLAS/OpenMP/numba pools are
+limited to that many, ours with `workers=` the same), wall clock and CPU time, their ratio and the
+largest difference between the two outputs. Wall-clock figures slow down when other jobs share the
+cores (the load average is printed); CPU time does so much less.
 
-    python benchmarks/bench_music.py --quick          # 20 clips x 12 s, 60-s speed clip
-    python benchmarks/bench_music.py                  # 40 clips x 30 s, 180-s speed clip
-    python benchmarks/bench_music.py --no-accuracy --speed-seconds 180 --reference
+    python benchmarks/bench_music.py --quick                              # 20 clips x 12 s, 60-s speed clip
+    python benchmarks/bench_music.py                                      # 40 clips x 30 s, 180-s speed clip
+    python benchmarks/bench_music.py --no-accuracy --speed-seconds 60     # speed only
 """
-import argparse, os, tempfile, time
+import argparse, os, subprocess, sys, tempfile, time
 from pathlib import Path
 
 import numpy as np
 
-from longdancediff.music import (GENRES, SR, HOP, FEATURE_SETS, synth_music, detect_beats, beat_f_measure,
-                                 music_features, write_wav)
+from longdancediff.music import (GENRES, SR, HOP, FEATURE_SETS, BEAT_COLUMN, synth_music, detect_beats, beat_f_measure,
+                                 music_features, write_wav, feature_slices)
 
 
 def octave_error(est: float, true: float) -> bool:
@@ -58,7 +62,7 @@ def accuracy(n_clips: int, seconds: float):
 
 
 def reference_paper(y):
-    "The reference extraction, call for call (slow HPSS)."
+    "The reference extraction, call for call, in plain librosa (its own HPSS, tuning and STFTs): (T + 1, 438) float64."
     import librosa
     mel_db = librosa.power_to_db(librosa.feature.melspectrogram(y=y, sr=SR), ref=np.max)
     mfcc = librosa.feature.mfcc(S=mel_db)
@@ -71,14 +75,59 @@ def reference_paper(y):
     return np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), chroma, env[None], onehot[None], tg], 0).T
 
 
-def speed(seconds: float, sets, reference: bool):
+def machine() -> str:
+    "CPU model, cores, and the versions that matter for these timings."
+    import platform, librosa, scipy, torch
+    model = platform.processor() or "unknown CPU"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"): model = line.split(":", 1)[1].strip(); break
+    except OSError:
+        pass
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return (f"{model}, {os.cpu_count()} cores ({usable} usable) | python {platform.python_version()}, numpy {np.__version__}, "
+            f"scipy {scipy.__version__}, librosa {librosa.__version__}, torch {torch.__version__}")
+
+
+def _timed(f, repeats: int):
+    "(result, best wall s, median wall s, best CPU s) of `repeats` calls of f()."
+    walls, cpus = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = f()
+        walls.append(time.perf_counter() - t0); cpus.append(time.process_time() - c0)
+    return out, min(walls), float(np.median(walls)), min(cpus)
+
+
+def speed_paper(seconds: float, threads: int, repeats: int):
+    """Ours (`music_features(..., workers=threads)`, uncached, from an array) against `reference_paper`, in this process,
+    on one synthesized clip. Prints real-time factors (seconds of audio per second), their ratio and the largest difference."""
+    audio, _, _ = synth_music(120, seconds, seed=7, genre="rock")
+    music_features(audio[: 5 * SR], workers=threads); reference_paper(audio[: 5 * SR])   # compile / warm up, untimed
+    load0 = os.getloadavg()[0]
+    F, w_ours, wm_ours, c_ours = _timed(lambda: music_features(audio, workers=threads), repeats)
+    R, w_ref, wm_ref, c_ref = _timed(lambda: reference_paper(audio), repeats)
+    R = R[: len(F)].astype(np.float32)                 # librosa's extra end frame dropped, stored as float32 like ours
+    diff = np.abs(F.astype(np.float64) - R)
+    rel = max(float(diff[:, sl].max() / max(np.abs(R[:, sl]).max(), 1e-30)) for sl in feature_slices().values())
+    print(f"threads {threads} | {seconds:g} s of audio ({len(F)} frames), best of {repeats} | load average {load0:.2f} -> "
+          f"{os.getloadavg()[0]:.2f}")
+    for name, w, wm, c in (("ours", w_ours, wm_ours, c_ours), ("plain librosa", w_ref, wm_ref, c_ref)):
+        print(f"  {name:14s} {w:6.2f} s wall (median {wm:6.2f}) = {seconds / w:5.1f}x real time | "
+              f"{c:6.2f} s CPU = {seconds / c:5.1f}x real time per CPU second")
+    print(f"  ratio ours/plain: {w_ref / w_ours:.2f}x wall, {c_ref / c_ours:.2f}x CPU | max |difference| {diff.max():.3g} "
+          f"(largest relative to its feature block's range: {rel:.3g}); bit-identical: {bool(diff.max() == 0)}; "
+          f"beat column identical: {np.array_equal(F[:, BEAT_COLUMN], R[:, BEAT_COLUMN])}", flush=True)
+    return seconds / w_ours, seconds / w_ref, seconds / c_ours, seconds / c_ref, float(diff.max())
+
+
+def speed(seconds: float, sets):
+    "Uncached and cached `music_features` on a wav file, per feature set (this process's thread settings)."
     audio, _, _ = synth_music(120, seconds, seed=7, genre="rock")
     out = {}
     with tempfile.TemporaryDirectory() as d:
         path = write_wav(Path(d) / "clip.wav", audio)
         music_features(audio[: 5 * SR])  # warm up numba / FFT plans
-        print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores "
-              "(wall-clock figures slow down when other jobs share the cores; CPU time does not)")
         for fs in sets:
             t0, c0 = time.perf_counter(), time.process_time()
             F = music_features(path, feature_set=fs, cache_dir=Path(d) / "cache")
@@ -87,19 +136,17 @@ def speed(seconds: float, sets, reference: bool):
             t_c = time.perf_counter() - t0
             assert np.array_equal(F, F2)
             out[fs] = (seconds / t_unc, seconds / t_c, seconds / c_unc)
-            print(f"{fs:9} ({FEATURE_SETS[fs]:3d}-d, {F.shape[0]} frames): uncached {t_unc:6.2f} s wall = {seconds / t_unc:6.1f}x "
-                  f"real time ({c_unc:5.2f} s CPU = {seconds / c_unc:5.1f}x); cached {t_c * 1000:6.1f} ms = {seconds / t_c:8.0f}x",
-                  flush=True)
-        if reference:
-            y = audio
-            t0, c0 = time.perf_counter(), time.process_time()
-            R = reference_paper(y)
-            t_ref, c_ref = time.perf_counter() - t0, time.process_time() - c0
-            same = np.array_equal(music_features(y), R[: len(y) // HOP].astype(np.float32))
-            print(f"reference pipeline (librosa.effects.hpss, no file I/O): {t_ref:6.2f} s wall = {seconds / t_ref:5.1f}x "
-                  f"({c_ref:5.2f} s CPU = {seconds / c_ref:5.1f}x); identical to ours: {same}")
-        print(f"load average after: {os.getloadavg()[0]:.2f}")
+            print(f"{fs:9} ({FEATURE_SETS[fs]:3d}-d, {F.shape[0]} frames, from a wav file): uncached {t_unc:6.2f} s wall = "
+                  f"{seconds / t_unc:6.1f}x real time ({c_unc:5.2f} s CPU = {seconds / c_unc:5.1f}x); cached "
+                  f"{t_c * 1000:6.1f} ms = {seconds / t_c:8.0f}x", flush=True)
     return out
+
+
+def _child(threads: int, argv) -> int:
+    "Run this script again with every thread pool (BLAS, OpenMP, numba) limited to `threads`, set before numpy loads."
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads),
+               OPENBLAS_NUM_THREADS=str(threads), NUMBA_NUM_THREADS=str(threads))
+    return subprocess.run([sys.executable, __file__, *argv, "--child-threads", str(threads)], env=env).returncode
 
 
 def main():
@@ -108,22 +155,34 @@ def main():
     ap.add_argument("--clips", type=int, default=None)
     ap.add_argument("--seconds", type=float, default=None, help="length of each accuracy clip")
     ap.add_argument("--speed-seconds", type=float, default=None, help="length of the speed clip (180 = 3 min)")
-    ap.add_argument("--sets", default="paper", help="comma-separated feature sets to time, or 'all'")
+    ap.add_argument("--sets", default="paper", help="comma-separated feature sets to time from a file, or 'all'")
     ap.add_argument("--no-accuracy", action="store_true")
-    ap.add_argument("--reference", action="store_true", help="also time the unoptimized reference pipeline")
+    ap.add_argument("--threads", default="1,2", help="comma-separated thread counts for ours-vs-plain-librosa (each in "
+                    "a fresh process with BLAS/OpenMP/numba limited to it, and music_features(workers=...))")
+    ap.add_argument("--repeats", type=int, default=3, help="timed calls of each pipeline; the best is reported")
+    ap.add_argument("--no-reference", action="store_true", help="skip the ours-vs-plain-librosa comparison")
+    ap.add_argument("--child-threads", type=int, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
+    speed_secs = a.speed_seconds or (60.0 if a.quick else 180.0)
+    if a.child_threads is not None:                       # one thread setting, in its own process
+        speed_paper(speed_secs, a.child_threads, a.repeats)
+        return
+    print(machine())
     clips = a.clips or (20 if a.quick else 40)
     secs = a.seconds or (12.0 if a.quick else 30.0)
-    speed_secs = a.speed_seconds or (60.0 if a.quick else 180.0)
     sets = list(FEATURE_SETS) if a.sets == "all" else a.sets.split(",")
     summary = []
     if not a.no_accuracy:
         f, within = accuracy(clips, secs)
         summary.append(f"beat F median {f:.3f} ({clips} clips x {secs:g} s), tempo within 2 % on {within * 100:.0f} %")
     print()
-    rt = speed(speed_secs, sets, a.reference)
+    rt = speed(speed_secs, sets)
     summary += [f"{fs} {u:.1f}x real time uncached ({cpu:.1f}x per CPU second), {c:.0f}x cached ({speed_secs:g}-s clip)"
                 for fs, (u, c, cpu) in rt.items()]
+    if not a.no_reference:
+        print("\nours against the plain librosa pipeline, same clip, same process:")
+        for t in (int(x) for x in a.threads.split(",")):
+            _child(t, [f"--speed-seconds={speed_secs:g}", f"--repeats={a.repeats}"])
     print("\nSUMMARY: " + "; ".join(summary))
 
 

@@ -183,19 +183,110 @@ def test_fast_hpss_is_bit_identical_to_librosa(n):
         np.testing.assert_array_equal(ours, ref)
 
 
-def test_paper_features_equal_reference_extraction(clip):
-    y = clip[0]
+def _reference_paper(y):
+    "The paper set in plain librosa, call for call (its own HPSS, tuning and STFTs): (T + 1, 438) float64."
     mel_db = librosa.power_to_db(librosa.feature.melspectrogram(y=y, sr=SR), ref=np.max)
     mfcc = librosa.feature.mfcc(S=mel_db)
     yh, yp = librosa.effects.hpss(y)
     env = librosa.onset.onset_strength(y=yp, aggregate=np.median, sr=SR)
     _, beats = librosa.beat.beat_track(onset_envelope=env, sr=SR, hop_length=HOP)
     onehot = np.zeros(len(env)); onehot[beats] = 1
-    ref = np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), librosa.feature.chroma_cqt(y=yh, sr=SR, n_octaves=7),
-                          env[None], onehot[None], librosa.feature.tempogram(onset_envelope=env, sr=SR, hop_length=HOP)]).T
+    return np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), librosa.feature.chroma_cqt(y=yh, sr=SR, n_octaves=7),
+                           env[None], onehot[None], librosa.feature.tempogram(onset_envelope=env, sr=SR, hop_length=HOP)]).T
+
+
+def test_paper_features_equal_reference_extraction(clip):
+    y = clip[0]
+    ref = _reference_paper(y)
     F = music_features(y)
     assert len(ref) == len(F) + 1  # librosa's extra frame centred on the last sample is dropped
     np.testing.assert_array_equal(F, ref[:-1].astype(np.float32))
+
+
+def _assert_identical(F, ref):
+    """'Identical' as the music notebook states it: every feature block within 1e-6 of its own range (max |value|),
+    the beat one-hot exactly equal. (On the machines we measured, the difference is exactly 0.)"""
+    ref = ref[: len(F)].astype(np.float32)
+    assert F.shape == ref.shape
+    np.testing.assert_array_equal(F[:, BEAT_COLUMN], ref[:, BEAT_COLUMN])
+    for name, sl in feature_slices().items():
+        scale = max(float(np.abs(ref[:, sl]).max()), 1e-30)
+        assert float(np.abs(F[:, sl].astype(np.float64) - ref[:, sl]).max()) <= 1e-6 * scale, name
+
+
+def _signal(kind):
+    "(audio, its sample rate) for the equality tests: mono or (2, n), 2.5 s."
+    rng = np.random.default_rng(5)
+    if kind == "clicks":                                  # sharp hits every 0.37 s, off the frame grid
+        y = np.zeros(int(2.5 * SR), np.float32); y[(np.arange(0.1, 2.5, 0.37) * SR).astype(int)] = 0.8
+        return y, SR
+    t = np.arange(int(2.5 * SR)) / SR
+    if kind == "chirp":                                   # 60 Hz to 6 kHz, a sweep through every CQT octave
+        return (0.5 * np.sin(2 * np.pi * 60 * (100 ** (t / 2.5) - 1) * 2.5 / np.log(100))).astype(np.float32), SR
+    if kind == "silence_then_noise":                      # exact zeros (the soft mask's even split), then noise
+        y = (0.1 * rng.standard_normal(len(t))).astype(np.float32); y[: SR] = 0
+        return y, SR
+    if kind == "stereo":                                  # (2, n): two different channels, mixed to mono first
+        return np.stack([synth_music(100, 2.5, seed=1)[0], (0.2 * rng.standard_normal(len(t))).astype(np.float32)]), SR
+    rate = {"rate_22050": 22050, "rate_11025": 11025, "rate_44100": 44100}[kind]   # resampled to SR first
+    tr = np.arange(int(2.5 * rate)) / rate
+    return (0.3 * np.sin(2 * np.pi * 220 * tr) * (1 + np.sin(2 * np.pi * 2 * tr)) + 0.05 * rng.standard_normal(len(tr))
+            ).astype(np.float32), rate
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("kind", ["clicks", "chirp", "silence_then_noise", "stereo", "rate_22050", "rate_11025", "rate_44100"])
+def test_fast_path_equals_plain_librosa(kind, workers):
+    y, rate = _signal(kind)
+    F = music_features(y, sr=rate, workers=workers)
+    mono = y.mean(axis=0) if y.ndim == 2 else y
+    if rate != SR: mono = librosa.resample(mono, orig_sr=rate, target_sr=SR, res_type="soxr_hq")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")                   # librosa's own warnings on the plain path
+        ref = _reference_paper(mono.astype(np.float32))
+    _assert_identical(F, ref)
+
+
+def test_silence_equals_plain_librosa():
+    with pytest.warns(UserWarning, match="all silent"):
+        F = music_features(np.zeros(2 * SR, np.float32), workers=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _assert_identical(F, _reference_paper(np.zeros(2 * SR, np.float32)))
+
+
+def test_a_file_at_an_odd_rate_equals_plain_librosa_load(tmp_path):
+    y, rate = _signal("rate_44100")
+    sf.write(tmp_path / "odd.wav", y, rate, subtype="FLOAT")
+    ref_y, _ = librosa.load(tmp_path / "odd.wav", sr=SR)
+    _assert_identical(music_features(tmp_path / "odd.wav"), _reference_paper(ref_y))
+
+
+def test_fast_tuning_equals_librosa_estimate_tuning():
+    rng = np.random.default_rng(2)
+    for y in [synth_music(90 + 9 * i, 3, seed=i, genre=GENRES[i % len(GENRES)])[0] for i in range(4)] + \
+             [(0.1 * rng.standard_normal(2 * SR)).astype(np.float32), np.zeros(SR, np.float32),
+              np.sin(2 * np.pi * 446.0 * np.arange(2 * SR) / SR).astype(np.float32)]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            assert M._tuning(y) == librosa.estimate_tuning(y=y, sr=SR, bins_per_octave=36)
+
+
+def test_running_median_equals_scipy_at_awkward_sizes():
+    rng = np.random.default_rng(3)
+    for shape in [(40, 31), (31, 40), (64, 33), (200, 90)]:
+        S = rng.random(shape).astype(np.float32)
+        S[:, ::7] = S[:, 3:4]                             # ties
+        S[::5] = 0
+        for axis in (0, 1):
+            np.testing.assert_array_equal(M._running_median(S, 31, axis), M._median_1d(S, 31, axis))
+
+
+def test_workers_is_checked(clip):
+    with pytest.raises(ValueError, match="workers"):
+        music_features(clip[0], workers=3)
+    with pytest.raises(ValueError, match="workers"):
+        music_features(clip[0], workers=0)
 
 
 # ---------------------------------------------------------------- frames and alignment
