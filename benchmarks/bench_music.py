@@ -16,6 +16,7 @@ cores (the load average is printed); CPU time does so much less.
     python benchmarks/bench_music.py --quick                              # 20 clips x 12 s, 60-s speed clip
     python benchmarks/bench_music.py                                      # 40 clips x 30 s, 180-s speed clip
     python benchmarks/bench_music.py --no-accuracy --speed-seconds 60     # speed only
+    python benchmarks/bench_music.py --profile --speed-seconds 60         # where the time goes
 """
 import argparse, os, subprocess, sys, tempfile, time
 from pathlib import Path
@@ -142,6 +143,31 @@ def speed(seconds: float, sets):
     return out
 
 
+_STAGES = ("hpss", "_hpss", "median_filter", "_median_1d", "softmask", "magphase", "_masked_spectra", "istft",
+           "chroma_cqt", "estimate_tuning", "_tuning", "__vqt_filter_fft", "melspectrogram", "onset_strength",
+           "tempogram", "beat_track", "stft")
+
+
+def profile(seconds: float):
+    "Where the CPU time goes (cProfile with a CPU-time clock, cumulative per function) in ours and in plain librosa."
+    import cProfile, pstats
+    audio, _, _ = synth_music(120, seconds, seed=7, genre="rock")
+    music_features(audio[: 5 * SR]); reference_paper(audio[: 5 * SR])
+    cols = {}
+    for label, f in (("plain librosa", lambda: reference_paper(audio)), ("ours", lambda: music_features(audio))):
+        pr = cProfile.Profile(time.process_time); pr.enable(); f(); pr.disable()
+        st = pstats.Stats(pr); tot = {}
+        for (_, _, name), (_, _, _, cum, _) in st.stats.items():
+            if name in _STAGES: tot[name] = tot.get(name, 0.0) + cum
+        tot["TOTAL"] = st.total_tt
+        cols[label] = tot
+    print(f"CPU seconds by function (cumulative, profiler overhead included), {seconds:g}-s clip:")
+    print(f"{'':18s}" + "".join(f"{k:>15s}" for k in cols))
+    for k in _STAGES + ("TOTAL",):
+        if any(k in c for c in cols.values()):
+            print(f"{k:18s}" + "".join(f"{c[k]:15.3f}" if k in c else f"{'-':>15s}" for c in cols.values()))
+
+
 def _child(threads: int, argv) -> int:
     "Run this script again with every thread pool (BLAS, OpenMP, numba) limited to `threads`, set before numpy loads."
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads),
@@ -161,6 +187,7 @@ def main():
                     "a fresh process with BLAS/OpenMP/numba limited to it, and music_features(workers=...))")
     ap.add_argument("--repeats", type=int, default=3, help="timed calls of each pipeline; the best is reported")
     ap.add_argument("--no-reference", action="store_true", help="skip the ours-vs-plain-librosa comparison")
+    ap.add_argument("--profile", action="store_true", help="only print where the CPU time goes, ours and plain librosa")
     ap.add_argument("--child-threads", type=int, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     speed_secs = a.speed_seconds or (60.0 if a.quick else 180.0)
@@ -168,6 +195,9 @@ def main():
         speed_paper(speed_secs, a.child_threads, a.repeats)
         return
     print(machine())
+    if a.profile:
+        profile(speed_secs)
+        return
     clips = a.clips or (20 if a.quick else 40)
     secs = a.seconds or (12.0 if a.quick else 30.0)
     sets = list(FEATURE_SETS) if a.sets == "all" else a.sets.split(",")
