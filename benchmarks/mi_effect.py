@@ -1,66 +1,126 @@
 #!/usr/bin/env python
-"""Does the MI term (switch I, notebook 07_mi) do what the paper claims, over several seeds?
+"""Does the MI term (switch I, notebook 07_mi) do what the paper claims, over several seeds, in each of its forms?
 
-For each seed, trains the toy-preset denoiser twice with `train()` (same seed, data and budget; perceptual losses off
-so that the MI term is the only difference; lambda_mi as given), once with I off and once with I on, and measures on
-the validation windows (`dependence_report`): HSIC and linear predictability (held-out R^2) between past windows and
-generated futures (lower = less dependent) and the diversity of futures drawn for the same past (metres, higher =
-more diverse). Prints per-seed rows, the mean over seeds, and a one-line summary.
+For each seed, trains the toy-preset denoiser with `train()` once per variant (same seed, data and budget; perceptual
+losses off so that the MI term is the only difference; lambda_mi as given):
 
-    python benchmarks/mi_effect.py --quick          # 2 seeds x 200 steps
-    python benchmarks/mi_effect.py                  # 3 seeds x 1000 steps
-    python benchmarks/mi_effect.py --lambda-mi 0.1 --seeds 0 1 2 3
+  I off           no MI term
+  code            I on, mi_form="code" (debiased code MI, adversarial heads)
+  code-detached   I on, mi_form="code", the mismatched-pairs term sends no gradient into the denoiser
+  vsd             I on, mi_form="vsd" (eq. 6 as printed, bounded: -JS between one frozen head's predictions)
+
+and measures on the validation windows (`dependence_report`): HSIC and linear predictability (held-out R^2) between
+past windows and generated futures (lower = less dependent), the diversity of futures drawn for the same past
+(metres, higher = more diverse), and the validation reconstruction loss at the last step (`val_recon`, lower = better
+fit). Prints per-seed rows, the mean with a 95 % t-interval over seeds for every variant, the paired differences
+(variant minus I off, same seed) with their 95 % t-intervals, and the time per run; `--json` writes all of it.
+
+    python benchmarks/mi_effect.py --quick                                   # 2 seeds x 100 steps, a smoke test
+    python benchmarks/mi_effect.py --json benchmarks/results/mi_effect.json  # 3 seeds x 500 steps
+    python benchmarks/mi_effect.py --lambda-mi 0.1 --seeds 0 1 2 3 --variants "I off" vsd
 """
-import argparse, shutil, statistics, tempfile, time
+import argparse, functools, json, math, platform, shutil, statistics, tempfile, time
 from pathlib import Path
+
+VARIANTS = ("I off", "code", "code-detached", "vsd")
+KEYS = ("hsic", "r2", "diversity", "val_recon")
+# two-sided 95 % quantiles of Student's t, by degrees of freedom
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
+        12: 2.179, 15: 2.131, 20: 2.086, 30: 2.042}
+
+
+def t975(df: int) -> float:
+    "The 97.5 % quantile of Student's t with `df` degrees of freedom (the nearest tabulated df at or below)."
+    return T975[max(k for k in T975 if k <= df)]
+
+
+def mean_ci(xs) -> dict:
+    "Mean and 95 % t-interval half-width of `xs` (None with fewer than 2 values)."
+    m = statistics.mean(xs)
+    h = t975(len(xs) - 1) * statistics.stdev(xs) / math.sqrt(len(xs)) if len(xs) > 1 else None
+    return {"mean": m, "half": h, "lo": None if h is None else m - h, "hi": None if h is None else m + h, "n": len(xs)}
+
+
+def fmt(ci, p=4) -> str:
+    return f"{ci['mean']:.{p}f}" + (f" ± {ci['half']:.{p}f}" if ci["half"] is not None else "")
+
+
+def variant_config(base, name: str, seed: int):
+    if name == "I off": return base.replace(I=False, seed=seed)
+    return base.replace(I=True, mi_form="vsd" if name == "vsd" else "code", seed=seed)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="2 seeds x 200 steps")
-    ap.add_argument("--steps", type=int)
-    ap.add_argument("--seeds", type=int, nargs="+")
+    ap.add_argument("--quick", action="store_true", help="2 seeds x 100 steps (a smoke test, not a measurement)")
+    ap.add_argument("--steps", type=int, help="training steps per run (default 500)")
+    ap.add_argument("--seeds", type=int, nargs="+", help="seeds (default 0 1 2)")
+    ap.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
     ap.add_argument("--lambda-mi", type=float, default=1.0)
     ap.add_argument("--perceptual", action="store_true", help="keep the motion perceptual losses on (switch M)")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--json", type=Path, help="write the per-seed rows and the summaries to this JSON file")
     args = ap.parse_args()
+    if "I off" not in args.variants: ap.error("--variants must include 'I off' (the paired differences are against it)")
     import torch
     torch.set_num_threads(args.threads)
     from longdancediff.model import Config
     from longdancediff.data import toy_data_dir
-    from longdancediff.train import train, build_datasets, load_model
-    from longdancediff.mi import dependence_report
+    from longdancediff.files import atomic_path
+    import longdancediff.train as T
+    from longdancediff.mi import dependence_report, mi_term
 
-    steps = args.steps or (200 if args.quick else 1000)
+    steps = args.steps or (100 if args.quick else 500)
     seeds = args.seeds or ([0, 1] if args.quick else [0, 1, 2])
     root = toy_data_dir(n=8, seconds=12, seed=0)
     base = Config.preset("toy", M=args.perceptual, lambda_mi=args.lambda_mi, steps=steps, log_every=steps,
                          val_every=steps, ckpt_every=steps)
-    data = build_datasets(base, root)
-    keys = ("hsic", "r2", "diversity")
-    rows = {"I off": [], "I on": []}
-    print(f"toy data {root}: {len(data[0])} train / {len(data[1])} val windows; {steps} steps, lambda_mi={args.lambda_mi}, "
-          f"M={'on' if args.perceptual else 'off'}")
-    print(f"{'seed':>4s} {'run':6s} " + " ".join(f"{k:>10s}" for k in keys) + f" {'hsic_data':>10s} {'train s':>8s}")
+    data = T.build_datasets(base, root)
+    rows = {v: [] for v in args.variants}
+    print(f"toy data: {len(data[0])} train / {len(data[1])} val windows; {steps} steps, lambda_mi={args.lambda_mi}, "
+          f"M={'on' if args.perceptual else 'off'}, {args.threads} thread(s)")
+    print(f"{'seed':>4s} {'variant':14s} " + " ".join(f"{k:>10s}" for k in KEYS) + f" {'hsic_data':>10s} {'train s':>8s} {'total s':>8s}")
     with tempfile.TemporaryDirectory(prefix="ldd-mi-") as tmp:
         for seed in seeds:
-            for name, I in (("I off", False), ("I on", True)):
+            for name in args.variants:
                 out = Path(tmp) / f"{name.replace(' ', '_')}-{seed}"
+                cfg = variant_config(base, name, seed)
                 t0 = time.perf_counter()
-                train(base.replace(I=I, seed=seed), root, out, progress=False, datasets=data)
+                T.mi_term = functools.partial(mi_term, detach_mismatched=True) if name == "code-detached" else mi_term
+                try: T.train(cfg, root, out, progress=False, datasets=data)
+                finally: T.mi_term = mi_term
                 dt = time.perf_counter() - t0
-                model, _, norm = load_model(out)
+                last = json.loads((out / T.LOG_NAME).read_text().splitlines()[-1])
+                model, _, norm = T.load_model(out)
                 r = dependence_report(model, data[1], norm, n_pasts=128, n_samples=4, seed=seed)
+                r.update(val_recon=last["val_recon"], seed=seed, train_s=dt, total_s=time.perf_counter() - t0)
                 rows[name].append(r)
-                print(f"{seed:4d} {name:6s} " + " ".join(f"{r[k]:10.4f}" for k in keys) + f" {r['hsic_data']:10.4f} {dt:8.1f}", flush=True)
+                print(f"{seed:4d} {name:14s} " + " ".join(f"{r[k]:10.4f}" for k in KEYS) +
+                      f" {r['hsic_data']:10.4f} {dt:8.1f} {r['total_s']:8.1f}", flush=True)
                 shutil.rmtree(out)
-    mean = {n: {k: statistics.mean(r[k] for r in rs) for k in keys} for n, rs in rows.items()}
-    for n in rows: print(f"mean {n:6s} " + " ".join(f"{mean[n][k]:10.4f}" for k in keys))
-    wins = {k: sum((b[k] < a[k]) if k != "diversity" else (b[k] > a[k]) for a, b in zip(rows["I off"], rows["I on"])) for k in keys}
-    print(f"mi_effect ({steps} steps, {len(seeds)} seeds, lambda_mi={args.lambda_mi}): HSIC {mean['I off']['hsic']:.3f} -> "
-          f"{mean['I on']['hsic']:.3f} (lower in {wins['hsic']}/{len(seeds)}), R^2 {mean['I off']['r2']:.3f} -> {mean['I on']['r2']:.3f} "
-          f"(lower in {wins['r2']}/{len(seeds)}), diversity {mean['I off']['diversity']:.4f} -> {mean['I on']['diversity']:.4f} m "
-          f"(higher in {wins['diversity']}/{len(seeds)})")
+    summary = {v: {k: mean_ci([r[k] for r in rs]) for k in KEYS + ("total_s",)} for v, rs in rows.items()}
+    paired = {v: {k: mean_ci([b[k] - a[k] for a, b in zip(rows["I off"], rows[v])]) for k in KEYS}
+              for v in args.variants if v != "I off"}
+    print(f"\nmean ± 95 % t-interval half-width over {len(seeds)} seeds")
+    print(f"{'variant':14s} " + " ".join(f"{k:>18s}" for k in KEYS) + f" {'s per run':>10s}")
+    for v in args.variants:
+        print(f"{v:14s} " + " ".join(f"{fmt(summary[v][k]):>18s}" for k in KEYS) + f" {summary[v]['total_s']['mean']:10.1f}")
+    print("\npaired difference, variant minus I off (same seed): mean ± 95 % t-interval half-width")
+    for v, d in paired.items():
+        print(f"{v:14s} " + " ".join(f"{fmt(d[k]):>18s}" for k in KEYS))
+    if args.json:
+        res = {"command": "python benchmarks/mi_effect.py" + (f" --steps {steps}" if args.steps else "") +
+                          (f" --seeds {' '.join(map(str, seeds))}" if args.seeds else "") +
+                          (" --quick" if args.quick else "") + f" --lambda-mi {args.lambda_mi}" +
+                          (" --perceptual" if args.perceptual else "") + f" --threads {args.threads}",
+               "steps": steps, "seeds": seeds, "lambda_mi": args.lambda_mi, "perceptual": args.perceptual,
+               "threads": args.threads, "preset": "toy", "train_windows": len(data[0]), "val_windows": len(data[1]),
+               "torch": torch.__version__, "python": platform.python_version(),
+               "variants": list(args.variants), "rows": rows, "summary": summary, "paired_vs_I_off": paired,
+               "interval": "95 % Student t over seeds (mean ± half)"}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(args.json) as p: p.write_text(json.dumps(res, indent=1))
+        print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":

@@ -13,8 +13,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 # %% auto #0
-__all__ = ['code_mutual_information', 'grad_reverse', 'CodeHead', 'MILoss', 'hsic', 'linear_predictability', 'future_diversity',
-           'dependence_report']
+__all__ = ['MI_TERMS', 'code_table', 'code_mutual_information', 'grad_reverse', 'CodeHead', 'MILoss', 'js_divergence',
+           'SharedHead', 'VSDLoss', 'mi_term', 'hsic', 'linear_predictability', 'future_diversity', 'dependence_report']
 
 # %% ../nbs/07_mi.ipynb #f7e9f38d
 class _AllReduceSum(torch.autograd.Function):
@@ -33,11 +33,16 @@ def _global_mean(P: torch.Tensor) -> torch.Tensor:
         return _AllReduceSum.apply(P) / dist.get_world_size()
     return P
 
-def code_mutual_information(p: torch.Tensor, q: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
-    """MI (nats) between two code assignments: $D_{KL}(P\\|P_aQ_b)$ with $P = p^\\top q / B$.
-    `p`, `q`: distributions `(B, K)` (rows sum to 1). Scalar in `[0, log K]`."""
+def code_table(p: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    r"""Joint code distribution $P = p^\top q / B$ `(K, K)` of two code assignments `p`, `q` `(B, K)` (rows sum to 1),
+    averaged over all processes; it sums to 1."""
     if p.ndim != 2 or p.shape != q.shape: raise ValueError(f"code distributions must both be (B, K), got {tuple(p.shape)} and {tuple(q.shape)}")
-    P = _global_mean(p.transpose(0, 1) @ q / len(p))               # (K, K) joint
+    return _global_mean(p.transpose(0, 1) @ q / len(p))
+
+def code_mutual_information(p: torch.Tensor, q: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+    r"""MI (nats) between two code assignments: $D_{KL}(P\|P_aQ_b)$ with $P$ the `code_table`.
+    `p`, `q`: distributions `(B, K)` (rows sum to 1). Scalar in `[0, log K]`."""
+    P = code_table(p, q)                                           # (K, K) joint
     Pa, Qb = P.sum(1, keepdim=True), P.sum(0, keepdim=True)
     return (P * (torch.log(P + eps) - torch.log(Pa + eps) - torch.log(Qb + eps))).sum()
 
@@ -68,19 +73,21 @@ class CodeHead(nn.Module):
 
 # %% ../nbs/07_mi.ipynb #ba115264
 class MILoss(nn.Module):
-    """Bounded MI term between past windows `(B, past_len, D)` and predicted clean futures `(B, future_len, D)`:
-    debiased code MI $\\hat I(p, q) - \\hat I(p, \\mathrm{roll}(q))$ in `[-log K, log K]`, with adversarial heads
-    (they ascend it, the denoiser descends it, through gradient reversal)."""
-    def __init__(self, past_len: int, future_len: int, dim: int, n_codes: int = 8, proj: int = 8, hidden: int = 64):
+    r"""The "code" form of the MI term between past windows `(B, past_len, D)` and predicted clean futures
+    `(B, future_len, D)`: debiased code MI $\hat I(p, q) - \hat I(p, \mathrm{roll}(q))$ in `[-log K, log K]`, with
+    adversarial heads (they ascend it, the denoiser descends it, through gradient reversal).
+    `detach_mismatched=True` keeps the denoiser's gradient out of the mismatched-pairs term (the heads still get it)."""
+    def __init__(self, past_len: int, future_len: int, dim: int, n_codes: int = 8, proj: int = 8, hidden: int = 64,
+                 detach_mismatched: bool = False):
         super().__init__()
-        self.n_codes = n_codes
+        self.n_codes, self.detach_mismatched = n_codes, detach_mismatched
         self.past_head = CodeHead(past_len, dim, n_codes, proj, hidden)
         self.future_head = CodeHead(future_len, dim, n_codes, proj, hidden)
 
     @classmethod
-    def from_config(cls, config) -> "MILoss":
+    def from_config(cls, config, **kwargs) -> "MILoss":
         "Heads sized for a `Config`'s windows (`mi_codes` codes if the config has that field, else 8)."
-        return cls(config.past_len, config.future_len, config.motion_dim, n_codes=getattr(config, "mi_codes", 8))
+        return cls(config.past_len, config.future_len, config.motion_dim, n_codes=getattr(config, "mi_codes", 8), **kwargs)
 
     def codes(self, past: torch.Tensor, future: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         "Code distributions `(B, K)` of the past and the future windows (no gradient tricks)."
@@ -90,10 +97,72 @@ class MILoss(nn.Module):
         "The MI term (scalar, nats). `adversarial=False` gives plain gradients (for training the heads alone)."
         if len(past) != len(future): raise ValueError(f"MILoss: {len(past)} pasts but {len(future)} futures")
         if len(past) < 2: raise ValueError("MILoss needs a batch of at least 2 (mismatched pairs come from the batch)")
-        if adversarial: future = grad_reverse(future)
-        p, q = self.codes(past, future)
+        f_in = grad_reverse(future) if adversarial else future
+        p, q = self.codes(past, f_in)
         if adversarial: p, q = grad_reverse(p), grad_reverse(q)
-        return code_mutual_information(p, q) - code_mutual_information(p, q.roll(1, 0))
+        q_mis = q
+        if self.detach_mismatched:                                   # same values; only the heads see this term's gradient
+            q_mis = self.future_head(future.detach()).softmax(-1)
+            if adversarial: q_mis = grad_reverse(q_mis)
+        return code_mutual_information(p, q) - code_mutual_information(p, q_mis.roll(1, 0))
+
+# %% ../nbs/07_mi.ipynb #vsd_js
+def js_divergence(a: torch.Tensor, b: torch.Tensor, floor: float = -80.0) -> torch.Tensor:
+    """Per-sample Jensen-Shannon divergence (nats) between the softmaxes of two logit batches `a`, `b` `(B, K)`: `(B,)`,
+    in `[0, log 2]` for any finite logits. Log-probabilities are floored at `floor` so that value and gradient stay finite."""
+    if a.ndim != 2 or a.shape != b.shape: raise ValueError(f"logits must both be (B, K), got {tuple(a.shape)} and {tuple(b.shape)}")
+    la, lb = F.log_softmax(a, -1).clamp(min=floor), F.log_softmax(b, -1).clamp(min=floor)
+    lm = torch.logaddexp(la, lb) - math.log(2)                       # log of the mixture (a + b) / 2
+    return (0.5 * (la.exp() * (la - lm)).sum(-1) + 0.5 * (lb.exp() * (lb - lm)).sum(-1)).clamp(0, math.log(2))
+
+# %% ../nbs/07_mi.ipynb #vsd_head
+class SharedHead(nn.Module):
+    "Window `(B, L, D)` of any length `L` -> logits `(B, K)`: per-frame MLP, mean over frames, layer norm, linear."
+    def __init__(self, dim: int, n_codes: int = 8, hidden: int = 64):
+        super().__init__()
+        self.dim = dim
+        self.frame = nn.Sequential(nn.Linear(dim, hidden), nn.GELU(), nn.Linear(hidden, hidden))
+        self.norm, self.out = nn.LayerNorm(hidden), nn.Linear(hidden, n_codes)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.ndim != 3 or x.shape[-1] != self.dim or x.shape[1] < 1:
+            raise ValueError(f"SharedHead: expected a window (B, L >= 1, {self.dim}), got {tuple(x.shape)}")
+        return self.out(self.norm(self.frame(x).mean(1)))
+
+# %% ../nbs/07_mi.ipynb #vsd_loss
+class VSDLoss(nn.Module):
+    r"""The "vsd" form of the MI term (eq. 6 as printed, bounded): one shared, frozen head gives predictive distributions
+    $d_p$ of the past window `(B, past_len, D)` and $d_f$ of the predicted clean future `(B, future_len, D)`;
+    the term is $-\mathrm{JS}(d_p, d_f)$ averaged over the batch, in `[-log 2, 0]` (0: the two predictions agree)."""
+    def __init__(self, dim: int, n_codes: int = 8, hidden: int = 64):
+        super().__init__()
+        self.n_codes = n_codes
+        self.head = SharedHead(dim, n_codes, hidden).requires_grad_(False)   # frozen: see the notebook for why
+
+    @classmethod
+    def from_config(cls, config) -> "VSDLoss":
+        "A head sized for a `Config`'s motion vectors (`mi_codes` codes)."
+        return cls(config.motion_dim, n_codes=getattr(config, "mi_codes", 8))
+
+    def predictions(self, past: torch.Tensor, future: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        "Predictive distributions $d_p$, $d_f$ `(B, K)` of the past and the future windows."
+        return self.head(past).softmax(-1), self.head(future).softmax(-1)
+
+    def forward(self, past: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
+        "The term (scalar, nats): minus the mean per-sample JS divergence between the two predictions."
+        if len(past) != len(future): raise ValueError(f"VSDLoss: {len(past)} pasts but {len(future)} futures")
+        if len(past) < 1: raise ValueError("VSDLoss needs a batch of at least 1")
+        return -js_divergence(self.head(past), self.head(future)).mean()
+
+# %% ../nbs/07_mi.ipynb #term_fn
+MI_TERMS = {"code": MILoss, "vsd": VSDLoss}
+
+def mi_term(config, **kwargs) -> nn.Module:
+    """The MI term that `config.mi_form` names ("code": `MILoss`, "vsd": `VSDLoss`), sized for the config; both are
+    called as `term(past, future_x0) -> scalar`. `kwargs` go to the form's constructor."""
+    form = getattr(config, "mi_form", "code")
+    if form not in MI_TERMS: raise ValueError(f"mi_form must be one of {sorted(MI_TERMS)}, got {form!r}")
+    return MI_TERMS[form].from_config(config, **kwargs)
 
 # %% ../nbs/07_mi.ipynb #a96ee520
 def _flat(x: torch.Tensor) -> torch.Tensor:

@@ -20,7 +20,7 @@ from .model import Config, Denoiser
 from .diffusion import NoiseSchedule, q_sample
 from .data import DanceWindows, Normalizer
 from .losses import motion_losses
-from .mi import MILoss
+from .mi import mi_term
 from .files import atomic_path, remove_stale_temps, check_number, read_text
 
 # %% auto #0
@@ -147,7 +147,7 @@ class TrainObjective(nn.Module):
         super().__init__()
         self.config, self.normalizer = config, normalizer
         self.model = Denoiser(config)
-        self.mi = MILoss.from_config(config) if config.I else None
+        self.mi = mi_term(config) if config.I else None          # the form config.mi_form names (07_mi)
         self.sched = NoiseSchedule(config.T, config.schedule)
 
     def forward(self, music: torch.Tensor, past: torch.Tensor, future: torch.Tensor, t: torch.Tensor,
@@ -266,7 +266,7 @@ def expected_shapes(config: Config) -> tuple[dict, dict | None]:
     "Shapes of the denoiser's and the MI heads' (None when I is off) state dicts for `config`, built on the meta device (no memory)."
     with torch.device("meta"):
         model = Denoiser(config)
-        mi = MILoss.from_config(config) if config.I else None
+        mi = mi_term(config) if config.I else None
     shapes = lambda m: {k: tuple(v.shape) for k, v in m.state_dict().items()}
     return shapes(model), (shapes(mi) if mi is not None else None)
 
