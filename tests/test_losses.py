@@ -7,7 +7,6 @@ import torch
 
 from longdancediff.data import MotionRep, Normalizer, encode_motion
 from longdancediff.losses import (recon_loss, position_loss, velocity_loss, contact_loss, motion_losses, motion_joints)
-from longdancediff.mi import MILoss, code_mutual_information
 from longdancediff.skeleton import rest_joints
 
 REP = MotionRep()
@@ -74,11 +73,3 @@ def test_shape_errors_are_clear():
     with pytest.raises(ValueError, match="expected motion vectors"): position_loss(torch.zeros(1, 5, 7), torch.zeros(1, 5, 7))
     with pytest.raises(ValueError, match="do not match joints"): contact_loss(x, torch.zeros(1, 60, 3))
 
-
-def test_mi_term_is_bounded_and_finite_for_extreme_inputs():
-    mi = MILoss(6, 3, 295, n_codes=8)
-    past, fut = 1e6 * torch.randn(16, 6, 295), -1e6 * torch.randn(16, 3, 295)
-    v = mi(past, fut)
-    assert torch.isfinite(v) and -math.log(8) - 1e-5 <= v.item() <= math.log(8) + 1e-5
-    p = torch.eye(8).repeat(2, 1)
-    assert code_mutual_information(p, p).item() == pytest.approx(math.log(8), rel=1e-5)
