@@ -16,7 +16,7 @@ fit). Prints per-seed rows, the mean with a 95 % t-interval over seeds for every
 (variant minus I off, same seed) with their 95 % t-intervals, and the time per run; `--json` writes all of it.
 
     python benchmarks/mi_effect.py --quick                                   # 2 seeds x 100 steps, a smoke test
-    python benchmarks/mi_effect.py --json benchmarks/results/mi_effect.json  # 3 seeds x 500 steps
+    python benchmarks/mi_effect.py --json benchmarks/results/mi_effect.json  # 5 seeds x 500 steps
     python benchmarks/mi_effect.py --lambda-mi 0.1 --seeds 0 1 2 3 --variants "I off" vsd
 """
 import argparse, functools, json, math, platform, shutil, statistics, tempfile, time
@@ -54,7 +54,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="2 seeds x 100 steps (a smoke test, not a measurement)")
     ap.add_argument("--steps", type=int, help="training steps per run (default 500)")
-    ap.add_argument("--seeds", type=int, nargs="+", help="seeds (default 0 1 2)")
+    ap.add_argument("--seeds", type=int, nargs="+", help="seeds (default 0 1 2 3 4)")
     ap.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
     ap.add_argument("--lambda-mi", type=float, default=1.0)
     ap.add_argument("--perceptual", action="store_true", help="keep the motion perceptual losses on (switch M)")
@@ -71,7 +71,7 @@ def main():
     from longdancediff.mi import dependence_report, mi_term
 
     steps = args.steps or (100 if args.quick else 500)
-    seeds = args.seeds or ([0, 1] if args.quick else [0, 1, 2])
+    seeds = args.seeds or ([0, 1] if args.quick else [0, 1, 2, 3, 4])
     root = toy_data_dir(n=8, seconds=12, seed=0)
     base = Config.preset("toy", M=args.perceptual, lambda_mi=args.lambda_mi, steps=steps, log_every=steps,
                          val_every=steps, ckpt_every=steps)
