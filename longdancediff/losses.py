@@ -13,7 +13,8 @@ from .skeleton import N_JOINTS, FOOT_JOINTS, forward_kinematics, axis_angle_to_r
 from .data import MotionRep
 
 # %% auto #0
-__all__ = ['LOSS_DEFAULTS', 'recon_loss', 'motion_joints', 'position_loss', 'velocity_loss', 'contact_loss', 'motion_losses']
+__all__ = ['LAMBDA_VEL_REP', 'LOSS_DEFAULTS', 'recon_loss', 'motion_joints', 'position_loss', 'rep_velocity_loss',
+           'velocity_loss', 'contact_loss', 'motion_losses']
 
 # %% ../nbs/06_losses.ipynb #bf6f14c2
 def recon_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -43,6 +44,19 @@ def position_loss(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | Non
     if pj.shape != tj.shape: raise ValueError(f"position_loss: prediction {tuple(pj.shape)} and target {tuple(tj.shape)} differ")
     return (pj - tj).square().sum(-1).mean()
 
+# %% ../nbs/06_losses.ipynb #68379616
+def rep_velocity_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Eq. 10 as printed: mean squared error between the frame-to-frame differences (frame t+1 minus frame t) of
+    predicted and target motion `(..., T, D)`, in the space they are given in (the network's normalized one)."""
+    if not isinstance(pred, torch.Tensor) or not isinstance(target, torch.Tensor):
+        raise TypeError(f"rep_velocity_loss: prediction and target must be tensors, got {type(pred).__name__} and {type(target).__name__}")
+    if pred.shape != target.shape:
+        raise ValueError(f"rep_velocity_loss: prediction {tuple(pred.shape)} and target {tuple(target.shape)} differ in shape")
+    if pred.ndim < 2 or pred.shape[-2] < 2:
+        raise ValueError(f"rep_velocity_loss: motion must have shape (..., T, D) with at least 2 frames, got {tuple(pred.shape)}")
+    d = pred - target
+    return (d[..., 1:, :] - d[..., :-1, :]).square().mean()
+
 # %% ../nbs/06_losses.ipynb #31596089
 def _frame_velocity(j: torch.Tensor, fps: float) -> torch.Tensor:
     "Velocities `(..., T-1, J, 3)` in m/s from positions `(..., T, J, 3)`: frame i to i+1."
@@ -50,7 +64,7 @@ def _frame_velocity(j: torch.Tensor, fps: float) -> torch.Tensor:
     return (j[..., 1:, :, :] - j[..., :-1, :, :]) * fps
 
 def velocity_loss(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | None = None, fps: float = 60.0) -> torch.Tensor:
-    """Mean squared joint-velocity error ((m/s)^2) of FK positions, eq. 10 (on positions, as MDM).
+    """Mean squared joint-velocity error ((m/s)^2) of FK positions, eq. 10 on FK positions (`vel_space="fk"`).
     `pred`, `target`: denormalized motion `(..., T, 295)` or joint positions `(..., T, 24, 3)`."""
     pj, tj = _joints(pred, rep), _joints(target, rep)
     if pj.shape != tj.shape: raise ValueError(f"velocity_loss: prediction {tuple(pj.shape)} and target {tuple(tj.shape)} differ")
@@ -72,7 +86,9 @@ def contact_loss(pred: torch.Tensor, contacts: torch.Tensor, rep: MotionRep | No
     return (feet_v.square().sum(-1) * mask).mean()
 
 # %% ../nbs/06_losses.ipynb #e155ed67
-LOSS_DEFAULTS = dict(M=True, lambda_pos=1.0, lambda_vel=0.01, lambda_contact=0.01, lambda_mp=1.0, fps=60)  # as Config
+LAMBDA_VEL_REP = 30.0  # weight of the "rep" velocity term (normalized units); how it was chosen: below
+LOSS_DEFAULTS = dict(M=True, lambda_pos=1.0, vel_space="rep", lambda_vel=LAMBDA_VEL_REP, lambda_contact=0.01, lambda_mp=1.0,
+                     fps=60)  # as Config's paper preset
 
 def _cfg(config, name: str):
     "A loss setting from `config`, or its default when the config is None or lacks it."
@@ -82,7 +98,8 @@ def motion_losses(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | Non
                   normalizer=None) -> dict[str, torch.Tensor]:
     """All loss terms for a batch of predicted and target clean future motion `(B, T, 295)`.
     `pred`/`target` are in the space the network works in; `normalizer.denormalize` (if given) maps them to
-    physical units for the perceptual terms. Returns scalars: recon, pos, vel, contact, mp, loss."""
+    physical units for the perceptual terms. The velocity term follows `config.vel_space`: "rep" differences the
+    normalized prediction itself (eq. 10 as printed), "fk" the FK joints. Returns scalars: recon, pos, vel, contact, mp, loss."""
     rep = rep or MotionRep()
     out = {"recon": recon_loss(pred, target)}
     use_mp = bool(_cfg(config, "M"))
@@ -92,7 +109,10 @@ def motion_losses(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | Non
         with torch.no_grad(): tj = motion_joints(t, rep)
         fps = float(_cfg(config, "fps"))
         out["pos"] = position_loss(pj, tj, rep)
-        out["vel"] = velocity_loss(pj, tj, rep, fps=fps)
+        space = _cfg(config, "vel_space")
+        if space == "rep": out["vel"] = rep_velocity_loss(pred, target)       # eq. 10 as printed, normalized space
+        elif space == "fk": out["vel"] = velocity_loss(pj, tj, rep, fps=fps)  # FK joints, (m/s)^2
+        else: raise ValueError(f"vel_space must be 'rep' or 'fk', got {space!r}")
         out["contact"] = contact_loss(pj, rep.part(t, "contacts"), rep, fps=fps)
         out["mp"] = (_cfg(config, "lambda_pos") * out["pos"] + _cfg(config, "lambda_vel") * out["vel"]
                      + _cfg(config, "lambda_contact") * out["contact"])

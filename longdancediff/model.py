@@ -67,8 +67,8 @@ class Config:
     I: bool = True                   # mutual-information term
     # loss weights
     lambda_pos: float = 1.0          # m^2 of joint-position error
-    vel_space: str = "fk"            # velocity loss (eq. 10) on "fk" joint positions or on the "rep"resentation
-    lambda_vel: float = 0.01         # (m/s)^2 of joint-velocity error (3600x the per-frame numbers)
+    vel_space: str = "rep"           # velocity loss (eq. 10): "rep" differences the normalized representation (as printed), "fk" FK joints
+    lambda_vel: float = 30.0         # "rep": normalized units (06_losses calibrates it); "fk": (m/s)^2 of joint velocity, 0.01 there
     lambda_contact: float = 0.01     # (m/s)^2 of planted-foot speed
     lambda_mp: float = 1.0
     lambda_mi: float = 0.1
@@ -168,7 +168,8 @@ LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form=
 
 PRESETS: dict[str, dict] = {
     "paper": {},
-    "demo": dict(feature_set="toy_phase", music_dim=FEATURE_SETS["toy_phase"], music_len=120, past_len=60, future_len=20,
+    "demo": dict(vel_space="fk", lambda_vel=0.01, embed_padding="zeros",     # how the bundled demo.pt was trained
+                 feature_set="toy_phase", music_dim=FEATURE_SETS["toy_phase"], music_len=120, past_len=60, future_len=20,
                  stride=20, d_model=128, n_heads=4, n_layers=3, ff_dim=256, dropout=0.1, embed_kernel=1, T=1000,
                  cond_drop_prob=0.1, guidance_weight=2.5, aligned_music=True, phase_jitter=8.0,
                  batch_size=32, lr=1e-3, mi_lr=2e-3, steps=3000, warmup_steps=100, ema_decay=0.995,
@@ -257,10 +258,12 @@ def check_config(c):
 
 # %% ../nbs/04_model.ipynb #17646c4f
 class FrameEmbedding(nn.Module):
-    "A Conv1d over time mapping frames `(B, L, d_in)` to tokens `(B, L, d_model)`."
-    def __init__(self, d_in: int, d_model: int, kernel: int = 3):
+    """A Conv1d over time mapping frames `(B, L, d_in)` to tokens `(B, L, d_model)`. `padding`: what the kernel sees
+    beyond a window's ends, "zeros" (the mean frame, in normalized units) or "replicate" (the end frame repeated)."""
+    def __init__(self, d_in: int, d_model: int, kernel: int = 3, padding: str = "zeros"):
         super().__init__()
-        self.conv = nn.Conv1d(d_in, d_model, kernel, padding=kernel // 2)
+        if padding not in EMBED_PADDINGS: raise ValueError(f"padding must be one of {EMBED_PADDINGS}, got {padding!r}")
+        self.conv = nn.Conv1d(d_in, d_model, kernel, padding=kernel // 2, padding_mode=padding)
 
     @property
     def weight(self) -> torch.Tensor: return self.conv.weight   # (d_model, d_in, kernel)
@@ -329,11 +332,12 @@ class Denoiser(nn.Module):
         if not isinstance(config, Config): raise TypeError(f"Denoiser needs a Config, got {type(config).__name__} (use Config.from_dict)")
         c = self.config = config
         d = c.d_model
-        self.music_embed = FrameEmbedding(c.music_dim, d, c.embed_kernel)
-        if c.S: self.motion_embed = FrameEmbedding(c.motion_dim, d, c.embed_kernel)       # shared by past and future
+        k, pad = c.embed_kernel, c.embed_padding
+        self.music_embed = FrameEmbedding(c.music_dim, d, k, pad)
+        if c.S: self.motion_embed = FrameEmbedding(c.motion_dim, d, k, pad)       # shared by past and future
         else:
-            self.past_embed_ = FrameEmbedding(c.motion_dim, d, c.embed_kernel)
-            self.future_embed_ = FrameEmbedding(c.motion_dim, d, c.embed_kernel)
+            self.past_embed_ = FrameEmbedding(c.motion_dim, d, k, pad)
+            self.future_embed_ = FrameEmbedding(c.motion_dim, d, k, pad)
         self.null_music = nn.Parameter(torch.zeros(d))          # the "no music" token of classifier-free guidance
         if c.past_drop_prob > 0: self.null_past = nn.Parameter(torch.zeros(d))   # stands in for every hidden past frame
         if c.aligned_music:                                      # music token -> what it adds to the motion token of its frame

@@ -6,7 +6,9 @@ import pytest
 import torch
 
 from longdancediff.data import MotionRep, Normalizer, encode_motion
-from longdancediff.losses import (recon_loss, position_loss, velocity_loss, contact_loss, motion_losses, motion_joints)
+from longdancediff.losses import (recon_loss, position_loss, velocity_loss, rep_velocity_loss, contact_loss, motion_losses,
+                                  motion_joints)
+from longdancediff.model import Config
 from longdancediff.mi import MILoss, code_mutual_information
 from longdancediff.skeleton import rest_joints
 
@@ -73,6 +75,49 @@ def test_shape_errors_are_clear():
     with pytest.raises(ValueError, match="differ in shape"): recon_loss(x, x[:, :10])
     with pytest.raises(ValueError, match="expected motion vectors"): position_loss(torch.zeros(1, 5, 7), torch.zeros(1, 5, 7))
     with pytest.raises(ValueError, match="do not match joints"): contact_loss(x, torch.zeros(1, 60, 3))
+
+
+def test_rep_velocity_is_zero_for_identical_motion_and_for_offsets():
+    x = walking()[None]
+    assert rep_velocity_loss(x, x).item() == 0.0
+    assert rep_velocity_loss(x + 5.0, x).item() == pytest.approx(0.0, abs=1e-10)     # a constant offset moves no difference
+    assert rep_velocity_loss(x + 0.01 * torch.randn_like(x), x).item() > 0
+
+
+def test_rep_velocity_known_value_for_a_constant_velocity_offset():
+    x = torch.randn(3, 20, 295, generator=torch.Generator().manual_seed(0))
+    a = 0.2
+    ramp = a * torch.arange(20.0)[:, None]                                                # every number drifts a per frame
+    assert rep_velocity_loss(x + ramp, x).item() == pytest.approx(a ** 2, rel=1e-5)
+    one = torch.zeros(20, 295); one[:, 100] = ramp[:, 0]                                  # one channel of 295 drifts
+    assert rep_velocity_loss(x + one, x).item() == pytest.approx(a ** 2 / 295, rel=1e-5)
+    # frame t+1 minus frame t: a jump between two frames costs one step, not two
+    jump = torch.zeros(20, 295); jump[10:] = 1.0
+    assert rep_velocity_loss(x + jump, x).item() == pytest.approx(1.0 / 19, rel=1e-5)
+
+
+def test_rep_velocity_shape_errors():
+    x = torch.zeros(2, 20, 295)
+    with pytest.raises(ValueError, match="differ in shape"): rep_velocity_loss(x, x[:, :10])
+    with pytest.raises(ValueError, match="at least 2 frames"): rep_velocity_loss(x[:, :1], x[:, :1])
+    with pytest.raises(ValueError, match="at least 2 frames"): rep_velocity_loss(torch.zeros(5), torch.zeros(5))
+    with pytest.raises(TypeError, match="must be tensors"): rep_velocity_loss(x.numpy(), x)
+
+
+def test_motion_losses_follow_vel_space():
+    x = torch.stack([walking(seed=s) for s in range(2)])
+    norm = Normalizer.fit(x.reshape(-1, 295).numpy())
+    xn = norm.normalize(x)
+    pn = xn + 0.05 * torch.randn(xn.shape, generator=torch.Generator().manual_seed(1))
+    rep_cfg, fk_cfg = Config.preset("toy"), Config.preset("toy", vel_space="fk", lambda_vel=0.01)
+    assert rep_cfg.vel_space == "rep" and Config().vel_space == "rep" and Config.preset("demo").vel_space == "fk"
+    rt, ft = motion_losses(pn, xn, config=rep_cfg, normalizer=norm), motion_losses(pn, xn, config=fk_cfg, normalizer=norm)
+    assert rt["vel"].item() == pytest.approx(rep_velocity_loss(pn, xn).item(), rel=1e-6)            # normalized space
+    assert ft["vel"].item() == pytest.approx(velocity_loss(norm.denormalize(pn), x).item(), rel=1e-4)  # FK joints, m/s
+    for t, c in ((rt, rep_cfg), (ft, fk_cfg)):
+        assert t["mp"].item() == pytest.approx(c.lambda_pos * t["pos"].item() + c.lambda_vel * t["vel"].item()
+                                               + c.lambda_contact * t["contact"].item(), rel=1e-5)
+    assert rt["pos"].item() == pytest.approx(ft["pos"].item(), rel=1e-6)                          # only the velocity differs
 
 
 def test_mi_term_is_bounded_and_finite_for_extreme_inputs():

@@ -647,3 +647,67 @@ def test_masks_must_match_the_batch():
             m(music, past, fut, t, music_mask=torch.ones(3, dtype=torch.bool))
         with pytest.raises(ValueError, match="past_mask must have shape"):
             m(music, past, fut, t, past_mask=torch.ones(2, 1, dtype=torch.bool))
+
+
+# ---------------------------------------------------------------- embedding padding, velocity space, old checkpoints
+@pytest.mark.parametrize("kernel", [3, 5])
+def test_replicate_padding_keeps_a_constant_window_constant(kernel):
+    "A window that stands still: replicate padding gives the same token at the ends as inside; zeros does not."
+    frame = torch.randn(1, 1, 12, generator=torch.Generator().manual_seed(0))
+    still = frame.expand(2, 20, 12)
+    for padding in ("replicate", "zeros"):
+        torch.manual_seed(0)
+        e = FrameEmbedding(12, 16, kernel, padding)
+        assert e.conv.padding_mode == padding
+        with torch.no_grad(): tok = e(still)
+        assert tok.shape == (2, 20, 16)
+        r = kernel // 2
+        inner = tok[:, r:-r]
+        assert torch.allclose(inner, tok[:, 10:11].expand_as(inner), atol=1e-6)         # the interior is constant either way
+        ends = tok[:, [0, -1]]
+        same = torch.allclose(ends, tok[:, 10:11].expand_as(ends), atol=1e-6)
+        assert same == (padding == "replicate"), padding
+
+
+def test_embed_padding_reaches_every_embedding_and_keeps_the_weights():
+    c = Config.preset("toy", embed_padding="replicate")
+    for kw in ({}, dict(S=False)):
+        m = Denoiser(c.replace(**kw))
+        embeds = [mod for mod in m.modules() if isinstance(mod, FrameEmbedding)]
+        assert len(embeds) == (2 if c.replace(**kw).S else 3)
+        assert all(e.conv.padding_mode == "replicate" for e in embeds)
+    z, r = Denoiser(c.replace(embed_padding="zeros")), Denoiser(c)
+    assert {k: v.shape for k, v in z.state_dict().items()} == {k: v.shape for k, v in r.state_dict().items()}
+    r.load_state_dict(z.state_dict())                                   # same weights; only the padding differs
+    mu, pa, fu, t = inputs(c)
+    with torch.no_grad(): assert not torch.allclose(r.eval()(mu, pa, fu, t), z.eval()(mu, pa, fu, t))
+    with pytest.raises(ValueError, match="padding must be one of"): FrameEmbedding(4, 8, 3, "reflect")
+    with pytest.raises(ValueError, match="embed_padding must be one of"): Config.preset("toy", embed_padding="circular")
+    with pytest.raises(ValueError, match="vel_space must be one of"): Config.preset("toy", vel_space="xyz")
+
+
+def test_stored_configs_without_padding_or_vel_space_keep_their_old_meaning():
+    for name in ("toy", "paper"):
+        d = Config.preset(name).to_dict()
+        for k in ("embed_padding", "vel_space"): d.pop(k)
+        old = Config.from_stored(d)
+        assert (old.embed_padding, old.vel_space) == ("zeros", "fk")
+    assert Config().vel_space == "rep" and Config.preset("toy").vel_space == "rep"
+    demo = Config.preset("demo")
+    assert (demo.embed_padding, demo.vel_space, demo.lambda_vel) == ("zeros", "fk", 0.01)
+
+
+def test_bundled_demo_checkpoint_loads_as_zeros_fk_and_samples_as_before():
+    from longdancediff.cli import _asset, DEMO_CHECKPOINT
+    from longdancediff.train import load_model
+    torch.manual_seed(0)
+    m, c, _ = load_model(_asset(DEMO_CHECKPOINT))
+    assert (c.embed_padding, c.vel_space, c.embed_kernel) == ("zeros", "fk", 1)
+    assert all(e.conv.padding_mode == "zeros" for e in m.modules() if isinstance(e, FrameEmbedding))
+    g = torch.Generator().manual_seed(3)
+    mu, pa = torch.randn(2, c.music_len, c.music_dim, generator=g), torch.randn(2, c.past_len, c.motion_dim, generator=g)
+    out = sample_future(m, mu, pa, generator=torch.Generator().manual_seed(7))
+    assert out.shape == (2, c.future_len, c.motion_dim) and bool(torch.isfinite(out).all())
+    # the same sample as before embed_padding and vel_space existed (recorded with that version of the package)
+    assert out.abs().sum().item() == pytest.approx(2879.1765, rel=1e-4)
+    assert out[0, 0, :4].tolist() == pytest.approx([0.418318, -0.003713, 0.159421, 0.024563], abs=1e-4)
