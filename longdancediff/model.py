@@ -50,7 +50,7 @@ class Config:
     ff_dim: int = 1024
     dropout: float = 0.1
     embed_kernel: int = 3            # width of the Conv1d embeddings (odd)
-    embed_padding: str = "zeros"     # how the Conv1d embeddings pad a window's ends: "zeros" | "replicate"
+    embed_padding: str = "replicate" # what the Conv1d embeddings see beyond a window's ends: "replicate" (end frame) | "zeros"
     t_embed: str = "add"             # "add": timestep embedding added to every token; "token": one extra token
     # diffusion
     T: int = 1000
