@@ -64,7 +64,7 @@ def _frame_velocity(j: torch.Tensor, fps: float) -> torch.Tensor:
     return (j[..., 1:, :, :] - j[..., :-1, :, :]) * fps
 
 def velocity_loss(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | None = None, fps: float = 60.0) -> torch.Tensor:
-    """Mean squared joint-velocity error ((m/s)^2) of FK positions, eq. 10 on FK positions (`vel_space="fk"`).
+    """Mean squared joint-velocity error ((m/s)^2) of FK positions: eq. 10 in joint space (`vel_space="fk"`).
     `pred`, `target`: denormalized motion `(..., T, 295)` or joint positions `(..., T, 24, 3)`."""
     pj, tj = _joints(pred, rep), _joints(target, rep)
     if pj.shape != tj.shape: raise ValueError(f"velocity_loss: prediction {tuple(pj.shape)} and target {tuple(tj.shape)} differ")

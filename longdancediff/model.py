@@ -68,7 +68,7 @@ class Config:
     # loss weights
     lambda_pos: float = 1.0          # m^2 of joint-position error
     vel_space: str = "rep"           # velocity loss (eq. 10): "rep" differences the normalized representation (as printed), "fk" FK joints
-    lambda_vel: float = 30.0         # "rep": normalized units (06_losses calibrates it); "fk": (m/s)^2 of joint velocity, 0.01 there
+    lambda_vel: float = 30.0         # "rep": normalized units (chosen in 06_losses); "fk": (m/s)^2 of joint velocity, 0.01 there
     lambda_contact: float = 0.01     # (m/s)^2 of planted-foot speed
     lambda_mp: float = 1.0
     lambda_mi: float = 0.1
