@@ -29,14 +29,15 @@ __all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_FPS', 'MAX_ABS_POSITI
            'KINETIC_FEATURE_NAMES', 'HL', 'SW', 'HW', 'GEO_TIME_PER_FRAME', 'GEOMETRIC_FEATURES',
            'GEOMETRIC_FEATURE_NAMES', 'NORM_EPS', 'MAX_NORM_EPS', 'MAX_FEATURE_DIM', 'MAX_ABS_FEATURE', 'BEAT_COLUMN',
            'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM', 'FREEZE_TRANS_MM', 'MAX_FREEZE_MM',
-           'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'PAPER_TABLE1',
-           'BAILANDO_GT', 'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features',
-           'kinetic_features_corrected', 'geometric_features', 'kinetic_features_loop', 'geometric_features_loop',
-           'normalize_features', 'frechet_distance', 'fid', 'diversity', 'diversity_loop', 'motion_beats',
-           'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate', 'pfc', 'foot_sliding', 'boundary_jerk',
-           'beat_align_loop', 'freezing_rate_loop', 'pfc_loop', 'foot_sliding_loop', 'boundary_jerk_loop', 'evaluate',
-           'load_dance', 'list_dances', 'find_music', 'load_music', 'table_rows', 'format_table', 'write_results',
-           'evaluate_dirs', 'add_evaluate_args', 'evaluate_from_args']
+           'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'SPLIT_NAMES',
+           'DEFAULT_SPLITS', 'PAPER_TABLE1', 'BAILANDO_GT', 'GT_PROTOCOLS', 'as_joints', 'prepare_dance',
+           'procedural_dance', 'kinetic_features', 'kinetic_features_corrected', 'geometric_features',
+           'kinetic_features_loop', 'geometric_features_loop', 'normalize_features', 'frechet_distance', 'fid',
+           'diversity', 'diversity_loop', 'motion_beats', 'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate',
+           'pfc', 'foot_sliding', 'boundary_jerk', 'beat_align_loop', 'freezing_rate_loop', 'pfc_loop',
+           'foot_sliding_loop', 'boundary_jerk_loop', 'evaluate', 'load_dance', 'parse_splits', 'list_dances',
+           'find_music', 'load_music', 'table_rows', 'format_table', 'write_results', 'evaluate_dirs',
+           'add_evaluate_args', 'evaluate_from_args']
 
 # %% ../nbs/10_metrics.ipynb #2190821d
 EVAL_FPS = 60.0        # frames per second of the benchmark
@@ -726,12 +727,14 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
              allow_short: bool = False, accel: str = "reference", chunk: int | None = None, chunk_offset: int | None = None,
              freeze_pose_mm: float = FREEZE_POSE_MM, freeze_trans_mm: float = FREEZE_TRANS_MM, freeze_smooth: float = FREEZE_SMOOTH,
              ba_average: str = "music", norm_eps: float = NORM_EPS,
-             pred_names: Sequence[str] | None = None, gt_names: Sequence[str] | None = None) -> dict:
+             pred_names: Sequence[str] | None = None, gt_names: Sequence[str] | None = None,
+             gt_full_length: bool = False) -> dict:
     """Table 1's metrics of generated dances `pred` against ground truth `gt` (each a list of `(T, 24, 3)` /
     `(T, 72)` arrays or an array `(N, T, 24, 3)`); `music`: one entry per generated dance (features `(T, 438)`,
     beat frames, or None), or None for no Beat Align. Returns a dict with TABLE_KEYS (None where not computed:
     BeatAlign without music, FootSliding when no generated dance touches the floor, BoundaryJerk without `chunk`);
-    every number in it is finite, or it raises ValueError."""
+    every number in it is finite, or it raises ValueError. `gt_full_length`: the ground truth's features come from
+    each whole dance (Bailando's protocol) instead of its first `n_frames`."""
     o = _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm, freeze_smooth,
                       ba_average, norm_eps)
     seconds, n_frames, fps, chunk, chunk_offset = o["seconds"], o["n_frames"], o["fps"], o["chunk"], o["chunk_offset"]
@@ -744,14 +747,19 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
     for label, js in (("generated", pred), ("ground-truth", gt)):
         if len(js) < 2: raise ValueError(f"{len(js)} {label} dance(s): FID and diversity need at least 2 dances in each set")
     pred = [as_joints(j, n) for j, n in zip(pred, pred_names)]
-    gt = [as_joints(j, n) for j, n in zip(gt, gt_names)]
+    gt = [as_joints(j, n, min_frames=3 if gt_full_length else 1) for j, n in zip(gt, gt_names)]
     n = int(round(seconds * fps)) if n_frames is None else int(n_frames)
-    n = _eval_length({"pred": (pred_names, pred), "gt": (gt_names, gt)}, n, allow_short)
+    sets = {"pred": (pred_names, pred)} if gt_full_length else {"pred": (pred_names, pred), "gt": (gt_names, gt)}
+    n = _eval_length(sets, n, allow_short)
     if n < FREEZE_WINDOW: raise ValueError(f"evaluation length {n} frames: the freezing rate needs at least {FREEZE_WINDOW}")
     P = np.stack([prepare_dance(j, n, nm) for j, nm in zip(pred, pred_names)])     # (N, n, 24, 3)
-    G = np.stack([prepare_dance(j, n, nm) for j, nm in zip(gt, gt_names)])
-    kp, kg = kinetic_features(P, fps, accel=accel), kinetic_features(G, fps, accel=accel)
-    gp, gg = geometric_features(P), geometric_features(G)
+    kp, gp = kinetic_features(P, fps, accel=accel), geometric_features(P)
+    if gt_full_length:                              # dances of different lengths: one at a time
+        G = [prepare_dance(j, None, nm) for j, nm in zip(gt, gt_names)]
+        kg = np.stack([kinetic_features(g, fps, accel=accel) for g in G]); gg = np.stack([geometric_features(g) for g in G])
+    else:
+        G = np.stack([prepare_dance(j, n, nm) for j, nm in zip(gt, gt_names)])
+        kg, gg = kinetic_features(G, fps, accel=accel), geometric_features(G)
     res = dict(FID_k=fid(kp, kg, norm_eps=norm_eps), FID_g=fid(gp, gg, norm_eps=norm_eps),
                Dist_k=diversity(kp, kg, norm_eps), Dist_g=diversity(gp, gg, norm_eps))
     if music is None: res["BeatAlign"] = None
@@ -779,7 +787,7 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
             try: bj.append(boundary_jerk(p, chunk, chunk_offset, fps))
             except ValueError as e: raise ValueError(f"{nm}: {e}") from None
         res["BoundaryJerk"] = float(np.mean(bj))
-    res.update(n_pred=len(P), n_gt=len(G), n_frames=n, fps=fps, kinetic_accel=accel, norm_eps=norm_eps,
+    res.update(n_pred=len(P), n_gt=len(G), n_frames=n, gt_full_length=bool(gt_full_length), fps=fps, kinetic_accel=accel, norm_eps=norm_eps,
                freeze=dict(window=FREEZE_WINDOW, pose_mm=freeze_pose_mm, trans_mm=freeze_trans_mm, smooth=freeze_smooth))
     _check_finite(res, "evaluate")
     return res
@@ -846,24 +854,44 @@ def _names_in(path: Path) -> set[str]:
 def _dance_files(d: Path) -> list[Path]:
     return sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in DANCE_SUFFIXES and not f.name.startswith("."))
 
-def list_dances(directory, split: str = "test") -> list[Path]:
+SPLIT_NAMES: tuple[str, ...] = ("train", "val", "test", "all")   # splits/crossmodal_<name>.txt; "all": every sequence
+DEFAULT_SPLITS: tuple[str, ...] = ("val", "test")   # the paper's 40 test pieces: crossmodal_val + crossmodal_test (20 + 20)
+
+def parse_splits(split) -> tuple[str, ...]:
+    "Split names from 'test', 'val,test' or a sequence of names -> a tuple without repeats; ValueError naming the allowed ones."
+    if isinstance(split, str): names = [s.strip() for s in split.split(",")]
+    elif isinstance(split, (list, tuple)) and split and all(isinstance(s, str) for s in split): names = [s.strip() for s in split]
+    else: raise TypeError(f"split must be a split name, names separated by commas, or a list of names; got {type(split).__name__}")
+    bad = [s for s in names if s not in SPLIT_NAMES]
+    if bad: raise ValueError(f"split: unknown split {bad[0][:40]!r}; choose from {', '.join(SPLIT_NAMES)} "
+                             "(several separated by commas, e.g. 'val,test')")
+    return tuple(dict.fromkeys(names))
+
+def list_dances(directory, split=DEFAULT_SPLITS) -> list[Path]:
     """The dance files (.npz, .pkl, .npy) inside `directory`, sorted by name. A dataset in the AIST++ layout
-    (`motions/`, optionally `splits/crossmodal_<split>.txt` and `ignore_list.txt`) gives its `split` sequences."""
+    (`motions/`, `splits/crossmodal_<split>.txt`, optionally `ignore_list.txt`) gives the sequences of the splits named by
+    `split` (one name, 'val,test', or a list; 'all' = every sequence), less those in the ignore list."""
     d = Path(directory)
+    splits = parse_splits(split)                    # before the disk: a typo is an error, never "everything"
     if not d.exists(): raise FileNotFoundError(f"{d}: no such directory of dances")
     if not d.is_dir(): raise NotADirectoryError(f"{d}: is a file, not a directory of dances")
-    if not isinstance(split, str) or not re.fullmatch(r"[A-Za-z0-9_-]{1,64}", split):
-        raise ValueError(f"split must be a name such as 'test' (letters, digits, '_' or '-'), got {split!r}")
     files = _dance_files(d)
     if not files and (d / "motions").is_dir():
         files = _dance_files(d / "motions")
-        split_file = d / "splits" / f"crossmodal_{split}.txt"
-        if split_file.is_file():
-            keep = _names_in(split_file)
-            ignore = d / "ignore_list.txt"
-            if ignore.is_file(): keep -= _names_in(ignore)
-            files = [f for f in files if f.stem in keep]
-            if not files: raise ValueError(f"{d}: none of the sequences in {split_file} is in {d / 'motions'}")
+        keep = None
+        if "all" not in splits and (d / "splits").is_dir():
+            keep = set()
+            for s in splits:
+                split_file = d / "splits" / f"crossmodal_{s}.txt"
+                if not split_file.is_file():
+                    have = sorted(f.stem.removeprefix("crossmodal_") for f in (d / "splits").glob("crossmodal_*.txt"))
+                    raise ValueError(f"{d}: no split file splits/crossmodal_{s}.txt for split {s!r}; "
+                                     f"this dataset has {', '.join(have) or 'no split files'}")
+                keep |= _names_in(split_file)
+        ignore = d / "ignore_list.txt"
+        drop = _names_in(ignore) if ignore.is_file() else set()
+        files = [f for f in files if (keep is None or f.stem in keep) and f.stem not in drop]
+        if not files: raise ValueError(f"{d}: none of the sequences of split {','.join(splits)} is in {d / 'motions'}")
     if not files: raise ValueError(f"{d}: no dance files ({', '.join(DANCE_SUFFIXES)}) in this directory (or in its motions/)")
     return files
 
@@ -921,6 +949,7 @@ PAPER_TABLE1: dict = {  # LongDanceDiff, Table 1 (AIST++ test set, 20 s); Freezi
     "LongDanceDiff (paper)": dict(FID_k=27.35, FID_g=12.78, Dist_k=12.01, Dist_g=7.29, BeatAlign=0.265, Freezing=0.242),
 }
 BAILANDO_GT: dict = dict(FID_k=17.10, FID_g=10.60, Dist_k=8.19, Dist_g=7.45, BeatAlign=0.2374, Freezing=None)  # Bailando paper's GT row
+GT_PROTOCOLS: tuple[str, ...] = ("split", "bailando")   # what the generated features are compared with (see the protocol section)
 
 def _clean(v):
     "JSON-safe: NaN/inf -> None."
@@ -957,8 +986,11 @@ def format_table(result: dict) -> str:
         if i == 2: out.append("-" * len(out[0]))
         out.append(line([r["row"]] + [_fmt(k, r[k]) for k in TABLE_KEYS]))
     s, fz = result["settings"], result["settings"]["freeze"]
+    ref = (f"{result['generated']['n_gt']} ground-truth dances at full length (protocol 'bailando')" if s.get("gt_protocol") == "bailando"
+           else f"{result['generated']['n_gt']} ground-truth dances")
     out += ["",
-            f"ours: {result['generated']['n_pred']} generated, {result['generated']['n_gt']} ground-truth dances, first {s['n_frames']} frames at {s['fps']:g} fps, "
+            f"ours: {result['generated']['n_pred']} generated dances against {ref}"
+            + (f" (split {s['split']})" if s.get("split") else "") + f", first {s['n_frames']} frames at {s['fps']:g} fps, "
             f"kinetic acceleration '{s['kinetic_accel']}', normalization eps {s['norm_eps']:g}, "
             + (f"Beat Align averaged over {s['ba_average']} beats." if result.get("music_dir") else "no music given: Beat Align not computed."),
             f"Freezing: our thresholds (pose <= {fz['pose_mm']:g} mm/frame, root <= {fz['trans_mm']:g} mm/frame after a {fz['smooth']:g}-frame "
@@ -993,19 +1025,26 @@ def write_results(result: dict, out, overwrite: bool = True) -> tuple[Path, Path
 def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float = EVAL_SECONDS, n_frames: int | None = None,
                   fps: float = EVAL_FPS, allow_short: bool = False, accel: str = "reference", chunk: int | None = None,
                   chunk_offset: int | None = None, freeze_pose_mm: float = FREEZE_POSE_MM, freeze_trans_mm: float = FREEZE_TRANS_MM,
-                  freeze_smooth: float = FREEZE_SMOOTH, ba_average: str = "music", norm_eps: float = NORM_EPS, split: str = "test",
-                  verbose: bool = True, progress: bool | None = None, overwrite: bool = True) -> dict:
+                  freeze_smooth: float = FREEZE_SMOOTH, ba_average: str = "music", norm_eps: float = NORM_EPS, split=DEFAULT_SPLITS,
+                  verbose: bool = True, progress: bool | None = None, overwrite: bool = True, gt_protocol: str = "split") -> dict:
     """Evaluate the dances in `pred_dir` against those in `gt_dir` (.npz / AIST++ .pkl / .npy, or an AIST++-layout
-    dataset's `split`), with music from `music_dir` for Beat Align; print the table (ours beside the paper's rows)
-    when `verbose`, and write CSV + JSON to `out` (existing files replaced only with `overwrite`). Every option is
+    dataset's splits `split`: default val + test, the paper's 40), with music from `music_dir` for Beat Align; print
+    the table (ours beside the paper's rows) when `verbose`, and write CSV + JSON to `out` (existing files replaced only
+    with `overwrite`). `gt_protocol`: 'split' (the ground truth is the same splits, cut to the evaluation length) or
+    'bailando' (the ground-truth features come from every sequence of `gt_dir` at its full length). Every option is
     checked before any file is read. Returns a dict: generated, ground_truth, paper, settings, rows."""
     _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm, freeze_smooth,
                   ba_average, norm_eps)
+    if gt_protocol not in GT_PROTOCOLS: raise ValueError(f"gt_protocol must be one of {', '.join(GT_PROTOCOLS)}, got {gt_protocol!r}")
+    splits, full = parse_splits(split), gt_protocol == "bailando"
     if out is not None: refuse_existing(_out_paths(out), overwrite, "pass overwrite=True (--overwrite) to replace it")
     progress = verbose if progress is None else progress
-    pred_files, gt_files = list_dances(pred_dir, split), list_dances(gt_dir, split)
+    pred_files, gt_files = list_dances(pred_dir, splits), list_dances(gt_dir, splits)
+    ref_files = list_dances(gt_dir, "all") if full else gt_files      # the set the features are compared with
     read = lambda files, label: [load_dance(f, fps) for f in tqdm(files, desc=f"reading {label}", disable=not progress, leave=False)]
-    pred, gt = read(pred_files, "generated"), read(gt_files, "ground truth")
+    pred = read(pred_files, "generated")
+    ref = read(ref_files, "ground truth")
+    gt = [ref[ref_files.index(f)] for f in gt_files] if full else ref
     pred_music = gt_music = None
     if music_dir is not None:
         if not Path(music_dir).exists(): raise FileNotFoundError(f"{music_dir}: no such music directory")
@@ -1025,19 +1064,21 @@ def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float 
     kw = dict(seconds=seconds, n_frames=n_frames, fps=fps, allow_short=allow_short, accel=accel, chunk=chunk, chunk_offset=chunk_offset,
               freeze_pose_mm=freeze_pose_mm, freeze_trans_mm=freeze_trans_mm, freeze_smooth=freeze_smooth, ba_average=ba_average,
               norm_eps=norm_eps)
-    pn, gn = [str(f) for f in pred_files], [str(f) for f in gt_files]
+    pn, gn, rn = [str(f) for f in pred_files], [str(f) for f in gt_files], [str(f) for f in ref_files]
     with warnings.catch_warnings():
         if not verbose: warnings.simplefilter("ignore")
-        gen = evaluate(pred, gt, pred_music, pred_names=pn, gt_names=gn, **kw)
+        gen = evaluate(pred, ref, pred_music, pred_names=pn, gt_names=rn, gt_full_length=full, **kw)
     kw.update(n_frames=gen["n_frames"], allow_short=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ref = evaluate(gt, gt, gt_music, pred_names=gn, gt_names=gn, **kw)
-    ref.update(FID_k=None, FID_g=None, BoundaryJerk=None)          # FID of the ground truth with itself is 0 by construction
+        real = evaluate(gt, ref, gt_music, pred_names=gn, gt_names=rn, gt_full_length=full, **kw)
+    real.update(BoundaryJerk=None)
+    if not full: real.update(FID_k=None, FID_g=None)    # FID of the ground truth with itself is 0 by construction
     result = dict(pred_dir=str(pred_dir), gt_dir=str(gt_dir), music_dir=None if music_dir is None else str(music_dir),
-                  generated=gen, ground_truth=ref, paper=dict(PAPER_TABLE1, **{"GT (Bailando)": BAILANDO_GT}),
+                  generated=gen, ground_truth=real, paper=dict(PAPER_TABLE1, **{"GT (Bailando)": BAILANDO_GT}),
                   settings=dict(n_frames=gen["n_frames"], fps=fps, kinetic_accel=accel, ba_average=ba_average, chunk=chunk,
-                                chunk_offset=chunk_offset, norm_eps=norm_eps, freeze=gen["freeze"]),
+                                chunk_offset=chunk_offset, norm_eps=norm_eps, freeze=gen["freeze"], split=",".join(splits),
+                                gt_protocol=gt_protocol, n_reference=len(ref_files)),
                   pred_files=[f.name for f in pred_files], gt_files=[f.name for f in gt_files])
     result["rows"] = table_rows(result)
     if verbose: print(format_table(result))
@@ -1076,7 +1117,12 @@ def add_evaluate_args(parser):
     parser.add_argument("--freeze-smooth", type=_number_option(float, 0, MAX_SMOOTH), default=FREEZE_SMOOTH, help="Gaussian smoothing (frames) before the freezing differences")
     parser.add_argument("--ba-average", choices=("music", "motion"), default="music", help="Beat Align averaged over music beats (tables) or kinematic beats (FACT)")
     parser.add_argument("--norm-eps", type=_number_option(float, 0, MAX_NORM_EPS, lo_open=True), default=NORM_EPS, help="added to the ground truth's feature std before normalizing (1e-10 = reference; raise for tiny toy sets)")
-    parser.add_argument("--split", default="test", help="split to read when --pred/--gt is an AIST++-layout dataset directory")
+    parser.add_argument("--split", default=",".join(DEFAULT_SPLITS),
+                        help="split(s) to read when --pred/--gt is an AIST++-layout dataset directory: one of "
+                             f"{', '.join(SPLIT_NAMES)}, or several separated by commas (default val,test: the paper's 40 test pieces)")
+    parser.add_argument("--gt-protocol", choices=GT_PROTOCOLS, default="split",
+                        help="'split': ground truth = the same splits at the evaluation length; 'bailando': ground-truth features "
+                             "from every sequence of --gt at full length, as Bailando's published numbers")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     if "--overwrite" not in parser._option_string_actions:
         parser.add_argument("--overwrite", action="store_true", help="replace metrics.csv/metrics.json if they exist (default: refuse)")
@@ -1088,4 +1134,5 @@ def evaluate_from_args(args) -> dict:
                          allow_short=args.allow_short, accel=args.kinetic, chunk=args.chunk, chunk_offset=args.chunk_offset,
                          freeze_pose_mm=args.freeze_pose_mm, freeze_trans_mm=args.freeze_trans_mm, freeze_smooth=args.freeze_smooth,
                          ba_average=args.ba_average, norm_eps=args.norm_eps, split=args.split, progress=not args.quiet,
+                         gt_protocol=getattr(args, "gt_protocol", "split"),
                          overwrite=getattr(args, "overwrite", False))

@@ -380,10 +380,12 @@ def test_evaluate_dirs_reads_an_aist_layout_dataset(tmp_path):
     for p in (tmp_path / "src" / "gt").glob("*.pkl"): (ds / "motions" / p.name).write_bytes(p.read_bytes())
     (ds / "splits" / "crossmodal_test.txt").write_text("\n".join(names[:3]) + "\n")
     (ds / "ignore_list.txt").write_text(names[0] + "\n")
-    assert [f.stem for f in M.list_dances(ds)] == names[1:3]
+    assert [f.stem for f in M.list_dances(ds, "test")] == names[1:3]
+    with pytest.raises(ValueError, match="no split file splits/crossmodal_val.txt for split 'val'; this dataset has test"):
+        M.list_dances(ds)                           # the default asks for val + test
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = M.evaluate_dirs(tmp_path / "src" / "pred", ds, n_frames=240, verbose=False)
+        res = M.evaluate_dirs(tmp_path / "src" / "pred", ds, n_frames=240, verbose=False, split="test")
     assert res["generated"]["n_gt"] == 2 and res["gt_files"] == [n + ".pkl" for n in names[1:3]]
 
 
@@ -641,13 +643,13 @@ def test_list_dances_and_music_refuse_bad_paths(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="no dance files"):
         M.list_dances(tmp_path / "empty")
-    with pytest.raises(ValueError, match="split must be a name"):
+    with pytest.raises(ValueError, match="unknown split '../../etc/passwd'; choose from train, val, test, all"):
         M.list_dances(tmp_path / "empty", split="../../etc/passwd")
     ds = tmp_path / "aist"; (ds / "motions").mkdir(parents=True); (ds / "splits").mkdir()
     np.save(ds / "motions" / "a.npy", np.zeros((100, 24, 3)))
     (ds / "splits" / "crossmodal_test.txt").write_bytes(b"\xff\xfe\x00binary")
     with pytest.raises(ValueError, match="not a list of sequence names: not UTF-8"):
-        M.list_dances(ds)
+        M.list_dances(ds, "test")
     with pytest.raises(IsADirectoryError, match="is a directory"):
         M.load_music(tmp_path / "empty")
     np.save(tmp_path / "none.npy", np.zeros((0, 438)))
@@ -708,3 +710,80 @@ def test_procedural_dance_options_are_checked():
     for kw, name in ((dict(n_frames=0), "n_frames"), (dict(fps=np.nan), "fps"), (dict(bpm=np.inf), "bpm"), (dict(jitter_mm=-1), "jitter_mm")):
         with pytest.raises(ValueError, match=f"^{name} must be"):
             M.procedural_dance(**kw)
+
+
+# --- the evaluation protocol: splits and the ground-truth reference, on the toy dataset (AIST++ layout)
+
+@pytest.fixture(scope="module")
+def toy_aist(tmp_path_factory):
+    from longdancediff.data import make_toy_dataset
+    d = tmp_path_factory.mktemp("toy") / "toy"
+    make_toy_dataset(d, n=8, seconds=3, seed=0, progress=False)
+    return d
+
+
+def _names(d, split):
+    return set((d / "splits" / f"crossmodal_{split}.txt").read_text().split())
+
+
+def test_default_split_is_val_plus_test(toy_aist):
+    assert M.DEFAULT_SPLITS == ("val", "test")
+    ignored = set((toy_aist / "ignore_list.txt").read_text().split())
+    want = (_names(toy_aist, "val") | _names(toy_aist, "test")) - ignored
+    got = [f.stem for f in M.list_dances(toy_aist)]
+    assert set(got) == want and len(got) == len(want) == 4
+    assert [f.stem for f in M.list_dances(toy_aist, "test,val")] == got            # order of the names does not matter
+    assert [f.stem for f in M.list_dances(toy_aist, ["val", "test"])] == got
+    assert len(M.list_dances(toy_aist, "test")) == 2 and len(M.list_dances(toy_aist, "val")) == 2
+    every = [f.stem for f in M.list_dances(toy_aist, "all")]
+    assert len(every) == len(list((toy_aist / "motions").glob("*.pkl"))) - len(ignored) and not set(every) & ignored
+
+
+def test_multi_split_counts_in_evaluate_dirs(toy_aist):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        one = M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split="test")
+        two = M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split=("test", "val"))
+    assert (one["generated"]["n_pred"], one["generated"]["n_gt"]) == (2, 2)
+    assert (two["generated"]["n_pred"], two["generated"]["n_gt"]) == (4, 4)
+    assert two["settings"]["split"] == "test,val" and two["settings"]["gt_protocol"] == "split"
+
+
+@pytest.mark.parametrize("bad", ["tset", "test,vall", "", "train;test"])
+def test_unknown_split_names_the_allowed_ones(toy_aist, bad):
+    with pytest.raises(ValueError, match="choose from train, val, test, all"):
+        M.list_dances(toy_aist, bad)
+    with pytest.raises(ValueError, match="unknown split"):
+        M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split=bad)
+    with pytest.raises(TypeError, match="split must be"):
+        M.parse_splits(["test", 3])
+
+
+def test_bailando_protocol_reads_every_sequence_at_full_length(toy_aist):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        split = M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, norm_eps=0.01)
+        bail = M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, norm_eps=0.01, gt_protocol="bailando")
+        every = [M.load_dance(f) for f in M.list_dances(toy_aist, "all")]
+        preds = [M.load_dance(f) for f in M.list_dances(toy_aist)]
+        full = M.evaluate(preds, every, n_frames=120, gt_full_length=True, norm_eps=0.01)
+        cut = M.evaluate(preds, [g[:120] for g in every], n_frames=120, norm_eps=0.01)
+    assert all(len(g) == 180 for g in every)             # 3 s dances, longer than the 120 evaluated frames
+    assert bail["generated"]["n_gt"] == len(every) == 8 and split["generated"]["n_gt"] == 4
+    assert bail["generated"]["FID_k"] == pytest.approx(full["FID_k"], rel=1e-9)    # the whole 180 frames, not the first 120
+    assert abs(full["FID_k"] - cut["FID_k"]) > 1e-3 * abs(cut["FID_k"])
+    assert bail["ground_truth"]["FID_k"] > 0 and split["ground_truth"]["FID_k"] is None
+    assert bail["generated"]["BeatAlign"] == split["generated"]["BeatAlign"] and bail["settings"]["n_reference"] == 8
+    with pytest.raises(ValueError, match="gt_protocol must be one of split, bailando"):
+        M.evaluate_dirs(toy_aist, toy_aist, verbose=False, gt_protocol="Bailando")
+
+
+def test_gt_full_length_allows_short_ground_truth():
+    preds = [M.procedural_dance("dance", 120, seed=s) for s in range(3)]
+    gts = [M.procedural_dance("dance", 60 + 20 * s, seed=10 + s) for s in range(3)]
+    with pytest.raises(ValueError, match="shorter than the evaluation length"):
+        M.evaluate(preds, gts, n_frames=120)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = M.evaluate(preds, gts, n_frames=120, gt_full_length=True, norm_eps=0.01)
+    assert r["n_gt"] == 3 and r["gt_full_length"] is True and r["n_frames"] == 120
