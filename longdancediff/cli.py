@@ -207,6 +207,9 @@ def _add_dance(p):
                    help="how many dances (different seeds) to make in one batched pass")
     p.add_argument("--seed-motion", help="dance file (.npz or AIST++ .pkl) whose last 2 s start the dance; default: a neutral idle")
     p.add_argument("--keep-seed", action="store_true", help="the seed motion is the first 2 s of the dance (default: it comes before the music)")
+    p.add_argument("--lead-in", choices=("silence", "mirror"), default="silence",
+                   help="what the seed hears before the music: 'silence' (padding) or 'mirror' (the song's first seconds "
+                        "mirrored, so the first chunk hears no more padding than training windows); default silence")
     e = p.add_argument_group("editing", "give part of the dance and let the model dance the rest (needs --seconds)")
     e.add_argument("--keyframes", metavar="FILE", help="dance file whose poses at the --at times are keyframes (or that holds one frame per time)")
     e.add_argument("--at", type=_times, metavar="T1,T2,...", help="keyframe times in seconds")
@@ -337,7 +340,7 @@ def cmd_dance(args) -> int:
     if not quiet: print(f"{music.name}: computing music features ({model.config.feature_set} set), then dancing", file=sys.stderr)
     constraints = _constraints(args, model.config) if editing else None
     dances = sampling.generate(model, music, seconds=args.seconds, constraints=constraints,
-                               seed_motion=args.seed_motion, keep_seed=args.keep_seed, steps=args.steps, sampler=args.sampler,
+                               seed_motion=args.seed_motion, keep_seed=args.keep_seed, lead_in=args.lead_in, steps=args.steps, sampler=args.sampler,
                                guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend,
                                seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed, progress=not quiet)
     dances = dances if isinstance(dances, list) else [dances]

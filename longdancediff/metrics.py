@@ -1098,6 +1098,12 @@ def _number_option(kind, lo=None, hi=None, lo_open=False):
     conv.__name__ = kind.__name__
     return conv
 
+def _split_option(s):
+    "An argparse type: split names separated by commas, checked with `parse_splits`; bad names exit 2."
+    try: return parse_splits(s)
+    except ValueError as e: raise argparse.ArgumentTypeError(str(e).removeprefix("split: ")) from None
+_split_option.__name__ = "split"
+
 def add_evaluate_args(parser):
     "Add the `evaluate` subcommand's options to an argparse parser (numbers checked for range and finiteness); returns the parser."
     parser.add_argument("--pred", required=True, help="directory of generated dances (.npz, AIST++ .pkl, or joint arrays .npy)")
@@ -1117,7 +1123,7 @@ def add_evaluate_args(parser):
     parser.add_argument("--freeze-smooth", type=_number_option(float, 0, MAX_SMOOTH), default=FREEZE_SMOOTH, help="Gaussian smoothing (frames) before the freezing differences")
     parser.add_argument("--ba-average", choices=("music", "motion"), default="music", help="Beat Align averaged over music beats (tables) or kinematic beats (FACT)")
     parser.add_argument("--norm-eps", type=_number_option(float, 0, MAX_NORM_EPS, lo_open=True), default=NORM_EPS, help="added to the ground truth's feature std before normalizing (1e-10 = reference; raise for tiny toy sets)")
-    parser.add_argument("--split", default=",".join(DEFAULT_SPLITS),
+    parser.add_argument("--split", type=_split_option, default=DEFAULT_SPLITS, metavar="SPLITS",
                         help="split(s) to read when --pred/--gt is an AIST++-layout dataset directory: one of "
                              f"{', '.join(SPLIT_NAMES)}, or several separated by commas (default val,test: the paper's 40 test pieces)")
     parser.add_argument("--gt-protocol", choices=GT_PROTOCOLS, default="split",

@@ -22,9 +22,9 @@ from .files import as_float_tensor, atomic_path, check_number, load_array
 
 # %% auto #0
 __all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_FPS', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'IDLE_SHOULDER', 'IDLE_BREATH_HZ',
-           'IDLE_SWAY', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts', 'chunk_music',
-           'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel',
-           'generate', 'load_dance_model']
+           'IDLE_SWAY', 'LEAD_INS', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts',
+           'chunk_music', 'window_padding', 'training_padding', 'denoise_chunk', 'decode_chunk', 'blend_seam',
+           'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model']
 
 # %% ../nbs/09_sampling.ipynb #148c91d4
 MAX_DANCE_FRAMES = 2 * 3600 * 60       # two hours at 60 fps: an hour-long song with room (joints: 62 MB an hour)
@@ -219,10 +219,35 @@ def chunk_starts(n_frames: int, past_len: int, future_len: int, keep_seed: bool 
     return np.arange(s0, n_frames, future_len)
 
 # %% ../nbs/09_sampling.ipynb #b548c9f6
-def chunk_music(features: np.ndarray, start: int, config) -> np.ndarray:
-    "The music window `(music_len, music_dim)` for the chunk whose future starts at dance frame `start`; `features` `(N, music_dim)` normalized."
+LEAD_INS: tuple[str, ...] = ("silence", "mirror")   # what the music window holds before the song (see "The first window")
+
+def _check_lead_in(lead_in: str) -> str:
+    if lead_in not in LEAD_INS: raise ValueError(f"lead_in must be one of {', '.join(LEAD_INS)}, got {lead_in!r}")
+    return lead_in
+
+def chunk_music(features: np.ndarray, start: int, config, lead_in: str = "silence") -> np.ndarray:
+    """The music window `(music_len, music_dim)` for the chunk whose future starts at dance frame `start`; `features` `(N, music_dim)`
+    normalized. Before the song: padding (`lead_in="silence"`), or under the seed's `past_len` frames the song's first frames
+    mirrored and padding before them (`"mirror"`)."""
+    _check_lead_in(lead_in)
     a, _ = music_span(start, config.music_len, config.past_len, config.future_len, config.music_align)
+    if lead_in == "mirror" and a < 0:
+        k = min(config.past_len, len(features))            # frame -j hears frame j - 1, for j = 1..k
+        hi = max(0, min(a + config.music_len, len(features)))
+        return music_window(np.concatenate([features[:k][::-1], features[:hi]]), a + k, config.music_len, pad="zero")
     return music_window(features, a, config.music_len, pad="zero")
+
+# %% ../nbs/09_sampling.ipynb #f3e7706b
+def window_padding(start: int, config, n_music: int, lead_in: str = "silence") -> int:
+    "How many frames of the music window of the chunk starting at dance frame `start` are padding, for a song of `n_music` frames."
+    _check_lead_in(lead_in)
+    a, b = music_span(start, config.music_len, config.past_len, config.future_len, config.music_align)
+    lo = -min(config.past_len, n_music) if lead_in == "mirror" else 0      # the first frame that is not padding
+    return int(max(0, min(b, lo) - a) + max(0, b - max(a, n_music, lo)))
+
+def training_padding(config) -> int:
+    "The most padding a training window's music has: the earliest window, whose future starts at frame `past_len`."
+    return window_padding(config.past_len, config, MAX_DANCE_FRAMES)
 
 # %% ../nbs/09_sampling.ipynb #76c08e1d
 def _noise(gens: list[torch.Generator], shape: tuple, device) -> torch.Tensor:
@@ -290,7 +315,8 @@ class DanceSampler:
     def __init__(self, model, motion_norm: Normalizer, music_norm: Normalizer | None, music: list[np.ndarray],
                  n_frames: list[int], seeds: list[int], seed_motions: list[Dance], keep_seed: bool = False,
                  sampler: str | None = None, steps: int | None = None, guidance: float | None = None, eta: float = 0.0,
-                 music_paths: list[str | None] | None = None, seam_blend: int | None = None, constraints: list | None = None):
+                 music_paths: list[str | None] | None = None, seam_blend: int | None = None, constraints: list | None = None,
+                 lead_in: str = "silence"):
         c = self.config = model.config
         B = len(music)
         if not (B == len(n_frames) == len(seeds) == len(seed_motions)):
@@ -299,6 +325,8 @@ class DanceSampler:
         self.device = next(model.parameters()).device
         self.sampler, self.steps, self.guidance, self.eta, self.seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend)
         self.keep_seed = bool(keep_seed)
+        _check_lead_in(lead_in)
+        self.lead_in = "silence" if self.keep_seed else lead_in   # a kept seed already stands on the song
         self.n_frames = [check_number("n_frames", n, 1, MAX_DANCE_FRAMES, integer=True) for n in n_frames]
         self.seeds = [check_number("seed", s, 0, 2**63 - 1, integer=True) for s in seeds]
         self.sched = NoiseSchedule(c.T, c.schedule).to(self.device)
@@ -338,7 +366,7 @@ class DanceSampler:
         "Generate the next chunk for every dance; returns its first frame."
         if self.done: raise RuntimeError("all chunks are generated")
         c, s = self.config, int(self.starts[self.next])
-        music = torch.from_numpy(np.stack([chunk_music(m, s, c) for m in self.music])).to(self.device)
+        music = torch.from_numpy(np.stack([chunk_music(m, s, c, self.lead_in) for m in self.music])).to(self.device)
         known = self.known(s)
         try: x = denoise_chunk(self.model, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance, self.eta, known)
         except FloatingPointError: x = None
@@ -378,6 +406,7 @@ class DanceSampler:
         "The dances generated so far, each trimmed to its own length."
         c = self.config
         meta = dict(sampler=self.sampler, steps=self.steps, guidance=self.guidance, eta=self.eta, keep_seed=self.keep_seed,
+                    lead_in=self.lead_in,
                     seam_blend=self.seam_blend,
                     chunk=c.future_len, chunk_offset=int(self.starts[0]), past_len=c.past_len, preset=c.preset)
         return [Dance(self.poses[i, :n], self.trans[i, :n], self.joints[i, :n], c.fps, self.music_paths[i],    # views: no copy
@@ -419,18 +448,20 @@ def _load_music(m, config, cache_dir=None, seconds: float | None = None) -> tupl
 def generate(model: DanceModel, music, seconds: float | list | None = None, seed_motion=None, steps: int | None = None,
              sampler: str | None = None, guidance: float | None = None, seed: int | list = 0, keep_seed: bool = False,
              eta: float = 0.0, cache_dir=None, progress: bool = False, seam_blend: int | None = None,
-             constraints=None) -> Dance | list[Dance]:
+             constraints=None, lead_in: str = "silence") -> Dance | list[Dance]:
     """A dance for `music` (a file, or features `(N, music_dim)`), `seconds` long (default: the whole music).
     `seed_motion`: None (neutral idle), a `Dance` or a dance file. `sampler`/`steps`/`guidance`/`seam_blend` default to the
     model's config. Lists for `music`, `seed`, `seconds` or `seed_motion` make a batch and return a list of dances.
     `cache_dir`: where music features of files are cached (see `music_features`). `constraints`: the given parts of the
     dance (keyframes, a body part, a root path): anything whose `chunk(start, length)` returns `(target, weight)`, each
-    `(length, motion_dim)`, in physical units and in [0, 1]; one for all dances or a list, one per dance."""
+    `(length, motion_dim)`, in physical units and in [0, 1]; one for all dances or a list, one per dance.
+    `lead_in`: what the first chunks hear before the song, 'silence' (padding) or 'mirror' (see `chunk_music`)."""
     if not isinstance(model, DanceModel):
         raise TypeError(f"generate needs a DanceModel (the denoiser with its normalizers), got {type(model).__name__}; "
                         "see load_dance_model")
     c = model.config
     sampler, steps, guidance, eta, seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend)   # before any work
+    _check_lead_in(lead_in)
     batched = any(isinstance(x, (list, tuple)) for x in (music, seed, seconds, seed_motion, constraints))
     B = max(len(x) if isinstance(x, (list, tuple)) else 1 for x in (music, seed, seconds, seed_motion, constraints))
     secs = [None if s is None else check_number("seconds", s, 0, MAX_DANCE_FRAMES / c.fps, lo_open=True)
@@ -451,7 +482,7 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
         n_frames.append(n)
     ds = DanceSampler(model.model, model.motion_norm, model.music_norm, feats, n_frames, rand, seeds,
                       keep_seed=keep_seed, sampler=sampler, steps=steps, guidance=guidance, eta=eta,
-                      music_paths=paths, seam_blend=seam_blend, constraints=_as_list(constraints, B, "constraints")).run(progress)
+                      music_paths=paths, seam_blend=seam_blend, constraints=_as_list(constraints, B, "constraints"), lead_in=lead_in).run(progress)
     return ds if batched else ds[0]
 
 # %% ../nbs/09_sampling.ipynb #399115ef

@@ -550,3 +550,52 @@ def test_stale_temporary_files_are_cleaned(tmp_path, capsys):
     code, out, err = run("skeleton", "--out", str(tmp_path / "s.png"), capsys=capsys)
     assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt", "s.png"]
+
+
+# ---------------------------------------------------------------- evaluate: splits and the ground-truth protocol
+
+@pytest.fixture(scope="module")
+def toy_layout(tmp_path_factory):
+    d = tmp_path_factory.mktemp("evalsplits") / "toy"
+    assert main(["make-toy-data", str(d), "--n", "8", "--seconds", "3", "--quiet"]) == 0
+    return d
+
+
+@pytest.mark.parametrize("split, n", [("test", 2), ("test,val", 4), ("val,test,val", 4)])
+def test_evaluate_split_counts(toy_layout, tmp_path, capsys, split, n):
+    out = tmp_path / "m.json"
+    code, _, err = run("evaluate", "--pred", str(toy_layout), "--gt", str(toy_layout), "--n-frames", "120", "--split", split,
+                       "--norm-eps", "0.01", "--quiet", "--out", str(out), capsys=capsys)
+    assert code == 0, err
+    res = json.loads(out.read_text())
+    assert res["generated"]["n_pred"] == res["generated"]["n_gt"] == n == len(res["gt_files"])
+
+
+def test_evaluate_default_split_is_the_40_piece_protocol(toy_layout, tmp_path, capsys):
+    out = tmp_path / "m.json"
+    assert run("evaluate", "--pred", str(toy_layout), "--gt", str(toy_layout), "--n-frames", "120", "--norm-eps", "0.01",
+               "--quiet", "--out", str(out), capsys=capsys)[0] == 0
+    res = json.loads(out.read_text())
+    want = set()
+    for s in ("val", "test"): want |= set((toy_layout / "splits" / f"crossmodal_{s}.txt").read_text().split())
+    assert {Path(f).stem for f in res["gt_files"]} == want and res["settings"]["split"] == "val,test"
+
+
+def test_evaluate_unknown_split_is_a_usage_error(toy_layout, tmp_path, capsys):
+    code, out, err = run("evaluate", "--pred", str(toy_layout), "--gt", str(toy_layout), "--split", "tset",
+                         "--out", str(tmp_path / "m.json"), capsys=capsys)
+    assert code == 2 and "choose from train, val, test, all" in err and "tset" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "m.json").exists()
+
+
+def test_evaluate_bailando_protocol(toy_layout, tmp_path, capsys):
+    out = tmp_path / "m.json"
+    code, _, err = run("evaluate", "--pred", str(toy_layout), "--gt", str(toy_layout), "--n-frames", "120", "--norm-eps", "0.01",
+                       "--gt-protocol", "bailando", "--quiet", "--out", str(out), capsys=capsys)
+    assert code == 0, err
+    res = json.loads(out.read_text())
+    n_all = len(list((toy_layout / "motions").glob("*.pkl"))) - len((toy_layout / "ignore_list.txt").read_text().split())
+    assert res["generated"]["n_gt"] == res["settings"]["n_reference"] == n_all and res["generated"]["n_pred"] == 4
+    assert res["settings"]["gt_protocol"] == "bailando" and res["ground_truth"]["FID_k"] > 0
+    code, _, err = run("evaluate", "--pred", str(toy_layout), "--gt", str(toy_layout), "--gt-protocol", "edge", capsys=capsys)
+    assert code == 2 and "--gt-protocol" in err

@@ -351,3 +351,51 @@ def test_small_helpers_check_their_numbers():
     with pytest.raises(ValueError, match=r"trans: expected shape \(3, 3\)"): S.joints_from_poses(np.zeros((3, 24, 3)), np.zeros((2, 3)))
     j = S.joints_from_poses(torch.zeros(3, 24, 3, dtype=torch.float64), torch.zeros(3, 3))
     assert j.shape == (3, 24, 3) and j.dtype == np.float32
+
+
+# ---------------------------------------------------------------- the first window (lead_in)
+
+@pytest.mark.parametrize("preset", ["paper", "demo", "toy"])
+def test_first_window_padding_with_mirror_is_at_most_trainings(preset):
+    c = Config.preset(preset)
+    n = 20 * c.music_len
+    train_max = S.training_padding(c)
+    assert train_max == c.music_len - c.past_len - c.future_len          # "end" alignment, earliest training window
+    assert S.window_padding(0, c, n) == c.music_len - c.future_len > train_max   # the old start
+    for s in chunk_starts(4 * c.music_len, c.past_len, c.future_len):
+        assert S.window_padding(int(s), c, n, "mirror") <= train_max
+    assert S.window_padding(0, c, n, "mirror") == train_max
+
+
+def test_chunk_music_mirror_counts_match_window_padding():
+    c = Config.preset("toy")
+    f = np.arange(1, 201, dtype=np.float32)[:, None].repeat(c.music_dim, 1)      # no zero inside the song
+    for s in range(0, 100, c.future_len):
+        for lead in S.LEAD_INS:
+            w = S.chunk_music(f, s, c, lead)
+            assert int((w[:, 0] == 0).sum()) == S.window_padding(s, c, len(f), lead)
+    w = S.chunk_music(f, 0, c, "mirror")
+    k = c.past_len
+    np.testing.assert_array_equal(w[c.music_len - c.future_len - k:c.music_len - c.future_len, 0], np.arange(k, 0, -1))
+    short = f[:12]                                                                  # a song shorter than the seed
+    want = c.music_len - 12 - c.future_len                                           # 12 mirrored, the first future_len of the song
+    assert S.window_padding(0, c, len(short), "mirror") == want
+    assert int((S.chunk_music(short, 0, c, "mirror")[:, 0] == 0).sum()) == want
+
+
+def test_generate_lead_in_changes_only_the_opening(toy):
+    c = toy.config
+    m = music(c, 3)
+    old, new = generate(toy, m, seed=1), generate(toy, m, seed=1, lead_in="mirror")
+    assert old.meta["lead_in"] == "silence" and new.meta["lead_in"] == "mirror" and len(old) == len(new) == len(m)
+    assert np.abs(old.poses[:c.future_len] - new.poses[:c.future_len]).max() > 1e-4
+    ds = DanceSampler(toy.model, toy.motion_norm, None, [m], [len(m)], [1], [idle_motion(c.past_len)], lead_in="mirror")
+    pads = [S.window_padding(int(s), c, len(m), "mirror") for s in ds.starts]
+    assert max(pads) <= S.training_padding(c)
+    kept = [generate(toy, m, seed=1, keep_seed=True, lead_in=lead) for lead in S.LEAD_INS]   # seed on the song: no effect
+    np.testing.assert_array_equal(kept[0].poses, kept[1].poses)
+
+
+def test_lead_in_is_checked_before_any_work(toy):
+    with pytest.raises(ValueError, match="lead_in must be one of silence, mirror"):
+        generate(toy, music(toy.config, 1), lead_in="reverse")
