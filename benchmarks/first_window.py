@@ -15,7 +15,7 @@ and the next segment of the same length (a control: both starts should agree the
 over songs x seeds; a single song's seeds are not independent of the song, so read the intervals as the spread of
 this setting, not of music in general.
 
-    python benchmarks/first_window.py                  # demo track x 8 seeds, about a minute on 2 cores
+    python benchmarks/first_window.py                  # demo track x 8 seeds
     python benchmarks/first_window.py --seeds 8 --songs 3
 """
 import argparse, json, os, platform, time
@@ -64,9 +64,10 @@ def main():
     print(f"machine: {platform.node()} | {os.cpu_count()} cores | torch {torch.__version__} | {a.threads} threads")
     dm = load_dance_model(a.checkpoint or bundled_checkpoint()); c = dm.config
     seg = int(round(a.segment * c.fps)); n = 2 * seg
-    songs = [("demo track", music_features(bundled_music(), feature_set=c.feature_set))]
+    span = 2 * a.segment + c.music_len / c.fps + 1                 # the seconds the dances hear, and a window beyond
+    songs = [("demo track", music_features(bundled_music(), feature_set=c.feature_set, duration=span))]
     for i in range(a.songs):
-        audio, sr, _ = synth_music(100 + 15 * i, 2 * a.segment + c.music_len / c.fps + 1, seed=21 + i)
+        audio, sr, _ = synth_music(100 + 15 * i, span, seed=21 + i)
         songs.append((f"synth {100 + 15 * i} bpm", music_features(audio, sr, feature_set=c.feature_set)))
     col = beat_column(c.feature_set)
     pad = {lead: window_padding(0, c, n, lead) for lead in LEAD_INS}
@@ -76,6 +77,7 @@ def main():
     for name, f in songs:
         beats = np.flatnonzero(f[:, col] > 0.5)
         for lead in LEAD_INS:
+            print(f"  {name}, lead_in={lead!r}: {a.seeds} dances", flush=True)
             ds = generate(dm, [f] * a.seeds, seconds=n / c.fps, seed=list(range(a.seeds)), lead_in=lead)
             for d in ds:
                 for part, lo in (("opening", 0), ("control", seg)):
