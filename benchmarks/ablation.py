@@ -1,20 +1,26 @@
 #!/usr/bin/env python
-"""Table 2 of the paper in the toy world: the ablation of motion perceptual losses (M), the GTM layer (G), the shared
-past/future embedding (S) and the MI term (I).
+"""Table 2 of the paper in the toy world, with seeds: the ablation of motion perceptual losses (M), the GTM layer (G),
+the shared past/future embedding (S) and the MI term (I).
 
-Trains the six rows of Table 2 (no switch; M; M+S; M+G; M+G+S; M+G+S+I) on the toy dataset with `train()` at the
-toy preset, the same seed, data and number of steps for every row; then, for every row, generates dances for the
-test-split music, seeded with the first `past_len` frames of the ground-truth test dance (the paper's setting:
-`keep_seed=True`), `--samples` seeds per test dance, and scores them with `longdancediff.metrics.evaluate` against
-the test split's ground truth. Prints our table and the paper's (AIST++) numbers side by side; the toy numbers are
-not comparable with the paper's, only the rows among themselves are (and with one seed and a small budget, only
-large differences mean anything). Results are also written to OUT/ablation.json.
+Every row of Table 2 (none; M; M+S; M+G; M+G+S; M+G+S+I) is trained with `train()` at the toy preset at several
+seeds (the seed sets the initial weights, the order of the training windows and the sampling noise); every model then
+dances LONG dances (60 s by default: freezing shows in long auto-regressive generation) to the test-split music,
+seeded with the first `past_len` frames of the ground-truth test dance (`keep_seed=True`), and is scored against the
+test split's ground truth: FID_k, FID_g, Dist_k, Dist_g, Beat Align, Freezing, PFC, foot sliding, and two cheap
+extras that show a dancer running down: the freezing rate of the last third of each dance (FreezeLate) and its mean
+joint speed there relative to the ground truth's (SpeedLate, 1 = as lively as the data).
 
-    python benchmarks/ablation.py --quick             # toy data n=32 (4 test dances), 100 steps a row, 2 samples each
-    python benchmarks/ablation.py                     # toy data n=96 (12 test dances), the toy preset's 300 steps, 4 samples
-    python benchmarks/ablation.py --steps 1000 --set lambda_vel=0.01 --set lambda_contact=0.01
+Printed: per metric and row the mean over seeds with a 95 % t-interval; for every step the paper claims, the paired
+difference (same seed, switch on minus off) with its 95 % t-interval, how many seeds agree in sign, and a verdict
+("holds": the interval excludes 0 in the claimed direction, "opposite": it excludes 0 the other way, "not resolved");
+the wall time per row. Written to OUT: ablation.json (everything: per-seed values, config, command, budget) and
+ablation.png (each metric per row, seeds as dots, mean and interval).
+
+    python benchmarks/ablation.py --quick                 # small version (a few minutes), not evidence
+    python benchmarks/ablation.py --jobs 2 --out benchmarks/results/ablation     # the stored run's full budget
+    python benchmarks/ablation.py --seeds 5 --steps 1000 --set lambda_vel=0.01
 """
-import argparse, json, math, shutil, sys, time
+import argparse, json, math, os, platform, shlex, sys, time
 from pathlib import Path
 
 ROWS = [  # name, switches; Table 2 of the paper from top to bottom
@@ -33,18 +39,90 @@ PAPER = {  # Table 2 (AIST++ test set); Freezing as a fraction
     "M+G+S":   dict(FID_k=24.32, FID_g=11.75, Dist_k=8.89, Dist_g=6.20, BeatAlign=0.235, Freezing=0.275),
     "M+G+S+I": dict(FID_k=27.35, FID_g=12.78, Dist_k=12.01, Dist_g=7.29, BeatAlign=0.265, Freezing=0.242),
 }
-KEYS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing")
+KEYS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing")            # the paper's columns
+METRICS = KEYS + ("PFC", "FootSliding", "FreezeLate", "LowMotion", "SpeedLate")  # what the harness reports
+BETTER = dict(FID_k=-1, FID_g=-1, Dist_k=+1, Dist_g=+1, BeatAlign=+1, Freezing=-1, PFC=-1, FootSliding=-1,
+              FreezeLate=-1, LowMotion=-1, SpeedLate=0)                          # SpeedLate: 1 is best
+# The paper's claims, each as (switch, row with it, row without it, metric, claimed sign of on - off).
+CLAIMS = [
+    ("I", "M+G+S+I", "M+G+S", "Dist_k", +1), ("I", "M+G+S+I", "M+G+S", "Freezing", -1),
+    ("I", "M+G+S+I", "M+G+S", "LowMotion", -1),
+    ("S", "M+S", "M", "Freezing", -1), ("S", "M+G+S", "M+G", "Freezing", -1),
+    ("S", "M+S", "M", "LowMotion", -1), ("S", "M+G+S", "M+G", "LowMotion", -1),
+    ("S", "M+S", "M", "FID_k", -1), ("S", "M+G+S", "M+G", "FID_k", -1),
+    ("G", "M+G", "M", "PFC", -1), ("G", "M+G", "M", "FootSliding", -1),
+    ("G", "M+G", "M", "FID_k", -1), ("G", "M+G", "M", "FID_g", -1),
+    ("G", "M+G+S", "M+S", "PFC", -1), ("G", "M+G+S", "M+S", "FootSliding", -1),
+    ("M", "M", "none", "PFC", -1), ("M", "M", "none", "FootSliding", -1),
+    ("M", "M", "none", "FID_k", -1), ("M", "M", "none", "FID_g", -1), ("M", "M", "none", "Freezing", -1),
+]
+NF = " (no noise)"   # suffix of a row's model sampled without noise (x_T = 0, DDIM with eta 0): a deterministic regressor
+# Does sampling noise keep a dancer moving? (row with noise, the same model without, metric, claimed sign)
+NOISE_CLAIMS = [("noise", r, r + NF, k, -1) for r in ("none", "M+G+S+I") for k in ("LowMotion", "FreezeLate")]
+SMALL = "small version, not evidence"
+
+
+def all_claims(rows):
+    "The claims for the rows run: the paper's, the same on the noise-free models, and the noise claims."
+    return CLAIMS + [(f"{sw}{NF}", a + NF, b + NF, k, sg) for sw, a, b, k, sg in CLAIMS] + NOISE_CLAIMS
 
 
 def parse_set(items):
     out = {}
     for it in items or []:
-        k, _, v = it.partition("=")
+        k, sep, v = it.partition("=")
+        if not sep or not k: raise SystemExit(f"--set {it!r}: expected KEY=VALUE")
         try: out[k] = json.loads(v)
         except json.JSONDecodeError: out[k] = v
     return out
 
 
+# ---------------------------------------------------------------------------------------------------------- statistics
+def t_interval(xs, level: float = 0.95):
+    """Mean and the `level` t-interval `(mean, lo, hi)` of the numbers `xs` (lo = hi = None for fewer than 2)."""
+    import numpy as np
+    from scipy import stats
+    x = np.asarray([v for v in xs if v is not None], dtype=float)
+    if len(x) == 0: return None, None, None
+    m = float(x.mean())
+    if len(x) < 2: return m, None, None
+    h = float(stats.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+    return m, m - h, m + h
+
+
+def verdict(lo, hi, sign: int) -> str:
+    """'holds' when the interval [lo, hi] of on - off excludes 0 on the claimed side `sign`, 'opposite' when it
+    excludes 0 on the other, 'not resolved' otherwise (or without an interval)."""
+    if lo is None or hi is None: return "not resolved"
+    if sign * lo > 0 and sign * hi > 0: return "holds"
+    if sign * lo < 0 and sign * hi < 0: return "opposite"
+    return "not resolved"
+
+
+def summarize(per_seed: dict) -> dict:
+    """`per_seed[row][seed] = {metric: value}` -> `{row: {metric: [mean, lo, hi]}}`."""
+    out = {}
+    for row, by_seed in per_seed.items():
+        out[row] = {k: list(t_interval([v.get(k) for v in by_seed.values()])) for k in METRICS}
+    return out
+
+
+def paired(per_seed: dict, claims=CLAIMS) -> list:
+    """For every claim whose two rows were run: the seed-paired differences on - off, their mean and 95 % interval,
+    how many seeds agree with the claimed sign, and the verdict."""
+    out = []
+    for switch, on, off, key, sign in claims:
+        if on not in per_seed or off not in per_seed: continue
+        seeds = sorted(set(per_seed[on]) & set(per_seed[off]), key=int)
+        d = [per_seed[on][s][key] - per_seed[off][s][key] for s in seeds
+             if per_seed[on][s].get(key) is not None and per_seed[off][s].get(key) is not None]
+        m, lo, hi = t_interval(d)
+        out.append(dict(switch=switch, on=on, off=off, metric=key, claimed=sign, diffs=d, mean=m, lo=lo, hi=hi,
+                        agree=sum(1 for v in d if sign * v > 0), n=len(d), verdict=verdict(lo, hi, sign)))
+    return out
+
+
+# --------------------------------------------------------------------------------------------------------- one model
 def test_set(root, config, cache_dir):
     """Ground-truth test dances (joints), their seed motions (first past_len frames), the music beats for Beat Align
     (the toy dataset's true beat frames from toy_info.json; otherwise the 438-d features, whose column 53 is the beat)
@@ -67,81 +145,252 @@ def test_set(root, config, cache_dir):
     return gt, seeds, music, paths
 
 
-def main():
+def mean_speed(j, fps: float = 60.0) -> float:
+    "Mean joint speed (m/s) of joints `(T, 24, 3)`."
+    import numpy as np
+    return float(np.linalg.norm(np.diff(j, axis=0), axis=-1).mean() * fps)
+
+
+def late_part(j, frac: float = 1 / 3):
+    "The last `frac` of a dance `(T, ...)`, at least 60 frames (one freezing window)."
+    return j[-max(60, int(len(j) * frac)):]
+
+
+def score(pred, gt, music, n_frames: int, norm_eps: float) -> dict:
+    """The harness's metrics of generated dances `pred` `[(T, 24, 3)]` (T >= n_frames) against `gt`, each with its
+    beats in `music`: `evaluate`'s columns over the first `n_frames`, plus FreezeLate (the freezing rate of the last
+    third), LowMotion (the share of 1 s windows after the seed's whose pose change is under a quarter of the ground
+    truth's median) and SpeedLate (mean joint speed of the last third over the ground truth's)."""
+    import warnings
+    import numpy as np
+    from longdancediff.metrics import evaluate, freezing_rate
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")               # constant feature dimensions of a small toy test set
+        m = evaluate(pred, gt, music=music, n_frames=n_frames, allow_short=True, norm_eps=norm_eps)
+    from longdancediff.metrics import freeze_stats
+    late = [late_part(p[:n_frames]) for p in pred]
+    gt_speed = np.mean([mean_speed(late_part(g[:n_frames])) for g in gt])
+    gt_pose = np.median(np.concatenate([freeze_stats(g[:n_frames])[0] for g in gt]))
+    low = np.concatenate([freeze_stats(p[:n_frames])[0][1:] for p in pred]) < 0.25 * gt_pose   # after the seed's window
+    out = {k: m.get(k) for k in ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing", "PFC", "FootSliding")}
+    out["FreezeLate"] = float(np.mean(np.concatenate([freezing_rate(p, per_window=True) for p in late])))
+    out["LowMotion"] = float(low.mean()) if len(low) else None
+    out["SpeedLate"] = float(np.mean([mean_speed(p) for p in late]) / gt_speed)
+    return out
+
+
+def run_one(task: dict) -> dict:
+    """Train one row at one seed, dance the test set and score it (runs in a worker process, one torch thread)."""
+    import numpy as np, torch
+    torch.set_num_threads(task["threads"])
+    from longdancediff.model import Config
+    from longdancediff.train import train
+    from longdancediff.sampling import load_dance_model, generate
+    t0 = time.perf_counter()
+    cfg = Config.preset("toy", **task["config"]).replace(seed=task["seed"], **dict(ROWS)[task["row"]])
+    run = Path(task["run_dir"])
+    res = train(cfg, task["data"], run, progress=False, cache_dir=task["cache"])
+    t_train = time.perf_counter() - t0
+    dm = load_dance_model(run)
+    gt, seeds, music, paths = test_set(task["data"], cfg, task["cache"])
+    n, k = task["n_frames"], task["samples"]
+    music_l = [p for p in paths for _ in range(k)]
+    pred = [d.joints for d in generate(dm, music_l, seconds=n / cfg.fps, seed_motion=[sd for sd in seeds for _ in range(k)],
+                                       keep_seed=True, steps=task["sample_steps"], cache_dir=task["cache"],
+                                       seed=[task["seed"] * 100_000 + 100 * i + j for i in range(len(paths)) for j in range(k)])]
+    m = score(pred, gt, [b for b in music for _ in range(k)], n, task["norm_eps"])
+    t_gen = time.perf_counter() - t0 - t_train
+    m_nf = None
+    if task.get("noise_free"):      # the same model, sampled without noise: x_T = 0 and DDIM (eta 0), deterministic
+        import longdancediff.sampling as sampling
+        drawn = sampling._noise
+        sampling._noise = lambda gens, shape, device: torch.zeros((len(gens), *shape), device=device)
+        try: pred0 = [d.joints for d in generate(dm, list(paths), seconds=n / cfg.fps, seed_motion=list(seeds), keep_seed=True,
+                                                 steps=task["sample_steps"], cache_dir=task["cache"], seed=0)]
+        finally: sampling._noise = drawn
+        m_nf = score(pred0, gt, music, n, task["norm_eps"])
+    if not task.get("keep_runs"):
+        for f in ("checkpoint.pt", "model.pt"):
+            if (run / f).exists(): (run / f).unlink()
+    return dict(row=task["row"], seed=task["seed"], metrics=m, metrics_nf=m_nf, train_s=t_train, gen_s=t_gen,
+                total_s=time.perf_counter() - t0, final_loss=res.history[-1]["loss"] if res.history else None)
+
+
+# ------------------------------------------------------------------------------------------------------------ output
+def fmt(k, v):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)): return "-"
+    if k in ("Freezing", "FreezeLate"): return f"{100 * v:.1f}%"
+    if abs(v) >= 1e4: return f"{v:.2e}"
+    return f"{v:.3f}" if k in ("BeatAlign", "SpeedLate") else f"{v:.2f}"
+
+
+def fmt_ci(k, t):
+    m, lo, hi = t
+    if m is None: return "-"
+    return fmt(k, m) if lo is None else f"{fmt(k, m)} [{fmt(k, lo)}, {fmt(k, hi)}]"
+
+
+def report(result: dict) -> str:
+    "The printed tables of a result (the dict written to ablation.json)."
+    lines, b = [], result["budget"]
+    tag = f"  ({SMALL})" if result["small"] else ""
+    lines.append(f"Table 2, toy world: {b['seeds']} seeds, {b['steps']} steps a row, {b['n_test']} test dances x "
+                 f"{b['samples']} samples of {b['seconds']:g} s{tag}")
+    lines.append("mean over seeds [95 % t-interval]")
+    rows = result["rows"]
+    for k in METRICS:
+        lines.append(f"  {k:11s} " + " | ".join(f"{r}: {fmt_ci(k, result['summary'][r][k])}" for r in rows))
+    lines.append("paper (AIST++): " + "; ".join(f"{r} Dist_k {PAPER[r]['Dist_k']} Freezing {100 * PAPER[r]['Freezing']:.1f}%"
+                                                for r in rows if r in PAPER))
+    lines.append("paired comparisons (same seed; on - off, mean [95 % t-interval], seeds agreeing with the claim):")
+    for c in result["paired"]:
+        want = "up" if c["claimed"] > 0 else "down"
+        ci = "-" if c["lo"] is None else f"[{c['lo']:+.4g}, {c['hi']:+.4g}]"
+        lines.append(f"  {c['switch']}: {c['on']} vs {c['off']}, {c['metric']} claimed {want}: "
+                     f"diff {c['mean']:+.4g} {ci}  {c['agree']}/{c['n']} agree  -> {c['verdict']}")
+    lines.append("wall time per row (all seeds, train + generate + score): " +
+                 ", ".join(f"{r} {v:.0f} s" for r, v in result["wall_s"].items()) +
+                 f"; whole run {result['elapsed_s']:.0f} s with --jobs {b['jobs']}")
+    if result["small"]: lines.append(f"({SMALL})")
+    return "\n".join(lines)
+
+
+def figure(result: dict, path):
+    "Each metric per row: seeds as dots, mean and 95 % interval as a bar; written to `path` (PNG)."
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from longdancediff.files import atomic_path
+    rows = result["rows"]
+    fig, axes = plt.subplots(2, 6, figsize=(19, 6.6))
+    for ax, k in zip(axes.ravel(), METRICS):
+        for i, r in enumerate(rows):
+            m, lo, hi = result["summary"][r][k]
+            vals = [v["metrics"][k] for v in result["per_seed"][r].values() if v["metrics"].get(k) is not None]
+            ax.scatter([i] * len(vals), vals, s=12, color="0.6", zorder=2)
+            if m is None: continue
+            ax.errorbar([i], [m], yerr=None if lo is None else [[m - lo], [hi - m]], fmt="o", color="C0", capsize=4, zorder=3)
+        arrow = {-1: " (lower is better)", 1: " (higher is better)", 0: " (1 = as lively as the data)"}[BETTER[k]]
+        ax.set_title(k + arrow, fontsize=9)
+        ax.set_xticks(range(len(rows))); ax.set_xticklabels([r.replace(NF, " x0") for r in rows], rotation=60, fontsize=7)
+        if k.startswith("FID") and all((v or 1) > 0 for r in rows for v in result["summary"][r][k][:1]): ax.set_yscale("log")
+    b = result["budget"]
+    fig.suptitle(f"Table 2 in the toy world: {b['seeds']} seeds, {b['steps']} steps, {b['seconds']:g} s dances; "
+                 f"mean and 95 % t-interval{' - ' + SMALL if result['small'] else ''}", fontsize=10)
+    for ax in axes.ravel()[len(METRICS):]: ax.axis("off")
+    fig.tight_layout()
+    with atomic_path(path) as tmp: fig.savefig(tmp, format="png", dpi=80)
+    plt.close(fig)
+
+
+def write_json(result: dict, path):
+    from longdancediff.files import atomic_path
+    with atomic_path(path) as tmp: Path(tmp).write_text(json.dumps(result, indent=1))
+
+
+# ---------------------------------------------------------------------------------------------------------------- main
+def build_parser():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="small data, 100 steps a row, 2 samples per test dance")
-    ap.add_argument("--out", default="runs/ablation", help="run directory (one subdirectory per row)")
-    ap.add_argument("--data", help="dataset directory (default: a cached toy dataset)")
-    ap.add_argument("--steps", type=int, help="training steps per row (default: toy preset's, 100 with --quick)")
-    ap.add_argument("--samples", type=int, help="generated dances per test dance (default 4, 2 with --quick)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help=f"{SMALL}: 16 toy dances, 2 seeds, 40 steps, 20 s dances")
+    ap.add_argument("--out", default="runs/ablation", help="output directory (ablation.json, ablation.png, runs/)")
+    ap.add_argument("--data", help="dataset directory (default: a cached toy dataset with dances as long as --seconds)")
+    ap.add_argument("--n-dances", type=int, help="toy dataset size (default 48: 6 test dances; 16 with --quick)")
+    ap.add_argument("--steps", type=int, help="training steps per model (default: the toy preset's; 40 with --quick)")
+    ap.add_argument("--seeds", type=int, help="seeds per row, 0..N-1 (default 3; 2 with --quick)")
+    ap.add_argument("--seconds", type=float, help="length of every generated dance (default 60; 20 with --quick)")
+    ap.add_argument("--samples", type=int, help="generated dances per test dance (default 2; 1 with --quick)")
+    ap.add_argument("--sample-steps", type=int, help="DDIM steps per chunk (default: the config's)")
     ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a Config field for every row")
     ap.add_argument("--rows", nargs="+", choices=[r for r, _ in ROWS], help="only these rows")
-    ap.add_argument("--threads", type=int, default=1)
-    args = ap.parse_args()
+    ap.add_argument("--jobs", type=int, default=1, help="models trained at once, one process each (default 1)")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
+    ap.add_argument("--norm-eps", type=float, default=0.01, help="FID/Dist normalization epsilon (default 0.01: a small "
+                    "toy test set has near-constant feature dimensions; see 13_reproduce)")
+    ap.add_argument("--no-noise-free", dest="noise_free", action="store_false",
+                    help="skip the noise-free sampling of every model (rows 'ROW (no noise)', 'x0' in the figure)")
+    ap.add_argument("--keep-runs", action="store_true", help="keep every model's checkpoint under OUT/runs")
+    return ap
 
-    import warnings
-    import numpy as np, torch
-    torch.set_num_threads(args.threads)
-    warnings.filterwarnings("once")
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    from longdancediff.files import check_number
     from longdancediff.model import Config
     from longdancediff.data import toy_data_dir
-    from longdancediff.train import train, default_cache_dir
-    from longdancediff.sampling import load_dance_model, generate
-    from longdancediff.metrics import evaluate
-
-    root = Path(args.data) if args.data else toy_data_dir(n=32 if args.quick else 96, seconds=12, seed=0)
-    steps = args.steps or (100 if args.quick else Config.preset("toy").steps)
-    n_samples = args.samples or (2 if args.quick else 4)
-    overrides = dict(steps=steps, seed=args.seed, log_every=max(1, steps // 10), val_every=steps, ckpt_every=steps,
-                     **parse_set(args.set))
+    from longdancediff.train import default_cache_dir
+    q = args.quick
+    seconds = check_number("--seconds", args.seconds if args.seconds is not None else (20.0 if q else 60.0), 1, 3600)
+    n_dances = check_number("--n-dances", args.n_dances or (16 if q else 48), 8, 10_000, integer=True)
+    steps = check_number("--steps", args.steps or (40 if q else Config.preset("toy").steps), 1, 10**7, integer=True)
+    n_seeds = check_number("--seeds", args.seeds or (2 if q else 3), 1, 1000, integer=True)
+    samples = check_number("--samples", args.samples or (1 if q else 2), 1, 1000, integer=True)
+    jobs = check_number("--jobs", args.jobs, 1, 64, integer=True)
+    threads = check_number("--threads", args.threads, 1, 256, integer=True)
+    overrides = dict(steps=steps, log_every=max(1, steps // 10), val_every=steps, ckpt_every=steps, **parse_set(args.set))
+    try: base = Config.preset("toy", **overrides)
+    except (TypeError, ValueError) as e: raise SystemExit(f"--set: {e}")
+    sample_steps = args.sample_steps if args.sample_steps is not None else base.sample_steps
+    small = bool(q)
     out = Path(args.out); out.mkdir(parents=True, exist_ok=True)
-    feats = default_cache_dir()
-    base = Config.preset("toy", **overrides)
-    gt, seeds, music, paths = test_set(root, base, feats)
-    n_frames = min(len(g) for g in gt)
-    print(f"data {root}: {len(gt)} test dances of {n_frames / base.fps:.1f} s; {steps} steps a row, "
-          f"{n_samples} samples per test dance, seed {args.seed}", flush=True)
-
-    results = {}
-    for name, switches in ROWS:
-        if args.rows and name not in args.rows: continue
-        cfg = base.replace(**switches)
-        run = out / name.replace("+", "_")
-        if run.exists(): shutil.rmtree(run)
-        t0 = time.perf_counter()
-        res = train(cfg, root, run, progress=False, cache_dir=feats)
-        t_train = time.perf_counter() - t0
-        dm = load_dance_model(run)
-        pred, pm = [], []
-        for i, (seed, p) in enumerate(zip(seeds, paths)):
-            dances = generate(dm, [p] * n_samples, seconds=n_frames / cfg.fps, seed_motion=seed, keep_seed=True,
-                              seed=[args.seed * 1000 + 100 * i + k for k in range(n_samples)], cache_dir=feats)
-            pred += [d.joints for d in dances]; pm += [music[i]] * n_samples
-        m = evaluate(pred, gt, music=pm, n_frames=n_frames, allow_short=True)
-        results[name] = {k: m[k] for k in KEYS} | {"train_s": t_train, "final_loss": res.history[-1]["loss"],
-                                                   "final_recon": res.history[-1]["recon"],
-                                                   "val_loss": res.history[-1].get("val_loss")}
-        print(f"  {name:8s} trained in {t_train:5.1f} s; " + ", ".join(f"{k} {m[k]:.3f}" for k in KEYS), flush=True)
-
-    def fmt(k, v):
-        if v is None or (isinstance(v, float) and not math.isfinite(v)): return "-"
-        return f"{100 * v:.1f}%" if k == "Freezing" else f"{v:.3f}" if k == "BeatAlign" else f"{v:.2f}"
-    head = f"{'row':9s} " + " ".join(f"{k:>9s}" for k in KEYS)
-    print(f"\nTable 2, toy world ({steps} steps, seed {args.seed}; ours)                 | paper (AIST++)")
-    print(head + "   | " + " ".join(f"{k:>8s}" for k in KEYS))
-    for name, _ in ROWS:
-        if name not in results: continue
-        r, p = results[name], PAPER[name]
-        print(f"{name:9s} " + " ".join(f"{fmt(k, r[k]):>9s}" for k in KEYS) + "   | " + " ".join(f"{fmt(k, p[k]):>8s}" for k in KEYS))
-    (out / "ablation.json").write_text(json.dumps({"steps": steps, "seed": args.seed, "samples": n_samples, "data": str(root),
-                                                   "overrides": overrides, "ours": results, "paper": PAPER}, indent=1))
-    full = results.get("M+G+S+I"); nomi = results.get("M+G+S")
-    if full and nomi:
-        print(f"ablation: I on vs off (M+G+S): Dist_k {nomi['Dist_k']:.2f} -> {full['Dist_k']:.2f}, Dist_g {nomi['Dist_g']:.2f} -> "
-              f"{full['Dist_g']:.2f}, Freezing {100 * nomi['Freezing']:.1f}% -> {100 * full['Freezing']:.1f}% ({steps} steps, toy)")
+    cache = str(default_cache_dir())
+    root = Path(args.data) if args.data else toy_data_dir(n=n_dances, seconds=seconds, seed=0)
+    gt, _, _, _ = test_set(root, base, cache)
+    n_frames = int(round(seconds * base.fps))
+    if min(len(g) for g in gt) < n_frames:
+        raise SystemExit(f"{root}: its shortest test dance has {min(len(g) for g in gt)} frames; --seconds {seconds:g} needs "
+                         f"{n_frames} (use a dataset of dances at least that long)")
+    rows = [r for r, _ in ROWS if not args.rows or r in args.rows]
+    tasks = [dict(row=r, seed=s, config=overrides, data=str(root), cache=cache, n_frames=n_frames, samples=samples,
+                  sample_steps=sample_steps, threads=threads, norm_eps=args.norm_eps, keep_runs=args.keep_runs,
+                  noise_free=args.noise_free,
+                  run_dir=str(out / "runs" / f"{r.replace('+', '_')}-seed{s}"))
+             for s in range(n_seeds) for r in rows]            # seed-major: a cut-short run still has whole seeds
+    print(f"data {root}: {len(gt)} test dances; {len(rows)} rows x {n_seeds} seeds, {steps} steps each, {samples} "
+          f"samples per test dance of {seconds:g} s, DDIM steps {sample_steps}, --jobs {jobs}" +
+          (f"  [{SMALL}]" if small else ""), flush=True)
+    t0 = time.perf_counter()
+    done = []
+    if jobs == 1:
+        for t in tasks:
+            done.append(run_one(t)); _progress(done[-1], len(done), len(tasks), t0)
     else:
-        print(f"ablation: {len(results)} rows trained and scored ({steps} steps, toy)")
+        import multiprocessing as mp
+        env = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+        os.environ.update(OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
+        with mp.get_context("spawn").Pool(jobs, maxtasksperchild=1) as pool:
+            for r in pool.imap_unordered(run_one, tasks):
+                done.append(r); _progress(r, len(done), len(tasks), t0)
+        for k, v in env.items():
+            if v is None: os.environ.pop(k, None)
+            else: os.environ[k] = v
+    elapsed = time.perf_counter() - t0
+    names = rows + ([r + NF for r in rows] if args.noise_free else [])
+    per_seed = {r: {} for r in names}
+    for d in sorted(done, key=lambda d: d["seed"]):
+        per_seed[d["row"]][str(d["seed"])] = {k: d[k] for k in ("metrics", "train_s", "gen_s", "total_s", "final_loss")}
+        if d["metrics_nf"] is not None: per_seed[d["row"] + NF][str(d["seed"])] = dict(metrics=d["metrics_nf"])
+    flat = {r: {s: v["metrics"] for s, v in by.items()} for r, by in per_seed.items()}
+    result = dict(
+        small=small, label=SMALL if small else "full run",
+        command="python " + " ".join(shlex.quote(a) for a in ([sys.argv[0]] + (argv if argv is not None else sys.argv[1:]))),
+        budget=dict(seeds=n_seeds, steps=steps, seconds=seconds, samples=samples, n_test=len(gt), n_dances=n_dances,
+                    sample_steps=sample_steps, jobs=jobs, threads=threads, rows=rows, norm_eps=args.norm_eps),
+        data=str(root), config=base.replace().to_dict() if hasattr(base, "to_dict") else dict(overrides), overrides=overrides,
+        rows=names, switches={r: dict(ROWS)[r] for r in rows}, metrics=list(METRICS), better=BETTER,
+        noise_free=bool(args.noise_free), summary=summarize(flat), paired=paired(flat, all_claims(rows)), per_seed=per_seed,
+        wall_s={r: sum(v["total_s"] for v in per_seed[r].values()) for r in rows}, elapsed_s=elapsed,
+        machine=dict(python=platform.python_version(), cpus=os.cpu_count()), paper=PAPER)
+    write_json(result, out / "ablation.json")
+    figure(result, out / "ablation.png")
+    print("\n" + report(result))
+    print(f"wrote {out / 'ablation.json'} and {out / 'ablation.png'}")
+    return result
+
+
+def _progress(r, i, n, t0):
+    m = r["metrics"]
+    print(f"  [{i}/{n} {time.perf_counter() - t0:5.0f} s] {r['row']:8s} seed {r['seed']}: train {r['train_s']:.0f} s, "
+          f"dance {r['gen_s']:.0f} s; " + ", ".join(f"{k} {fmt(k, m[k])}" for k in METRICS), flush=True)
 
 
 if __name__ == "__main__":
