@@ -209,10 +209,11 @@ def run_one(task: dict) -> dict:
                                                  steps=task["sample_steps"], cache_dir=task["cache"], seed=0)]
         finally: sampling._noise = drawn
         m_nf = score(pred0, gt, music, n, task["norm_eps"])
+    t_nf = time.perf_counter() - t0 - t_train - t_gen
     if not task.get("keep_runs"):
         for f in ("checkpoint.pt", "model.pt"):
             if (run / f).exists(): (run / f).unlink()
-    return dict(row=task["row"], seed=task["seed"], metrics=m, metrics_nf=m_nf, train_s=t_train, gen_s=t_gen,
+    return dict(row=task["row"], seed=task["seed"], metrics=m, metrics_nf=m_nf, train_s=t_train, gen_s=t_gen, noise_free_s=t_nf,
                 total_s=time.perf_counter() - t0, final_loss=res.history[-1]["loss"] if res.history else None)
 
 
@@ -367,7 +368,7 @@ def main(argv=None):
     names = rows + ([r + NF for r in rows] if args.noise_free else [])
     per_seed = {r: {} for r in names}
     for d in sorted(done, key=lambda d: d["seed"]):
-        per_seed[d["row"]][str(d["seed"])] = {k: d[k] for k in ("metrics", "train_s", "gen_s", "total_s", "final_loss")}
+        per_seed[d["row"]][str(d["seed"])] = {k: d[k] for k in ("metrics", "train_s", "gen_s", "noise_free_s", "total_s", "final_loss")}
         if d["metrics_nf"] is not None: per_seed[d["row"] + NF][str(d["seed"])] = dict(metrics=d["metrics_nf"])
     flat = {r: {s: v["metrics"] for s, v in by.items()} for r, by in per_seed.items()}
     result = dict(
@@ -375,7 +376,7 @@ def main(argv=None):
         command="python " + " ".join(shlex.quote(a) for a in ([sys.argv[0]] + (argv if argv is not None else sys.argv[1:]))),
         budget=dict(seeds=n_seeds, steps=steps, seconds=seconds, samples=samples, n_test=len(gt), n_dances=n_dances,
                     sample_steps=sample_steps, jobs=jobs, threads=threads, rows=rows, norm_eps=args.norm_eps),
-        data=str(root), config=base.replace().to_dict() if hasattr(base, "to_dict") else dict(overrides), overrides=overrides,
+        data=str(root), config=base.to_dict(), overrides=overrides,
         rows=names, switches={r: dict(ROWS)[r] for r in rows}, metrics=list(METRICS), better=BETTER,
         noise_free=bool(args.noise_free), summary=summarize(flat), paired=paired(flat, all_claims(rows)), per_seed=per_seed,
         wall_s={r: sum(v["total_s"] for v in per_seed[r].values()) for r in rows}, elapsed_s=elapsed,
@@ -390,7 +391,7 @@ def main(argv=None):
 def _progress(r, i, n, t0):
     m = r["metrics"]
     print(f"  [{i}/{n} {time.perf_counter() - t0:5.0f} s] {r['row']:8s} seed {r['seed']}: train {r['train_s']:.0f} s, "
-          f"dance {r['gen_s']:.0f} s; " + ", ".join(f"{k} {fmt(k, m[k])}" for k in METRICS), flush=True)
+          f"dance {r['gen_s']:.0f} s, noise-free {r['noise_free_s']:.0f} s; " + ", ".join(f"{k} {fmt(k, m[k])}" for k in METRICS), flush=True)
 
 
 if __name__ == "__main__":

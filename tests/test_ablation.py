@@ -1,0 +1,76 @@
+"""The Table 2 harness (benchmarks/ablation.py): its statistics, its verdicts, and a tiny end-to-end run of --quick."""
+import importlib.util, json, math
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def load():
+    spec = importlib.util.spec_from_file_location("benchmarks_ablation", ROOT / "benchmarks" / "ablation.py")
+    mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
+    return mod
+
+
+ab = load()
+
+
+def test_t_interval():
+    m, lo, hi = ab.t_interval([1.0, 2.0, 3.0])
+    assert m == 2.0
+    # t(0.975, 2) = 4.303; sd 1; n 3 -> half-width 4.303 / sqrt(3) = 2.484
+    assert math.isclose(hi - m, 2.4842, rel_tol=1e-3) and math.isclose(m - lo, hi - m)
+    assert ab.t_interval([5.0]) == (5.0, None, None)
+    assert ab.t_interval([]) == (None, None, None)
+    assert ab.t_interval([1.0, None, 3.0])[0] == 2.0          # a metric missing at one seed is left out
+
+
+def test_verdict():
+    assert ab.verdict(0.1, 0.5, +1) == "holds"
+    assert ab.verdict(-0.5, -0.1, +1) == "opposite"
+    assert ab.verdict(-0.5, -0.1, -1) == "holds"
+    assert ab.verdict(-0.1, 0.5, +1) == "not resolved"
+    assert ab.verdict(0.0, 0.0, -1) == "not resolved"          # no difference at all is not a finding
+    assert ab.verdict(None, None, +1) == "not resolved"
+
+
+def test_paired_uses_same_seed():
+    on = {"0": {"Dist_k": 3.0}, "1": {"Dist_k": 5.0}, "2": {"Dist_k": 4.0}}
+    off = {"0": {"Dist_k": 2.0}, "1": {"Dist_k": 4.0}, "2": {"Dist_k": 3.0}, "3": {"Dist_k": 100.0}}
+    (c,) = ab.paired({"M+G+S+I": on, "M+G+S": off}, [("I", "M+G+S+I", "M+G+S", "Dist_k", +1)])
+    assert c["diffs"] == [1.0, 1.0, 1.0] and c["n"] == 3 and c["agree"] == 3     # seed 3 has no partner
+    assert c["lo"] == c["hi"] == 1.0 and c["verdict"] == "holds"
+    assert ab.paired({"M": on}, ab.CLAIMS) == []                                  # rows not run: no claims
+
+
+def test_claims_name_real_rows_and_metrics():
+    names = [r for r, _ in ab.ROWS]
+    for sw, on, off, k, sign in ab.all_claims(names):
+        base_on, base_off = on.replace(ab.NF, ""), off.replace(ab.NF, "")
+        assert base_on in names and base_off in names and k in ab.METRICS and sign in (-1, 1)
+        if sw in "MGSI":             # a switch claim compares rows that differ in that switch only
+            a, b = dict(ab.ROWS)[on], dict(ab.ROWS)[off]
+            assert [x for x in "MGSI" if a[x] != b[x]] == [sw] and a[sw]
+
+
+def test_quick_run_end_to_end(tmp_path, capsys):
+    res = ab.main(["--quick", "--steps", "2", "--seconds", "2", "--rows", "none", "M+G+S+I", "--jobs", "1",
+                   "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "small version, not evidence" in out and "paired comparisons" in out
+    stored = json.loads((tmp_path / "ablation.json").read_text())
+    assert stored["small"] is True and stored["budget"]["seeds"] == 2 and stored["budget"]["steps"] == 2
+    assert stored["rows"] == ["none", "M+G+S+I", "none (no noise)", "M+G+S+I (no noise)"]
+    for r in stored["rows"]:
+        assert sorted(stored["per_seed"][r]) == ["0", "1"]
+        for k in ab.METRICS: assert len(stored["summary"][r][k]) == 3
+    assert {c["metric"] for c in stored["paired"] if c["switch"] == "I"} == {"Dist_k", "Freezing", "LowMotion"}
+    assert all(c["verdict"] in ("holds", "opposite", "not resolved") for c in stored["paired"])
+    assert (tmp_path / "ablation.png").read_bytes()[:4] == b"\x89PNG"
+    assert stored["command"].startswith("python ") and "--quick" in stored["command"]
+    assert res["per_seed"]["none"]["0"]["metrics"]["Freezing"] == stored["per_seed"]["none"]["0"]["metrics"]["Freezing"]
+
+
+def test_bad_set_refused():
+    with pytest.raises(SystemExit, match="KEY=VALUE"): ab.parse_set(["lambda_vel"])
