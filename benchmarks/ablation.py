@@ -58,7 +58,7 @@ CLAIMS = [
 ]
 NF = " (no noise)"   # suffix of a row's model sampled without noise (x_T = 0, DDIM with eta 0): a deterministic regressor
 # Does sampling noise keep a dancer moving? (row with noise, the same model without, metric, claimed sign)
-NOISE_CLAIMS = [("noise", r, r + NF, k, -1) for r in ("none", "M+G+S+I") for k in ("LowMotion", "FreezeLate")]
+NOISE_CLAIMS = [("noise", r, r + NF, k, -1) for r, _ in ROWS for k in ("LowMotion", "FreezeLate")]
 SMALL = "small version, not evidence"
 
 
@@ -234,7 +234,7 @@ def fmt_ci(k, t):
 def report(result: dict) -> str:
     "The printed tables of a result (the dict written to ablation.json)."
     lines, b = [], result["budget"]
-    tag = f"  ({SMALL})" if result["small"] else ""
+    tag = f"  ({result.get('label') or (SMALL if result['small'] else 'full budget')})"
     lines.append(f"Table 2, toy world: {b['seeds']} seeds, {b['steps']} steps a row, {b['n_test']} test dances x "
                  f"{b['samples']} samples of {b['seconds']:g} s{tag}")
     lines.append("mean over seeds [95 % t-interval]")
@@ -270,7 +270,8 @@ def figure(result: dict, path):
             vals = [v["metrics"][k] for v in result["per_seed"][r].values() if v["metrics"].get(k) is not None]
             ax.scatter([i] * len(vals), vals, s=12, color="0.6", zorder=2)
             if m is None: continue
-            ax.errorbar([i], [m], yerr=None if lo is None else [[m - lo], [hi - m]], fmt="o", color="C0", capsize=4, zorder=3)
+            ax.errorbar([i], [m], yerr=None if lo is None else [[m - lo], [hi - m]], fmt="o", capsize=4, zorder=3,
+                        color="C1" if r.endswith(NF) else "C0")
         arrow = {-1: " (lower is better)", 1: " (higher is better)", 0: " (1 = as lively as the data)"}[BETTER[k]]
         ax.set_title(k + arrow, fontsize=9)
         ax.set_xticks(range(len(rows))); ax.set_xticklabels([r.replace(NF, " x0") for r in rows], rotation=60, fontsize=7)
@@ -309,12 +310,21 @@ def build_parser():
                     "toy test set has near-constant feature dimensions; see 13_reproduce)")
     ap.add_argument("--no-noise-free", dest="noise_free", action="store_false",
                     help="skip the noise-free sampling of every model (rows 'ROW (no noise)', 'x0' in the figure)")
+    ap.add_argument("--from-json", metavar="PATH", help="recompute the statistics, table and figure of a stored "
+                    "ablation.json (written beside it, or to --out) without training")
     ap.add_argument("--keep-runs", action="store_true", help="keep every model's checkpoint under OUT/runs")
     return ap
 
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    if args.from_json:                 # recompute the statistics of a stored run; nothing is trained
+        src = Path(args.from_json)
+        result = reanalyze(json.loads(src.read_text()))
+        out = Path(args.out) if args.out != build_parser().get_default("out") else src.parent
+        write_json(result, out / "ablation.json"); figure(result, out / "ablation.png")
+        print(report(result)); print(f"wrote {out / 'ablation.json'} and {out / 'ablation.png'}")
+        return result
     from longdancediff.files import check_number
     from longdancediff.model import Config
     from longdancediff.data import toy_data_dir
@@ -372,7 +382,7 @@ def main(argv=None):
         if d["metrics_nf"] is not None: per_seed[d["row"] + NF][str(d["seed"])] = dict(metrics=d["metrics_nf"])
     flat = {r: {s: v["metrics"] for s, v in by.items()} for r, by in per_seed.items()}
     result = dict(
-        small=small, label=SMALL if small else "full run",
+        small=small, label=None,
         command="python " + " ".join(shlex.quote(a) for a in ([sys.argv[0]] + (argv if argv is not None else sys.argv[1:]))),
         budget=dict(seeds=n_seeds, steps=steps, seconds=seconds, samples=samples, n_test=len(gt), n_dances=n_dances,
                     sample_steps=sample_steps, jobs=jobs, threads=threads, rows=rows, norm_eps=args.norm_eps),
@@ -381,11 +391,30 @@ def main(argv=None):
         noise_free=bool(args.noise_free), summary=summarize(flat), paired=paired(flat, all_claims(rows)), per_seed=per_seed,
         wall_s={r: sum(v["total_s"] for v in per_seed[r].values()) for r in rows}, elapsed_s=elapsed,
         machine=dict(python=platform.python_version(), cpus=os.cpu_count()), paper=PAPER)
+    result["label"] = run_label(small, result["budget"])
     write_json(result, out / "ablation.json")
     figure(result, out / "ablation.png")
     print("\n" + report(result))
     print(f"wrote {out / 'ablation.json'} and {out / 'ablation.png'}")
     return result
+
+
+def reanalyze(result: dict) -> dict:
+    "A stored result with its summary, paired comparisons and label recomputed from its per-seed values."
+    flat = {r: {s: v["metrics"] for s, v in by.items()} for r, by in result["per_seed"].items()}
+    base = [r for r in result["rows"] if not r.endswith(NF)]
+    return dict(result, summary=summarize(flat), paired=paired(flat, all_claims(base)),
+                label=run_label(result["small"], result["budget"]))
+
+
+FULL_BUDGET = dict(seeds=3, steps=300, seconds=60.0, samples=2, n_dances=48)
+
+
+def run_label(small: bool, budget: dict) -> str:
+    "What a run is: the small version, the full budget, or a reduced one (and what it reduces)."
+    if small: return SMALL
+    less = [f"{k} {budget[k]:g} (full {v:g})" for k, v in FULL_BUDGET.items() if budget.get(k) != v]
+    return "full budget" if not less else "reduced budget: " + ", ".join(less)
 
 
 def _progress(r, i, n, t0):

@@ -65,11 +65,21 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     for r in stored["rows"]:
         assert sorted(stored["per_seed"][r]) == ["0", "1"]
         for k in ab.METRICS: assert len(stored["summary"][r][k]) == 3
-    assert {c["metric"] for c in stored["paired"] if c["switch"] == "I"} == {"Dist_k", "Freezing", "LowMotion"}
+    noise = [(c["on"], c["off"], c["metric"]) for c in stored["paired"] if c["switch"] == "noise"]
+    assert sorted(noise) == sorted((r, r + ab.NF, k) for r in ("none", "M+G+S+I") for k in ("LowMotion", "FreezeLate"))
+    assert all(c["switch"] == "noise" for c in stored["paired"])        # no switch claim: M+G+S was not run
     assert all(c["verdict"] in ("holds", "opposite", "not resolved") for c in stored["paired"])
     assert (tmp_path / "ablation.png").read_bytes()[:4] == b"\x89PNG"
     assert stored["command"].startswith("python ") and "--quick" in stored["command"]
     assert res["per_seed"]["none"]["0"]["metrics"]["Freezing"] == stored["per_seed"]["none"]["0"]["metrics"]["Freezing"]
+    again = ab.main(["--from-json", str(tmp_path / "ablation.json")])       # statistics recomputed, nothing trained
+    assert again["paired"] == stored["paired"] and again["summary"] == stored["summary"]
+
+
+def test_label_names_what_is_reduced():
+    assert ab.run_label(True, {}) == ab.SMALL
+    assert ab.run_label(False, dict(ab.FULL_BUDGET)) == "full budget"
+    assert ab.run_label(False, dict(ab.FULL_BUDGET, seeds=2)) == "reduced budget: seeds 2 (full 3)"
 
 
 def test_bad_set_refused():
