@@ -275,7 +275,9 @@ def figure(result: dict, path):
         arrow = {-1: " (lower is better)", 1: " (higher is better)", 0: " (1 = as lively as the data)"}[BETTER[k]]
         ax.set_title(k + arrow, fontsize=9)
         ax.set_xticks(range(len(rows))); ax.set_xticklabels([r.replace(NF, " x0") for r in rows], rotation=60, fontsize=7)
-        if k.startswith("FID") and all((v or 1) > 0 for r in rows for v in result["summary"][r][k][:1]): ax.set_yscale("log")
+        seen = [v["metrics"][k] for r in rows for v in result["per_seed"][r].values() if v["metrics"].get(k) is not None]
+        if seen and min(seen) > 0 and max(seen) / min(seen) > 30:        # one row far off: a log axis keeps the rest legible
+            ax.set_yscale("log"); ax.set_title(k + arrow + ", log scale", fontsize=9)
     b = result["budget"]
     fig.suptitle(f"Table 2 in the toy world: {b['seeds']} seeds, {b['steps']} steps, {b['seconds']:g} s dances; "
                  f"mean and 95 % t-interval{' - ' + SMALL if result['small'] else ''}", fontsize=10)
