@@ -214,9 +214,9 @@ def run_one(task: dict) -> dict:
         finally: sampling._noise = drawn
         m_nf = score(pred0, gt, music, n, task["norm_eps"])
     t_nf = time.perf_counter() - t0 - t_train - t_gen
-    if not task.get("keep_runs"):
-        for f in ("checkpoint.pt", "model.pt"):
-            if (run / f).exists(): (run / f).unlink()
+    if not task.get("keep_runs"):            # the JSON keeps every number; the run directories would only pile up
+        import shutil
+        shutil.rmtree(run, ignore_errors=True)
     return dict(row=task["row"], seed=task["seed"], metrics=m, metrics_nf=m_nf, train_s=t_train, gen_s=t_gen, noise_free_s=t_nf,
                 total_s=time.perf_counter() - t0, final_loss=res.history[-1]["loss"] if res.history else None)
 
@@ -318,7 +318,7 @@ def build_parser():
                     help="skip the noise-free sampling of every model (rows 'ROW (no noise)', 'x0' in the figure)")
     ap.add_argument("--from-json", metavar="PATH", help="recompute the statistics, table and figure of a stored "
                     "ablation.json (written beside it, or to --out) without training")
-    ap.add_argument("--keep-runs", action="store_true", help="keep every model's checkpoint under OUT/runs")
+    ap.add_argument("--keep-runs", action="store_true", help="keep every model's run directory (checkpoint, log) under OUT/runs")
     return ap
 
 

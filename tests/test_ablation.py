@@ -70,6 +70,7 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     assert all(c["switch"] == "noise" for c in stored["paired"])        # no switch claim: M+G+S was not run
     assert all(c["verdict"] in ("holds", "opposite", "not resolved") for c in stored["paired"])
     assert (tmp_path / "ablation.png").read_bytes()[:4] == b"\x89PNG"
+    assert not any((tmp_path / "runs").glob("*"))                             # run directories removed (no --keep-runs)
     assert stored["command"].startswith("python ") and "--quick" in stored["command"]
     assert res["per_seed"]["none"]["0"]["metrics"]["Freezing"] == stored["per_seed"]["none"]["0"]["metrics"]["Freezing"]
     again = ab.main(["--from-json", str(tmp_path / "ablation.json")])       # statistics recomputed, nothing trained
