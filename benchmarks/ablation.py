@@ -21,11 +21,31 @@ ablation.png (each metric per row, seeds as dots, mean and interval).
         # the full budget: 6 rows x 3 seeds, 300 steps, 48 toy dances (6 test), 2 dances of 60 s per test dance;
         # one model (train, dance, noise-free dance, score) takes about 65-75 s on an idle core, so about 12 min
         # with --jobs 2 on two idle cores (three to four times that on a crowded machine)
-    python benchmarks/ablation.py --jobs 2 --seeds 5 --steps 1000 --set lambda_vel=0.01    # a longer budget
+    python benchmarks/ablation.py --jobs 2 --seeds 5 --steps 1000                         # a longer budget
     python benchmarks/ablation.py --from-json benchmarks/results/ablation/ablation.json     # statistics again, no training
 """
 import argparse, json, math, os, platform, shlex, sys, time
 from pathlib import Path
+
+def torch_version():
+    import torch
+    return torch.__version__
+
+
+def code_version():
+    "The package version and, in a git checkout, the commit and whether the tree had local changes."
+    import subprocess
+    import longdancediff
+    out = dict(version=getattr(longdancediff, "__version__", "?"))
+    here = Path(__file__).resolve().parent.parent
+    try:
+        out["commit"] = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                       timeout=10, check=True).stdout.strip()
+        out["dirty"] = bool(subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                                           capture_output=True, text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError): pass
+    return out
+
 
 ROWS = [  # name, switches; Table 2 of the paper from top to bottom
     ("none", dict(M=False, G=False, S=False, I=False)),
@@ -396,7 +416,8 @@ def main(argv=None):
         rows=names, switches={r: dict(ROWS)[r] for r in rows}, metrics=list(METRICS), better=BETTER,
         noise_free=bool(args.noise_free), summary=summarize(flat), paired=paired(flat, all_claims(rows)), per_seed=per_seed,
         wall_s={r: sum(v["total_s"] for v in per_seed[r].values()) for r in rows}, elapsed_s=elapsed,
-        machine=dict(python=platform.python_version(), cpus=os.cpu_count()), paper=PAPER)
+        machine=dict(python=platform.python_version(), cpus=os.cpu_count(), cpu=platform.processor() or platform.machine(),
+                     torch=torch_version()), code=code_version(), paper=PAPER)
     result["label"] = run_label(small, result["budget"])
     write_json(result, out / "ablation.json")
     figure(result, out / "ablation.png")
