@@ -2,13 +2,16 @@
 """Table 2 of the paper in the toy world, with seeds: the ablation of motion perceptual losses (M), the GTM layer (G),
 the shared past/future embedding (S) and the MI term (I).
 
-Every row of Table 2 (none; M; M+S; M+G; M+G+S; M+G+S+I) is trained with `train()` at the toy preset at several
+Every row of Table 2 (none; M; M+S; M+G; M+G+S; M+G+S+I), and the full model with the MI term in eq. 6's printed
+form (M+G+S+I(vsd); the presets use the code-MI estimator, notebook 07_mi), is trained with `train()` at the toy preset at several
 seeds (the seed sets the initial weights, the order of the training windows and the sampling noise); every model then
 dances LONG dances (60 s by default: freezing shows in long auto-regressive generation) to the test-split music,
 seeded with the first `past_len` frames of the ground-truth test dance (`keep_seed=True`), and is scored against the
 test split's ground truth: FID_k, FID_g, Dist_k, Dist_g, Beat Align, Freezing, PFC, foot sliding, and two cheap
-extras that show a dancer running down: the freezing rate of the last third of each dance (FreezeLate) and its mean
-joint speed there relative to the ground truth's (SpeedLate, 1 = as lively as the data).
+extras that show a dancer running down: the freezing rate of the last third of each dance (FreezeLate), the share of
+1 s windows moving under a quarter of the ground truth's median (LowMotion), and its mean joint speed in the last third
+relative to the ground truth's (SpeedLate, 1 = as lively as the data). Every model also dances without sampling noise
+(x_T = 0, deterministic DDIM: a deterministic auto-regressive regressor, rows marked "(no noise)").
 
 Printed: per metric and row the mean over seeds with a 95 % t-interval; for every step the paper claims, the paired
 difference (same seed, switch on minus off) with its 95 % t-interval, how many seeds agree in sign, and a verdict
@@ -18,9 +21,9 @@ ablation.png (each metric per row, seeds as dots, mean and interval).
 
     python benchmarks/ablation.py --quick       # small version, not evidence: 12 models of 40 steps, about 2 min on one core
     python benchmarks/ablation.py --jobs 2 --out benchmarks/results/ablation
-        # the full budget: 6 rows x 3 seeds, 300 steps, 48 toy dances (6 test), 2 dances of 60 s per test dance;
-        # one model (train, dance, noise-free dance, score) takes about 65-75 s on an idle core, so about 12 min
-        # with --jobs 2 on two idle cores (three to four times that on a crowded machine)
+        # the full budget: 7 rows x 5 seeds, 300 steps, 48 toy dances (6 test), 2 dances of 60 s per test dance;
+        # one model (train, dance, noise-free dance, score) takes about 65-75 s on an idle core, so about 20 min
+        # with --jobs 2 on two idle cores (two to four times that on a busy machine)
     python benchmarks/ablation.py --jobs 2 --seeds 5 --steps 1000                         # a longer budget
     python benchmarks/ablation.py --from-json benchmarks/results/ablation/ablation.json     # statistics again, no training
 """
@@ -55,6 +58,10 @@ ROWS = [  # name, switches; Table 2 of the paper from top to bottom
     ("M+G+S", dict(M=True, G=True, S=True, I=False)),
     ("M+G+S+I", dict(M=True, G=True, S=True, I=True)),
 ]
+# Not a row of the paper's table: the full model with the MI term as eq. 6 prints it (07_mi's "vsd" form) instead of
+# the code-MI estimator the presets use, so that the harness compares the two readings.
+VARIANTS = [("M+G+S+I(vsd)", dict(M=True, G=True, S=True, I=True, mi_form="vsd"))]
+HARNESS_ROWS = ROWS + VARIANTS
 PAPER = {  # Table 2 (AIST++ test set); Freezing as a fraction
     "none":    dict(FID_k=35.6, FID_g=15.03, Dist_k=6.11, Dist_g=5.01, BeatAlign=0.229, Freezing=0.305),
     "M":       dict(FID_k=28.13, FID_g=11.35, Dist_k=8.09, Dist_g=5.78, BeatAlign=0.229, Freezing=0.266),
@@ -79,10 +86,12 @@ CLAIMS = [
     ("G", "M+G+S", "M+S", "PFC", -1), ("G", "M+G+S", "M+S", "FootSliding", -1),
     ("M", "M", "none", "PFC", -1), ("M", "M", "none", "FootSliding", -1),
     ("M", "M", "none", "FID_k", -1), ("M", "M", "none", "FID_g", -1), ("M", "M", "none", "Freezing", -1),
+    ("I(vsd)", "M+G+S+I(vsd)", "M+G+S", "Dist_k", +1), ("I(vsd)", "M+G+S+I(vsd)", "M+G+S", "Freezing", -1),
+    ("I(vsd)", "M+G+S+I(vsd)", "M+G+S", "LowMotion", -1),
 ]
 NF = " (no noise)"   # suffix of a row's model sampled without noise (x_T = 0, DDIM with eta 0): a deterministic regressor
 # Does sampling noise keep a dancer moving? (row with noise, the same model without, metric, claimed sign)
-NOISE_CLAIMS = [("noise", r, r + NF, k, -1) for r, _ in ROWS for k in ("LowMotion", "FreezeLate")]
+NOISE_CLAIMS = [("noise", r, r + NF, k, -1) for r, _ in HARNESS_ROWS for k in ("LowMotion", "FreezeLate")]
 SMALL = "small version, not evidence"
 
 
@@ -211,7 +220,7 @@ def run_one(task: dict) -> dict:
     from longdancediff.train import train
     from longdancediff.sampling import load_dance_model, generate
     t0 = time.perf_counter()
-    cfg = Config.preset("toy", **task["config"]).replace(seed=task["seed"], **dict(ROWS)[task["row"]])
+    cfg = Config.preset("toy", **task["config"]).replace(seed=task["seed"], **dict(HARNESS_ROWS)[task["row"]])
     run = Path(task["run_dir"])
     res = train(cfg, task["data"], run, progress=False, cache_dir=task["cache"])
     t_train = time.perf_counter() - t0
@@ -324,12 +333,12 @@ def build_parser():
     ap.add_argument("--data", help="dataset directory (default: a cached toy dataset with dances as long as --seconds)")
     ap.add_argument("--n-dances", type=int, help="toy dataset size (default 48: 6 test dances; 16 with --quick)")
     ap.add_argument("--steps", type=int, help="training steps per model (default: the toy preset's; 40 with --quick)")
-    ap.add_argument("--seeds", type=int, help="seeds per row, 0..N-1 (default 3; 2 with --quick)")
+    ap.add_argument("--seeds", type=int, help="seeds per row, 0..N-1 (default 5; 2 with --quick)")
     ap.add_argument("--seconds", type=float, help="length of every generated dance (default 60; 20 with --quick)")
     ap.add_argument("--samples", type=int, help="generated dances per test dance (default 2; 1 with --quick)")
     ap.add_argument("--sample-steps", type=int, help="DDIM steps per chunk (default: the config's)")
     ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a Config field for every row")
-    ap.add_argument("--rows", nargs="+", choices=[r for r, _ in ROWS], help="only these rows")
+    ap.add_argument("--rows", nargs="+", choices=[r for r, _ in HARNESS_ROWS], help="only these rows")
     ap.add_argument("--jobs", type=int, default=1, help="models trained at once, one process each (default 1)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
     ap.add_argument("--norm-eps", type=float, default=0.01, help="FID/Dist normalization epsilon (default 0.01: a small "
@@ -359,7 +368,7 @@ def main(argv=None):
     seconds = check_number("--seconds", args.seconds if args.seconds is not None else (20.0 if q else 60.0), 1, 3600)
     n_dances = check_number("--n-dances", args.n_dances or (16 if q else 48), 8, 10_000, integer=True)
     steps = check_number("--steps", args.steps or (40 if q else Config.preset("toy").steps), 1, 10**7, integer=True)
-    n_seeds = check_number("--seeds", args.seeds or (2 if q else 3), 1, 1000, integer=True)
+    n_seeds = check_number("--seeds", args.seeds or (2 if q else 5), 1, 1000, integer=True)
     samples = check_number("--samples", args.samples or (1 if q else 2), 1, 1000, integer=True)
     jobs = check_number("--jobs", args.jobs, 1, 64, integer=True)
     threads = check_number("--threads", args.threads, 1, 256, integer=True)
@@ -376,7 +385,7 @@ def main(argv=None):
     if min(len(g) for g in gt) < n_frames:
         raise SystemExit(f"{root}: its shortest test dance has {min(len(g) for g in gt)} frames; --seconds {seconds:g} needs "
                          f"{n_frames} (use a dataset of dances at least that long)")
-    rows = [r for r, _ in ROWS if not args.rows or r in args.rows]
+    rows = [r for r, _ in HARNESS_ROWS if not args.rows or r in args.rows]
     tasks = [dict(row=r, seed=s, config=overrides, data=str(root), cache=cache, n_frames=n_frames, samples=samples,
                   sample_steps=sample_steps, threads=threads, norm_eps=args.norm_eps, keep_runs=args.keep_runs,
                   noise_free=args.noise_free,
@@ -413,7 +422,7 @@ def main(argv=None):
         budget=dict(seeds=n_seeds, steps=steps, seconds=seconds, samples=samples, n_test=len(gt), n_dances=n_dances,
                     sample_steps=sample_steps, jobs=jobs, threads=threads, rows=rows, norm_eps=args.norm_eps),
         data=str(root), config=base.to_dict(), overrides=overrides,
-        rows=names, switches={r: dict(ROWS)[r] for r in rows}, metrics=list(METRICS), better=BETTER,
+        rows=names, switches={r: dict(HARNESS_ROWS)[r] for r in rows}, metrics=list(METRICS), better=BETTER,
         noise_free=bool(args.noise_free), summary=summarize(flat), paired=paired(flat, all_claims(rows)), per_seed=per_seed,
         wall_s={r: sum(v["total_s"] for v in per_seed[r].values()) for r in rows}, elapsed_s=elapsed,
         machine=dict(python=platform.python_version(), cpus=os.cpu_count(), cpu=platform.processor() or platform.machine(),
@@ -434,7 +443,7 @@ def reanalyze(result: dict) -> dict:
                 label=run_label(result["small"], result["budget"]))
 
 
-FULL_BUDGET = dict(seeds=3, steps=300, seconds=60.0, samples=2, n_dances=48)
+FULL_BUDGET = dict(seeds=5, steps=300, seconds=60.0, samples=2, n_dances=48)
 
 
 def run_label(small: bool, budget: dict) -> str:

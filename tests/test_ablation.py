@@ -45,12 +45,12 @@ def test_paired_uses_same_seed():
 
 
 def test_claims_name_real_rows_and_metrics():
-    names = [r for r, _ in ab.ROWS]
+    names = [r for r, _ in ab.HARNESS_ROWS]
     for sw, on, off, k, sign in ab.all_claims(names):
         base_on, base_off = on.replace(ab.NF, ""), off.replace(ab.NF, "")
         assert base_on in names and base_off in names and k in ab.METRICS and sign in (-1, 1)
         if sw in "MGSI":             # a switch claim compares rows that differ in that switch only
-            a, b = dict(ab.ROWS)[on], dict(ab.ROWS)[off]
+            a, b = dict(ab.HARNESS_ROWS)[on], dict(ab.HARNESS_ROWS)[off]
             assert [x for x in "MGSI" if a[x] != b[x]] == [sw] and a[sw]
 
 
@@ -80,7 +80,7 @@ def test_quick_run_end_to_end(tmp_path, capsys):
 def test_label_names_what_is_reduced():
     assert ab.run_label(True, {}) == ab.SMALL
     assert ab.run_label(False, dict(ab.FULL_BUDGET)) == "full budget"
-    assert ab.run_label(False, dict(ab.FULL_BUDGET, seeds=2)) == "reduced budget: seeds 2 (full 3)"
+    assert ab.run_label(False, dict(ab.FULL_BUDGET, seeds=2)) == "reduced budget: seeds 2 (full 5)"
 
 
 def test_bad_set_refused():
