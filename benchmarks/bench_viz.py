@@ -1,9 +1,9 @@
 #!/usr/bin/env python
-"""Benchmark of longdancediff.viz: how long rendering and BVH export take.
+"""Benchmark of longdancediff.viz and longdancediff.bvh: how long rendering and BVH export take.
 
 Renders a procedural dance (60 fps) to mp4 with music muxed in, the same dance side by side with
 itself, a GIF, and a BVH export + re-read. Prints frames per second and the real-time factor
-(render wall time / dance duration; the issue asks for well under 10 for a 20 s dance).
+(render wall time / dance duration; the aim is well under 10 for a 20 s dance).
 Optionally: a matplotlib mplot3d baseline (redrawing 23 3D lines a frame) and the SMPL mesh path
 with a synthetic model.
 
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from longdancediff import viz
+from longdancediff.bvh import read_bvh, write_bvh
 
 
 def click_track(path: Path, seconds: float, bpm: float = 120.0, sr: int = 22050):
@@ -71,8 +72,8 @@ def main():
         print(f"side by side x2: {t_sbs:6.2f} s  {T / t_sbs:6.1f} frames/s  {t_sbs / seconds:5.2f} x real time")
         g, t_gif = timed(lambda: viz.animate(d, out=tmp / "d.gif", size=(320, 240), progress=False))
         print(f"gif 320x240@20 : {t_gif:6.2f} s  ({g.stat().st_size / 1e6:.2f} MB)")
-        b, t_bvh = timed(lambda: viz.to_bvh(d, tmp / "d.bvh"))
-        back, t_read = timed(lambda: viz.read_bvh(b))
+        b, t_bvh = timed(lambda: write_bvh(d, tmp / "d.bvh"))
+        back, t_read = timed(lambda: read_bvh(b))
         err = float(np.abs(back["joints"] - d["joints"]).max())
         print(f"bvh            : write {t_bvh:5.2f} s, read {t_read:5.2f} s, {b.stat().st_size / 1e6:.2f} MB, round-trip max error {err * 1000:.4f} mm")
         if args.mplot3d:

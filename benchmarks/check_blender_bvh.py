@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from longdancediff import viz
+from longdancediff.bvh import write_bvh
 from longdancediff.skeleton import JOINT_NAMES
 
 BLENDER_SCRIPT = r"""
@@ -55,7 +56,7 @@ def main():
     T = len(d["joints"])
     frames = sorted({1, T // 3, T // 2 + 1, T})
     with tempfile.TemporaryDirectory() as tmp:
-        bvh = viz.to_bvh(d, Path(tmp) / "dance.bvh", order=args.order)
+        bvh = write_bvh(d, Path(tmp) / "dance.bvh", order=args.order)
         script = Path(tmp) / "import_bvh.py"; script.write_text(BLENDER_SCRIPT)
         t0 = time.perf_counter()
         r = subprocess.run([args.blender, "-b", "--factory-startup", "--python", str(script), "--", str(bvh), json.dumps(frames)],

@@ -20,15 +20,18 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Polygon
 from matplotlib.colors import to_rgb, to_rgba_array
 
-from .skeleton import (JOINT_NAMES, SMPL_PARENTS, SMPL_OFFSETS, N_JOINTS, SKELETON_BONES,
-                                    forward_kinematics, axis_angle_to_matrix, matrix_to_axis_angle, SMPLBody)
-from .files import TMP_PREFIX, atomic_path, check_number, load_array, read_text, refuse_existing, temp_path
+from .skeleton import JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics, SMPLBody
+from .files import TMP_PREFIX, atomic_path, check_number, load_array, refuse_existing, temp_path
+# BVH lives in its own module; imported here because `as_dance` reads .bvh files and `render` writes them, and
+# re-exported so that `from longdancediff.viz import write_bvh, read_bvh` keeps working.
+from .bvh import write_bvh, to_bvh, read_bvh, MAX_BVH_BYTES, MAX_BVH_JOINTS, MAX_BVH_JOINT_FRAMES
+_all_ = ["write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
 
 # %% auto #0
 __all__ = ['MAX_FPS', 'MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES',
-           'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES', 'procedural_dance', 'as_dance', 'Camera',
-           'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player', 'player', 'denoise_player', 'to_bvh',
-           'read_bvh', 'save_figure', 'render']
+           'procedural_dance', 'as_dance', 'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player',
+           'player', 'denoise_player', 'save_figure', 'render', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES',
+           'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
 MAX_FPS = 1000.0        # frame rates above this are a mistake (motion capture runs at up to a few hundred fps)
@@ -698,215 +701,6 @@ def denoise_player(frames: Sequence, steps: Sequence[int] | None = None, n_poses
     pl = Player(stage, description="step", labels=labels)
     return pl.show(len(chunks) - 1)
 
-# %% ../nbs/11_visualize.ipynb #b92bdbab
-def _children() -> list[list[int]]:
-    ch = [[] for _ in range(N_JOINTS)]
-    for j, p in enumerate(SMPL_PARENTS):
-        if p >= 0: ch[p].append(j)
-    return ch
-
-def _dfs(children, j=0) -> list[int]: return [j] + [k for c in children[j] for k in _dfs(children, c)]
-
-_END_SITES = {"head": (0.0, 0.2, 0.0), "left_foot": (0.0, 0.0, 0.05), "right_foot": (0.0, 0.0, 0.05)}
-
-def _end_site(j: int) -> np.ndarray:
-    name = JOINT_NAMES[j]
-    return np.array(_END_SITES[name]) if name in _END_SITES else 0.5 * SMPL_OFFSETS[j].astype(np.float64)
-
-def _euler(R: np.ndarray, order: str) -> np.ndarray:
-    "Local rotations `(T, J, 3, 3)` -> Euler angles in degrees `(T, J, 3)` with `R = R_{o0} R_{o1} R_{o2}`, unwrapped along T."
-    from scipy.spatial.transform import Rotation
-    T, J = R.shape[:2]
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*Gimbal lock.*")
-        e = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler(order.upper(), degrees=False).reshape(T, J, 3)
-    return np.degrees(np.unwrap(e, axis=0))
-
-def to_bvh(dance, path: str | os.PathLike, order: str = "ZXY", scale: float = 1.0, fps: float | None = None,
-           overwrite: bool = True) -> Path:
-    """Write a dance with rotations (`poses (T, 24, 3)` axis-angle and `trans (T, 3)`, from a dict, object or `.npz`)
-    as a BVH file: the SMPL hierarchy with `SMPL_OFFSETS`, Euler channels in `order` (default ZXY: `R = Rz Rx Ry`),
-    degrees, positions in metres times `scale`, frame time `1/fps`. Written whole or not at all; an existing file is
-    replaced only with `overwrite` (FileExistsError otherwise). Returns the path."""
-    if not isinstance(order, str): raise TypeError(f"order: expected a string such as 'ZXY', got {type(order).__name__}")
-    order = order.upper()
-    scale = check_number("scale", scale, 0, 1e6, lo_open=True)
-    if sorted(order) != ["X", "Y", "Z"]: raise ValueError(f"order {order!r}: expected a permutation of XYZ such as 'ZXY'")
-    d = as_dance(dance, fps)
-    if "poses" not in d:
-        raise ValueError(f"{d.get('name') or 'dance'}: BVH needs joint rotations (`poses` (T, 24, 3) and `trans`); "
-                         "this dance has only joint positions")
-    R = axis_angle_to_matrix(torch.from_numpy(d["poses"]).double()).numpy()         # (T, 24, 3, 3)
-    ang = _euler(R, order)                                                          # (T, 24, 3)
-    children = _children(); dfs = _dfs(children)
-    rot_ch = " ".join(f"{a}rotation" for a in order)
-    lines = ["HIERARCHY"]
-    def emit(j, depth):
-        ind = "  " * depth
-        kind = "ROOT" if j == 0 else "JOINT"
-        off = np.zeros(3) if j == 0 else SMPL_OFFSETS[j] * scale
-        lines.append(f"{ind}{kind} {JOINT_NAMES[j]}"); lines.append(f"{ind}{{")
-        lines.append(f"{ind}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
-        lines.append(f"{ind}  CHANNELS 6 Xposition Yposition Zposition {rot_ch}" if j == 0 else f"{ind}  CHANNELS 3 {rot_ch}")
-        for c in children[j]: emit(c, depth + 1)
-        if not children[j]:
-            e = _end_site(j) * scale
-            lines.extend([f"{ind}  End Site", f"{ind}  {{", f"{ind}    OFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}", f"{ind}  }}"])
-        lines.append(f"{ind}}}")
-    emit(0, 0)
-    T = len(ang)
-    lines += ["MOTION", f"Frames: {T}", f"Frame Time: {1.0 / d['fps']:.8f}"]
-    motion = np.concatenate([d["trans"].astype(np.float64) * scale, ang[:, dfs].reshape(T, -1)], 1)   # (T, 3 + 72)
-    if not np.isfinite(motion).all(): raise ValueError(f"{path}: the BVH motion would hold NaN or inf; nothing written")
-    body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in motion)
-    path = Path(path)
-    with atomic_path(path, overwrite=overwrite) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + body + "\n")
-    return path
-
-# %% ../nbs/11_visualize.ipynb #b3ec43d5
-def _axis_rot(axis: str, deg: np.ndarray) -> np.ndarray:
-    "Elementary rotation matrices `(..., 3, 3)` about `axis` by `deg` degrees `(...)`."
-    a = np.radians(deg); c, s = np.cos(a), np.sin(a); o, l = np.zeros_like(a), np.ones_like(a)
-    m = {"X": [l, o, o, o, c, -s, o, s, c], "Y": [c, o, s, o, l, o, -s, o, c], "Z": [c, -s, o, s, c, o, o, o, l]}[axis]
-    return np.stack(m, -1).reshape(*a.shape, 3, 3)
-
-MAX_BVH_BYTES = 256 << 20        # an hour of 24-joint motion at 60 fps is about 160 MB of text
-MAX_BVH_JOINTS = 1024            # SMPL has 24 joints, rigs with fingers a few hundred
-MAX_BVH_JOINT_FRAMES = 4_000_000 # frames x joints; forward kinematics keeps ~200 bytes each (800 MB at the limit,
-                                 # 46 minutes of a 24-joint dance at 60 fps)
-_CHANNEL_NAMES = {f"{a}{k}" for a in "XYZ" for k in ("position", "rotation")}
-
-def _bvh_hierarchy(path: Path, tok: list) -> tuple[list, list, list, list]:
-    "Parse the HIERARCHY tokens `[(token, line)]` into names, parents, offsets and channels; ValueError naming the line."
-    pos = 0
-    def take(what: str):
-        nonlocal pos
-        if pos >= len(tok):
-            raise ValueError(f"{path}: line {tok[-1][1] if tok else 1}: the hierarchy ends before {what} (is MOTION missing?)")
-        pos += 1; return tok[pos - 1]
-    def number(what: str, ln: int) -> float:
-        t, l = take(what)
-        try: v = float(t)
-        except ValueError: raise ValueError(f"{path}: line {l}: {what} must be a number, got {t[:40]!r}") from None
-        if not math.isfinite(v) or abs(v) > MAX_ABS_VALUE: raise ValueError(f"{path}: line {l}: {what} must be a finite number within +-{MAX_ABS_VALUE:g}, got {t[:40]!r}")
-        return v
-    t, ln = take("HIERARCHY")
-    if t.upper() != "HIERARCHY": raise ValueError(f"{path}: not a BVH file (does not start with HIERARCHY)")
-    names, parents, offsets, channels, stack = [], [], [], [], []
-    while pos < len(tok):
-        t, ln = take("a joint")
-        if t in ("ROOT", "JOINT"):
-            if (t == "ROOT") != (not stack): raise ValueError(f"{path}: line {ln}: {t} {'inside a joint' if stack else 'outside any ROOT'}")
-            if len(names) >= MAX_BVH_JOINTS: raise ValueError(f"{path}: line {ln}: more than {MAX_BVH_JOINTS} joints")
-            names.append(take("the joint's name")[0]); parents.append(stack[-1] if stack else -1); channels.append([]); offsets.append(np.zeros(3))
-            if take("'{'")[0] != "{": raise ValueError(f"{path}: line {ln}: expected '{{' after {t} {names[-1]}")
-            stack.append(len(names) - 1)
-        elif t == "End":
-            if not stack: raise ValueError(f"{path}: line {ln}: End Site outside any joint")
-            take("Site")
-            if take("'{'")[0] != "{": raise ValueError(f"{path}: line {ln}: expected '{{' after End Site")
-            depth = 1
-            while depth:                   # skip the end site's block
-                s = take("'}'")[0]; depth += s == "{"; depth -= s == "}"
-        elif t == "OFFSET":
-            if not stack: raise ValueError(f"{path}: line {ln}: OFFSET outside any joint")
-            offsets[stack[-1]] = np.array([number("OFFSET", ln) for _ in range(3)])
-        elif t == "CHANNELS":
-            if not stack: raise ValueError(f"{path}: line {ln}: CHANNELS outside any joint")
-            n, _ = take("the channel count")
-            if not n.isdigit() or int(n) > 6: raise ValueError(f"{path}: line {ln}: CHANNELS count must be 0 to 6, got {n[:20]!r}")
-            chs = [take("a channel name")[0] for _ in range(int(n))]
-            bad = [c for c in chs if c[:1].upper() + c[1:].lower() not in _CHANNEL_NAMES]
-            if bad: raise ValueError(f"{path}: line {ln}: unknown channel {bad[0][:40]!r} of joint {names[stack[-1]]}; expected Xposition ... Zrotation")
-            channels[stack[-1]] = chs
-        elif t == "}":
-            if not stack: raise ValueError(f"{path}: line {ln}: unbalanced braces in the hierarchy")
-            stack.pop()
-        else: raise ValueError(f"{path}: line {ln}: unexpected token {t[:40]!r} in the hierarchy")
-    if stack: raise ValueError(f"{path}: unbalanced braces in the hierarchy")
-    if not names: raise ValueError(f"{path}: the hierarchy has no joints")
-    return names, parents, offsets, channels
-
-def _bvh_motion(path: Path, lines: list, start: int, C: int, J: int) -> tuple[np.ndarray, float]:
-    "Parse the MOTION section from line index `start` (after MOTION): `(motion (T, C), frame_time)`, checked before allocating."
-    rows = [(i + 1, l) for i, l in enumerate(lines[start:], start) if l.strip()]
-    def header(k: int, words: int, label: str) -> str:
-        if k >= len(rows) or rows[k][1].split()[:words] != label.split():
-            ln = rows[k][0] if k < len(rows) else len(lines)
-            raise ValueError(f"{path}: line {ln}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')")
-        rest = rows[k][1].split()[words:]
-        if len(rest) != 1: raise ValueError(f"{path}: line {rows[k][0]}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')")
-        return rest[0]
-    n, dt = header(0, 1, "Frames:"), header(1, 2, "Frame Time:")
-    if not n.isdigit() or int(n) < 1: raise ValueError(f"{path}: line {rows[0][0]}: Frames must be a positive integer, got {n[:40]!r}")
-    T = int(n)
-    try: frame_time = float(dt)
-    except ValueError: frame_time = float("nan")
-    if not (math.isfinite(frame_time) and 1.0 / MAX_FPS <= frame_time <= 3600):
-        raise ValueError(f"{path}: line {rows[1][0]}: Frame Time must be a number of seconds in [{1 / MAX_FPS:g}, 3600], got {dt[:40]!r}")
-    data = rows[2:]
-    if len(data) < T: raise ValueError(f"{path}: truncated: the header declares {T} frames, the file holds {len(data)} lines of motion")
-    if len(data) > T: raise ValueError(f"{path}: line {data[T][0]}: more lines of motion than the {T} frames the header declares")
-    if T * J > MAX_BVH_JOINT_FRAMES: raise ValueError(f"{path}: {T} frames x {J} joints, more than the limit of {MAX_BVH_JOINT_FRAMES}")
-    for ln, l in data:
-        k = len(l.split())
-        if k != C: raise ValueError(f"{path}: line {ln}: {k} motion values, expected {C} (one per channel)")
-    try: motion = np.array(" ".join(l for _, l in data).split(), dtype=np.float64).reshape(T, C)
-    except ValueError:
-        for ln, l in data:
-            try: [float(v) for v in l.split()]
-            except ValueError: raise ValueError(f"{path}: line {ln}: motion values must be numbers, got {l.strip()[:60]!r}") from None
-        raise
-    bad = ~np.isfinite(motion) | (np.abs(np.nan_to_num(motion, nan=0.0)) > MAX_ABS_VALUE)
-    if bad.any():
-        raise ValueError(f"{path}: line {data[int(np.argwhere(bad)[0, 0])][0]}: motion values must be finite numbers within +-{MAX_ABS_VALUE:g}")
-    return motion, frame_time
-
-def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> dict:
-    """Parse a BVH file and run its forward kinematics. Returns `names`, `parents`, `offsets (J, 3)`, `channels`,
-    `fps`, `motion (T, C)`, `rotations (T, J, 3, 3)` (local), `trans (T, 3)` and `joints (T, J, 3)` (positions divided
-    by `scale`); for the 24 SMPL joint names, in SMPL order with `poses (T, 24, 3)` axis-angle as well. Sizes are
-    checked before anything is allocated; a malformed file is a ValueError naming the file and the line."""
-    path = Path(path)
-    scale = check_number("scale", scale, 0, 1e6, lo_open=True)
-    text = read_text(path, "a BVH file", MAX_BVH_BYTES)
-    lines = text.splitlines()
-    m = next((i for i, l in enumerate(lines) if l.split()[:1] == ["MOTION"]), None)
-    tok = [(t, i + 1) for i, l in enumerate(lines[:len(lines) if m is None else m]) for t in l.split()]
-    if tok and tok[0][0].upper() != "HIERARCHY": raise ValueError(f"{path}: not a BVH file (does not start with HIERARCHY)")
-    if m is None: raise ValueError(f"{path}: no MOTION section")
-    if len(lines[m].split()) != 1: raise ValueError(f"{path}: line {m + 1}: expected MOTION alone on its line")
-    names, parents, offsets, channels = _bvh_hierarchy(path, tok)
-    C, J = sum(len(c) for c in channels), len(names)
-    if C == 0: raise ValueError(f"{path}: the hierarchy declares no channels, so there is no motion")
-    motion, frame_time = _bvh_motion(path, lines, m + 1, C, J)
-    T = len(motion); offsets = np.stack(offsets)
-    rot = np.tile(np.eye(3), (T, J, 1, 1)); loc = np.tile(offsets[None], (T, 1, 1))
-    col = 0
-    for j, chs in enumerate(channels):
-        for ch in chs:
-            v = motion[:, col]; col += 1
-            axis, kind = ch[0].upper(), ch[1:].lower()
-            if kind == "rotation": rot[:, j] = rot[:, j] @ _axis_rot(axis, v)
-            else: loc[:, j, "XYZ".index(axis)] = v if parents[j] < 0 else offsets[j, "XYZ".index(axis)] + v
-    G = np.empty_like(rot); P = np.empty_like(loc)
-    for j, p in enumerate(parents):
-        if p < 0: G[:, j], P[:, j] = rot[:, j], loc[:, j]
-        else:
-            G[:, j] = G[:, p] @ rot[:, j]; P[:, j] = P[:, p] + (G[:, p] @ loc[:, j, :, None])[..., 0]
-    if not np.isfinite(P).all() or np.abs(P).max() / scale > MAX_ABS_VALUE:
-        raise ValueError(f"{path}: joint positions beyond +-{MAX_ABS_VALUE:g} m after forward kinematics")
-    out = dict(names=names, parents=parents, offsets=offsets / scale, channels=channels, fps=1.0 / frame_time,
-               motion=motion, rotations=rot, trans=P[:, 0] / scale, joints=(P / scale).astype(np.float32), name=path.stem)
-    if sorted(names) == sorted(JOINT_NAMES):
-        idx = [names.index(n) for n in JOINT_NAMES]
-        out.update(joints=out["joints"][:, idx], rotations=rot[:, idx], offsets=out["offsets"][idx],
-                   names=list(JOINT_NAMES), parents=list(SMPL_PARENTS), trans=out["trans"].astype(np.float32),
-                   poses=matrix_to_axis_angle(torch.from_numpy(rot[:, idx])).numpy().astype(np.float32))
-    return out
-
-
 # %% ../nbs/11_visualize.ipynb #00b8c610
 _FIGURES = (".png", ".pdf", ".svg", ".jpg")
 
@@ -942,7 +736,7 @@ def render(dance_path, music: str | os.PathLike | None = None, out: str | os.Pat
         titles = [Path(p).stem if isinstance(p, (str, os.PathLike)) else (d["name"] or f"dance {k + 1}") for k, (p, d) in enumerate(zip(srcs, ds))]
     if suffix == ".bvh":
         if len(ds) > 1: raise ValueError(f"{out}: a BVH file holds one dance; drop side_by_side")
-        return to_bvh(ds[0], out, overwrite=overwrite)
+        return write_bvh(ds[0], out, overwrite=overwrite)
     if suffix in _FIGURES:
         return save_figure(plot_strip(ds, n=n, camera=camera, titles=titles), out, overwrite=overwrite)
     if music is None and ds[0]["music"] is not None:
