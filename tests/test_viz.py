@@ -2,14 +2,13 @@
 import math
 import subprocess
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from longdancediff import viz
-from longdancediff.skeleton import JOINT_NAMES, SMPL_PARENTS, forward_kinematics, write_synthetic_smpl
+from longdancediff.skeleton import JOINT_NAMES, forward_kinematics, write_synthetic_smpl
 
 FPS = 60.0
 
