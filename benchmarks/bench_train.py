@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Benchmark of longdancediff.train: training throughput (examples per second) and peak memory of `train()` at the
 toy, demo and paper presets on this machine's CPU (or a GPU with --device cuda), and under `torchrun` with 2 processes
-(gloo on CPU), plus the time a full preset run would take at that throughput.
+(gloo on CPU), plus the time a full preset run would take at that throughput; each preset in float32 and with the
+denoiser under bfloat16 autocast (`train(..., precision="bf16")`), with the ratio of the two measured in the same run.
 
 Every case runs `longdancediff.train.train` itself (the real loop: losses, MI heads, AdamW, EMA, logging,
 checkpoint at the end) in a fresh subprocess, on synthetic in-memory windows of the preset's shapes (so the
@@ -13,6 +14,8 @@ torch.cuda.max_memory_allocated.
     python benchmarks/bench_train.py --quick          # few steps per case (toy 12, demo 4, paper 3; torchrun toy 12)
     python benchmarks/bench_train.py                  # more steps for steadier figures
     python benchmarks/bench_train.py --presets toy --threads 2
+    python benchmarks/bench_train.py --precisions fp32      # float32 only
+    python benchmarks/bench_train.py --device cuda          # on a GPU (pinned memory, non-blocking copies, NCCL for torchrun)
 """
 import argparse, json, os, resource, subprocess, sys, tempfile, time
 from pathlib import Path
@@ -44,24 +47,24 @@ def child(args) -> dict:
     from longdancediff.train import train, read_log, dist_info
     config = Config.preset(args.preset, steps=args.steps, log_every=1, ckpt_every=10 ** 9, val_every=10 ** 9)
     data = synthetic_data(config, n=config.batch_size * (args.steps + 1))
-    res = train(config, None, args.out, progress=False, device=args.device, datasets=data)
+    res = train(config, None, args.out, progress=False, device=args.device, datasets=data, precision=args.precision)
     info = dist_info()
     out = {"rank": info.rank, "world_size": info.world_size, "maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
     if args.device.startswith("cuda"): out["cuda_peak_mib"] = torch.cuda.max_memory_allocated() / 2 ** 20
     if info.is_main:
         log = read_log(args.out)
         t = [r["elapsed_s"] for r in log]
-        out.update(preset=args.preset, steps=len(log), batch=config.batch_size, threads=torch.get_num_threads(),
+        out.update(preset=args.preset, precision=args.precision, steps=len(log), batch=config.batch_size, threads=torch.get_num_threads(),
                    examples_per_s=(len(t) - 1) * config.batch_size / (t[-1] - t[0]) if len(t) > 1 else float("nan"),
                    first_step_s=t[0], full_steps=Config.preset(args.preset).steps)
     return out
 
 
-def run_case(preset: str, steps: int, nproc: int, device: str, threads: int | None) -> dict:
+def run_case(preset: str, steps: int, nproc: int, device: str, threads: int | None, precision: str = "fp32") -> dict:
     with tempfile.TemporaryDirectory(prefix="ldd-bench-train-") as tmp:
         res_files = [Path(tmp) / f"res{r}.json" for r in range(nproc)]
         cmd = [__file__, "--child", "--preset", preset, "--steps", str(steps), "--out", str(Path(tmp) / "run"),
-               "--device", device, "--result", str(Path(tmp) / "res{rank}.json")] + (["--threads", str(threads)] if threads else [])
+               "--device", device, "--precision", precision, "--result", str(Path(tmp) / "res{rank}.json")] + (["--threads", str(threads)] if threads else [])
         if nproc > 1: cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", str(nproc)] + cmd
         else: cmd = [sys.executable] + cmd
         env = {**os.environ, **({"OMP_NUM_THREADS": str(threads)} if threads else {})}
@@ -83,6 +86,8 @@ def main():
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per process (0 = torch's default)")
     ap.add_argument("--no-torchrun", action="store_true", help="skip the 2-process case")
+    ap.add_argument("--precisions", default="fp32,bf16", help="comma-separated: fp32, bf16 (default both)")
+    ap.add_argument("--precision", default="fp32", help=argparse.SUPPRESS)
     # child mode
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--preset", help=argparse.SUPPRESS); ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
@@ -93,21 +98,34 @@ def main():
         Path(args.result.format(rank=res["rank"])).write_text(json.dumps(res))
         return
     threads = args.threads or None
+    import platform, torch
+    precisions = [p for p in args.precisions.split(",") if p]
+    bad = [p for p in precisions if p not in ("fp32", "bf16")]
+    if bad: raise SystemExit(f"--precisions: unknown {bad}; choose from fp32, bf16")
+    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor()) \
+        if os.path.exists("/proc/cpuinfo") else platform.processor()
+    dev = torch.cuda.get_device_name(0) if args.device.startswith("cuda") and torch.cuda.is_available() else cpu
+    print(f"machine: {dev}; {os.cpu_count()} CPUs; torch {torch.__version__}; {threads or 'default'} thread(s) per process")
     steps = {"toy": 12, "demo": 4, "paper": 3} if args.quick else {"toy": 60, "demo": 20, "paper": 6}
-    cases = [(p, steps[p], 1) for p in args.presets]
-    if not args.no_torchrun and "toy" in args.presets: cases.append(("toy", steps["toy"], 2))
+    cases = [(p, steps[p], 1, pr) for p in args.presets for pr in precisions]
+    if not args.no_torchrun and "toy" in args.presets: cases.append(("toy", steps["toy"], 2, precisions[0]))
     rows = []
-    print(f"{'preset':7s} {'procs':>5s} {'batch':>5s} {'steps':>5s} {'ex/s':>9s} {'s/step':>8s} {'1st step s':>10s} "
+    print(f"{'preset':7s} {'prec':>5s} {'procs':>5s} {'batch':>5s} {'steps':>5s} {'ex/s':>9s} {'s/step':>8s} {'1st step s':>10s} "
           f"{'peak MiB':>9s} {'full preset at this rate':>25s}")
-    for preset, n, nproc in cases:
-        r = run_case(preset, n, nproc, args.device, threads)
+    for preset, n, nproc, prec in cases:
+        r = run_case(preset, n, nproc, args.device, threads, prec)
         rows.append(r)
         full_s = r["full_steps"] * r["batch"] / r["examples_per_s"]
         full = f"{full_s / 3600:.1f} h" if full_s > 3600 else f"{full_s / 60:.1f} min"
-        print(f"{preset:7s} {nproc:5d} {r['batch']:5d} {r['steps']:5d} {r['examples_per_s']:9.1f} "
+        print(f"{preset:7s} {prec:>5s} {nproc:5d} {r['batch']:5d} {r['steps']:5d} {r['examples_per_s']:9.1f} "
               f"{r['batch'] / r['examples_per_s']:8.3f} {r['first_step_s']:10.2f} {r['maxrss_mib']:9.0f} "
               f"{full:>25s}" + (f"  cuda peak {r['cuda_peak_mib']:.0f} MiB" if "cuda_peak_mib" in r else ""), flush=True)
-    summary = "; ".join(f"{r['preset']}x{r['nproc']} {r['examples_per_s']:.1f} ex/s ({r['maxrss_mib']:.0f} MiB)" for r in rows)
+    summary = "; ".join(f"{r['preset']} {r['precision']} x{r['nproc']} {r['examples_per_s']:.1f} ex/s ({r['maxrss_mib']:.0f} MiB)"
+                        for r in rows)
+    by = {(r["preset"], r["precision"], r["nproc"]): r["examples_per_s"] for r in rows}
+    for p in args.presets:
+        if (p, "fp32", 1) in by and (p, "bf16", 1) in by:
+            print(f"{p}: bf16 / fp32 throughput {by[(p, 'bf16', 1)] / by[(p, 'fp32', 1)]:.2f}x (same run)")
     print(f"bench_train ({args.device}, {threads or 'default'} thread(s)/process): {summary}")
 
 

@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/train.html.md"""
 
 # %% ../nbs/08_train.ipynb #60ed58e1
 from __future__ import annotations
-import hashlib, json, math, os, pickle, re, time, warnings, zipfile
+import contextlib, hashlib, json, math, os, pickle, re, time, warnings, zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,12 +24,13 @@ from .mi import mi_term
 from .files import atomic_path, remove_stale_temps, check_number, read_text
 
 # %% auto #0
-__all__ = ['CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'MAX_CHECKPOINT_BYTES', 'MAX_CHECKPOINT_MEMBERS',
-           'MAX_PICKLE_BYTES', 'LOG_NAME', 'MAX_LOG_BYTES', 'RESUME_MAY_CHANGE', 'RunNormalizer', 'default_cache_dir',
-           'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed', 'step_draws', 'epoch_batches',
-           'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'save_checkpoint', 'expected_shapes', 'check_fit',
-           'load_checkpoint', 'load_model', 'read_log', 'plot_losses', 'DistInfo', 'dist_info', 'pick_device',
-           'NonFiniteLossError', 'TrainResult', 'validation_loss', 'train']
+__all__ = ['PRECISIONS', 'CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'MAX_CHECKPOINT_BYTES',
+           'MAX_CHECKPOINT_MEMBERS', 'MAX_PICKLE_BYTES', 'LOG_NAME', 'MAX_LOG_BYTES', 'RESUME_MAY_CHANGE',
+           'RunNormalizer', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
+           'step_draws', 'epoch_batches', 'check_precision', 'autocast_for', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA',
+           'save_checkpoint', 'expected_shapes', 'check_fit', 'load_checkpoint', 'load_model', 'read_log',
+           'plot_losses', 'DistInfo', 'dist_info', 'pick_device', 'NonFiniteLossError', 'TrainResult',
+           'validation_loss', 'train']
 
 # %% ../nbs/08_train.ipynb #7461be1b
 class RunNormalizer:
@@ -140,12 +141,28 @@ def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank:
     sampler.set_epoch(epoch)
     return list(BatchSampler(sampler, config.batch_size // world_size, drop_last=True))
 
+# %% ../nbs/08_train.ipynb #75d60664
+PRECISIONS = ("fp32", "bf16")
+
+def check_precision(precision: str) -> str:
+    "`precision` if it is one of `PRECISIONS`, else a `ValueError` naming them."
+    if precision not in PRECISIONS: raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    return precision
+
+def autocast_for(device: torch.device | str, precision: str = "fp32"):
+    "A context that runs its block in bfloat16 autocast on `device` for `precision='bf16'`, and does nothing for 'fp32'."
+    device = torch.device(device)
+    if check_precision(precision) == "fp32": return contextlib.nullcontext()
+    if device.type == "cuda" and not torch.cuda.is_bf16_supported():
+        raise ValueError(f"precision='bf16': the GPU {torch.cuda.get_device_name(device)} has no bfloat16 support; use 'fp32'")
+    return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+
 # %% ../nbs/08_train.ipynb #4765916e
 class TrainObjective(nn.Module):
     "Denoiser + MI heads + schedule; `forward(batch, draws)` returns every loss term and the total `loss` (scalars)."
-    def __init__(self, config: Config, normalizer: RunNormalizer | None = None):
+    def __init__(self, config: Config, normalizer: RunNormalizer | None = None, precision: str = "fp32"):
         super().__init__()
-        self.config, self.normalizer = config, normalizer
+        self.config, self.normalizer, self.precision = config, normalizer, check_precision(precision)
         self.model = Denoiser(config)
         self.mi = mi_term(config) if config.I else None          # the form config.mi_form names (07_mi)
         self.sched = NoiseSchedule(config.T, config.schedule)
@@ -156,7 +173,9 @@ class TrainObjective(nn.Module):
         "Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`, noise like future."
         c = self.config
         noisy, _ = q_sample(self.sched, future, t, noise)
-        x0 = self.model(music, past, noisy, t, music_mask=music_mask, past_mask=past_mask, check=False)   # the loss is checked instead
+        with autocast_for(noisy.device, self.precision):                  # the denoiser only; losses and FK stay fp32
+            x0 = self.model(music, past, noisy, t, music_mask=music_mask, past_mask=past_mask, check=False)   # the loss is checked instead
+        x0 = x0.float()
         terms = motion_losses(x0, future, config=c, normalizer=self.normalizer)
         if self.mi is not None:
             terms["mi"] = self.mi(past, x0)
@@ -590,13 +609,15 @@ def validation_loss(objective: TrainObjective, val_ds, config: Config, device, i
 # %% ../nbs/08_train.ipynb #f4f8559a
 def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, progress: bool = True,
           stop_after: int | None = None, cache_dir=None, threads: int | None = None, datasets=None,
-          allow_new_data: bool = False) -> TrainResult:
+          allow_new_data: bool = False, precision: str = "fp32") -> TrainResult:
     """Train a `Denoiser` on the dataset at `data_dir`, writing checkpoints and a log to `out_dir`.
     Single process, or one process per rank under `torchrun` (DDP). `resume` continues from `out_dir/checkpoint.pt`
     (to a larger `steps`, on the same data unless `allow_new_data`). `stop_after`: stop after that step without a
-    final checkpoint (simulates a kill). `datasets`: an optional `(train_ds, val_ds, normalizer)` instead of reading `data_dir`."""
+    final checkpoint (simulates a kill). `datasets`: an optional `(train_ds, val_ds, normalizer)` instead of reading `data_dir`.
+    `precision`: "fp32", or "bf16" for the denoiser's forward pass under bfloat16 autocast (weights stay float32)."""
     from tqdm.auto import tqdm
     _check_training_numbers(config)
+    check_precision(precision)
     for k, v in dict(resume=resume, allow_new_data=allow_new_data, progress=progress).items():
         if not isinstance(v, bool): raise TypeError(f"{k} must be True or False, got {v!r}")
     if stop_after is not None: stop_after = check_number("stop_after", stop_after, 1, None, integer=True)
@@ -634,7 +655,7 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
 
     # model, objective, optimizer (seeded: the initial weights are a function of the seed)
     torch.manual_seed(config.seed)
-    objective = TrainObjective(config, normalizer).to(device)
+    objective = TrainObjective(config, normalizer, precision=precision).to(device)
     groups = [{"params": [p for p in objective.model.parameters() if p.requires_grad], "name": "model"}]
     if objective.mi is not None: groups.append({"params": list(objective.mi.parameters()), "name": "mi"})
     params = [p for g in groups for p in g["params"]]
@@ -676,15 +697,16 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
             if loader_epoch != epoch:
                 batches = epoch_batches(len(train_ds), config, epoch, W, r)[b:]
                 if hasattr(train_ds, "set_epoch"): train_ds.set_epoch(epoch)   # this epoch's phase-jitter offsets (DanceWindows)
-                loader = iter(DataLoader(train_ds, batch_sampler=batches, num_workers=config.num_workers))
+                loader = iter(DataLoader(train_ds, batch_sampler=batches, num_workers=config.num_workers,
+                                         pin_memory=device.type == "cuda"))     # page-locked: the copies below overlap compute
                 loader_epoch = epoch
             batch = next(loader)
             dr = step_draws(config, step, config.batch_size)
             torch.manual_seed(step_seed(config.seed, step, stream=1 + r))
             for g in opt.param_groups: g["lr"] = lr_at(config, step, g["name"])
-            terms = net(batch["music"].to(device), batch["past"].to(device), batch["future"].to(device),
-                        dr["t"][r::W].to(device), dr["noise"][r::W].to(device), dr["music_mask"][r::W].to(device),
-                        dr["past_mask"][r::W].to(device))
+            on = lambda x: x.to(device, non_blocking=True)
+            terms = net(on(batch["music"]), on(batch["past"]), on(batch["future"]), on(dr["t"][r::W]),
+                        on(dr["noise"][r::W]), on(dr["music_mask"][r::W]), on(dr["past_mask"][r::W]))
             _check_finite(terms, step + 1, info, ckpt_path)
             opt.zero_grad(set_to_none=True)
             terms["loss"].backward()

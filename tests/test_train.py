@@ -1,5 +1,5 @@
 """Training-loop tests: checkpoints, resuming after a kill, NaN handling, and 2-process DDP (gloo) vs one process."""
-import json, os, pickle, re, shutil, signal, subprocess, sys, time, zipfile
+import json, math, os, pickle, re, shutil, signal, subprocess, sys, time, zipfile
 from pathlib import Path
 
 import pytest
@@ -541,3 +541,24 @@ def test_a_tensor_declaring_more_than_its_storage_is_refused_without_allocating(
     t0 = time.perf_counter()
     one_line_error(ValueError, lambda: T.load_checkpoint(tmp_path / "huge.pt"), "huge.pt: not a readable checkpoint")
     assert time.perf_counter() - t0 < 5
+
+
+# ---------------------------------------------------------------- reduced precision
+def test_bf16_training_runs_close_to_fp32_and_keeps_fp32_weights(toy, tmp_path):
+    data, feats = toy
+    runs = {p: T.train(tiny(steps=4), data, tmp_path / p, progress=False, cache_dir=feats, precision=p)
+            for p in ("fp32", "bf16")}
+    first = {p: r.history[0] for p, r in runs.items()}
+    # step 1 sees the same weights, batch and draws: only the denoiser's rounding differs (about three digits)
+    assert first["bf16"]["recon"] == pytest.approx(first["fp32"]["recon"], rel=0.05)
+    assert first["bf16"]["recon"] != first["fp32"]["recon"]                      # autocast really ran in bfloat16
+    ck = T.load_checkpoint(tmp_path / "bf16")
+    assert all(v.dtype == torch.float32 for v in ck["model"].values() if v.is_floating_point())
+    assert all(math.isfinite(r["loss"]) for r in runs["bf16"].history)
+
+
+def test_unknown_precision_is_refused_before_work(toy, tmp_path):
+    data, feats = toy
+    with pytest.raises(ValueError, match="precision must be one of"):
+        T.train(tiny(steps=2), data, tmp_path / "x", progress=False, cache_dir=feats, precision="fp16")
+    assert not (tmp_path / "x").exists()
