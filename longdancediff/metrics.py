@@ -25,19 +25,17 @@ from .skeleton import (CONTACT_HEIGHT_TOL, FOOT_JOINTS, JOINT_NAMES, METRIC_JOIN
                                     N_JOINTS, forward_kinematics, rest_joints)
 
 # %% auto #0
-__all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_FPS', 'MAX_ABS_POSITION', 'MAX_KINETIC_WINDOW',
+__all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_FPS', 'MAX_ABS_POSITION', 'KINETIC_CHUNK', 'MAX_KINETIC_WINDOW',
            'KINETIC_FEATURE_NAMES', 'HL', 'SW', 'HW', 'GEO_TIME_PER_FRAME', 'GEOMETRIC_FEATURES',
-           'GEOMETRIC_FEATURE_NAMES', 'NORM_EPS', 'MAX_NORM_EPS', 'MAX_FEATURE_DIM', 'MAX_ABS_FEATURE', 'BEAT_COLUMN',
-           'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM', 'FREEZE_TRANS_MM', 'MAX_FREEZE_MM',
-           'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'SPLIT_NAMES',
-           'DEFAULT_SPLITS', 'PAPER_TABLE1', 'BAILANDO_GT', 'GT_PROTOCOLS', 'as_joints', 'prepare_dance',
-           'procedural_dance', 'kinetic_features', 'kinetic_features_corrected', 'geometric_features',
-           'kinetic_features_loop', 'geometric_features_loop', 'normalize_features', 'frechet_distance', 'fid',
-           'diversity', 'diversity_loop', 'motion_beats', 'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate',
-           'pfc', 'foot_sliding', 'boundary_jerk', 'beat_align_loop', 'freezing_rate_loop', 'pfc_loop',
-           'foot_sliding_loop', 'boundary_jerk_loop', 'evaluate', 'load_dance', 'parse_splits', 'list_dances',
-           'find_music', 'load_music', 'table_rows', 'format_table', 'write_results', 'evaluate_dirs',
-           'add_evaluate_args', 'evaluate_from_args']
+           'GEOMETRIC_FEATURE_NAMES', 'GEOMETRIC_CHUNK', 'NORM_EPS', 'MAX_NORM_EPS', 'MAX_FEATURE_DIM',
+           'MAX_ABS_FEATURE', 'BEAT_COLUMN', 'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM',
+           'FREEZE_TRANS_MM', 'MAX_FREEZE_MM', 'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES',
+           'AUDIO_SUFFIXES', 'SPLIT_NAMES', 'DEFAULT_SPLITS', 'PAPER_TABLE1', 'BAILANDO_GT', 'GT_PROTOCOLS',
+           'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features', 'kinetic_features_corrected',
+           'geometric_features', 'normalize_features', 'frechet_distance', 'fid', 'diversity', 'motion_beats',
+           'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate', 'pfc', 'foot_sliding', 'boundary_jerk',
+           'evaluate', 'load_dance', 'parse_splits', 'list_dances', 'find_music', 'load_music', 'table_rows',
+           'format_table', 'write_results', 'evaluate_dirs', 'add_evaluate_args', 'evaluate_from_args']
 
 # %% ../nbs/10_metrics.ipynb #2190821d
 EVAL_FPS = 60.0        # frames per second of the benchmark
@@ -63,6 +61,7 @@ def _real_array(x, name: str, what: str = "a float array or tensor") -> np.ndarr
 
 def _check_positions(x: np.ndarray, name: str, axis_frames: int = 0):
     "ValueError naming `name` and the first bad frame if `x` holds NaN, inf or a coordinate beyond MAX_ABS_POSITION."
+    if x.size == 0 or (-MAX_ABS_POSITION <= float(x.min()) and float(x.max()) <= MAX_ABS_POSITION): return   # quick; NaN fails both
     bad = ~np.isfinite(x)
     if bad.any():
         t = int(np.argwhere(bad)[0, axis_frames])
@@ -90,7 +89,7 @@ def _joint_batch(x, min_frames: int, what: str) -> np.ndarray:
     if P.ndim < 3 or P.shape[-2:] != (N_JOINTS, 3): raise ValueError(f"joint positions of shape {P.shape}: expected (..., T, 24, 3)")
     if P.shape[-3] < min_frames: raise ValueError(f"{what} need at least {min_frames} frames, got {P.shape[-3]}")
     _check_positions(P, "joint positions", axis_frames=P.ndim - 3)
-    return P.astype(np.float64)
+    return P.astype(np.float64, copy=False)        # read only by the features: no copy of float64 input
 
 def _fps(fps) -> float: return check_number("fps", fps, 0, MAX_FPS, lo_open=True)
 
@@ -148,18 +147,43 @@ def procedural_dance(kind: str = "dance", n_frames: int = 1200, fps: float = 60.
     return j.astype(np.float32)
 
 # %% ../nbs/10_metrics.ipynb #89e892f4
-def _window_sum(x: np.ndarray, w: int, n_out: int) -> tuple[np.ndarray, np.ndarray]:
-    "For terms `x (..., L, J, 3)`: out[m] = sum of x[m + j] over j in [-w, w] with 0 <= m + j < L, for m < n_out; and the counts `(n_out,)`."
-    L = x.shape[-3]
-    extra = max(0, n_out - L)
-    xp = np.pad(x, [(0, 0)] * (x.ndim - 3) + [(w, w + extra), (0, 0), (0, 0)])
-    ones = np.pad(np.ones(L), (w, w + extra))
-    s = np.zeros(x.shape[:-3] + (n_out,) + x.shape[-2:])
-    c = np.zeros(n_out)
-    for j in range(-w, w + 1):
-        s += xp[..., w + j: w + j + n_out, :, :]
-        c += ones[w + j: w + j + n_out]
-    return s, c
+def _edge_pad(x: np.ndarray, left: int, right: int) -> np.ndarray:
+    "`x (b, L, C)` with its first row repeated `left` times in front and its last `right` times behind: `(b, left + L + right, C)`."
+    b, L, C = x.shape
+    out = np.empty((b, left + L + right, C))
+    out[:, left:left + L] = x
+    out[:, :left] = x[:, :1]; out[:, left + L:] = x[:, -1:]
+    return out
+
+def _window_counts(T: int, w: int, last: int) -> np.ndarray:
+    "For frames i = 1..T-1: the size of the window [max(i - w, 1), min(i + w, last)], float `(T-1,)`."
+    i = np.arange(1, T)
+    return (np.minimum(i + w, last) - np.maximum(i - w, 1) + 1).astype(np.float64)
+
+KINETIC_CHUNK = 2   # dances per block: the block's arrays (a few MB) stay in cache
+
+def _kinetic_block(X: np.ndarray, dt: float, w: int, reference: bool) -> np.ndarray:
+    "Kinetic features of a block `X (b, T, 72)` float64 -> `(b, 24, 3)`: ke_h, ke_v, ee per joint."
+    b, T, C = X.shape
+    v = _edge_pad(X, w, w)                                     # frame m is p[clip(m - w)]
+    v = v[:, 2 * w + 1:] - v[:, :T - 1]                        # sum over K_i of p_k - p_{k-1}, i = 1..T-1
+    v /= (_window_counts(T, w, T - 1) * dt)[:, None]
+    e = (np.einsum("btc,btc->bc", v, v) / (T - 1)).reshape(b, N_JOINTS, 3)
+    ke_h, ke_v = e[..., 0] + e[..., 2], e[..., 1]
+    d = _edge_pad(X[:, 1:] - X[:, :-1], w, w + 1)              # frame m is d[clip(m - w)]
+    a = d[:, 2 * w + 1:2 * w + T] - d[:, :T - 1]               # sum over A_i of d_k - d_{k-1}
+    a /= dt * dt
+    if reference:                                              # the quirk: minus (1 - 1/dt)/dt * (sum over A_i of p_k)
+        z = np.zeros((b, T + 2 * w, C)); z[:, w + 1:w + T - 1] = X[:, 1:T - 1]   # p_1..p_{T-2}, zeros elsewhere
+        s = z[:, 1:T].copy()
+        for j in range(1, 2 * w + 1): s += z[:, 1 + j:T + j]
+        s *= (1 - 1 / dt) / dt
+        a -= s
+    a /= _window_counts(T, w, T - 2)[:, None]
+    a *= a
+    a = a.reshape(b, T - 1, N_JOINTS, 3)
+    ee = np.sqrt(a[..., 0] + a[..., 1] + a[..., 2]).mean(1)
+    return np.stack([ke_h, ke_v, ee], -1)
 
 MAX_KINETIC_WINDOW = 120   # frames each side of the velocity average (the benchmark uses 2); bounds the padding it allocates
 
@@ -174,17 +198,12 @@ def kinetic_features(joints, fps: float = EVAL_FPS, window: int = 2, accel: str 
     fps, window = _kinetic_args(fps, window, accel)
     P = _joint_batch(joints, 3, "kinetic features")
     T = P.shape[-3]
-    dt = 1.0 / fps
-    vs, vc = _window_sum(P[..., 1:, :, :] - P[..., :-1, :, :], window, T - 1)    # frames i = 1..T-1
-    v = vs / (vc[:, None, None] * dt)
-    ke_h = (v[..., 0] ** 2 + v[..., 2] ** 2).mean(-2)
-    ke_v = (v[..., 1] ** 2).mean(-2)
-    prev, cur, nxt = P[..., :-2, :, :], P[..., 1:-1, :, :], P[..., 2:, :, :]        # k = 1..T-2
-    v2 = (nxt - cur) / dt
-    v1 = cur - prev / dt if accel == "reference" else (cur - prev) / dt
-    As, Ac = _window_sum((v2 - v1) / dt, window, T - 1)
-    ee = np.linalg.norm(As / Ac[:, None, None], axis=-1).mean(-2)
-    return np.stack([ke_h, ke_v, ee], -1).reshape(P.shape[:-3] + (3 * N_JOINTS,)).astype(np.float32)
+    X = P.reshape(-1, T, 3 * N_JOINTS)
+    out = np.empty((len(X), N_JOINTS, 3))
+    with np.errstate(invalid="ignore"):                        # an empty window (T = 3, window 0) gives NaN, as in the reference
+        for s in range(0, len(X), KINETIC_CHUNK):
+            out[s:s + KINETIC_CHUNK] = _kinetic_block(X[s:s + KINETIC_CHUNK], 1.0 / fps, window, accel == "reference")
+    return out.reshape(P.shape[:-3] + (3 * N_JOINTS,)).astype(np.float32)
 
 def kinetic_features_corrected(joints, fps: float = EVAL_FPS, window: int = 2) -> np.ndarray:
     "Kinetic features `(..., 72)` with the acceleration written as intended: `v1 = (p[k] - p[k-1]) / dt`."
@@ -253,111 +272,65 @@ def _geo_groups() -> dict:
 _GEO_GROUPS = _geo_groups()
 
 # %% ../nbs/10_metrics.ipynb #2a809e9b
-def _with_special_points(P: np.ndarray) -> np.ndarray:
-    "Joints `(..., F, 24, 3)` -> `(..., F, 28, 3)` with zero, y_unit, minus_y_unit, y_min appended."
-    sp = np.zeros(P.shape[:-2] + (4, 3))
-    sp[..., 1, 1], sp[..., 2, 1] = 1.0, -1.0
-    sp[..., 3, 1] = P[..., 1].min(-1)
-    return np.concatenate([P, sp], -2)
+GEOMETRIC_CHUNK = 4   # dances per block
 
-def _dot(a, b): return (a * b).sum(-1)
-def _norm(a): return np.linalg.norm(a, axis=-1)
+def _points(P: np.ndarray) -> np.ndarray:
+    "Joints `(b, T, 24, 3)` -> points `(28, 3, b, T)`: the joints, then zero, y_unit, minus_y_unit, y_min."
+    b, T = P.shape[:2]
+    Q = np.zeros((28, 3, b, T))
+    Q[:N_JOINTS] = P.transpose(2, 3, 0, 1)
+    Q[_SPECIAL_POINTS["y_unit"], 1], Q[_SPECIAL_POINTS["minus_y_unit"], 1] = 1.0, -1.0
+    Q[_SPECIAL_POINTS["y_min"], 1] = Q[:N_JOINTS, 1].min(0)
+    return Q
+
+def _dot3(u, v): return u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1] + u[:, 2] * v[:, 2]   # vectors (n, 3, ...) -> (n, ...)
+def _norm3(u): return np.sqrt(_dot3(u, u))
+def _cross3(u, v):
+    return np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+                     u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], 1)
+
+def _geometric_block(P: np.ndarray) -> np.ndarray:
+    "The 32 relations of a block `P (b, T, 24, 3)` in frames 1..T-1 -> booleans `(32, b, T-1)`."
+    Q = _points(P)
+    out = np.empty((len(GEOMETRIC_FEATURES),) + Q.shape[2:-1] + (Q.shape[-1] - 1,), dtype=bool)
+    for kind, (fi, idx, thr) in _GEO_GROUPS.items():
+        pts = Q[idx.T]                                          # (4, n, 3, b, T): the four points of each feature
+        a, b, c, d = pts[..., 1:]                               # this frame
+        a0, c0, d0 = pts[0, ..., :-1], pts[2, ..., :-1], pts[3, ..., :-1]   # the frame before
+        if kind == "angle":
+            u, w = b - a, d - c
+            ang = np.degrees(np.arccos(_dot3(u, w) / (_norm3(u) * _norm3(w))))
+            out[fi] = (ang > thr[:, 0, None, None]) & (ang < thr[:, 1, None, None])
+            continue
+        if kind == "move":
+            u = b - a
+            val = _dot3((c - a) - (c0 - a0), u) / _norm3(u) / GEO_TIME_PER_FRAME
+        elif kind == "nmove":
+            n = _cross3(c - a, b - a)
+            val = _dot3((d - a) - (d0 - a0), n) / _norm3(n) / GEO_TIME_PER_FRAME
+        elif kind == "plane":
+            n = _cross3(c - a, b - a)
+            val = _dot3(n, d - a) / _norm3(n)
+        elif kind == "nplane":
+            u = b - a
+            val = _dot3(u, d - c) / _norm3(u)
+        elif kind == "fast":
+            val = _norm3(a - a0) / GEO_TIME_PER_FRAME
+        out[fi] = val > thr[:, None, None]
+    return out
 
 def geometric_features(joints, per_frame: bool = False) -> np.ndarray:
     """Geometric features of joint positions `(..., T, 24, 3)`: the fraction of frames 1..T-1 in which each
     of the 32 relations holds, `(..., 32)` float32; with `per_frame`, the booleans `(..., T-1, 32)`."""
     P = _joint_batch(joints, 2, "geometric features")
-    cur, prev = _with_special_points(P[..., 1:, :, :]), _with_special_points(P[..., :-1, :, :])
-    out = np.zeros(P.shape[:-3] + (P.shape[-3] - 1, len(GEOMETRIC_FEATURES)), dtype=bool)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for kind, (fi, idx, thr) in _GEO_GROUPS.items():
-            a, b, c, d = (cur[..., idx[:, m], :] for m in range(4))             # (..., F, n, 3)
-            if kind == "move":
-                v = (c - a) - (prev[..., idx[:, 2], :] - prev[..., idx[:, 0], :])
-                val = _dot(v, b - a) / _norm(b - a) / GEO_TIME_PER_FRAME
-            elif kind == "nmove":
-                v = (d - a) - (prev[..., idx[:, 3], :] - prev[..., idx[:, 0], :])
-                n = np.cross(c - a, b - a)
-                val = _dot(v, n) / _norm(n) / GEO_TIME_PER_FRAME
-            elif kind == "plane":
-                n = np.cross(c - a, b - a)
-                val = _dot(n, d - a) / _norm(n)
-            elif kind == "nplane":
-                val = _dot(b - a, d - c) / _norm(b - a)
-            elif kind == "fast":
-                val = _norm(a - prev[..., idx[:, 0], :]) / GEO_TIME_PER_FRAME
-            if kind == "angle":
-                u, w = b - a, d - c
-                ang = np.degrees(np.arccos(_dot(u, w) / (_norm(u) * _norm(w))))
-                res = (ang > thr[:, 0]) & (ang < thr[:, 1])
-            else:
-                res = val > thr
-            out[..., fi] = res
+    T = P.shape[-3]
+    X = P.reshape(-1, T, N_JOINTS, 3)
+    out = np.empty((len(GEOMETRIC_FEATURES), len(X), T - 1), dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):       # a zero-length direction gives NaN: the relation is false
+        for s in range(0, len(X), GEOMETRIC_CHUNK):
+            out[:, s:s + GEOMETRIC_CHUNK] = _geometric_block(X[s:s + GEOMETRIC_CHUNK])
+    out = out.transpose(1, 2, 0).reshape(P.shape[:-3] + (T - 1, len(GEOMETRIC_FEATURES)))
     return out if per_frame else out.mean(-2).astype(np.float32)
-
-# %% ../nbs/10_metrics.ipynb #a44f82f6
-def kinetic_features_loop(joints, fps: float = EVAL_FPS, window: int = 2, accel: str = "reference") -> np.ndarray:
-    "Oracle for `kinetic_features`: the definition as loops, one dance `(T, 24, 3)` -> `(72,)` float32."
-    fps, window = _kinetic_args(fps, window, accel)
-    p = as_joints(joints, min_frames=3); T = len(p); dt = 1.0 / fps
-    feats = []
-    for j in range(N_JOINTS):
-        ke_h = ke_v = ee = 0.0
-        for i in range(1, T):
-            s, n = np.zeros(3), 0
-            for k in range(i - window, i + window + 1):
-                if k - 1 < 0 or k >= T: continue
-                s += p[k, j] - p[k - 1, j]; n += 1
-            v = s / (n * dt)
-            ke_h += np.linalg.norm(np.array([v[0], v[2]])) ** 2
-            ke_v += np.linalg.norm(np.array([v[1]])) ** 2
-            s, n = np.zeros(3), 0
-            for k in range(i - window, i + window + 1):
-                if k - 1 < 0 or k + 1 >= T: continue
-                v2 = (p[k + 1, j] - p[k, j]) / dt
-                v1 = p[k, j] - p[k - 1, j] / dt if accel == "reference" else (p[k, j] - p[k - 1, j]) / dt
-                s += (v2 - v1) / dt; n += 1
-            ee += np.linalg.norm(s / n)
-        feats += [ke_h / (T - 1), ke_v / (T - 1), ee / (T - 1)]
-    return np.array(feats, dtype=np.float32)
-
-def geometric_features_loop(joints) -> np.ndarray:
-    "Oracle for `geometric_features`: the definition as loops, one dance `(T, 24, 3)` -> `(32,)` float32."
-    p = as_joints(joints, min_frames=2)
-    def point(f, name):
-        if name == "zero": return np.array([0.0, 0.0, 0.0])
-        if name == "y_unit": return np.array([0.0, 1.0, 0.0])
-        if name == "minus_y_unit": return np.array([0.0, -1.0, 0.0])
-        if name == "y_min": return np.array([0.0, min(y for (_, y, _) in p[f]), 0.0])
-        return p[f, METRIC_JOINT_NAMES.index(name)]
-    rows = []
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for f in range(1, len(p)):
-            row = []
-            for kind, pts, thr in GEOMETRIC_FEATURES:
-                q = [point(f, n) for n in pts]
-                if kind == "move":
-                    a, b, c = q[0], q[1], q[2]; a0, c0 = point(f - 1, pts[0]), point(f - 1, pts[2])
-                    v = (c - a) - (c0 - a0)
-                    row.append(np.dot(v, b - a) / np.linalg.norm(b - a) / GEO_TIME_PER_FRAME > thr)
-                elif kind == "nmove":
-                    a, b, c, d = q; a0, d0 = point(f - 1, pts[0]), point(f - 1, pts[3])
-                    v = (d - a) - (d0 - a0); n = np.cross(c - a, b - a)
-                    row.append(np.dot(v, n) / np.linalg.norm(n) / GEO_TIME_PER_FRAME > thr)
-                elif kind == "plane":
-                    a, b, c, d = q; n = np.cross(c - a, b - a)
-                    row.append(np.dot(n, d - a) / np.linalg.norm(n) > thr)
-                elif kind == "nplane":
-                    a, b, c, d = q
-                    row.append(np.dot(b - a, d - c) / np.linalg.norm(b - a) > thr)
-                elif kind == "angle":
-                    a, b, c, d = q; u, w = b - a, d - c
-                    ang = np.degrees(np.arccos(np.dot(u, w) / (np.linalg.norm(u) * np.linalg.norm(w))))
-                    row.append(thr[0] < ang < thr[1])
-                elif kind == "fast":
-                    row.append(np.linalg.norm(q[0] - point(f - 1, pts[0])) / GEO_TIME_PER_FRAME > thr)
-            rows.append(row)
-    return np.array(rows, dtype=np.float32).mean(axis=0)
 
 # %% ../nbs/10_metrics.ipynb #b7f1e596
 NORM_EPS = 1e-10  # added to the ground truth's std before dividing (the reference's value)
@@ -436,16 +409,6 @@ def diversity(feats: np.ndarray, ref: np.ndarray | None = None, norm_eps: float 
     d = float(pdist(x).mean())
     if not math.isfinite(d): raise ValueError(f"diversity: the distances overflow (features up to {float(np.abs(x).max()):.3g})")
     return d
-
-def diversity_loop(feats: np.ndarray, ref: np.ndarray | None = None) -> float:
-    "Oracle for `diversity`: the double loop over pairs."
-    x = _check_feature_set(feats, "features")
-    if ref is not None:
-        ref = _check_feature_set(ref, "reference features"); x = (x - ref.mean(0)) / (ref.std(0) + 1e-10)
-    n, dist = len(x), 0.0
-    for i in range(n):
-        for j in range(i + 1, n): dist += np.linalg.norm(x[i] - x[j])
-    return dist / ((n * n - n) / 2)
 
 # %% ../nbs/10_metrics.ipynb #d059f707
 BEAT_COLUMN = 53  # beat one-hot in the 438-d music features
@@ -597,84 +560,6 @@ def boundary_jerk(joints, chunk: int, offset: int | None = None, fps: float = EV
     elif at == 0: ratio = 1.0
     else: raise ValueError(f"boundary jerk: no jerk inside the chunks but {at:.3g} m/s^3 at their boundaries; the ratio is unbounded")
     return (ratio, at, inside) if return_parts else ratio
-
-# %% ../nbs/10_metrics.ipynb #496aba97
-def beat_align_loop(joints, music, average: str = "music", sigma: float = 3.0, beat_column: int = BEAT_COLUMN) -> float:
-    "Oracle for `beat_align`: speed per frame, filter, minima and nearest beats in loops."
-    if average not in ("music", "motion"): raise ValueError(f"average={average!r}: use 'music' or 'motion'")
-    sigma = check_number("sigma", sigma, 0, MAX_SMOOTH * 10, lo_open=True)
-    p = as_joints(joints, min_frames=2)
-    speed = np.array([np.mean([np.linalg.norm(p[t + 1, j] - p[t, j]) for j in range(N_JOINTS)]) for t in range(len(p) - 1)])
-    sm = gaussian_filter(speed, 5.0)
-    kb = [t for t in range(1, len(sm) - 1) if sm[t] < sm[t - 1] and sm[t] < sm[t + 1]]
-    mb = [int(b) for b in music_beats(music, len(sm), beat_column)]
-    if not mb: raise ValueError(f"no music beats within the dance's first {len(sm)} frames")
-    if not kb: return 0.0
-    src, dst = (mb, kb) if average == "music" else (kb, mb)
-    return sum(math.exp(-min((k - b) ** 2 for k in dst) / (2 * sigma ** 2)) for b in src) / len(src)
-
-def freezing_rate_loop(joints, window: int = FREEZE_WINDOW, pose_mm: float = FREEZE_POSE_MM, trans_mm: float = FREEZE_TRANS_MM,
-                       smooth: float = FREEZE_SMOOTH) -> float:
-    "Oracle for `freezing_rate`: sub-sequences and frames in loops (same temporal smoothing)."
-    window, smooth = check_number("window", window, 2, integer=True), _smooth_sigma("smooth", smooth)
-    pose_mm, trans_mm = _freeze_thresholds(pose_mm, trans_mm)
-    p = as_joints(joints, min_frames=window)
-    if smooth > 0: p = gaussian_filter1d(p, smooth, axis=0, mode="nearest")
-    frozen = []
-    for w in range(len(p) // window):
-        dp = dt = 0.0
-        for t in range(w * window + 1, (w + 1) * window):
-            dp += np.mean([np.linalg.norm((p[t, j] - p[t, 0]) - (p[t - 1, j] - p[t - 1, 0])) for j in range(1, N_JOINTS)])
-            dt += np.linalg.norm(p[t, 0] - p[t - 1, 0])
-        dp, dt = 1000 * dp / (window - 1), 1000 * dt / (window - 1)
-        frozen.append(dp <= pose_mm and dt <= trans_mm)
-    return sum(frozen) / len(frozen)
-
-def pfc_loop(joints, fps: float = EVAL_FPS) -> float:
-    "Oracle for `pfc`: frame by frame."
-    p = as_joints(joints, min_frames=3); dt = 1.0 / _fps(fps)
-    acc = []
-    for t in range(1, len(p) - 1):
-        a = ((p[t + 1, 0] - p[t, 0]) / dt - (p[t, 0] - p[t - 1, 0]) / dt) / dt
-        a[1] = max(a[1], 0.0)
-        acc.append(np.linalg.norm(a))
-    top = max(acc)
-    if top == 0: return 0.0
-    score = 0.0
-    for t in range(1, len(p) - 1):
-        v = [np.linalg.norm(p[t + 1, j][[0, 2]] - p[t, j][[0, 2]]) for j in (7, 10, 8, 11)]
-        score += min(v[0], v[1]) * min(v[2], v[3]) * acc[t - 1] / top
-    return score / (len(p) - 2)
-
-def foot_sliding_loop(joints, floor: float | None = None, height_tol: float = CONTACT_HEIGHT_TOL) -> float:
-    "Oracle for `foot_sliding`: frame by frame, foot joint by foot joint."
-    floor, height_tol = _contact_args(floor, height_tol)
-    p = as_joints(joints, min_frames=2)
-    rest = rest_joints()
-    low = min(rest[j, 1] for j in FOOT_JOINTS)
-    floor = min(p[t, j, 1] for t in range(len(p)) for j in FOOT_JOINTS) if floor is None else floor
-    touching = lambda t, j: p[t, j, 1] - floor < (rest[j, 1] - low) + height_tol
-    moves = [np.linalg.norm(p[t, j][[0, 2]] - p[t - 1, j][[0, 2]]) for t in range(1, len(p)) for j in FOOT_JOINTS
-             if touching(t, j) and touching(t - 1, j)]
-    if not moves: raise ValueError("foot sliding: no foot joint touches the floor in two consecutive frames")
-    return 1000 * sum(moves) / len(moves)
-
-def boundary_jerk_loop(joints, chunk: int, offset: int | None = None, fps: float = EVAL_FPS) -> float:
-    "Oracle for `boundary_jerk`: stencil by stencil."
-    fps, chunk = _fps(fps), check_number("chunk", chunk, 1, integer=True)
-    p = as_joints(joints, min_frames=4)
-    offset = chunk if offset is None else check_number("offset", offset, 0, integer=True)
-    bounds = [b for b in range(offset, len(p), chunk) if b > 0]
-    at, inside = [], []
-    for s in range(len(p) - 3):
-        jerk = np.mean([np.linalg.norm(p[s + 3, j] - 3 * p[s + 2, j] + 3 * p[s + 1, j] - p[s, j]) for j in range(N_JOINTS)]) * fps ** 3
-        (at if any(s < b <= s + 3 for b in bounds) else inside).append(jerk)
-    if not at or not inside: raise ValueError(f"a dance of {len(p)} frames with chunk={chunk}, offset={offset}: need both boundary and interior frames")
-    a, i = sum(at) / len(at), sum(inside) / len(inside)
-    if i == 0:
-        if a == 0: return 1.0
-        raise ValueError("boundary jerk: no jerk inside the chunks but some at their boundaries; the ratio is unbounded")
-    return a / i
 
 # %% ../nbs/10_metrics.ipynb #98175f81
 TABLE_KEYS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing", "PFC", "FootSliding", "BoundaryJerk")

@@ -1,6 +1,6 @@
 """Metrics: vectorized versions against the loop oracles, calibration of the freezing rate, failure
 cases, and `evaluate_dirs` end to end on temporary directories in every supported format."""
-import argparse, csv, json, os, pickle, warnings
+import argparse, csv, json, os, pickle, sys, warnings
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +9,9 @@ import torch
 
 from longdancediff import metrics as M
 from longdancediff.skeleton import forward_kinematics, rest_joints
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import metric_oracles as O   # the plain-loop definitions the vectorized metrics are checked against
 
 
 def random_walk(T, seed):
@@ -33,7 +36,7 @@ def beats(T, step=30, offset=0):
 @pytest.mark.parametrize("accel", ["reference", "corrected"])
 def test_kinetic_features_match_loop(name, accel):
     j = M.prepare_dance(motions()[name], None)
-    np.testing.assert_allclose(M.kinetic_features(j, accel=accel), M.kinetic_features_loop(j, accel=accel), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(M.kinetic_features(j, accel=accel), O.kinetic_features_loop(j, accel=accel), rtol=1e-6, atol=1e-9)
 
 
 @pytest.mark.parametrize("T", [3, 4, 5, 6, 11])
@@ -41,13 +44,13 @@ def test_kinetic_features_match_loop_on_tiny_sequences(T):
     # the windows are clipped at both ends: for very short dances every frame is an edge case
     j = random_walk(T, T)
     for accel in ("reference", "corrected"):
-        np.testing.assert_allclose(M.kinetic_features(j, accel=accel), M.kinetic_features_loop(j, accel=accel), rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(M.kinetic_features(j, accel=accel), O.kinetic_features_loop(j, accel=accel), rtol=1e-6, atol=1e-9)
 
 
 @pytest.mark.parametrize("name", list(motions()))
 def test_geometric_features_match_loop(name):
     j = M.prepare_dance(motions()[name], None)
-    np.testing.assert_array_equal(M.geometric_features(j), M.geometric_features_loop(j))
+    np.testing.assert_array_equal(M.geometric_features(j), O.geometric_features_loop(j))
 
 
 @pytest.mark.parametrize("name", list(motions()))
@@ -55,21 +58,21 @@ def test_other_metrics_match_loops(name):
     j = M.prepare_dance(motions()[name], None)
     music = beats(len(j), offset=4)
     for avg in ("music", "motion"):
-        np.testing.assert_allclose(M.beat_align(j, music, avg), M.beat_align_loop(j, music, avg), rtol=1e-9)
-    assert M.freezing_rate(j) == M.freezing_rate_loop(j)
-    np.testing.assert_allclose(M.pfc(j), M.pfc_loop(j), rtol=1e-6)
+        np.testing.assert_allclose(M.beat_align(j, music, avg), O.beat_align_loop(j, music, avg), rtol=1e-9)
+    assert M.freezing_rate(j) == O.freezing_rate_loop(j)
+    np.testing.assert_allclose(M.pfc(j), O.pfc_loop(j), rtol=1e-6)
     try: fs = M.foot_sliding(j)
     except ValueError:                                              # no foot contact: the oracle refuses too
-        with pytest.raises(ValueError, match="no foot joint touches the floor"): M.foot_sliding_loop(j)
-    else: np.testing.assert_allclose(fs, M.foot_sliding_loop(j), rtol=1e-6)
+        with pytest.raises(ValueError, match="no foot joint touches the floor"): O.foot_sliding_loop(j)
+    else: np.testing.assert_allclose(fs, O.foot_sliding_loop(j), rtol=1e-6)
     for chunk, off in ((20, None), (20, 120), (7, 3)):
-        np.testing.assert_allclose(M.boundary_jerk(j, chunk, off), M.boundary_jerk_loop(j, chunk, off), rtol=1e-6)
+        np.testing.assert_allclose(M.boundary_jerk(j, chunk, off), O.boundary_jerk_loop(j, chunk, off), rtol=1e-6)
 
 
 def test_diversity_matches_loop():
     rng = np.random.default_rng(0)
     x, ref = rng.normal(size=(12, 72)), rng.normal(size=(30, 72)) * 3 + 1
-    np.testing.assert_allclose(M.diversity(x, ref), M.diversity_loop(x, ref), rtol=1e-9)
+    np.testing.assert_allclose(M.diversity(x, ref), O.diversity_loop(x, ref), rtol=1e-9)
 
 
 def test_batched_features_equal_per_dance():
@@ -547,7 +550,7 @@ def test_degenerate_dances_give_defined_values():
     assert M.beat_align(still, beats(240)) == 0.0               # never pauses, never moves: no kinematic beat
     assert M.freezing_rate(still) == 1.0
     assert M.pfc(still) == 0.0 and M.foot_sliding(still) == 0.0
-    assert M.boundary_jerk(still, 20) == 1.0 == M.boundary_jerk_loop(still, 20)   # no jerk anywhere: seamless
+    assert M.boundary_jerk(still, 20) == 1.0 == O.boundary_jerk_loop(still, 20)   # no jerk anywhere: seamless
     spike = np.zeros((240, 24, 3)); spike[20:] = 1.0            # jerk only at the one boundary, exactly none inside
     with pytest.raises(ValueError, match="ratio is unbounded"):
         M.boundary_jerk(spike, 20, 20)
