@@ -47,6 +47,30 @@ def test_kinetic_features_match_loop_on_tiny_sequences(T):
         np.testing.assert_allclose(M.kinetic_features(j, accel=accel), O.kinetic_features_loop(j, accel=accel), rtol=1e-6, atol=1e-9)
 
 
+
+@pytest.mark.parametrize("window", [0, 1, 3, 7])
+@pytest.mark.parametrize("T", [3, 4, 9, 30])
+def test_kinetic_windows_match_loop(window, T):
+    # the telescoped sums and the edge padding for other windows, longer than the dance included (T = 3, window 0
+    # leaves the last frame's acceleration window empty: NaN on both sides, as in the reference)
+    j = random_walk(T, 100 + T)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for accel in ("reference", "corrected"):
+            np.testing.assert_allclose(M.kinetic_features(j, window=window, accel=accel),
+                                       O.kinetic_features_loop(j, window=window, accel=accel), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("chunk", [1, 2, 3])
+def test_features_do_not_depend_on_the_block_size(monkeypatch, chunk):
+    js = np.stack([M.prepare_dance(random_walk(90, s), None) for s in range(5)])
+    k, g, gf = M.kinetic_features(js), M.geometric_features(js), M.geometric_features(js, per_frame=True)
+    monkeypatch.setattr(M, "KINETIC_CHUNK", chunk); monkeypatch.setattr(M, "GEOMETRIC_CHUNK", chunk)
+    np.testing.assert_array_equal(M.kinetic_features(js), k)
+    np.testing.assert_array_equal(M.geometric_features(js), g)
+    np.testing.assert_array_equal(M.geometric_features(js, per_frame=True), gf)
+    np.testing.assert_array_equal(M.geometric_features(js.reshape(5, 1, 90, 24, 3))[:, 0], g)   # any batch shape
+
 @pytest.mark.parametrize("name", list(motions()))
 def test_geometric_features_match_loop(name):
     j = M.prepare_dance(motions()[name], None)
