@@ -291,21 +291,24 @@ class TimestepEmbedding(nn.Module):
 
 # %% ../nbs/04_model.ipynb #08a4d780
 class SelfAttention(nn.Module):
-    "Multi-head full self-attention `(B, L, d) -> (B, L, d)` with torch's fused scaled-dot-product attention."
+    """Multi-head full self-attention `(B, L, d) -> (B, L, d)` with torch's fused scaled-dot-product attention.
+    `queries=n`: only the last `n` tokens ask, all `L` answer: `(B, L, d) -> (B, n, d)`."""
     def __init__(self, d_model: int, n_heads: int, dropout: float = 0.0):
         super().__init__()
         self.n_heads, self.dropout = n_heads, dropout
         self.qkv = nn.Linear(d_model, 3 * d_model)
         self.out = nn.Linear(d_model, d_model)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, queries: int | None = None) -> torch.Tensor:
         B, L, d = x.shape
         q, k, v = self.qkv(x).view(B, L, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)  # each (B, H, L, d/H)
+        if queries is not None: q = q[:, :, L - queries:]                                         # (B, H, n, d/H)
         o = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
-        return self.out(o.transpose(1, 2).reshape(B, L, d))
+        return self.out(o.transpose(1, 2).reshape(B, q.shape[2], d))
 
 class Block(nn.Module):
-    "Pre-LN Transformer block over `(B, L, d)`; with a GTM, the last `F` tokens are modulated by a trajectory `(B, F, 6)`."
+    """Pre-LN Transformer block over `(B, L, d)`; with a GTM, the last `F` tokens are modulated by a trajectory `(B, F, 6)`.
+    `queries=n` computes only the last `n` output tokens `(B, n, d)` (n >= F); every token is still attended to."""
     def __init__(self, d_model: int, n_heads: int, ff_dim: int, dropout: float = 0.0, gtm: bool = False):
         super().__init__()
         self.ln1, self.attn = nn.LayerNorm(d_model), SelfAttention(d_model, n_heads, dropout)
@@ -314,8 +317,9 @@ class Block(nn.Module):
         self.drop = nn.Dropout(dropout)
         self.gtm = GTM(d_model) if gtm else None
 
-    def forward(self, x: torch.Tensor, traj: torch.Tensor | None = None) -> torch.Tensor:
-        x = x + self.drop(self.attn(self.ln1(x)))
+    def forward(self, x: torch.Tensor, traj: torch.Tensor | None = None, queries: int | None = None) -> torch.Tensor:
+        a = self.drop(self.attn(self.ln1(x), queries))
+        x = (x if queries is None else x[:, x.shape[1] - queries:]) + a
         h = self.ln2(x)
         if self.gtm is not None:
             n = traj.shape[1]
@@ -363,6 +367,10 @@ class Denoiser(nn.Module):
 
     def _inputs(self, music, past, noisy_future, t):
         "The inputs as tensors of the model's dtype and device, checked: shapes, batch sizes, finite values, `t` in [0, T-1]."
+        if noisy_future is None:                                  # music and past only (`condition`)
+            c = self.config
+            dummy = np.zeros((len(past) if hasattr(past, "__len__") else 0, c.future_len, c.motion_dim), np.float32)
+            return self._inputs(music, past, dummy, np.zeros(len(dummy), np.int64))[:2]
         c, w = self.config, self.head.weight
         out = []
         for name, x, L, D in (("music", music, c.music_len, c.music_dim), ("past", past, c.past_len, c.motion_dim),
@@ -396,8 +404,19 @@ class Denoiser(nn.Module):
         With `return_features`, a dict `x0`, `music`, `past`, `future` (the last three the final-layer token features
         `(B, L, d_model)`). `check=False` skips the input checks (shapes, dtypes, finite values), for callers that
         have made their inputs themselves and check their own results, such as the training loop."""
-        c = self.config
         if check: music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
+        cond = self._condition(music, past, music_mask, past_mask)
+        return self.predict(cond, noisy_future, t, return_features=return_features)
+
+    def condition(self, music, past, music_mask: torch.Tensor | None = None, past_mask: torch.Tensor | None = None) -> dict:
+        """What the prediction computes from `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`
+        alone, to reuse over the diffusion steps of a chunk: `tokens` `(B, music_len + past_len, d_model)` (embedded,
+        masked, position codes added) and `future_music` `(B, future_len, d_model)` (with `aligned_music`, else None)."""
+        music, past = self._inputs(music, past, None, None)
+        return self._condition(music, past, music_mask, past_mask)
+
+    def _condition(self, music, past, music_mask, past_mask) -> dict:
+        c, M, P = self.config, self.config.music_len, self.config.past_len
         m = self.music_embed(music)
         if music_mask is None and self.training and c.cond_drop_prob > 0: music_mask = self.drop_mask(len(music))
         for name, mask in (("music_mask", music_mask), ("past_mask", past_mask)):
@@ -412,15 +431,27 @@ class Denoiser(nn.Module):
             if c.past_drop_prob == 0:
                 raise ValueError("past_mask hides a past, but this model was trained with past_drop_prob=0: it has no null past")
             p = torch.where(past_mask.to(p.device).bool()[:, None, None], p, self.null_past.to(p.dtype))
-        f = self.embed_future(noisy_future)
+        future_music = None
         if c.aligned_music:
             mm = self.music_to_motion(m)                          # (B, M, d); the null music when music_mask drops it
-            p, f = p + mm[:, self._past_at], f + mm[:, self._future_at]
-        x = torch.cat([m, p, f], 1) + self.pos
+            p, future_music = p + mm[:, self._past_at], mm[:, self._future_at]
+        return dict(tokens=torch.cat([m + self.pos[:M], p + self.pos[M:M + P]], 1), future_music=future_music)
+
+    def predict(self, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor, return_features: bool = False,
+                future_only: bool = False):
+        """The prediction of `forward` from a `condition` `cond` (batch B), `noisy_future` `(B, future_len, motion_dim)`
+        and `t` `(B,)` long, unchecked. `future_only`: the last block computes the future tokens alone (all tokens are still
+        attended to); the prediction is the same, the features of the music and past are not there."""
+        c = self.config
+        f = self.embed_future(noisy_future)
+        if cond["future_music"] is not None: f = f + cond["future_music"]
+        x = torch.cat([cond["tokens"], f + self.pos[c.music_len + c.past_len:]], 1)
         temb = self.time_embed(t)
         x = x + temb[:, None] if c.t_embed == "add" else torch.cat([temb[:, None], x], 1)
         traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.G else None
-        for blk in self.blocks: x = blk(x, traj)
+        trim = future_only and not return_features
+        for i, blk in enumerate(self.blocks):
+            x = blk(x, traj, c.future_len if trim and i == len(self.blocks) - 1 else None)
         x = self.norm(x)
         fut = x[:, -c.future_len:]
         x0 = self.head(fut)
@@ -444,6 +475,30 @@ class Denoiser(nn.Module):
                    check=False)
         x0_c, x0_u = out[:B], out[B:]
         return x0_u + w * (x0_c - x0_u)
+
+    def conditioned(self, music, past, guidance_weight: float | None = None, reuse: bool = True):
+        """The guided denoiser of one chunk, `f(noisy_future (B, future_len, motion_dim), t (B,)) -> x0`, for fixed `music`
+        `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`. `reuse=True` embeds music and past once
+        (`condition`) and lets the last block compute the future tokens only; `reuse=False` calls `guided` at every step.
+        Both give the same prediction."""
+        w = self.config.guidance_weight if guidance_weight is None else guidance_weight
+        w = check_number("guidance_weight", w, 0, MAX_GUIDANCE)
+        if not reuse: return lambda x, t: self.guided(music, past, x, t, w)
+        if w != 1.0 and self.config.cond_drop_prob == 0:
+            raise ValueError(f"guidance_weight={w} needs a model trained with cond_drop_prob > 0 (this one has 0): "
+                             "its null-music condition was never trained")
+        music, past = self._inputs(music, past, None, None)
+        B = len(music)
+        if w == 1.0:
+            cond = self._condition(music, past, None, None)
+            return lambda x, t: self.predict(cond, x, t, future_only=True)
+        mask = torch.cat([torch.ones(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)]).to(music.device)
+        cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), mask, None)
+        def f(x, t):
+            out = self.predict(cond, x.repeat(2, 1, 1), t.repeat(2), future_only=True)
+            x0_c, x0_u = out[:B], out[B:]
+            return x0_u + w * (x0_c - x0_u)
+        return f
 
 # %% ../nbs/04_model.ipynb #9cc4afba
 def example_inputs(config: Config, batch: int = 2, seed: int = 0):

@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/sampling.html.md"""
 
 # %% ../nbs/09_sampling.ipynb #51580226
 from __future__ import annotations
-import json, math, os, pickle, zipfile
+import contextlib, json, math, os, pickle, zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,9 +22,10 @@ from .files import as_float_tensor, atomic_path, check_number, load_array
 
 # %% auto #0
 __all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_FPS', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'IDLE_SHOULDER', 'IDLE_BREATH_HZ',
-           'IDLE_SWAY', 'LEAD_INS', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts',
-           'chunk_music', 'window_padding', 'training_padding', 'denoise_chunk', 'decode_chunk', 'blend_seam',
-           'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model']
+           'IDLE_SWAY', 'LEAD_INS', 'PRECISIONS', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed',
+           'chunk_starts', 'chunk_music', 'window_padding', 'training_padding', 'precision_context', 'denoise_chunk',
+           'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate',
+           'load_dance_model']
 
 # %% ../nbs/09_sampling.ipynb #148c91d4
 MAX_DANCE_FRAMES = 2 * 3600 * 60       # two hours at 60 fps: an hour-long song with room (joints: 62 MB an hour)
@@ -254,20 +255,38 @@ def _noise(gens: list[torch.Generator], shape: tuple, device) -> torch.Tensor:
     "Standard normal noise `(B, *shape)`, row `i` drawn from `gens[i]` (on the CPU, so any device gives the same numbers)."
     return torch.stack([torch.randn(shape, generator=g) for g in gens]).to(device)
 
+PRECISIONS: tuple[str, ...] = ("fp32", "bf16")   # arithmetic of the network's forward passes while sampling
+
+def _check_precision(precision: str) -> str:
+    if precision not in PRECISIONS: raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    return precision
+
+def precision_context(device, precision: str = "fp32"):
+    "A context in which the network runs at `precision` on `device` ('bf16': torch.autocast to bfloat16; 'fp32': nothing changes)."
+    _check_precision(precision)
+    if precision == "fp32": return contextlib.nullcontext()
+    return torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16)
+
 @torch.no_grad()
 def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[torch.Generator], sched: NoiseSchedule,
                   sampler: str = "ddim", steps: int | None = None, guidance: float | None = None,
-                  eta: float = 0.0, known: tuple | None = None) -> torch.Tensor:
+                  eta: float = 0.0, known: tuple | None = None, precision: str = "fp32", reuse: bool = True) -> torch.Tensor:
     """Clean future `(B, future_len, motion_dim)` (normalized) for `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`.
     `known` = `(target, weight, noise)` pulls the sample towards the clean `target` `(B, future_len, motion_dim)` by `weight`
-    (same shape, in [0, 1]; 1 holds it there), noised to each step's level with `noise(shape)` (inpainting: editing a dance)."""
+    (same shape, in [0, 1]; 1 holds it there), noised to each step's level with `noise(shape)` (inpainting: editing a dance).
+    `precision`: 'fp32' or 'bf16' (the network under `autocast`; the sampler's own arithmetic stays float32).
+    `reuse`: embed music and past once for all steps (`Denoiser.conditioned`); the same result as calling the network anew."""
     c = model.config
     if sampler == "ddim" and steps is None: steps = c.sample_steps
+    amp = lambda: precision_context(past.device, precision)
+    with amp(): net = model.conditioned(music, past, guidance, reuse=reuse)
+    def guided(x, t):
+        with amp(): return net(x, t).float()
     def denoise(x, t):
-        if known is None: return model.guided(music, past, x, t, guidance)
+        if known is None: return guided(x, t)
         target, w, draw = known
         x = torch.lerp(x, q_sample(sched, target, t, noise=draw(target.shape))[0], w)
-        return torch.lerp(model.guided(music, past, x, t, guidance), target, w)
+        return torch.lerp(guided(x, t), target, w)
     return sample_loop(denoise, sched, (len(past), c.future_len, c.motion_dim),
                        sampler=sampler, steps=steps, eta=eta, device=past.device, noise=lambda shape: _noise(gens, shape[1:], past.device))
 
@@ -300,8 +319,9 @@ def prepare_music(features: np.ndarray, music_norm: Normalizer | None) -> np.nda
     return f
 
 # %% ../nbs/09_sampling.ipynb #85a91ded
-def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None) -> tuple:
+def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None, precision="fp32") -> tuple:
     "`(sampler, steps, guidance, eta, seam_blend)` checked against config `c`, defaults filled in; `ValueError` naming the first bad one."
+    _check_precision(precision)
     sampler = c.sampler if sampler is None else sampler
     if sampler not in ("ddim", "ddpm"): raise ValueError(f"sampler must be 'ddim' or 'ddpm', got {sampler!r}")
     steps = (c.sample_steps if sampler == "ddim" else c.T) if steps is None else check_number("steps", steps, 1, c.T, integer=True)
@@ -316,14 +336,16 @@ class DanceSampler:
                  n_frames: list[int], seeds: list[int], seed_motions: list[Dance], keep_seed: bool = False,
                  sampler: str | None = None, steps: int | None = None, guidance: float | None = None, eta: float = 0.0,
                  music_paths: list[str | None] | None = None, seam_blend: int | None = None, constraints: list | None = None,
-                 lead_in: str = "silence"):
+                 lead_in: str = "silence", precision: str = "fp32", reuse: bool = True):
         c = self.config = model.config
         B = len(music)
         if not (B == len(n_frames) == len(seeds) == len(seed_motions)):
             raise ValueError(f"batch sizes differ: {B} music, {len(n_frames)} lengths, {len(seeds)} seeds, {len(seed_motions)} seed motions")
         self.model, self.motion_norm = model.eval(), motion_norm
         self.device = next(model.parameters()).device
-        self.sampler, self.steps, self.guidance, self.eta, self.seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend)
+        self.sampler, self.steps, self.guidance, self.eta, self.seam_blend = _check_settings(c, sampler, steps, guidance, eta,
+                                                                                             seam_blend, precision)
+        self.precision, self.reuse = precision, bool(reuse)
         self.keep_seed = bool(keep_seed)
         _check_lead_in(lead_in)
         self.lead_in = "silence" if self.keep_seed else lead_in   # a kept seed already stands on the song
@@ -368,7 +390,8 @@ class DanceSampler:
         c, s = self.config, int(self.starts[self.next])
         music = torch.from_numpy(np.stack([chunk_music(m, s, c, self.lead_in) for m in self.music])).to(self.device)
         known = self.known(s)
-        try: x = denoise_chunk(self.model, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance, self.eta, known)
+        try: x = denoise_chunk(self.model, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance,
+                               self.eta, known, precision=self.precision, reuse=self.reuse)
         except FloatingPointError: x = None
         if x is not None: x = blend_seam(x, self.past, self.seam_blend)
         if x is not None and known is not None: x = torch.lerp(x, known[0], known[1])   # the given parts exactly, seam blend or not
@@ -406,7 +429,7 @@ class DanceSampler:
         "The dances generated so far, each trimmed to its own length."
         c = self.config
         meta = dict(sampler=self.sampler, steps=self.steps, guidance=self.guidance, eta=self.eta, keep_seed=self.keep_seed,
-                    lead_in=self.lead_in,
+                    lead_in=self.lead_in, precision=self.precision,
                     seam_blend=self.seam_blend,
                     chunk=c.future_len, chunk_offset=int(self.starts[0]), past_len=c.past_len, preset=c.preset)
         return [Dance(self.poses[i, :n], self.trans[i, :n], self.joints[i, :n], c.fps, self.music_paths[i],    # views: no copy
@@ -448,19 +471,20 @@ def _load_music(m, config, cache_dir=None, seconds: float | None = None) -> tupl
 def generate(model: DanceModel, music, seconds: float | list | None = None, seed_motion=None, steps: int | None = None,
              sampler: str | None = None, guidance: float | None = None, seed: int | list = 0, keep_seed: bool = False,
              eta: float = 0.0, cache_dir=None, progress: bool = False, seam_blend: int | None = None,
-             constraints=None, lead_in: str = "silence") -> Dance | list[Dance]:
+             constraints=None, lead_in: str = "silence", precision: str = "fp32") -> Dance | list[Dance]:
     """A dance for `music` (a file, or features `(N, music_dim)`), `seconds` long (default: the whole music).
     `seed_motion`: None (neutral idle), a `Dance` or a dance file. `sampler`/`steps`/`guidance`/`seam_blend` default to the
     model's config. Lists for `music`, `seed`, `seconds` or `seed_motion` make a batch and return a list of dances.
     `cache_dir`: where music features of files are cached (see `music_features`). `constraints`: the given parts of the
     dance (keyframes, a body part, a root path): anything whose `chunk(start, length)` returns `(target, weight)`, each
     `(length, motion_dim)`, in physical units and in [0, 1]; one for all dances or a list, one per dance.
-    `lead_in`: what the first chunks hear before the song, 'silence' (padding) or 'mirror' (see `chunk_music`)."""
+    `lead_in`: what the first chunks hear before the song, 'silence' (padding) or 'mirror' (see `chunk_music`).
+    `precision`: the network's arithmetic, 'fp32' or 'bf16' (torch autocast; see "Speed")."""
     if not isinstance(model, DanceModel):
         raise TypeError(f"generate needs a DanceModel (the denoiser with its normalizers), got {type(model).__name__}; "
                         "see load_dance_model")
     c = model.config
-    sampler, steps, guidance, eta, seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend)   # before any work
+    sampler, steps, guidance, eta, seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend, precision)   # before any work
     _check_lead_in(lead_in)
     batched = any(isinstance(x, (list, tuple)) for x in (music, seed, seconds, seed_motion, constraints))
     B = max(len(x) if isinstance(x, (list, tuple)) else 1 for x in (music, seed, seconds, seed_motion, constraints))
@@ -482,7 +506,8 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
         n_frames.append(n)
     ds = DanceSampler(model.model, model.motion_norm, model.music_norm, feats, n_frames, rand, seeds,
                       keep_seed=keep_seed, sampler=sampler, steps=steps, guidance=guidance, eta=eta,
-                      music_paths=paths, seam_blend=seam_blend, constraints=_as_list(constraints, B, "constraints"), lead_in=lead_in).run(progress)
+                      music_paths=paths, seam_blend=seam_blend, constraints=_as_list(constraints, B, "constraints"), lead_in=lead_in,
+                      precision=precision).run(progress)
     return ds if batched else ds[0]
 
 # %% ../nbs/09_sampling.ipynb #399115ef
