@@ -219,6 +219,9 @@ def _add_dance(p):
     e.add_argument("--path", metavar="FILE", help="root path to dance along: a dance file (its root) or a .npy of (M, 3) positions in metres")
     e.add_argument("--span", type=_times, metavar="A,B", help="seconds of the dance that --keep and --path cover (default: all of it)")
     e.add_argument("--ease", type=_number(0, 10), default=0.25, help="seconds over which the dance eases into and out of what is given")
+    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
+                   help="arithmetic of the network: fp32, or bf16 (bfloat16 autocast: about twice as fast for large models "
+                        "on CPUs with bf16 units and on GPUs, with a small difference in the dance); default fp32")
     p.add_argument("--threads", type=_threads_arg, default="auto",
                    help="CPU threads for torch; auto: half the cores, at most 4 (small models run "
                         "fastest on few threads, especially on a busy machine)")
@@ -341,7 +344,7 @@ def cmd_dance(args) -> int:
     constraints = _constraints(args, model.config) if editing else None
     dances = sampling.generate(model, music, seconds=args.seconds, constraints=constraints,
                                seed_motion=args.seed_motion, keep_seed=args.keep_seed, lead_in=args.lead_in, steps=args.steps, sampler=args.sampler,
-                               guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend,
+                               guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend, precision=args.precision,
                                seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed, progress=not quiet)
     dances = dances if isinstance(dances, list) else [dances]
     for d in dances: d.music = str(music)

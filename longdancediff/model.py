@@ -366,12 +366,12 @@ class Denoiser(nn.Module):
         return [b.gtm for b in self.blocks if b.gtm is not None]
 
     def _inputs(self, music, past, noisy_future, t):
-        "The inputs as tensors of the model's dtype and device, checked: shapes, batch sizes, finite values, `t` in [0, T-1]."
+        "The inputs as tensors of the model's dtype and device (those of its final norm), checked: shapes, batch sizes, finite values, `t` in [0, T-1]."
         if noisy_future is None:                                  # music and past only (`condition`)
             c = self.config
             dummy = np.zeros((len(past) if hasattr(past, "__len__") else 0, c.future_len, c.motion_dim), np.float32)
             return self._inputs(music, past, dummy, np.zeros(len(dummy), np.int64))[:2]
-        c, w = self.config, self.head.weight
+        c, w = self.config, self.norm.weight
         out = []
         for name, x, L, D in (("music", music, c.music_len, c.music_dim), ("past", past, c.past_len, c.motion_dim),
                               ("noisy_future", noisy_future, c.future_len, c.motion_dim)):

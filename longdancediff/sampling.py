@@ -23,9 +23,9 @@ from .files import as_float_tensor, atomic_path, check_number, load_array
 # %% auto #0
 __all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_FPS', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'IDLE_SHOULDER', 'IDLE_BREATH_HZ',
            'IDLE_SWAY', 'LEAD_INS', 'PRECISIONS', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed',
-           'chunk_starts', 'chunk_music', 'window_padding', 'training_padding', 'precision_context', 'denoise_chunk',
-           'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate',
-           'load_dance_model']
+           'chunk_starts', 'chunk_music', 'window_padding', 'training_padding', 'precision_context', 'bf16_weights',
+           'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel',
+           'generate', 'load_dance_model']
 
 # %% ../nbs/09_sampling.ipynb #148c91d4
 MAX_DANCE_FRAMES = 2 * 3600 * 60       # two hours at 60 fps: an hour-long song with room (joints: 62 MB an hour)
@@ -267,6 +267,16 @@ def precision_context(device, precision: str = "fp32"):
     if precision == "fp32": return contextlib.nullcontext()
     return torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16)
 
+def bf16_weights(model: torch.nn.Module) -> torch.nn.Module:
+    """A copy of `model` whose linear and convolution weights are stored in bfloat16, the type autocast would cast them to
+    at every call; everything else (norms, position codes) stays. Under `precision_context(..., 'bf16')` it computes
+    exactly what `model` does, without casting 19 M weights at every forward pass."""
+    import copy
+    fast = copy.deepcopy(model).eval()
+    for mod in fast.modules():
+        if isinstance(mod, (torch.nn.Linear, torch.nn.Conv1d)): mod.to(torch.bfloat16)
+    return fast
+
 @torch.no_grad()
 def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[torch.Generator], sched: NoiseSchedule,
                   sampler: str = "ddim", steps: int | None = None, guidance: float | None = None,
@@ -346,6 +356,7 @@ class DanceSampler:
         self.sampler, self.steps, self.guidance, self.eta, self.seam_blend = _check_settings(c, sampler, steps, guidance, eta,
                                                                                              seam_blend, precision)
         self.precision, self.reuse = precision, bool(reuse)
+        self.net = bf16_weights(model) if precision == "bf16" else self.model     # the weights cast once, not at every step
         self.keep_seed = bool(keep_seed)
         _check_lead_in(lead_in)
         self.lead_in = "silence" if self.keep_seed else lead_in   # a kept seed already stands on the song
@@ -390,7 +401,7 @@ class DanceSampler:
         c, s = self.config, int(self.starts[self.next])
         music = torch.from_numpy(np.stack([chunk_music(m, s, c, self.lead_in) for m in self.music])).to(self.device)
         known = self.known(s)
-        try: x = denoise_chunk(self.model, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance,
+        try: x = denoise_chunk(self.net, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance,
                                self.eta, known, precision=self.precision, reuse=self.reuse)
         except FloatingPointError: x = None
         if x is not None: x = blend_seam(x, self.past, self.seam_blend)

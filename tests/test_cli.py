@@ -599,3 +599,16 @@ def test_evaluate_bailando_protocol(toy_layout, tmp_path, capsys):
     assert res["settings"]["gt_protocol"] == "bailando" and res["ground_truth"]["FID_k"] > 0
     code, _, err = run("evaluate", "--pred", str(toy_layout), "--gt", str(toy_layout), "--gt-protocol", "edge", capsys=capsys)
     assert code == 2 and "--gt-protocol" in err
+
+
+def test_dance_precision_option(tiny, tmp_path, capsys):
+    ck, song = tiny
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--precision", "bf16",
+                         "--out", str(tmp_path / "p"), "--format", "npz", "--quiet", "--threads", "1", capsys=capsys)
+    assert code == 0, err
+    from longdancediff.sampling import Dance
+    d = Dance.load(tmp_path / "p.npz")
+    assert d.meta["precision"] == "bf16" and np.isfinite(d.joints).all() and len(d) == 60
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--precision", "fp16",
+                         "--out", str(tmp_path / "q"), "--quiet", capsys=capsys)
+    assert code == 2 and "--precision" in err and "invalid choice" in err and not (tmp_path / "q.npz").exists()

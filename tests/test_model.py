@@ -712,3 +712,65 @@ def test_bundled_demo_checkpoint_loads_as_zeros_fk_and_samples_as_before():
     # the same sample as before embed_padding and vel_space existed (recorded with that version of the package)
     assert out.abs().sum().item() == pytest.approx(2879.1765, rel=1e-4)
     assert out[0, 0, :4].tolist() == pytest.approx([0.418318, -0.003713, 0.159421, 0.024563], abs=1e-4)
+
+
+# ---------------------------------------------------------------- reuse over the steps of a chunk (sampling speed)
+
+def test_attention_with_fewer_queries_is_the_tail_of_the_full_answer():
+    torch.manual_seed(0)
+    att, blk = SelfAttention(32, 4).eval(), Block(32, 4, 64, gtm=True).eval()
+    x, traj = torch.randn(2, 30, 32), torch.randn(2, 6, TRAJ_DIM)
+    with torch.no_grad():
+        assert (att(x, queries=7) - att(x)[:, -7:]).abs().max() <= 1e-6
+        assert (blk(x, traj, queries=6) - blk(x, traj)[:, -6:]).abs().max() <= 1e-6
+        assert blk(x, traj, queries=6).shape == (2, 6, 32)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token"), dict(S=False, G=False),
+                                dict(past_drop_prob=0.2)])
+def test_condition_then_predict_equals_forward(kw):
+    torch.manual_seed(0)
+    c = Config.preset("toy", cond_drop_prob=0.1, **kw)
+    m = Denoiser(c).eval()
+    g = torch.Generator().manual_seed(1)
+    mu, pa, fu = torch.randn(3, c.music_len, c.music_dim, generator=g), torch.randn(3, c.past_len, c.motion_dim, generator=g), \
+        torch.randn(3, c.future_len, c.motion_dim, generator=g)
+    t = torch.tensor([0, 40, c.T - 1])
+    mask = torch.tensor([True, False, True])
+    with torch.no_grad():
+        ref = m(mu, pa, fu, t, music_mask=mask)
+        cond = m.condition(mu, pa, music_mask=mask)
+        assert (m.predict(cond, fu, t) - ref).abs().max() <= 1e-6
+        assert (m.predict(cond, fu, t, future_only=True) - ref).abs().max() <= 1e-6
+        feats, ref_f = m.predict(cond, fu, t, return_features=True, future_only=True), m(mu, pa, fu, t, music_mask=mask, return_features=True)
+        assert all((feats[k] - ref_f[k]).abs().max() <= 1e-6 for k in ("x0", "music", "past", "future"))
+        for w in (1.0, 0.0, 3.0):
+            f = m.conditioned(mu, pa, w)
+            for tt in (t, t.flip(0)):                             # the same condition serves every step
+                assert (f(fu, tt) - m.guided(mu, pa, fu, tt, w)).abs().max() <= 1e-6
+
+
+def test_training_forward_is_unchanged_by_the_split():
+    "In training mode the random masks and dropout are drawn in the same order as before: two identical runs agree."
+    torch.manual_seed(0)
+    c = Config.preset("toy", cond_drop_prob=0.5, past_drop_prob=0.5, dropout=0.1)
+    m = Denoiser(c).train()
+    args = [a for a in __import__("longdancediff.model", fromlist=["example_inputs"]).example_inputs(c, 8)]
+    torch.manual_seed(5); a = m(*args)
+    torch.manual_seed(5); b = m(*args)
+    assert torch.equal(a, b)
+    torch.manual_seed(5); assert not torch.equal(a, m(*args, music_mask=torch.ones(8, dtype=torch.bool)))
+
+
+def test_condition_and_conditioned_refuse_bad_input():
+    c = Config.preset("toy")
+    m = Denoiser(c).eval()
+    mu, pa = torch.randn(2, c.music_len, c.music_dim), torch.randn(2, c.past_len, c.motion_dim)
+    with pytest.raises(ValueError, match="music must have shape"): m.condition(mu[:, :3], pa)
+    with pytest.raises(ValueError, match="past must have shape"): m.condition(mu, pa[..., :4])
+    with pytest.raises(ValueError, match="batch sizes differ"): m.condition(mu, pa[:1])
+    with pytest.raises(TypeError, match="past must be a real tensor"): m.condition(mu, [1, 2])
+    with pytest.raises(ValueError, match="contains NaN"): m.condition(mu * float("nan"), pa)
+    with pytest.raises(ValueError, match="cond_drop_prob > 0"): m.conditioned(mu, pa, 2.0)
+    with pytest.raises(ValueError, match="guidance_weight must be"): m.conditioned(mu, pa, -1.0)
+    with pytest.raises(ValueError, match="music_mask must have shape"): m.condition(mu, pa, music_mask=torch.ones(3, dtype=torch.bool))

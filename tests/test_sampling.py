@@ -399,3 +399,73 @@ def test_generate_lead_in_changes_only_the_opening(toy):
 def test_lead_in_is_checked_before_any_work(toy):
     with pytest.raises(ValueError, match="lead_in must be one of silence, mirror"):
         generate(toy, music(toy.config, 1), lead_in="reverse")
+
+
+# ---------------------------------------------------------------- speed levers: exact reuse, bf16
+
+def guided_toy(**kw):
+    torch.manual_seed(1)
+    c = Config.preset("toy", sample_steps=4, cond_drop_prob=0.1, **kw)
+    return DanceModel(Denoiser(c).eval(), identity())
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token", G=False)])
+@pytest.mark.parametrize("guidance", [1.0, 2.5])
+def test_reuse_gives_the_plain_path_in_fp32(kw, guidance):
+    dm = guided_toy(**kw)
+    c = dm.config
+    m = music(c, 1.5, seed=3)
+    run = lambda reuse: DanceSampler(dm.model, dm.motion_norm, None, [m, m], [len(m)] * 2, [0, 1], [idle_motion(c.past_len)] * 2,
+                                     guidance=guidance, reuse=reuse).run()
+    for a, b in zip(run(True), run(False)):
+        assert np.abs(a.joints - b.joints).max() <= 1e-6 and np.abs(a.poses - b.poses).max() <= 1e-6
+
+
+def test_denoise_chunk_reuse_with_given_parts_is_exact():
+    dm = guided_toy()
+    c = dm.config
+    sched = S.NoiseSchedule(c.T, c.schedule)
+    mu, pa = torch.randn(2, c.music_len, c.music_dim), torch.randn(2, c.past_len, c.motion_dim)
+    target, w = torch.randn(2, c.future_len, c.motion_dim), torch.rand(2, c.future_len, c.motion_dim).round()
+    out = []
+    for reuse in (True, False):
+        gens, kg = [torch.Generator().manual_seed(s) for s in (0, 1)], [torch.Generator().manual_seed(9)]
+        known = (target, w, lambda shape: S._noise(kg * 2, shape[1:], "cpu"))
+        out.append(S.denoise_chunk(dm.model, mu, pa, gens, sched, steps=4, guidance=2.0, known=known, reuse=reuse))
+    assert (out[0] - out[1]).abs().max() <= 1e-6
+
+
+def test_bf16_runs_and_stays_close_to_fp32(toy):
+    c = toy.config
+    m = music(c, 1.0)
+    a, b = generate(toy, m, seed=0), generate(toy, m, seed=0, precision="bf16")
+    assert b.meta["precision"] == "bf16" and a.meta["precision"] == "fp32"
+    assert np.isfinite(b.joints).all() and b.joints.dtype == np.float32
+    assert np.abs(a.joints - b.joints).max() > 0                # it does change the arithmetic
+    g = torch.Generator().manual_seed(0)
+    mu, pa = torch.randn(1, c.music_len, c.music_dim, generator=g), torch.randn(1, c.past_len, c.motion_dim, generator=g)
+    chunk = lambda p: S.denoise_chunk(toy.model, mu, pa, [torch.Generator().manual_seed(0)], S.NoiseSchedule(c.T, c.schedule),
+                                      steps=2, precision=p)
+    x32, x16 = chunk("fp32"), chunk("bf16")
+    assert x16.dtype == torch.float32
+    assert 0 < (x16 - x32).norm() / x32.norm() < 0.02           # one chunk: within 2 % (bfloat16 keeps 8 bits of mantissa)
+
+
+@pytest.mark.parametrize("bad", ["fp16", "FP32", None, 32])
+def test_precision_is_checked_before_any_work(toy, bad):
+    with pytest.raises(ValueError, match="precision must be one of fp32, bf16"): generate(toy, "/no/such/music.wav", precision=bad)
+    with pytest.raises(ValueError, match="precision must be one of"):
+        DanceSampler(toy.model, toy.motion_norm, None, [music(toy.config, 1)], [60], [0], [idle_motion(30)], precision=bad)
+
+
+def test_bf16_weights_compute_what_autocast_computes():
+    dm = guided_toy(aligned_music=True)
+    m = dm.model
+    fast = S.bf16_weights(m)
+    assert fast.head.weight.dtype == torch.bfloat16 and fast.norm.weight.dtype == torch.float32 and m.head.weight.dtype == torch.float32
+    c = dm.config
+    mu, pa, fu = torch.randn(2, c.music_len, c.music_dim), torch.randn(2, c.past_len, c.motion_dim), torch.randn(2, c.future_len, c.motion_dim)
+    t = torch.tensor([3, 70])
+    with torch.no_grad(), S.precision_context("cpu", "bf16"):
+        assert torch.equal(fast.conditioned(mu, pa, 2.0)(fu, t), m.conditioned(mu, pa, 2.0)(fu, t))
+    with pytest.raises(ValueError, match="precision must be one of"): S.precision_context("cpu", "half")
