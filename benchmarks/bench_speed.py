@@ -72,6 +72,12 @@ def best(f, n: int) -> float:
     return min(ts)
 
 
+def math_attention(f):
+    "Run `f` with attention forced onto torch's unfused reference ('math') backend: what the fused kernel saves."
+    from torch.nn.attention import sdpa_kernel, SDPBackend
+    with sdpa_kernel(SDPBackend.MATH): return f()
+
+
 def forward_rows(n: int, rounds: int) -> dict:
     "Seconds per paper-preset forward pass (batch 1) per setting: best of `n` passes, the settings interleaved `rounds` times."
     m = untrained("paper", cond_drop_prob=0.1).model             # music dropout only so that guidance can be timed
@@ -85,6 +91,7 @@ def forward_rows(n: int, rounds: int) -> dict:
                     "bf16 autocast, plain forward": ("bf16", lambda: m(mu, pa, fu, t)),
                     "bf16 autocast, reuse": ("bf16", lambda: nb(fu, t)),
                     "bf16 weights cast once, reuse": ("bf16", lambda: nbf(fu, t)),
+                    "fp32 plain, attention on the math backend": ("fp32", lambda: math_attention(lambda: m(mu, pa, fu, t))),
                     "fp32 guidance as two forwards": ("fp32", lambda: (m(mu, pa, fu, t, music_mask=one), m(mu, pa, fu, t, music_mask=zero))),
                     "fp32 guidance, one batch of two": ("fp32", lambda: m.guided(mu, pa, fu, t, 2.0))}
     rows = {k: [] for k in settings}
@@ -166,6 +173,26 @@ def cli_wall(extra: list[str], tmp: Path) -> float:
     return wall
 
 
+def startup() -> None:
+    "What the `dance` command's start-up spends its time on: `python -X importtime` of its modules, in a fresh process."
+    code = "import longdancediff.cli, longdancediff.sampling, longdancediff.train"
+    r = subprocess.run([sys.executable, "-X", "importtime", "-c", code], capture_output=True, text=True, timeout=300)
+    cum = {}
+    for line in r.stderr.splitlines():
+        parts = line.split("|")
+        if len(parts) == 3 and parts[1].strip().isdigit(): cum[parts[2].strip()] = int(parts[1]) / 1e6
+    print("  cumulative import seconds (a module counts what it imports first; later importers reuse it):")
+    for mod in ("torch", "scipy.signal", "numba", "librosa", "librosa.core.pitch", "longdancediff.music", "longdancediff.data",
+                "longdancediff.sampling", "matplotlib.pyplot", "longdancediff.train", "longdancediff.cli"):
+        if mod in cum: print(f"    {mod:24s} {cum[mod]:5.2f} s")
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", "import librosa, numpy; import librosa.beat"], capture_output=True, timeout=300)
+    t1 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", "import librosa, numpy"], capture_output=True, timeout=300)
+    t2 = time.perf_counter()
+    print(f"  librosa.beat on first use (its numba kernels compiled): {(t1 - t0) - (t2 - t1):.2f} s beyond importing librosa")
+
+
 def interval(xs) -> tuple[float, float]:
     "Mean and half-width of the 95 % t interval."
     from scipy import stats
@@ -240,6 +267,7 @@ def main():
     if not args.no_cli:
         print(f"\n[cli] longdancediff dance --seconds {DANCE_SECONDS:g} (bundled demo model and track; a fresh process: "
               "start-up, music features and writing included)")
+        startup()
         with tempfile.TemporaryDirectory() as tmp:
             for opts in [""] + list(args.cli_options):
                 w = cli_wall(opts.split(), Path(tmp))

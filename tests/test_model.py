@@ -774,3 +774,17 @@ def test_condition_and_conditioned_refuse_bad_input():
     with pytest.raises(ValueError, match="cond_drop_prob > 0"): m.conditioned(mu, pa, 2.0)
     with pytest.raises(ValueError, match="guidance_weight must be"): m.conditioned(mu, pa, -1.0)
     with pytest.raises(ValueError, match="music_mask must have shape"): m.condition(mu, pa, music_mask=torch.ones(3, dtype=torch.bool))
+
+
+def test_attention_goes_through_the_fused_entry_point(monkeypatch):
+    "Every block calls torch's scaled_dot_product_attention (flash / fused CPU kernels), never a hand-made softmax."
+    calls = []
+    orig = F.scaled_dot_product_attention
+    monkeypatch.setattr(F, "scaled_dot_product_attention", lambda *a, **k: calls.append(a[0].shape) or orig(*a, **k))
+    c = Config.preset("toy")
+    m = Denoiser(c).eval()
+    from longdancediff.model import example_inputs
+    mu, pa, fu, t = example_inputs(c, 2)
+    with torch.no_grad(): m.conditioned(mu, pa)(fu, t)
+    H, dh = c.n_heads, c.d_model // c.n_heads
+    assert calls == [(2, H, c.n_tokens, dh)] * (c.n_layers - 1) + [(2, H, c.future_len, dh)]   # the last block asks with the future only
