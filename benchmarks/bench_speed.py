@@ -124,15 +124,15 @@ def edge_net(path: Path):
     return net, (torch.randn(B, horizon, repr_dim), torch.randn(B, horizon, feature_dim), torch.full((B,), 500))
 
 
-def head_to_head(edge_path, rounds: int) -> None:
+def head_to_head(edge_path, rounds: int, edge_bf16: bool = False) -> None:
     "Our 20 s paper-preset dance per setting and EDGE's, measured interleaved in `rounds` rounds (least of the rounds)."
     n_chunks = int(DANCE_SECONDS * 60 // 20)
     dm = untrained("paper")
     ours = {(p, r): [] for p, r in (("fp32", False), ("fp32", True), ("bf16", True))}
-    edge = {"fp32": [], "bf16": []}
+    edge = {"fp32": [], "bf16": []} if edge_bf16 else {"fp32": []}
     if edge_path is not None:
         net, (x, cond, t) = edge_net(edge_path)
-        nets = {"fp32": net, "bf16": bf16_weights(net)}
+        nets = {"fp32": net, "bf16": net}                    # EDGE's attention keeps its own weights: plain autocast
     for _ in range(rounds):
         for (p, r), v in ours.items():
             c2, c10 = chunk_seconds(dm, 2, p, r), chunk_seconds(dm, 10, p, r)
@@ -150,7 +150,8 @@ def head_to_head(edge_path, rounds: int) -> None:
         for steps in (50, 20, 10):
             if (p, r) != ("bf16", True) and steps != 50: continue
             rows[f"{p}, {'reuse' if r else 'plain'}, DDIM {steps}"] = n_chunks * (fixed + steps * step)
-        print(f"  {p}, {'reuse' if r else 'plain'}: {step * 1e3:6.1f} ms a step, {fixed * 1e3:5.1f} ms the rest of a chunk", flush=True)
+        rest = f"{fixed * 1e3:5.1f} ms" if fixed > 0 else "below the timing noise"
+        print(f"  {p}, {'reuse' if r else 'plain'}: {step * 1e3:6.1f} ms a step; the rest of a chunk (music window, decoding): {rest}", flush=True)
     for k, v in rows.items(): print(f"  {k:24s} {v:7.1f} s for the dance")
     if edge_path is None:
         print("\n[edge] skipped: pass --edge PATH (a Stanford-TML/EDGE checkout) to time EDGE's DanceDecoder in this process")
@@ -160,7 +161,8 @@ def head_to_head(edge_path, rounds: int) -> None:
     e = {p: 50 * min(v) for p, v in edge.items()}
     for p in edge: print(f"  EDGE {p}: {min(edge[p]):5.2f} s a step -> {e[p]:6.1f} s for the dance")
     print("  ratio ours / EDGE (same process, same threads):")
-    for k, v in rows.items(): print(f"    ours {k:24s} / EDGE fp32 {v / e['fp32']:5.2f}    / EDGE bf16 {v / e['bf16']:5.2f}")
+    for k, v in rows.items():
+        print(f"    ours {k:24s} / EDGE fp32 {v / e['fp32']:5.2f}" + (f"    / EDGE bf16 {v / e['bf16']:5.2f}" if "bf16" in e else ""))
 
 
 def cli_wall(extra: list[str], tmp: Path) -> float:
@@ -245,11 +247,12 @@ def quality(seeds: int):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--edge", type=Path, help="an EDGE checkout (Stanford-TML/EDGE): time its DanceDecoder too")
+    ap.add_argument("--edge-bf16", action="store_true", help="also time EDGE under bf16 autocast (slow on CPU: see the notes)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--repeats", type=int, default=3, help="timed forward passes per setting and round (the least is kept)")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the timings (the least is reported)")
     ap.add_argument("--no-cli", action="store_true", help="skip the `longdancediff dance` timings")
-    ap.add_argument("--cli-options", nargs="*", default=["--precision bf16", "--steps 10", "--precision bf16 --steps 10"],
+    ap.add_argument("--cli-options", nargs="*", default=["--precision bf16", "--steps 10"],
                     help="option sets for the `dance` timings besides the defaults")
     ap.add_argument("--no-speed", action="store_true", help="skip the forward, dance and EDGE timings")
     ap.add_argument("--quality", action="store_true", help="the toy metrics of each lever (demo model)")
@@ -262,16 +265,19 @@ def main():
         rows = forward_rows(args.repeats, args.rounds)
         base = rows["fp32 plain forward"]
         for k, v in rows.items(): print(f"  {k:34s} {v * 1e3:7.1f} ms  ({base / v:4.2f}x the plain fp32 pass)", flush=True)
-        head_to_head(args.edge, args.rounds)
+        head_to_head(args.edge, args.rounds, args.edge_bf16)
 
     if not args.no_cli:
         print(f"\n[cli] longdancediff dance --seconds {DANCE_SECONDS:g} (bundled demo model and track; a fresh process: "
               "start-up, music features and writing included)")
         startup()
+        sets = [""] + list(args.cli_options)
+        walls = {o: [] for o in sets}
         with tempfile.TemporaryDirectory() as tmp:
-            for opts in [""] + list(args.cli_options):
-                w = cli_wall(opts.split(), Path(tmp))
-                print(f"  {opts or '(defaults)':28s} {w:6.1f} s wall", flush=True)
+            for _ in range(args.rounds):                     # interleaved, so that a burst of other work hits all alike
+                for o in sets: walls[o].append(cli_wall(o.split(), Path(tmp)))
+        print(f"  wall seconds, least (and median) of {args.rounds} interleaved runs:")
+        for o, w in walls.items(): print(f"  {o or '(defaults)':28s} {min(w):6.1f} s  ({statistics.median(w):.1f})", flush=True)
 
     if args.quality:
         print(f"\n[quality] bundled demo model, {DANCE_SECONDS:g} s dances, {args.seeds} runs")
