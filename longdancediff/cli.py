@@ -281,7 +281,7 @@ def _write_format(dance, fmt: str, path: Path, music: str | None, progress: bool
     elif fmt in ("mp4", "gif"):
         viz = need("viz", f"writing {fmt} video")
         viz.animate(dance, music=music if fmt == "mp4" else None, out=path, progress=progress)  # a GIF has no sound
-    elif fmt == "bvh": need("viz", "writing BVH").to_bvh(dance, path)
+    elif fmt == "bvh": need("bvh", "writing BVH").write_bvh(dance, path)
 
 def write_dance(dance, paths: dict[str, Path], music: str | None = None, overwrite: bool = True) -> list[Path]:
     "Write one `Dance` to every path in `paths` (format -> path), all or none; returns the paths written."

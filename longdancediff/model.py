@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/model.html.md"""
 
 # %% ../nbs/04_model.ipynb #2a8f9232
 from __future__ import annotations
-import dataclasses, difflib, json, math, os
+import contextlib, dataclasses, difflib, json, math, os
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -24,8 +24,9 @@ from .gtm import GTM, TRAJ_DIM, root_trajectory
 # %% auto #0
 __all__ = ['LEGACY', 'PRESETS', 'MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM',
            'MAX_PARAMS', 'MAX_GUIDANCE', 'MAX_COUNT', 'MAX_CONFIG_BYTES', 'EMBED_PADDINGS', 'VEL_SPACES', 'MI_FORMS',
-           'Config', 'check_config', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'SelfAttention', 'Block',
-           'Denoiser', 'example_inputs', 'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
+           'PRECISIONS', 'Config', 'check_config', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'SelfAttention',
+           'Block', 'Denoiser', 'example_inputs', 'check_precision', 'precision_context', 'count_parameters',
+           'forward_flops', 'measured_flops', 'sample_future']
 
 # %% ../nbs/04_model.ipynb #fef021fb
 @dataclass(frozen=True)
@@ -506,6 +507,22 @@ def example_inputs(config: Config, batch: int = 2, seed: int = 0):
     c, g = config, torch.Generator().manual_seed(seed)
     return (torch.randn(batch, c.music_len, c.music_dim, generator=g), torch.randn(batch, c.past_len, c.motion_dim, generator=g),
             torch.randn(batch, c.future_len, c.motion_dim, generator=g), torch.randint(0, c.T, (batch,), generator=g))
+
+# %% ../nbs/04_model.ipynb #fd9d2801
+PRECISIONS: tuple[str, ...] = ("fp32", "bf16")   # arithmetic of the denoiser's forward passes
+
+def check_precision(precision: str) -> str:
+    "`precision` if it is one of `PRECISIONS`, else a `ValueError` naming them."
+    if precision not in PRECISIONS: raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    return precision
+
+def precision_context(device, precision: str = "fp32"):
+    "A context in which the network runs at `precision` on `device` ('bf16': torch.autocast to bfloat16; 'fp32': nothing changes)."
+    device = torch.device(device)
+    if check_precision(precision) == "fp32": return contextlib.nullcontext()
+    if device.type == "cuda" and not torch.cuda.is_bf16_supported():
+        raise ValueError(f"precision='bf16': the GPU {torch.cuda.get_device_name(device)} has no bfloat16 support; use 'fp32'")
+    return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
 
 # %% ../nbs/04_model.ipynb #7e7fce98
 def count_parameters(model: nn.Module) -> int:

@@ -17,15 +17,14 @@ from .skeleton import N_JOINTS, forward_kinematics, rest_joints
 from .data import Normalizer, encode_motion, decode_motion, music_span, load_aist_motion
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, sample_loop, q_sample
-from .model import MAX_GUIDANCE
+from .model import MAX_GUIDANCE, PRECISIONS, check_precision, precision_context
 from .files import as_float_tensor, atomic_path, check_number, load_array
 
 # %% auto #0
 __all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_FPS', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'IDLE_SHOULDER', 'IDLE_BREATH_HZ',
-           'IDLE_SWAY', 'LEAD_INS', 'PRECISIONS', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed',
-           'chunk_starts', 'chunk_music', 'window_padding', 'training_padding', 'precision_context', 'bf16_weights',
-           'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel',
-           'generate', 'load_dance_model']
+           'IDLE_SWAY', 'LEAD_INS', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts',
+           'chunk_music', 'window_padding', 'training_padding', 'bf16_weights', 'denoise_chunk', 'decode_chunk',
+           'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model']
 
 # %% ../nbs/09_sampling.ipynb #148c91d4
 MAX_DANCE_FRAMES = 2 * 3600 * 60       # two hours at 60 fps: an hour-long song with room (joints: 62 MB an hour)
@@ -255,18 +254,6 @@ def _noise(gens: list[torch.Generator], shape: tuple, device) -> torch.Tensor:
     "Standard normal noise `(B, *shape)`, row `i` drawn from `gens[i]` (on the CPU, so any device gives the same numbers)."
     return torch.stack([torch.randn(shape, generator=g) for g in gens]).to(device)
 
-PRECISIONS: tuple[str, ...] = ("fp32", "bf16")   # arithmetic of the network's forward passes while sampling
-
-def _check_precision(precision: str) -> str:
-    if precision not in PRECISIONS: raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    return precision
-
-def precision_context(device, precision: str = "fp32"):
-    "A context in which the network runs at `precision` on `device` ('bf16': torch.autocast to bfloat16; 'fp32': nothing changes)."
-    _check_precision(precision)
-    if precision == "fp32": return contextlib.nullcontext()
-    return torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16)
-
 def bf16_weights(model: torch.nn.Module) -> torch.nn.Module:
     """A copy of `model` whose linear and convolution weights are stored in bfloat16, the type autocast would cast them to
     at every call; everything else (norms, position codes) stays. Under `precision_context(..., 'bf16')` it computes
@@ -331,7 +318,7 @@ def prepare_music(features: np.ndarray, music_norm: Normalizer | None) -> np.nda
 # %% ../nbs/09_sampling.ipynb #85a91ded
 def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None, precision="fp32") -> tuple:
     "`(sampler, steps, guidance, eta, seam_blend)` checked against config `c`, defaults filled in; `ValueError` naming the first bad one."
-    _check_precision(precision)
+    check_precision(precision)
     sampler = c.sampler if sampler is None else sampler
     if sampler not in ("ddim", "ddpm"): raise ValueError(f"sampler must be 'ddim' or 'ddpm', got {sampler!r}")
     steps = (c.sample_steps if sampler == "ddim" else c.T) if steps is None else check_number("steps", steps, 1, c.T, integer=True)

@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/train.html.md"""
 
 # %% ../nbs/08_train.ipynb #60ed58e1
 from __future__ import annotations
-import contextlib, hashlib, json, math, os, pickle, re, time, warnings, zipfile
+import hashlib, json, math, os, pickle, re, time, warnings, zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,7 +16,7 @@ import torch.nn as nn
 import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, BatchSampler
 
-from .model import Config, Denoiser
+from .model import Config, Denoiser, PRECISIONS, check_precision, precision_context
 from .diffusion import NoiseSchedule, q_sample
 from .data import DanceWindows, Normalizer
 from .losses import motion_losses
@@ -24,13 +24,12 @@ from .mi import mi_term
 from .files import atomic_path, remove_stale_temps, check_number, read_text
 
 # %% auto #0
-__all__ = ['PRECISIONS', 'CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'MAX_CHECKPOINT_BYTES',
-           'MAX_CHECKPOINT_MEMBERS', 'MAX_PICKLE_BYTES', 'LOG_NAME', 'MAX_LOG_BYTES', 'RESUME_MAY_CHANGE',
-           'RunNormalizer', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
-           'step_draws', 'epoch_batches', 'check_precision', 'autocast_for', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA',
-           'save_checkpoint', 'expected_shapes', 'check_fit', 'load_checkpoint', 'load_model', 'read_log',
-           'plot_losses', 'DistInfo', 'dist_info', 'pick_device', 'NonFiniteLossError', 'TrainResult',
-           'validation_loss', 'train']
+__all__ = ['CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'MAX_CHECKPOINT_BYTES', 'MAX_CHECKPOINT_MEMBERS',
+           'MAX_PICKLE_BYTES', 'LOG_NAME', 'MAX_LOG_BYTES', 'RESUME_MAY_CHANGE', 'RunNormalizer', 'default_cache_dir',
+           'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed', 'step_draws', 'epoch_batches',
+           'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'save_checkpoint', 'expected_shapes', 'check_fit',
+           'load_checkpoint', 'load_model', 'read_log', 'plot_losses', 'DistInfo', 'dist_info', 'pick_device',
+           'NonFiniteLossError', 'TrainResult', 'validation_loss', 'train']
 
 # %% ../nbs/08_train.ipynb #7461be1b
 class RunNormalizer:
@@ -141,22 +140,6 @@ def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank:
     sampler.set_epoch(epoch)
     return list(BatchSampler(sampler, config.batch_size // world_size, drop_last=True))
 
-# %% ../nbs/08_train.ipynb #75d60664
-PRECISIONS = ("fp32", "bf16")
-
-def check_precision(precision: str) -> str:
-    "`precision` if it is one of `PRECISIONS`, else a `ValueError` naming them."
-    if precision not in PRECISIONS: raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
-    return precision
-
-def autocast_for(device: torch.device | str, precision: str = "fp32"):
-    "A context that runs its block in bfloat16 autocast on `device` for `precision='bf16'`, and does nothing for 'fp32'."
-    device = torch.device(device)
-    if check_precision(precision) == "fp32": return contextlib.nullcontext()
-    if device.type == "cuda" and not torch.cuda.is_bf16_supported():
-        raise ValueError(f"precision='bf16': the GPU {torch.cuda.get_device_name(device)} has no bfloat16 support; use 'fp32'")
-    return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-
 # %% ../nbs/08_train.ipynb #4765916e
 class TrainObjective(nn.Module):
     "Denoiser + MI heads + schedule; `forward(batch, draws)` returns every loss term and the total `loss` (scalars)."
@@ -173,7 +156,7 @@ class TrainObjective(nn.Module):
         "Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`, noise like future."
         c = self.config
         noisy, _ = q_sample(self.sched, future, t, noise)
-        with autocast_for(noisy.device, self.precision):                  # the denoiser only; losses and FK stay fp32
+        with precision_context(noisy.device, self.precision):                  # the denoiser only; losses and FK stay fp32
             x0 = self.model(music, past, noisy, t, music_mask=music_mask, past_mask=past_mask, check=False)   # the loss is checked instead
         x0 = x0.float()
         terms = motion_losses(x0, future, config=c, normalizer=self.normalizer)
@@ -360,7 +343,6 @@ def load_model(path, ema: bool = True, device="cpu") -> tuple[Denoiser, Config, 
     return model.to(device).eval(), ck["config"], ck["normalizer"]
 
 # %% ../nbs/08_train.ipynb #13d30b4e
-import matplotlib.pyplot as plt
 LOG_NAME = "log.jsonl"
 MAX_LOG_BYTES = 256 << 20     # 200k steps logged at every step, ~500 bytes a line, is 100 MB
 
@@ -402,6 +384,7 @@ def _truncate_log(path: Path, step: int):
 def plot_losses(log: list[dict], terms=("loss", "recon", "mp"), ax=None, title: str | None = None, val: bool = True):
     """Training curves of `terms` from a run's log on a log-scale y axis, with `val_loss` points if `val`.
     The MI term (which can be negative) is drawn on a linear axis by `terms=("mi",)`."""
+    import matplotlib.pyplot as plt             # here, not at import: loading a model for sampling needs no plotting
     if ax is None: _, ax = plt.subplots(figsize=(6, 3.5))
     train = [r for r in log if "loss" in r]
     linear = any(k == "mi" for k in terms)
