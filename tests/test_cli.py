@@ -431,9 +431,9 @@ def test_dance_refuses_existing_outputs_before_work(tiny, tmp_path, capsys):
 
 def test_one_failing_format_leaves_no_file(tiny, tmp_path, monkeypatch, capsys):
     ck, song = tiny
-    from longdancediff import viz
+    from longdancediff import bvh
     def broken(dance, path, **kw): Path(path).write_text("half"); raise ValueError(f"{path}: the BVH writer broke")
-    monkeypatch.setattr(viz, "to_bvh", broken)
+    monkeypatch.setattr(bvh, "write_bvh", broken)
     (tmp_path / "d.npz").write_bytes(b"old")
     code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--out", str(tmp_path / "d"),
                          "--format", "npz,pkl,bvh", "--n", "2", "--overwrite", "--quiet", capsys=capsys)
