@@ -14,14 +14,12 @@ import torch
 
 from .skeleton import (JOINT_NAMES, SMPL_PARENTS, SMPL_OFFSETS, N_JOINTS,
                                     axis_angle_to_matrix, matrix_to_axis_angle)
-from .files import atomic_path, check_number, read_text
+from .files import MAX_FPS, atomic_path, check_number, read_text
 
 # %% auto #0
-__all__ = ['MAX_FPS', 'MAX_ABS_VALUE', 'to_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES', 'write_bvh',
-           'read_bvh']
+__all__ = ['MAX_ABS_VALUE', 'to_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES', 'write_bvh', 'read_bvh']
 
 # %% ../nbs/11a_bvh.ipynb #df3d1110
-MAX_FPS = 1000.0        # frame rates above this are a mistake (motion capture runs at up to a few hundred fps)
 MAX_ABS_VALUE = 1e6     # metres for positions, degrees for rotations: far beyond any dance, and safe from float32 overflow
 
 # %% ../nbs/11a_bvh.ipynb #857004c9

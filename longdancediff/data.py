@@ -327,7 +327,7 @@ def safe_pickle_load(path, max_bytes: int = MAX_PICKLE_BYTES):
         raise ValueError(f"{path}: not a readable pickle ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
 
 # %% ../nbs/02_data.ipynb #f9b3fdc1
-AIST_FPS: float = 60.0
+AIST_FPS: float = float(FPS)   # AIST++ motion is 60 fps, the music features' frame rate
 
 class AISTMotion(NamedTuple):
     "One AIST++ motion: axis-angle `poses` (T, 24, 3), root translation `trans` (T, 3) in metres, `fps`."

@@ -12,8 +12,8 @@ import numpy as np
 import torch
 
 # %% auto #0
-__all__ = ['TMP_PREFIX', 'MAX_ARRAY_BYTES', 'MAX_NPZ_MEMBERS', 'temp_path', 'refuse_existing', 'atomic_path', 'atomic_paths',
-           'remove_stale_temps', 'check_number', 'as_float_tensor', 'load_array', 'read_text']
+__all__ = ['TMP_PREFIX', 'MAX_ARRAY_BYTES', 'MAX_FPS', 'MAX_NPZ_MEMBERS', 'temp_path', 'refuse_existing', 'atomic_path',
+           'atomic_paths', 'remove_stale_temps', 'check_number', 'as_float_tensor', 'load_array', 'read_text']
 
 # %% ../nbs/00_files.ipynb #7b436d72
 TMP_PREFIX = ".ldd-"
@@ -150,6 +150,7 @@ def as_float_tensor(x, name: str, shape=(...,), finite: bool = True, dtype=torch
 
 # %% ../nbs/00_files.ipynb #8f1164af
 MAX_ARRAY_BYTES = 4 << 30   # per file: far above any real motion, feature or dance file (see above)
+MAX_FPS = 1000.0            # frame rates above this are a mistake: motion capture runs at 30 to a few hundred fps
 MAX_NPZ_MEMBERS = 256       # our archives hold about ten arrays; a crafted one could hold millions of headers
 
 def _check_header(fh, name: str, max_bytes: int, stored: int | None, text: bool = False):

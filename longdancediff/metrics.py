@@ -20,29 +20,29 @@ from scipy.spatial.distance import pdist
 from tqdm.auto import tqdm
 
 from .data import read_names, safe_pickle_load
-from .files import MAX_ARRAY_BYTES, atomic_paths, check_number, load_array, refuse_existing
+from .music import FPS, BEAT_COLUMN   # the beat one-hot of the 438-d music features (column 53)
+from .files import MAX_ARRAY_BYTES, MAX_FPS, atomic_paths, check_number, load_array, refuse_existing
 from .skeleton import (CONTACT_HEIGHT_TOL, FOOT_JOINTS, JOINT_NAMES, METRIC_JOINT_NAMES,
                                     N_JOINTS, forward_kinematics, rest_joints)
 
 # %% auto #0
-__all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_FPS', 'MAX_ABS_POSITION', 'KINETIC_CHUNK', 'MAX_KINETIC_WINDOW',
+__all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_ABS_POSITION', 'KINETIC_CHUNK', 'MAX_KINETIC_WINDOW',
            'KINETIC_FEATURE_NAMES', 'HL', 'SW', 'HW', 'GEO_TIME_PER_FRAME', 'GEOMETRIC_FEATURES',
            'GEOMETRIC_FEATURE_NAMES', 'GEOMETRIC_CHUNK', 'NORM_EPS', 'MAX_NORM_EPS', 'MAX_FEATURE_DIM',
-           'MAX_ABS_FEATURE', 'BEAT_COLUMN', 'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM',
-           'FREEZE_TRANS_MM', 'MAX_FREEZE_MM', 'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES',
-           'AUDIO_SUFFIXES', 'SPLIT_NAMES', 'DEFAULT_SPLITS', 'PAPER_TABLE1', 'BAILANDO_GT', 'GT_PROTOCOLS',
-           'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features', 'kinetic_features_corrected',
-           'geometric_features', 'normalize_features', 'frechet_distance', 'fid', 'diversity', 'motion_beats',
-           'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate', 'pfc', 'foot_sliding', 'boundary_jerk',
-           'evaluate', 'load_dance', 'parse_splits', 'list_dances', 'find_music', 'load_music', 'table_rows',
-           'format_table', 'write_results', 'evaluate_dirs', 'add_evaluate_args', 'evaluate_from_args']
+           'MAX_ABS_FEATURE', 'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM', 'FREEZE_TRANS_MM',
+           'MAX_FREEZE_MM', 'MAX_HEIGHT_TOL', 'TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES',
+           'SPLIT_NAMES', 'DEFAULT_SPLITS', 'PAPER_TABLE1', 'BAILANDO_GT', 'GT_PROTOCOLS', 'as_joints', 'prepare_dance',
+           'procedural_dance', 'kinetic_features', 'kinetic_features_corrected', 'geometric_features',
+           'normalize_features', 'frechet_distance', 'fid', 'diversity', 'motion_beats', 'music_beats', 'beat_align',
+           'freeze_stats', 'freezing_rate', 'pfc', 'foot_sliding', 'boundary_jerk', 'evaluate', 'load_dance',
+           'parse_splits', 'list_dances', 'find_music', 'load_music', 'table_rows', 'format_table', 'write_results',
+           'evaluate_dirs', 'add_evaluate_args', 'evaluate_from_args']
 
 # %% ../nbs/10_metrics.ipynb #2190821d
-EVAL_FPS = 60.0        # frames per second of the benchmark
+EVAL_FPS = float(FPS)  # frames per second of the benchmark: AIST++'s and the music features' 60
 EVAL_SECONDS = 20.0    # evaluation length in seconds
 EVAL_FRAMES = 1200     # = EVAL_SECONDS * EVAL_FPS
 
-MAX_FPS = 1000.0             # highest frame rate accepted: motion capture runs at up to a few hundred fps
 MAX_ABS_POSITION = 1e6       # metres; no dance is a thousand km wide, and the bound keeps every difference, square
                              # and cube the metrics take (up to fps^3 times a position) far from float64 overflow
 
@@ -411,8 +411,6 @@ def diversity(feats: np.ndarray, ref: np.ndarray | None = None, norm_eps: float 
     return d
 
 # %% ../nbs/10_metrics.ipynb #d059f707
-BEAT_COLUMN = 53  # beat one-hot in the 438-d music features
-
 MAX_SMOOTH = 100.0  # frames; Gaussian smoothing allocates a kernel of about 8 sigma, and 100 frames is already over 1 s
 
 def _smooth_sigma(name, sigma) -> float: return check_number(name, sigma, 0, MAX_SMOOTH)

@@ -18,17 +18,16 @@ from .data import Normalizer, encode_motion, decode_motion, music_span, load_ais
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, sample_loop, q_sample
 from .model import MAX_GUIDANCE, PRECISIONS, check_precision, precision_context
-from .files import as_float_tensor, atomic_path, check_number, load_array
+from .files import MAX_FPS, as_float_tensor, atomic_path, check_number, load_array
 
 # %% auto #0
-__all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_FPS', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'IDLE_SHOULDER', 'IDLE_BREATH_HZ',
-           'IDLE_SWAY', 'LEAD_INS', 'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts',
-           'chunk_music', 'window_padding', 'training_padding', 'bf16_weights', 'denoise_chunk', 'decode_chunk',
-           'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model']
+__all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'IDLE_SHOULDER', 'IDLE_BREATH_HZ', 'IDLE_SWAY', 'LEAD_INS',
+           'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts', 'chunk_music', 'window_padding',
+           'training_padding', 'bf16_weights', 'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed',
+           'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model']
 
 # %% ../nbs/09_sampling.ipynb #148c91d4
 MAX_DANCE_FRAMES = 2 * 3600 * 60       # two hours at 60 fps: an hour-long song with room (joints: 62 MB an hour)
-MAX_DANCE_FPS = 1000.0                 # motion capture runs at 30 to 240 fps
 MAX_DANCE_BYTES = MAX_DANCE_FRAMES * N_JOINTS * 3 * 8   # one float64 array of joints at the frame limit (249 MB)
 MAX_TEXT_BYTES = 1 << 20               # the music path and the meta JSON of a dance file (about 1 kB in practice)
 
@@ -54,7 +53,7 @@ class Dance:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        self.fps = check_number("fps", self.fps, 0, MAX_DANCE_FPS, lo_open=True)
+        self.fps = check_number("fps", self.fps, 0, MAX_FPS, lo_open=True)
         if self.music is not None and not isinstance(self.music, (str, os.PathLike)):
             raise TypeError(f"music must be a path or None, got {type(self.music).__name__}")
         if not isinstance(self.meta, dict): raise TypeError(f"meta must be a dict, got {type(self.meta).__name__}")
@@ -158,7 +157,7 @@ def _dance_load(cls, path: str | Path, fps: float = 60.0) -> Dance:
     path = Path(path)
     if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a dance file")
     if not path.exists(): raise FileNotFoundError(f"{path}: no such dance file")
-    fps = check_number("fps", fps, 0, MAX_DANCE_FPS, lo_open=True)
+    fps = check_number("fps", fps, 0, MAX_FPS, lo_open=True)
     if path.suffix == ".npz": return _dance_npz(cls, path, fps)
     if path.suffix == ".pkl":
         m = load_aist_motion(path)                       # its refusals are ValueErrors that name the file
@@ -178,7 +177,7 @@ IDLE_SWAY = 0.03           # radians of spine sway at the peak of a breath
 def idle_motion(frames: int = 120, fps: float = 60.0) -> Dance:
     "The built-in neutral idle seed: `frames` frames of standing with a breathing sway, feet on the floor `y = 0`."
     frames = check_number("frames", frames, 1, MAX_DANCE_FRAMES, integer=True)
-    fps = check_number("fps", fps, 0, MAX_DANCE_FPS, lo_open=True)
+    fps = check_number("fps", fps, 0, MAX_FPS, lo_open=True)
     t = np.arange(frames, dtype=np.float32) / fps
     breath = np.sin(2 * np.pi * IDLE_BREATH_HZ * t).astype(np.float32)       # (T,)
     poses = np.zeros((frames, N_JOINTS, 3), dtype=np.float32)

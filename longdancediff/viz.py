@@ -21,20 +21,19 @@ from matplotlib.patches import Polygon
 from matplotlib.colors import to_rgb, to_rgba_array
 
 from .skeleton import JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics, SMPLBody
-from .files import TMP_PREFIX, atomic_path, check_number, load_array, refuse_existing, temp_path
+from .files import MAX_FPS, TMP_PREFIX, atomic_path, check_number, load_array, refuse_existing, temp_path
 # BVH lives in its own module; imported here because `as_dance` reads .bvh files and `render` writes them, and
 # re-exported so that `from longdancediff.viz import write_bvh, read_bvh` keeps working.
 from .bvh import write_bvh, to_bvh, read_bvh, MAX_BVH_BYTES, MAX_BVH_JOINTS, MAX_BVH_JOINT_FRAMES
 _all_ = ["write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
 
 # %% auto #0
-__all__ = ['MAX_FPS', 'MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES',
+__all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES',
            'procedural_dance', 'as_dance', 'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player',
            'player', 'denoise_player', 'save_figure', 'render', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES',
            'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
-MAX_FPS = 1000.0        # frame rates above this are a mistake (motion capture runs at up to a few hundred fps)
 MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
 
 def procedural_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: float = 120.0,
