@@ -22,13 +22,23 @@ from .files import atomic_path, check_number, as_float_tensor, read_text
 from .gtm import GTM, TRAJ_DIM, root_trajectory
 
 # %% auto #0
-__all__ = ['LEGACY', 'PRESETS', 'MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM',
+__all__ = ['LEGACY', 'RETIRED', 'PRESETS', 'MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM',
            'MAX_PARAMS', 'MAX_GUIDANCE', 'MAX_COUNT', 'MAX_CONFIG_BYTES', 'EMBED_PADDINGS', 'VEL_SPACES', 'MI_FORMS',
            'PRECISIONS', 'Config', 'check_config', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'SelfAttention',
            'Block', 'Denoiser', 'example_inputs', 'check_precision', 'precision_context', 'count_parameters',
            'forward_flops', 'measured_flops', 'sample_future']
 
 # %% ../nbs/04_model.ipynb #fef021fb
+def _drop_retired(d):
+    "A copy of config dict `d` without the fields this version removed (`RETIRED`), which must hold their neutral value."
+    if not isinstance(d, dict): return d                  # from_dict names the wrong type
+    d = dict(d)
+    for k, kept in RETIRED.items():
+        if k in d and d.pop(k) != kept:
+            raise ValueError(f"config field {k!r} was removed; this config sets it to a value other than {kept!r}, "
+                             "which this version cannot reproduce")
+    return d
+
 @dataclass(frozen=True)
 class Config:
     "Every setting of a LongDanceDiff run; defaults are the `paper` preset. Build presets with `Config.preset(name, **overrides)`."
@@ -57,7 +67,6 @@ class Config:
     T: int = 1000
     schedule: str = "cosine"         # "linear" | "cosine"
     cond_drop_prob: float = 0.0      # classifier-free guidance: probability of dropping the music in training
-    past_drop_prob: float = 0.0      # probability of hiding the past motion in training (a learned null token instead)
     guidance_weight: float = 1.0     # 1 = plain conditional sampling
     aligned_music: bool = False      # also add each motion token the projected music token of its own frame (our addition)
     phase_jitter: float = 0.0        # training: past runs up to this many frames off the music, future catches up (02_data)
@@ -117,6 +126,7 @@ class Config:
     def from_stored(cls, d: dict) -> "Config":
         "A config saved by an earlier version: fields it lacks take the value that version behaved with (`LEGACY`)."
         if not isinstance(d, dict): raise TypeError(f"config must be a dict of fields, got {type(d).__name__}")
+        d = _drop_retired(d)
         return cls.from_dict({**{k: v for k, v in LEGACY.items() if k not in d}, **d})
 
     @classmethod
@@ -142,13 +152,13 @@ class Config:
         "A config from JSON text or a `.json` file."
         s = str(text_or_path)
         if s.lstrip().startswith("{"):
-            try: return cls.from_dict(json.loads(s))
+            try: return cls.from_dict(_drop_retired(json.loads(s)))
             except json.JSONDecodeError as e: raise ValueError(f"config text: not valid JSON ({e})") from None
         p = Path(s)
         try: d = json.loads(read_text(p, "a config file", MAX_CONFIG_BYTES))
         except json.JSONDecodeError as e: raise ValueError(f"{p}: not valid JSON ({e})") from None
         if not isinstance(d, dict): raise ValueError(f"{p}: a config file holds a JSON object, got {type(d).__name__}")
-        try: return cls.from_dict(d)
+        try: return cls.from_dict(_drop_retired(d))
         except ValueError as e: raise ValueError(f"{p}: {e}") from None
 
     @property
@@ -166,6 +176,8 @@ Config.preset = _PresetName()
 
 # What a stored config that lacks a field meant: the behaviour before the field existed
 LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code")
+# Fields an earlier version had and this one dropped, with the value that meant "off"
+RETIRED: dict[str, object] = dict(past_drop_prob=0.0)
 
 PRESETS: dict[str, dict] = {
     "paper": {},
@@ -198,14 +210,14 @@ _RANGES = dict(  # field: (lo, hi); integers where the field is one
     fps=(1, 1000), music_dim=(1, MAX_FRAME_DIM), motion_dim=(1, MAX_FRAME_DIM), n_joints=(1, 256),
     music_len=(1, MAX_WINDOW), past_len=(1, MAX_WINDOW), future_len=(1, MAX_WINDOW), stride=(1, MAX_WINDOW),
     d_model=(2, MAX_D_MODEL), n_heads=(1, MAX_D_MODEL), n_layers=(1, MAX_LAYERS), ff_dim=(1, MAX_FF_DIM),
-    dropout=(0, 1), embed_kernel=(1, 31), T=(1, MAX_T), cond_drop_prob=(0, 1), past_drop_prob=(0, 1),
+    dropout=(0, 1), embed_kernel=(1, 31), T=(1, MAX_T), cond_drop_prob=(0, 1),
     guidance_weight=(0, MAX_GUIDANCE), phase_jitter=(0, MAX_WINDOW), lambda_pos=(0, 1e6), lambda_vel=(0, 1e6),
     lambda_contact=(0, 1e6), lambda_mp=(0, 1e6), lambda_mi=(0, 1e6), mi_codes=(1, 1024), mi_lr=(0, 1),
     batch_size=(1, 65536), lr=(0, 1), weight_decay=(0, 10), steps=(1, MAX_COUNT), grad_clip=(0, 1e6),
     ema_decay=(0, 1), warmup_steps=(0, MAX_COUNT), log_every=(1, MAX_COUNT), val_every=(1, MAX_COUNT),
     ckpt_every=(1, MAX_COUNT), seed=(0, 2**63 - 1), num_workers=(0, 256), sample_steps=(1, MAX_T),
     seam_blend=(0, MAX_WINDOW))
-_OPEN_BELOW, _OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "past_drop_prob", "ema_decay"}
+_OPEN_BELOW, _OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}
 
 def _n_weights(c) -> int:
     "About how many weights a `Denoiser` of config `c` has (embeddings, blocks, head)."
@@ -344,7 +356,6 @@ class Denoiser(nn.Module):
             self.past_embed_ = FrameEmbedding(c.motion_dim, d, k, pad)
             self.future_embed_ = FrameEmbedding(c.motion_dim, d, k, pad)
         self.null_music = nn.Parameter(torch.zeros(d))          # the "no music" token of classifier-free guidance
-        if c.past_drop_prob > 0: self.null_past = nn.Parameter(torch.zeros(d))   # stands in for every hidden past frame
         if c.aligned_music:                                      # music token -> what it adds to the motion token of its frame
             self.music_to_motion = nn.Linear(d, d)
             a, _ = music_span(0, c.music_len, c.past_len, c.future_len, c.music_align)
@@ -397,41 +408,33 @@ class Denoiser(nn.Module):
         return torch.rand(batch, generator=generator, device=self.pos.device) >= self.config.cond_drop_prob
 
     def forward(self, music: torch.Tensor, past: torch.Tensor, noisy_future: torch.Tensor, t: torch.Tensor,
-                music_mask: torch.Tensor | None = None, return_features: bool = False, past_mask: torch.Tensor | None = None,
-                check: bool = True):
+                music_mask: torch.Tensor | None = None, return_features: bool = False, check: bool = True):
         """Predicted clean future `(B, future_len, motion_dim)`. `music_mask` `(B,)` bool: False replaces that sample's
         music by the learned null condition; None keeps all music, except in training mode with `cond_drop_prob > 0`,
-        where a random mask is drawn. `past_mask` `(B,)` bool does the same for the past motion (`past_drop_prob`).
+        where a random mask is drawn.
         With `return_features`, a dict `x0`, `music`, `past`, `future` (the last three the final-layer token features
         `(B, L, d_model)`). `check=False` skips the input checks (shapes, dtypes, finite values), for callers that
         have made their inputs themselves and check their own results, such as the training loop."""
         if check: music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
-        cond = self._condition(music, past, music_mask, past_mask)
+        cond = self._condition(music, past, music_mask)
         return self.predict(cond, noisy_future, t, return_features=return_features)
 
-    def condition(self, music, past, music_mask: torch.Tensor | None = None, past_mask: torch.Tensor | None = None) -> dict:
+    def condition(self, music, past, music_mask: torch.Tensor | None = None) -> dict:
         """What the prediction computes from `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`
         alone, to reuse over the diffusion steps of a chunk: `tokens` `(B, music_len + past_len, d_model)` (embedded,
         masked, position codes added) and `future_music` `(B, future_len, d_model)` (with `aligned_music`, else None)."""
         music, past = self._inputs(music, past, None, None)
-        return self._condition(music, past, music_mask, past_mask)
+        return self._condition(music, past, music_mask)
 
-    def _condition(self, music, past, music_mask, past_mask) -> dict:
+    def _condition(self, music, past, music_mask) -> dict:
         c, M, P = self.config, self.config.music_len, self.config.past_len
         m = self.music_embed(music)
         if music_mask is None and self.training and c.cond_drop_prob > 0: music_mask = self.drop_mask(len(music))
-        for name, mask in (("music_mask", music_mask), ("past_mask", past_mask)):
-            if mask is not None and tuple(mask.shape) != (len(music),):
-                raise ValueError(f"{name} must have shape (B,) = ({len(music)},), got {tuple(mask.shape)}")
+        if music_mask is not None and tuple(music_mask.shape) != (len(music),):
+            raise ValueError(f"music_mask must have shape (B,) = ({len(music)},), got {tuple(music_mask.shape)}")
         if music_mask is not None:
             m = torch.where(music_mask.to(m.device).bool()[:, None, None], m, self.null_music.to(m.dtype))
         p = self.embed_past(past)
-        if past_mask is None and self.training and c.past_drop_prob > 0:
-            past_mask = torch.rand(len(past), device=p.device) >= c.past_drop_prob
-        if past_mask is not None and not bool(past_mask.all()):
-            if c.past_drop_prob == 0:
-                raise ValueError("past_mask hides a past, but this model was trained with past_drop_prob=0: it has no null past")
-            p = torch.where(past_mask.to(p.device).bool()[:, None, None], p, self.null_past.to(p.dtype))
         future_music = None
         if c.aligned_music:
             mm = self.music_to_motion(m)                          # (B, M, d); the null music when music_mask drops it
@@ -491,10 +494,10 @@ class Denoiser(nn.Module):
         music, past = self._inputs(music, past, None, None)
         B = len(music)
         if w == 1.0:
-            cond = self._condition(music, past, None, None)
+            cond = self._condition(music, past, None)
             return lambda x, t: self.predict(cond, x, t, future_only=True)
         mask = torch.cat([torch.ones(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)]).to(music.device)
-        cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), mask, None)
+        cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), mask)
         def f(x, t):
             out = self.predict(cond, x.repeat(2, 1, 1), t.repeat(2), future_only=True)
             x0_c, x0_u = out[:B], out[B:]

@@ -123,13 +123,12 @@ def step_seed(seed: int, step: int, stream: int = 0) -> int:
     return (int(seed) * 1_000_003 + int(step) * 7_919 + int(stream) * 104_729) % (2 ** 63 - 1)
 
 def step_draws(config: Config, step: int, batch: int) -> dict[str, torch.Tensor]:
-    "Diffusion steps `t` `(batch,)`, noise `(batch, future_len, motion_dim)`, music and past masks `(batch,)` bool for one step."
+    "Diffusion steps `t` `(batch,)`, noise `(batch, future_len, motion_dim)` and the music mask `(batch,)` bool for one step."
     g = torch.Generator().manual_seed(step_seed(config.seed, step))
     t = torch.randint(0, config.T, (batch,), generator=g)
     noise = torch.randn(batch, config.future_len, config.motion_dim, generator=g)
     keep_music = torch.rand(batch, generator=g) >= config.cond_drop_prob
-    keep_past = torch.rand(batch, generator=g) >= config.past_drop_prob     # drawn last: earlier draws stay as they were
-    return {"t": t, "noise": noise, "music_mask": keep_music, "past_mask": keep_past}
+    return {"t": t, "noise": noise, "music_mask": keep_music}
 
 # %% ../nbs/08_train.ipynb #06d7b373
 def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank: int = 0) -> list[list[int]]:
@@ -151,13 +150,12 @@ class TrainObjective(nn.Module):
         self.sched = NoiseSchedule(config.T, config.schedule)
 
     def forward(self, music: torch.Tensor, past: torch.Tensor, future: torch.Tensor, t: torch.Tensor,
-                noise: torch.Tensor, music_mask: torch.Tensor | None = None,
-                past_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                noise: torch.Tensor, music_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         "Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`, noise like future."
         c = self.config
         noisy, _ = q_sample(self.sched, future, t, noise)
         with precision_context(noisy.device, self.precision):                  # the denoiser only; losses and FK stay fp32
-            x0 = self.model(music, past, noisy, t, music_mask=music_mask, past_mask=past_mask, check=False)   # the loss is checked instead
+            x0 = self.model(music, past, noisy, t, music_mask=music_mask, check=False)   # the loss is checked instead
         x0 = x0.float()
         terms = motion_losses(x0, future, config=c, normalizer=self.normalizer)
         if self.mi is not None:
@@ -534,7 +532,7 @@ def _check_training_numbers(config: Config):
     except ValueError as e: raise ValueError(f"{e} (0 turns clipping off)") from None
     if config.ema_decay is not None: check_number("ema_decay", config.ema_decay, 0, 1, lo_open=True, hi_open=True)
     for k in ("lambda_pos", "lambda_vel", "lambda_contact", "lambda_mp", "lambda_mi"): check_number(k, getattr(config, k), 0, None)
-    for k in ("dropout", "cond_drop_prob", "past_drop_prob"): check_number(k, getattr(config, k), 0, 1, hi_open=True)
+    for k in ("dropout", "cond_drop_prob"): check_number(k, getattr(config, k), 0, 1, hi_open=True)
 
 def _load_optimizer(opt: torch.optim.Optimizer, sd: dict, path: Path):
     "Load an optimizer state from a checkpoint, checking that it fits the parameters and has sane settings."
@@ -689,7 +687,7 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
             for g in opt.param_groups: g["lr"] = lr_at(config, step, g["name"])
             on = lambda x: x.to(device, non_blocking=True)
             terms = net(on(batch["music"]), on(batch["past"]), on(batch["future"]), on(dr["t"][r::W]),
-                        on(dr["noise"][r::W]), on(dr["music_mask"][r::W]), on(dr["past_mask"][r::W]))
+                        on(dr["noise"][r::W]), on(dr["music_mask"][r::W]))
             _check_finite(terms, step + 1, info, ckpt_path)
             opt.zero_grad(set_to_none=True)
             terms["loss"].backward()

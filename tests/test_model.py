@@ -333,27 +333,13 @@ def test_music_mask_and_drop():
     assert (outs[0] - outs[1]).abs().max() > 0
 
 
-def test_past_mask_and_drop():
-    torch.manual_seed(0)
-    c = Config.preset("toy", past_drop_prob=0.5, dropout=0.0)
-    m = Denoiser(c).eval()
-    music, past, fut, t = inputs(c, 4)
-    keep = torch.tensor([True, False, True, False])
-    with torch.no_grad():
-        a = m(music, past, fut, t, past_mask=keep)
-        b = m(music, torch.randn_like(past), fut, t, past_mask=keep)
-        full = m(music, past, fut, t)
-    torch.testing.assert_close(a[~keep], b[~keep])                    # hidden: the past is ignored
-    torch.testing.assert_close(a[keep], full[keep])                    # shown: same as unmasked
-    assert (a[keep] - b[keep]).abs().max() > 1e-4
-    m.train()                                                          # training mode hides pasts by itself
-    torch.manual_seed(1)
-    with torch.no_grad():
-        hidden = [bool((m(music, past, fut, t) - m(music, past + 5, fut, t)).abs().amax((1, 2)).lt(1e-6).any()) for _ in range(8)]
-    assert any(hidden)
-    with pytest.raises(ValueError, match="past_drop_prob"): Config.preset("toy", past_drop_prob=1.0)
-    with pytest.raises(ValueError, match="past_drop_prob=0"):
-        Denoiser(Config.preset("toy")).eval()(music, past, fut, t, past_mask=keep)
+def test_the_removed_past_drop_prob_loads_only_when_off(tmp_path):
+    d = Config.preset("toy").to_dict()
+    assert "past_drop_prob" not in d
+    old = {**d, "past_drop_prob": 0.0}                                 # what every earlier preset stored
+    assert Config.from_stored(old) == Config.preset("toy") and Config.from_json(json.dumps(old)) == Config.preset("toy")
+    with pytest.raises(ValueError, match="'past_drop_prob' was removed"): Config.from_stored({**d, "past_drop_prob": 0.3})
+    with pytest.raises(ValueError, match="unknown Config field"): Config.from_dict(old)    # a new config must not name it
 
 
 def test_guidance():
@@ -522,7 +508,7 @@ NAN, INF = float("nan"), float("inf")
     ("mi_lr", -1e-3, "mi_lr must be"), ("grad_clip", -1.0, "grad_clip must be"), ("grad_clip", NAN, "grad_clip must be"),
     ("grad_clip", None, "grad_clip must be a number"), ("weight_decay", -0.1, "weight_decay must be"),
     ("dropout", NAN, "dropout must be"), ("cond_drop_prob", -0.1, "cond_drop_prob must be"),
-    ("past_drop_prob", INF, "past_drop_prob must be"), ("guidance_weight", INF, r"guidance_weight must be a finite number in \[0, 50\]"),
+    ("guidance_weight", INF, r"guidance_weight must be a finite number in \[0, 50\]"),
     ("guidance_weight", 51.0, "guidance_weight must be"), ("guidance_weight", -1.0, "guidance_weight must be"),
     ("lambda_pos", NAN, "lambda_pos must be"), ("lambda_mi", -1.0, "lambda_mi must be"), ("ema_decay", 1.0, "ema_decay must be"),
     ("ema_decay", NAN, "ema_decay must be"), ("phase_jitter", NAN, "phase_jitter must be"), ("seed", -1, "seed must be"),
@@ -559,7 +545,7 @@ def test_crafted_checkpoint_config_is_refused_quickly(tmp_path):
 
 def test_old_config_without_later_fields_still_loads():
     d = Config.preset("toy").to_dict()
-    for k in ("seam_blend", "mi_lr", "phase_jitter", "aligned_music", "past_drop_prob"): d.pop(k)
+    for k in ("seam_blend", "mi_lr", "phase_jitter", "aligned_music"): d.pop(k)
     assert Config.from_dict(d) == Config.preset("toy")
 
 
@@ -640,13 +626,11 @@ def test_unknown_fields_in_overrides_and_replace_name_the_field():
 
 
 def test_masks_must_match_the_batch():
-    c = Config.preset("toy", cond_drop_prob=0.1, past_drop_prob=0.1); m = Denoiser(c).eval()
+    c = Config.preset("toy", cond_drop_prob=0.1); m = Denoiser(c).eval()
     music, past, fut, t = inputs(c)
     with torch.no_grad():
         with pytest.raises(ValueError, match=r"music_mask must have shape \(B,\) = \(2,\), got \(3,\)"):
             m(music, past, fut, t, music_mask=torch.ones(3, dtype=torch.bool))
-        with pytest.raises(ValueError, match="past_mask must have shape"):
-            m(music, past, fut, t, past_mask=torch.ones(2, 1, dtype=torch.bool))
 
 
 # ---------------------------------------------------------------- embedding padding, velocity space, old checkpoints
@@ -726,8 +710,7 @@ def test_attention_with_fewer_queries_is_the_tail_of_the_full_answer():
         assert blk(x, traj, queries=6).shape == (2, 6, 32)
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token"), dict(S=False, G=False),
-                                dict(past_drop_prob=0.2)])
+@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token"), dict(S=False, G=False)])
 def test_condition_then_predict_equals_forward(kw):
     torch.manual_seed(0)
     c = Config.preset("toy", cond_drop_prob=0.1, **kw)
@@ -753,7 +736,7 @@ def test_condition_then_predict_equals_forward(kw):
 def test_training_forward_is_unchanged_by_the_split():
     "In training mode the random masks and dropout are drawn in the same order as before: two identical runs agree."
     torch.manual_seed(0)
-    c = Config.preset("toy", cond_drop_prob=0.5, past_drop_prob=0.5, dropout=0.1)
+    c = Config.preset("toy", cond_drop_prob=0.5, dropout=0.1)
     m = Denoiser(c).train()
     args = [a for a in __import__("longdancediff.model", fromlist=["example_inputs"]).example_inputs(c, 8)]
     torch.manual_seed(5); a = m(*args)
