@@ -57,7 +57,7 @@ def main():
     args = ap.parse_args()
     seconds = 2.0 if args.quick else args.seconds
     size = tuple(int(v) for v in args.size.lower().split("x"))
-    d = viz.procedural_dance(seconds, fps=60.0)
+    d = viz.demo_dance(seconds, fps=60.0)
     T = len(d["joints"])
     print(f"dance: {seconds:g} s, {T} frames at 60 fps; panel {size[0]}x{size[1]} px")
     with tempfile.TemporaryDirectory() as tmp:

@@ -52,7 +52,7 @@ def main():
     if not args.blender:
         print("SUMMARY check_blender_bvh: SKIP (no blender executable)"); return 0
     seconds = 2.0 if args.quick else args.seconds
-    d = viz.procedural_dance(seconds, fps=60.0, seed=2)
+    d = viz.demo_dance(seconds, fps=60.0, seed=2)
     T = len(d["joints"])
     frames = sorted({1, T // 3, T // 2 + 1, T})
     with tempfile.TemporaryDirectory() as tmp:

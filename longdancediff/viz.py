@@ -28,22 +28,22 @@ from .bvh import write_bvh, to_bvh, read_bvh, MAX_BVH_BYTES, MAX_BVH_JOINTS, MAX
 _all_ = ["write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
 
 # %% auto #0
-__all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES',
-           'procedural_dance', 'as_dance', 'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player',
-           'player', 'denoise_player', 'save_figure', 'render', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES',
+__all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES', 'demo_dance',
+           'as_dance', 'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player', 'player',
+           'denoise_player', 'save_figure', 'render', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES',
            'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
 MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
 
-def procedural_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: float = 120.0,
+def demo_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: float = 120.0,
                      travel: float = 0.6) -> dict:
     """A toy dance made of sinusoidal joint rotations: dict with `poses (T, 24, 3)` axis-angle,
     `trans (T, 3)`, `joints (T, 24, 3)` (forward kinematics) and `fps`; `T = round(seconds * fps)`."""
     seconds, fps = check_number("seconds", seconds, 0, 3600, lo_open=True), check_number("fps", fps, 0, MAX_FPS, lo_open=True)
     bpm, travel = check_number("bpm", bpm, 1, 1000), check_number("travel", travel, 0, 100)
     T = int(round(seconds * fps))
-    if T < 1: raise ValueError(f"procedural_dance: {seconds} s at {fps} fps gives no frames")
+    if T < 1: raise ValueError(f"demo_dance: {seconds} s at {fps} fps gives no frames")
     rng = np.random.default_rng(seed)
     t = np.arange(T) / fps
     w = 2 * math.pi * bpm / 60.0                      # one period per beat

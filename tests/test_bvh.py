@@ -17,7 +17,7 @@ FPS = 60.0
 
 @pytest.fixture(scope="module")
 def dance():
-    return viz.procedural_dance(1.0, fps=FPS, seed=1)
+    return viz.demo_dance(1.0, fps=FPS, seed=1)
 
 
 # ---------------------------------------------------------------- BVH

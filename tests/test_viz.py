@@ -15,7 +15,7 @@ FPS = 60.0
 
 @pytest.fixture(scope="module")
 def dance():
-    return viz.procedural_dance(1.0, fps=FPS, seed=1)
+    return viz.demo_dance(1.0, fps=FPS, seed=1)
 
 
 @pytest.fixture(scope="module")
@@ -173,7 +173,7 @@ def test_beats_from_music(wav):
 
 
 def test_follow_camera_renders(dance, tmp_path):
-    far = viz.procedural_dance(1.0, travel=6.0)
+    far = viz.demo_dance(1.0, travel=6.0)
     out = viz.animate(far, out=tmp_path / "f.gif", follow=True, size=(96, 96), fps=10, progress=False)
     assert out.exists()
 
@@ -363,7 +363,7 @@ def test_writers_overwrite_only_when_asked(dance, tmp_path):
 def test_toy_dance_and_player_options_are_checked(dance):
     for kw, name in ((dict(seconds=np.nan), "seconds"), (dict(fps=np.inf), "fps"), (dict(bpm=0), "bpm"), (dict(travel=np.nan), "travel")):
         with pytest.raises(ValueError, match=f"^{name} must be"):
-            viz.procedural_dance(**kw)
+            viz.demo_dance(**kw)
     with pytest.raises(ValueError, match="^play_fps must be"):
         viz.player(dance, play_fps=np.nan)
     with pytest.raises(ValueError, match="^n_poses must be"):
