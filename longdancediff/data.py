@@ -873,7 +873,7 @@ def kinematic_beats(joints: np.ndarray, sigma: float = 5.0) -> np.ndarray:
     "Frames of the local minima of the mean joint speed of `joints` (T, 24, 3), Gaussian-smoothed with `sigma` frames."
     J = np.asarray(joints, dtype=np.float64)
     v = np.linalg.norm(np.diff(J, axis=0), axis=-1).mean(-1)                 # (T-1,): frame t -> t+1
-    return argrelextrema(gaussian_filter1d(v, sigma), np.less)[0]
+    return argrelextrema(gaussian_filter1d(v, sigma) if sigma > 0 else v, np.less)[0]
 
 def dance_checks(joints: np.ndarray, beat_frames, fps: float = 60.0, tol: int = 2) -> dict:
     "Quality figures of a dance `joints` (T, 24, 3) against music `beat_frames`: beat hits, foot sliding (mm/frame), floor, still fraction."

@@ -14,12 +14,11 @@ from typing import Sequence
 import numpy as np
 import torch
 from scipy import linalg
-from scipy.ndimage import gaussian_filter, gaussian_filter1d
-from scipy.signal import argrelextrema
+from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.distance import pdist
 from tqdm.auto import tqdm
 
-from .data import read_names, safe_pickle_load
+from .data import kinematic_beats, read_names, safe_pickle_load
 from .music import FPS, BEAT_COLUMN   # the beat one-hot of the 438-d music features (column 53)
 from .files import MAX_ARRAY_BYTES, MAX_FPS, atomic_paths, check_number, load_array, refuse_existing
 from .skeleton import (CONTACT_HEIGHT_TOL, FOOT_JOINTS, JOINT_NAMES, METRIC_JOINT_NAMES,
@@ -420,8 +419,7 @@ def motion_beats(joints, sigma: float = 5.0) -> tuple[np.ndarray, int]:
     speed curve's length T-1. A still dance has no minimum: no beats."""
     sigma = _smooth_sigma("sigma", sigma)
     p = as_joints(joints, min_frames=2)
-    speed = np.sqrt(((p[1:] - p[:-1]) ** 2).sum(-1)).mean(-1)
-    return argrelextrema(gaussian_filter(speed, sigma), np.less)[0], len(speed)
+    return kinematic_beats(p, sigma), len(p) - 1                     # the one definition, 02_data's
 
 def music_beats(music, n_frames: int | None = None, beat_column: int = BEAT_COLUMN) -> np.ndarray:
     """Music beat frames from features `(T, D)` (nonzero entries of `beat_column`), a boolean mask `(T,)`
