@@ -464,45 +464,48 @@ class Denoiser(nn.Module):
         return dict(x0=x0, music=x[:, start:start + c.music_len],
                     past=x[:, start + c.music_len:start + c.music_len + c.past_len], future=fut)
 
-    def guided(self, music, past, noisy_future, t, guidance_weight: float | None = None) -> torch.Tensor:
-        "Classifier-free guided prediction $\\hat x_0^u + w(\\hat x_0^c - \\hat x_0^u)$ `(B, future_len, motion_dim)`; `w` defaults to the config's."
+    def _guidance(self, guidance_weight: float | None) -> float:
+        "The guidance weight to use (the config's when None), checked; w != 1 needs a model trained with music dropout."
         w = self.config.guidance_weight if guidance_weight is None else guidance_weight
         w = check_number("guidance_weight", w, 0, MAX_GUIDANCE)
-        if w == 1.0: return self(music, past, noisy_future, t)
-        music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
-        if self.config.cond_drop_prob == 0:
+        if w != 1.0 and self.config.cond_drop_prob == 0:
             raise ValueError(f"guidance_weight={w} needs a model trained with cond_drop_prob > 0 (this one has 0): "
                              "its null-music condition was never trained")
-        B = len(music)
-        mask = torch.cat([torch.ones(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)]).to(music.device)
-        out = self(music.repeat(2, 1, 1), past.repeat(2, 1, 1), noisy_future.repeat(2, 1, 1), t.repeat(2), music_mask=mask,
-                   check=False)
-        x0_c, x0_u = out[:B], out[B:]
+        return w
+
+    @staticmethod
+    def _with_and_without_music(B: int, device) -> torch.Tensor:
+        "The music mask `(2B,)` of a guided batch: the first B samples hear the music, the last B the null condition."
+        return torch.cat([torch.ones(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)]).to(device)
+
+    @staticmethod
+    def _blend(out: torch.Tensor, w: float) -> torch.Tensor:
+        "Guided prediction `(B, ...)` from the stacked conditional and unconditional predictions `(2B, ...)`."
+        x0_c, x0_u = out.chunk(2)
         return x0_u + w * (x0_c - x0_u)
+
+    def guided(self, music, past, noisy_future, t, guidance_weight: float | None = None) -> torch.Tensor:
+        "Classifier-free guided prediction $\\hat x_0^u + w(\\hat x_0^c - \\hat x_0^u)$ `(B, future_len, motion_dim)`; `w` defaults to the config's."
+        w = self._guidance(guidance_weight)
+        if w == 1.0: return self(music, past, noisy_future, t)
+        music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
+        out = self(music.repeat(2, 1, 1), past.repeat(2, 1, 1), noisy_future.repeat(2, 1, 1), t.repeat(2),
+                   music_mask=self._with_and_without_music(len(music), music.device), check=False)
+        return self._blend(out, w)
 
     def conditioned(self, music, past, guidance_weight: float | None = None, reuse: bool = True):
         """The guided denoiser of one chunk, `f(noisy_future (B, future_len, motion_dim), t (B,)) -> x0`, for fixed `music`
         `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`. `reuse=True` embeds music and past once
         (`condition`) and lets the last block compute the future tokens only; `reuse=False` calls `guided` at every step.
         Both give the same prediction."""
-        w = self.config.guidance_weight if guidance_weight is None else guidance_weight
-        w = check_number("guidance_weight", w, 0, MAX_GUIDANCE)
+        w = self._guidance(guidance_weight)
         if not reuse: return lambda x, t: self.guided(music, past, x, t, w)
-        if w != 1.0 and self.config.cond_drop_prob == 0:
-            raise ValueError(f"guidance_weight={w} needs a model trained with cond_drop_prob > 0 (this one has 0): "
-                             "its null-music condition was never trained")
         music, past = self._inputs(music, past, None, None)
-        B = len(music)
         if w == 1.0:
             cond = self._condition(music, past, None)
             return lambda x, t: self.predict(cond, x, t, future_only=True)
-        mask = torch.cat([torch.ones(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)]).to(music.device)
-        cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), mask)
-        def f(x, t):
-            out = self.predict(cond, x.repeat(2, 1, 1), t.repeat(2), future_only=True)
-            x0_c, x0_u = out[:B], out[B:]
-            return x0_u + w * (x0_c - x0_u)
-        return f
+        cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), self._with_and_without_music(len(music), music.device))
+        return lambda x, t: self._blend(self.predict(cond, x.repeat(2, 1, 1), t.repeat(2), future_only=True), w)
 
 # %% ../nbs/04_model.ipynb #9cc4afba
 def example_inputs(config: Config, batch: int = 2, seed: int = 0):
