@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Benchmark of longdancediff.viz and longdancediff.bvh: how long rendering and BVH export take.
+"""Benchmark of longdancediff.viz, longdancediff.video and longdancediff.bvh: how long rendering and BVH export take.
 
 Renders a procedural dance (60 fps) to mp4 with music muxed in, the same dance side by side with
 itself, a GIF, and a BVH export + re-read. Prints frames per second and the real-time factor
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from longdancediff import viz
+from longdancediff import video, viz
 from longdancediff.bvh import read_bvh, write_bvh
 
 
@@ -65,12 +65,12 @@ def main():
         st = viz._Stage([viz.as_dance(d)], size=size)
         _, t_draw = timed(lambda: [st.draw(k) for k in range(T)])
         print(f"draw only      : {t_draw / T * 1000:6.2f} ms/frame")
-        out, t_mp4 = timed(lambda: viz.animate(d, music=tmp / "click.wav", out=tmp / "d.mp4", size=size, progress=False))
+        out, t_mp4 = timed(lambda: video.animate(d, music=tmp / "click.wav", out=tmp / "d.mp4", size=size, progress=False))
         rt = t_mp4 / seconds
         print(f"mp4 + music    : {t_mp4:6.2f} s  {T / t_mp4:6.1f} frames/s  {rt:5.2f} x real time  ({out.stat().st_size / 1e6:.2f} MB)")
-        _, t_sbs = timed(lambda: viz.side_by_side([d, d], music=tmp / "click.wav", out=tmp / "s.mp4", size=size, progress=False))
+        _, t_sbs = timed(lambda: video.side_by_side([d, d], music=tmp / "click.wav", out=tmp / "s.mp4", size=size, progress=False))
         print(f"side by side x2: {t_sbs:6.2f} s  {T / t_sbs:6.1f} frames/s  {t_sbs / seconds:5.2f} x real time")
-        g, t_gif = timed(lambda: viz.animate(d, out=tmp / "d.gif", size=(320, 240), progress=False))
+        g, t_gif = timed(lambda: video.animate(d, out=tmp / "d.gif", size=(320, 240), progress=False))
         print(f"gif 320x240@20 : {t_gif:6.2f} s  ({g.stat().st_size / 1e6:.2f} MB)")
         b, t_bvh = timed(lambda: write_bvh(d, tmp / "d.bvh"))
         back, t_read = timed(lambda: read_bvh(b))
@@ -84,7 +84,7 @@ def main():
             write_synthetic_smpl(tmp / "smpl")
             n = int(args.mesh * 60)
             short = {k: (v[:n] if isinstance(v, np.ndarray) else v) for k, v in d.items()}
-            _, t_mesh = timed(lambda: viz.animate(short, out=tmp / "m.mp4", size=size, smpl_dir=tmp / "smpl", progress=False))
+            _, t_mesh = timed(lambda: video.animate(short, out=tmp / "m.mp4", size=size, smpl_dir=tmp / "smpl", progress=False))
             print(f"mesh (13776 tris): {t_mesh / n * 1000:6.1f} ms/frame, {t_mesh / args.mesh:5.2f} x real time")
     print(f"SUMMARY bench_viz: {seconds:g} s dance at 60 fps, {size[0]}x{size[1]} -> mp4 with music in {t_mp4:.1f} s "
           f"({T / t_mp4:.0f} frames/s, {rt:.2f}x real time; target < 10x), side-by-side x2 {t_sbs / seconds:.2f}x, "

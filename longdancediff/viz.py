@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/visualize.html.md"""
 
 # %% ../nbs/11_visualize.ipynb #33fbe71e
 from __future__ import annotations
-import base64, io, math, os, shutil, subprocess, tempfile, warnings
+import base64, io, importlib, math, os, warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Sequence
@@ -20,18 +20,17 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Polygon
 from matplotlib.colors import to_rgb, to_rgba_array
 
-from .skeleton import JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics, SMPLBody
-from .files import MAX_FPS, TMP_PREFIX, atomic_path, check_number, load_array, refuse_existing, temp_path
-# BVH lives in its own module; imported here because `as_dance` reads .bvh files and `render` writes them, and
+from .skeleton import JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics
+from .files import MAX_FPS, atomic_path, check_number, load_array
+# BVH lives in its own module; imported here because `as_dance` reads .bvh files, and
 # re-exported so that `from longdancediff.viz import write_bvh, read_bvh` keeps working.
 from .bvh import write_bvh, to_bvh, read_bvh, MAX_BVH_BYTES, MAX_BVH_JOINTS, MAX_BVH_JOINT_FRAMES
 _all_ = ["write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
 
 # %% auto #0
-__all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES', 'demo_dance',
-           'as_dance', 'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player', 'player',
-           'denoise_player', 'save_figure', 'render', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES',
-           'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
+__all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'demo_dance', 'as_dance', 'Camera', 'plot_pose',
+           'plot_strip', 'save_figure', 'Player', 'player', 'denoise_player', 'write_bvh', 'to_bvh', 'read_bvh',
+           'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
 MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
@@ -406,6 +405,20 @@ def plot_strip(dances, n: int = 6, frames: Sequence[int] | None = None, camera: 
     fig.subplots_adjust(left=0.03, right=0.99, bottom=0.01, top=0.99, wspace=0.02, hspace=0.02)
     return fig
 
+# %% ../nbs/11_visualize.ipynb #a2ce0924
+_FIGURES = (".png", ".pdf", ".svg", ".jpg")
+
+def save_figure(fig, out, dpi: float = 150, overwrite: bool = True) -> Path:
+    "Save a matplotlib figure to `out` (.png/.pdf/.svg/.jpg) whole or not at all, and close it; an existing file is replaced only with `overwrite`."
+    import matplotlib.pyplot as plt
+    out = Path(out)
+    try:
+        if out.suffix.lower() not in _FIGURES: raise ValueError(f"{out}: unsupported figure type {out.suffix!r}; use {', '.join(_FIGURES)}")
+        dpi = check_number("dpi", dpi, 10, 1200)
+        with atomic_path(out, overwrite=overwrite) as tmp: fig.savefig(tmp, dpi=dpi)
+    finally: plt.close(fig)
+    return out
+
 # %% ../nbs/11_visualize.ipynb #b1d9cca3
 def _frame_index(lengths: Sequence[int], fpss: Sequence[float], fps_out: float) -> np.ndarray:
     "Time-synchronised frame table `(K, P)`: output frame k shows frame `floor(k / fps_out * fps_p)` of panel p, clamped at its end."
@@ -481,152 +494,6 @@ def _png_bytes(rgb: np.ndarray) -> bytes:
     from PIL import Image as PILImage
     out = io.BytesIO(); PILImage.fromarray(np.ascontiguousarray(rgb)).save(out, format="png"); return out.getvalue()
 
-# %% ../nbs/11_visualize.ipynb #0ab51b52
-def _ffmpeg() -> str:
-    try:
-        import imageio_ffmpeg
-        return imageio_ffmpeg.get_ffmpeg_exe()
-    except Exception:
-        exe = shutil.which("ffmpeg")
-        if exe is None: raise RuntimeError("no ffmpeg found: install imageio-ffmpeg or the system's ffmpeg")
-        return exe
-
-def _music_file(music, tmpdir: str) -> Path | None:
-    "A path to an audio file for `music` (a path, or `(audio, sr)` written to a wav in `tmpdir`)."
-    if music is None: return None
-    if isinstance(music, (tuple, list)) and len(music) == 2 and not isinstance(music[0], (str, os.PathLike)):
-        import soundfile as sf
-        audio = _array(music[0], "audio", "music")
-        sr = check_number("music sample rate", music[1], 1, 768000, integer=True)
-        if audio.ndim not in (1, 2) or audio.size == 0: raise ValueError(f"music: audio of shape {audio.shape}; expected (n,) or (channels, n) samples")
-        p = Path(tmpdir) / "music.wav"; sf.write(p, audio.T if audio.ndim == 2 and audio.shape[0] <= 2 else audio, sr); return p
-    p = Path(music)
-    if not p.exists(): raise FileNotFoundError(f"{p}: no such music file")
-    return p
-
-def _beat_times(beats, music, music_offset: float) -> np.ndarray | None:
-    "Beat times in seconds of dance time: given, or detected in `music` by librosa when `beats is True`."
-    if beats is None or beats is False: return None
-    if beats is True:
-        if music is None: raise ValueError("beats=True needs music to find the beats in")
-        import librosa
-        if isinstance(music, (tuple, list)) and not isinstance(music[0], (str, os.PathLike)):
-            y, sr = np.asarray(music[0], dtype=np.float32), int(music[1])
-            y = y.mean(0) if y.ndim == 2 and y.shape[0] <= 2 else y.mean(1) if y.ndim == 2 else y
-        else: y, sr = librosa.load(str(music), sr=None, mono=True)
-        _, frames = librosa.beat.beat_track(y=y, sr=sr, units="time")
-        return np.asarray(frames, dtype=np.float64) - music_offset
-    b = _array(beats, "beats", "beats").astype(np.float64).reshape(-1)
-    return b
-
-def _mux(video: Path, audio: Path, out: Path, offset: float):
-    cmd = [_ffmpeg(), "-y", "-v", "error", "-i", str(video), "-ss", f"{offset:.6f}", "-i", str(audio),
-           "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-b:a", "160k", "-shortest", str(out)]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:     # the audio file is the input ffmpeg could not read: a bad value, not a broken program
-        raise ValueError(f"{audio}: ffmpeg could not add the music to {out.name}: {' '.join(r.stderr.split())[-300:]}")
-
-def _write(stage: _Stage, out: Path, music_path: Path | None, music_offset: float, quality: float, progress: bool,
-           gif_step: int = 1, overwrite: bool = True):
-    "Encode all frames of `stage` to `out` (.mp4/.mov/.mkv or .gif), whole or not at all (`atomic_path`)."
-    from tqdm.auto import tqdm
-    suffix = out.suffix.lower()
-    with atomic_path(out, overwrite=overwrite) as tmp:
-        frames = range(stage.n_frames)
-        shown = "video" if out.name.startswith(TMP_PREFIX) else out.name     # a caller's temporary name means nothing to a user
-        bar = tqdm(frames, desc=f"render {shown}", unit="frame", disable=not progress, leave=False)
-        if suffix == ".gif":
-            from PIL import Image as PILImage
-            imgs = [PILImage.fromarray(stage.draw(k)[..., :3]).quantize(colors=64, method=PILImage.Quantize.FASTOCTREE) for k in bar]
-            imgs[0].save(tmp, save_all=True, append_images=imgs[1:], duration=int(round(1000 / stage.fps)), loop=0)
-        else:
-            import imageio_ffmpeg
-            try:
-                w = imageio_ffmpeg.write_frames(str(tmp), stage.size, pix_fmt_in="rgba", fps=stage.fps, quality=quality,
-                                                macro_block_size=16, ffmpeg_log_level="error",
-                                                output_params=["-movflags", "+faststart"] if suffix in (".mp4", ".mov") else None)
-                w.send(None)
-                try:
-                    for k in bar: w.send(stage.draw(k))
-                finally: w.close()
-            except (ValueError, TypeError, KeyboardInterrupt): raise
-            except Exception as e:        # a missing or broken ffmpeg program: say which, in one line
-                raise OSError(f"{out}: the video encoder ({_ffmpeg()}) failed: {type(e).__name__}: {' '.join(str(e).split())[:200]}") from e
-            if music_path is not None:
-                tmp2 = temp_path(out)                      # ffmpeg cannot mux in place: a second temporary, same directory
-                try: _mux(tmp, music_path, tmp2, music_offset); os.replace(tmp2, tmp)
-                finally: tmp2.unlink(missing_ok=True)
-    return out
-
-# %% ../nbs/11_visualize.ipynb #4cdd4aff
-def _body_for(smpl_dir) -> SMPLBody | None:
-    "An `SMPLBody` from `smpl_dir` or `$LDD_SMPL_DIR`; None (with a warning if a directory was named) when there is no model."
-    if isinstance(smpl_dir, SMPLBody): return smpl_dir
-    smpl_dir = smpl_dir or os.environ.get("LDD_SMPL_DIR")
-    if not smpl_dir: return None
-    try: return SMPLBody(smpl_dir)
-    except FileNotFoundError as e:
-        warnings.warn(f"{e}; drawing the stick figure instead"); return None
-
-def _mesh_for(d: dict, body: SMPLBody | None, chunk: int = 256):
-    "(vertices `(T, 6890, 3)`, faces `(F, 3)`) for a dance with poses, or None."
-    if body is None: return None
-    if "poses" not in d:
-        warnings.warn(f"{d.get('name') or 'dance'}: the body mesh needs joint rotations (`poses`); drawing the stick figure"); return None
-    vs = []
-    for s in range(0, len(d["poses"]), chunk):
-        j, v = body(d["poses"][s:s + chunk], d["trans"][s:s + chunk])
-        vs.append(v + (d["joints"][s:s + chunk, :1] - j[:, :1]))
-    return np.concatenate(vs).astype(np.float32), body.faces
-
-# %% ../nbs/11_visualize.ipynb #cb5cc370
-_VIDEO = (".mp4", ".mov", ".mkv")
-MAX_VIDEO_SECONDS = 6 * 3600.0   # six hours; hour-long songs fit with room to spare
-MAX_VIDEO_FRAMES = 2_000_000     # over nine hours at 60 fps; a dance with a tiny fps would otherwise ask for billions
-
-def animate(dance, music=None, out: str | os.PathLike = "dance.mp4", *, fps: float | None = None, size=(640, 480),
-            camera: Camera | None = None, titles: Sequence[str] | None = None, beats=None, music_offset: float = 0.0,
-            trail: float = 2.0, follow: bool = False, smpl_dir=None, ncols: int | None = None,
-            clock: bool = True, quality: float = 6, progress: bool = True, overwrite: bool = True) -> Path:
-    """Render a dance, or a list of dances side by side and time-synchronised, to `out` (.mp4/.mov/.mkv or .gif).
-
-    `dance`: joints `(T, 24, 3)`, a dict/object with `joints` (or `poses` + `trans`), an `.npz`/`.bvh` path, or a list
-    of those. `music`: audio path or `(audio, sr)`, muxed into videos from `music_offset` s. `fps`: output frame rate
-    (default: the first dance's; 20 for GIF). `size`: pixels per panel (rounded to multiples of 16). `beats`: beat
-    times in s, or True to detect them in `music`, for floor flashes. `smpl_dir`: SMPL model files for the body mesh
-    (default `$LDD_SMPL_DIR`; stick figure without them). `clock`: print the time in a corner. `quality`: 0-10 for
-    ffmpeg. The file is written whole or not at all; an existing one is replaced only with `overwrite`. Returns the path written."""
-    out = Path(out); suffix = out.suffix.lower()
-    if suffix not in _VIDEO + (".gif",): raise ValueError(f"{out}: unsupported output type {suffix!r}; use .mp4, .mov, .mkv or .gif")
-    refuse_existing(out, overwrite, "pass overwrite=True to replace it")
-    music_offset = check_number("music_offset", music_offset, -MAX_VIDEO_SECONDS, MAX_VIDEO_SECONDS)
-    trail = check_number("trail", trail, 0, MAX_VIDEO_SECONDS)
-    quality = check_number("quality", quality, 0, 10)
-    if ncols is not None: ncols = check_number("ncols", ncols, 1, MAX_PANELS, integer=True)
-    ds = [as_dance(x) for x in (dance if isinstance(dance, (list, tuple)) else [dance])]
-    if titles is not None and len(titles) != len(ds): raise ValueError(f"{len(titles)} titles for {len(ds)} dances")
-    if fps is None: fps = 20.0 if suffix == ".gif" else ds[0]["fps"]
-    fps = check_number("fps", fps, 0, MAX_FPS, lo_open=True)
-    longest = max(len(d["joints"]) / d["fps"] for d in ds)
-    if longest * fps > MAX_VIDEO_FRAMES:
-        raise ValueError(f"{out}: {longest:.0f} s at {fps:g} fps is {longest * fps:.0f} video frames, more than the limit of {MAX_VIDEO_FRAMES}")
-    if suffix == ".gif":
-        if fps > 25: warnings.warn(f"GIF frame delays are in 1/100 s and browsers slow down fast GIFs: rendering at 25 fps instead of {fps}"); fps = 25.0
-        if music is not None: warnings.warn(f"{out.name}: GIF has no sound; the music is not included")
-    body = _body_for(smpl_dir)
-    meshes = [_mesh_for(d, body) for d in ds] if body is not None else None
-    with tempfile.TemporaryDirectory() as tmpdir:
-        mpath = _music_file(music, tmpdir) if suffix != ".gif" else None
-        bt = _beat_times(beats, music, music_offset)
-        stage = _Stage(ds, fps_out=fps, size=size, camera=camera, titles=titles, beats=bt, trail=trail,
-                       follow=follow, meshes=meshes, ncols=ncols, time_label=clock)
-        return _write(stage, out, mpath, music_offset, quality, progress, overwrite=overwrite)
-
-def side_by_side(dances: Sequence, music=None, out: str | os.PathLike = "comparison.mp4", titles: Sequence[str] | None = None, **kwargs) -> Path:
-    "Render two or more dances next to each other, time-synchronised, with the same camera and scale; see `animate` for the options."
-    if not isinstance(dances, (list, tuple)) or len(dances) < 1: raise ValueError("side_by_side needs a list of dances")
-    return animate(list(dances), music, out, titles=titles, **kwargs)
-
 # %% ../nbs/11_visualize.ipynb #33b42e45
 class Player:
     "A frame slider with play/pause over a rendered stage; displays as a widget, or as a still PNG where widgets cannot run."
@@ -700,46 +567,10 @@ def denoise_player(frames: Sequence, steps: Sequence[int] | None = None, n_poses
     pl = Player(stage, description="step", labels=labels)
     return pl.show(len(chunks) - 1)
 
-# %% ../nbs/11_visualize.ipynb #00b8c610
-_FIGURES = (".png", ".pdf", ".svg", ".jpg")
+# %% ../nbs/11_visualize.ipynb #8d22d333
+_MOVED = {name: "video" for name in ("animate", "side_by_side", "render", "MAX_VIDEO_SECONDS", "MAX_VIDEO_FRAMES")}
 
-def save_figure(fig, out, dpi: float = 150, overwrite: bool = True) -> Path:
-    "Save a matplotlib figure to `out` (.png/.pdf/.svg/.jpg) whole or not at all, and close it; an existing file is replaced only with `overwrite`."
-    import matplotlib.pyplot as plt
-    out = Path(out)
-    try:
-        if out.suffix.lower() not in _FIGURES: raise ValueError(f"{out}: unsupported figure type {out.suffix!r}; use {', '.join(_FIGURES)}")
-        dpi = check_number("dpi", dpi, 10, 1200)
-        with atomic_path(out, overwrite=overwrite) as tmp: fig.savefig(tmp, dpi=dpi)
-    finally: plt.close(fig)
-    return out
-
-def render(dance_path, music: str | os.PathLike | None = None, out: str | os.PathLike = "video.mp4",
-           side_by_side: Sequence | None = None, fps: float = 60, titles: Sequence[str] | None = None,
-           size=(640, 480), beats: bool = False, camera: Camera | None = None, follow: bool = False,
-           smpl_dir: str | os.PathLike | None = None, music_offset: float = 0.0, n: int = 6,
-           progress: bool = True, overwrite: bool = True) -> Path:
-    """Render `dance_path` (a dance file .npz/.bvh/AIST++ .pkl, or any dance `as_dance` takes) to `out`, by suffix:
-    a video (.mp4/.mov/.mkv/.gif), a strip of `n` poses (.png/.pdf/.svg/.jpg), or .bvh. `side_by_side`: more dances
-    (files or objects) as panels to the right (rows of a strip), time-synchronised. `music`: audio muxed into the
-    video (default: the music path stored in the first dance, if that file exists). `fps`: output frame rate.
-    `titles`: one per panel (default: file names). `beats=True` flashes the floor on the music's beats. The output is
-    written whole or not at all; an existing file is replaced only with `overwrite`. Returns `out`."""
-    out = Path(out); suffix = out.suffix.lower()
-    if suffix not in (".bvh",) + _FIGURES + _VIDEO + (".gif",):
-        raise ValueError(f"{out}: unsupported output type {suffix!r}; use .mp4, .mov, .mkv, .gif, .png, .pdf, .svg, .jpg or .bvh")
-    refuse_existing(out, overwrite, "pass overwrite=True to replace it")
-    srcs = [dance_path] + list(side_by_side or [])
-    ds = [as_dance(p) for p in srcs]
-    if titles is None and len(ds) > 1:
-        titles = [Path(p).stem if isinstance(p, (str, os.PathLike)) else (d["name"] or f"dance {k + 1}") for k, (p, d) in enumerate(zip(srcs, ds))]
-    if suffix == ".bvh":
-        if len(ds) > 1: raise ValueError(f"{out}: a BVH file holds one dance; drop side_by_side")
-        return write_bvh(ds[0], out, overwrite=overwrite)
-    if suffix in _FIGURES:
-        return save_figure(plot_strip(ds, n=n, camera=camera, titles=titles), out, overwrite=overwrite)
-    if music is None and ds[0]["music"] is not None:
-        if Path(ds[0]["music"]).exists(): music = ds[0]["music"]
-        else: warnings.warn(f"{ds[0]['name'] or 'dance'}: its music {ds[0]['music']} does not exist; rendering without sound")
-    return animate(ds, music, out, fps=fps, size=size, titles=titles, beats=beats or None, camera=camera,
-                   follow=follow, smpl_dir=smpl_dir, music_offset=music_offset, progress=progress, overwrite=overwrite)
+def __getattr__(name: str):
+    "Names that moved to another module, looked up there on first use (`viz.animate` is `video.animate`)."
+    if name in _MOVED: return getattr(importlib.import_module(f"longdancediff.{_MOVED[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

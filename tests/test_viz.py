@@ -1,4 +1,4 @@
-"""Rendering and players (longdancediff.viz): files, formats and failure cases. BVH: tests/test_bvh.py."""
+"""Rendering, players (longdancediff.viz) and videos (longdancediff.video): files, formats and failure cases. BVH: tests/test_bvh.py."""
 import math
 import subprocess
 import warnings
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from longdancediff import viz
+from longdancediff import video, viz
 from longdancediff.skeleton import JOINT_NAMES, forward_kinematics, write_synthetic_smpl
 
 FPS = 60.0
@@ -30,7 +30,7 @@ def wav(tmp_path_factory):
 
 
 def ffmpeg_info(path) -> str:
-    return subprocess.run([viz._ffmpeg(), "-i", str(path)], capture_output=True, text=True).stderr
+    return subprocess.run([video._ffmpeg(), "-i", str(path)], capture_output=True, text=True).stderr
 
 
 def frame_count(path) -> int:
@@ -104,7 +104,7 @@ def test_plot_pose_and_strip(dance):
 # ---------------------------------------------------------------- videos
 
 def test_mp4_with_music_has_frames_audio_and_size(dance, wav, tmp_path):
-    out = viz.animate(dance, music=wav, out=tmp_path / "d.mp4", size=(160, 128), progress=False)
+    out = video.animate(dance, music=wav, out=tmp_path / "d.mp4", size=(160, 128), progress=False)
     assert out == tmp_path / "d.mp4"
     assert frame_count(out) == 60
     info = ffmpeg_info(out)
@@ -115,18 +115,18 @@ def test_mp4_with_music_has_frames_audio_and_size(dance, wav, tmp_path):
 def test_music_as_array_and_offset(dance, tmp_path):
     sr = 16000
     audio = np.sin(2 * np.pi * 440 * np.arange(sr * 2) / sr).astype(np.float32)
-    out = viz.animate(dance, music=(audio, sr), music_offset=0.5, out=tmp_path / "a.mp4", size=(128, 128),
+    out = video.animate(dance, music=(audio, sr), music_offset=0.5, out=tmp_path / "a.mp4", size=(128, 128),
                       fps=30, progress=False)
     assert frame_count(out) == 30 and "Audio: aac" in ffmpeg_info(out)
 
 
 def test_gif_frames_and_delays(dance, wav, tmp_path):
     from PIL import Image
-    out = viz.animate(dance, out=tmp_path / "d.gif", size=(128, 96), progress=False)
+    out = video.animate(dance, out=tmp_path / "d.gif", size=(128, 96), progress=False)
     with Image.open(out) as im:
         assert (im.n_frames, im.info["duration"], im.size) == (20, 50, (128, 96))   # 20 fps by default
     with pytest.warns(UserWarning) as rec:
-        viz.animate(dance, music=wav, out=tmp_path / "e.gif", fps=60, size=(64, 64), progress=False)
+        video.animate(dance, music=wav, out=tmp_path / "e.gif", fps=60, size=(64, 64), progress=False)
     msgs = " ".join(str(w.message) for w in rec)
     assert "25 fps" in msgs and "no sound" in msgs
 
@@ -136,7 +136,7 @@ def test_side_by_side_is_time_synchronised(dance, tmp_path):
     slow = dict(joints=dance["joints"][::2], fps=30.0)            # the same dance on a 30 fps clock
     doubled = dict(joints=np.repeat(slow["joints"], 2, 0), fps=60.0)
     short = dict(joints=dance["joints"][:15], fps=60.0)           # 0.25 s: holds its last pose
-    out = viz.side_by_side([doubled, slow, short], out=tmp_path / "s.mp4", size=(128, 128), progress=False)
+    out = video.side_by_side([doubled, slow, short], out=tmp_path / "s.mp4", size=(128, 128), progress=False)
     assert frame_count(out) == 60
     gen = imageio_ffmpeg.read_frames(str(out)); meta = next(gen)
     assert meta["size"] == (384, 128)
@@ -148,33 +148,33 @@ def test_side_by_side_is_time_synchronised(dance, tmp_path):
 
 def test_animate_rejects_bad_requests(dance, tmp_path):
     with pytest.raises(ValueError, match="unsupported output type '.avi'"):
-        viz.animate(dance, out=tmp_path / "d.avi")
+        video.animate(dance, out=tmp_path / "d.avi")
     with pytest.raises(ValueError, match="2 titles for 1 dances"):
-        viz.animate(dance, out=tmp_path / "d.mp4", titles=["a", "b"])
+        video.animate(dance, out=tmp_path / "d.mp4", titles=["a", "b"])
     with pytest.raises(FileNotFoundError, match="no such music file"):
-        viz.animate(dance, music=tmp_path / "none.wav", out=tmp_path / "d.mp4")
+        video.animate(dance, music=tmp_path / "none.wav", out=tmp_path / "d.mp4")
     with pytest.raises(ValueError, match="beats=True needs music"):
-        viz.animate(dance, out=tmp_path / "d.mp4", beats=True)
+        video.animate(dance, out=tmp_path / "d.mp4", beats=True)
     assert not list(tmp_path.iterdir())
 
 
 def test_failed_mux_leaves_no_file(dance, tmp_path):
     bad = tmp_path / "bad.wav"; bad.write_bytes(b"this is not audio")
     with pytest.raises(ValueError, match="bad.wav: ffmpeg could not add the music"):
-        viz.animate(dance, music=bad, out=tmp_path / "d.mp4", size=(64, 64), progress=False)
+        video.animate(dance, music=bad, out=tmp_path / "d.mp4", size=(64, 64), progress=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.wav"]
 
 
 def test_beats_from_music(wav):
-    beats = viz._beat_times(True, wav, 0.0)
+    beats = video._beat_times(True, wav, 0.0)
     assert len(beats) >= 3
     np.testing.assert_allclose(np.median(np.diff(beats)), 0.5, atol=0.03)    # 120 BPM
-    np.testing.assert_allclose(viz._beat_times(True, wav, 0.25), beats - 0.25)
+    np.testing.assert_allclose(video._beat_times(True, wav, 0.25), beats - 0.25)
 
 
 def test_follow_camera_renders(dance, tmp_path):
     far = viz.demo_dance(1.0, travel=6.0)
-    out = viz.animate(far, out=tmp_path / "f.gif", follow=True, size=(96, 96), fps=10, progress=False)
+    out = video.animate(far, out=tmp_path / "f.gif", follow=True, size=(96, 96), fps=10, progress=False)
     assert out.exists()
 
 
@@ -184,25 +184,25 @@ def test_mesh_with_synthetic_smpl_and_fallback(dance, tmp_path, monkeypatch):
     model = tmp_path / "model"; write_synthetic_smpl(model)
     short = {k: (v[:4] if isinstance(v, np.ndarray) else v) for k, v in dance.items()}
     d = viz.as_dance(short)
-    body = viz._body_for(model)
-    verts, faces = viz._mesh_for(d, body)
+    body = video._body_for(model)
+    verts, faces = video._mesh_for(d, body)
     assert verts.shape == (4, 6890, 3) and faces.shape == (13776, 3)
     assert np.isfinite(verts).all()
     mesh = viz._Stage([d], size=(96, 96), meshes=[(verts, faces)]).draw(2).copy()
     stick = viz._Stage([d], size=(96, 96)).draw(2).copy()
     assert np.abs(mesh.astype(int) - stick).mean() > 1
     monkeypatch.setenv("LDD_SMPL_DIR", str(model))                   # found through the environment
-    assert isinstance(viz._body_for(None), viz.SMPLBody)
+    assert isinstance(video._body_for(None), video.SMPLBody)
     monkeypatch.setenv("LDD_SMPL_DIR", str(tmp_path / "nothing"))
     with pytest.warns(UserWarning, match="stick figure"):
-        out = viz.animate(short, out=tmp_path / "m.gif", size=(64, 64), progress=False)
+        out = video.animate(short, out=tmp_path / "m.gif", size=(64, 64), progress=False)
     assert out.exists()
     monkeypatch.delenv("LDD_SMPL_DIR")
     with warnings.catch_warnings():
         warnings.simplefilter("error")                                 # no model named: stick figure, silently
-        viz.animate(short, out=tmp_path / "n.gif", size=(64, 64), progress=False)
+        video.animate(short, out=tmp_path / "n.gif", size=(64, 64), progress=False)
     with pytest.warns(UserWarning, match="needs joint rotations"):
-        viz.animate(d["joints"], out=tmp_path / "j.gif", size=(64, 64), smpl_dir=model, progress=False)
+        video.animate(d["joints"], out=tmp_path / "j.gif", size=(64, 64), smpl_dir=model, progress=False)
 
 
 # ---------------------------------------------------------------- players
@@ -238,29 +238,29 @@ def test_render_video_strip_and_bvh(dance, wav, tmp_path):
     a, b = tmp_path / "gt.npz", tmp_path / "gen.npz"
     np.savez(a, **{k: v for k, v in dance.items()}, music=np.str_(str(wav)))
     np.savez(b, **{k: v for k, v in dance.items()}, music=np.str_(""))
-    v = viz.render(a, out=tmp_path / "v.mp4", side_by_side=[b], fps=30, size=(96, 96), progress=False)
+    v = video.render(a, out=tmp_path / "v.mp4", side_by_side=[b], fps=30, size=(96, 96), progress=False)
     info = ffmpeg_info(v)
     assert "Audio: aac" in info and "192x96" in info and frame_count(v) == 30   # stored music used
-    v2 = viz.render(b, music=wav, out=tmp_path / "v2.mp4", size=(64, 64), beats=True, progress=False)
+    v2 = video.render(b, music=wav, out=tmp_path / "v2.mp4", size=(64, 64), beats=True, progress=False)
     assert "Audio: aac" in ffmpeg_info(v2)
-    v3 = viz.render(b, out=tmp_path / "v3.mp4", size=(64, 64), progress=False)
+    v3 = video.render(b, out=tmp_path / "v3.mp4", size=(64, 64), progress=False)
     assert "Audio" not in ffmpeg_info(v3)
-    png = viz.render(a, out=tmp_path / "strip.png", side_by_side=[b], n=3)
+    png = video.render(a, out=tmp_path / "strip.png", side_by_side=[b], n=3)
     assert png.read_bytes()[:4] == b"\x89PNG"
-    bvh = viz.render(a, out=tmp_path / "a.bvh")
+    bvh = video.render(a, out=tmp_path / "a.bvh")
     np.testing.assert_allclose(viz.read_bvh(bvh)["joints"], dance["joints"], atol=1e-4)
     with pytest.raises(ValueError, match="holds one dance"):
-        viz.render(a, out=tmp_path / "x.bvh", side_by_side=[b])
+        video.render(a, out=tmp_path / "x.bvh", side_by_side=[b])
 
 
 def test_render_accepts_dance_objects_and_warns_on_missing_music(dance, tmp_path):
     class Obj:
         poses, trans, joints, fps, music = dance["poses"], dance["trans"], dance["joints"], FPS, str(tmp_path / "gone.wav")
     with pytest.warns(UserWarning, match="does not exist; rendering without sound"):
-        out = viz.render(Obj(), out=tmp_path / "o.mp4", size=(64, 64), progress=False)
+        out = video.render(Obj(), out=tmp_path / "o.mp4", size=(64, 64), progress=False)
     assert frame_count(out) == 60
     with pytest.raises(FileNotFoundError, match="no such dance file"):
-        viz.render(tmp_path / "none.npz", out=tmp_path / "x.mp4")
+        video.render(tmp_path / "none.npz", out=tmp_path / "x.mp4")
 
 
 # ---------------------------------------------------------------- hostile input: dance-like inputs
@@ -329,7 +329,7 @@ def test_camera_and_plot_options_are_checked(dance):
     with pytest.raises(ValueError, match=r"^size\[0\] must be"):
         viz.player(dance, size=(10**6, 100))
     with pytest.raises(ValueError, match="^beats"):
-        viz._beat_times([0.5, np.nan], None, 0.0)
+        video._beat_times([0.5, np.nan], None, 0.0)
 
 
 def test_animate_options_checked_before_rendering(dance, tmp_path):
@@ -337,22 +337,22 @@ def test_animate_options_checked_before_rendering(dance, tmp_path):
     for kw, name in ((dict(fps=np.nan), "fps"), (dict(fps=0), "fps"), (dict(quality=np.inf), "quality"),
                      (dict(music_offset=np.nan), "music_offset"), (dict(trail=-1), "trail"), (dict(ncols=0), "ncols")):
         with pytest.raises(ValueError, match=f"^{name} must be"):
-            viz.animate(dance, out=out, progress=False, **kw)
+            video.animate(dance, out=out, progress=False, **kw)
     with pytest.raises(ValueError, match="video frames, more than the limit"):
-        viz.animate({"joints": dance["joints"], "fps": 1e-3}, out=tmp_path / "d.mp4", fps=60, progress=False)
+        video.animate({"joints": dance["joints"], "fps": 1e-3}, out=tmp_path / "d.mp4", fps=60, progress=False)
     assert list(tmp_path.iterdir()) == []
 
 
 def test_writers_overwrite_only_when_asked(dance, tmp_path):
-    gif = viz.animate(dance, out=tmp_path / "d.gif", size=(64, 64), fps=5, progress=False)
+    gif = video.animate(dance, out=tmp_path / "d.gif", size=(64, 64), fps=5, progress=False)
     before = gif.read_bytes()
     with pytest.raises(FileExistsError, match="d.gif: already exists"):
-        viz.animate(dance, out=gif, size=(64, 64), fps=5, progress=False, overwrite=False)
-    png = viz.render(dance, out=tmp_path / "d.png", n=2)
+        video.animate(dance, out=gif, size=(64, 64), fps=5, progress=False, overwrite=False)
+    png = video.render(dance, out=tmp_path / "d.png", n=2)
     with pytest.raises(FileExistsError, match="d.png: already exists"):
-        viz.render(dance, out=png, n=2, overwrite=False)
+        video.render(dance, out=png, n=2, overwrite=False)
     with pytest.raises(ValueError, match="unsupported output type '.txt'"):
-        viz.render(dance, out=tmp_path / "d.txt")
+        video.render(dance, out=tmp_path / "d.txt")
     import matplotlib.pyplot as plt
     with pytest.raises(FileExistsError):
         viz.save_figure(plt.figure(), png, overwrite=False)
