@@ -20,7 +20,7 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Polygon
 from matplotlib.colors import to_rgb, to_rgba_array
 
-from .skeleton import JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics
+from .skeleton import CONTACT_HEIGHT_TOL, JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics, joint_speeds
 from .files import MAX_FPS, atomic_path, check_number, load_array
 # BVH lives in its own module; imported here because `as_dance` reads .bvh files, and
 # re-exported so that `from longdancediff.viz import write_bvh, read_bvh` keeps working.
@@ -29,8 +29,8 @@ _all_ = ["write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "
 
 # %% auto #0
 __all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'demo_dance', 'as_dance', 'Camera', 'plot_pose',
-           'plot_strip', 'save_figure', 'Player', 'player', 'denoise_player', 'write_bvh', 'to_bvh', 'read_bvh',
-           'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
+           'motion_speed', 'plot_strip', 'save_figure', 'Player', 'player', 'denoise_player', 'ground_paths',
+           'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
 MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
@@ -377,32 +377,56 @@ def plot_pose(dance, frame: int = 0, ax=None, camera: Camera | None = None, titl
     _Panel(ax, geo, d["fps"], title=title, trail=trail).update(frame)
     return ax
 
-def plot_strip(dances, n: int = 6, frames: Sequence[int] | None = None, camera: Camera | None = None,
-               titles: Sequence[str] | None = None, panel_size=(2.0, 2.6)):
-    """A grid of poses, one row per dance and one column per frame (`n` evenly spaced, or `frames`),
-    all with the same camera and scale; returns the matplotlib figure."""
-    import matplotlib.pyplot as plt
-    ds = [as_dance(x) for x in (dances if isinstance(dances, (list, tuple)) else [dances])]
-    if not ds: raise ValueError("plot_strip needs at least one dance")
-    if len(ds) > MAX_PANELS: raise ValueError(f"{len(ds)} dances: at most {MAX_PANELS} rows fit one picture")
+def _strip_frames(ds: list, n: int, frames) -> list[int]:
+    "The frames a strip shows: `frames` checked against the shortest dance, or `n` evenly spaced."
     T = min(len(d["joints"]) for d in ds)
     n = check_number("n", n, 1, MAX_PANELS, integer=True)
-    panel_size = _inches("panel_size", panel_size)
     if frames is not None:
         frames = [check_number("frames", f, integer=True) for f in frames]
         if not 1 <= len(frames) <= MAX_PANELS: raise ValueError(f"frames: {len(frames)} given; pass 1 to {MAX_PANELS}")
     frames = list(np.linspace(0, T - 1, n).round().astype(int)) if frames is None else list(frames)
     if any(not 0 <= f < T for f in frames): raise ValueError(f"frames {frames} out of range for {T} frames")
+    return frames
+
+def motion_speed(dance) -> np.ndarray:
+    "Mean joint speed `(T,)` in m/s of a dance (anything `as_dance` takes); the first frame repeats the second's."
+    d = as_dance(dance)
+    if len(d["joints"]) < 2: raise ValueError(f"motion_speed: a dance of {len(d['joints'])} frame has no speed")
+    return joint_speeds(d["joints"], d["fps"]).mean(-1)
+
+def _speed_row(ax, d: dict, frames: list[int], marks, top: float):
+    "The speed trace of dance `d` under its strip: shown frames as dots, `marks` (seconds) as thin lines."
+    v, t = motion_speed(d), np.arange(len(d["joints"])) / d["fps"]
+    for m in marks if marks is not None else []: ax.axvline(m, color="0.8", lw=0.6, zorder=0)
+    ax.plot(t, v, color=STYLE["trail"], lw=1.0); ax.plot(t[frames], v[frames], "o", color="0.2", ms=3)
+    ax.set_xlim(0, t[-1]); ax.set_ylim(0, top); ax.set_ylabel("m/s", fontsize=8); ax.tick_params(labelsize=7)
+    for s in ("top", "right"): ax.spines[s].set_visible(False)
+
+def plot_strip(dances, n: int = 6, frames: Sequence[int] | None = None, camera: Camera | None = None,
+               titles: Sequence[str] | None = None, panel_size=(2.0, 2.6), speed: bool = False, marks=None):
+    """A grid of poses, one row per dance and one column per frame (`n` evenly spaced, or `frames`),
+    all with the same camera and scale; returns the matplotlib figure. `speed=True` puts under each row the
+    dance's mean joint speed over time (`motion_speed`, one scale for all rows), with `marks` (times in s,
+    e.g. chunk boundaries) drawn as thin lines: freezing and jumps show at a glance."""
+    import matplotlib.pyplot as plt
+    ds = [as_dance(x) for x in (dances if isinstance(dances, (list, tuple)) else [dances])]
+    if not ds: raise ValueError("plot_strip needs at least one dance")
+    if len(ds) > MAX_PANELS: raise ValueError(f"{len(ds)} dances: at most {MAX_PANELS} rows fit one picture")
+    frames, panel_size = _strip_frames(ds, n, frames), _inches("panel_size", panel_size)
     cam = camera or Camera()
     geos = [_geometry(d["joints"], d["fps"], cam, ref=d["joints"][frames]) for d in ds]
-    fig, axs = plt.subplots(len(ds), len(frames), figsize=(panel_size[0] * len(frames), panel_size[1] * len(ds)), squeeze=False)
-    bounds = _union_bounds(geos)
+    rows = [panel_size[1], 0.45 * panel_size[1]] * len(ds) if speed else [panel_size[1]] * len(ds)
+    fig = plt.figure(figsize=(panel_size[0] * len(frames), sum(rows)))
+    gs = fig.add_gridspec(len(rows), len(frames), height_ratios=rows, wspace=0.02, hspace=0.3 if speed else 0.02)
+    bounds, top = _union_bounds(geos), (1.1 * max(motion_speed(d).max() for d in ds) if speed else 0) or 1.0
     for r, (d, g) in enumerate(zip(ds, geos)):
-        for c, f in enumerate(frames):
-            _Panel(axs[r, c], g, d["fps"], title=f"{f / d['fps']:.2f} s", bounds=bounds, trail=0.0).update(f)
+        axs = [fig.add_subplot(gs[(1 + speed) * r, c]) for c in range(len(frames))]
+        for ax, f in zip(axs, frames):
+            _Panel(ax, g, d["fps"], title=f"{f / d['fps']:.2f} s", bounds=bounds, trail=0.0).update(f)
         label = titles[r] if titles is not None else d["name"] if len(ds) > 1 else None
-        if label: axs[r, 0].text(-0.02, 0.5, label, transform=axs[r, 0].transAxes, rotation=90, ha="right", va="center", fontsize=10)
-    fig.subplots_adjust(left=0.03, right=0.99, bottom=0.01, top=0.99, wspace=0.02, hspace=0.02)
+        if label: axs[0].text(-0.02, 0.5, label, transform=axs[0].transAxes, rotation=90, ha="right", va="center", fontsize=10)
+        if speed: _speed_row(fig.add_subplot(gs[2 * r + 1, :]), d, frames, marks, top)
+    fig.subplots_adjust(left=0.05 if speed else 0.03, right=0.99, bottom=0.04 if speed else 0.01, top=0.99)
     return fig
 
 # %% ../nbs/11_visualize.ipynb #a2ce0924
@@ -566,6 +590,26 @@ def denoise_player(frames: Sequence, steps: Sequence[int] | None = None, n_poses
     stage = _Stage(dances, fps_out=1.0, size=size, camera=camera, titles=titles, trail=0.0, index=index, refs=refs, labels=labels)
     pl = Player(stage, description="step", labels=labels)
     return pl.show(len(chunks) - 1)
+
+# %% ../nbs/11_visualize.ipynb #d2ae0ad0
+def ground_paths(dances, joint: str = "right_foot", labels: Sequence[str] | None = None, ax=None, figsize=(4.5, 4.5),
+                 near: float = CONTACT_HEIGHT_TOL):
+    """The path of `joint` over the floor seen from above (x across, z up the page), one line per dance, with dots
+    where the joint is within `near` m of its lowest height in that dance (a foot on the ground). Returns the axes."""
+    import matplotlib.pyplot as plt
+    if joint not in JOINT_NAMES: raise ValueError(f"joint: expected one of the 24 joint names such as 'right_foot', got {joint!r}")
+    near = check_number("near", near, 0, 10)
+    ds = [as_dance(x) for x in (dances if isinstance(dances, (list, tuple)) else [dances])]
+    if labels is not None and len(labels) != len(ds): raise ValueError(f"labels: {len(labels)} for {len(ds)} dances")
+    if ax is None: _, ax = plt.subplots(figsize=_inches("figsize", figsize))
+    j = JOINT_NAMES.index(joint)
+    for k, d in enumerate(ds):
+        p = d["joints"][:, j]; down = p[:, 1] - p[:, 1].min() < near
+        line, = ax.plot(p[:, 0], p[:, 2], lw=1, label=labels[k] if labels is not None else d["name"])
+        ax.plot(p[down, 0], p[down, 2], ".", ms=3, color=line.get_color())
+    ax.set_aspect("equal", adjustable="datalim"); ax.set_xlabel("x (m)"); ax.set_ylabel("z (m)"); ax.set_title(joint, fontsize=10)
+    if labels is not None or any(d["name"] for d in ds): ax.legend(fontsize=8)
+    return ax
 
 # %% ../nbs/11_visualize.ipynb #8d22d333
 _MOVED = {name: "video" for name in ("animate", "side_by_side", "render", "MAX_VIDEO_SECONDS", "MAX_VIDEO_FRAMES")}
