@@ -372,3 +372,55 @@ def test_toy_dance_and_player_options_are_checked(dance):
         viz.plot_strip(dance, panel_size=(1e6, 2))
     with pytest.raises(ValueError, match=r"^figsize\[1\] must be"):
         viz.plot_pose(dance, figsize=(4, np.inf))
+
+
+def test_motion_speed_is_the_mean_joint_speed(dance):
+    J = np.zeros((5, 24, 3), np.float32); J[:, :, 0] = np.arange(5)[:, None] * 0.01       # every joint 1 cm a frame along x
+    np.testing.assert_allclose(viz.motion_speed({"joints": J, "fps": 50}), 0.5, rtol=1e-6)   # 1 cm x 50 fps
+    still = np.repeat(dance["joints"][:1], 10, 0)
+    assert np.all(viz.motion_speed(still) == 0)
+    v = viz.motion_speed(dance)
+    assert v.shape == (len(dance["joints"]),) and v[0] == v[1] and v.min() >= 0
+    with pytest.raises(ValueError, match="has no speed"):
+        viz.motion_speed(dance["joints"][:1])
+
+
+def test_strip_with_speed_traces_and_marks(dance):
+    import matplotlib.pyplot as plt
+    still = dict(joints=np.repeat(dance["joints"][:1], len(dance["joints"]), 0), fps=FPS)
+    fig = viz.plot_strip([dance, still], n=4, speed=True, marks=[0.25, 0.5], titles=["moving", "still"])
+    assert len(fig.axes) == 2 * 4 + 2                       # 4 poses per row, one trace under each row
+    moving, frozen = fig.axes[4], fig.axes[9]               # the traces, after each row's poses
+    trace = moving.lines[2].get_ydata()                     # two mark lines, then the speed, then the dots
+    np.testing.assert_allclose(trace, viz.motion_speed(dance), rtol=1e-6)
+    assert np.all(frozen.lines[2].get_ydata() == 0)
+    assert moving.get_ylim() == frozen.get_ylim()           # one scale for all rows
+    assert [l.get_xdata()[0] for l in moving.lines[:2]] == [0.25, 0.5]
+    assert len(viz.plot_strip(dance, n=4).axes) == 4         # no traces unless asked
+    plt.close("all")
+
+
+def test_ground_paths_draw_each_joint_path_and_refuse_bad_names(dance):
+    import matplotlib.pyplot as plt
+    ax = viz.ground_paths([dance, dance["joints"] + [1, 0, 0]], labels=["a", "b"])
+    j = JOINT_NAMES.index("right_foot")
+    path, shifted = ax.lines[0], ax.lines[2]                 # line, dots, line, dots
+    np.testing.assert_allclose(path.get_xdata(), dance["joints"][:, j, 0], rtol=1e-6)
+    np.testing.assert_allclose(path.get_ydata(), dance["joints"][:, j, 2], rtol=1e-6)
+    np.testing.assert_allclose(shifted.get_xdata(), dance["joints"][:, j, 0] + 1, rtol=1e-6)
+    y = dance["joints"][:, j, 1]
+    assert len(ax.lines[1].get_xdata()) == int((y - y.min() < 0.05).sum())    # dots where the foot is down
+    with pytest.raises(ValueError, match="joint: expected one of the 24 joint names"):
+        viz.ground_paths(dance, joint="right_paw")
+    with pytest.raises(ValueError, match="labels: 1 for 2 dances"):
+        viz.ground_paths([dance, dance], labels=["a"])
+    with pytest.raises(ValueError, match="^near must be"):
+        viz.ground_paths(dance, near=-1)
+    plt.close("all")
+
+
+def test_moved_video_names_still_resolve_from_viz():
+    from longdancediff.viz import animate, render, side_by_side
+    assert (animate, render, side_by_side) == (video.animate, video.render, video.side_by_side)
+    with pytest.raises(AttributeError, match="no attribute 'nothing_here'"):
+        viz.nothing_here
