@@ -11,11 +11,12 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+import torch
 
 from .skeleton import SMPLBody
-from .files import MAX_FPS, TMP_PREFIX, atomic_path, check_number, refuse_existing, temp_path
+from .files import MAX_FPS, TMP_PREFIX, as_float_tensor, atomic_path, check_number, refuse_existing, temp_path
 from .bvh import write_bvh
-from .viz import MAX_PANELS, Camera, _FIGURES, _Stage, _array, _png_bytes, as_dance, plot_strip, save_figure
+from .viz import MAX_PANELS, Camera, _FIGURES, _Stage, as_dance, plot_strip, save_figure
 
 # %% auto #0
 __all__ = ['MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES', 'animate', 'side_by_side', 'render']
@@ -35,7 +36,7 @@ def _music_file(music, tmpdir: str) -> Path | None:
     if music is None: return None
     if isinstance(music, (tuple, list)) and len(music) == 2 and not isinstance(music[0], (str, os.PathLike)):
         import soundfile as sf
-        audio = _array(music[0], "audio", "music")
+        audio = as_float_tensor(music[0], "music audio")[0].numpy()
         sr = check_number("music sample rate", music[1], 1, 768000, integer=True)
         if audio.ndim not in (1, 2) or audio.size == 0: raise ValueError(f"music: audio of shape {audio.shape}; expected (n,) or (channels, n) samples")
         p = Path(tmpdir) / "music.wav"; sf.write(p, audio.T if audio.ndim == 2 and audio.shape[0] <= 2 else audio, sr); return p
@@ -55,7 +56,7 @@ def _beat_times(beats, music, music_offset: float) -> np.ndarray | None:
         else: y, sr = librosa.load(str(music), sr=None, mono=True)
         _, frames = librosa.beat.beat_track(y=y, sr=sr, units="time")
         return np.asarray(frames, dtype=np.float64) - music_offset
-    b = _array(beats, "beats", "beats").astype(np.float64).reshape(-1)
+    b = as_float_tensor(beats, "beats", dtype=torch.float64)[0].numpy().reshape(-1)
     return b
 
 def _mux(video: Path, audio: Path, out: Path, offset: float):
