@@ -42,7 +42,7 @@ def untrained(preset: str, **kw) -> DanceModel:
 
 
 def save_untrained(path: Path, preset: str) -> Path:
-    from longdancediff.train import save_checkpoint, RunNormalizer
+    from longdancediff.checkpoints import save_checkpoint, RunNormalizer
     dm = untrained(preset)
     c = dm.config
     return save_checkpoint(path, {"config": c.to_dict(), "step": 0, "model": dm.model.state_dict(), "ema": None, "mi": None,

@@ -25,7 +25,7 @@ def synthetic_data(config, n: int):
     "Deterministic random windows `(music, past, future)` of the config's shapes and an identity normalizer."
     import numpy as np, torch
     from longdancediff.data import Normalizer
-    from longdancediff.train import RunNormalizer
+    from longdancediff.checkpoints import RunNormalizer
 
     class Windows(torch.utils.data.Dataset):
         def __len__(self): return n
@@ -44,7 +44,8 @@ def child(args) -> dict:
     import torch
     if args.threads: torch.set_num_threads(args.threads)
     from longdancediff.model import Config
-    from longdancediff.train import train, read_log, dist_info
+    from longdancediff.train import train, dist_info
+    from longdancediff.checkpoints import read_log
     config = Config.preset(args.preset, steps=args.steps, log_every=1, ckpt_every=10 ** 9, val_every=10 ** 9)
     data = synthetic_data(config, n=config.batch_size * (args.steps + 1))
     res = train(config, None, args.out, progress=False, device=args.device, datasets=data, precision=args.precision)

@@ -45,7 +45,8 @@ def summarise(past: torch.Tensor, future: torch.Tensor, fps: float) -> dict:
 
 def run(padding: str, seed: int, steps: int, data, windows, out_dir: Path, overrides: dict | None = None) -> dict:
     from longdancediff.model import Config, sample_future
-    from longdancediff.train import train, load_model
+    from longdancediff.train import train
+    from longdancediff.checkpoints import load_model
     c = Config.preset("toy", embed_padding=padding, seed=seed, steps=steps, log_every=steps, val_every=10 ** 9,
                       ckpt_every=10 ** 9, **(overrides or {}))
     t0 = time.time()

@@ -29,7 +29,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if not args.data and not args.toy: ap.error("give --data DIR or --toy")
     from longdancediff.cli import _asset, DEMO_CHECKPOINT
-    from longdancediff.train import load_model, build_datasets
+    from longdancediff.train import build_datasets
+    from longdancediff.checkpoints import load_model
     from longdancediff.data import toy_data_dir
     from longdancediff.diffusion import NoiseSchedule, q_sample
     ckpt = args.checkpoint or _asset(DEMO_CHECKPOINT)

@@ -510,6 +510,6 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
 # %% ../nbs/09_sampling.ipynb #399115ef
 def load_dance_model(path, device: str = "cpu", ema: bool = True) -> DanceModel:
     "The `DanceModel` of a training checkpoint (a `.pt` file or a run directory); EMA weights if present and `ema`."
-    from longdancediff.train import load_model      # only reading checkpoints needs the training module
+    from longdancediff.checkpoints import load_model      # here: only a model read from a file needs it
     model, config, norm = load_model(path, ema=ema, device=device)
     return DanceModel(model.eval(), norm.motion, norm.music)

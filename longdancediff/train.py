@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/train.html.md"""
 
 # %% ../nbs/08_train.ipynb #60ed58e1
 from __future__ import annotations
-import hashlib, json, math, os, pickle, re, time, warnings, zipfile
+import contextlib, hashlib, json, os, time, warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,30 +21,17 @@ from .diffusion import NoiseSchedule, q_sample
 from .data import DanceWindows, Normalizer
 from .losses import motion_losses
 from .mi import mi_term
-from .files import atomic_path, remove_stale_temps, check_number, read_text
+from .files import atomic_path, check_number
+from .checkpoints import (RunNormalizer, CHECKPOINT_NAME, CHECKPOINT_FORMAT, LOG_NAME, save_checkpoint, load_checkpoint,
+    load_model, expected_shapes, check_fit, read_log, plot_losses, _first_nonfinite, _short, _truncate_log, _clean_temps)
 
 # %% auto #0
-__all__ = ['CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'MAX_CHECKPOINT_BYTES', 'MAX_CHECKPOINT_MEMBERS',
-           'MAX_PICKLE_BYTES', 'LOG_NAME', 'MAX_LOG_BYTES', 'RESUME_MAY_CHANGE', 'RunNormalizer', 'default_cache_dir',
-           'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed', 'step_draws', 'epoch_batches',
-           'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'save_checkpoint', 'expected_shapes', 'check_fit',
-           'load_checkpoint', 'load_model', 'read_log', 'plot_losses', 'DistInfo', 'dist_info', 'pick_device',
-           'NonFiniteLossError', 'TrainResult', 'validation_loss', 'train']
+__all__ = ['RESUME_MAY_CHANGE', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
+           'step_draws', 'epoch_batches', 'backend_policy', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo',
+           'dist_info', 'pick_device', 'NonFiniteLossError', 'TrainResult', 'validation_loss', 'TrainRun', 'start_run',
+           'run_batches', 'train_step', 'RunLog', 'checkpoint_step', 'end_run', 'train']
 
 # %% ../nbs/08_train.ipynb #7461be1b
-class RunNormalizer:
-    "The motion and music `Normalizer`s of a run; `normalize`/`denormalize` act on motion `(..., 295)`."
-    def __init__(self, motion: Normalizer, music: Normalizer):
-        self.motion, self.music = motion, music
-    def normalize(self, x): return self.motion.normalize(x)
-    def denormalize(self, x): return self.motion.denormalize(x)
-    def normalize_music(self, m): return self.music.normalize(m)
-    def state_dict(self) -> dict: return {"motion": self.motion.state_dict(), "music": self.music.state_dict()}
-    @classmethod
-    def from_state_dict(cls, sd: dict) -> "RunNormalizer":
-        return cls(Normalizer.from_state_dict(sd["motion"]), Normalizer.from_state_dict(sd["music"]))
-    def __repr__(self): return f"RunNormalizer(motion={self.motion}, music={self.music})"
-
 def default_cache_dir() -> Path:
     "Where music features are cached: `$LDD_CACHE/features`, else `~/.cache/longdancediff/features`."
     return Path(os.environ.get("LDD_CACHE", Path.home() / ".cache" / "longdancediff")) / "features"
@@ -86,15 +73,6 @@ def data_fingerprint(train_ds, val_ds=None) -> dict | None:
         if seqs is None or not all(hasattr(s, "motion_path") and hasattr(s, "music_path") for s in seqs): return None
         splits[split] = sorted([str(s.name), _size(s.motion_path), _size(s.music_path)] for s in seqs)
     return {"sha256": hashlib.sha256(json.dumps(splits).encode()).hexdigest(), **splits}
-
-def _check_fingerprint(fp, path) -> dict | None:
-    "A checkpoint's stored fingerprint, checked for shape (it is read from a file); None stays None."
-    if fp is None: return None
-    ok = isinstance(fp, dict) and isinstance(fp.get("sha256"), str) and all(
-        isinstance(fp.get(s), list) and all(isinstance(r, (list, tuple)) and len(r) == 3 and isinstance(r[0], str)
-                                            and all(isinstance(n, int) for n in r[1:]) for r in fp[s]) for s in ("train", "val"))
-    if not ok: raise ValueError(f"{path}: its data fingerprint is malformed (expected sha256, train, val lists of [name, bytes, bytes])")
-    return fp
 
 def data_changes(old: dict, new: dict) -> list[str]:
     "What differs between two fingerprints, in words: sequences new, missing or changed in size, per split."
@@ -138,6 +116,18 @@ def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank:
     sampler = DistributedSampler(range(n), num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed, drop_last=True)
     sampler.set_epoch(epoch)
     return list(BatchSampler(sampler, config.batch_size // world_size, drop_last=True))
+
+# %% ../nbs/08_train.ipynb #154a8737
+@contextlib.contextmanager
+def backend_policy():
+    """The `torch.backends` settings a run trains under, restored afterwards: float32 matrix products at "highest"
+    precision and cuDNN convolutions without TF32 (so "fp32" is float32 on every GPU), and no cuDNN autotuning."""
+    b = torch.backends.cudnn
+    old = torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark
+    torch.set_float32_matmul_precision("highest"); b.allow_tf32, b.benchmark = False, False
+    try: yield
+    finally: torch.set_float32_matmul_precision(old[0]); b.allow_tf32, b.benchmark = old[1], old[2]
+
 
 # %% ../nbs/08_train.ipynb #4765916e
 class TrainObjective(nn.Module):
@@ -190,212 +180,6 @@ class EMA:
     def state_dict(self) -> dict: return self.shadow
     def load_state_dict(self, sd: dict): self.shadow = {k: v.clone() for k, v in sd.items()}
 
-# %% ../nbs/08_train.ipynb #a625a956
-CHECKPOINT_NAME = "checkpoint.pt"
-CHECKPOINT_FORMAT = "longdancediff-checkpoint"
-CHECKPOINT_VERSION = 1
-MAX_CHECKPOINT_BYTES = 16 << 30    # the paper model's checkpoint (19M weights, EMA, two Adam moments) is about 0.3 GB
-MAX_CHECKPOINT_MEMBERS = 100_000   # torch.save writes one zip member per tensor storage: about 1000 for the paper model
-MAX_PICKLE_BYTES = 4 << 20         # the structure part (data.pkl): about 100 KB with AIST++'s sequence list; its
-                                   # objects take ~10x the bytes in memory, so 4 MB bounds them to a few tens of MB
-
-def _first_nonfinite(obj, name: str = "") -> str | None:
-    "The dotted name of the first non-finite float (tensor or number) inside nested dicts/lists/tuples, else None."
-    todo = [(name, obj)]
-    while todo:
-        n, o = todo.pop()
-        if isinstance(o, torch.Tensor):
-            if o.is_floating_point() and o.numel() and not bool(torch.isfinite(o).all()): return n
-        elif isinstance(o, float):
-            if not math.isfinite(o): return n
-        elif isinstance(o, dict): todo.extend(reversed([(f"{n}.{k}" if n else str(k), v) for k, v in o.items()]))
-        elif isinstance(o, (list, tuple)): todo.extend(reversed([(f"{n}[{i}]", v) for i, v in enumerate(o)]))
-    return None
-
-def save_checkpoint(path, state: dict, overwrite: bool = True) -> Path:
-    "Write `state` (tensors and plain containers) to `path` atomically, refusing non-finite values; returns the path."
-    path = Path(path)
-    bad = _first_nonfinite(state)
-    if bad is not None: raise ValueError(f"{path}: refusing to write a checkpoint with non-finite values in {bad}")
-    with atomic_path(path, overwrite=overwrite) as tmp:
-        with open(tmp, "wb") as fh:
-            torch.save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **state}, fh)
-            fh.flush(); os.fsync(fh.fileno())
-    return path
-
-# %% ../nbs/08_train.ipynb #88013474
-def _short(e: BaseException, n: int = 200) -> str:
-    "An exception's message on one line, at most `n` characters."
-    s = " ".join(str(e).split())
-    return s if len(s) <= n else s[:n - 3] + "..."
-
-def _refusal(e: BaseException) -> str:
-    "The line of a `weights_only` refusal that says what was refused."
-    lines = [l.strip() for l in str(e).splitlines() if l.strip()]
-    hit = [l for l in lines if "GLOBAL" in l or "Unsupported" in l or "WeightsUnpickler" in l]
-    return _short(hit[0] if hit else (lines[-1] if lines else type(e).__name__))
-
-def _read_checkpoint_file(path: Path, map_location) -> object:
-    "`torch.load` (weights only, memory-mapped) after checking that `path` is a plain torch.save zip of bounded size."
-    size = path.stat().st_size
-    if size == 0: raise ValueError(f"{path}: empty file, not a checkpoint")
-    if size > MAX_CHECKPOINT_BYTES:
-        raise ValueError(f"{path}: {size / 2**30:.3g} GiB, over the {MAX_CHECKPOINT_BYTES / 2**30:.3g} GiB limit for a checkpoint")
-    if not zipfile.is_zipfile(path): raise ValueError(f"{path}: not a checkpoint: not a zip archive written by torch.save")
-    try:
-        with zipfile.ZipFile(path) as zf: infos = zf.infolist()
-    except Exception as e: raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {_short(e)})") from None
-    if len(infos) > MAX_CHECKPOINT_MEMBERS:
-        raise ValueError(f"{path}: {len(infos)} archive members, over the limit of {MAX_CHECKPOINT_MEMBERS} for a checkpoint")
-    pkl = [i for i in infos if i.filename.endswith("/data.pkl")]
-    if not pkl: raise ValueError(f"{path}: not a checkpoint: a zip archive without the data.pkl member torch.save writes")
-    if any(i.compress_type != zipfile.ZIP_STORED for i in infos):
-        raise ValueError(f"{path}: not a checkpoint: it has compressed members, torch.save stores them uncompressed")
-    if pkl[0].file_size > MAX_PICKLE_BYTES:
-        raise ValueError(f"{path}: its data.pkl is {pkl[0].file_size} bytes, over the limit of {MAX_PICKLE_BYTES}")
-    try: return torch.load(path, map_location=map_location, weights_only=True, mmap=True)
-    except pickle.UnpicklingError as e: raise ValueError(f"{path}: refused: {_refusal(e)}") from None
-    except Exception as e: raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {_short(e)})") from None
-
-# %% ../nbs/08_train.ipynb #1d017e04
-def _is_state(sd) -> bool:
-    "A state dict: `{str: tensor}`."
-    return isinstance(sd, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items())
-
-def expected_shapes(config: Config) -> tuple[dict, dict | None]:
-    "Shapes of the denoiser's and the MI heads' (None when I is off) state dicts for `config`, built on the meta device (no memory)."
-    with torch.device("meta"):
-        model = Denoiser(config)
-        mi = mi_term(config) if config.I else None
-    shapes = lambda m: {k: tuple(v.shape) for k, v in m.state_dict().items()}
-    return shapes(model), (shapes(mi) if mi is not None else None)
-
-def check_fit(path, sd: dict, shapes: dict, what: str = "weights"):
-    "Raise a one-line `ValueError` naming `path` and the first missing, unexpected or misshapen entry of `sd`."
-    more = lambda l: f" (and {len(l) - 1} more)" if len(l) > 1 else ""
-    missing = [k for k in shapes if k not in sd]
-    if missing: raise ValueError(f"{path}: {what} do not fit the config: missing {missing[0]}{more(missing)}")
-    extra = [k for k in sd if k not in shapes]
-    if extra: raise ValueError(f"{path}: {what} do not fit the config: unexpected {extra[0]}{more(extra)}")
-    for k, s in shapes.items():
-        if tuple(sd[k].shape) != s:
-            raise ValueError(f"{path}: {what} do not fit the config: first mismatch {k}: checkpoint {tuple(sd[k].shape)} vs model {s}")
-
-# %% ../nbs/08_train.ipynb #f2656343
-def _checkpoint_path(path) -> Path:
-    "The checkpoint file meant by `path`: the file itself, or a run directory's `checkpoint.pt`."
-    path = Path(path)
-    if path.is_dir():
-        if not (path / CHECKPOINT_NAME).exists():
-            raise IsADirectoryError(f"{path}: is a directory without a {CHECKPOINT_NAME}; give a checkpoint file or a run directory")
-        path = path / CHECKPOINT_NAME
-        if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a checkpoint file")
-    if not path.exists(): raise FileNotFoundError(f"{path}: no such checkpoint")
-    return path
-
-def load_checkpoint(path, map_location="cpu") -> dict:
-    """A checkpoint as a dict, loaded with `weights_only=True` and memory-mapped: `config` (a `Config`), `step`, `model`,
-    `ema`, `mi`, `optimizer` (state dicts or None), `normalizer` (a `RunNormalizer`), `data` (fingerprint or None).
-    A directory means its `checkpoint.pt`. Everything is checked: the config, the weights' shapes against it, finiteness."""
-    path = _checkpoint_path(path)
-    ck = _read_checkpoint_file(path, map_location)
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: not a longdancediff checkpoint")
-    if ck.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {ck.get('version')!r}, this code reads version {CHECKPOINT_VERSION}")
-    missing = [k for k in ("config", "step", "model", "normalizer") if k not in ck]
-    if missing: raise ValueError(f"{path}: checkpoint lacks {missing}")
-    step = ck["step"]
-    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
-        raise ValueError(f"{path}: step must be an integer >= 0, got {step!r}")
-    if not isinstance(ck["config"], dict): raise ValueError(f"{path}: config must be a dict of settings, got {type(ck['config']).__name__}")
-    try: ck["config"] = Config.from_stored(ck["config"])
-    except Exception as e: raise ValueError(f"{path}: its config is not valid: {_short(e, 300)}") from None
-    try: ck["normalizer"] = RunNormalizer.from_state_dict(ck["normalizer"])
-    except Exception as e: raise ValueError(f"{path}: its normalizer is not valid ({type(e).__name__}: {_short(e)})") from None
-    c, nz = ck["config"], ck["normalizer"]
-    if (nz.motion.dim, nz.music.dim) != (c.motion_dim, c.music_dim):
-        raise ValueError(f"{path}: its normalizer has {nz.motion.dim} / {nz.music.dim} numbers (motion / music), "
-                         f"the config {c.motion_dim} / {c.music_dim}")
-    for k in ("model", "ema", "mi"):
-        if (k == "model" or ck.get(k) is not None) and not _is_state(ck[k]):
-            raise ValueError(f"{path}: {k} must be a dict of named tensors")
-    if ck.get("optimizer") is not None and not (isinstance(ck["optimizer"], dict) and {"state", "param_groups"} <= set(ck["optimizer"])):
-        raise ValueError(f"{path}: optimizer must be an optimizer state dict (state, param_groups)")
-    shapes, mi_shapes = expected_shapes(c)
-    check_fit(path, ck["model"], shapes)
-    if ck.get("ema") is not None: check_fit(path, ck["ema"], shapes, "EMA weights")
-    if ck.get("mi") is not None:          # optional: sampling does not need the MI heads (the bundled model has none)
-        if mi_shapes is None: raise ValueError(f"{path}: holds MI-head weights but the config has I=False")
-        check_fit(path, ck["mi"], mi_shapes, "MI-head weights")
-    bad = _first_nonfinite({k: ck.get(k) for k in ("model", "ema", "mi", "optimizer")})
-    if bad is not None: raise ValueError(f"{path}: refused: non-finite values in {bad}")
-    ck["data"] = _check_fingerprint(ck.get("data"), path)
-    return ck
-
-def load_model(path, ema: bool = True, device="cpu") -> tuple[Denoiser, Config, RunNormalizer]:
-    "The trained denoiser (EMA weights if present and `ema`), in eval mode on `device`, its `Config` and normalizer."
-    ck = load_checkpoint(path)
-    model = Denoiser(ck["config"])
-    model.load_state_dict(ck["ema"] if ema and ck.get("ema") is not None else ck["model"])
-    return model.to(device).eval(), ck["config"], ck["normalizer"]
-
-# %% ../nbs/08_train.ipynb #13d30b4e
-LOG_NAME = "log.jsonl"
-MAX_LOG_BYTES = 256 << 20     # 200k steps logged at every step, ~500 bytes a line, is 100 MB
-
-def _log_lines(p: Path) -> list[tuple[int, str, dict]]:
-    "`(line number, text, row)` of every line of the log `p`, checked; a torn last line is dropped with a warning."
-    text = read_text(p, "a training log", MAX_LOG_BYTES)
-    lines = text.split("\n")
-    out, last = [], 0
-    for i, line in enumerate(lines, 1):
-        if not line.strip(): continue
-        try: row = json.loads(line)
-        except (json.JSONDecodeError, RecursionError) as e:
-            if i == len(lines):          # no newline after it: the write of this line was cut short
-                warnings.warn(f"{p}: line {i}: dropped an incomplete last line (the run stopped while writing it)")
-                break
-            raise ValueError(f"{p}: line {i}: not a JSON log line ({_short(e, 80)})") from None
-        if not isinstance(row, dict): raise ValueError(f"{p}: line {i}: expected a JSON object, got {type(row).__name__}")
-        s = row.get("step")
-        if isinstance(s, bool) or not isinstance(s, int) or s < 1: raise ValueError(f"{p}: line {i}: step must be an integer >= 1, got {s!r}")
-        if s <= last: raise ValueError(f"{p}: line {i}: step {s} after step {last}; a log's steps increase")
-        for k, v in row.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{p}: line {i}: {k} must be a finite number, got {v!r}")
-        out.append((i, line, row)); last = s
-    return out
-
-def read_log(run_dir) -> list[dict]:
-    "The log lines of a run directory (or a `log.jsonl` path) as dicts; a malformed line is an error naming it."
-    p = Path(run_dir); p = p / LOG_NAME if p.is_dir() else p
-    return [row for _, _, row in _log_lines(p)]
-
-def _truncate_log(path: Path, step: int):
-    "Keep only the log lines up to `step` (atomically); `step` 0 empties it without reading it."
-    if not path.exists(): return
-    keep = [] if step == 0 else [line for _, line, row in _log_lines(path) if row["step"] <= step]
-    with atomic_path(path) as tmp: tmp.write_text("".join(l + "\n" for l in keep))
-
-# %% ../nbs/08_train.ipynb #296135ee
-def plot_losses(log: list[dict], terms=("loss", "recon", "mp"), ax=None, title: str | None = None, val: bool = True):
-    """Training curves of `terms` from a run's log on a log-scale y axis, with `val_loss` points if `val`.
-    The MI term (which can be negative) is drawn on a linear axis by `terms=("mi",)`."""
-    import matplotlib.pyplot as plt             # here, not at import: loading a model for sampling needs no plotting
-    if ax is None: _, ax = plt.subplots(figsize=(6, 3.5))
-    train = [r for r in log if "loss" in r]
-    linear = any(k == "mi" for k in terms)
-    for k in terms:
-        pts = [(r["step"], r[k]) for r in train if k in r and (linear or r[k] > 0)]
-        if pts: ax.plot(*zip(*pts), label=k, lw=1)
-    pts = [(r["step"], r["val_loss"]) for r in log if "val_loss" in r]
-    if val and pts: ax.plot(*zip(*pts), "ko", ms=4, label="val loss")
-    if not linear: ax.set_yscale("log")
-    ax.set_xlabel("step"); ax.legend(fontsize=7)
-    if title: ax.set_title(title)
-    return ax
-
 # %% ../nbs/08_train.ipynb #e979008c
 @dataclass(frozen=True)
 class DistInfo:
@@ -438,8 +222,7 @@ def _setup(info: DistInfo, device) -> torch.device:
     "Pick the device and join the process group if distributed."
     device = pick_device(device, info)
     if device.type == "cuda": torch.cuda.set_device(device)
-    if info.enabled and not dist.is_initialized():
-        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if info.enabled and not dist.is_initialized(): dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     return device
 
 def _on_backend(x: torch.Tensor) -> torch.Tensor:
@@ -448,14 +231,12 @@ def _on_backend(x: torch.Tensor) -> torch.Tensor:
 
 def _all_max(x: torch.Tensor, info: DistInfo) -> torch.Tensor:
     "Element-wise maximum over processes (identity when not distributed); returned on `x`'s device."
-    if info.enabled:
-        y = _on_backend(x); dist.all_reduce(y, op=dist.ReduceOp.MAX); x = y.to(x.device)
+    if info.enabled: y = _on_backend(x); dist.all_reduce(y, op=dist.ReduceOp.MAX); x = y.to(x.device)
     return x
 
 def _all_mean(x: torch.Tensor, info: DistInfo) -> torch.Tensor:
     "Element-wise mean over processes (identity when not distributed); returned on `x`'s device."
-    if info.enabled:
-        y = _on_backend(x); dist.all_reduce(y); x = (y / info.world_size).to(x.device)
+    if info.enabled: y = _on_backend(x); dist.all_reduce(y); x = (y / info.world_size).to(x.device)
     return x
 
 # %% ../nbs/08_train.ipynb #aede45db
@@ -552,19 +333,8 @@ def _load_optimizer(opt: torch.optim.Optimizer, sd: dict, path: Path):
                 if isinstance(v, torch.Tensor) and v.ndim and tuple(v.shape) != tuple(p.shape):
                     raise ValueError(f"{path}: the optimizer state does not fit the model: {k} {tuple(v.shape)} vs parameter {tuple(p.shape)}")
 
-_LEGACY_TEMP = re.compile(r"^\.(checkpoint\.pt|log\.jsonl)\.tmp-(\d+)$")   # names older versions used
 
-def _clean_temps(out: Path) -> list[Path]:
-    "Remove temporary files of dead writers in `out` (this version's and older versions')."
-    removed = remove_stale_temps(out)
-    for p in (out.iterdir() if out.is_dir() else []):
-        m = _LEGACY_TEMP.match(p.name)
-        if m and p.is_file() and int(m.group(2)) != os.getpid():
-            try: os.kill(int(m.group(2)), 0)
-            except ProcessLookupError: p.unlink(missing_ok=True); removed.append(p)
-            except OSError: pass
-    return removed
-
+# %% ../nbs/08_train.ipynb #dcc40e67
 @torch.no_grad()
 def validation_loss(objective: TrainObjective, val_ds, config: Config, device, info: DistInfo = DistInfo(),
                     max_batches: int = 4) -> dict[str, float]:
@@ -587,6 +357,232 @@ def validation_loss(objective: TrainObjective, val_ds, config: Config, device, i
     vals = _all_mean(torch.stack([tot[k] for k in names]).cpu() / n, info)
     return {f"val_{k}": v for k, v in zip(names, vals.tolist())}
 
+# %% ../nbs/08_train.ipynb #9b3cdc72
+@dataclass
+class TrainRun:
+    "What one call of `train` works with: where it writes, what it trains on, what it trains, and its first and last step."
+    config: Config
+    info: DistInfo
+    device: torch.device
+    out: Path
+    train_ds: object
+    val_ds: object
+    normalizer: RunNormalizer
+    fingerprint: dict | None
+    objective: TrainObjective
+    net: nn.Module               # the objective, wrapped in DDP when distributed
+    opt: torch.optim.Optimizer
+    ema: EMA | None
+    start: int                   # steps already done (the checkpoint's step when resuming)
+    end: int                     # the step this call stops after
+    n_per_epoch: int
+
+    @property
+    def checkpoint_path(self) -> Path: return self.out / CHECKPOINT_NAME
+    @property
+    def params(self) -> list: return [p for g in self.opt.param_groups for p in g["params"]]
+
+    def state(self, step: int) -> dict:
+        "What a checkpoint after `step` completed steps holds."
+        o = self.objective
+        return {"step": step, "config": self.config.to_dict(), "model": o.model.state_dict(),
+                "mi": o.mi.state_dict() if o.mi is not None else None,
+                "ema": self.ema.state_dict() if self.ema is not None else None, "optimizer": self.opt.state_dict(),
+                "normalizer": self.normalizer.state_dict(), "data": self.fingerprint, "world_size": self.info.world_size,
+                "torch_version": str(torch.__version__)}
+
+
+# %% ../nbs/08_train.ipynb #07586220
+def _check_train_args(config, precision, resume, allow_new_data, progress, stop_after, threads, datasets):
+    "Every argument of `train` checked before any work; returns `stop_after` and `threads` as integers (or None)."
+    _check_training_numbers(config)
+    check_precision(precision)
+    for k, v in dict(resume=resume, allow_new_data=allow_new_data, progress=progress).items():
+        if not isinstance(v, bool): raise TypeError(f"{k} must be True or False, got {v!r}")
+    if stop_after is not None: stop_after = check_number("stop_after", stop_after, 1, None, integer=True)
+    if threads is not None: threads = check_number("threads", threads, 1, 4096, integer=True)
+    if datasets is not None and not (isinstance(datasets, (tuple, list)) and len(datasets) == 3):
+        raise TypeError("datasets must be a (train_ds, val_ds, normalizer) tuple")
+    return stop_after, threads
+
+def _resume_point(config: Config, out: Path, resume: bool, info: DistInfo) -> dict | None:
+    "The checkpoint in `out` to continue from (checked against `config`), or None for a fresh run."
+    ckpt_path = out / CHECKPOINT_NAME
+    if info.is_main: _clean_temps(out)          # what a run killed while writing left behind
+    if ckpt_path.is_dir(): raise IsADirectoryError(f"{ckpt_path}: is a directory, not a checkpoint file")
+    if ckpt_path.exists() or ckpt_path.is_symlink():
+        if not resume: raise FileExistsError(f"{out}: already holds a checkpoint; pass resume=True (--resume) to continue it or choose another directory")
+        ck = load_checkpoint(ckpt_path, map_location="cpu")
+        _check_resume(ck["config"], config, ckpt_path, ck["step"])
+        return ck
+    if resume and info.is_main: print(f"{ckpt_path}: no checkpoint yet, starting from step 0")
+    return None
+
+def _run_data(config, data_dir, ck, path, datasets, cache_dir, info, progress, allow_new_data):
+    """`(train_ds, val_ds, normalizer, fingerprint, batches per epoch)`: read from `data_dir` (rank 0 first: it fills
+    the feature cache) or given as `datasets`; on resume checked to be the data of the checkpoint `ck` at `path`."""
+    if datasets is None:
+        if info.enabled and not info.is_main: dist.barrier()
+        train_ds, val_ds, normalizer = build_datasets(config, data_dir, ck["normalizer"] if ck else None, cache_dir,
+                                                      progress=progress and info.is_main)
+        if info.enabled and info.is_main: dist.barrier()
+    else: train_ds, val_ds, normalizer = datasets
+    fingerprint = data_fingerprint(train_ds, val_ds)
+    if ck is not None: _check_same_data(ck, path, data_dir, train_ds, fingerprint, allow_new_data)
+    n_per_epoch = len(epoch_batches(len(train_ds), config, 0, info.world_size, info.rank))
+    if n_per_epoch == 0:
+        raise ValueError(f"{data_dir}: {len(train_ds)} training windows, fewer than one batch of {config.batch_size}")
+    return train_ds, val_ds, normalizer, fingerprint, n_per_epoch
+
+
+# %% ../nbs/08_train.ipynb #adc0f9c1
+def _restore(ck: dict, path: Path, objective: TrainObjective, opt, ema: EMA | None):
+    "Load a checkpoint's weights, MI heads, optimizer state and EMA into a freshly built run."
+    objective.model.load_state_dict(ck["model"])          # shapes checked by load_checkpoint
+    if objective.mi is not None:
+        if ck.get("mi") is None: raise ValueError(f"{path}: holds no MI-head weights (config I=True); it cannot be resumed")
+        objective.mi.load_state_dict(ck["mi"])
+    if ck.get("optimizer") is None: raise ValueError(f"{path}: holds no optimizer state; it cannot be resumed")
+    _load_optimizer(opt, ck["optimizer"], path)
+    if ema is not None:
+        if ck.get("ema") is None: raise ValueError(f"{path}: holds no EMA weights but the config has ema_decay={ema.decay}")
+        ema.load_state_dict(ck["ema"])
+
+def _run_model(config: Config, normalizer, precision: str, device, ck: dict | None, path: Path, info: DistInfo):
+    "Objective, network (DDP-wrapped when distributed), AdamW and EMA: seeded by `config.seed`, or restored from `ck`."
+    torch.manual_seed(config.seed)                         # the initial weights are a function of the seed
+    objective = TrainObjective(config, normalizer, precision=precision).to(device)
+    groups = [{"params": [p for p in objective.model.parameters() if p.requires_grad], "name": "model"}]
+    if objective.mi is not None: groups.append({"params": list(objective.mi.parameters()), "name": "mi"})
+    opt = torch.optim.AdamW(groups, lr=config.lr, weight_decay=config.weight_decay)
+    ema = EMA(objective.model, config.ema_decay) if config.ema_decay is not None else None
+    if ck is not None: _restore(ck, path, objective, opt, ema)
+    if ema is not None: ema.shadow = {k: v.to(device) for k, v in ema.shadow.items()}
+    net = nn.parallel.DistributedDataParallel(objective, device_ids=[device.index] if device.type == "cuda" else None) \
+          if info.enabled else objective
+    return objective, net, opt, ema
+
+
+# %% ../nbs/08_train.ipynb #11436da7
+def start_run(config: Config, data_dir, out_dir, resume: bool = False, device=None, progress: bool = True,
+              stop_after: int | None = None, cache_dir=None, threads: int | None = None, datasets=None,
+              allow_new_data: bool = False, precision: str = "fp32") -> TrainRun:
+    """The set-up of a run (the arguments of `train`): arguments checked, device and process group, the checkpoint to
+    resume, the data, the model and optimizer; then the run directory's `config.json`, and its log cut to the start."""
+    stop_after, threads = _check_train_args(config, precision, resume, allow_new_data, progress, stop_after, threads, datasets)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: not a directory; give a run directory for --out")
+    info = dist_info()
+    device = _setup(info, device)
+    if threads: torch.set_num_threads(threads)
+    ck = _resume_point(config, out, resume, info)
+    path = out / CHECKPOINT_NAME
+    train_ds, val_ds, normalizer, fingerprint, n = _run_data(config, data_dir, ck, path, datasets, cache_dir, info,
+                                                             progress, allow_new_data)
+    objective, net, opt, ema = _run_model(config, normalizer, precision, device, ck, path, info)
+    start = ck["step"] if ck is not None else 0
+    if info.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        _truncate_log(out / LOG_NAME, start)          # first: a damaged log stops the run before anything is written
+        with atomic_path(out / "config.json") as tmp: tmp.write_text(config.to_json())
+    end = config.steps if stop_after is None else min(config.steps, stop_after)
+    return TrainRun(config, info, device, out, train_ds, val_ds, normalizer, fingerprint, objective, net, opt, ema,
+                    start, end, n)
+
+
+# %% ../nbs/08_train.ipynb #5a60060d
+def _epoch_loader(run: TrainRun, epoch: int, first: int):
+    "This rank's batches of `epoch` from batch `first` on; page-locked on CUDA, so the copies to the GPU overlap compute."
+    batches = epoch_batches(len(run.train_ds), run.config, epoch, run.info.world_size, run.info.rank)[first:]
+    if hasattr(run.train_ds, "set_epoch"): run.train_ds.set_epoch(epoch)   # this epoch's phase-jitter offsets (DanceWindows)
+    return iter(DataLoader(run.train_ds, batch_sampler=batches, num_workers=run.config.num_workers,
+                           pin_memory=run.device.type == "cuda"))
+
+def run_batches(run: TrainRun):
+    "Yield `(step, epoch, batch)` for steps `run.start` to `run.end - 1`: step `s` reads batch `s mod n` of epoch `s // n`."
+    loader, loader_epoch = None, None
+    for step in range(run.start, run.end):
+        epoch, b = divmod(step, run.n_per_epoch)
+        if loader_epoch != epoch: loader, loader_epoch = _epoch_loader(run, epoch, b), epoch
+        yield step, epoch, next(loader)
+
+def train_step(run: TrainRun, step: int, batch: dict) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    """One optimizer step at `step` (0-based) on this rank's `batch` (music `(B/W, Lm, Dm)`, past, future `(B/W, L, 295)`):
+    the step's draws, the loss terms (checked), backward, clipping (checked), AdamW, EMA. Returns the terms and the grad norm."""
+    c, r, W = run.config, run.info.rank, run.info.world_size
+    dr = step_draws(c, step, c.batch_size)                       # for the whole global batch; this rank takes [r::W]
+    torch.manual_seed(step_seed(c.seed, step, stream=1 + r))     # dropout
+    for g in run.opt.param_groups: g["lr"] = lr_at(c, step, g["name"])
+    on = lambda x: x.to(run.device, non_blocking=True)
+    terms = run.net(on(batch["music"]), on(batch["past"]), on(batch["future"]), on(dr["t"][r::W]),
+                    on(dr["noise"][r::W]), on(dr["music_mask"][r::W]))
+    _check_finite(terms, step + 1, run.info, run.checkpoint_path)
+    run.opt.zero_grad(set_to_none=True)
+    terms["loss"].backward()
+    gn = torch.nn.utils.clip_grad_norm_(run.params, c.grad_clip if c.grad_clip else float("inf"))
+    _check_finite({"grad_norm": gn}, step + 1, run.info, run.checkpoint_path, "gradient norm")
+    run.opt.step()
+    if run.ema is not None: run.ema.update(run.objective.model, step)
+    return terms, gn
+
+
+# %% ../nbs/08_train.ipynb #47111df1
+class RunLog:
+    "The log side of a run: `log.jsonl` and the progress bar on rank 0, the rows of this call, the steps done and the clock."
+    def __init__(self, run: TrainRun, progress: bool = True):
+        from tqdm.auto import tqdm
+        self.run, self.rows, self.done = run, [], 0
+        self.bar = tqdm(total=run.config.steps, initial=run.start, desc="train", disable=not (progress and run.info.is_main))
+        self.t0 = time.perf_counter()
+        self.file = open(run.out / LOG_NAME, "a") if run.info.is_main else None
+    def __enter__(self): return self
+    def __exit__(self, *exc):
+        self.bar.close()
+        if self.file is not None: self.file.close()
+
+    def record(self, step: int, epoch: int, terms: dict, grad_norm: torch.Tensor):
+        "After `step` (0-based): a row every `log_every` and `val_every` steps and at the last step; the bar moves on."
+        self.done += 1
+        s, c = step + 1, self.run.config
+        if s % c.log_every == 0 or s == self.run.end or (c.val_every and s % c.val_every == 0):
+            row = self.row(step, epoch, terms, grad_norm)
+            if self.file is not None:
+                self.file.write(json.dumps(row, allow_nan=False) + "\n"); self.file.flush()
+                self.bar.set_postfix({k: f"{row[k]:.3g}" for k in ("loss", "recon", "mp", "mi", "val_loss") if k in row})
+            self.rows.append(row)
+        self.bar.update(1)
+
+    def row(self, step: int, epoch: int, terms: dict, grad_norm: torch.Tensor) -> dict:
+        "The log row of `step`: its terms averaged over ranks, lr, grad norm, seconds; the validation loss when it is due."
+        run, s = self.run, step + 1
+        names = list(terms)
+        vals = _all_mean(torch.stack([terms[k].detach().float().cpu() for k in names]), run.info).tolist()
+        row = {"step": s, "epoch": epoch, "lr": lr_at(run.config, step), **dict(zip(names, vals)),
+               "grad_norm": float(grad_norm), "elapsed_s": round(time.perf_counter() - self.t0, 4)}
+        if run.val_ds is not None and (s % run.config.val_every == 0 or s == run.config.steps):
+            val = validation_loss(run.objective, run.val_ds, run.config, run.device, run.info)
+            if val: _check_finite({k: torch.tensor(v) for k, v in val.items()}, s, run.info, run.checkpoint_path,
+                                  "validation loss term")
+            row.update(val)
+        return row
+
+
+# %% ../nbs/08_train.ipynb #1f1aa0cb
+def checkpoint_step(run: TrainRun, s: int):
+    "After `s` completed steps: every `ckpt_every` steps and at the last step of the schedule, check the state on every rank, save on rank 0."
+    if s % run.config.ckpt_every and s != run.config.steps: return
+    st = run.state(s)
+    _check_state(st, s, run.info, run.checkpoint_path)          # every rank: all stop together
+    if run.info.is_main: save_checkpoint(run.checkpoint_path, st)
+    if run.info.enabled: dist.barrier()
+
+def end_run(run: TrainRun, log: RunLog) -> TrainResult:
+    "The result of a finished (or stopped) run: the last step, the checkpoint, this call's log rows and its throughput."
+    rate = log.done * run.config.batch_size / max(time.perf_counter() - log.t0, 1e-9)
+    ckpt = run.checkpoint_path
+    return TrainResult(run.out, run.end, ckpt if ckpt.exists() else None, log.rows, rate, stopped=run.end < run.config.steps)
+
+
 # %% ../nbs/08_train.ipynb #f4f8559a
 def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, progress: bool = True,
           stop_after: int | None = None, cache_dir=None, threads: int | None = None, datasets=None,
@@ -596,129 +592,13 @@ def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, 
     (to a larger `steps`, on the same data unless `allow_new_data`). `stop_after`: stop after that step without a
     final checkpoint (simulates a kill). `datasets`: an optional `(train_ds, val_ds, normalizer)` instead of reading `data_dir`.
     `precision`: "fp32", or "bf16" for the denoiser's forward pass under bfloat16 autocast (weights stay float32)."""
-    from tqdm.auto import tqdm
-    _check_training_numbers(config)
-    check_precision(precision)
-    for k, v in dict(resume=resume, allow_new_data=allow_new_data, progress=progress).items():
-        if not isinstance(v, bool): raise TypeError(f"{k} must be True or False, got {v!r}")
-    if stop_after is not None: stop_after = check_number("stop_after", stop_after, 1, None, integer=True)
-    if threads is not None: threads = check_number("threads", threads, 1, 4096, integer=True)
-    if datasets is not None and not (isinstance(datasets, (tuple, list)) and len(datasets) == 3):
-        raise TypeError("datasets must be a (train_ds, val_ds, normalizer) tuple")
-    out = Path(out_dir); ckpt_path = out / CHECKPOINT_NAME; log_path = out / LOG_NAME
-    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: not a directory; give a run directory for --out")
-    info = dist_info()
-    device = _setup(info, device)
-    if threads: torch.set_num_threads(threads)
-    if info.is_main: _clean_temps(out)          # what a run killed while writing left behind
-    if ckpt_path.is_dir(): raise IsADirectoryError(f"{ckpt_path}: is a directory, not a checkpoint file")
-    ck = None
-    if ckpt_path.exists() or ckpt_path.is_symlink():
-        if not resume: raise FileExistsError(f"{out}: already holds a checkpoint; pass resume=True (--resume) to continue it or choose another directory")
-        ck = load_checkpoint(ckpt_path, map_location="cpu")
-        _check_resume(ck["config"], config, ckpt_path, ck["step"])
-    elif resume and info.is_main: print(f"{ckpt_path}: no checkpoint yet, starting from step 0")
-    start = ck["step"] if ck is not None else 0
+    run = start_run(config, data_dir, out_dir, resume=resume, device=device, progress=progress, stop_after=stop_after,
+                    cache_dir=cache_dir, threads=threads, datasets=datasets, allow_new_data=allow_new_data,
+                    precision=precision)
+    with backend_policy(), RunLog(run, progress) as log:
+        for step, epoch, batch in run_batches(run):
+            terms, grad_norm = train_step(run, step, batch)
+            log.record(step, epoch, terms, grad_norm)
+            checkpoint_step(run, step + 1)
+    return end_run(run, log)
 
-    # data: rank 0 first (it fills the feature cache), then the others
-    if datasets is None:
-        if info.enabled and not info.is_main: dist.barrier()
-        train_ds, val_ds, normalizer = build_datasets(config, data_dir, ck["normalizer"] if ck else None, cache_dir,
-                                                      progress=progress and info.is_main)
-        if info.enabled and info.is_main: dist.barrier()
-    else: train_ds, val_ds, normalizer = datasets
-    fingerprint = data_fingerprint(train_ds, val_ds)
-    if ck is not None: _check_same_data(ck, ckpt_path, data_dir, train_ds, fingerprint, allow_new_data)
-    W, r = info.world_size, info.rank
-    n_per_epoch = len(epoch_batches(len(train_ds), config, 0, W, r))
-    if n_per_epoch == 0:
-        raise ValueError(f"{data_dir}: {len(train_ds)} training windows, fewer than one batch of {config.batch_size}")
-
-    # model, objective, optimizer (seeded: the initial weights are a function of the seed)
-    torch.manual_seed(config.seed)
-    objective = TrainObjective(config, normalizer, precision=precision).to(device)
-    groups = [{"params": [p for p in objective.model.parameters() if p.requires_grad], "name": "model"}]
-    if objective.mi is not None: groups.append({"params": list(objective.mi.parameters()), "name": "mi"})
-    params = [p for g in groups for p in g["params"]]
-    opt = torch.optim.AdamW(groups, lr=config.lr, weight_decay=config.weight_decay)
-    ema = EMA(objective.model, config.ema_decay) if config.ema_decay is not None else None
-    if ck is not None:
-        objective.model.load_state_dict(ck["model"])          # shapes checked by load_checkpoint
-        if objective.mi is not None:
-            if ck.get("mi") is None: raise ValueError(f"{ckpt_path}: holds no MI-head weights (config I=True); it cannot be resumed")
-            objective.mi.load_state_dict(ck["mi"])
-        if ck.get("optimizer") is None: raise ValueError(f"{ckpt_path}: holds no optimizer state; it cannot be resumed")
-        _load_optimizer(opt, ck["optimizer"], ckpt_path)
-        if ema is not None:
-            if ck.get("ema") is None: raise ValueError(f"{ckpt_path}: holds no EMA weights but the config has ema_decay={config.ema_decay}")
-            ema.load_state_dict(ck["ema"])
-    if ema is not None: ema.shadow = {k: v.to(device) for k, v in ema.shadow.items()}
-    net = nn.parallel.DistributedDataParallel(objective, device_ids=[device.index] if device.type == "cuda" else None) \
-          if info.enabled else objective
-
-    def state(step):
-        return {"step": step, "config": config.to_dict(), "model": objective.model.state_dict(),
-                "mi": objective.mi.state_dict() if objective.mi is not None else None,
-                "ema": ema.state_dict() if ema is not None else None, "optimizer": opt.state_dict(),
-                "normalizer": normalizer.state_dict(), "data": fingerprint, "world_size": W,
-                "torch_version": str(torch.__version__)}
-
-    if info.is_main:
-        out.mkdir(parents=True, exist_ok=True)
-        _truncate_log(log_path, start)               # first: a damaged log stops the run before anything is written
-        with atomic_path(out / "config.json") as tmp: tmp.write_text(config.to_json())
-    end = config.steps if stop_after is None else min(config.steps, stop_after)
-    history, loader, loader_epoch = [], None, None
-    bar = tqdm(total=config.steps, initial=start, desc="train", disable=not (progress and info.is_main))
-    t0, done = time.perf_counter(), 0
-    logf = open(log_path, "a") if info.is_main else None
-    try:
-        for step in range(start, end):
-            epoch, b = divmod(step, n_per_epoch)
-            if loader_epoch != epoch:
-                batches = epoch_batches(len(train_ds), config, epoch, W, r)[b:]
-                if hasattr(train_ds, "set_epoch"): train_ds.set_epoch(epoch)   # this epoch's phase-jitter offsets (DanceWindows)
-                loader = iter(DataLoader(train_ds, batch_sampler=batches, num_workers=config.num_workers,
-                                         pin_memory=device.type == "cuda"))     # page-locked: the copies below overlap compute
-                loader_epoch = epoch
-            batch = next(loader)
-            dr = step_draws(config, step, config.batch_size)
-            torch.manual_seed(step_seed(config.seed, step, stream=1 + r))
-            for g in opt.param_groups: g["lr"] = lr_at(config, step, g["name"])
-            on = lambda x: x.to(device, non_blocking=True)
-            terms = net(on(batch["music"]), on(batch["past"]), on(batch["future"]), on(dr["t"][r::W]),
-                        on(dr["noise"][r::W]), on(dr["music_mask"][r::W]))
-            _check_finite(terms, step + 1, info, ckpt_path)
-            opt.zero_grad(set_to_none=True)
-            terms["loss"].backward()
-            gn = torch.nn.utils.clip_grad_norm_(params, config.grad_clip if config.grad_clip else float("inf"))
-            _check_finite({"grad_norm": gn}, step + 1, info, ckpt_path, "gradient norm")
-            opt.step()
-            if ema is not None: ema.update(objective.model, step)
-            done += 1
-            s = step + 1
-            last = s == end
-            if s % config.log_every == 0 or last or (config.val_every and s % config.val_every == 0):
-                names = list(terms)
-                vals = _all_mean(torch.stack([terms[k].detach().float().cpu() for k in names]), info).tolist()
-                row = {"step": s, "epoch": epoch, "lr": lr_at(config, step), **dict(zip(names, vals)), "grad_norm": float(gn),
-                       "elapsed_s": round(time.perf_counter() - t0, 4)}
-                if val_ds is not None and (s % config.val_every == 0 or s == config.steps):
-                    val = validation_loss(objective, val_ds, config, device, info)
-                    if val: _check_finite({k: torch.tensor(v) for k, v in val.items()}, s, info, ckpt_path, "validation loss term")
-                    row.update(val)
-                if info.is_main:
-                    logf.write(json.dumps(row, allow_nan=False) + "\n"); logf.flush()
-                    bar.set_postfix({k: f"{row[k]:.3g}" for k in ("loss", "recon", "mp", "mi", "val_loss") if k in row})
-                history.append(row)
-            bar.update(1)
-            if s % config.ckpt_every == 0 or s == config.steps:
-                st = state(s)
-                _check_state(st, s, info, ckpt_path)              # every rank: all stop together
-                if info.is_main: save_checkpoint(ckpt_path, st)
-                if info.enabled: dist.barrier()
-    finally:
-        bar.close()
-        if logf is not None: logf.close()
-    rate = done * config.batch_size / max(time.perf_counter() - t0, 1e-9)
-    return TrainResult(out, end, ckpt_path if ckpt_path.exists() else None, history, rate, stopped=end < config.steps)

@@ -130,7 +130,7 @@ def build_world(root, measure_baseline: bool = True) -> World:
     import torch
     from longdancediff.model import Config, Denoiser
     from longdancediff.data import Normalizer
-    from longdancediff.train import save_checkpoint, RunNormalizer
+    from longdancediff.checkpoints import save_checkpoint, RunNormalizer
     from longdancediff.music import synth_music, write_wav
     from longdancediff.sampling import Dance, idle_motion
     torch.manual_seed(0)

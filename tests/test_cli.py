@@ -171,7 +171,7 @@ def tiny(tmp_path_factory):
     import torch
     from longdancediff.model import Config, Denoiser
     from longdancediff.data import Normalizer
-    from longdancediff.train import save_checkpoint, RunNormalizer
+    from longdancediff.checkpoints import save_checkpoint, RunNormalizer
     from longdancediff.music import synth_music, write_wav
     d = tmp_path_factory.mktemp("tiny")
     torch.manual_seed(0)

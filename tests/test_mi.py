@@ -163,7 +163,8 @@ def test_mi_term_builds_the_named_form_sized_for_the_config():
 
 
 def test_training_objective_and_shape_checks_use_the_same_constructor():
-    from longdancediff.train import TrainObjective, expected_shapes
+    from longdancediff.train import TrainObjective
+    from longdancediff.checkpoints import expected_shapes
     c = Config.preset("toy", I=True, d_model=32, n_layers=1, ff_dim=64)
     for form, cls in (("code", MILoss), ("vsd", VSDLoss)):
         cf = c.replace(mi_form=form)
@@ -183,7 +184,7 @@ DEMO = Path(__file__).resolve().parents[1] / "longdancediff" / "assets" / "demo.
 
 @pytest.mark.skipif(not DEMO.exists(), reason="the bundled demo checkpoint is not in this checkout")
 def test_demo_checkpoint_loads_as_code_form_and_samples_as_before():
-    from longdancediff.train import load_checkpoint, load_model, expected_shapes
+    from longdancediff.checkpoints import load_checkpoint, load_model, expected_shapes
     from longdancediff.model import sample_future
     ck = load_checkpoint(DEMO)
     c = ck["config"]

@@ -684,7 +684,7 @@ def test_stored_configs_without_padding_or_vel_space_keep_their_old_meaning():
 
 def test_bundled_demo_checkpoint_loads_as_zeros_fk_and_samples_as_before():
     from longdancediff.cli import _asset, DEMO_CHECKPOINT
-    from longdancediff.train import load_model
+    from longdancediff.checkpoints import load_model
     torch.manual_seed(0)
     m, c, _ = load_model(_asset(DEMO_CHECKPOINT))
     assert (c.embed_padding, c.vel_space, c.embed_kernel) == ("zeros", "fk", 1)

@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 
 from longdancediff.music import synth_music, write_wav
-from longdancediff.train import load_checkpoint, save_checkpoint
+from longdancediff.checkpoints import load_checkpoint, save_checkpoint
 
 ASSETS = Path(__file__).resolve().parents[1] / "longdancediff" / "assets"
 TRACK = dict(bpm=110, seconds=20, seed=7, genre="house")   # the demo track: 20 s of toy house at 110 BPM
