@@ -562,3 +562,56 @@ def test_unknown_precision_is_refused_before_work(toy, tmp_path):
     with pytest.raises(ValueError, match="precision must be one of"):
         T.train(tiny(steps=2), data, tmp_path / "x", progress=False, cache_dir=feats, precision="fp16")
     assert not (tmp_path / "x").exists()
+
+
+# ---------------------------------------------------------------- the named steps of a run
+def test_the_steps_by_hand_equal_train(toy, tmp_path):
+    "start_run, run_batches, train_step, RunLog, checkpoint_step and end_run, driven by hand, are what train() does."
+    data, feats = toy
+    c = tiny(steps=4, ckpt_every=2)
+    run = T.start_run(c, data, tmp_path / "hand", progress=False, cache_dir=feats)
+    assert (run.start, run.end, run.info.world_size, run.device.type) == (0, 4, 1, "cpu")
+    with T.RunLog(run, progress=False) as log:
+        for step, epoch, batch in T.run_batches(run):
+            terms, gn = T.train_step(run, step, batch)
+            log.record(step, epoch, terms, gn)
+            T.checkpoint_step(run, step + 1)
+    res = T.end_run(run, log)
+    ref = T.train(c, data, tmp_path / "train", progress=False, cache_dir=feats)
+    assert res.step == ref.step == 4 and not res.stopped
+    assert [r["loss"] for r in res.history] == [r["loss"] for r in ref.history]
+    assert states_equal(T.load_checkpoint(tmp_path / "hand")["model"], T.load_checkpoint(tmp_path / "train")["model"])
+
+
+def test_backend_policy_pins_float32_and_restores():
+    b = torch.backends.cudnn
+    before = torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark
+    torch.set_float32_matmul_precision("high"); b.allow_tf32, b.benchmark = True, True
+    try:
+        with pytest.raises(RuntimeError, match="inside"):
+            with T.backend_policy():
+                assert (torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark) == ("highest", False, False)
+                assert not torch.backends.cuda.matmul.allow_tf32
+                raise RuntimeError("inside")
+        assert (torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark) == ("high", True, True)
+    finally:
+        torch.set_float32_matmul_precision(before[0]); b.allow_tf32, b.benchmark = before[1], before[2]
+
+
+def test_train_runs_under_the_backend_policy(toy, tmp_path, monkeypatch):
+    data, feats = toy
+    seen, real = [], T.train_step
+    def spy(*a, **k):
+        seen.append((torch.get_float32_matmul_precision(), torch.backends.cudnn.allow_tf32))
+        return real(*a, **k)
+    monkeypatch.setattr(T, "train_step", spy)
+    T.train(tiny(steps=2), data, tmp_path, progress=False, cache_dir=feats)
+    assert seen == [("highest", False)] * 2
+
+
+def test_checkpoint_names_are_also_reachable_from_train():
+    "The names that moved to longdancediff.checkpoints still import from longdancediff.train."
+    from longdancediff import checkpoints as C
+    for name in ("RunNormalizer", "save_checkpoint", "load_checkpoint", "load_model", "expected_shapes", "check_fit",
+                 "read_log", "plot_losses", "CHECKPOINT_NAME", "CHECKPOINT_FORMAT", "LOG_NAME"):
+        assert getattr(T, name) is getattr(C, name), name
