@@ -16,14 +16,15 @@ import torch.nn as nn
 import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, BatchSampler
 
-from .model import Config, Denoiser, PRECISIONS, check_precision, precision_context
+from .model import Config, Denoiser, check_precision, precision_context
 from .diffusion import NoiseSchedule, q_sample
 from .data import DanceWindows, Normalizer
 from .losses import motion_losses
 from .mi import mi_term
 from .files import atomic_path, check_number
-from .checkpoints import (RunNormalizer, CHECKPOINT_NAME, CHECKPOINT_FORMAT, LOG_NAME, save_checkpoint, load_checkpoint,
-    load_model, expected_shapes, check_fit, read_log, plot_losses, _first_nonfinite, _short, _truncate_log, _clean_temps)
+from .checkpoints import (RunNormalizer, CHECKPOINT_NAME, LOG_NAME, save_checkpoint, load_checkpoint,
+    _first_nonfinite, _short, _truncate_log, _clean_temps)
+from .checkpoints import CHECKPOINT_FORMAT, load_model, expected_shapes, check_fit, read_log, plot_losses  # importable from here too
 
 # %% auto #0
 __all__ = ['RESUME_MAY_CHANGE', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
