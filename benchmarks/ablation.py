@@ -220,7 +220,7 @@ def run_one(task: dict) -> dict:
     from longdancediff.train import train
     from longdancediff.sampling import load_dance_model, generate
     t0 = time.perf_counter()
-    cfg = Config.preset("toy", **task["config"]).replace(seed=task["seed"], **dict(HARNESS_ROWS)[task["row"]])
+    cfg = Config.from_preset("toy", **task["config"]).replace(seed=task["seed"], **dict(HARNESS_ROWS)[task["row"]])
     run = Path(task["run_dir"])
     res = train(cfg, task["data"], run, progress=False, cache_dir=task["cache"])
     t_train = time.perf_counter() - t0
@@ -367,13 +367,13 @@ def main(argv=None):
     q = args.quick
     seconds = check_number("--seconds", args.seconds if args.seconds is not None else (20.0 if q else 60.0), 1, 3600)
     n_dances = check_number("--n-dances", args.n_dances or (16 if q else 48), 8, 10_000, integer=True)
-    steps = check_number("--steps", args.steps or (40 if q else Config.preset("toy").steps), 1, 10**7, integer=True)
+    steps = check_number("--steps", args.steps or (40 if q else Config.from_preset("toy").steps), 1, 10**7, integer=True)
     n_seeds = check_number("--seeds", args.seeds or (2 if q else 5), 1, 1000, integer=True)
     samples = check_number("--samples", args.samples or (1 if q else 2), 1, 1000, integer=True)
     jobs = check_number("--jobs", args.jobs, 1, 64, integer=True)
     threads = check_number("--threads", args.threads, 1, 256, integer=True)
     overrides = dict(steps=steps, log_every=max(1, steps // 10), val_every=steps, ckpt_every=steps, **parse_set(args.set))
-    try: base = Config.preset("toy", **overrides)
+    try: base = Config.from_preset("toy", **overrides)
     except (TypeError, ValueError) as e: raise SystemExit(f"--set: {e}")
     sample_steps = args.sample_steps if args.sample_steps is not None else base.sample_steps
     small = bool(q)

@@ -30,7 +30,7 @@ def run_case(preset: str, batch: int, device: str, warmup: int, repeats: int, th
     import torch
     if threads: torch.set_num_threads(threads)
     from longdancediff.model import Config, Denoiser, example_inputs, count_parameters, forward_flops
-    c = Config.preset(preset)
+    c = Config.from_preset(preset)
     torch.manual_seed(0)
     m = Denoiser(c).to(device).eval()
     x = [a.to(device) for a in example_inputs(c, batch)]

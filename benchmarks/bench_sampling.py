@@ -36,7 +36,7 @@ from longdancediff.cli import _threads, _asset, DEMO_CHECKPOINT
 def untrained(preset: str, **kw) -> DanceModel:
     "A model with random weights and identity normalizers (speed and memory only)."
     torch.manual_seed(0)
-    c = Config.preset(preset, **kw)
+    c = Config.from_preset(preset, **kw)
     return DanceModel(Denoiser(c).eval(), Normalizer(np.zeros(c.motion_dim), np.ones(c.motion_dim)),
                       Normalizer(np.zeros(c.music_dim), np.ones(c.music_dim)))
 

@@ -57,7 +57,7 @@ def timed(f, n: int, warmup: int = 1) -> float:
 
 def untrained(preset: str, **kw) -> DanceModel:
     torch.manual_seed(0)
-    c = Config.preset(preset, **kw)
+    c = Config.from_preset(preset, **kw)
     return DanceModel(Denoiser(c).eval(), Normalizer(np.zeros(c.motion_dim), np.ones(c.motion_dim)),
                       Normalizer(np.zeros(c.music_dim), np.ones(c.music_dim)))
 

@@ -45,7 +45,7 @@ def child(args) -> dict:
     if args.threads: torch.set_num_threads(args.threads)
     from longdancediff.model import Config
     from longdancediff.train import train, read_log, dist_info
-    config = Config.preset(args.preset, steps=args.steps, log_every=1, ckpt_every=10 ** 9, val_every=10 ** 9)
+    config = Config.from_preset(args.preset, steps=args.steps, log_every=1, ckpt_every=10 ** 9, val_every=10 ** 9)
     data = synthetic_data(config, n=config.batch_size * (args.steps + 1))
     res = train(config, None, args.out, progress=False, device=args.device, datasets=data, precision=args.precision)
     info = dist_info()
@@ -56,7 +56,7 @@ def child(args) -> dict:
         t = [r["elapsed_s"] for r in log]
         out.update(preset=args.preset, precision=args.precision, steps=len(log), batch=config.batch_size, threads=torch.get_num_threads(),
                    examples_per_s=(len(t) - 1) * config.batch_size / (t[-1] - t[0]) if len(t) > 1 else float("nan"),
-                   first_step_s=t[0], full_steps=Config.preset(args.preset).steps)
+                   first_step_s=t[0], full_steps=Config.from_preset(args.preset).steps)
     return out
 
 

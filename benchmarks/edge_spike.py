@@ -46,7 +46,7 @@ def summarise(past: torch.Tensor, future: torch.Tensor, fps: float) -> dict:
 def run(padding: str, seed: int, steps: int, data, windows, out_dir: Path, overrides: dict | None = None) -> dict:
     from longdancediff.model import Config, sample_future
     from longdancediff.train import train, load_model
-    c = Config.preset("toy", embed_padding=padding, seed=seed, steps=steps, log_every=steps, val_every=10 ** 9,
+    c = Config.from_preset("toy", embed_padding=padding, seed=seed, steps=steps, log_every=steps, val_every=10 ** 9,
                       ckpt_every=10 ** 9, **(overrides or {}))
     t0 = time.time()
     res = train(c, data, out_dir / f"{padding}-{seed}", progress=False, threads=1)
@@ -76,7 +76,7 @@ def main(argv=None):
     from longdancediff.files import atomic_path
     from longdancediff.train import build_datasets
     data = toy_data_dir(n=8, seconds=12, seed=0)
-    c = Config.preset("toy", **overrides)
+    c = Config.from_preset("toy", **overrides)
     _, val, norm = build_datasets(c, data, progress=False)[:3]
     n = min(args.windows, len(val))
     if n < 2: sys.exit(f"{data}: only {len(val)} validation windows")

@@ -73,7 +73,7 @@ def main():
     steps = args.steps or (100 if args.quick else 500)
     seeds = args.seeds or ([0, 1] if args.quick else [0, 1, 2, 3, 4])
     root = toy_data_dir(n=8, seconds=12, seed=0)
-    base = Config.preset("toy", M=args.perceptual, lambda_mi=args.lambda_mi, steps=steps, log_every=steps,
+    base = Config.from_preset("toy", M=args.perceptual, lambda_mi=args.lambda_mi, steps=steps, log_every=steps,
                          val_every=steps, ckpt_every=steps)
     data = T.build_datasets(base, root)
     rows = {v: [] for v in args.variants}

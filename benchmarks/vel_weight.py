@@ -29,7 +29,7 @@ def main(argv=None):
     from longdancediff.model import Config
     from longdancediff.data import toy_data_dir
     from longdancediff.train import build_datasets, TrainObjective
-    fk_cfg = Config.preset(args.preset, vel_space="fk", lambda_vel=0.01, I=False)
+    fk_cfg = Config.from_preset(args.preset, vel_space="fk", lambda_vel=0.01, I=False)
     rep_cfg = fk_cfg.replace(vel_space="rep", lambda_vel=1.0)
     train_ds, _, norm = build_datasets(fk_cfg, toy_data_dir(n=8, seconds=12, seed=0), progress=False)[:3]
     rows = []

@@ -399,7 +399,7 @@ def _config(model, args, overrides: dict):
             raise ValueError(f"{path}: not a valid Config JSON ({_one_line(e)})") from None
         base = lambda **kw: config.replace(**kw) if kw else config
     else:
-        base = lambda **kw: model.Config.preset(args.preset, **kw)
+        base = lambda **kw: model.Config.from_preset(args.preset, **kw)
     try: return base(**overrides)
     except (ValueError, TypeError) as e:
         if not overrides: raise

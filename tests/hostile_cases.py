@@ -134,7 +134,7 @@ def build_world(root, measure_baseline: bool = True) -> World:
     from longdancediff.music import synth_music, write_wav
     from longdancediff.sampling import Dance, idle_motion
     torch.manual_seed(0)
-    c = Config.preset("toy", sample_steps=2, cond_drop_prob=0.1)    # trained-with-dropout config: guidance is allowed
+    c = Config.from_preset("toy", sample_steps=2, cond_drop_prob=0.1)    # trained-with-dropout config: guidance is allowed
     norm = RunNormalizer(Normalizer(np.zeros(c.motion_dim), np.ones(c.motion_dim)),
                          Normalizer(np.zeros(c.music_dim), np.ones(c.music_dim)))
     ck = root / "tiny.pt"

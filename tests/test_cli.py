@@ -175,7 +175,7 @@ def tiny(tmp_path_factory):
     from longdancediff.music import synth_music, write_wav
     d = tmp_path_factory.mktemp("tiny")
     torch.manual_seed(0)
-    c = Config.preset("toy", sample_steps=2)
+    c = Config.from_preset("toy", sample_steps=2)
     norm = RunNormalizer(Normalizer(np.zeros(c.motion_dim), np.ones(c.motion_dim)), Normalizer(np.zeros(c.music_dim), np.ones(c.music_dim)))
     ck = save_checkpoint(d / "tiny.pt", {"config": c.to_dict(), "step": 0, "model": Denoiser(c).state_dict(), "ema": None,
                                           "mi": None, "optimizer": None, "normalizer": norm.state_dict()})
@@ -477,7 +477,7 @@ def test_dance_reads_only_the_music_it_needs(tiny, tmp_path, monkeypatch, capsys
                          "--out", str(tmp_path / "d.npz"), "--quiet", capsys=capsys)
     assert code == 0, err
     from longdancediff.model import Config
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     assert seen["duration"] == pytest.approx(1 + c.music_len / c.fps)
     from longdancediff.sampling import Dance
     assert Dance.load(tmp_path / "d.npz").music == str(song)

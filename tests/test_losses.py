@@ -108,8 +108,8 @@ def test_motion_losses_follow_vel_space():
     norm = Normalizer.fit(x.reshape(-1, 295).numpy())
     xn = norm.normalize(x)
     pn = xn + 0.05 * torch.randn(xn.shape, generator=torch.Generator().manual_seed(1))
-    rep_cfg, fk_cfg = Config.preset("toy"), Config.preset("toy", vel_space="fk", lambda_vel=0.01)
-    assert rep_cfg.vel_space == "rep" and Config().vel_space == "rep" and Config.preset("demo").vel_space == "fk"
+    rep_cfg, fk_cfg = Config.from_preset("toy"), Config.from_preset("toy", vel_space="fk", lambda_vel=0.01)
+    assert rep_cfg.vel_space == "rep" and Config().vel_space == "rep" and Config.from_preset("demo").vel_space == "fk"
     rt, ft = motion_losses(pn, xn, config=rep_cfg, normalizer=norm), motion_losses(pn, xn, config=fk_cfg, normalizer=norm)
     assert rt["vel"].item() == pytest.approx(rep_velocity_loss(pn, xn).item(), rel=1e-6)            # normalized space
     assert ft["vel"].item() == pytest.approx(velocity_loss(norm.denormalize(pn), x).item(), rel=1e-4)  # FK joints, m/s

@@ -152,7 +152,7 @@ def test_vsd_form_batch_checks():
 
 # ---- the one constructor, training and checkpoints
 def test_mi_term_builds_the_named_form_sized_for_the_config():
-    c = Config.preset("toy", I=True)
+    c = Config.from_preset("toy", I=True)
     code, vsd = mi_term(c), mi_term(c.replace(mi_form="vsd"))
     assert type(code) is MILoss and type(vsd) is VSDLoss
     assert code.past_head.length == c.past_len and code.future_head.length == c.future_len and vsd.head.dim == c.motion_dim
@@ -164,7 +164,7 @@ def test_mi_term_builds_the_named_form_sized_for_the_config():
 
 def test_training_objective_and_shape_checks_use_the_same_constructor():
     from longdancediff.train import TrainObjective, expected_shapes
-    c = Config.preset("toy", I=True, d_model=32, n_layers=1, ff_dim=64)
+    c = Config.from_preset("toy", I=True, d_model=32, n_layers=1, ff_dim=64)
     for form, cls in (("code", MILoss), ("vsd", VSDLoss)):
         cf = c.replace(mi_form=form)
         obj = TrainObjective(cf)
@@ -206,7 +206,7 @@ def test_a_vsd_run_stores_its_frozen_head_under_mi_and_loads(tmp_path):
     from longdancediff.data import toy_data_dir
     base = Path(os.environ["LDD_CACHE"]) if os.environ.get("LDD_CACHE") else tmp_path / "cache"
     data = toy_data_dir(n=6, seconds=6, seed=0, cache_dir=base)
-    c = Config.preset("toy", I=True, mi_form="vsd", d_model=32, n_layers=1, ff_dim=64, batch_size=8, steps=2,
+    c = Config.from_preset("toy", I=True, mi_form="vsd", d_model=32, n_layers=1, ff_dim=64, batch_size=8, steps=2,
                       log_every=1, val_every=2, ckpt_every=2, warmup_steps=1)
     T.train(c, data, tmp_path / "run", progress=False, cache_dir=base / "features")
     ck = T.load_checkpoint(tmp_path / "run")

@@ -1,7 +1,9 @@
 """Tests of longdancediff.diffusion, .model and .gtm beyond the notebooks: shapes of every module at the toy and
 paper presets, config serialisation and refusals, learning (overfitting one batch), sampling, the ablation switches,
 classifier-free guidance, checkpoints, and torch.compile against eager."""
+import dataclasses
 import json
+import re
 import os
 import shutil
 
@@ -38,13 +40,13 @@ def inputs(c: Config, B: int = 2, seed: int = 0):
 @pytest.fixture(scope="module")
 def paper_model():
     torch.manual_seed(0)
-    return Denoiser(Config.preset("paper")).eval()
+    return Denoiser(Config.from_preset("paper")).eval()
 
 
 # ---------------------------------------------------------------- config
 @pytest.mark.parametrize("name", ["toy", "demo", "paper"])
 def test_config_presets_roundtrip(name, tmp_path):
-    c = Config.preset(name)
+    c = Config.from_preset(name)
     assert c.preset == name
     assert Config.from_json(c.to_json()) == c
     assert Config.from_dict(json.loads(json.dumps(c.to_dict()))) == c
@@ -60,7 +62,8 @@ def test_config_required_fields():
     c = Config()
     want = dict(preset="paper", fps=60, feature_set="paper", music_dim=438, motion_dim=295, n_joints=24, music_len=240,
                 past_len=120, future_len=20, stride=20, music_align="end", d_model=512, n_heads=4, T=1000,
-                cond_drop_prob=0.0, guidance_weight=1.0, M=True, G=True, S=True, I=True, lambda_mp=1.0, batch_size=126,
+                cond_drop_prob=0.0, guidance_weight=1.0, perceptual_losses=True, gtm=True, shared_embedding=True, mi=True,
+                M=True, G=True, S=True, I=True, lambda_mp=1.0, batch_size=126,
                 lr=1e-4, weight_decay=0.0, grad_clip=1.0, ema_decay=0.999, seed=0, num_workers=0, sampler="ddim",
                 sample_steps=50)
     for k, v in want.items(): assert getattr(c, k) == v, k
@@ -71,21 +74,21 @@ def test_config_required_fields():
 
 
 def test_config_overrides_and_refusals():
-    c = Config.preset("toy", G=False, ema_decay=None)
+    c = Config.from_preset("toy", G=False, ema_decay=None)
     assert c.G is False and c.ema_decay is None and c.preset == "toy"
     assert Config.from_json(c.to_json()) == c
     with pytest.raises(dataclass_frozen_error()): c.lr = 1.0
     with pytest.raises(ValueError, match="unknown Config field"): Config.from_dict({**c.to_dict(), "bogus": 1})
-    with pytest.raises(ValueError, match="unknown preset"): Config.preset("large")
-    with pytest.raises(ValueError, match="music_dim"): Config.preset("paper", feature_set="toy")
-    with pytest.raises(ValueError, match="feature_set .nope. is unknown"): Config.preset("toy", feature_set="nope")
-    with pytest.raises(ValueError, match="motion_dim"): Config.preset("toy", motion_dim=100)
-    with pytest.raises(ValueError, match="sample_steps"): Config.preset("toy", sample_steps=101)
-    with pytest.raises(ValueError, match="schedule"): Config.preset("toy", schedule="quadratic")
-    with pytest.raises(ValueError, match="True or False"): Config.preset("toy", G=1)
-    with pytest.raises(ValueError, match="integer"): Config.preset("toy", d_model=64.0)
-    with pytest.raises(ValueError, match="cond_drop_prob"): Config.preset("toy", cond_drop_prob=1.0)
-    with pytest.raises(ValueError, match="t_embed"): Config.preset("toy", t_embed="adaln")
+    with pytest.raises(ValueError, match="unknown preset"): Config.from_preset("large")
+    with pytest.raises(ValueError, match="music_dim"): Config.from_preset("paper", feature_set="toy")
+    with pytest.raises(ValueError, match="feature_set must be one of .*got .nope."): Config.from_preset("toy", feature_set="nope")
+    with pytest.raises(ValueError, match="motion_dim"): Config.from_preset("toy", motion_dim=100)
+    with pytest.raises(ValueError, match="sample_steps"): Config.from_preset("toy", sample_steps=101)
+    with pytest.raises(ValueError, match="schedule"): Config.from_preset("toy", schedule="quadratic")
+    with pytest.raises(ValueError, match="True or False"): Config.from_preset("toy", G=1)
+    with pytest.raises(ValueError, match="integer"): Config.from_preset("toy", d_model=64.0)
+    with pytest.raises(ValueError, match="cond_drop_prob"): Config.from_preset("toy", cond_drop_prob=1.0)
+    with pytest.raises(ValueError, match="t_embed"): Config.from_preset("toy", t_embed="adaln")
 
 
 def test_config_json_errors(tmp_path):
@@ -121,7 +124,7 @@ def test_make_betas_errors():
 
 @pytest.mark.parametrize("name", PRESET_NAMES)
 def test_diffusion_shapes(name):
-    c = Config.preset(name)
+    c = Config.from_preset(name)
     s = NoiseSchedule(c.T, c.schedule)
     music, past, future, t = inputs(c, 3)
     m2, p2, ft, noise = partial_noising(s, music, past, future, t)
@@ -186,7 +189,7 @@ def test_ddim_timesteps_cover_ends():
 # ---------------------------------------------------------------- modules
 @pytest.mark.parametrize("name", PRESET_NAMES)
 def test_module_shapes(name):
-    c = Config.preset(name)
+    c = Config.from_preset(name)
     B, L, d = 2, c.n_tokens, c.d_model
     assert FrameEmbedding(c.music_dim, d, c.embed_kernel)(torch.randn(B, c.music_len, c.music_dim)).shape == (B, c.music_len, d)
     assert FrameEmbedding(c.motion_dim, d, c.embed_kernel)(torch.randn(B, c.past_len, c.motion_dim)).shape == (B, c.past_len, d)
@@ -202,7 +205,7 @@ def test_module_shapes(name):
 
 
 def test_denoiser_shapes_toy():
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     for kw in ({}, dict(S=False), dict(G=False), dict(t_embed="token"), dict(S=False, G=False, t_embed="token")):
         m = Denoiser(c.replace(**kw)).eval()
         with torch.no_grad(): out = m(*inputs(c, 3), return_features=True)
@@ -221,7 +224,7 @@ def test_denoiser_shapes_paper(paper_model):
 
 def test_features_match_output():
     torch.manual_seed(0)
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     m = Denoiser(c).eval()
     x = inputs(c)
     with torch.no_grad():
@@ -231,7 +234,7 @@ def test_features_match_output():
 
 
 def test_input_errors():
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     m = Denoiser(c)
     music, past, fut, t = inputs(c)
     with pytest.raises(ValueError, match=r"past must have shape \(B, 30, 295\)"): m(music, past[:, :5], fut, t)
@@ -245,7 +248,7 @@ def test_input_errors():
 def test_full_attention_future_sees_everything():
     "Every input part influences the prediction (no mask, all tokens attend to all)."
     torch.manual_seed(0)
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     m = Denoiser(c).eval()
     music, past, fut, t = inputs(c)
     music.requires_grad_(); past.requires_grad_(); fut.requires_grad_()
@@ -256,7 +259,7 @@ def test_full_attention_future_sees_everything():
 
 
 def test_shared_embedding_switch():
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     m = Denoiser(c)
     assert m.embed_past is m.embed_future
     names = [n for n, _ in m.named_parameters()]
@@ -268,7 +271,7 @@ def test_shared_embedding_switch():
 
 def _isolated_gtm_model(G: bool, scale: float):
     torch.manual_seed(0)
-    m = Denoiser(Config.preset("toy", G=G)).eval()
+    m = Denoiser(Config.from_preset("toy", G=G)).eval()
     with torch.no_grad():
         m.embed_future.weight[:, trajectory_columns()] = 0
         for g in m.gtm_layers(): g.to_gamma.weight.normal_(0, scale); g.to_beta.weight.normal_(0, scale)
@@ -276,7 +279,7 @@ def _isolated_gtm_model(G: bool, scale: float):
 
 
 def test_gtm_acts_only_when_on():
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     music, past, fut, t = inputs(c)
     fut2 = fut.clone(); fut2[..., trajectory_columns()] += 1.0
     other = fut.clone(); other[..., 0] += 1.0                          # a non-trajectory channel
@@ -302,7 +305,7 @@ def test_gtm_identity_at_init_but_learns():
 def test_gtm_changes_only_future_tokens():
     "With G on, the trajectory modulates future tokens only: music/past features before the first block's attention."
     torch.manual_seed(0)
-    c = Config.preset("toy", n_layers=1)
+    c = Config.from_preset("toy", n_layers=1)
     m = _isolated_gtm_model(True, 0.2)
     blk = m.blocks[0]
     x, traj = torch.randn(2, c.n_tokens, c.d_model), torch.randn(2, c.future_len, TRAJ_DIM)
@@ -314,7 +317,7 @@ def test_gtm_changes_only_future_tokens():
 
 def test_music_mask_and_drop():
     torch.manual_seed(0)
-    c = Config.preset("toy", cond_drop_prob=0.5)
+    c = Config.from_preset("toy", cond_drop_prob=0.5)
     m = Denoiser(c).eval()
     music, past, fut, t = inputs(c, 4)
     keep = torch.tensor([True, False, True, False])
@@ -334,17 +337,17 @@ def test_music_mask_and_drop():
 
 
 def test_the_removed_past_drop_prob_loads_only_when_off(tmp_path):
-    d = Config.preset("toy").to_dict()
+    d = Config.from_preset("toy").to_dict()
     assert "past_drop_prob" not in d
     old = {**d, "past_drop_prob": 0.0}                                 # what every earlier preset stored
-    assert Config.from_stored(old) == Config.preset("toy") and Config.from_json(json.dumps(old)) == Config.preset("toy")
+    assert Config.from_stored(old) == Config.from_preset("toy") and Config.from_json(json.dumps(old)) == Config.from_preset("toy")
     with pytest.raises(ValueError, match="'past_drop_prob' was removed"): Config.from_stored({**d, "past_drop_prob": 0.3})
     with pytest.raises(ValueError, match="unknown Config field"): Config.from_dict(old)    # a new config must not name it
 
 
 def test_guidance():
     torch.manual_seed(0)
-    c = Config.preset("toy", cond_drop_prob=0.1)
+    c = Config.from_preset("toy", cond_drop_prob=0.1)
     m = Denoiser(c).eval()
     music, past, fut, t = inputs(c)
     with torch.no_grad():
@@ -354,14 +357,14 @@ def test_guidance():
         torch.testing.assert_close(m.guided(music, past, fut, t, 0.0), unc, atol=1e-5, rtol=1e-5)
         torch.testing.assert_close(m.guided(music, past, fut, t, 3.0), unc + 3 * (cond - unc), atol=1e-5, rtol=1e-5)
     with pytest.raises(ValueError, match="cond_drop_prob > 0"):
-        Denoiser(Config.preset("toy")).guided(music, past, fut, t, 2.0)
+        Denoiser(Config.from_preset("toy")).guided(music, past, fut, t, 2.0)
 
 
 @pytest.mark.parametrize("align", ["end", "start", "center"])
 def test_aligned_music_reaches_the_motion_token_of_its_frame(align):
     from longdancediff.data import music_span
     torch.manual_seed(0)
-    c = Config.preset("toy", aligned_music=True, embed_kernel=1, music_align=align, cond_drop_prob=0.1, dropout=0.0)
+    c = Config.from_preset("toy", aligned_music=True, embed_kernel=1, music_align=align, cond_drop_prob=0.1, dropout=0.0)
     m = Denoiser(c).eval()
     music, past, fut, t = inputs(c, 3)
     a, _ = music_span(0, c.music_len, c.past_len, c.future_len, align)
@@ -369,8 +372,8 @@ def test_aligned_music_reaches_the_motion_token_of_its_frame(align):
         feats = m(music, past, fut, t, return_features=True)
         for frame in (-c.past_len, -1, 0, c.future_len - 1):          # first and last past frame, first and last future frame
             mu = music.clone(); mu[:, frame - a] += 1.0
-            emb = m.music_to_motion(m.music_embed(mu)) - m.music_to_motion(m.music_embed(music))
-            got = torch.cat([emb[:, m._past_at], emb[:, m._future_at]], 1).abs().sum(-1).gt(0)
+            emb = torch.cat(m.music_to_motion(m.music_embed(mu)), 1) - torch.cat(m.music_to_motion(m.music_embed(music)), 1)
+            got = emb.abs().sum(-1).gt(0)                                  # (B, P + F): which motion tokens changed
             assert got.any(0).nonzero().flatten().tolist() == [frame + c.past_len]
         off = torch.zeros(3, dtype=torch.bool)
         torch.testing.assert_close(m(music, past, fut, t, music_mask=off), m(music * 3 + 1, past, fut, t, music_mask=off))
@@ -378,24 +381,24 @@ def test_aligned_music_reaches_the_motion_token_of_its_frame(align):
         assert set(m.state_dict()) - set(plain.state_dict()) == {"music_to_motion.weight", "music_to_motion.bias"}
     assert feats["x0"].shape == (3, c.future_len, c.motion_dim)
     with pytest.raises(ValueError, match="aligned_music needs music for every motion frame"):
-        Config.preset("toy", aligned_music=True, music_len=39)
-    Config.preset("toy", aligned_music=True, music_len=40)            # exactly past + future is enough
+        Config.from_preset("toy", aligned_music=True, music_len=39)
+    Config.from_preset("toy", aligned_music=True, music_len=40)            # exactly past + future is enough
 
 
 def test_configs_saved_before_new_fields_still_load():
-    d = Config.preset("demo").to_dict()
+    d = Config.from_preset("demo").to_dict()
     for k in ("aligned_music", "phase_jitter"): d.pop(k)
     old = Config.from_dict(d)
     assert old.aligned_music is False and old.phase_jitter == 0.0
-    assert Config.preset("paper").aligned_music is False and Config.preset("paper").phase_jitter == 0.0
-    with pytest.raises(ValueError, match="phase_jitter must be in"): Config.preset("demo", phase_jitter=20.0)
+    assert Config.from_preset("paper").aligned_music is False and Config.from_preset("paper").phase_jitter == 0.0
+    with pytest.raises(ValueError, match="phase_jitter must be in"): Config.from_preset("demo", phase_jitter=20.0)
 
 
 # ---------------------------------------------------------------- learning and sampling
 @pytest.mark.parametrize("kw", [{}, dict(S=False, G=False), dict(t_embed="token")])
 def test_overfit_one_batch(kw):
     torch.manual_seed(0)
-    c = Config.preset("toy", **kw)
+    c = Config.from_preset("toy", **kw)
     m = Denoiser(c).train()
     s = NoiseSchedule(c.T, c.schedule)
     music, past, fut, t = inputs(c, 8, seed=1)
@@ -412,7 +415,7 @@ def test_overfit_one_batch(kw):
 @pytest.mark.parametrize("sampler,steps", [("ddim", None), ("ddim", 3), ("ddpm", None)])
 def test_sample_future(sampler, steps):
     torch.manual_seed(0)
-    c = Config.preset("toy", cond_drop_prob=0.2, guidance_weight=2.0)
+    c = Config.from_preset("toy", cond_drop_prob=0.2, guidance_weight=2.0)
     m = Denoiser(c).train()
     music, past, _, _ = inputs(c, 3)
     out = sample_future(m, music, past, sampler=sampler, steps=steps, generator=torch.Generator().manual_seed(0))
@@ -437,14 +440,14 @@ def test_sample_future_paper_preset_one_step(paper_model):
 # ---------------------------------------------------------------- cost accounting, checkpoints, compile
 @pytest.mark.parametrize("kw", [{}, dict(G=False), dict(t_embed="token"), dict(S=False), dict(aligned_music=True)])
 def test_flop_count_matches_torch(kw):
-    c = Config.preset("toy", **kw)
+    c = Config.from_preset("toy", **kw)
     m = Denoiser(c)
     assert measured_flops(m, batch=2) == forward_flops(c, batch=2)
 
 
 def test_state_dict_roundtrip(tmp_path):
     torch.manual_seed(0)
-    c = Config.preset("toy", S=False)
+    c = Config.from_preset("toy", S=False)
     m = Denoiser(c).eval()
     path = tmp_path / "m.pt"
     torch.save({"config": c.to_dict(), "model": m.state_dict()}, path)
@@ -459,7 +462,7 @@ def test_state_dict_roundtrip(tmp_path):
 
 def test_eval_is_deterministic_with_dropout():
     torch.manual_seed(0)
-    c = Config.preset("toy", dropout=0.3)
+    c = Config.from_preset("toy", dropout=0.3)
     m = Denoiser(c)
     x = inputs(c)
     m.eval()
@@ -485,7 +488,7 @@ def test_compile_matches_eager(backend):
         if shutil.which("g++") is None and shutil.which("c++") is None:
             pytest.skip("torch.compile's inductor backend needs a C++ compiler on CPU; none found")
     torch.manual_seed(0)
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     m = Denoiser(c).eval()
     x = inputs(c)
     with torch.no_grad():
@@ -519,40 +522,40 @@ NAN, INF = float("nan"), float("inf")
     ("batch_size", 0, "batch_size must be"), ("steps", 2.0, "steps must be an integer"), ("fps", True, "fps must be an integer"),
     ("schedule", 3, "schedule must be a string"), ("ema_decay", "0.9", "ema_decay must be a number or None")])
 def test_config_refuses_bad_numbers_by_name(field, value, message):
-    with pytest.raises(ValueError, match=message): Config.preset("toy", **{field: value})
+    with pytest.raises(ValueError, match=message): Config.from_preset("toy", **{field: value})
 
 
 def test_config_size_limits_leave_the_paper_preset_room():
     from longdancediff.model import _n_weights, MAX_PARAMS, MAX_TOKENS
-    c = Config.preset("paper")
+    c = Config.from_preset("paper")
     assert _n_weights(c) < MAX_PARAMS / 20 and c.n_tokens < MAX_TOKENS / 10
     assert abs(_n_weights(c) - count_parameters(Denoiser(c))) < 0.1 * count_parameters(Denoiser(c))   # the estimate is close
     with pytest.raises(ValueError, match="M weights, over the limit"):
-        Config.preset("paper", d_model=4096, n_layers=64, ff_dim=16384)
+        Config.from_preset("paper", d_model=4096, n_layers=64, ff_dim=16384)
     with pytest.raises(ValueError, match="tokens, over the limit"):
-        Config.preset("paper", music_len=4000, past_len=200)
-    assert Config.preset("toy", grad_clip=0.0).grad_clip == 0.0            # 0 = no clipping
-    assert Config.preset("toy", ema_decay=None, mi_lr=None).mi_lr is None
+        Config.from_preset("paper", music_len=4000, past_len=200)
+    assert Config.from_preset("toy", grad_clip=0.0).grad_clip == 0.0            # 0 = no clipping
+    assert Config.from_preset("toy", ema_decay=None, mi_lr=None).mi_lr is None
 
 
 def test_crafted_checkpoint_config_is_refused_quickly(tmp_path):
     import time
-    d = {**Config.preset("toy").to_dict(), "d_model": 4096, "n_heads": 4, "n_layers": 64, "ff_dim": 16384}
+    d = {**Config.from_preset("toy").to_dict(), "d_model": 4096, "n_heads": 4, "n_layers": 64, "ff_dim": 16384}
     t0 = time.perf_counter()
     with pytest.raises(ValueError, match="weights, over the limit"): Config.from_dict(d)
     assert time.perf_counter() - t0 < 1.0
 
 
 def test_old_config_without_later_fields_still_loads():
-    d = Config.preset("toy").to_dict()
+    d = Config.from_preset("toy").to_dict()
     for k in ("seam_blend", "mi_lr", "phase_jitter", "aligned_music"): d.pop(k)
-    assert Config.from_dict(d) == Config.preset("toy")
+    assert Config.from_dict(d) == Config.from_preset("toy")
 
 
 def test_config_from_dict_and_json_refusals(tmp_path):
     with pytest.raises(TypeError, match="config must be a dict"): Config.from_dict([1, 2])
     with pytest.raises(ValueError, match=r"unknown Config field\(s\) \['d_modle'\]"):
-        Config.from_dict({**Config.preset("toy").to_dict(), "d_modle": 3})
+        Config.from_dict({**Config.from_preset("toy").to_dict(), "d_modle": 3})
     with pytest.raises(IsADirectoryError, match="is a directory"): Config.from_json(tmp_path)
     (tmp_path / "list.json").write_text("[1, 2]")
     with pytest.raises(ValueError, match="list.json: a config file holds a JSON object"): Config.from_json(tmp_path / "list.json")
@@ -561,14 +564,14 @@ def test_config_from_dict_and_json_refusals(tmp_path):
     (tmp_path / "nan.json").write_text(json.dumps({"preset": "toy", **{k: v for k, v in PRESETS["toy"].items()}, "lr": NAN}))
     with pytest.raises(ValueError, match="nan.json: lr must be a finite number"): Config.from_json(tmp_path / "nan.json")
     with pytest.raises(ValueError, match="config text: not valid JSON"): Config.from_json("{nope")
-    c = Config.preset("toy"); out = tmp_path / "c.json"
+    c = Config.from_preset("toy"); out = tmp_path / "c.json"
     c.to_json(out); c.replace(lr=2e-3).to_json(out)                          # atomic, replaces by default
     assert Config.from_json(out).lr == 2e-3 and [p.name for p in tmp_path.iterdir() if p.name.startswith(".ldd-")] == []
 
 
 def test_denoiser_accepts_numpy_and_any_float_dtype():
     import numpy as np
-    c = Config.preset("toy"); m = Denoiser(c).eval()
+    c = Config.from_preset("toy"); m = Denoiser(c).eval()
     music, past, fut, t = inputs(c)
     with torch.no_grad():
         ref = m(music, past, fut, t)
@@ -587,13 +590,13 @@ def test_denoiser_accepts_numpy_and_any_float_dtype():
     (dict(t=torch.tensor([[0, 1]])), "t must have shape"),
 ])
 def test_denoiser_refuses_bad_inputs_by_name(bad, message):
-    c = Config.preset("toy"); m = Denoiser(c).eval()
+    c = Config.from_preset("toy"); m = Denoiser(c).eval()
     args = dict(zip(("music", "past", "noisy_future", "t"), inputs(c)))
     with torch.no_grad(), pytest.raises(ValueError, match=message): m(**{**args, **bad})
 
 
 def test_denoiser_refuses_non_arrays_and_bad_guidance():
-    c = Config.preset("toy", cond_drop_prob=0.1); m = Denoiser(c).eval()
+    c = Config.from_preset("toy", cond_drop_prob=0.1); m = Denoiser(c).eval()
     music, past, fut, t = inputs(c)
     with pytest.raises(TypeError, match="music must be a real tensor or array"): m(music.tolist(), past, fut, t)
     with pytest.raises(TypeError, match="past must be a real tensor"): m(music, past.bool(), fut, t)
@@ -617,16 +620,16 @@ def test_diffusion_refuses_bad_settings():
 
 
 def test_unknown_fields_in_overrides_and_replace_name_the_field():
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     with pytest.raises(ValueError, match=r"unknown Config field\(s\) \['d_modle'\]; did you mean 'd_model'"): c.replace(d_modle=3)
-    with pytest.raises(ValueError, match=r"\['bogus'\]"): Config.preset("toy", bogus=1)
-    with pytest.raises(ValueError, match="unknown preset 3"): Config.preset(3)
+    with pytest.raises(ValueError, match=r"\['bogus'\]"): Config.from_preset("toy", bogus=1)
+    with pytest.raises(ValueError, match="unknown preset 3"): Config.from_preset(3)
     with pytest.raises(ValueError, match="lr must be a finite number"): c.replace(lr=float("inf"))
-    assert c.replace(lr=2e-3) == Config.preset("toy", lr=2e-3)
+    assert c.replace(lr=2e-3) == Config.from_preset("toy", lr=2e-3)
 
 
 def test_masks_must_match_the_batch():
-    c = Config.preset("toy", cond_drop_prob=0.1); m = Denoiser(c).eval()
+    c = Config.from_preset("toy", cond_drop_prob=0.1); m = Denoiser(c).eval()
     music, past, fut, t = inputs(c)
     with torch.no_grad():
         with pytest.raises(ValueError, match=r"music_mask must have shape \(B,\) = \(2,\), got \(3,\)"):
@@ -654,7 +657,7 @@ def test_replicate_padding_keeps_a_constant_window_constant(kernel):
 
 
 def test_embed_padding_reaches_every_embedding_and_keeps_the_weights():
-    c = Config.preset("toy", embed_padding="replicate")
+    c = Config.from_preset("toy", embed_padding="replicate")
     for kw in ({}, dict(S=False)):
         m = Denoiser(c.replace(**kw))
         embeds = [mod for mod in m.modules() if isinstance(mod, FrameEmbedding)]
@@ -666,19 +669,19 @@ def test_embed_padding_reaches_every_embedding_and_keeps_the_weights():
     mu, pa, fu, t = inputs(c)
     with torch.no_grad(): assert not torch.allclose(r.eval()(mu, pa, fu, t), z.eval()(mu, pa, fu, t))
     with pytest.raises(ValueError, match="padding must be one of"): FrameEmbedding(4, 8, 3, "reflect")
-    with pytest.raises(ValueError, match="embed_padding must be one of"): Config.preset("toy", embed_padding="circular")
-    with pytest.raises(ValueError, match="vel_space must be one of"): Config.preset("toy", vel_space="xyz")
+    with pytest.raises(ValueError, match="embed_padding must be one of"): Config.from_preset("toy", embed_padding="circular")
+    with pytest.raises(ValueError, match="vel_space must be one of"): Config.from_preset("toy", vel_space="xyz")
 
 
 def test_stored_configs_without_padding_or_vel_space_keep_their_old_meaning():
     for name in ("toy", "paper"):
-        d = Config.preset(name).to_dict()
+        d = Config.from_preset(name).to_dict()
         for k in ("embed_padding", "vel_space"): d.pop(k)
         old = Config.from_stored(d)
         assert (old.embed_padding, old.vel_space) == ("zeros", "fk")
-    assert Config().vel_space == "rep" and Config.preset("toy").vel_space == "rep"
-    assert Config().embed_padding == "replicate" and Config.preset("toy").embed_padding == "replicate"   # benchmarks/edge_spike.py
-    demo = Config.preset("demo")
+    assert Config().vel_space == "rep" and Config.from_preset("toy").vel_space == "rep"
+    assert Config().embed_padding == "replicate" and Config.from_preset("toy").embed_padding == "replicate"   # benchmarks/edge_spike.py
+    demo = Config.from_preset("demo")
     assert (demo.embed_padding, demo.vel_space, demo.lambda_vel) == ("zeros", "fk", 0.01)
 
 
@@ -713,7 +716,7 @@ def test_attention_with_fewer_queries_is_the_tail_of_the_full_answer():
 @pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token"), dict(S=False, G=False)])
 def test_condition_then_predict_equals_forward(kw):
     torch.manual_seed(0)
-    c = Config.preset("toy", cond_drop_prob=0.1, **kw)
+    c = Config.from_preset("toy", cond_drop_prob=0.1, **kw)
     m = Denoiser(c).eval()
     g = torch.Generator().manual_seed(1)
     mu, pa, fu = torch.randn(3, c.music_len, c.music_dim, generator=g), torch.randn(3, c.past_len, c.motion_dim, generator=g), \
@@ -736,7 +739,7 @@ def test_condition_then_predict_equals_forward(kw):
 def test_training_forward_is_unchanged_by_the_split():
     "In training mode the random masks and dropout are drawn in the same order as before: two identical runs agree."
     torch.manual_seed(0)
-    c = Config.preset("toy", cond_drop_prob=0.5, dropout=0.1)
+    c = Config.from_preset("toy", cond_drop_prob=0.5, dropout=0.1)
     m = Denoiser(c).train()
     args = [a for a in __import__("longdancediff.model", fromlist=["example_inputs"]).example_inputs(c, 8)]
     torch.manual_seed(5); a = m(*args)
@@ -746,7 +749,7 @@ def test_training_forward_is_unchanged_by_the_split():
 
 
 def test_condition_and_conditioned_refuse_bad_input():
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     m = Denoiser(c).eval()
     mu, pa = torch.randn(2, c.music_len, c.music_dim), torch.randn(2, c.past_len, c.motion_dim)
     with pytest.raises(ValueError, match="music must have shape"): m.condition(mu[:, :3], pa)
@@ -764,10 +767,112 @@ def test_attention_goes_through_the_fused_entry_point(monkeypatch):
     calls = []
     orig = F.scaled_dot_product_attention
     monkeypatch.setattr(F, "scaled_dot_product_attention", lambda *a, **k: calls.append(a[0].shape) or orig(*a, **k))
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     m = Denoiser(c).eval()
     from longdancediff.model import example_inputs
     mu, pa, fu, t = example_inputs(c, 2)
     with torch.no_grad(): m.conditioned(mu, pa)(fu, t)
     H, dh = c.n_heads, c.d_model // c.n_heads
     assert calls == [(2, H, c.n_tokens, dh)] * (c.n_layers - 1) + [(2, H, c.future_len, dh)]   # the last block asks with the future only
+
+
+# --- Table 2's letters, validation by kind, stored configs, renamed weights, attention maps
+
+from longdancediff.model import (SWITCHES, NUMBER_RANGES, CHOICES, check_config, spelled_out, upgrade_state_dict,
+                                 attention_maps, example_inputs)
+
+
+@pytest.mark.parametrize("letter,name", sorted(SWITCHES.items()))
+def test_letters_are_accepted_wherever_settings_are_given(letter, name):
+    base = Config.from_preset("toy")
+    want = base.replace(**{name: False})
+    assert getattr(want, letter) is False and getattr(base, letter) is True          # read-only alias of the field
+    assert Config.from_preset("toy", **{letter: False}) == want
+    assert base.replace(**{letter: False}) == want
+    assert Config.from_dict({**{k: v for k, v in base.to_dict().items() if k != name}, letter: False}) == want
+    d = base.to_dict(); d[letter] = d.pop(name) and False                            # how checkpoints before the names stored it
+    assert Config.from_stored(d) == want and Config.from_json(json.dumps(d)) == want
+    assert letter not in want.to_dict() and want.to_dict()[name] is False             # stored under the name
+    with pytest.raises(AttributeError): setattr(want, letter, True)                     # FrozenInstanceError
+    with pytest.raises(ValueError, match=f"config sets '{name}' twice"): base.replace(**{letter: False, name: True})
+    assert base.replace(**{letter: True, name: True}) == base                         # the same value twice is fine
+
+
+def test_preset_is_a_field_and_from_preset_the_constructor():
+    assert Config.from_preset("demo").preset == "demo" and Config().preset == "paper"
+    assert not callable(Config.preset)                                                # no longer a constructor
+    with pytest.raises(ValueError, match="unknown preset 'huge'"): Config.from_preset("huge")
+
+
+def test_bundled_demo_config_holds_letters_and_loads():
+    ck = torch.load(os.path.join(os.path.dirname(__import__("longdancediff").__file__), "assets", "demo.pt"), weights_only=True)
+    assert set(SWITCHES) <= set(ck["config"])                                          # the letters, as stored in 2026
+    c = Config.from_stored(ck["config"])
+    assert (c.perceptual_losses, c.gtm, c.shared_embedding, c.mi) == tuple(ck["config"][k] for k in "MGSI")
+    m = Denoiser(c); m.load_state_dict(ck["model"])                                      # every weight name as stored
+
+
+BAD_BY_KIND = [  # (kind, field, value, message)
+    ("type", "gtm", 1, "gtm must be True or False"), ("type", "steps", 2.0, "steps must be an integer"),
+    ("type", "lr", "1e-3", "lr must be a number"), ("type", "feature_set", 3, "feature_set must be a string"),
+    ("nan", "dropout", float("nan"), "dropout must be a finite number"), ("nan", "lambda_vel", float("nan"), "lambda_vel must be"),
+    ("inf", "lambda_mi", float("inf"), "lambda_mi must be a finite number"), ("inf", "guidance_weight", float("-inf"), "guidance_weight must be"),
+    ("below", "batch_size", 0, "batch_size must be an integer in [1, 65536]"), ("below", "lr", 0.0, "lr must be > 0"),
+    ("below", "ema_decay", 0.0, "ema_decay must be a finite number in (0, 1)"), ("above", "cond_drop_prob", 1.0, "cond_drop_prob must be"),
+    ("above", "n_layers", 65, "n_layers must be an integer in [1, 64]"), ("above", "seed", 2**63, "seed must be"),
+    ("choice", "schedule", "quadratic", "schedule must be one of"), ("choice", "music_align", "left", "music_align must be one of"),
+    ("choice", "t_embed", "film", "t_embed must be one of"), ("choice", "vel_space", "joint", "vel_space must be one of"),
+    ("agree", "embed_kernel", 2, "embed_kernel must be odd"), ("agree", "sample_steps", 101, "sample_steps=101 exceeds T=100"),
+]
+
+
+@pytest.mark.parametrize("kind,field,value,msg", BAD_BY_KIND)
+def test_validation_refuses_each_kind_of_bad_value(kind, field, value, msg):
+    with pytest.raises(ValueError, match=re.escape(msg)): Config.from_preset("toy", **{field: value})
+
+
+def test_every_numeric_field_is_range_checked_and_every_option_has_choices():
+    numeric = {f.name for f in dataclasses.fields(Config) if f.type.startswith(("int", "float"))}
+    assert numeric == set(NUMBER_RANGES)                              # no number escapes the table
+    strings = {f.name for f in dataclasses.fields(Config) if f.type == "str"} - {"preset"}
+    assert strings == set(CHOICES)
+    toy = Config.from_preset("toy")
+    for k, (lo, hi) in NUMBER_RANGES.items():                          # both ends, for every field
+        for bad in (float("nan"), hi * 2 + 1 if hi else 1):
+            if isinstance(getattr(toy, k), int) and not isinstance(bad, int) and bad == bad: bad = int(bad)
+            with pytest.raises(ValueError, match=k):
+                Config.from_preset("toy", **{k: bad})
+
+
+def test_old_separate_embedding_names_load():
+    c = Config.from_preset("toy", S=False)
+    m = Denoiser(c)
+    old = {k.replace("motion_embed.past_frames.", "past_embed_.").replace("motion_embed.future_frames.", "future_embed_."): v
+           for k, v in m.state_dict().items()}
+    assert any(k.startswith("past_embed_.") for k in old)
+    assert upgrade_state_dict(old).keys() == m.state_dict().keys()
+    fresh = Denoiser(c); fresh.load_state_dict(old)
+    assert all(torch.equal(a, b) for a, b in zip(fresh.state_dict().values(), m.state_dict().values()))
+
+
+@pytest.mark.parametrize("kw", [{}, dict(t_embed="token", gtm=False)])
+def test_attention_maps_are_the_weights_the_blocks_use(kw):
+    torch.manual_seed(0)
+    c = Config.from_preset("toy", **kw)
+    m = Denoiser(c).train()
+    mu, pa, fu, t = example_inputs(c, 2)
+    A = attention_maps(m, mu, pa, fu, t)
+    assert m.training                                                   # mode restored
+    assert A.shape == (c.n_layers, 2, c.n_heads, c.n_tokens, c.n_tokens)
+    torch.testing.assert_close(A.sum(-1), torch.ones(A.shape[:-1]))
+    m.eval()
+    seen = []
+    hooks = [b.attn.register_forward_hook(lambda mod, a, out: seen.append((mod, a[0], out))) for b in m.blocks]
+    with torch.no_grad(): m(mu, pa, fu, t)
+    for h in hooks: h.remove()
+    for l, (attn, x, out) in enumerate(seen):
+        B, L, d = x.shape
+        v = attn.heads(x)[2]
+        torch.testing.assert_close(attn.out((A[l] @ v).transpose(1, 2).reshape(B, L, d)), out, atol=1e-5, rtol=1e-4)
+    masked = attention_maps(m, mu, pa, fu, t, music_mask=torch.zeros(2, dtype=torch.bool))
+    assert not torch.allclose(masked, A)                                # the null music changes what is attended to

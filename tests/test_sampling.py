@@ -28,7 +28,7 @@ def identity():
 @pytest.fixture(scope="module")
 def toy():
     torch.manual_seed(0)
-    c = Config.preset("toy", sample_steps=3)
+    c = Config.from_preset("toy", sample_steps=3)
     return DanceModel(Denoiser(c).eval(), identity())
 
 
@@ -167,7 +167,7 @@ def test_ddpm_and_guidance(toy):
     assert len(d) == 30 and d.meta["steps"] == c.T and np.isfinite(d.poses).all()
     with pytest.raises(ValueError, match="cond_drop_prob > 0"): generate(toy, music(c, 0.5), guidance=2.0)
     with pytest.raises(ValueError, match="sampler must be 'ddim' or 'ddpm'"): generate(toy, music(c, 0.5), sampler="euler")
-    cfg = DanceModel(Denoiser(Config.preset("toy", sample_steps=2, cond_drop_prob=0.1)).eval(), identity())
+    cfg = DanceModel(Denoiser(Config.from_preset("toy", sample_steps=2, cond_drop_prob=0.1)).eval(), identity())
     g = generate(cfg, music(c, 0.5), guidance=2.0)
     assert np.isfinite(g.poses).all() and g.meta["guidance"] == 2.0
 
@@ -357,7 +357,7 @@ def test_small_helpers_check_their_numbers():
 
 @pytest.mark.parametrize("preset", ["paper", "demo", "toy"])
 def test_first_window_padding_with_mirror_is_at_most_trainings(preset):
-    c = Config.preset(preset)
+    c = Config.from_preset(preset)
     n = 20 * c.music_len
     train_max = S.training_padding(c)
     assert train_max == c.music_len - c.past_len - c.future_len          # "end" alignment, earliest training window
@@ -368,7 +368,7 @@ def test_first_window_padding_with_mirror_is_at_most_trainings(preset):
 
 
 def test_chunk_music_mirror_counts_match_window_padding():
-    c = Config.preset("toy")
+    c = Config.from_preset("toy")
     f = np.arange(1, 201, dtype=np.float32)[:, None].repeat(c.music_dim, 1)      # no zero inside the song
     for s in range(0, 100, c.future_len):
         for lead in S.LEAD_INS:
@@ -405,7 +405,7 @@ def test_lead_in_is_checked_before_any_work(toy):
 
 def guided_toy(**kw):
     torch.manual_seed(1)
-    c = Config.preset("toy", sample_steps=4, cond_drop_prob=0.1, **kw)
+    c = Config.from_preset("toy", sample_steps=4, cond_drop_prob=0.1, **kw)
     return DanceModel(Denoiser(c).eval(), identity())
 
 

@@ -20,7 +20,7 @@ TINY = dict(d_model=32, n_layers=1, ff_dim=64, batch_size=8, log_every=1, val_ev
 
 
 def tiny(**kw) -> Config:
-    return Config.preset("toy", **{**TINY, **kw})
+    return Config.from_preset("toy", **{**TINY, **kw})
 
 
 @pytest.fixture(scope="session")
