@@ -11,7 +11,7 @@ from pathlib import Path
 
 import torch
 
-from .model import Config, Denoiser
+from .model import Config, Denoiser, upgrade_state_dict
 from .data import Normalizer
 from .mi import mi_term
 from .files import atomic_path, remove_stale_temps, read_text
@@ -178,6 +178,8 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     if ck.get("optimizer") is not None and not (isinstance(ck["optimizer"], dict) and {"state", "param_groups"} <= set(ck["optimizer"])):
         raise ValueError(f"{path}: optimizer must be an optimizer state dict (state, param_groups)")
     shapes, mi_shapes = expected_shapes(c)
+    for k in ("model", "ema"):            # weights saved under the names of earlier versions
+        if ck.get(k) is not None: ck[k] = upgrade_state_dict(ck[k])
     check_fit(path, ck["model"], shapes)
     if ck.get("ema") is not None: check_fit(path, ck["ema"], shapes, "EMA weights")
     if ck.get("mi") is not None:          # optional: sampling does not need the MI heads (the bundled model has none)
