@@ -161,7 +161,7 @@ def test_set(root, config, cache_dir):
     (the toy dataset's true beat frames from toy_info.json; otherwise the 438-d features, whose column 53 is the beat)
     and the music paths."""
     import numpy as np
-    from longdancediff.data import AISTPP
+    from longdancediff.aist import AISTPP
     from longdancediff.music import music_features
     from longdancediff.sampling import Dance
     seqs = AISTPP(root, "test").sequences
@@ -362,7 +362,7 @@ def main(argv=None):
         return result
     from longdancediff.files import check_number
     from longdancediff.model import Config
-    from longdancediff.data import toy_data_dir
+    from longdancediff.toy import toy_data_dir
     from longdancediff.train import default_cache_dir
     q = args.quick
     seconds = check_number("--seconds", args.seconds if args.seconds is not None else (20.0 if q else 60.0), 1, 3600)

@@ -21,7 +21,7 @@ import torch
 from scipy import stats
 
 from longdancediff.cli import bundled_checkpoint
-from longdancediff.data import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
+from longdancediff.toy import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
 from longdancediff.metrics import beat_align
 from longdancediff.music import synth_music, music_features, feature_slices, beat_column
 from longdancediff.sampling import generate, load_dance_model

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from longdancediff import data as D
+from longdancediff import aist, toy, windows
 from longdancediff.music import beat_column, music_features
 from longdancediff.skeleton import forward_kinematics
 
@@ -43,7 +43,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         t = time.perf_counter()
-        root = D.make_toy_dataset(tmp / "toy", n=n, seconds=seconds, seed=args.seed, progress=False)
+        root = toy.make_toy_dataset(tmp / "toy", n=n, seconds=seconds, seed=args.seed, progress=False)
         gen = time.perf_counter() - t
         print(f"generation (make_toy_dataset): {gen:.1f} s wall, {n * seconds / gen:.1f} s of dance per wall second")
         info = json.loads((root / "toy_info.json").read_text())
@@ -51,12 +51,12 @@ def main(argv=None):
         T = int(round(seconds * 60))
         t = time.perf_counter()
         for i in range(n):
-            D.toy_dance(info["music"][list(info["music"])[i % len(info["music"])]]["beats"], T, seed=i)
+            toy.toy_dance(info["music"][list(info["music"])[i % len(info["music"])]]["beats"], T, seed=i)
         dance = time.perf_counter() - t
         print(f"generation (toy_dance only): {n * seconds / dance:.1f} s of dance per wall second")
 
         t = time.perf_counter()
-        every = D.AISTPP(root, "all")
+        every = aist.AISTPP(root, "all")
         motions = {s.name: s.load_motion() for s in every}
         load = time.perf_counter() - t
         print(f"loading (AIST++ index + safe unpickling, all splits): {len(motions) / load:.0f} sequences/s")
@@ -64,8 +64,8 @@ def main(argv=None):
         cache = tmp / "features"
         kw = dict(music_len=60, past_len=30, future_len=10, stride=10, feature_set=args.feature_set,
                   cache_dir=cache, progress=False)
-        t = time.perf_counter(); ds = D.DanceWindows(root, "train", **kw); cold = time.perf_counter() - t
-        t = time.perf_counter(); ds = D.DanceWindows(root, "train", **kw); warm = time.perf_counter() - t
+        t = time.perf_counter(); ds = windows.DanceWindows(root, "train", **kw); cold = time.perf_counter() - t
+        t = time.perf_counter(); ds = windows.DanceWindows(root, "train", **kw); warm = time.perf_counter() - t
         frames = sum(len(x) for x in ds.motions)
         ds.fit_normalizers()
         print(f"windows ({args.feature_set} features, train split): {len(ds)} windows from {len(ds.motions)} sequences; "
@@ -81,10 +81,10 @@ def main(argv=None):
             m = motions[s.name]
             J = forward_kinematics(torch.from_numpy(m.poses), torch.from_numpy(m.trans))[0].numpy()
             beats = np.round(np.asarray(info["music"][s.music_id]["beats"]) * 60).astype(int)
-            c = D.dance_checks(J, beats[beats < len(J)])
+            c = toy.dance_checks(J, beats[beats < len(J)])
             hits.append(c["beat_hits"]); slide.append(c["slide_mm"])
             F = music_features(s.music_path, feature_set="toy", cache_dir=cache)
-            hits_lib.append(D.dance_checks(J, np.flatnonzero(F[:len(J), beat_column("toy")] > 0.5))["beat_hits"])
+            hits_lib.append(toy.dance_checks(J, np.flatnonzero(F[:len(J), beat_column("toy")] > 0.5))["beat_hits"])
         hits, hits_lib, slide = map(np.array, (hits, hits_lib, slide))
         print(f"beat hits (synthesizer beats, <= 2 frames): mean {hits.mean():.3f}, min {hits.min():.3f} over {len(hits)} dances")
         print(f"beat hits (librosa-tracked beats of the wav, <= 2 frames): mean {hits_lib.mean():.3f}, min {hits_lib.min():.3f}")

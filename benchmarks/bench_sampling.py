@@ -149,7 +149,7 @@ def quality(dm: DanceModel, seconds: float, bpms=QUALITY_BPMS, guidance: float |
     ground truth of the next song in `bpms` measured against this song's beats (a dance that ignores this music:
     the chance level), for each tempo in `bpms`; and their means over the tempi."""
     from longdancediff.music import synth_music, music_features, beat_column
-    from longdancediff.data import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
+    from longdancediff.toy import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
     c = dm.config
     spread = TOY_TEMPO_SPREAD if tempo_spread is None else tempo_spread
     jump = TOY_TEMPO_JUMP if tempo_jump is None else tempo_jump

@@ -72,7 +72,7 @@ def main(argv=None):
     torch.set_num_threads(1)
     overrides = {} if args.vel_space is None else dict(vel_space=args.vel_space, **({"lambda_vel": 0.01} if args.vel_space == "fk" else {}))
     from longdancediff.model import Config
-    from longdancediff.data import toy_data_dir
+    from longdancediff.toy import toy_data_dir
     from longdancediff.files import atomic_path
     from longdancediff.train import build_datasets
     data = toy_data_dir(n=8, seconds=12, seed=0)

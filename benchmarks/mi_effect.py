@@ -65,7 +65,7 @@ def main():
     import torch
     torch.set_num_threads(args.threads)
     from longdancediff.model import Config
-    from longdancediff.data import toy_data_dir
+    from longdancediff.toy import toy_data_dir
     from longdancediff.files import atomic_path
     import longdancediff.train as T
     from longdancediff.mi import dependence_report, mi_term

@@ -30,7 +30,7 @@ def main(argv=None):
     if not args.data and not args.toy: ap.error("give --data DIR or --toy")
     from longdancediff.cli import _asset, DEMO_CHECKPOINT
     from longdancediff.train import load_model, build_datasets
-    from longdancediff.data import toy_data_dir
+    from longdancediff.toy import toy_data_dir
     from longdancediff.diffusion import NoiseSchedule, q_sample
     ckpt = args.checkpoint or _asset(DEMO_CHECKPOINT)
     model, c, norm = load_model(ckpt)

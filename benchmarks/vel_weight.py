@@ -27,7 +27,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     from longdancediff.model import Config
-    from longdancediff.data import toy_data_dir
+    from longdancediff.toy import toy_data_dir
     from longdancediff.train import build_datasets, TrainObjective
     fk_cfg = Config.preset(args.preset, vel_space="fk", lambda_vel=0.01, I=False)
     rep_cfg = fk_cfg.replace(vel_space="rep", lambda_vel=1.0)

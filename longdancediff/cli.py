@@ -487,7 +487,7 @@ def cmd_toy(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: is a file; make-toy-data writes a directory")
     _writable_dir(out / "toy_info.json")
-    data = need("data", "'make-toy-data'")
+    data = need("toy", "'make-toy-data'")
     try:
         spread = data.TOY_TEMPO_SPREAD if args.tempo_spread is None else args.tempo_spread
         jump = data.TOY_TEMPO_JUMP if args.tempo_jump is None else args.tempo_jump

@@ -18,7 +18,8 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.distance import pdist
 from tqdm.auto import tqdm
 
-from .data import kinematic_beats, read_names, safe_pickle_load
+from .data import kinematic_beats
+from .aist import read_names, safe_pickle_load
 from .music import FPS, BEAT_COLUMN   # the beat one-hot of the 438-d music features (column 53)
 from .files import MAX_ARRAY_BYTES, MAX_FPS, atomic_paths, check_number, load_array, refuse_existing
 from .skeleton import (CONTACT_HEIGHT_TOL, FOOT_JOINTS, JOINT_NAMES, METRIC_JOINT_NAMES,

@@ -16,7 +16,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from .music import FEATURE_SETS
-from .data import MotionRep, music_span
+from .data import MotionRep
+from .windows import music_span
 from .diffusion import NoiseSchedule, SCHEDULES, MAX_T, sample_loop
 from .files import atomic_path, check_number, as_float_tensor, read_text
 from .gtm import GTM, TRAJ_DIM, root_trajectory

@@ -14,7 +14,9 @@ import numpy as np
 import torch
 
 from .skeleton import N_JOINTS, forward_kinematics, rest_joints
-from .data import Normalizer, encode_motion, decode_motion, music_span, load_aist_motion
+from .data import Normalizer, encode_motion, decode_motion
+from .aist import load_aist_motion
+from .windows import music_span
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, sample_loop, q_sample
 from .model import MAX_GUIDANCE, PRECISIONS, check_precision, precision_context

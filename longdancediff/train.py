@@ -18,7 +18,8 @@ from torch.utils.data import DataLoader, DistributedSampler, BatchSampler
 
 from .model import Config, Denoiser, PRECISIONS, check_precision, precision_context
 from .diffusion import NoiseSchedule, q_sample
-from .data import DanceWindows, Normalizer
+from .data import Normalizer
+from .windows import DanceWindows
 from .losses import motion_losses
 from .mi import mi_term
 from .files import atomic_path, remove_stale_temps, check_number, read_text

@@ -101,8 +101,8 @@ def _fps_value(f, src: str) -> float:
 
 def _load_aist(path: Path) -> dict:
     "An AIST++ motion pickle through the data module's restricted loader (imported only when needed)."
-    try: from longdancediff.data import load_aist_motion
-    except ImportError: raise ValueError(f"{path}: reading AIST++ .pkl files needs longdancediff.data.load_aist_motion") from None
+    try: from longdancediff.aist import load_aist_motion
+    except ImportError: raise ValueError(f"{path}: reading AIST++ .pkl files needs longdancediff.aist.load_aist_motion") from None
     m = load_aist_motion(path)
     if isinstance(m, tuple): return dict(poses=m[0], trans=m[1])
     if _field(m, "poses") is not None: return m

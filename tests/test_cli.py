@@ -190,7 +190,7 @@ def test_dance_writes_npz_and_aist_pickle(tiny, tmp_path):
     assert res.returncode == 0, res.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "d.pkl"]
     from longdancediff.sampling import Dance
-    from longdancediff.data import load_aist_motion
+    from longdancediff.aist import load_aist_motion
     d = Dance.load(tmp_path / "d.npz")
     assert len(d) == 120 and d.music == str(song) and np.isfinite(d.joints).all()
     m = load_aist_motion(tmp_path / "d.pkl")                      # other tools' reader of the AIST++ format

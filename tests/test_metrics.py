@@ -743,7 +743,7 @@ def test_procedural_dance_options_are_checked():
 
 @pytest.fixture(scope="module")
 def toy_aist(tmp_path_factory):
-    from longdancediff.data import make_toy_dataset
+    from longdancediff.toy import make_toy_dataset
     d = tmp_path_factory.mktemp("toy") / "toy"
     make_toy_dataset(d, n=8, seconds=3, seed=0, progress=False)
     return d

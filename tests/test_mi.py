@@ -203,7 +203,7 @@ def test_demo_checkpoint_loads_as_code_form_and_samples_as_before():
 
 def test_a_vsd_run_stores_its_frozen_head_under_mi_and_loads(tmp_path):
     from longdancediff import train as T
-    from longdancediff.data import toy_data_dir
+    from longdancediff.toy import toy_data_dir
     base = Path(os.environ["LDD_CACHE"]) if os.environ.get("LDD_CACHE") else tmp_path / "cache"
     data = toy_data_dir(n=6, seconds=6, seed=0, cache_dir=base)
     c = Config.preset("toy", I=True, mi_form="vsd", d_model=32, n_layers=1, ff_dim=64, batch_size=8, steps=2,

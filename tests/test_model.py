@@ -359,7 +359,7 @@ def test_guidance():
 
 @pytest.mark.parametrize("align", ["end", "start", "center"])
 def test_aligned_music_reaches_the_motion_token_of_its_frame(align):
-    from longdancediff.data import music_span
+    from longdancediff.windows import music_span
     torch.manual_seed(0)
     c = Config.preset("toy", aligned_music=True, embed_kernel=1, music_align=align, cond_drop_prob=0.1, dropout=0.0)
     m = Denoiser(c).eval()

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from longdancediff import train as T
-from longdancediff.data import toy_data_dir
+from longdancediff.toy import toy_data_dir
 from longdancediff.model import Config
 
 torch.set_num_threads(1)
