@@ -197,3 +197,20 @@ def kinematic_beats(joints: np.ndarray, sigma: float = 5.0) -> np.ndarray:
     J = np.asarray(joints, dtype=np.float64)
     v = np.linalg.norm(np.diff(J, axis=0), axis=-1).mean(-1)                 # (T-1,): frame t -> t+1
     return argrelextrema(gaussian_filter1d(v, sigma) if sigma > 0 else v, np.less)[0]
+
+# %% ../nbs/02_data.ipynb #fc4ce32b
+_MOVED = {**dict.fromkeys(("MAX_PICKLE_BYTES", "UnsafePickleError", "safe_pickle_load", "AIST_FPS", "AISTMotion",
+                           "load_aist_motion", "AIST_GENRES", "AIST_SPLITS", "music_bpm", "parse_sequence_name",
+                           "AISTSequence", "MAX_LIST_BYTES", "read_names", "AISTPP"), "aist"),
+          **dict.fromkeys(("DOFS", "Beat", "Move", "MOVES", "choreograph", "solve_body", "ToyDance", "frame_loudness",
+                           "toy_dance", "dance_checks", "TOY_VERSION", "MAX_TOY_DANCES", "MAX_TOY_SECONDS",
+                           "TOY_TEMPO_SPREAD", "TOY_SECTION_BARS", "TOY_TEMPO_JUMP", "TOY_MARKER", "make_toy_dataset",
+                           "toy_data_dir"), "toy"),
+          **dict.fromkeys(("MUSIC_ALIGNS", "music_span", "jitter_times", "retime", "MAX_WINDOW_FRAMES", "DanceWindows"),
+                          "windows")}
+
+def __getattr__(name: str):
+    "A name that moved out of this module, from the module that defines it now (`_MOVED`)."
+    if name not in _MOVED: raise AttributeError(f"module 'longdancediff.data' has no attribute {name!r}")
+    import importlib
+    return getattr(importlib.import_module(f"longdancediff.{_MOVED[name]}"), name)

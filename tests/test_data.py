@@ -107,3 +107,16 @@ def test_kinematic_beats_are_the_stops_of_a_stepping_body():
     assert D.kinematic_beats(J, sigma=0).tolist() == list(range(30, 300, 30))
     assert len(D.kinematic_beats(np.zeros((50, 24, 3)))) == 0            # a body that never moves has no beats
 
+
+
+# ---------------------------------------------------------------- names that moved out of this module
+def test_moved_names_still_import_from_data():
+    from longdancediff import aist, toy, windows
+    from longdancediff.data import AISTPP, DanceWindows, make_toy_dataset, safe_pickle_load   # the old import paths
+    assert (AISTPP, safe_pickle_load) == (aist.AISTPP, aist.safe_pickle_load)
+    assert make_toy_dataset is toy.make_toy_dataset and DanceWindows is windows.DanceWindows
+    for name, module in D._MOVED.items():
+        assert getattr(D, name) is getattr({"aist": aist, "toy": toy, "windows": windows}[module], name), name
+    assert set(D._MOVED) == set(aist.__all__) | set(toy.__all__) | set(windows.__all__)
+    with pytest.raises(AttributeError, match="no attribute 'encode'"):
+        D.encode
