@@ -31,7 +31,7 @@ def main(argv=None):
     from longdancediff.cli import _asset, DEMO_CHECKPOINT
     from longdancediff.train import build_datasets
     from longdancediff.checkpoints import load_model
-    from longdancediff.data import toy_data_dir
+    from longdancediff.toy import toy_data_dir
     from longdancediff.diffusion import NoiseSchedule, q_sample
     ckpt = args.checkpoint or _asset(DEMO_CHECKPOINT)
     model, c, norm = load_model(ckpt)
