@@ -12,7 +12,7 @@ import torch.nn as nn
 from .data import MotionRep
 
 # %% auto #0
-__all__ = ['TRAJ_DIM', 'trajectory_columns', 'root_trajectory', 'GTM']
+__all__ = ['TRAJ_DIM', 'trajectory_columns', 'root_trajectory', 'GTM', 'without_modulation']
 
 # %% ../nbs/05_gtm.ipynb #ba79cd02
 TRAJ_DIM = 6  # root translation (3) + root velocity (3) per frame
@@ -53,3 +53,16 @@ class GTM(nn.Module):
             raise ValueError(f"GTM: features {tuple(feats.shape)} and trajectory {tuple(traj.shape)} disagree on (batch, frames)")
         gamma, beta = self.gamma_beta(traj)
         return gamma * feats + beta
+
+# %% ../nbs/05_gtm.ipynb #82cc3979
+from contextlib import contextmanager
+
+@contextmanager
+def without_modulation(model: nn.Module):
+    "Inside the block, every `GTM` in `model` is the identity (returns its features `(B, F, d)`); restored on exit."
+    if not isinstance(model, nn.Module): raise TypeError(f"model must be a torch nn.Module, got {type(model).__name__}")
+    def identity(module, args, kwargs, output): return args[0] if args else kwargs["feats"]
+    handles = [m.register_forward_hook(identity, with_kwargs=True) for m in model.modules() if isinstance(m, GTM)]
+    try: yield model
+    finally:
+        for h in handles: h.remove()
