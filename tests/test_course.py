@@ -262,3 +262,16 @@ def test_math_renders(name): assert math_problems(_read(name)) == [], name
 
 def test_no_name_before_its_notebook():
     assert order_problems({n: _read(n) for n in NOTEBOOKS}) == []
+
+
+def test_docs_static_math_check():
+    "tools/check_docs.py also checks the built pages' math without a browser: raw TeX left over, control characters."
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("check_docs", ROOT / "tools" / "check_docs.py")
+    cd = importlib.util.module_from_spec(spec); spec.loader.exec_module(cd)
+    ok = '<math><semantics><mn>1</mn><annotation encoding="application/x-tex">\\frac{1}{2}</annotation></semantics></math>'
+    assert cd.static_math_problems(ok, "a.html") == []
+    raw = '<p>a <span class="math inline">$\\fracc{1}{2}$</span></p>'
+    assert "unrendered" in cd.static_math_problems(raw, "a.html")[0]
+    lost = '<annotation encoding="application/x-tex">&#12;rac{1}{n}</annotation>'
+    assert "control character" in cd.static_math_problems(lost, "a.html")[0]

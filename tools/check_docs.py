@@ -1,5 +1,6 @@
 """Check the built site in headless Chromium: every page loads, no internal link is broken, every equation
-is rendered, every figure appears; save a screenshot of the index page.
+is rendered (also checked statically: no math left as raw TeX, no control character where a backslash
+was), every figure appears; save a screenshot of the index page.
 
     python tools/check_docs.py docs        # exit 1 on any problem
 """
@@ -67,12 +68,27 @@ def browser_report(exe: str, page: Path, profile: str) -> dict:
     return json.loads(m.group(1))
 
 
+RAW_MATH_RE = re.compile(r'<span class="math (?:inline|display)">(.*?)</span>', re.S)
+TEX_RE = re.compile(r'<annotation encoding="application/x-tex">(.*?)</annotation>', re.S)
+CONTROL_RE = re.compile(r"[\x00-\x09\x0b\x0c\x0e-\x1f]|&#(?:[0-9]|1[124-9]|2[0-9]|3[01]);|&#x(?:[0-9bcef]|1[0-9a-f]);", re.I)
+
+
+def static_math_problems(html_text: str, page: str) -> list[str]:
+    """Math that pandoc could not convert (left as raw TeX in a `math` span) and TeX sources holding a control
+    character where a backslash was (a Python string that turned `\\frac` into a form feed and `rac`)."""
+    out = [f"{page}: pandoc left this math unrendered: {m.strip()[:60]!r}" for m in RAW_MATH_RE.findall(html_text)]
+    for tex in TEX_RE.findall(html_text):
+        if CONTROL_RE.search(tex): out.append(f"{page}: a control character in the equation {tex[:60]!r} (a lost backslash?)")
+    return out
+
+
 def main(argv):
     site = Path(argv[0] if argv else "docs")
     pages = sorted(site.glob("*.html"))
     if not pages: sys.exit(f"check_docs: no pages in {site}/")
     manifest = {m["page"]: m for m in json.loads((site / "manifest.json").read_text())}
     exe, problems = chromium(), check_links(site, pages)
+    for page in pages: problems += static_math_problems(page.read_text(), page.name)
     with tempfile.TemporaryDirectory() as profile:
         for page in pages:
             r = browser_report(exe, page, profile)
