@@ -5,21 +5,22 @@ Sections (each prints its figures and says what is measured and what is extrapol
   [forward]  one paper-preset denoiser forward pass (batch 1, 380 tokens): plain fp32, and each lever alone and together:
              `reuse` (music and past embedded once a chunk, the last block computing the 20 future tokens only; exact)
              and bf16 autocast; guidance as two forward passes against one batch of two.
-  [dance]    a 20 s paper-preset dance (60 chunks of 20 frames, 50 DDIM steps each): `--chunks` chunks timed with
-             `DanceSampler` per setting, the whole dance extrapolated (chunks are sequential and all cost the same).
+  [dance]    a 20 s paper-preset dance (60 chunks of 20 frames): per setting one chunk at 2 and at 10 DDIM steps timed
+             with `DanceSampler`, the whole dance extrapolated (chunks are sequential and all cost the same). The
+             default (what `generate` does with no options: the paper preset's `sample_steps`, its default precision
+             on this CPU) comes first and is marked; fp32/bf16 at 50, 20 and 10 steps follow as the alternatives.
   [edge]     with --edge PATH (an EDGE checkout): its DanceDecoder as EDGE.py builds it (512 wide, 8 layers, 8 heads,
              5 s windows of 150 frames at 30 fps, 4800 Jukebox features), for the same 20 s dance: 7 half-overlapping
              windows in one batch, guidance as its two forward passes, 50 DDIM steps; `--edge-steps` steps timed,
              50 extrapolated. Then the ratio ours / EDGE. Without --edge this section is skipped.
   [cli]      wall time of `longdancediff dance --seconds 20` (bundled demo model and track; a fresh process each,
              start-up, music features and writing included) with the defaults and with the options given.
-  [quality]  with --quality: the bundled demo model's 20 s dances to synthesized songs, `--seeds` runs (seed i and
-             a song at its own tempo), freezing rate, Beat Align and foot sliding per setting (fp32 and bf16 at the
-             model's 20 steps, fp32 at 50 and 10 steps): mean and 95 % interval (t distribution over the runs), and the
-             change against the default.
+  [quality]  with --quality: benchmarks/sampler_settings.py, the paired study of fp32/bf16 and 50/20/10 DDIM steps on
+             the bundled demo model (`--seeds` dances of `--quality-seconds`), which stores its result in
+             benchmarks/results/sampler_settings.json.
 
     python benchmarks/bench_speed.py --edge /tmp/edge              # speed; about 3 minutes here
-    python benchmarks/bench_speed.py --no-cli --quality --seeds 4  # quality of the levers (demo model)
+    python benchmarks/bench_speed.py --no-speed --no-cli --quality  # quality of the levers (demo model); about 10 minutes
 """
 import argparse, os, platform, statistics, subprocess, sys, tempfile, time
 from pathlib import Path
@@ -35,14 +36,32 @@ from longdancediff.sampling import (DanceModel, DanceSampler, idle_motion, preci
 DANCE_SECONDS = 20.0
 
 
+def cpu_bf16_flags() -> list[str]:
+    "The CPU's bfloat16 instructions from /proc/cpuinfo (AMX tiles, AVX512-BF16); empty where there are none or no cpuinfo."
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"): return [f for f in ("amx_bf16", "avx512_bf16") if f in line.split()]
+    except OSError: pass
+    return []
+
+
 def machine() -> str:
     cpu = platform.processor() or "?"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"): cpu = line.split(":", 1)[1].strip(); break
     except OSError: pass
-    return (f"{cpu}; {os.cpu_count()} logical CPUs; torch {torch.__version__}; {torch.get_num_threads()} torch thread(s); "
-            f"load average {os.getloadavg()[0]:.1f}")
+    return (f"{cpu}; {os.cpu_count()} logical CPUs; bf16 units: {', '.join(cpu_bf16_flags()) or 'none'}; "
+            f"torch {torch.__version__}; {torch.get_num_threads()} torch thread(s); load average {os.getloadavg()[0]:.1f}")
+
+
+def default_setting() -> tuple[str, int]:
+    "What `generate` does on this CPU for the paper preset when given no options: (precision, DDIM steps)."
+    import inspect
+    from longdancediff import sampling
+    p = inspect.signature(generate).parameters["precision"].default
+    if hasattr(sampling, "resolve_precision"): p = sampling.resolve_precision(p, "cpu")
+    return p, Config.preset("paper").sample_steps
 
 
 def timed(f, n: int, warmup: int = 1) -> float:
@@ -144,15 +163,18 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False) -> None:
     print(f"\n[dance] paper preset (untrained weights: speed only), a {DANCE_SECONDS:g} s dance = {n_chunks} chunks. Per setting, "
           f"one chunk at 2 and at 10 DDIM steps gives the cost of a step and of the rest of a chunk; the dance is EXTRAPOLATED "
           f"as {n_chunks} x (rest + steps x step). Least of {rounds} interleaved rounds.")
+    d_prec, d_steps = default_setting()
+    default = f"{d_prec}, reuse, DDIM {d_steps}"
     rows = {}
     for (p, r), v in ours.items():
         step, fixed = min(s for s, _ in v), min(f for _, f in v)
-        for steps in (50, 20, 10):
-            if (p, r) != ("bf16", True) and steps != 50: continue
+        for steps in sorted({50, 20, 10, d_steps}, reverse=True):
+            if not r and steps != 50: continue
             rows[f"{p}, {'reuse' if r else 'plain'}, DDIM {steps}"] = n_chunks * (fixed + steps * step)
         rest = f"{fixed * 1e3:5.1f} ms" if fixed > 0 else "below the timing noise"
         print(f"  {p}, {'reuse' if r else 'plain'}: {step * 1e3:6.1f} ms a step; the rest of a chunk (music window, decoding): {rest}", flush=True)
-    for k, v in rows.items(): print(f"  {k:24s} {v:7.1f} s for the dance")
+    rows = {default: rows[default], **{k: v for k, v in rows.items() if k != default}}     # the default first
+    for k, v in rows.items(): print(f"  {k:24s} {v:7.1f} s for the dance" + ("   <- the default (generate, no options)" if k == default else ""))
     if edge_path is None:
         print("\n[edge] skipped: pass --edge PATH (a Stanford-TML/EDGE checkout) to time EDGE's DanceDecoder in this process")
         return
@@ -162,7 +184,8 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False) -> None:
     for p in edge: print(f"  EDGE {p}: {min(edge[p]):5.2f} s a step -> {e[p]:6.1f} s for the dance")
     print("  ratio ours / EDGE (same process, same threads):")
     for k, v in rows.items():
-        print(f"    ours {k:24s} / EDGE fp32 {v / e['fp32']:5.2f}" + (f"    / EDGE bf16 {v / e['bf16']:5.2f}" if "bf16" in e else ""))
+        print(f"    ours {k:24s} / EDGE fp32 {v / e['fp32']:5.2f}" + (f"    / EDGE bf16 {v / e['bf16']:5.2f}" if "bf16" in e else "")
+              + ("   <- the default" if k == default else ""))
 
 
 def cli_wall(extra: list[str], tmp: Path) -> float:
@@ -195,53 +218,11 @@ def startup() -> None:
     print(f"  librosa.beat on first use (its numba kernels compiled): {(t1 - t0) - (t2 - t1):.2f} s beyond importing librosa")
 
 
-def interval(xs) -> tuple[float, float]:
-    "Mean and half-width of the 95 % t interval."
-    from scipy import stats
-    xs = np.asarray(xs, float)
-    if len(xs) < 2: return float(xs.mean()), float("nan")
-    return float(xs.mean()), float(stats.t.ppf(0.975, len(xs) - 1) * xs.std(ddof=1) / np.sqrt(len(xs)))
-
-
-def quality(seeds: int):
-    from longdancediff.music import synth_music, music_features, beat_column
-    from longdancediff.metrics import freezing_rate, beat_align, foot_sliding
-    from longdancediff.cli import _asset, DEMO_CHECKPOINT
-    dm = load_dance_model(_asset(DEMO_CHECKPOINT))
-    c = dm.config
-    settings = {f"fp32, {c.sample_steps} steps (default)": dict(precision="fp32", steps=c.sample_steps),
-                f"bf16, {c.sample_steps} steps": dict(precision="bf16", steps=c.sample_steps),
-                "fp32, 50 steps": dict(precision="fp32", steps=50), "fp32, 10 steps": dict(precision="fp32", steps=10)}
-    res = {k: {"freezing": [], "beat_align": [], "foot_sliding": [], "wall": []} for k in settings}
-    for i in range(seeds):
-        bpm = 95.0 + 15.0 * i
-        audio, sr, _ = synth_music(bpm, DANCE_SECONDS + 2, seed=7 + i)
-        feats = music_features(audio, sr, feature_set=c.feature_set)
-        beats = np.flatnonzero(feats[:, beat_column(c.feature_set)] > 0.5)
-        for k, kw in settings.items():
-            t0 = time.perf_counter()
-            d = generate(dm, feats, seconds=DANCE_SECONDS, seed=i, **kw)
-            res[k]["wall"].append(time.perf_counter() - t0)
-            res[k]["freezing"].append(freezing_rate(d.joints)); res[k]["beat_align"].append(beat_align(d.joints, beats[beats < len(d)]))
-            res[k]["foot_sliding"].append(foot_sliding(d.joints))
-        print(f"  run {i}: seed {i}, song at {bpm:g} BPM done", flush=True)
-    base = next(iter(settings))
-    print(f"  {'setting':24s} {'freezing %':>18s} {'Beat Align':>18s} {'foot sliding':>18s} {'wall s':>8s}")
-    for k, r in res.items():
-        cells = []
-        for m, scale in (("freezing", 100), ("beat_align", 1), ("foot_sliding", 1)):
-            mu, hw = interval(np.array(r[m]) * scale)
-            cells.append(f"{mu:8.3f} ± {hw:7.3f}")
-        print(f"  {k:24s} {cells[0]:>18s} {cells[1]:>18s} {cells[2]:>18s} {np.mean(r['wall']):8.1f}")
-    print(f"  change of the mean against '{base}' (paired differences over the runs: mean ± 95 % half-width):")
-    for k, r in res.items():
-        if k == base: continue
-        parts = []
-        for m in ("freezing", "beat_align", "foot_sliding"):
-            b = np.mean(res[base][m])
-            mu, hw = interval(np.array(r[m]) - np.array(res[base][m]))
-            parts.append(f"{m} {mu / b * 100 if b else float('nan'):+6.1f} % (± {hw / b * 100 if b else float('nan'):.1f})")
-        print(f"    {k:24s} " + "; ".join(parts))
+def quality(seeds: int, seconds: float) -> None:
+    "The paired study of the sampler settings on the demo model: `sampler_settings.py`, which also stores its result."
+    sys.path.insert(0, str(Path(__file__).parent))
+    import sampler_settings
+    sampler_settings.main(["--dances", str(seeds), "--seconds", f"{seconds:g}"])
 
 
 def main():
@@ -255,8 +236,10 @@ def main():
     ap.add_argument("--cli-options", nargs="*", default=["--precision bf16", "--steps 10"],
                     help="option sets for the `dance` timings besides the defaults")
     ap.add_argument("--no-speed", action="store_true", help="skip the forward, dance and EDGE timings")
-    ap.add_argument("--quality", action="store_true", help="the toy metrics of each lever (demo model)")
-    ap.add_argument("--seeds", type=int, default=4, help="runs of the quality section")
+    ap.add_argument("--quality", action="store_true",
+                    help="the paired quality study of the settings on the demo model (runs benchmarks/sampler_settings.py)")
+    ap.add_argument("--seeds", type=int, default=32, help="dances of the quality section (default 32)")
+    ap.add_argument("--quality-seconds", type=float, default=6.0, help="length of each dance of the quality section (default 6)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     print(f"[machine] {machine()}", flush=True)
@@ -280,8 +263,8 @@ def main():
         for o, w in walls.items(): print(f"  {o or '(defaults)':28s} {min(w):6.1f} s  ({statistics.median(w):.1f})", flush=True)
 
     if args.quality:
-        print(f"\n[quality] bundled demo model, {DANCE_SECONDS:g} s dances, {args.seeds} runs")
-        quality(args.seeds)
+        print(f"\n[quality] bundled demo model, {args.seeds} dances of {args.quality_seconds:g} s per setting")
+        quality(args.seeds, args.quality_seconds)
 
 
 if __name__ == "__main__":

@@ -435,6 +435,25 @@ def test_denoise_chunk_reuse_with_given_parts_is_exact():
     assert (out[0] - out[1]).abs().max() <= 1e-6
 
 
+@pytest.mark.parametrize("reuse", [True, False])
+@pytest.mark.parametrize("guidance", [1.0, 2.5])
+def test_guidance_is_one_batched_forward_a_step(monkeypatch, reuse, guidance):
+    "Each diffusion step runs the network once, on a batch of 2B with guidance (B without), never twice."
+    dm = guided_toy()
+    c, m = dm.config, dm.model
+    calls = []
+    predict = type(m).predict
+    def counting(self, cond, noisy_future, t, **kw):
+        calls.append(len(noisy_future)); return predict(self, cond, noisy_future, t, **kw)
+    monkeypatch.setattr(type(m), "predict", counting)
+    B, steps = 3, 4
+    g = torch.Generator().manual_seed(0)
+    mu, pa = torch.randn(B, c.music_len, c.music_dim, generator=g), torch.randn(B, c.past_len, c.motion_dim, generator=g)
+    S.denoise_chunk(m, mu, pa, [torch.Generator().manual_seed(i) for i in range(B)], S.NoiseSchedule(c.T, c.schedule),
+                    steps=steps, guidance=guidance, reuse=reuse)
+    assert calls == [B * (2 if guidance != 1.0 else 1)] * steps
+
+
 def test_bf16_runs_and_stays_close_to_fp32(toy):
     c = toy.config
     m = music(c, 1.0)

@@ -1,0 +1,233 @@
+#!/usr/bin/env python
+"""Does a faster sampler setting change the dances? Paired differences on the bundled demo model.
+
+The only trained model here is the bundled demo model (`longdancediff/assets/demo.pt`, demo preset, 20 DDIM steps by
+default). For `--dances` synthesized songs (song i at its own tempo, seed i) each setting makes the same dances: same
+music, same seed, only the setting changed. Per dance: freezing rate, Beat Align, foot sliding, mean joint speed. Per set,
+against toy ground-truth dances to the same songs (`data.toy_dance`): FID_k, FID_g, Dist_k, Dist_g.
+
+Each setting is compared with the baseline (fp32 at the model's own 20 steps) by the paired relative difference
+`mean(setting - baseline) / mean(baseline)`: for the per-dance metrics a 95 % t interval over the dances, for the set
+metrics a paired bootstrap over the dances (the same resampled dances for both settings; the ground truth is fixed).
+FID and Dist are computed in the ground truth's standardized units, over the feature dimensions that vary in it.
+A setting passes the 5 % bar for a metric when its whole interval lies within +-5 %.
+
+    python benchmarks/sampler_settings.py --dances 32 --seconds 6 --jobs 1     # about 10 minutes of one core
+
+The result is written to benchmarks/results/sampler_settings.json (with the command, the seeds and the package version).
+"""
+import argparse, json, os, platform, sys, time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import longdancediff
+from longdancediff.files import atomic_path, check_number
+from longdancediff.sampling import load_dance_model, generate
+from longdancediff.music import synth_music, music_features, beat_column
+from longdancediff.data import toy_dance
+from longdancediff.metrics import (freezing_rate, beat_align, foot_sliding, prepare_dance, kinetic_features,
+                                   geometric_features, fid, diversity)
+
+SETTINGS = {"fp32, 20 steps": dict(precision="fp32", steps=20),         # the baseline: the demo model's defaults
+            "bf16, 20 steps": dict(precision="bf16", steps=20),
+            "fp32, 50 steps": dict(precision="fp32", steps=50),
+            "fp32, 10 steps": dict(precision="fp32", steps=10)}
+BASE = "fp32, 20 steps"
+DANCE_METRICS = ("freezing", "beat_align", "foot_sliding", "speed")
+SET_METRICS = ("FID_k", "FID_g", "Dist_k", "Dist_g")
+BAR = 0.05
+OUT = Path(__file__).parent / "results" / "sampler_settings.json"
+
+
+def demo_model():
+    from longdancediff.cli import _asset, DEMO_CHECKPOINT
+    return load_dance_model(_asset(DEMO_CHECKPOINT))
+
+
+def songs(n: int, seconds: float, feature_set: str) -> list[dict]:
+    "`n` synthesized songs `seconds` + 2 s long, tempos spread over 90 to 150 BPM: features and beat frames of each."
+    out = []
+    for i in range(n):
+        bpm = 90.0 + 60.0 * ((i * 0.618034) % 1.0)                  # tempos spread evenly, not in order of i
+        audio, sr, _ = synth_music(bpm, seconds + 2, seed=100 + i)
+        f = music_features(audio, sr, feature_set=feature_set)
+        out.append(dict(bpm=bpm, feats=f, beats=np.flatnonzero(f[:, beat_column(feature_set)] > 0.5)))
+    return out
+
+
+def run_setting(name: str, feats: list, seconds: float, cache: Path | None = None) -> tuple[list[np.ndarray], float]:
+    """Joints `(T, 24, 3)` of one dance per song (seed i for song i) at setting `name`, and the wall seconds. With `cache`
+    (a directory), a finished setting is stored there and read back by a later run with the same songs and length."""
+    f = None if cache is None else Path(cache) / f"{name.replace(', ', '_').replace(' ', '')}_{len(feats)}x{seconds:g}s.npz"
+    if f is not None and f.exists():
+        z = np.load(f)
+        return list(z["joints"]), float(z["wall"])
+    torch.set_num_threads(1)
+    dm = demo_model()
+    t0 = time.perf_counter()
+    ds = generate(dm, feats, seconds=seconds, seed=list(range(len(feats))), **SETTINGS[name])
+    wall = time.perf_counter() - t0
+    if f is not None:
+        f.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(f) as tmp:
+            with open(tmp, "wb") as fh: np.savez(fh, joints=np.stack([d.joints for d in ds]), wall=wall)
+    return [d.joints for d in ds], wall
+
+
+def mean_speed(j: np.ndarray, fps: float = 60.0) -> float:
+    "Mean joint speed of `(T, 24, 3)` in m/s."
+    return float(np.linalg.norm(np.diff(j, axis=0), axis=-1).mean() * fps)
+
+
+def dance_metrics(joints: list, beats: list) -> dict:
+    "Per-dance metrics: lists of one number per dance."
+    return dict(freezing=[float(freezing_rate(j)) for j in joints],
+                beat_align=[beat_align(j, b[b < len(j)]) for j, b in zip(joints, beats)],
+                foot_sliding=[float(foot_sliding(j)) for j in joints],
+                speed=[mean_speed(j) for j in joints])
+
+
+def features(joints: list, n: int) -> tuple[np.ndarray, np.ndarray]:
+    "Kinetic `(N, 72)` and geometric features of the dances' first `n` frames (the benchmark convention)."
+    P = [prepare_dance(j, n) for j in joints]
+    return np.stack([kinetic_features(p) for p in P]), np.stack([geometric_features(p) for p in P])
+
+
+def gt_scaled(x: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Features `x` `(N, D)` standardized by the ground truth `ref`'s mean and spread, keeping only the dimensions that
+    vary in `ref`: the toy ground truth holds some geometric features constant, and dividing by their zero spread
+    would let them drown every other dimension."""
+    sd = ref.std(0)
+    keep = sd > 1e-6 * max(float(sd.max()), 1e-12)
+    return (x[:, keep] - ref.mean(0)[keep]) / sd[keep]
+
+def set_metrics(kp, gp, kg, gg, idx=None) -> dict:
+    "FID and Dist of the dances `idx` (all if None) against the ground truth, in the ground truth's standardized units."
+    if idx is not None: kp, gp = kp[idx], gp[idx]
+    k, g, k0, g0 = gt_scaled(kp, kg), gt_scaled(gp, gg), gt_scaled(kg, kg), gt_scaled(gg, gg)
+    return dict(FID_k=fid(k, k0, normalize=False), FID_g=fid(g, g0, normalize=False),
+                Dist_k=diversity(k), Dist_g=diversity(g))
+
+
+def t_interval(d: np.ndarray) -> float:
+    "Half-width of the 95 % t interval of the mean of `d`."
+    from scipy import stats
+    return float(stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan")
+
+
+def paired_dance(base: list, other: list) -> dict:
+    "Relative paired difference of a per-dance metric: mean, 95 % interval, and the absolute ones."
+    b, o = np.asarray(base, float), np.asarray(other, float)
+    d, mb = o - b, b.mean()
+    mu, hw = float(d.mean()), t_interval(d)
+    if mb != 0: rel = (mu / mb, hw / abs(mb))
+    else: rel = (0.0, 0.0) if not d.any() else (float("nan"), float("nan"))   # both all zero: no change at all
+    return dict(base_mean=float(mb), mean=float(o.mean()), diff=mu, diff_hw=hw, rel=rel[0], rel_lo=rel[0] - rel[1],
+                rel_hi=rel[0] + rel[1])
+
+
+def paired_set(feats_b, feats_o, gt, boot: int, rng) -> dict:
+    "Relative paired difference of the set metrics: the point value and a 2.5-97.5 % paired bootstrap interval."
+    base, other = set_metrics(*feats_b, *gt), set_metrics(*feats_o, *gt)
+    n = len(feats_b[0])
+    rels = {k: [] for k in SET_METRICS}
+    for _ in range(boot):
+        idx = rng.integers(0, n, n)
+        b, o = set_metrics(*feats_b, *gt, idx), set_metrics(*feats_o, *gt, idx)
+        for k in SET_METRICS:
+            if b[k] > 0: rels[k].append((o[k] - b[k]) / b[k])     # a resample of one dance repeated has no spread
+    out = {}
+    for k in SET_METRICS:
+        lo, hi = np.percentile(rels[k], [2.5, 97.5])
+        out[k] = dict(base_mean=base[k], mean=other[k], rel=(other[k] - base[k]) / base[k], rel_lo=float(lo), rel_hi=float(hi))
+    return out
+
+
+def machine() -> str:
+    cpu = platform.processor() or "?"
+    flags = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"): cpu = line.split(":", 1)[1].strip()
+            if line.startswith("flags"): flags = line; break
+    except OSError: pass
+    bf16 = [f for f in ("amx_bf16", "avx512_bf16") if f in flags.split()]
+    return f"{cpu}; {os.cpu_count()} logical CPUs; bf16 units: {', '.join(bf16) or 'none'}; torch {torch.__version__}"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dances", type=int, default=32, help="songs, one dance each per setting (default 32)")
+    ap.add_argument("--seconds", type=float, default=6.0, help="length of each dance (default 6)")
+    ap.add_argument("--jobs", type=int, default=1, help="settings run side by side in separate processes (default 1)")
+    ap.add_argument("--boot", type=int, default=500, help="bootstrap resamples for the set metrics (default 500)")
+    ap.add_argument("--cache", type=Path, help="a directory keeping each finished setting's dances (a rerun reuses them)")
+    ap.add_argument("--out", type=Path, default=OUT, help=f"where the JSON goes (default {OUT})")
+    a = ap.parse_args(argv)
+    n = check_number("--dances", a.dances, 2, 1000, integer=True)
+    seconds = check_number("--seconds", a.seconds, 2, 120)
+    jobs = check_number("--jobs", a.jobs, 1, len(SETTINGS), integer=True)
+    torch.set_num_threads(1)
+    print(f"[machine] {machine()}; one torch thread per setting, {jobs} job(s)", flush=True)
+    c = demo_model().config
+    t0 = time.perf_counter()
+    ss = songs(n, seconds, c.feature_set)
+    feats, beats = [s["feats"] for s in ss], [s["beats"] for s in ss]
+    frames = int(round(seconds * c.fps))
+    gt = [toy_dance(np.flatnonzero(s["feats"][:, beat_column(c.feature_set)] > 0.5) / c.fps, frames, seed=i).joints
+          for i, s in enumerate(ss)]
+    print(f"{n} songs and their toy ground truth in {time.perf_counter() - t0:.1f} s", flush=True)
+    with ProcessPoolExecutor(jobs) if jobs > 1 else _Serial() as pool:
+        futs = {k: pool.submit(run_setting, k, feats, seconds, a.cache) for k in SETTINGS}
+        runs = {}
+        for k, f in futs.items():
+            runs[k] = f.result(); print(f"  {k}: {n} dances of {seconds:g} s in {runs[k][1]:.1f} s", flush=True)
+    per = {k: dance_metrics(j, beats) for k, (j, _) in runs.items()}
+    fe = {k: features(j, frames) for k, (j, _) in runs.items()}
+    gtf = features(gt, frames)
+    rng = np.random.default_rng(0)
+    comp = {}
+    for k in SETTINGS:
+        if k == BASE: continue
+        comp[k] = {m: paired_dance(per[BASE][m], per[k][m]) for m in DANCE_METRICS}
+        comp[k].update(paired_set(fe[BASE], fe[k], gtf, a.boot, rng))
+        comp[k]["passes_5pct"] = {m: bool(-BAR < v["rel_lo"] and v["rel_hi"] < BAR) for m, v in comp[k].items()}
+    report(comp, per, fe, gtf, runs)
+    res = dict(command="python benchmarks/sampler_settings.py " + " ".join(sys.argv[1:] if argv is None else argv), version=longdancediff.__version__,
+               machine=machine(), model="longdancediff/assets/demo.pt", baseline=BASE, settings=SETTINGS,
+               dances=n, seconds=seconds, seeds=list(range(n)), song_seeds=[100 + i for i in range(n)],
+               bpm=[s["bpm"] for s in ss], ground_truth="data.toy_dance(beats of song i, seed=i)", bar=BAR,
+               boot=a.boot, wall_s={k: r[1] for k, r in runs.items()},
+               set_metrics={k: set_metrics(*fe[k], *gtf) for k in SETTINGS}, per_dance=per, comparison=comp)
+    with atomic_path(a.out) as tmp: Path(tmp).write_text(json.dumps(res, indent=1))
+    print(f"written {a.out}")
+
+
+class _Serial:
+    "A stand-in for a process pool that runs each job at once, in this process."
+    def __enter__(self): return self
+    def __exit__(self, *exc): return False
+    def submit(self, f, *args):
+        r = f(*args)
+        return type("Done", (), {"result": lambda self: r})()
+
+
+def report(comp, per, fe, gtf, runs):
+    print(f"\nmeans per setting (per-dance metrics over the dances; set metrics against the toy ground truth):")
+    print(f"  {'setting':16s} " + " ".join(f"{m:>12s}" for m in DANCE_METRICS + SET_METRICS) + f" {'wall s':>8s}")
+    for k in SETTINGS:
+        sm = set_metrics(*fe[k], *gtf)
+        print(f"  {k:16s} " + " ".join(f"{np.mean(per[k][m]):12.4f}" for m in DANCE_METRICS)
+              + " ".join(f"{sm[m]:12.4f}" for m in SET_METRICS) + f" {runs[k][1]:8.1f}")
+    print(f"\npaired relative difference against '{BASE}': mean [95 % interval]; * = the whole interval within +-{BAR:.0%}")
+    for k, r in comp.items():
+        cells = [f"{m} {r[m]['rel'] * 100:+.1f} % [{r[m]['rel_lo'] * 100:+.1f}, {r[m]['rel_hi'] * 100:+.1f}]"
+                 + ("*" if r["passes_5pct"][m] else "") for m in DANCE_METRICS + SET_METRICS]
+        print(f"  {k}:\n    " + "\n    ".join(cells))
+
+
+if __name__ == "__main__":
+    main()
