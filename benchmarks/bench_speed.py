@@ -20,7 +20,7 @@ Sections (each prints its figures and says what is measured and what is extrapol
              benchmarks/results/sampler_settings.json.
 
     python benchmarks/bench_speed.py --edge /tmp/edge              # speed; about 3 minutes here
-    python benchmarks/bench_speed.py --no-speed --no-cli --quality  # quality of the levers (demo model); about 10 minutes
+    python benchmarks/bench_speed.py --no-speed --no-cli --quality  # quality of the levers (demo model); about 20 minutes
 """
 import argparse, os, platform, statistics, subprocess, sys, tempfile, time
 from pathlib import Path

@@ -12,7 +12,7 @@ metrics a paired bootstrap over the dances (the same resampled dances for both s
 FID and Dist are computed in the ground truth's standardized units, over the feature dimensions that vary in it.
 A setting passes the 5 % bar for a metric when its whole interval lies within +-5 %.
 
-    python benchmarks/sampler_settings.py --dances 32 --seconds 6 --jobs 1     # about 10 minutes of one core
+    python benchmarks/sampler_settings.py --dances 32 --seconds 6 --jobs 1     # about 20 minutes wall, under load
 
 The result is written to benchmarks/results/sampler_settings.json (with the command, the seeds and the package version).
 """
@@ -160,14 +160,14 @@ def machine() -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dances", type=int, default=32, help="songs, one dance each per setting (default 32)")
+    ap.add_argument("--dances", type=int, default=32, help="songs, one dance each per setting (at least 8; default 32)")
     ap.add_argument("--seconds", type=float, default=6.0, help="length of each dance (default 6)")
     ap.add_argument("--jobs", type=int, default=1, help="settings run side by side in separate processes (default 1)")
     ap.add_argument("--boot", type=int, default=500, help="bootstrap resamples for the set metrics (default 500)")
     ap.add_argument("--cache", type=Path, help="a directory keeping each finished setting's dances (a rerun reuses them)")
     ap.add_argument("--out", type=Path, default=OUT, help=f"where the JSON goes (default {OUT})")
     a = ap.parse_args(argv)
-    n = check_number("--dances", a.dances, 2, 1000, integer=True)
+    n = check_number("--dances", a.dances, 8, 1000, integer=True)     # fewer make the bootstrap degenerate
     seconds = check_number("--seconds", a.seconds, 2, 120)
     jobs = check_number("--jobs", a.jobs, 1, len(SETTINGS), integer=True)
     torch.set_num_threads(1)
