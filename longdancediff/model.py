@@ -1,4 +1,4 @@
-r"""The network $f_\theta(\mathbf d_f^t, t, \mathbf m, \mathbf d_p)$ that predicts the clean future motion, and `Config`, the one configuration of a run.
+r"""The network $f_\theta(\mathbf d_f^t, t, \mathbf m, \mathbf d_p)$ that predicts the clean future motion.
 
 Docs: https://longdancediff.github.io/longdancediff/model.html.md"""
 
@@ -6,35 +6,29 @@ Docs: https://longdancediff.github.io/longdancediff/model.html.md"""
 
 # %% ../nbs/04_model.ipynb #3de68fd8
 from __future__ import annotations
-import contextlib, dataclasses, difflib, json, math, os
-from dataclasses import dataclass, fields
-from pathlib import Path
+import contextlib, math
 
 import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .music import FEATURE_SETS
-from .data import MotionRep, music_span, MUSIC_ALIGNS
-from .diffusion import NoiseSchedule, SCHEDULES, MAX_T, sample_loop
-from .files import atomic_path, check_number, as_float_tensor, read_text
+from .data import MotionRep, music_span
+from .diffusion import NoiseSchedule, sample_loop
+from .files import check_number
+from .config import Config, EMBED_PADDINGS, MAX_GUIDANCE
+from .config import PRESETS, SWITCHES, check_config   # importable from `model` too, as before
 from .gtm import GTM, TRAJ_DIM, root_trajectory
 from fastcore.basics import patch
 
 # %% auto #0
-__all__ = ['EMBED_PADDINGS', 'PRESETS', 'SWITCHES', 'LEGACY', 'RETIRED', 'MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW',
-           'MAX_TOKENS', 'MAX_FRAME_DIM', 'MAX_PARAMS', 'MAX_GUIDANCE', 'MAX_COUNT', 'MAX_CONFIG_BYTES',
-           'NUMBER_RANGES', 'OPEN_BELOW', 'OPEN_ABOVE', 'T_EMBEDS', 'VEL_SPACES', 'MI_FORMS', 'SAMPLERS', 'CHOICES',
-           'RENAMED_KEYS', 'PRECISIONS', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'TokenPositions',
+__all__ = ['RENAMED_KEYS', 'PRECISIONS', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'TokenPositions',
            'SharedMotionEmbedding', 'SeparateMotionEmbeddings', 'motion_embedding', 'SelfAttention', 'Block',
-           'FutureHead', 'AlignedMusic', 'mask_music', 'Config', 'spelled_out', 'check_config', 'Denoiser',
-           'upgrade_state_dict', 'example_inputs', 'attention_maps', 'check_precision', 'precision_context',
-           'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
+           'FutureHead', 'AlignedMusic', 'mask_music', 'Denoiser', 'upgrade_state_dict', 'example_inputs',
+           'attention_maps', 'check_precision', 'precision_context', 'count_parameters', 'forward_flops',
+           'measured_flops', 'sample_future']
 
 # %% ../nbs/04_model.ipynb #1e537ccf
-EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
-
 class FrameEmbedding(nn.Module):
     """Frames `(B, L, d_in)` -> tokens `(B, L, d_model)`: a Conv1d over time that keeps the length. `padding`: what the
     kernel sees beyond a window's ends, "zeros" (the mean frame, in normalized units) or "replicate" (the end frame)."""
@@ -181,269 +175,6 @@ def mask_music(music_tokens: torch.Tensor, music_mask: torch.Tensor | None, null
     if tuple(music_mask.shape) != (len(music_tokens),):
         raise ValueError(f"music_mask must have shape (B,) = ({len(music_tokens)},), got {tuple(music_mask.shape)}")
     return torch.where(music_mask.to(music_tokens.device).bool()[:, None, None], music_tokens, null.to(music_tokens.dtype))
-
-# %% ../nbs/04_model.ipynb #7c042365
-@dataclass(frozen=True)
-class Config:
-    "Every setting of a LongDanceDiff run; the defaults are the `paper` preset. `Config.from_preset(name, **overrides)` builds a preset."
-    preset: str = "paper"            # the name of the preset this config was built from
-    # -- data: frame rate, frames and windows
-    fps: int = 60
-    feature_set: str = "paper"       # the music features (01_music)
-    music_dim: int = 438             # numbers a music frame
-    motion_dim: int = 295            # numbers a motion frame (02_data)
-    n_joints: int = 24
-    music_len: int = 240             # music frames a window hears
-    past_len: int = 120              # past motion frames it is given
-    future_len: int = 20             # future motion frames it predicts
-    stride: int = 20                 # frames between training windows
-    music_align: str = "end"         # where the music window sits against past + future (data.music_span)
-    phase_jitter: float = 0.0        # training windows: the past up to this many frames off the music (02_data)
-    # -- network
-    d_model: int = 512               # token width
-    n_heads: int = 4
-    n_layers: int = 8
-    ff_dim: int = 1024               # feed-forward width
-    dropout: float = 0.1
-    embed_kernel: int = 3            # frames each Conv1d embedding sees (odd)
-    embed_padding: str = "replicate" # what it sees beyond a window's ends: "replicate" (the end frame) | "zeros"
-    t_embed: str = "add"             # the timestep: "add" (to every token) | "token" (one extra token)
-    aligned_music: bool = False      # add each motion token the music of its own frame (our addition)
-    # -- the switches of Table 2
-    perceptual_losses: bool = True   # M: motion perceptual losses
-    gtm: bool = True                 # G: a Global-Trajectory Modulation layer in every block
-    shared_embedding: bool = True    # S: one embedding for the past and the noised future
-    mi: bool = True                  # I: the mutual-information term
-    # -- diffusion and guidance
-    T: int = 1000                    # diffusion steps
-    schedule: str = "cosine"         # "cosine" | "linear"
-    cond_drop_prob: float = 0.0      # share of training examples whose music is replaced by the null token
-    guidance_weight: float = 1.0     # classifier-free guidance weight w; 1 = plain conditional sampling
-    # -- loss weights
-    lambda_pos: float = 1.0          # joint positions, m^2
-    vel_space: str = "rep"           # the velocity loss: "rep" (normalized representation, as printed) | "fk" (joints)
-    lambda_vel: float = 30.0         # velocities ("rep": normalized units; "fk": (m/s)^2)
-    lambda_contact: float = 0.01     # planted-foot speed, (m/s)^2
-    lambda_mp: float = 1.0           # the motion perceptual terms together
-    # -- the settings of section 3.3's term
-    lambda_mi: float = 0.1
-    mi_form: str = "code"
-    mi_codes: int = 8
-    mi_lr: float | None = None
-    # -- training
-    batch_size: int = 126
-    lr: float = 1e-4
-    weight_decay: float = 0.0
-    steps: int = 200_000
-    grad_clip: float = 1.0           # 0: no clipping
-    ema_decay: float | None = 0.999  # None: no EMA
-    warmup_steps: int = 1000
-    log_every: int = 100
-    val_every: int = 2000
-    ckpt_every: int = 10_000
-    seed: int = 0
-    num_workers: int = 0
-    # -- sampling
-    sampler: str = "ddim"            # "ddim" | "ddpm"
-    sample_steps: int = 50           # DDIM steps (DDPM runs all T)
-    seam_blend: int = 0              # frames over which a chunk's jump from its past is faded out (0: off)
-
-    def __post_init__(self): check_config(self)                      # a Config that exists is a valid one
-    def validate(self): check_config(self)                           # the same check, on demand
-
-    # Table 2's letters, read-only: `config.G` is `config.gtm`
-    M = property(lambda self: self.perceptual_losses, doc="Table 2's M: `perceptual_losses`.")
-    G = property(lambda self: self.gtm, doc="Table 2's G: `gtm`.")
-    S = property(lambda self: self.shared_embedding, doc="Table 2's S: `shared_embedding`.")
-    I = property(lambda self: self.mi, doc="Table 2's I: `mi`.")
-
-    @property
-    def n_tokens(self) -> int:
-        "Length of the Transformer's input sequence (music + past + future, + 1 for a timestep token)."
-        return self.music_len + self.past_len + self.future_len + (self.t_embed == "token")
-
-# %% ../nbs/04_model.ipynb #c42ab67b
-PRESETS: dict[str, dict] = {      # each preset: the fields it sets differently from the defaults (= "paper")
-    "paper": {},
-    "demo": dict(vel_space="fk", lambda_vel=0.01, embed_padding="zeros",     # how the bundled demo.pt was trained
-                 feature_set="toy_phase", music_dim=FEATURE_SETS["toy_phase"], music_len=120, past_len=60, future_len=20,
-                 stride=20, d_model=128, n_heads=4, n_layers=3, ff_dim=256, dropout=0.1, embed_kernel=1, T=1000,
-                 cond_drop_prob=0.1, guidance_weight=2.5, aligned_music=True, phase_jitter=8.0,
-                 batch_size=32, lr=1e-3, mi_lr=2e-3, steps=3000, warmup_steps=100, ema_decay=0.995,
-                 log_every=50, val_every=500, ckpt_every=500, sample_steps=20, seam_blend=20),
-    "toy": dict(feature_set="toy", music_dim=FEATURE_SETS["toy"], music_len=60, past_len=30, future_len=10, stride=10,
-                d_model=64, n_heads=4, n_layers=2, ff_dim=128, dropout=0.0, T=100,
-                batch_size=16, lr=1e-3, steps=300, warmup_steps=20, ema_decay=0.99,
-                log_every=20, val_every=100, ckpt_every=100, sample_steps=10),
-}
-
-SWITCHES: dict[str, str] = dict(M="perceptual_losses", G="gtm", S="shared_embedding", I="mi")   # Table 2's letter -> field
-# What a stored config that lacks a field meant: the behaviour before the field existed
-LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code")
-# Fields an earlier version had and this one dropped, with the value that meant "off"
-RETIRED: dict[str, object] = dict(past_drop_prob=0.0)
-
-def spelled_out(d: dict) -> dict:
-    "A copy of config dict `d` with Table 2's letters M, G, S, I replaced by the fields they name (`SWITCHES`)."
-    out = {}
-    for k, v in d.items():
-        name = SWITCHES.get(k, k)
-        if name in out and out[name] != v: raise ValueError(f"config sets {name!r} twice, to {out[name]!r} and {v!r} (as {k!r})")
-        out[name] = v
-    return out
-
-def _drop_retired(d: dict) -> dict:
-    "A copy of config dict `d` without the fields this version removed (`RETIRED`), which must hold their neutral value."
-    d = dict(d)
-    for k, kept in RETIRED.items():
-        if k in d and d.pop(k) != kept:
-            raise ValueError(f"config field {k!r} was removed; this config sets it to a value other than {kept!r}, "
-                             "which this version cannot reproduce")
-    return d
-
-def _config_dict(d) -> dict:
-    if not isinstance(d, dict): raise TypeError(f"config must be a dict of fields, got {type(d).__name__}")
-    return spelled_out(d)
-
-# %% ../nbs/04_model.ipynb #37c8b727
-@patch(cls_method=True)
-def from_preset(cls: Config, name: str = "paper", **overrides) -> Config:
-    "The preset `name` (`toy`, `demo`, `paper`) with `overrides` applied (fields, or Table 2's letters)."
-    if not isinstance(name, str) or name not in PRESETS: raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
-    return cls.from_dict({**PRESETS[name], "preset": name, **spelled_out(overrides)})
-
-@patch(cls_method=True)
-def from_dict(cls: Config, d: dict) -> Config:
-    "Inverse of `to_dict`; Table 2's letters are accepted, unknown keys are an error (a typo must not be silently ignored)."
-    d = _config_dict(d)
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(map(str, set(d) - known))
-    if unknown:
-        near = difflib.get_close_matches(unknown[0], known, n=1)
-        raise ValueError(f"unknown Config field(s) {unknown}" + (f"; did you mean {near[0]!r}?" if near else ""))
-    return cls(**d)
-
-@patch(cls_method=True)
-def from_stored(cls: Config, d: dict) -> Config:
-    "A config saved by any version: fields it lacks take the value that version behaved with (`LEGACY`); removed ones must be off."
-    d = _drop_retired(_config_dict(d))
-    return cls.from_dict({**{k: v for k, v in LEGACY.items() if k not in d}, **d})
-
-@patch
-def replace(self: Config, **kw) -> Config:
-    "A copy with the given fields (or Table 2's letters) changed, validated."
-    return type(self).from_dict({**self.to_dict(), **spelled_out(kw)})
-
-@patch
-def to_dict(self: Config) -> dict:
-    "The fields as a plain dict (the descriptive names; what checkpoints store)."
-    return dataclasses.asdict(self)
-
-@patch
-def to_json(self: Config, path: str | os.PathLike | None = None) -> str:
-    "The config as JSON text; also written atomically to `path` if given."
-    text = json.dumps(self.to_dict(), indent=1)
-    if path is not None:
-        with atomic_path(path) as tmp: tmp.write_text(text)
-    return text
-
-@patch(cls_method=True)
-def from_json(cls: Config, text_or_path) -> Config:
-    "A config from JSON text or a `.json` file (read with a size limit)."
-    s = str(text_or_path)
-    if s.lstrip().startswith("{"):
-        try: d = json.loads(s)
-        except json.JSONDecodeError as e: raise ValueError(f"config text: not valid JSON ({e})") from None
-        return cls.from_dict(_drop_retired(_config_dict(d)))
-    p = Path(s)
-    try: d = json.loads(read_text(p, "a config file", MAX_CONFIG_BYTES))
-    except json.JSONDecodeError as e: raise ValueError(f"{p}: not valid JSON ({e})") from None
-    if not isinstance(d, dict): raise ValueError(f"{p}: a config file holds a JSON object, got {type(d).__name__}")
-    try: return cls.from_dict(_drop_retired(spelled_out(d)))
-    except ValueError as e: raise ValueError(f"{p}: {e}") from None
-
-# %% ../nbs/04_model.ipynb #2157605c
-# Limits on a config's sizes (each far above the paper preset; a crafted checkpoint must not allocate gigabytes)
-MAX_D_MODEL = 4096            # token width (paper: 512)
-MAX_LAYERS = 64               # Transformer blocks (paper: 8)
-MAX_FF_DIM = 16384            # feed-forward width, 4 x the widest token (paper: 1024)
-MAX_WINDOW = 4096             # frames in one window, music, past or future: 68 s at 60 fps (paper: 240, 120, 20)
-MAX_TOKENS = 4096             # the Transformer's sequence; attention costs its square (paper: 380)
-MAX_FRAME_DIM = 4096          # numbers a frame of music or motion (paper: 438 and 295)
-MAX_PARAMS = 500_000_000      # estimated weights, 2 GB of float32 (paper: 19 M)
-MAX_GUIDANCE = 50.0           # classifier-free guidance weight (1 = plain conditional; useful values 1 to 5)
-MAX_COUNT = 10**9             # training steps, warm-up and logging intervals
-MAX_CONFIG_BYTES = 1 << 20    # a config file is about 1 kB of JSON
-
-NUMBER_RANGES: dict[str, tuple] = dict(  # field: (lo, hi); integers where the field is one
-    fps=(1, 1000), music_dim=(1, MAX_FRAME_DIM), motion_dim=(1, MAX_FRAME_DIM), n_joints=(1, 256),
-    music_len=(1, MAX_WINDOW), past_len=(1, MAX_WINDOW), future_len=(1, MAX_WINDOW), stride=(1, MAX_WINDOW),
-    phase_jitter=(0, MAX_WINDOW), d_model=(2, MAX_D_MODEL), n_heads=(1, MAX_D_MODEL), n_layers=(1, MAX_LAYERS),
-    ff_dim=(1, MAX_FF_DIM), dropout=(0, 1), embed_kernel=(1, 31), T=(1, MAX_T), cond_drop_prob=(0, 1),
-    guidance_weight=(0, MAX_GUIDANCE), lambda_pos=(0, 1e6), lambda_vel=(0, 1e6), lambda_contact=(0, 1e6),
-    lambda_mp=(0, 1e6), lambda_mi=(0, 1e6), mi_codes=(1, 1024), mi_lr=(0, 1), batch_size=(1, 65536), lr=(0, 1),
-    weight_decay=(0, 10), steps=(1, MAX_COUNT), grad_clip=(0, 1e6), ema_decay=(0, 1), warmup_steps=(0, MAX_COUNT),
-    log_every=(1, MAX_COUNT), val_every=(1, MAX_COUNT), ckpt_every=(1, MAX_COUNT), seed=(0, 2**63 - 1),
-    num_workers=(0, 256), sample_steps=(1, MAX_T), seam_blend=(0, MAX_WINDOW))
-OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}   # ends left out
-T_EMBEDS, VEL_SPACES, MI_FORMS, SAMPLERS = ("add", "token"), ("fk", "rep"), ("code", "vsd"), ("ddim", "ddpm")
-CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS, embed_padding=EMBED_PADDINGS,
-                                 t_embed=T_EMBEDS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
-                                 sampler=SAMPLERS)
-
-# %% ../nbs/04_model.ipynb #0f268472
-def _check_types(c):
-    "Every field holds its type: booleans, plain integers, numbers (or None where allowed), strings."
-    for f in fields(c):
-        v, ty = getattr(c, f.name), f.type
-        if ty == "bool" and not isinstance(v, bool): raise ValueError(f"{f.name} must be True or False, got {v!r}")
-        if ty == "int" and (isinstance(v, bool) or not isinstance(v, int)):          # plain Python numbers: they go to JSON
-            raise ValueError(f"{f.name} must be an integer, got {v!r}")
-        if ty.startswith("float") and not (v is None and "None" in ty) and (isinstance(v, bool) or not isinstance(v, (int, float))):
-            raise ValueError(f"{f.name} must be a number{' or None' if 'None' in ty else ''}, got {v!r}")
-        if ty == "str" and not isinstance(v, str): raise ValueError(f"{f.name} must be a string, got {v!r}")
-
-def _check_numbers(c):
-    "Every number is finite and inside its `NUMBER_RANGES` entry."
-    if c.lr <= 0: raise ValueError(f"lr must be > 0, got {c.lr}")
-    for k, (lo, hi) in NUMBER_RANGES.items():
-        v = getattr(c, k)
-        if v is not None: check_number(k, v, lo, hi, lo_open=k in OPEN_BELOW, hi_open=k in OPEN_ABOVE, integer=isinstance(v, int))
-
-def _check_choices(c):
-    "Every named option is one of its `CHOICES`."
-    for k, ok in CHOICES.items():
-        if getattr(c, k) not in ok: raise ValueError(f"{k} must be one of {ok}, got {getattr(c, k)!r}")
-
-def _n_weights(c) -> int:
-    "About how many weights a `Denoiser` of config `c` has (embeddings, blocks, head)."
-    d = c.d_model
-    emb = (c.music_dim + c.motion_dim * (1 if c.shared_embedding else 2)) * d * c.embed_kernel
-    block = 4 * d * d + 2 * d * c.ff_dim + (2 * TRAJ_DIM * d if c.gtm else 0)
-    return emb + 2 * d * d + c.n_layers * block + d * c.motion_dim
-
-def _check_agreement(c):
-    "The fields agree with each other, and the network they describe stays under the size limits."
-    def bad(msg): raise ValueError(msg)
-    if c.music_dim != FEATURE_SETS[c.feature_set]:
-        bad(f"music_dim={c.music_dim} but feature set {c.feature_set!r} has {FEATURE_SETS[c.feature_set]} numbers a frame")
-    if c.motion_dim != MotionRep(c.n_joints).dim: bad(f"motion_dim={c.motion_dim} but {c.n_joints} joints give {MotionRep(c.n_joints).dim}")
-    if c.d_model % c.n_heads or c.d_model % 2: bad(f"d_model={c.d_model} must be even and divisible by n_heads={c.n_heads}")
-    if c.embed_kernel % 2 == 0: bad(f"embed_kernel must be odd, got {c.embed_kernel}")
-    if c.sample_steps > c.T: bad(f"sample_steps={c.sample_steps} exceeds T={c.T}")
-    if c.seam_blend > c.future_len: bad(f"seam_blend must be in [0, future_len={c.future_len}], got {c.seam_blend}")
-    if c.phase_jitter >= c.future_len: bad(f"phase_jitter must be in [0, future_len={c.future_len}) frames, got {c.phase_jitter}")
-    if c.aligned_music and c.music_len < c.past_len + c.future_len:
-        bad(f"aligned_music needs music for every motion frame: music_len={c.music_len} < past_len + future_len = "
-            f"{c.past_len + c.future_len}")
-    if c.n_tokens > MAX_TOKENS: bad(f"music_len + past_len + future_len make {c.n_tokens} tokens, over the limit of {MAX_TOKENS}")
-    if _n_weights(c) > MAX_PARAMS:
-        bad(f"d_model={c.d_model}, n_layers={c.n_layers} and ff_dim={c.ff_dim} make about {_n_weights(c) / 1e6:.0f} M weights, "
-            f"over the limit of {MAX_PARAMS / 1e6:.0f} M")
-
-def check_config(c):
-    "Raise `ValueError` naming the first field of config `c` with a wrong type, a value out of range or an inconsistency."
-    for step in (_check_types, _check_numbers, _check_choices, _check_agreement): step(c)
 
 # %% ../nbs/04_model.ipynb #1d30a0ca
 class Denoiser(nn.Module):

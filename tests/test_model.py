@@ -1,9 +1,6 @@
-"""Tests of longdancediff.diffusion, .model and .gtm beyond the notebooks: shapes of every module at the toy and
-paper presets, config serialisation and refusals, learning (overfitting one batch), sampling, the ablation switches,
+"""Tests of longdancediff.diffusion, .model and .gtm beyond the notebooks (the config's own tests are in test_config.py):
+shapes of every module at the toy and paper presets, learning (overfitting one batch), sampling, the ablation switches,
 classifier-free guidance, checkpoints, and torch.compile against eager."""
-import dataclasses
-import json
-import re
 import os
 import shutil
 
@@ -14,10 +11,9 @@ import torch.nn.functional as F
 from longdancediff.diffusion import (NoiseSchedule, make_betas, q_sample, q_posterior, partial_noising, ddpm_step,
                                      ddim_step, ddim_timesteps, predict_eps, sample_loop)
 from longdancediff.gtm import GTM, TRAJ_DIM, trajectory_columns, root_trajectory
-from longdancediff.model import (Config, PRESETS, Denoiser, FrameEmbedding, TimestepEmbedding, SelfAttention, Block,
+from longdancediff.config import Config
+from longdancediff.model import (Denoiser, FrameEmbedding, TimestepEmbedding, SelfAttention, Block,
                                  sinusoidal, count_parameters, forward_flops, measured_flops, sample_future)
-from longdancediff.music import FEATURE_SETS
-from longdancediff.data import MotionRep
 
 PRESET_NAMES = ("toy", "paper")
 
@@ -41,65 +37,6 @@ def inputs(c: Config, B: int = 2, seed: int = 0):
 def paper_model():
     torch.manual_seed(0)
     return Denoiser(Config.from_preset("paper")).eval()
-
-
-# ---------------------------------------------------------------- config
-@pytest.mark.parametrize("name", ["toy", "demo", "paper"])
-def test_config_presets_roundtrip(name, tmp_path):
-    c = Config.from_preset(name)
-    assert c.preset == name
-    assert Config.from_json(c.to_json()) == c
-    assert Config.from_dict(json.loads(json.dumps(c.to_dict()))) == c
-    c.to_json(tmp_path / "sub" / "c.json")
-    assert Config.from_json(tmp_path / "sub" / "c.json") == c
-    assert not list((tmp_path / "sub").glob("*.tmp"))               # atomic write left nothing behind
-    assert c.music_dim == FEATURE_SETS[c.feature_set]
-    assert c.motion_dim == MotionRep(c.n_joints).dim
-
-
-def test_config_required_fields():
-    "The field names other modules rely on (HELPERS.md) all exist, with the paper's values as defaults."
-    c = Config()
-    want = dict(preset="paper", fps=60, feature_set="paper", music_dim=438, motion_dim=295, n_joints=24, music_len=240,
-                past_len=120, future_len=20, stride=20, music_align="end", d_model=512, n_heads=4, T=1000,
-                cond_drop_prob=0.0, guidance_weight=1.0, perceptual_losses=True, gtm=True, shared_embedding=True, mi=True,
-                M=True, G=True, S=True, I=True, lambda_mp=1.0, batch_size=126,
-                lr=1e-4, weight_decay=0.0, grad_clip=1.0, ema_decay=0.999, seed=0, num_workers=0, sampler="ddim",
-                sample_steps=50)
-    for k, v in want.items(): assert getattr(c, k) == v, k
-    for k in ("n_layers", "ff_dim", "dropout", "schedule", "lambda_pos", "lambda_vel", "lambda_contact", "lambda_mi",
-              "steps", "warmup_steps", "log_every", "val_every", "ckpt_every"):
-        assert hasattr(c, k), k
-    assert c.schedule in ("linear", "cosine")
-
-
-def test_config_overrides_and_refusals():
-    c = Config.from_preset("toy", G=False, ema_decay=None)
-    assert c.G is False and c.ema_decay is None and c.preset == "toy"
-    assert Config.from_json(c.to_json()) == c
-    with pytest.raises(dataclass_frozen_error()): c.lr = 1.0
-    with pytest.raises(ValueError, match="unknown Config field"): Config.from_dict({**c.to_dict(), "bogus": 1})
-    with pytest.raises(ValueError, match="unknown preset"): Config.from_preset("large")
-    with pytest.raises(ValueError, match="music_dim"): Config.from_preset("paper", feature_set="toy")
-    with pytest.raises(ValueError, match="feature_set must be one of .*got .nope."): Config.from_preset("toy", feature_set="nope")
-    with pytest.raises(ValueError, match="motion_dim"): Config.from_preset("toy", motion_dim=100)
-    with pytest.raises(ValueError, match="sample_steps"): Config.from_preset("toy", sample_steps=101)
-    with pytest.raises(ValueError, match="schedule"): Config.from_preset("toy", schedule="quadratic")
-    with pytest.raises(ValueError, match="True or False"): Config.from_preset("toy", G=1)
-    with pytest.raises(ValueError, match="integer"): Config.from_preset("toy", d_model=64.0)
-    with pytest.raises(ValueError, match="cond_drop_prob"): Config.from_preset("toy", cond_drop_prob=1.0)
-    with pytest.raises(ValueError, match="t_embed"): Config.from_preset("toy", t_embed="adaln")
-
-
-def test_config_json_errors(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no such file"): Config.from_json(tmp_path / "missing.json")
-    bad = tmp_path / "bad.json"; bad.write_text("{not json")
-    with pytest.raises(ValueError, match="bad.json"): Config.from_json(bad)
-
-
-def dataclass_frozen_error():
-    import dataclasses
-    return dataclasses.FrozenInstanceError
 
 
 # ---------------------------------------------------------------- diffusion
@@ -336,15 +273,6 @@ def test_music_mask_and_drop():
     assert (outs[0] - outs[1]).abs().max() > 0
 
 
-def test_the_removed_past_drop_prob_loads_only_when_off(tmp_path):
-    d = Config.from_preset("toy").to_dict()
-    assert "past_drop_prob" not in d
-    old = {**d, "past_drop_prob": 0.0}                                 # what every earlier preset stored
-    assert Config.from_stored(old) == Config.from_preset("toy") and Config.from_json(json.dumps(old)) == Config.from_preset("toy")
-    with pytest.raises(ValueError, match="'past_drop_prob' was removed"): Config.from_stored({**d, "past_drop_prob": 0.3})
-    with pytest.raises(ValueError, match="unknown Config field"): Config.from_dict(old)    # a new config must not name it
-
-
 def test_guidance():
     torch.manual_seed(0)
     c = Config.from_preset("toy", cond_drop_prob=0.1)
@@ -383,15 +311,6 @@ def test_aligned_music_reaches_the_motion_token_of_its_frame(align):
     with pytest.raises(ValueError, match="aligned_music needs music for every motion frame"):
         Config.from_preset("toy", aligned_music=True, music_len=39)
     Config.from_preset("toy", aligned_music=True, music_len=40)            # exactly past + future is enough
-
-
-def test_configs_saved_before_new_fields_still_load():
-    d = Config.from_preset("demo").to_dict()
-    for k in ("aligned_music", "phase_jitter"): d.pop(k)
-    old = Config.from_dict(d)
-    assert old.aligned_music is False and old.phase_jitter == 0.0
-    assert Config.from_preset("paper").aligned_music is False and Config.from_preset("paper").phase_jitter == 0.0
-    with pytest.raises(ValueError, match="phase_jitter must be in"): Config.from_preset("demo", phase_jitter=20.0)
 
 
 # ---------------------------------------------------------------- learning and sampling
@@ -506,67 +425,14 @@ def test_compile_matches_eager(backend):
 NAN, INF = float("nan"), float("inf")
 
 
-@pytest.mark.parametrize("field,value,message", [
-    ("lr", NAN, "lr must be a finite number"), ("lr", 0.0, "lr must be > 0"), ("lr", INF, "lr must be a finite number"),
-    ("mi_lr", -1e-3, "mi_lr must be"), ("grad_clip", -1.0, "grad_clip must be"), ("grad_clip", NAN, "grad_clip must be"),
-    ("grad_clip", None, "grad_clip must be a number"), ("weight_decay", -0.1, "weight_decay must be"),
-    ("dropout", NAN, "dropout must be"), ("cond_drop_prob", -0.1, "cond_drop_prob must be"),
-    ("guidance_weight", INF, r"guidance_weight must be a finite number in \[0, 50\]"),
-    ("guidance_weight", 51.0, "guidance_weight must be"), ("guidance_weight", -1.0, "guidance_weight must be"),
-    ("lambda_pos", NAN, "lambda_pos must be"), ("lambda_mi", -1.0, "lambda_mi must be"), ("ema_decay", 1.0, "ema_decay must be"),
-    ("ema_decay", NAN, "ema_decay must be"), ("phase_jitter", NAN, "phase_jitter must be"), ("seed", -1, "seed must be"),
-    ("d_model", 1 << 20, "d_model must be an integer in"), ("n_layers", 10_000, "n_layers must be"),
-    ("ff_dim", 10**8, "ff_dim must be"), ("music_len", 10**6, "music_len must be"), ("past_len", 10**6, "past_len must be"),
-    ("future_len", 10**6, "future_len must be"), ("T", 10**7, "T must be"), ("n_joints", 10**6, "n_joints must be"),
-    ("embed_kernel", 10**5 + 1, "embed_kernel must be"), ("mi_codes", 10**7, "mi_codes must be"),
-    ("batch_size", 0, "batch_size must be"), ("steps", 2.0, "steps must be an integer"), ("fps", True, "fps must be an integer"),
-    ("schedule", 3, "schedule must be a string"), ("ema_decay", "0.9", "ema_decay must be a number or None")])
-def test_config_refuses_bad_numbers_by_name(field, value, message):
-    with pytest.raises(ValueError, match=message): Config.from_preset("toy", **{field: value})
-
-
-def test_config_size_limits_leave_the_paper_preset_room():
-    from longdancediff.model import _n_weights, MAX_PARAMS, MAX_TOKENS
-    c = Config.from_preset("paper")
-    assert _n_weights(c) < MAX_PARAMS / 20 and c.n_tokens < MAX_TOKENS / 10
-    assert abs(_n_weights(c) - count_parameters(Denoiser(c))) < 0.1 * count_parameters(Denoiser(c))   # the estimate is close
-    with pytest.raises(ValueError, match="M weights, over the limit"):
-        Config.from_preset("paper", d_model=4096, n_layers=64, ff_dim=16384)
-    with pytest.raises(ValueError, match="tokens, over the limit"):
-        Config.from_preset("paper", music_len=4000, past_len=200)
-    assert Config.from_preset("toy", grad_clip=0.0).grad_clip == 0.0            # 0 = no clipping
-    assert Config.from_preset("toy", ema_decay=None, mi_lr=None).mi_lr is None
-
-
-def test_crafted_checkpoint_config_is_refused_quickly(tmp_path):
-    import time
-    d = {**Config.from_preset("toy").to_dict(), "d_model": 4096, "n_heads": 4, "n_layers": 64, "ff_dim": 16384}
-    t0 = time.perf_counter()
-    with pytest.raises(ValueError, match="weights, over the limit"): Config.from_dict(d)
-    assert time.perf_counter() - t0 < 1.0
-
-
-def test_old_config_without_later_fields_still_loads():
-    d = Config.from_preset("toy").to_dict()
-    for k in ("seam_blend", "mi_lr", "phase_jitter", "aligned_music"): d.pop(k)
-    assert Config.from_dict(d) == Config.from_preset("toy")
-
-
-def test_config_from_dict_and_json_refusals(tmp_path):
-    with pytest.raises(TypeError, match="config must be a dict"): Config.from_dict([1, 2])
-    with pytest.raises(ValueError, match=r"unknown Config field\(s\) \['d_modle'\]"):
-        Config.from_dict({**Config.from_preset("toy").to_dict(), "d_modle": 3})
-    with pytest.raises(IsADirectoryError, match="is a directory"): Config.from_json(tmp_path)
-    (tmp_path / "list.json").write_text("[1, 2]")
-    with pytest.raises(ValueError, match="list.json: a config file holds a JSON object"): Config.from_json(tmp_path / "list.json")
-    (tmp_path / "bin.json").write_bytes(b"\xff\xfe\x00")
-    with pytest.raises(ValueError, match="bin.json: not a config file: not UTF-8"): Config.from_json(tmp_path / "bin.json")
-    (tmp_path / "nan.json").write_text(json.dumps({"preset": "toy", **{k: v for k, v in PRESETS["toy"].items()}, "lr": NAN}))
-    with pytest.raises(ValueError, match="nan.json: lr must be a finite number"): Config.from_json(tmp_path / "nan.json")
-    with pytest.raises(ValueError, match="config text: not valid JSON"): Config.from_json("{nope")
-    c = Config.from_preset("toy"); out = tmp_path / "c.json"
-    c.to_json(out); c.replace(lr=2e-3).to_json(out)                          # atomic, replaces by default
-    assert Config.from_json(out).lr == 2e-3 and [p.name for p in tmp_path.iterdir() if p.name.startswith(".ldd-")] == []
+def test_config_size_estimate_is_close_to_the_denoiser():
+    "The config's size check estimates the weights from the widths alone; at the paper preset it is within 1 %."
+    from longdancediff.config import _n_weights
+    for c in (Config.from_preset("paper"), Config.from_preset("toy", S=False, G=False)):
+        n = count_parameters(Denoiser(c))
+        assert abs(_n_weights(c) - n) < 0.1 * n
+    n = count_parameters(Denoiser(Config()))
+    assert abs(_n_weights(Config()) - n) < 0.01 * n
 
 
 def test_denoiser_accepts_numpy_and_any_float_dtype():
@@ -619,15 +485,6 @@ def test_diffusion_refuses_bad_settings():
     with pytest.raises(ValueError, match="T must be an integer"): NoiseSchedule(2.5)
 
 
-def test_unknown_fields_in_overrides_and_replace_name_the_field():
-    c = Config.from_preset("toy")
-    with pytest.raises(ValueError, match=r"unknown Config field\(s\) \['d_modle'\]; did you mean 'd_model'"): c.replace(d_modle=3)
-    with pytest.raises(ValueError, match=r"\['bogus'\]"): Config.from_preset("toy", bogus=1)
-    with pytest.raises(ValueError, match="unknown preset 3"): Config.from_preset(3)
-    with pytest.raises(ValueError, match="lr must be a finite number"): c.replace(lr=float("inf"))
-    assert c.replace(lr=2e-3) == Config.from_preset("toy", lr=2e-3)
-
-
 def test_masks_must_match_the_batch():
     c = Config.from_preset("toy", cond_drop_prob=0.1); m = Denoiser(c).eval()
     music, past, fut, t = inputs(c)
@@ -671,18 +528,6 @@ def test_embed_padding_reaches_every_embedding_and_keeps_the_weights():
     with pytest.raises(ValueError, match="padding must be one of"): FrameEmbedding(4, 8, 3, "reflect")
     with pytest.raises(ValueError, match="embed_padding must be one of"): Config.from_preset("toy", embed_padding="circular")
     with pytest.raises(ValueError, match="vel_space must be one of"): Config.from_preset("toy", vel_space="xyz")
-
-
-def test_stored_configs_without_padding_or_vel_space_keep_their_old_meaning():
-    for name in ("toy", "paper"):
-        d = Config.from_preset(name).to_dict()
-        for k in ("embed_padding", "vel_space"): d.pop(k)
-        old = Config.from_stored(d)
-        assert (old.embed_padding, old.vel_space) == ("zeros", "fk")
-    assert Config().vel_space == "rep" and Config.from_preset("toy").vel_space == "rep"
-    assert Config().embed_padding == "replicate" and Config.from_preset("toy").embed_padding == "replicate"   # benchmarks/edge_spike.py
-    demo = Config.from_preset("demo")
-    assert (demo.embed_padding, demo.vel_space, demo.lambda_vel) == ("zeros", "fk", 0.01)
 
 
 def test_bundled_demo_checkpoint_loads_as_zeros_fk_and_samples_as_before():
@@ -778,30 +623,8 @@ def test_attention_goes_through_the_fused_entry_point(monkeypatch):
 
 # --- Table 2's letters, validation by kind, stored configs, renamed weights, attention maps
 
-from longdancediff.model import (SWITCHES, NUMBER_RANGES, CHOICES, check_config, spelled_out, upgrade_state_dict,
-                                 attention_maps, example_inputs)
-
-
-@pytest.mark.parametrize("letter,name", sorted(SWITCHES.items()))
-def test_letters_are_accepted_wherever_settings_are_given(letter, name):
-    base = Config.from_preset("toy")
-    want = base.replace(**{name: False})
-    assert getattr(want, letter) is False and getattr(base, letter) is True          # read-only alias of the field
-    assert Config.from_preset("toy", **{letter: False}) == want
-    assert base.replace(**{letter: False}) == want
-    assert Config.from_dict({**{k: v for k, v in base.to_dict().items() if k != name}, letter: False}) == want
-    d = base.to_dict(); d[letter] = d.pop(name) and False                            # how checkpoints before the names stored it
-    assert Config.from_stored(d) == want and Config.from_json(json.dumps(d)) == want
-    assert letter not in want.to_dict() and want.to_dict()[name] is False             # stored under the name
-    with pytest.raises(AttributeError): setattr(want, letter, True)                     # FrozenInstanceError
-    with pytest.raises(ValueError, match=f"config sets '{name}' twice"): base.replace(**{letter: False, name: True})
-    assert base.replace(**{letter: True, name: True}) == base                         # the same value twice is fine
-
-
-def test_preset_is_a_field_and_from_preset_the_constructor():
-    assert Config.from_preset("demo").preset == "demo" and Config().preset == "paper"
-    assert not callable(Config.preset)                                                # no longer a constructor
-    with pytest.raises(ValueError, match="unknown preset 'huge'"): Config.from_preset("huge")
+from longdancediff.config import SWITCHES
+from longdancediff.model import upgrade_state_dict, attention_maps, example_inputs
 
 
 def test_bundled_demo_config_holds_letters_and_loads():
@@ -810,38 +633,6 @@ def test_bundled_demo_config_holds_letters_and_loads():
     c = Config.from_stored(ck["config"])
     assert (c.perceptual_losses, c.gtm, c.shared_embedding, c.mi) == tuple(ck["config"][k] for k in "MGSI")
     m = Denoiser(c); m.load_state_dict(ck["model"])                                      # every weight name as stored
-
-
-BAD_BY_KIND = [  # (kind, field, value, message)
-    ("type", "gtm", 1, "gtm must be True or False"), ("type", "steps", 2.0, "steps must be an integer"),
-    ("type", "lr", "1e-3", "lr must be a number"), ("type", "feature_set", 3, "feature_set must be a string"),
-    ("nan", "dropout", float("nan"), "dropout must be a finite number"), ("nan", "lambda_vel", float("nan"), "lambda_vel must be"),
-    ("inf", "lambda_mi", float("inf"), "lambda_mi must be a finite number"), ("inf", "guidance_weight", float("-inf"), "guidance_weight must be"),
-    ("below", "batch_size", 0, "batch_size must be an integer in [1, 65536]"), ("below", "lr", 0.0, "lr must be > 0"),
-    ("below", "ema_decay", 0.0, "ema_decay must be a finite number in (0, 1)"), ("above", "cond_drop_prob", 1.0, "cond_drop_prob must be"),
-    ("above", "n_layers", 65, "n_layers must be an integer in [1, 64]"), ("above", "seed", 2**63, "seed must be"),
-    ("choice", "schedule", "quadratic", "schedule must be one of"), ("choice", "music_align", "left", "music_align must be one of"),
-    ("choice", "t_embed", "film", "t_embed must be one of"), ("choice", "vel_space", "joint", "vel_space must be one of"),
-    ("agree", "embed_kernel", 2, "embed_kernel must be odd"), ("agree", "sample_steps", 101, "sample_steps=101 exceeds T=100"),
-]
-
-
-@pytest.mark.parametrize("kind,field,value,msg", BAD_BY_KIND)
-def test_validation_refuses_each_kind_of_bad_value(kind, field, value, msg):
-    with pytest.raises(ValueError, match=re.escape(msg)): Config.from_preset("toy", **{field: value})
-
-
-def test_every_numeric_field_is_range_checked_and_every_option_has_choices():
-    numeric = {f.name for f in dataclasses.fields(Config) if f.type.startswith(("int", "float"))}
-    assert numeric == set(NUMBER_RANGES)                              # no number escapes the table
-    strings = {f.name for f in dataclasses.fields(Config) if f.type == "str"} - {"preset"}
-    assert strings == set(CHOICES)
-    toy = Config.from_preset("toy")
-    for k, (lo, hi) in NUMBER_RANGES.items():                          # both ends, for every field
-        for bad in (float("nan"), hi * 2 + 1 if hi else 1):
-            if isinstance(getattr(toy, k), int) and not isinstance(bad, int) and bad == bad: bad = int(bad)
-            with pytest.raises(ValueError, match=k):
-                Config.from_preset("toy", **{k: bad})
 
 
 def test_old_separate_embedding_names_load():
