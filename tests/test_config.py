@@ -6,6 +6,7 @@ import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -15,14 +16,23 @@ from longdancediff.music import FEATURE_SETS
 from longdancediff.data import MotionRep
 
 NAN, INF = float("nan"), float("inf")
+NBS = Path(__file__).resolve().parents[1] / "nbs"
+
+
+def _exported_module(nb_path) -> str | None:
+    "The module a notebook exports (its `#| default_exp`), or None."
+    m = re.search(r"#\|\s*default_exp\s+(\w+)", nb_path.read_text(encoding="utf-8"))
+    return m.group(1) if m else None
 
 
 def test_config_imports_no_later_module():
-    "config.py stands on files, music, data and diffusion alone: no network, loss or training module comes with it."
+    "config.py stands on the modules of earlier notebooks alone: no network, loss or training module comes with it."
     code = "import sys, longdancediff.config; print(sorted(m for m in sys.modules if m.startswith('longdancediff.')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env={**os.environ}).stdout
     loaded = {m.split(".")[1] for m in eval(out)}
-    assert "config" in loaded and loaded <= {"config", "files", "skeleton", "music", "data", "diffusion"}, loaded
+    assert {"model", "gtm", "losses", "mi", "train", "sampling"}.isdisjoint(loaded), loaded
+    earlier = {_exported_module(p) for p in sorted(NBS.glob("*.ipynb")) if p.stem < "03a_config"} | {"config"}
+    assert "config" in loaded and loaded <= earlier, loaded - earlier
 
 
 def test_the_old_import_path_from_model_still_works():
