@@ -61,7 +61,7 @@ def default_setting() -> tuple[str, int]:
     from longdancediff import sampling
     p = inspect.signature(generate).parameters["precision"].default
     if hasattr(sampling, "resolve_precision"): p = sampling.resolve_precision(p, "cpu")
-    return p, Config.preset("paper").sample_steps
+    return p, Config.from_preset("paper").sample_steps
 
 
 def timed(f, n: int, warmup: int = 1) -> float:

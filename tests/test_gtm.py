@@ -1,4 +1,4 @@
-"""Global-Trajectory Modulation (05_gtm): `without_modulation` makes every GTM of a denoiser the identity and restores it."""
+"""Global-Trajectory Modulation (04_gtm): `without_modulation` makes every GTM of a denoiser the identity and restores it."""
 import pytest
 import torch
 
@@ -11,7 +11,7 @@ torch.set_num_threads(1)
 def _denoiser() -> Denoiser:
     "A toy denoiser whose GTM layers are away from the identity (as after training)."
     torch.manual_seed(0)
-    m = Denoiser(Config.preset("toy", G=True, dropout=0.0)).eval()
+    m = Denoiser(Config.from_preset("toy", G=True, dropout=0.0)).eval()
     with torch.no_grad():
         for g in m.gtm_layers(): g.to_gamma.weight.normal_(0, 0.3); g.to_beta.weight.normal_(0, 0.3)
     return m
