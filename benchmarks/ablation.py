@@ -196,7 +196,8 @@ def score(pred, gt, music, n_frames: int, norm_eps: float) -> dict:
     truth's median) and SpeedLate (mean joint speed of the last third over the ground truth's)."""
     import warnings
     import numpy as np
-    from longdancediff.metrics import evaluate, freezing_rate
+    from longdancediff.evaluate import evaluate
+    from longdancediff.metrics import freezing_rate
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")               # constant feature dimensions of a small toy test set
         m = evaluate(pred, gt, music=music, n_frames=n_frames, allow_short=True, norm_eps=norm_eps)

@@ -25,7 +25,8 @@ import numpy as np
 import scipy
 import torch
 
-from longdancediff.metrics import diversity, evaluate, fid, geometric_features, kinetic_features, prepare_dance, procedural_dance
+from longdancediff.metrics import diversity, fid, geometric_features, kinetic_features, prepare_dance, procedural_dance
+from longdancediff.evaluate import evaluate
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from metric_oracles import geometric_features_loop, kinetic_features_loop  # noqa: E402

@@ -439,7 +439,7 @@ _EVALUATE_RANGES = {"seconds": dict(lo=0, hi=MAX_SECONDS, lo_open=True), "n_fram
 def _add_evaluate(p):
     "The metrics module defines `evaluate`'s options (`add_evaluate_args`), so the two cannot drift apart."
     try:
-        metrics = importlib.import_module("longdancediff.metrics")
+        metrics = importlib.import_module("longdancediff.evaluate")
         metrics.add_evaluate_args(p)
     except ImportError as e:          # keep the subcommand visible; running it explains what is missing
         p.set_defaults(_missing=str(e))
@@ -457,12 +457,12 @@ def _metrics_outputs(out) -> list[Path]:
 def cmd_evaluate(args) -> int:
     "Run `longdancediff evaluate`."
     if getattr(args, "_missing", None):
-        raise CLIError(f"'evaluate' needs the module longdancediff.metrics, which is not available here ({args._missing})")
+        raise CLIError(f"'evaluate' needs the module longdancediff.evaluate, which is not available here ({args._missing})")
     for name in ("pred", "gt", "music"):
         d = getattr(args, name, None)
         if d is not None: _input_dir(d, "directory", f"--{name}")
     if getattr(args, "out", None): _check_outputs(_metrics_outputs(args.out), args.overwrite)
-    metrics = need("metrics", "'evaluate'")
+    metrics = need("evaluate", "'evaluate'")
     metrics.evaluate_from_args(args)
     return 0
 
@@ -517,7 +517,7 @@ def _render_input(path: Path, sampling):
     "A dance file as something the renderer takes: our loader for AIST++ pickles, the path itself otherwise."
     _input_file(path, "dance file")
     if path.suffix.lower() == ".pkl":
-        d = sampling.Dance.load(path)
+        d = need("dance", "'render'").read_dance(path)
         return {"poses": d.poses, "trans": d.trans, "joints": d.joints, "fps": d.fps, "name": path.stem}
     return path
 
@@ -548,7 +548,7 @@ def cmd_render(args) -> int:
             if music is None: raise CLIError("--beats needs the music: pass --music", code=2)
             beats = need("music", "--beats").detect_beats(music)[1]             # beat times, s
     with atomic_path(out, overwrite=args.overwrite, hint="use --overwrite to replace it") as tmp:
-        if suffix == ".bvh": viz.to_bvh(inputs[0], tmp)
+        if suffix == ".bvh": viz.to_bvh(viz.as_dance(inputs[0]), tmp)
         elif suffix in (".png", ".pdf", ".svg"):
             import matplotlib; matplotlib.use("Agg")
             import matplotlib.pyplot as plt

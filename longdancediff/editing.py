@@ -13,7 +13,7 @@ import numpy as np
 
 from .skeleton import JOINT_NAMES, N_JOINTS
 from .data import MotionRep, encode_motion
-from .sampling import Dance
+from .dance import Dance, read_dance
 
 # %% auto #0
 __all__ = ['UPPER_BODY', 'LOWER_BODY', 'BODY_PARTS', 'EASE', 'joint_indices', 'channels', 'Constraints', 'ease_weights',
@@ -130,7 +130,7 @@ def _eased(rows: np.ndarray, given: np.ndarray, ch: np.ndarray, ease: int, fps: 
 
 # %% ../nbs/09a_editing.ipynb #599cf573
 def _source(source, fps: float) -> Dance:
-    d = source if isinstance(source, Dance) else Dance.load(source)
+    d = source if isinstance(source, Dance) else read_dance(source).require_rotations("the source dance")
     if abs(d.fps - fps) > 1e-6: raise ValueError(f"{d.meta.get('source', 'the source dance')} is at {d.fps:g} fps; the model works at {fps:g}")
     if len(d) < 2: raise ValueError("the source dance needs at least 2 frames")
     return d

@@ -14,160 +14,17 @@ import numpy as np
 import torch
 
 from .skeleton import N_JOINTS, forward_kinematics, rest_joints
-from .data import Normalizer, encode_motion, decode_motion, music_span, load_aist_motion
+from .data import Normalizer, encode_motion, decode_motion, music_span
+from .dance import Dance, MAX_DANCE_FRAMES, MAX_DANCE_BYTES, MAX_TEXT_BYTES, joints_from_poses, read_dance
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, sample_loop, q_sample
 from .model import MAX_GUIDANCE, PRECISIONS, check_precision, precision_context
 from .files import MAX_FPS, as_float_tensor, atomic_path, check_number, load_array
 
 # %% auto #0
-__all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'IDLE_SHOULDER', 'IDLE_BREATH_HZ', 'IDLE_SWAY', 'LEAD_INS',
-           'Dance', 'joints_from_poses', 'idle_motion', 'as_seed', 'chunk_starts', 'chunk_music', 'window_padding',
-           'training_padding', 'bf16_weights', 'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed',
-           'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model']
-
-# %% ../nbs/09_sampling.ipynb #148c91d4
-MAX_DANCE_FRAMES = 2 * 3600 * 60       # two hours at 60 fps: an hour-long song with room (joints: 62 MB an hour)
-MAX_DANCE_BYTES = MAX_DANCE_FRAMES * N_JOINTS * 3 * 8   # one float64 array of joints at the frame limit (249 MB)
-MAX_TEXT_BYTES = 1 << 20               # the music path and the meta JSON of a dance file (about 1 kB in practice)
-
-def _as_f32(x, name: str, shape_tail: tuple) -> np.ndarray:
-    "One array of a dance, numpy or torch of any real dtype, as finite float32 numpy `(T, *shape_tail)` (a view when it already is one)."
-    s = tuple(getattr(x, "shape", (None, *shape_tail)))
-    if len(s) != 1 + len(shape_tail) or s[1:] != shape_tail:
-        raise ValueError(f"{name}: expected shape (T, {', '.join(map(str, shape_tail))}), got {s}")
-    t, _ = as_float_tensor(x.detach() if isinstance(x, torch.Tensor) else x, name, (None, *shape_tail))
-    if len(t) > MAX_DANCE_FRAMES:
-        raise ValueError(f"{name}: {len(t)} frames, over the limit of {MAX_DANCE_FRAMES} ({MAX_DANCE_FRAMES // 216000} h at 60 fps)")
-    return t.cpu().numpy()
-
-# %% ../nbs/09_sampling.ipynb #d3df6eb4
-@dataclass
-class Dance:
-    "A dance: axis-angle `poses` `(T, 24, 3)`, root `trans` `(T, 3)`, FK `joints` `(T, 24, 3)` (computed when None), `fps`, `music` path, `meta`."
-    poses: np.ndarray
-    trans: np.ndarray
-    joints: np.ndarray | None = None
-    fps: float = 60.0
-    music: str | None = None
-    meta: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        self.fps = check_number("fps", self.fps, 0, MAX_FPS, lo_open=True)
-        if self.music is not None and not isinstance(self.music, (str, os.PathLike)):
-            raise TypeError(f"music must be a path or None, got {type(self.music).__name__}")
-        if not isinstance(self.meta, dict): raise TypeError(f"meta must be a dict, got {type(self.meta).__name__}")
-        self.poses = _as_f32(self.poses, "poses", (N_JOINTS, 3))
-        self.trans = _as_f32(self.trans, "trans", (3,))
-        if len(self.trans) != len(self.poses):
-            raise ValueError(f"trans: {len(self.poses)} frames of poses but {len(self.trans)} of trans")
-        if self.joints is None: self.joints = joints_from_poses(self.poses, self.trans)
-        self.joints = _as_f32(self.joints, "joints", (N_JOINTS, 3))
-        if len(self.joints) != len(self.poses):
-            raise ValueError(f"joints: {len(self.poses)} frames of poses but {len(self.joints)} of joints")
-        self.music = None if self.music is None else str(self.music)
-
-    def __len__(self) -> int: return len(self.poses)
-
-    @property
-    def seconds(self) -> float:
-        "Duration in seconds."
-        return len(self) / self.fps
-
-    def __getitem__(self, idx: slice) -> "Dance":
-        "A time slice `dance[a:b]` as a new `Dance`."
-        if not isinstance(idx, slice): raise TypeError("index a Dance with a slice of frames, e.g. dance[:120]")
-        return Dance(self.poses[idx], self.trans[idx], self.joints[idx], self.fps, self.music, dict(self.meta))
-
-    def __repr__(self):
-        return f"Dance({len(self)} frames, {self.seconds:.2f} s at {self.fps:g} fps, music={self.music!r})"
-
-# %% ../nbs/09_sampling.ipynb #169181c9
-def joints_from_poses(poses: np.ndarray, trans: np.ndarray, block: int = 2048) -> np.ndarray:
-    "Joint positions `(T, 24, 3)` from axis-angle `poses` `(T, 24, 3)` and `trans` `(T, 3)` by our FK."
-    poses = as_float_tensor(poses, "poses", (None, N_JOINTS, 3))[0].cpu().numpy()
-    trans = as_float_tensor(trans, "trans", (len(poses), 3))[0].cpu().numpy()
-    block = check_number("block", block, 1, MAX_DANCE_FRAMES, integer=True)
-    out = np.empty((len(poses), N_JOINTS, 3), dtype=np.float32)
-    with torch.no_grad():
-        for a in range(0, len(poses), block):
-            out[a:a + block] = forward_kinematics(torch.from_numpy(poses[a:a + block]),
-                                                  torch.from_numpy(trans[a:a + block]))[0].numpy()
-    return out
-
-# %% ../nbs/09_sampling.ipynb #24dbdb58
-def _dance_save(self: Dance, path: str | Path, overwrite: bool = True) -> Path:
-    "Write the dance to `path`: `.npz` (our format) or `.pkl` (AIST++ motion format); atomic, checked, never NaN."
-    path = Path(path)
-    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory; give a dance file name (.npz or .pkl)")
-    if path.suffix not in (".npz", ".pkl"): raise ValueError(f"{path}: unknown dance format {path.suffix!r}; use .npz or .pkl (AIST++)")
-    try: d = Dance(self.poses, self.trans, self.joints, self.fps, self.music, self.meta)   # what may have changed since
-    except (ValueError, TypeError) as e: raise ValueError(f"{path}: refusing to write this dance: {e}") from None
-    if path.suffix == ".npz":
-        try: meta = json.dumps(d.meta, default=_json_default, allow_nan=False)
-        except (TypeError, ValueError) as e: raise ValueError(f"{path}: meta cannot be written as JSON ({e})") from None
-        arrays = dict(poses=d.poses, trans=d.trans, joints=d.joints, fps=np.float64(d.fps),
-                      music=np.str_(d.music or ""), meta=np.str_(meta))
-        with atomic_path(path, overwrite) as tmp:
-            with open(tmp, "wb") as fh: np.savez(fh, **arrays)
-    else:
-        with atomic_path(path, overwrite) as tmp:
-            with open(tmp, "wb") as fh: pickle.dump(d.to_aist(), fh, protocol=4)
-    return path
-
-def _dance_to_aist(self: Dance) -> dict:
-    "The dance as an AIST++ motion dict: `smpl_poses` `(T, 72)`, `smpl_trans` `(T, 3)`, `smpl_scaling` `(1,)`."
-    return dict(smpl_poses=self.poses.reshape(len(self), N_JOINTS * 3).copy(), smpl_trans=self.trans.copy(),
-                smpl_scaling=np.array([1.0], dtype=np.float32))
-
-def _json_default(o):
-    if isinstance(o, np.generic): return o.item()
-    if isinstance(o, np.ndarray): return o.tolist()
-    if isinstance(o, Path): return str(o)
-    raise TypeError(f"meta value {o!r} is not JSON-serialisable")
-
-Dance.save, Dance.to_aist = _dance_save, _dance_to_aist
-
-# %% ../nbs/09_sampling.ipynb #b08630d8
-def _text_of(a, path: Path, key: str) -> str:
-    "The string stored under `key` (a numpy string of at most `MAX_TEXT_BYTES`), or '' if there is none."
-    if a is None: return ""
-    if a.dtype.kind == "U" and a.ndim == 0 and a.nbytes <= 4 * MAX_TEXT_BYTES: return str(a)
-    raise ValueError(f"{path}: {key} is not a text of at most {MAX_TEXT_BYTES} characters (dtype {a.dtype}, shape {a.shape})")
-
-def _dance_npz(cls, path: Path, fps: float) -> Dance:
-    arrays = load_array(path, max_bytes=MAX_DANCE_BYTES, text=True)      # headers checked: numbers, or text for music and meta
-    text = [k for k, a in arrays.items() if a.dtype.kind == "U" and k not in ("music", "meta")] if isinstance(arrays, dict) else []
-    if text: raise ValueError(f"{path}: {text[0]} holds text; a dance file keeps text in 'music' and 'meta' only")
-    if not isinstance(arrays, dict): raise ValueError(f"{path}: not a dance .npz archive (it holds one bare array)")
-    missing = {"poses", "trans"} - set(arrays)
-    if missing: raise ValueError(f"{path}: not a dance file, missing {sorted(missing)}; it has {sorted(arrays)}")
-    try: meta = json.loads(_text_of(arrays.get("meta"), path, "meta") or "{}")
-    except json.JSONDecodeError as e: raise ValueError(f"{path}: its meta is not JSON ({e})") from None
-    if not isinstance(meta, dict): raise ValueError(f"{path}: its meta is a JSON {type(meta).__name__}, expected an object")
-    music = _text_of(arrays.get("music"), path, "music")
-    if "fps" in arrays:
-        if arrays["fps"].size != 1: raise ValueError(f"{path}: fps must be one number, got shape {arrays['fps'].shape}")
-        fps = float(arrays["fps"].reshape(()))
-    try: return cls(arrays["poses"], arrays["trans"], arrays.get("joints"), fps, music or None, meta)
-    except (ValueError, TypeError) as e: raise ValueError(f"{path}: {e}") from None
-
-def _dance_load(cls, path: str | Path, fps: float = 60.0) -> Dance:
-    "Read a dance from `.npz` (ours; headers checked, no pickle) or `.pkl` (AIST++ motion, through the restricted unpickler)."
-    path = Path(path)
-    if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a dance file")
-    if not path.exists(): raise FileNotFoundError(f"{path}: no such dance file")
-    fps = check_number("fps", fps, 0, MAX_FPS, lo_open=True)
-    if path.suffix == ".npz": return _dance_npz(cls, path, fps)
-    if path.suffix == ".pkl":
-        m = load_aist_motion(path)                       # its refusals are ValueErrors that name the file
-        try: return cls(m.poses, m.trans, None, m.fps, None, {"source": str(path)})
-        except (ValueError, TypeError) as e: raise ValueError(f"{path}: {e}") from None
-    raise ValueError(f"{path}: unknown dance format {path.suffix!r}; use .npz or .pkl (AIST++)")
-
-def _first_line(e: BaseException) -> str: return (str(e).splitlines() or [type(e).__name__])[0]
-
-Dance.load = classmethod(_dance_load)
+__all__ = ['IDLE_SHOULDER', 'IDLE_BREATH_HZ', 'IDLE_SWAY', 'LEAD_INS', 'idle_motion', 'as_seed', 'chunk_starts', 'chunk_music',
+           'window_padding', 'training_padding', 'bf16_weights', 'denoise_chunk', 'decode_chunk', 'blend_seam',
+           'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model']
 
 # %% ../nbs/09_sampling.ipynb #d9710db3
 IDLE_SHOULDER = 1.25       # radians the arms hang below the T-pose
@@ -197,7 +54,7 @@ def as_seed(seed_motion, past_len: int, fps: float = 60.0) -> Dance:
     if seed_motion is None: return idle_motion(past_len, fps)
     if not isinstance(seed_motion, (Dance, str, os.PathLike)):
         raise TypeError(f"seed_motion must be None, a Dance or a dance file, got {type(seed_motion).__name__}")
-    seed = seed_motion if isinstance(seed_motion, Dance) else Dance.load(seed_motion)
+    seed = seed_motion if isinstance(seed_motion, Dance) else read_dance(seed_motion).require_rotations("seed_motion")
     if abs(seed.fps - fps) > 1e-6:
         raise ValueError(f"seed_motion is at {seed.fps:g} fps but the model works at {fps:g} fps")
     if len(seed) < past_len:

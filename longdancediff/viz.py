@@ -22,16 +22,17 @@ from matplotlib.colors import to_rgb, to_rgba_array
 
 from .skeleton import JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics, SMPLBody
 from .files import MAX_FPS, TMP_PREFIX, atomic_path, check_number, load_array, refuse_existing, temp_path
-# BVH lives in its own module; imported here because `as_dance` reads .bvh files and `render` writes them, and
+from .dance import Dance, as_dance, read_dance, _array   # `_array`: checked float32 arrays, also for audio and beats
+# BVH lives in its own module; imported here because `render` writes it, and
 # re-exported so that `from longdancediff.viz import write_bvh, read_bvh` keeps working.
 from .bvh import write_bvh, to_bvh, read_bvh, MAX_BVH_BYTES, MAX_BVH_JOINTS, MAX_BVH_JOINT_FRAMES
 _all_ = ["write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
 
 # %% auto #0
 __all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES', 'demo_dance',
-           'as_dance', 'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player', 'player',
-           'denoise_player', 'save_figure', 'render', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES',
-           'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
+           'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player', 'player', 'denoise_player',
+           'save_figure', 'render', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS',
+           'MAX_BVH_JOINT_FRAMES']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
 MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
@@ -69,95 +70,6 @@ def demo_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: floa
     trans[:, 1] -= low; joints[..., 1] -= low[:, None]   # the lowest foot touches y = 0 in every frame
     return dict(poses=poses.astype(np.float32), trans=trans.astype(np.float32),
                 joints=joints.astype(np.float32), fps=float(fps))
-
-# %% ../nbs/11_visualize.ipynb #ef7eca9b
-def _field(d, key):
-    "Look `key` up in a mapping or as an attribute; None if absent."
-    if isinstance(d, Mapping): return d.get(key)
-    return getattr(d, key, None)
-
-def _array(x, what: str, src: str) -> np.ndarray:
-    "`x` (numpy, torch of any real dtype, nested lists) as float32; TypeError if not numbers, ValueError for NaN, inf or absurd values."
-    if isinstance(x, torch.Tensor):
-        x = x.detach().cpu()
-        if x.is_complex() or x.dtype == torch.bool: raise TypeError(f"{src}: `{what}` must be real numbers, got a tensor of dtype {x.dtype}")
-        a = x.float().numpy()                                   # float16/bfloat16/float64/int all become float32
-    else:
-        try: a = np.asarray(x)
-        except Exception: raise TypeError(f"{src}: `{what}` must be a numeric array or tensor, got {type(x).__name__} that is not rectangular") from None
-        if a.dtype == object or a.dtype.kind not in "iuf":
-            raise TypeError(f"{src}: `{what}` must be a float array or tensor, got {type(x).__name__} of dtype {a.dtype}")
-    with np.errstate(over="ignore"): a = a.astype(np.float32)
-    if not np.isfinite(a).all(): raise ValueError(f"{src}: `{what}` contains NaN or infinite values")
-    if a.size and np.abs(a).max() > MAX_ABS_VALUE: raise ValueError(f"{src}: `{what}` has values beyond +-{MAX_ABS_VALUE:g} (got {float(np.abs(a).max()):.3g})")
-    return a
-
-def _fps_value(f, src: str) -> float:
-    "One frame rate in (0, MAX_FPS]; ValueError naming `src` otherwise."
-    try: a = np.asarray(f.detach().cpu() if isinstance(f, torch.Tensor) else f, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError): raise ValueError(f"{src}: fps must be a number in (0, {MAX_FPS:g}], got {f!r}") from None
-    if a.size != 1: raise ValueError(f"{src}: fps must be one number in (0, {MAX_FPS:g}], got {a.size} values")
-    return check_number(f"{src}: fps", a[0], 0, MAX_FPS, lo_open=True)
-
-def _load_aist(path: Path) -> dict:
-    "An AIST++ motion pickle through the data module's restricted loader (imported only when needed)."
-    try: from longdancediff.data import load_aist_motion
-    except ImportError: raise ValueError(f"{path}: reading AIST++ .pkl files needs longdancediff.data.load_aist_motion") from None
-    m = load_aist_motion(path)
-    if isinstance(m, tuple): return dict(poses=m[0], trans=m[1])
-    if _field(m, "poses") is not None: return m
-    scale = float(np.asarray(_field(m, "smpl_scaling") if _field(m, "smpl_scaling") is not None else 1.0).reshape(-1)[0])
-    return dict(poses=_field(m, "smpl_poses"), trans=np.asarray(_field(m, "smpl_trans")) / scale)
-
-def as_dance(dance, fps: float | None = None) -> dict:
-    """Any dance-like input -> dict with `joints (T, 24, 3)` float32, `fps`, `name`, and, where known,
-    `poses (T, 24, 3)` axis-angle, `trans (T, 3)` and `music` (a path).
-
-    Accepts joint positions `(T, 24, 3)` or one pose `(24, 3)` (numpy or torch), a dict or object with
-    `joints` and/or `poses` + `trans`, or a path to an `.npz` (our format), `.bvh` or AIST++ `.pkl` file."""
-    src, name = type(dance).__name__, None
-    if isinstance(dance, (str, os.PathLike)):
-        path = Path(dance); src, name = str(path), path.stem
-        if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a dance file")
-        if not path.exists(): raise FileNotFoundError(f"{path}: no such dance file")
-        suf = path.suffix.lower()
-        if suf == ".npz":
-            dance = load_array(path, text=True)              # headers checked: numbers or text, bounded, not truncated
-        elif suf == ".bvh": dance = read_bvh(path)
-        elif suf == ".pkl": dance = _load_aist(path)
-        else: raise ValueError(f"{path}: unknown dance file type {suf!r} (expected .npz, .bvh or an AIST++ .pkl)")
-    if isinstance(dance, (np.ndarray, torch.Tensor, list)): dance = {"joints": dance}
-    joints, poses, trans = (_field(dance, k) for k in ("joints", "poses", "trans"))
-    if joints is None and poses is None and not isinstance(dance, Mapping):
-        raise TypeError(f"dance: expected joint positions (T, 24, 3) as a numpy array or torch tensor, a dict or object with "
-                        f"`joints` or `poses` + `trans`, or a dance file path; got {src}")
-    out = {}
-    if poses is not None:
-        poses = _array(poses, "poses", src)
-        if poses.ndim == 2 and poses.shape[-1] == 3 * N_JOINTS: poses = poses.reshape(-1, N_JOINTS, 3)
-        if poses.ndim != 3 or poses.shape[1:] != (N_JOINTS, 3):
-            raise ValueError(f"{src}: `poses` has shape {poses.shape}, expected (T, 24, 3) axis-angle or (T, 72)")
-        trans = np.zeros((len(poses), 3), np.float32) if trans is None else _array(trans, "trans", src)
-        if trans.shape != (len(poses), 3):
-            raise ValueError(f"{src}: `trans` has shape {trans.shape}, expected ({len(poses)}, 3) to match `poses`")
-        out.update(poses=poses, trans=trans)
-    if joints is None:
-        if poses is None: raise ValueError(f"{src}: no `joints` and no `poses`: nothing to draw")
-        joints = forward_kinematics(torch.from_numpy(poses), torch.from_numpy(trans))[0].numpy()
-    joints = _array(joints, "joints", src)
-    if joints.shape == (N_JOINTS, 3): joints = joints[None]
-    if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 3):
-        raise ValueError(f"{src}: `joints` has shape {joints.shape}, expected (T, 24, 3)")
-    if len(joints) == 0: raise ValueError(f"{src}: `joints` has no frames, nothing to draw")
-    if poses is not None and len(poses) != len(joints):
-        raise ValueError(f"{src}: {len(poses)} frames of `poses` but {len(joints)} of `joints`")
-    f = fps if fps is not None else _field(dance, "fps")
-    f = 60.0 if f is None else _fps_value(f, src)
-    music = _field(dance, "music")
-    music = None if music is None or str(np.asarray(music)) in ("", "None") else str(np.asarray(music))
-    name = name or _field(dance, "name")
-    out.update(joints=joints, fps=f, music=music, name=None if name is None else str(np.asarray(name)))
-    return out
 
 # %% ../nbs/11_visualize.ipynb #6a0bd1ab
 @dataclass(frozen=True)

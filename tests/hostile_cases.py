@@ -132,7 +132,8 @@ def build_world(root, measure_baseline: bool = True) -> World:
     from longdancediff.data import Normalizer
     from longdancediff.train import save_checkpoint, RunNormalizer
     from longdancediff.music import synth_music, write_wav
-    from longdancediff.sampling import Dance, idle_motion
+    from longdancediff.dance import Dance
+    from longdancediff.sampling import idle_motion
     torch.manual_seed(0)
     c = Config.preset("toy", sample_steps=2, cond_drop_prob=0.1)    # trained-with-dropout config: guidance is allowed
     norm = RunNormalizer(Normalizer(np.zeros(c.motion_dim), np.ones(c.motion_dim)),
@@ -427,7 +428,7 @@ def _judge_call(spec: Spec, r: Result) -> list[str]:
 @case("control", "dance_writes_npz_and_pkl")
 def _(w, d):
     def check(r):
-        from longdancediff.sampling import Dance
+        from longdancediff.dance import Dance
         x = Dance.load(d / "d.npz")
         return [] if len(x) == 60 and np.isfinite(x.joints).all() else [f"bad dance: {x}"]
     return Spec(dance_argv(w, d, fmt="npz,pkl"), codes=(0,), writes=("d.npz", "d.pkl"), check=check)
@@ -504,7 +505,7 @@ def _(w, d):
 def _(w, d):
     _user_file(d / "d.npz")
     def check(r):
-        from longdancediff.sampling import Dance
+        from longdancediff.dance import Dance
         return [] if len(Dance.load(d / "d.npz")) == 60 else ["d.npz was not replaced by the dance"]
     return Spec(dance_argv(w, d, "--overwrite"), codes=(0,), writes=("d.npz",), check=check)
 
@@ -980,7 +981,7 @@ for _kind in ("numpy_float64", "numpy_float16", "torch_float16", "torch_float64"
 
     @case("api", f"dance_{_kind}")
     def _(w, d, kind=_kind):
-        from longdancediff.sampling import Dance
+        from longdancediff.dance import Dance
         rot, trans = _inputs()[kind]
         return Spec(call=lambda: Dance(rot, trans).joints, check=_returns_finite((40, 24, 3)))
 
@@ -991,12 +992,12 @@ def _(w, d):
 
 @case("api", "dance_wrong_shape")
 def _(w, d):
-    from longdancediff.sampling import Dance
+    from longdancediff.dance import Dance
     return Spec(call=lambda: Dance(np.zeros((40, 23, 3)), np.zeros((40, 3))), raises=(ValueError, TypeError), must=("24",))
 
 @case("api", "dance_nan_poses")
 def _(w, d):
-    from longdancediff.sampling import Dance
+    from longdancediff.dance import Dance
     p = np.zeros((40, 24, 3)); p[3, 3, 1] = np.nan
     return Spec(call=lambda: Dance(p, np.zeros((40, 3))), raises=(ValueError,), must=("poses",))
 
@@ -1034,14 +1035,14 @@ def _joints(kind: str, n: int = 240, seed: int = 0):
             "torch_float16": torch.from_numpy(j).half()}[kind]
 
 def _finite_table(r):
-    from longdancediff.metrics import TABLE_KEYS
+    from longdancediff.evaluate import TABLE_KEYS
     bad = [k for k in TABLE_KEYS if isinstance(r.value.get(k), float) and not math.isfinite(r.value[k])]
     return [f"NaN/inf in {bad}"] if bad else []
 
 for _kind in ("numpy_float64", "numpy_float16", "torch_float32", "torch_float16"):
     @case("api", f"evaluate_{_kind}")
     def _(w, d, kind=_kind):
-        from longdancediff.metrics import evaluate
+        from longdancediff.evaluate import evaluate
         pred = [_joints(kind, seed=s) for s in (1, 2)]
         gt = [_joints("numpy_float64", seed=s) for s in (3, 4, 5)]
         return Spec(call=lambda: evaluate(pred, gt, n_frames=200, norm_eps=1e-3), check=_finite_table)
@@ -1064,7 +1065,7 @@ def _(w, d):
 
 @case("api", "evaluate_wrong_shape")
 def _(w, d):
-    from longdancediff.metrics import evaluate
+    from longdancediff.evaluate import evaluate
     return Spec(call=lambda: evaluate([np.zeros((300, 25, 3))] * 2, [_joints("numpy_float64", seed=s) for s in (1, 2)], n_frames=200),
                 raises=(ValueError, TypeError), must=("24",))
 
@@ -1079,6 +1080,32 @@ for _f, _v in (("lr", float("nan")), ("lr", float("inf")), ("guidance_weight", f
     def _(w, d, f=_f, v=_v):
         from longdancediff.model import Config
         return Spec(call=lambda: Config(**{f: v}), raises=(ValueError,), must=(f,))
+
+
+# ---------------------------------------------------------------- the dance reader: formats without what is needed
+
+@case("messages", "seed_motion_of_joint_positions_only")
+def _(w, d):
+    np.save(d / "joints_only.npy", np.zeros((120, 24, 3), np.float32))
+    return Spec(dance_argv(w, d, "--seed-motion", d / "joints_only.npy"), names=("joints_only.npy",), must=("joint rotations",))
+
+@case("messages", "render_joint_positions_only_to_bvh")
+def _(w, d):
+    np.save(d / "joints_only.npy", np.zeros((30, 24, 3), np.float32))
+    return Spec(render_argv(d / "joints_only.npy", d / "j.bvh"), names=("joints_only",), must=("BVH needs joint rotations",))
+
+@case("messages", "render_bvh_of_another_skeleton")
+def _(w, d):
+    (d / "two_joints.bvh").write_text("HIERARCHY\nROOT hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition "
+                                      "Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 0.1 0\n  }\n}\n"
+                                      "MOTION\nFrames: 2\nFrame Time: 0.0333333\n0 0.9 0 0 0 0\n0.1 0.9 0 0 0 0\n")
+    return Spec(render_argv(d / "two_joints.bvh", d / "strip.png"), names=("two_joints.bvh",), must=("(T, 24, 3)",))
+
+@case("api", "read_dance_at_another_frame_rate")
+def _(w, d):
+    from longdancediff.dance import Dance, read_dance
+    Dance(np.zeros((10, 24, 3)), np.zeros((10, 3)), fps=30).save(d / "slow.npz")
+    return Spec(call=lambda: read_dance(d / "slow.npz", fps=60), raises=(ValueError,), must=("slow.npz", "30 fps", "resample"))
 
 
 def selected(include_bench: bool = False) -> list[Case]:

@@ -88,7 +88,8 @@ def test_bvh_frame_time_and_round_trip(dance, tmp_path):
     np.testing.assert_allclose(back["trans"], dance["trans"], atol=1e-5)
     J2 = forward_kinematics(torch.from_numpy(back["poses"]), torch.from_numpy(back["trans"]))[0].numpy()
     np.testing.assert_allclose(J2, dance["joints"], atol=1e-4)     # the axis-angle poses read back are the same rotations
-    np.testing.assert_allclose(viz.as_dance(path)["joints"], dance["joints"], atol=1e-4)
+    from longdancediff.dance import read_dance
+    np.testing.assert_allclose(read_dance(path).joints, dance["joints"], atol=1e-4)     # a BVH file is a dance file
 
 
 def test_bvh_handles_large_rotations(tmp_path):
@@ -106,6 +107,16 @@ def test_bvh_errors(dance, tmp_path):
         write_bvh(dance["joints"], tmp_path / "x.bvh")
     with pytest.raises(ValueError, match="permutation of XYZ"):
         write_bvh(dance, tmp_path / "x.bvh", order="XXY")
+    with pytest.raises(TypeError, match="got the path .*; pass the dance itself"):
+        write_bvh(str(tmp_path / "d.npz"), tmp_path / "x.bvh")
+    with pytest.raises(ValueError, match=r"trans: expected shape \(60, 3\), got \(5, 3\)"):
+        write_bvh(dict(poses=dance["poses"], trans=dance["trans"][:5]), tmp_path / "x.bvh")
+    with pytest.raises(ValueError, match=r"poses: expected shape \(T, 24, 3\) or \(T, 72\), got \(60, 70\)"):
+        write_bvh(dict(poses=np.zeros((60, 70))), tmp_path / "x.bvh")
+    with pytest.raises(ValueError, match="poses: contains NaN"):
+        write_bvh(dict(poses=np.full((5, 24, 3), np.nan)), tmp_path / "x.bvh")
+    with pytest.raises(ValueError, match="fps must be a finite number"):
+        write_bvh(dict(dance, fps=np.inf), tmp_path / "x.bvh")
     good = write_bvh(dance, tmp_path / "ok.bvh").read_text()
     (tmp_path / "cut.bvh").write_text(good[: len(good) // 2])
     with pytest.raises(ValueError, match="truncated: the header declares"):
@@ -220,12 +231,24 @@ def test_viz_reexports_the_bvh_functions():
     assert viz.MAX_BVH_JOINTS == bvh.MAX_BVH_JOINTS
 
 
+def test_bvh_takes_plain_arrays_objects_and_flat_poses(dance, tmp_path):
+    "Any mapping or object with poses and trans will do; (T, 72) poses are AIST++'s; no trans means the origin."
+    class Obj: poses, trans, fps = dance["poses"], dance["trans"], 30.0
+    a = read_bvh(write_bvh(Obj(), tmp_path / "o.bvh"))
+    b = read_bvh(write_bvh(dict(poses=dance["poses"].reshape(-1, 72), trans=dance["trans"], fps=30.0), tmp_path / "f.bvh"))
+    assert abs(a["fps"] - 30) < 1e-4 and abs(b["fps"] - 30) < 1e-4
+    np.testing.assert_allclose(a["joints"], b["joints"], atol=1e-6)
+    np.testing.assert_allclose(read_bvh(write_bvh(dict(poses=dance["poses"]), tmp_path / "z.bvh"))["trans"], 0, atol=1e-6)
+    assert abs(read_bvh(write_bvh(Obj(), tmp_path / "o.bvh", fps=50))["fps"] - 50) < 1e-3      # the argument wins
+
+
 def test_bvh_imports_on_its_own_and_writes(tmp_path):
-    "bvh does not import viz when it loads (viz imports bvh), and write_bvh still takes dances, importing viz then."
+    "bvh imports no later module (the dance reader and viz import it), and write_bvh takes plain arrays."
     code = f"""
 import sys, numpy as np
 from longdancediff.bvh import write_bvh, read_bvh
-assert "longdancediff.viz" not in sys.modules
+later = [m for m in ("dance", "sampling", "metrics", "evaluate", "viz", "cli") if "longdancediff." + m in sys.modules]
+assert not later, later
 poses = np.zeros((3, 24, 3), np.float32); poses[:, 18, 2] = 0.5; trans = np.array([[0, 0.9, 0]] * 3, np.float32)
 back = read_bvh(write_bvh(dict(poses=poses, trans=trans, fps=30.0), {str(tmp_path / "p.bvh")!r}))
 assert abs(back["fps"] - 30) < 1e-4 and np.abs(back["poses"] - poses).max() < 1e-5, back["poses"][0, 18]

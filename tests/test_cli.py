@@ -189,7 +189,7 @@ def test_dance_writes_npz_and_aist_pickle(tiny, tmp_path):
                           "--out", str(tmp_path / "d"), "--quiet"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "d.pkl"]
-    from longdancediff.sampling import Dance
+    from longdancediff.dance import Dance
     from longdancediff.data import load_aist_motion
     d = Dance.load(tmp_path / "d.npz")
     assert len(d) == 120 and d.music == str(song) and np.isfinite(d.joints).all()
@@ -203,7 +203,7 @@ def test_dance_batch_and_whole_music(tiny, tmp_path, capsys):
     code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--n", "2", "--seed", "4",
                          "--out", str(tmp_path / "b"), "--format", "npz", "--quiet", "--threads", "1", capsys=capsys)
     assert code == 0, err
-    from longdancediff.sampling import Dance
+    from longdancediff.dance import Dance
     a, b = Dance.load(tmp_path / "b_0.npz"), Dance.load(tmp_path / "b_1.npz")
     assert len(a) == len(b) == 180                                 # the whole 3 s song
     assert (a.meta["seed"], b.meta["seed"]) == (4, 5) and np.abs(a.poses - b.poses).max() > 1e-3
@@ -284,7 +284,7 @@ def test_dance_with_no_arguments_uses_the_bundled_demo(tiny, tmp_path, monkeypat
     code, out, err = run("dance", "--quiet", capsys=capsys)
     assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dance.npz", "dance.pkl"]
-    from longdancediff.sampling import Dance
+    from longdancediff.dance import Dance
     assert len(Dance.load(tmp_path / "dance.npz")) == 180                  # the whole 3 s demo track
 
 
@@ -479,7 +479,7 @@ def test_dance_reads_only_the_music_it_needs(tiny, tmp_path, monkeypatch, capsys
     from longdancediff.model import Config
     c = Config.preset("toy")
     assert seen["duration"] == pytest.approx(1 + c.music_len / c.fps)
-    from longdancediff.sampling import Dance
+    from longdancediff.dance import Dance
     assert Dance.load(tmp_path / "d.npz").music == str(song)
 
 
@@ -606,7 +606,7 @@ def test_dance_precision_option(tiny, tmp_path, capsys):
     code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--precision", "bf16",
                          "--out", str(tmp_path / "p"), "--format", "npz", "--quiet", "--threads", "1", capsys=capsys)
     assert code == 0, err
-    from longdancediff.sampling import Dance
+    from longdancediff.dance import Dance
     d = Dance.load(tmp_path / "p.npz")
     assert d.meta["precision"] == "bf16" and np.isfinite(d.joints).all() and len(d) == 60
     code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--precision", "fp16",

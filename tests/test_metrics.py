@@ -1,4 +1,4 @@
-"""Metrics: vectorized versions against the loop oracles, calibration of the freezing rate, failure
+"""Metrics (`metrics`) and evaluation (`evaluate`): vectorized versions against the loop oracles, calibration of the freezing rate, failure
 cases, and `evaluate_dirs` end to end on temporary directories in every supported format."""
 import argparse, csv, json, os, pickle, sys, warnings
 from pathlib import Path
@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from longdancediff import metrics as M
+from longdancediff import evaluate as E
 from longdancediff.skeleton import forward_kinematics, rest_joints
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -225,23 +226,23 @@ def test_evaluate_row_and_options():
     pred, gt = small_sets()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = M.evaluate(pred, gt, [beats(240)] * 4, n_frames=240, chunk=20)
-        r2 = M.evaluate(np.stack(pred), np.stack(gt).reshape(4, 240, 72), n_frames=240, seconds=99)
-    assert set(M.TABLE_KEYS) <= set(r)
+        r = E.evaluate(pred, gt, [beats(240)] * 4, n_frames=240, chunk=20)
+        r2 = E.evaluate(np.stack(pred), np.stack(gt).reshape(4, 240, 72), n_frames=240, seconds=99)
+    assert set(E.TABLE_KEYS) <= set(r)
     assert r["n_frames"] == 240 and r["n_pred"] == 4 and r["BeatAlign"] > 0.8 and r["Freezing"] == 0.0
     assert r2["BeatAlign"] is None and r2["BoundaryJerk"] is None
     assert r2["FID_k"] == pytest.approx(r["FID_k"]) and r2["Dist_g"] == pytest.approx(r["Dist_g"])
     # seconds * fps sets the length when n_frames is not given
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        assert M.evaluate(pred, gt, seconds=2.0)["n_frames"] == 120
-        assert M.evaluate(pred, gt, seconds=2.0, fps=30.0)["n_frames"] == 60
+        assert E.evaluate(pred, gt, seconds=2.0)["n_frames"] == 120
+        assert E.evaluate(pred, gt, seconds=2.0, fps=30.0)["n_frames"] == 60
     # the evaluation translates frame 0's root to the origin: moving a whole dance changes nothing
     moved = [p + np.array([5.0, 1.0, -3.0]) for p in pred]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r3 = M.evaluate(moved, gt, [beats(240)] * 4, n_frames=240, chunk=20)
-    for k in M.TABLE_KEYS:
+        r3 = E.evaluate(moved, gt, [beats(240)] * 4, n_frames=240, chunk=20)
+    for k in E.TABLE_KEYS:
         assert r3[k] == pytest.approx(r[k], rel=1e-4), k
 
 
@@ -249,27 +250,27 @@ def test_evaluate_row_and_options():
 def test_evaluate_failures():
     pred, gt = small_sets()
     with pytest.raises(ValueError, match="at least 2 dances"):
-        M.evaluate(pred[:1], gt, n_frames=240)
+        E.evaluate(pred[:1], gt, n_frames=240)
     with pytest.raises(ValueError, match="at least 2 dances"):
-        M.evaluate(pred, gt[:1], n_frames=240)
+        E.evaluate(pred, gt[:1], n_frames=240)
     bad = [p.copy() for p in pred]; bad[2][17, 5, 1] = np.nan
     with pytest.raises(ValueError, match="generated dance 2: 1 non-finite.*frame 17"):
-        M.evaluate(bad, gt, n_frames=240)
+        E.evaluate(bad, gt, n_frames=240)
     with pytest.raises(ValueError, match=r"shape \(240, 23, 3\)"):
-        M.evaluate([p[:, :23] for p in pred], gt, n_frames=240)
+        E.evaluate([p[:, :23] for p in pred], gt, n_frames=240)
     with pytest.raises(ValueError, match="shorter than the evaluation length of 1200"):
-        M.evaluate(pred, gt)
+        E.evaluate(pred, gt)
     short = pred[:3] + [pred[3][:200]]
     with pytest.raises(ValueError, match=r"generated dance 3 \(200 frames\)"):
-        M.evaluate(short, gt, n_frames=240)
+        E.evaluate(short, gt, n_frames=240)
     with pytest.warns(UserWarning, match="evaluating every dance at 200 frames"):
-        assert M.evaluate(short, gt, n_frames=240, allow_short=True)["n_frames"] == 200
+        assert E.evaluate(short, gt, n_frames=240, allow_short=True)["n_frames"] == 200
     with pytest.raises(ValueError, match="3 music inputs for 4"):
-        M.evaluate(pred, gt, [beats(240)] * 3, n_frames=240)
+        E.evaluate(pred, gt, [beats(240)] * 3, n_frames=240)
     with pytest.raises(ValueError, match="freezing rate needs at least 60"):
-        M.evaluate([p[:50] for p in pred], gt, n_frames=50)
+        E.evaluate([p[:50] for p in pred], gt, n_frames=50)
     with pytest.raises(ValueError, match="accel"):
-        M.evaluate(pred, gt, n_frames=240, accel="fixed")
+        E.evaluate(pred, gt, n_frames=240, accel="fixed")
 
 
 # ---------------------------------------------------------------- files
@@ -301,15 +302,15 @@ def write_dirs(root: Path, n=4, T=240, music="npy"):
 
 def test_load_dance_formats(tmp_path):
     truth = write_dirs(tmp_path)
-    pred_files, gt_files = M.list_dances(tmp_path / "pred"), M.list_dances(tmp_path / "gt")
+    pred_files, gt_files = E.list_dances(tmp_path / "pred"), E.list_dances(tmp_path / "gt")
     assert [f.suffix for f in pred_files] == [".npz", ".npy", ".npz", ".npy"]
     for f, j in zip(pred_files, truth["pred"]):
-        np.testing.assert_allclose(M.load_dance(f), j, atol=1e-5)   # .npz via FK of poses + trans, .npy as (T, 72)
+        np.testing.assert_allclose(E.load_dance(f), j, atol=1e-5)   # .npz via FK of poses + trans, .npy as (T, 72)
     for f, j in zip(gt_files, truth["gt"]):
-        np.testing.assert_allclose(M.load_dance(f), j, atol=1e-6)   # translation = smpl_trans / smpl_scaling
+        np.testing.assert_allclose(E.load_dance(f), j, atol=1e-6)   # translation = smpl_trans / smpl_scaling
     # an .npz with joints uses them
     np.savez(tmp_path / "j.npz", joints=truth["gt"][0], poses=np.zeros((240, 24, 3)), trans=np.zeros((240, 3)), fps=60)
-    np.testing.assert_allclose(M.load_dance(tmp_path / "j.npz"), truth["gt"][0])
+    np.testing.assert_allclose(E.load_dance(tmp_path / "j.npz"), truth["gt"][0])
 
 
 def test_load_dance_refuses_bad_files(tmp_path):
@@ -317,53 +318,53 @@ def test_load_dance_refuses_bad_files(tmp_path):
         def __reduce__(self): return (os.system, ("echo pwned > " + str(tmp_path / "pwned"),))
     with open(tmp_path / "evil.pkl", "wb") as f: pickle.dump({"smpl_poses": Evil()}, f)
     with pytest.raises(ValueError, match="evil.pkl"):
-        M.load_dance(tmp_path / "evil.pkl")
+        E.load_dance(tmp_path / "evil.pkl")
     assert not (tmp_path / "pwned").exists()
     with open(tmp_path / "nodict.pkl", "wb") as f: pickle.dump([1, 2], f)
-    with pytest.raises(ValueError, match="AIST\\+\\+ motion dict"):
-        M.load_dance(tmp_path / "nodict.pkl")
+    with pytest.raises(ValueError, match="nodict.pkl: unknown motion layout: expected a dict"):
+        E.load_dance(tmp_path / "nodict.pkl")
     np.savez(tmp_path / "fps30.npz", joints=np.zeros((100, 24, 3)), fps=30.0)
-    with pytest.raises(ValueError, match="30 fps"):
-        M.load_dance(tmp_path / "fps30.npz")
+    with pytest.raises(ValueError, match="fps30.npz: dance at 30 fps, expected 60 fps"):
+        E.load_dance(tmp_path / "fps30.npz")
     np.savez(tmp_path / "keys.npz", foo=np.zeros(3))
     with pytest.raises(ValueError, match="expected 'joints'"):
-        M.load_dance(tmp_path / "keys.npz")
+        E.load_dance(tmp_path / "keys.npz")
     np.save(tmp_path / "obj.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
     with pytest.raises(ValueError, match="obj.npy"):
-        M.load_dance(tmp_path / "obj.npy")
+        E.load_dance(tmp_path / "obj.npy")
     np.save(tmp_path / "shape.npy", np.zeros((100, 25, 3)))
-    with pytest.raises(ValueError, match="shape.npy: joint positions of shape"):
-        M.load_dance(tmp_path / "shape.npy")
+    with pytest.raises(ValueError, match=r"shape.npy: joints: expected shape \(T, 24, 3\)"):
+        E.load_dance(tmp_path / "shape.npy")
     with open(tmp_path / "badscale.pkl", "wb") as f:
         pickle.dump({"smpl_poses": np.zeros((10, 72)), "smpl_trans": np.zeros((10, 3)), "smpl_scaling": np.array([0.0])}, f)
     with pytest.raises(ValueError, match="smpl_scaling"):
-        M.load_dance(tmp_path / "badscale.pkl")
+        E.load_dance(tmp_path / "badscale.pkl")
     with pytest.raises(FileNotFoundError):
-        M.load_dance(tmp_path / "missing.npz")
+        E.load_dance(tmp_path / "missing.npz")
     (tmp_path / "x.txt").write_text("hi")
     with pytest.raises(ValueError, match="unknown dance format"):
-        M.load_dance(tmp_path / "x.txt")
+        E.load_dance(tmp_path / "x.txt")
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="no dance files"):
-        M.list_dances(tmp_path / "empty")
+        E.list_dances(tmp_path / "empty")
     with pytest.raises(FileNotFoundError):
-        M.list_dances(tmp_path / "nowhere")
+        E.list_dances(tmp_path / "nowhere")
 
 
 def test_evaluate_dirs_end_to_end(tmp_path, capsys):
     truth = write_dirs(tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "music", out=tmp_path / "out",
+        res = E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "music", out=tmp_path / "out",
                               n_frames=240, chunk=20, progress=False)
     printed = capsys.readouterr().out
     assert "paper (AIST++): GT" in printed and "paper (AIST++): EDGE" in printed and "ours: generated (pred)" in printed
     # the same numbers as evaluate() on the loaded joints, with music matched by AIST++ music id
-    loaded = [[M.load_dance(f) for f in M.list_dances(tmp_path / d)] for d in ("pred", "gt")]
+    loaded = [[E.load_dance(f) for f in E.list_dances(tmp_path / d)] for d in ("pred", "gt")]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        direct = M.evaluate(*loaded, [beats(240, step=20 + 5 * s) for s in range(4)], n_frames=240, chunk=20)
-    for k in M.TABLE_KEYS:
+        direct = E.evaluate(*loaded, [beats(240, step=20 + 5 * s) for s in range(4)], n_frames=240, chunk=20)
+    for k in E.TABLE_KEYS:
         assert res["generated"][k] == pytest.approx(direct[k], rel=1e-4), k
     assert res["ground_truth"]["FID_k"] is None and res["ground_truth"]["BeatAlign"] is not None
     saved = json.loads((tmp_path / "out" / "metrics.json").read_text())
@@ -372,14 +373,14 @@ def test_evaluate_dirs_end_to_end(tmp_path, capsys):
     rows = list(csv.DictReader((tmp_path / "out" / "metrics.csv").open()))
     assert rows[0]["row"].startswith("ours: generated") and rows[1]["row"].startswith("ours: ground truth")
     paper = [r for r in rows if r["source"].startswith("paper (AIST++)")]
-    assert len(paper) == len(M.PAPER_TABLE1) + 1 and all(r["row"].startswith("paper (AIST++)") for r in paper)
+    assert len(paper) == len(E.PAPER_TABLE1) + 1 and all(r["row"].startswith("paper (AIST++)") for r in paper)
     ours_paper = next(r for r in paper if "LongDanceDiff" in r["row"])
     assert float(ours_paper["FID_k"]) == 27.35 and float(ours_paper["Freezing"]) == pytest.approx(0.242)
     assert not list((tmp_path / "out").glob("*.tmp"))             # atomic writes leave nothing behind
     # a .json path writes the .csv beside it
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", out=tmp_path / "o2" / "m.json", n_frames=240, verbose=False)
+        E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", out=tmp_path / "o2" / "m.json", n_frames=240, verbose=False)
     assert (tmp_path / "o2" / "m.json").exists() and (tmp_path / "o2" / "m.csv").exists()
 
 
@@ -388,16 +389,16 @@ def test_evaluate_dirs_errors(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         with pytest.raises(ValueError, match="shorter than the evaluation length of 1200"):
-            M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", verbose=False)
-        assert M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", allow_short=True, verbose=False)["settings"]["n_frames"] == 240
+            E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", verbose=False)
+        assert E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", allow_short=True, verbose=False)["settings"]["n_frames"] == 240
         (tmp_path / "music" / "mBR3.npy").unlink()
         with pytest.raises(ValueError, match="no music for 1 generated dance"):
-            M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "music", n_frames=240, verbose=False)
+            E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "music", n_frames=240, verbose=False)
         with pytest.raises(FileNotFoundError):
-            M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "nomusic", n_frames=240, verbose=False)
+            E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "nomusic", n_frames=240, verbose=False)
         np.save(tmp_path / "pred" / "broken.npy", np.full((240, 72), np.nan))
-        with pytest.raises(ValueError, match="broken.npy: 17280 non-finite"):
-            M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", n_frames=240, verbose=False)
+        with pytest.raises(ValueError, match=r"broken.npy: joints: contains NaN or inf \(17280 of"):
+            E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", n_frames=240, verbose=False)
 
 
 def test_evaluate_dirs_reads_an_aist_layout_dataset(tmp_path):
@@ -407,24 +408,24 @@ def test_evaluate_dirs_reads_an_aist_layout_dataset(tmp_path):
     for p in (tmp_path / "src" / "gt").glob("*.pkl"): (ds / "motions" / p.name).write_bytes(p.read_bytes())
     (ds / "splits" / "crossmodal_test.txt").write_text("\n".join(names[:3]) + "\n")
     (ds / "ignore_list.txt").write_text(names[0] + "\n")
-    assert [f.stem for f in M.list_dances(ds, "test")] == names[1:3]
+    assert [f.stem for f in E.list_dances(ds, "test")] == names[1:3]
     with pytest.raises(ValueError, match="no split file splits/crossmodal_val.txt for split 'val'; this dataset has test"):
-        M.list_dances(ds)                           # the default asks for val + test
+        E.list_dances(ds)                           # the default asks for val + test
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = M.evaluate_dirs(tmp_path / "src" / "pred", ds, n_frames=240, verbose=False, split="test")
+        res = E.evaluate_dirs(tmp_path / "src" / "pred", ds, n_frames=240, verbose=False, split="test")
     assert res["generated"]["n_gt"] == 2 and res["gt_files"] == [n + ".pkl" for n in names[1:3]]
 
 
 def test_cli_helpers(tmp_path, capsys):
     write_dirs(tmp_path)
-    p = M.add_evaluate_args(argparse.ArgumentParser())
+    p = E.add_evaluate_args(argparse.ArgumentParser())
     args = p.parse_args(["--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--music", str(tmp_path / "music"),
                          "--out", str(tmp_path / "res"), "--n-frames", "240", "--kinetic", "corrected", "--quiet",
                          "--freeze-pose-mm", "0.5", "--norm-eps", "0.01"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = M.evaluate_from_args(args)
+        res = E.evaluate_from_args(args)
     assert res["settings"]["kinetic_accel"] == "corrected" and res["settings"]["freeze"]["pose_mm"] == 0.5
     assert res["settings"]["norm_eps"] == 0.01
     assert (tmp_path / "res" / "metrics.csv").exists()
@@ -440,7 +441,7 @@ def test_audio_music_through_the_music_module(tmp_path):
     for s in range(2): music.write_wav(tmp_path / "music" / f"mBR{s}.wav", audio, sr)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "music", n_frames=240, verbose=False)
+        res = E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", tmp_path / "music", n_frames=240, verbose=False)
     assert 0.0 <= res["generated"]["BeatAlign"] <= 1.0
 
 
@@ -484,26 +485,26 @@ def test_bad_numeric_options_are_refused_by_name(name, call, values):
 def test_evaluate_checks_options_before_any_work(option, value, tmp_path):
     # the dances are not even valid: the option is refused first, and nothing is read from disk
     with pytest.raises(ValueError, match=f"^{option} must be"):
-        M.evaluate(None, None, **{option: value})
+        E.evaluate(None, None, **{option: value})
     with pytest.raises(ValueError, match=f"^{option} must be"):
-        M.evaluate_dirs(tmp_path / "missing", tmp_path / "missing", verbose=False, **{option: value})
+        E.evaluate_dirs(tmp_path / "missing", tmp_path / "missing", verbose=False, **{option: value})
 
 
 def test_evaluate_refuses_bad_choices_and_names():
     d = [M.procedural_dance("dance", 120, seed=s) for s in range(2)]
     with pytest.raises(ValueError, match="ba_average='fact'"):
-        M.evaluate(d, d, ba_average="fact")
+        E.evaluate(d, d, ba_average="fact")
     with pytest.raises(ValueError, match="pred_names: 1 names for 2 dances"):
-        M.evaluate(d, d, n_frames=120, pred_names=["a"])
+        E.evaluate(d, d, n_frames=120, pred_names=["a"])
     with pytest.raises(TypeError, match="generated dances: expected a list of dances"):
-        M.evaluate(5, d, n_frames=120)
+        E.evaluate(5, d, n_frames=120)
 
 
 @pytest.mark.parametrize("argv", [["--seconds", "nan"], ["--seconds", "inf"], ["--seconds", "0"], ["--fps", "-60"],
                                   ["--fps", "1e9"], ["--norm-eps", "0"], ["--chunk", "0"], ["--chunk", "2.5"],
                                   ["--n-frames", "-1"], ["--freeze-smooth", "1e9"], ["--freeze-pose-mm", "nan"]])
 def test_evaluate_args_refuse_bad_numbers_with_exit_2(argv, capsys):
-    p = M.add_evaluate_args(argparse.ArgumentParser(prog="evaluate"))
+    p = E.add_evaluate_args(argparse.ArgumentParser(prog="evaluate"))
     with pytest.raises(SystemExit) as e:
         p.parse_args(["--pred", "p", "--gt", "g", *argv])
     assert e.value.code == 2
@@ -511,11 +512,11 @@ def test_evaluate_args_refuse_bad_numbers_with_exit_2(argv, capsys):
 
 
 def test_evaluate_args_overwrite_flag():
-    p = M.add_evaluate_args(argparse.ArgumentParser())
+    p = E.add_evaluate_args(argparse.ArgumentParser())
     assert p.parse_args(["--pred", "p", "--gt", "g"]).overwrite is False
     assert p.parse_args(["--pred", "p", "--gt", "g", "--overwrite"]).overwrite is True
     q = argparse.ArgumentParser(); q.add_argument("--overwrite", action="store_true")
-    M.add_evaluate_args(q)                                       # a parser that already has --overwrite keeps its own
+    E.add_evaluate_args(q)                                       # a parser that already has --overwrite keeps its own
 
 
 # ---------------------------------------------------------------- hostile input: arrays of any kind
@@ -618,30 +619,30 @@ def _npy_header(path, shape, descr="<f8", data=b""):
 
 def test_load_dance_crafted_arrays(tmp_path):
     with pytest.raises(IsADirectoryError, match="is a directory"):
-        M.load_dance(tmp_path)
+        E.load_dance(tmp_path)
     (tmp_path / "dir.npz").mkdir()
     with pytest.raises(IsADirectoryError, match="dir.npz: is a directory"):
-        M.load_dance(tmp_path / "dir.npz")
+        E.load_dance(tmp_path / "dir.npz")
     with pytest.raises(ValueError, match="huge.npy: declares shape .* over the limit"):
-        M.load_dance(_npy_header(tmp_path / "huge.npy", (10**9, 24, 3)))
+        E.load_dance(_npy_header(tmp_path / "huge.npy", (10**9, 24, 3)))
     with pytest.raises(ValueError, match="short.npy: truncated"):
-        M.load_dance(_npy_header(tmp_path / "short.npy", (100, 24, 3), data=b"\0" * 800))
+        E.load_dance(_npy_header(tmp_path / "short.npy", (100, 24, 3), data=b"\0" * 800))
     np.save(tmp_path / "f16.npy", M.procedural_dance("dance", 100).astype(np.float16))
-    assert M.load_dance(tmp_path / "f16.npy").shape == (100, 24, 3)
+    assert E.load_dance(tmp_path / "f16.npy").shape == (100, 24, 3)
     with pytest.raises(ValueError, match="fps"):
-        M.load_dance(tmp_path / "f16.npy", fps=np.nan)
+        E.load_dance(tmp_path / "f16.npy", fps=np.nan)
     np.savez(tmp_path / "nanfps.npz", joints=np.zeros((100, 24, 3)), fps=np.nan)
     with pytest.raises(ValueError, match="nanfps.npz: fps"):
-        M.load_dance(tmp_path / "nanfps.npz")
+        E.load_dance(tmp_path / "nanfps.npz")
     # our own dance files carry the music path and metadata as text: they load
     np.savez(tmp_path / "ours.npz", joints=np.zeros((100, 24, 3)), fps=60.0, music=np.str_("song.wav"), meta=np.str_("{}"))
-    assert M.load_dance(tmp_path / "ours.npz").shape == (100, 24, 3)
+    assert E.load_dance(tmp_path / "ours.npz").shape == (100, 24, 3)
     np.savez(tmp_path / "strjoints.npz", joints=np.array(["a", "b"]))
     with pytest.raises(ValueError, match="strjoints.npz: joints"):
-        M.load_dance(tmp_path / "strjoints.npz")
+        E.load_dance(tmp_path / "strjoints.npz")
     (tmp_path / "fake.npz").write_bytes(b"PK\x03\x04 not really a zip")
     with pytest.raises(ValueError, match="fake.npz"):
-        M.load_dance(tmp_path / "fake.npz")
+        E.load_dance(tmp_path / "fake.npz")
 
 
 def test_load_dance_crafted_pickles(tmp_path):
@@ -649,51 +650,51 @@ def test_load_dance_crafted_pickles(tmp_path):
         def __reduce__(self): return (os.system, ("true",))
     with open(tmp_path / "evil.pkl", "wb") as f: pickle.dump({"smpl_poses": Evil()}, f)
     with pytest.raises(ValueError, match="^.*evil.pkl: refused"):
-        M.load_dance(tmp_path / "evil.pkl")
+        E.load_dance(tmp_path / "evil.pkl")
     with open(tmp_path / "strs.pkl", "wb") as f:
         pickle.dump({"smpl_poses": "x" * 72, "smpl_trans": np.zeros((1, 3)), "smpl_scaling": np.ones(1)}, f)
     with pytest.raises(ValueError, match="strs.pkl"):
-        M.load_dance(tmp_path / "strs.pkl")
+        E.load_dance(tmp_path / "strs.pkl")
     with open(tmp_path / "nan.pkl", "wb") as f:
         pickle.dump({"smpl_poses": np.full((5, 72), np.nan), "smpl_trans": np.zeros((5, 3)), "smpl_scaling": np.ones(1)}, f)
-    with pytest.raises(ValueError, match="nan.pkl: poses contain NaN"):
-        M.load_dance(tmp_path / "nan.pkl")
+    with pytest.raises(ValueError, match="nan.pkl: smpl_poses has NaN or inf"):
+        E.load_dance(tmp_path / "nan.pkl")
     (tmp_path / "trunc.pkl").write_bytes(pickle.dumps({"smpl_poses": np.zeros((5, 72))})[:20])
     with pytest.raises(ValueError, match="trunc.pkl"):
-        M.load_dance(tmp_path / "trunc.pkl")
+        E.load_dance(tmp_path / "trunc.pkl")
 
 
 def test_list_dances_and_music_refuse_bad_paths(tmp_path):
     (tmp_path / "file.npy").write_bytes(b"x")
     with pytest.raises(NotADirectoryError, match="file.npy: is a file"):
-        M.list_dances(tmp_path / "file.npy")
+        E.list_dances(tmp_path / "file.npy")
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="no dance files"):
-        M.list_dances(tmp_path / "empty")
+        E.list_dances(tmp_path / "empty")
     with pytest.raises(ValueError, match="unknown split '../../etc/passwd'; choose from train, val, test, all"):
-        M.list_dances(tmp_path / "empty", split="../../etc/passwd")
+        E.list_dances(tmp_path / "empty", split="../../etc/passwd")
     ds = tmp_path / "aist"; (ds / "motions").mkdir(parents=True); (ds / "splits").mkdir()
     np.save(ds / "motions" / "a.npy", np.zeros((100, 24, 3)))
     (ds / "splits" / "crossmodal_test.txt").write_bytes(b"\xff\xfe\x00binary")
     with pytest.raises(ValueError, match="not a list of sequence names: not UTF-8"):
-        M.list_dances(ds, "test")
+        E.list_dances(ds, "test")
     with pytest.raises(IsADirectoryError, match="is a directory"):
-        M.load_music(tmp_path / "empty")
+        E.load_music(tmp_path / "empty")
     np.save(tmp_path / "none.npy", np.zeros((0, 438)))
     with pytest.raises(ValueError, match="none.npy: music features with no frames"):
-        M.load_music(tmp_path / "none.npy")
+        E.load_music(tmp_path / "none.npy")
     m = beats(100); m[3, 7] = np.inf; np.save(tmp_path / "inf.npy", m)
     with pytest.raises(ValueError, match="inf.npy: music features contain NaN or inf"):
-        M.load_music(tmp_path / "inf.npy")
+        E.load_music(tmp_path / "inf.npy")
     with pytest.raises(ValueError, match="over the limit"):
-        M.load_music(_npy_header(tmp_path / "big.npy", (10**8, 438)))
+        E.load_music(_npy_header(tmp_path / "big.npy", (10**8, 438)))
     with pytest.raises(NotADirectoryError, match="is a file, not a directory of music"):
-        M.find_music(tmp_path / "a.npy", tmp_path / "file.npy")
+        E.find_music(tmp_path / "a.npy", tmp_path / "file.npy")
 
 
 # ---------------------------------------------------------------- hostile input: results
 def _fake_result(**gen):
-    g = {k: 1.0 for k in M.TABLE_KEYS}; g.update(n_pred=2, n_gt=2, **gen)
+    g = {k: 1.0 for k in E.TABLE_KEYS}; g.update(n_pred=2, n_gt=2, **gen)
     return dict(pred_dir="pred", gt_dir="gt", music_dir=None, generated=g, ground_truth=dict(g),
                 settings=dict(n_frames=120, fps=60.0, kinetic_accel="reference", ba_average="music", chunk=None,
                               chunk_offset=None, norm_eps=1e-10, freeze=dict(window=60, pose_mm=0.3, trans_mm=0.3, smooth=3.0)))
@@ -703,34 +704,34 @@ def test_write_results_all_or_nothing_and_finite(tmp_path):
     out = tmp_path / "res"
     for bad in (np.nan, np.inf, -np.inf):
         with pytest.raises(ValueError, match="result.generated.FID_k: the result is .*not a finite number"):
-            M.write_results(_fake_result(FID_k=bad), out)
+            E.write_results(_fake_result(FID_k=bad), out)
         assert not out.exists() or not list(out.iterdir())
-    csv_path, json_path = M.write_results(_fake_result(FootSliding=None), out)
+    csv_path, json_path = E.write_results(_fake_result(FootSliding=None), out)
     assert json.loads(json_path.read_text())["generated"]["FootSliding"] is None
     before = json_path.read_text()
     with pytest.raises(FileExistsError, match="metrics.csv: already exists"):
-        M.write_results(_fake_result(FID_k=2.0), out, overwrite=False)
+        E.write_results(_fake_result(FID_k=2.0), out, overwrite=False)
     assert json_path.read_text() == before
-    M.write_results(_fake_result(FID_k=2.0), out)                 # the default replaces, as before
+    E.write_results(_fake_result(FID_k=2.0), out)                 # the default replaces, as before
     assert json.loads(json_path.read_text())["generated"]["FID_k"] == 2.0
     assert sorted(p.name for p in out.iterdir()) == ["metrics.csv", "metrics.json"]   # no temporaries left
     (tmp_path / "plain").write_text("x")
     with pytest.raises(NotADirectoryError, match="plain: is a file"):
-        M.write_results(_fake_result(), tmp_path / "plain")
+        E.write_results(_fake_result(), tmp_path / "plain")
     with pytest.raises(TypeError, match="result: expected the dict"):
-        M.write_results([1, 2], out)
+        E.write_results([1, 2], out)
 
 
 def test_evaluate_result_is_finite_and_foot_sliding_none_without_contact(tmp_path):
     d = [M.procedural_dance("dance", 120, seed=s).astype(np.float64) for s in range(3)]
-    res = M.evaluate(d, d, n_frames=120, chunk=20)
+    res = E.evaluate(d, d, n_frames=120, chunk=20)
     for k in ("FID_k", "FID_g", "Dist_k", "Dist_g", "Freezing", "PFC", "FootSliding", "BoundaryJerk"):
         assert np.isfinite(res[k]), k
     assert res["FID_k"] >= 0 and res["FID_g"] >= 0
     write_dirs(tmp_path)
-    M.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", out=tmp_path / "out", n_frames=120, verbose=False)
+    E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", out=tmp_path / "out", n_frames=120, verbose=False)
     with pytest.raises(FileExistsError, match="already exists"):
-        M.evaluate_dirs(tmp_path / "missing", tmp_path / "gt", out=tmp_path / "out", n_frames=120, verbose=False, overwrite=False)
+        E.evaluate_dirs(tmp_path / "missing", tmp_path / "gt", out=tmp_path / "out", n_frames=120, verbose=False, overwrite=False)
 
 
 def test_procedural_dance_options_are_checked():
@@ -754,23 +755,23 @@ def _names(d, split):
 
 
 def test_default_split_is_val_plus_test(toy_aist):
-    assert M.DEFAULT_SPLITS == ("val", "test")
+    assert E.DEFAULT_SPLITS == ("val", "test")
     ignored = set((toy_aist / "ignore_list.txt").read_text().split())
     want = (_names(toy_aist, "val") | _names(toy_aist, "test")) - ignored
-    got = [f.stem for f in M.list_dances(toy_aist)]
+    got = [f.stem for f in E.list_dances(toy_aist)]
     assert set(got) == want and len(got) == len(want) == 4
-    assert [f.stem for f in M.list_dances(toy_aist, "test,val")] == got            # order of the names does not matter
-    assert [f.stem for f in M.list_dances(toy_aist, ["val", "test"])] == got
-    assert len(M.list_dances(toy_aist, "test")) == 2 and len(M.list_dances(toy_aist, "val")) == 2
-    every = [f.stem for f in M.list_dances(toy_aist, "all")]
+    assert [f.stem for f in E.list_dances(toy_aist, "test,val")] == got            # order of the names does not matter
+    assert [f.stem for f in E.list_dances(toy_aist, ["val", "test"])] == got
+    assert len(E.list_dances(toy_aist, "test")) == 2 and len(E.list_dances(toy_aist, "val")) == 2
+    every = [f.stem for f in E.list_dances(toy_aist, "all")]
     assert len(every) == len(list((toy_aist / "motions").glob("*.pkl"))) - len(ignored) and not set(every) & ignored
 
 
 def test_multi_split_counts_in_evaluate_dirs(toy_aist):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        one = M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split="test")
-        two = M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split=("test", "val"))
+        one = E.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split="test")
+        two = E.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split=("test", "val"))
     assert (one["generated"]["n_pred"], one["generated"]["n_gt"]) == (2, 2)
     assert (two["generated"]["n_pred"], two["generated"]["n_gt"]) == (4, 4)
     assert two["settings"]["split"] == "test,val" and two["settings"]["gt_protocol"] == "split"
@@ -779,22 +780,22 @@ def test_multi_split_counts_in_evaluate_dirs(toy_aist):
 @pytest.mark.parametrize("bad", ["tset", "test,vall", "", "train;test"])
 def test_unknown_split_names_the_allowed_ones(toy_aist, bad):
     with pytest.raises(ValueError, match="choose from train, val, test, all"):
-        M.list_dances(toy_aist, bad)
+        E.list_dances(toy_aist, bad)
     with pytest.raises(ValueError, match="unknown split"):
-        M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split=bad)
+        E.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, split=bad)
     with pytest.raises(TypeError, match="split must be"):
-        M.parse_splits(["test", 3])
+        E.parse_splits(["test", 3])
 
 
 def test_bailando_protocol_reads_every_sequence_at_full_length(toy_aist):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        split = M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, norm_eps=0.01)
-        bail = M.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, norm_eps=0.01, gt_protocol="bailando")
-        every = [M.load_dance(f) for f in M.list_dances(toy_aist, "all")]
-        preds = [M.load_dance(f) for f in M.list_dances(toy_aist)]
-        full = M.evaluate(preds, every, n_frames=120, gt_full_length=True, norm_eps=0.01)
-        cut = M.evaluate(preds, [g[:120] for g in every], n_frames=120, norm_eps=0.01)
+        split = E.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, norm_eps=0.01)
+        bail = E.evaluate_dirs(toy_aist, toy_aist, n_frames=120, verbose=False, norm_eps=0.01, gt_protocol="bailando")
+        every = [E.load_dance(f) for f in E.list_dances(toy_aist, "all")]
+        preds = [E.load_dance(f) for f in E.list_dances(toy_aist)]
+        full = E.evaluate(preds, every, n_frames=120, gt_full_length=True, norm_eps=0.01)
+        cut = E.evaluate(preds, [g[:120] for g in every], n_frames=120, norm_eps=0.01)
     assert all(len(g) == 180 for g in every)             # 3 s dances, longer than the 120 evaluated frames
     assert bail["generated"]["n_gt"] == len(every) == 8 and split["generated"]["n_gt"] == 4
     assert bail["generated"]["FID_k"] == pytest.approx(full["FID_k"], rel=1e-9)    # the whole 180 frames, not the first 120
@@ -802,15 +803,15 @@ def test_bailando_protocol_reads_every_sequence_at_full_length(toy_aist):
     assert bail["ground_truth"]["FID_k"] > 0 and split["ground_truth"]["FID_k"] is None
     assert bail["generated"]["BeatAlign"] == split["generated"]["BeatAlign"] and bail["settings"]["n_reference"] == 8
     with pytest.raises(ValueError, match="gt_protocol must be one of split, bailando"):
-        M.evaluate_dirs(toy_aist, toy_aist, verbose=False, gt_protocol="Bailando")
+        E.evaluate_dirs(toy_aist, toy_aist, verbose=False, gt_protocol="Bailando")
 
 
 def test_gt_full_length_allows_short_ground_truth():
     preds = [M.procedural_dance("dance", 120, seed=s) for s in range(3)]
     gts = [M.procedural_dance("dance", 60 + 20 * s, seed=10 + s) for s in range(3)]
     with pytest.raises(ValueError, match="shorter than the evaluation length"):
-        M.evaluate(preds, gts, n_frames=120)
+        E.evaluate(preds, gts, n_frames=120)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = M.evaluate(preds, gts, n_frames=120, gt_full_length=True, norm_eps=0.01)
+        r = E.evaluate(preds, gts, n_frames=120, gt_full_length=True, norm_eps=0.01)
     assert r["n_gt"] == 3 and r["gt_full_length"] is True and r["n_frames"] == 120

@@ -38,46 +38,6 @@ def frame_count(path) -> int:
     return imageio_ffmpeg.count_frames_and_secs(str(path))[0]
 
 
-# ---------------------------------------------------------------- inputs
-
-def test_as_dance_accepts_every_form(dance, tmp_path):
-    J = dance["joints"]
-    class WithJoints:                     # stands in for sampling.Dance: anything with .joints
-        joints, fps, music = J, 30, None
-    np.savez(tmp_path / "d.npz", poses=dance["poses"], trans=dance["trans"], joints=J, fps=np.float32(FPS),
-             music=np.str_(""))
-    forms = [J, torch.from_numpy(J), {"joints": J}, {"poses": dance["poses"], "trans": dance["trans"]},
-             WithJoints(), tmp_path / "d.npz", str(tmp_path / "d.npz")]
-    for f in forms:
-        d = viz.as_dance(f)
-        np.testing.assert_allclose(d["joints"], J, atol=1e-5)
-        assert d["joints"].dtype == np.float32
-    assert viz.as_dance(WithJoints())["fps"] == 30.0
-    d = viz.as_dance(tmp_path / "d.npz")
-    assert d["fps"] == FPS and d["music"] is None and d["name"] == "d" and d["poses"].shape == (len(J), 24, 3)
-    flat = viz.as_dance({"poses": dance["poses"].reshape(-1, 72)})      # AIST++-style (T, 72) poses, no trans
-    assert flat["poses"].shape == (len(J), 24, 3) and np.allclose(flat["trans"], 0)
-
-
-@pytest.mark.parametrize("bad, match", [
-    (np.zeros((5, 23, 3)), r"expected \(T, 24, 3\)"),
-    ({"poses": np.zeros((5, 24, 3)), "trans": np.zeros((4, 3))}, r"expected \(5, 3\)"),
-    ({"joints": np.full((5, 24, 3), np.nan)}, "NaN"),
-    ({"fps": 60}, "nothing to draw"),
-    ({"joints": np.zeros((5, 24, 3)), "fps": 0}, "fps must be a finite number in"),
-])
-def test_as_dance_rejects_bad_input(bad, match):
-    with pytest.raises(ValueError, match=match):
-        viz.as_dance(bad)
-
-
-def test_as_dance_file_errors(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no.npz: no such dance file"):
-        viz.as_dance(tmp_path / "no.npz")
-    (tmp_path / "d.txt").write_text("x")
-    with pytest.raises(ValueError, match="unknown dance file type '.txt'"):
-        viz.as_dance(tmp_path / "d.txt")
-
 
 # ---------------------------------------------------------------- camera and figures
 
@@ -262,58 +222,6 @@ def test_render_accepts_dance_objects_and_warns_on_missing_music(dance, tmp_path
     with pytest.raises(FileNotFoundError, match="no such dance file"):
         viz.render(tmp_path / "none.npz", out=tmp_path / "x.mp4")
 
-
-# ---------------------------------------------------------------- hostile input: dance-like inputs
-def test_as_dance_accepts_numpy_and_torch_of_any_float_dtype(dance):
-    J = dance["joints"]
-    for x in (J.astype(np.float16), J.astype(np.float64), torch.from_numpy(J).half(), torch.from_numpy(J).bfloat16(),
-              torch.from_numpy(J).double(), J.tolist()):
-        d = viz.as_dance(x)
-        assert d["joints"].dtype == np.float32 and d["joints"].shape == J.shape
-        np.testing.assert_allclose(d["joints"], J, atol=0.02)
-    d = viz.as_dance({"poses": torch.from_numpy(dance["poses"]).half(), "trans": torch.from_numpy(dance["trans"]).double()})
-    np.testing.assert_allclose(d["joints"], J, atol=0.02)
-    assert viz.as_dance(J, fps=np.float32(30))["fps"] == 30.0 and viz.as_dance({"joints": J, "fps": torch.tensor(25.0)})["fps"] == 25.0
-
-
-@pytest.mark.parametrize("bad,err,match", [
-    (np.zeros((5, 24, 3), dtype=object), TypeError, "dtype object"),
-    (np.array([["a"] * 3] * 24), TypeError, "dtype <U1"),
-    (torch.zeros(5, 24, 3, dtype=torch.complex64), TypeError, "complex64"),
-    (torch.zeros(5, 24, 3, dtype=torch.bool), TypeError, "bool"),
-    (5, TypeError, "expected joint positions"),
-    ({"joints": [[1, 2], [3]]}, TypeError, "not rectangular"),
-    ({"joints": np.zeros((0, 24, 3))}, ValueError, "no frames"),
-    ({"joints": np.full((5, 24, 3), 1e9)}, ValueError, r"beyond \+-1e\+06"),
-    ({"joints": np.full((5, 24, 3), 1e300)}, ValueError, "NaN or infinite"),
-    ({"joints": np.zeros((5, 24, 3)), "fps": np.nan}, ValueError, "fps must be a finite number"),
-    ({"joints": np.zeros((5, 24, 3)), "fps": np.inf}, ValueError, "fps must be a finite number"),
-    ({"joints": np.zeros((5, 24, 3)), "fps": [30, 60]}, ValueError, "fps must be one number"),
-    ({"joints": np.zeros((5, 24, 3)), "fps": "fast"}, ValueError, "fps must be"),
-])
-def test_as_dance_refuses_hostile_values(bad, err, match):
-    with pytest.raises(err, match=match):
-        viz.as_dance(bad)
-
-
-def test_as_dance_refuses_crafted_files(tmp_path):
-    with pytest.raises(IsADirectoryError, match="is a directory"):
-        viz.as_dance(tmp_path)
-    with open(tmp_path / "huge.npz", "wb") as f:
-        import zipfile, io
-        with zipfile.ZipFile(f, "w") as z:
-            buf = io.BytesIO()
-            np.lib.format.write_array_header_1_0(buf, {"descr": "<f4", "fortran_order": False, "shape": (10**10, 24, 3)})
-            z.writestr("joints.npy", buf.getvalue())
-    with pytest.raises(ValueError, match="over the limit"):
-        viz.as_dance(tmp_path / "huge.npz")
-    np.savez(tmp_path / "obj.npz", joints=np.array([None] * 3, dtype=object))
-    with pytest.raises(ValueError, match="refused"):
-        viz.as_dance(tmp_path / "obj.npz")
-    np.save(tmp_path / "single.npy", np.zeros((3, 24, 3)))
-    (tmp_path / "single.npz").write_bytes((tmp_path / "single.npy").read_bytes())
-    with pytest.raises(ValueError, match="single.npz: not an .npz archive"):
-        viz.as_dance(tmp_path / "single.npz")
 
 
 def test_camera_and_plot_options_are_checked(dance):
