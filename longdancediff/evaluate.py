@@ -17,7 +17,7 @@ from tqdm.auto import tqdm
 
 from .data import read_names
 from .dance import read_dance
-from .music import BEAT_COLUMN
+from .music import BEAT_COLUMN, music_features
 from .files import MAX_FPS, atomic_paths, check_number, load_array, refuse_existing
 from .skeleton import N_JOINTS
 from .metrics import (EVAL_FPS, EVAL_SECONDS, FREEZE_POSE_MM, FREEZE_SMOOTH, FREEZE_TRANS_MM, FREEZE_WINDOW,
@@ -245,10 +245,6 @@ def load_music(path, fps: float = EVAL_FPS) -> np.ndarray:
         if isinstance(m, dict): raise ValueError(f"{path}: an .npz archive, not a .npy array of music features")
         if m.ndim != 2 or m.shape[1] <= BEAT_COLUMN: raise ValueError(f"{path}: music features of shape {m.shape}; expected (T, 438) with the beat one-hot at column {BEAT_COLUMN}")
         return _checked_music(m, path)
-    try:
-        from longdancediff.music import music_features
-    except ImportError:
-        raise ValueError(f"{path}: audio needs longdancediff.music.music_features, which is not available; give music features (.npy) instead") from None
     if abs(fps - 60.0) > 1e-6: raise ValueError(f"{path}: music features from audio are at 60 fps, the evaluation is at {fps:g} fps")
     try: m = np.asarray(music_features(str(path), feature_set="paper"))
     except (ValueError, TypeError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError): raise

@@ -391,3 +391,35 @@ def test_joints_from_poses_is_forward_kinematics_in_blocks(dance):
     j = joints_from_poses(dance["poses"], dance["trans"], block=7)
     np.testing.assert_allclose(j, dance["joints"], atol=1e-5)
     with pytest.raises(ValueError, match="block must be an integer"): joints_from_poses(dance["poses"], dance["trans"], block=0)
+
+
+# ---------------------------------------------------------------- the module graph
+
+def _imports(mod: str) -> tuple[set, list]:
+    "The package modules `mod` imports at its top, and the package imports made inside its functions."
+    import ast, longdancediff
+    tree = ast.parse((Path(longdancediff.__file__).parent / f"{mod}.py").read_text())
+    def ours(n):
+        if isinstance(n, ast.ImportFrom): return [n.module or ""] if n.level else [n.module] if (n.module or "").startswith("longdancediff") else []
+        if isinstance(n, ast.Import): return [a.name for a in n.names if a.name.startswith("longdancediff")]
+        return []
+    top = {m.split(".")[-1] for n in tree.body for m in ours(n)}
+    inner = [m for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef)) for n in ast.walk(f) for m in ours(n)]
+    return top, inner
+
+
+def test_readers_import_only_earlier_modules():
+    "bvh needs nothing later; dance reads through data and bvh; metrics and evaluate never reach viz or the sampler."
+    graph = {m: _imports(m)[0] for m in ("skeleton", "files", "music", "data", "bvh", "dance", "metrics", "evaluate")}
+    assert graph["bvh"] <= {"skeleton", "files"}, graph["bvh"]
+    assert graph["dance"] <= {"skeleton", "files", "data", "bvh"}, graph["dance"]
+    assert "evaluate" not in graph["metrics"] and "dance" in graph["evaluate"] and "metrics" in graph["evaluate"]
+    for m in ("bvh", "dance", "metrics", "evaluate"):
+        assert not _imports(m)[1], f"{m} imports package modules inside functions: {_imports(m)[1]}"
+    seen, done = set(), set()
+    def visit(m, path):                                          # depth-first: a module met again on its own path is a cycle
+        assert m not in path, f"import cycle: {' -> '.join(path + [m])}"
+        if m in done or m not in graph: return
+        for n in graph[m]: visit(n, path + [m])
+        done.add(m)
+    for m in graph: visit(m, [])
