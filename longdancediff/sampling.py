@@ -16,6 +16,7 @@ import torch
 from .skeleton import N_JOINTS, forward_kinematics, rest_joints
 from .data import Normalizer, encode_motion, decode_motion, music_span
 from .dance import Dance, MAX_DANCE_FRAMES, MAX_DANCE_BYTES, MAX_TEXT_BYTES, joints_from_poses, read_dance
+_all_ = ["Dance", "joints_from_poses", "MAX_DANCE_FRAMES"]   # re-exported: `from longdancediff.sampling import Dance` keeps working
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, sample_loop, q_sample
 from .model import MAX_GUIDANCE, PRECISIONS, check_precision, precision_context
@@ -24,7 +25,8 @@ from .files import MAX_FPS, as_float_tensor, atomic_path, check_number, load_arr
 # %% auto #0
 __all__ = ['IDLE_SHOULDER', 'IDLE_BREATH_HZ', 'IDLE_SWAY', 'LEAD_INS', 'idle_motion', 'as_seed', 'chunk_starts', 'chunk_music',
            'window_padding', 'training_padding', 'bf16_weights', 'denoise_chunk', 'decode_chunk', 'blend_seam',
-           'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model']
+           'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model', 'Dance',
+           'joints_from_poses', 'MAX_DANCE_FRAMES']
 
 # %% ../nbs/09_sampling.ipynb #d9710db3
 IDLE_SHOULDER = 1.25       # radians the arms hang below the T-pose

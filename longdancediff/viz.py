@@ -24,14 +24,14 @@ from .skeleton import JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics,
 from .files import MAX_FPS, TMP_PREFIX, atomic_path, check_number, load_array, refuse_existing, temp_path
 from .dance import Dance, as_dance, read_dance, _array   # `_array`: checked float32 arrays, also for audio and beats
 # BVH lives in its own module; imported here because `render` writes it, and
-# re-exported so that `from longdancediff.viz import write_bvh, read_bvh` keeps working.
+# re-exported (with `as_dance`) so that `from longdancediff.viz import write_bvh, read_bvh, as_dance` keeps working.
 from .bvh import write_bvh, to_bvh, read_bvh, MAX_BVH_BYTES, MAX_BVH_JOINTS, MAX_BVH_JOINT_FRAMES
-_all_ = ["write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
+_all_ = ["as_dance", "write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
 
 # %% auto #0
 __all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'MAX_VIDEO_SECONDS', 'MAX_VIDEO_FRAMES', 'demo_dance',
            'Camera', 'plot_pose', 'plot_strip', 'animate', 'side_by_side', 'Player', 'player', 'denoise_player',
-           'save_figure', 'render', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS',
+           'save_figure', 'render', 'as_dance', 'write_bvh', 'to_bvh', 'read_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS',
            'MAX_BVH_JOINT_FRAMES']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
