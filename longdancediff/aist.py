@@ -160,6 +160,7 @@ class AISTMotion(NamedTuple):
     fps: float
 
 _AIST_KEYS = ("smpl_poses", "smpl_trans", "smpl_scaling")
+_AIST_REQUIRED = _AIST_KEYS[:2]   # a file without smpl_scaling holds its translation in metres already (EDGE writes such files)
 
 def load_aist_motion(path) -> AISTMotion:
     "Read one AIST++ motion pickle safely: `(poses (T, 24, 3), trans (T, 3) metres, fps)`; clear errors name the file."
@@ -167,17 +168,18 @@ def load_aist_motion(path) -> AISTMotion:
     obj = safe_pickle_load(path)
     if not isinstance(obj, dict):
         raise ValueError(f"{path}: unknown motion layout: expected a dict with keys {list(_AIST_KEYS)}, got {type(obj).__name__}")
-    missing = [k for k in _AIST_KEYS if k not in obj]
+    missing = [k for k in _AIST_REQUIRED if k not in obj]
     if missing:
         raise ValueError(f"{path}: unknown motion layout: missing {missing}; the file has keys {sorted(map(str, obj))}")
     arrs = {}
-    for k in _AIST_KEYS:
+    for k in (k for k in _AIST_KEYS if k in obj):
         try:
             a = np.asarray(obj[k])
             if a.dtype.kind not in "biuf": raise TypeError
             arrs[k] = a.astype(np.float64)
         except Exception: raise ValueError(f"{path}: {k} is not a numeric array ({type(obj[k]).__name__})") from None
-    poses, trans, scaling = arrs["smpl_poses"], arrs["smpl_trans"], arrs["smpl_scaling"]
+    poses, trans = arrs["smpl_poses"], arrs["smpl_trans"]
+    scaling = arrs.get("smpl_scaling", np.ones(1))
     if poses.ndim == 2 and poses.shape[1] == 3 * N_JOINTS: poses = poses.reshape(-1, N_JOINTS, 3)
     if poses.ndim != 3 or poses.shape[1:] != (N_JOINTS, 3):
         raise ValueError(f"{path}: smpl_poses has shape {poses.shape}, expected (N, 72) or (N, 24, 3)")

@@ -17,10 +17,10 @@ import torch
 from .skeleton import N_JOINTS, forward_kinematics
 from .files import MAX_FPS, as_float_tensor, atomic_path, check_number, load_array
 from .data import load_aist_motion
-from .bvh import _field, read_bvh, write_bvh   # `_field`: a key of a mapping or an attribute of an object
+from .bvh import MAX_ABS_VALUE, _field, read_bvh, write_bvh   # `_field`: a key of a mapping or an attribute of an object
 
 # %% auto #0
-__all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'DANCE_FORMATS', 'FPS_TOLERANCE', 'MAX_ABS_VALUE', 'Dance',
+__all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'DANCE_FORMATS', 'FPS_TOLERANCE', 'Dance',
            'joints_from_poses', 'read_dance', 'as_dance']
 
 # %% ../nbs/02d_dance.ipynb #673255ef
@@ -242,8 +242,6 @@ def _dance_load(cls, path: str | os.PathLike, fps: float | None = None) -> Dance
 Dance.load = classmethod(_dance_load)
 
 # %% ../nbs/02d_dance.ipynb #ef98443a
-MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
-
 def _array(x, what: str, src: str) -> np.ndarray:
     "`x` (numpy, torch of any real dtype, nested lists) as float32; TypeError if not numbers, ValueError for NaN, inf or absurd values."
     if isinstance(x, torch.Tensor):

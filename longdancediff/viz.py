@@ -28,13 +28,11 @@ from .bvh import write_bvh, to_bvh, read_bvh, MAX_BVH_BYTES, MAX_BVH_JOINTS, MAX
 _all_ = ["as_dance", "write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
 
 # %% auto #0
-__all__ = ['MAX_ABS_VALUE', 'STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'demo_dance', 'Camera', 'plot_pose', 'motion_speed',
-           'plot_strip', 'save_figure', 'Player', 'player', 'denoise_player', 'ground_paths', 'as_dance', 'write_bvh',
-           'to_bvh', 'read_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
+__all__ = ['STYLE', 'MAX_PANEL_PIXELS', 'MAX_PANELS', 'demo_dance', 'Camera', 'plot_pose', 'motion_speed', 'plot_strip',
+           'save_figure', 'Player', 'player', 'denoise_player', 'ground_paths', 'as_dance', 'write_bvh', 'to_bvh',
+           'read_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES']
 
 # %% ../nbs/11_visualize.ipynb #18537cee
-MAX_ABS_VALUE = 1e6     # metres for positions, radians for rotations: far beyond any dance, and safe from float32 overflow
-
 def demo_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: float = 120.0,
                      travel: float = 0.6) -> dict:
     """A toy dance made of sinusoidal joint rotations: dict with `poses (T, 24, 3)` axis-angle,
