@@ -23,7 +23,8 @@ from scipy import stats
 from longdancediff.cli import bundled_checkpoint
 from longdancediff.data import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
 from longdancediff.metrics import beat_align
-from longdancediff.music import synth_music, music_features, feature_slices, beat_column
+from longdancediff.music import music_features, feature_slices, beat_column
+from longdancediff.toy_music import synth_music
 from longdancediff.sampling import generate, load_dance_model
 
 BPMS = (95, 110, 125, 140)          # as bench_sampling.py

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from longdancediff.music import (GENRES, SR, HOP, FEATURE_SETS, BEAT_COLUMN, synth_music, detect_beats, beat_f_measure,
-                                 music_features, write_wav, feature_slices)
+from longdancediff.music import (SR, HOP, FEATURE_SETS, BEAT_COLUMN, detect_beats, music_features, write_wav, feature_slices)
+from longdancediff.toy_music import GENRES, synth_music, beat_f_measure
 
 
 def octave_error(est: float, true: float) -> bool:

@@ -113,7 +113,8 @@ def reset_peak() -> bool:
 
 def cli_wall(ckpt: Path, seconds: float, tmp: Path) -> float:
     "Wall seconds of `longdancediff dance --seconds S` (default settings) on a synthesized song."
-    from longdancediff.music import synth_music, write_wav
+    from longdancediff.music import write_wav
+    from longdancediff.toy_music import synth_music
     audio, sr, _ = synth_music(120, seconds, seed=11)
     song = write_wav(tmp / "song.wav", audio, sr)
     exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
@@ -148,7 +149,8 @@ def quality(dm: DanceModel, seconds: float, bpms=QUALITY_BPMS, guidance: float |
     """Metrics of a generated dance, of the toy ground-truth dance to the same synthesized song, and of the
     ground truth of the next song in `bpms` measured against this song's beats (a dance that ignores this music:
     the chance level), for each tempo in `bpms`; and their means over the tempi."""
-    from longdancediff.music import synth_music, music_features, beat_column
+    from longdancediff.music import music_features, beat_column
+    from longdancediff.toy_music import synth_music
     from longdancediff.data import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
     c = dm.config
     spread = TOY_TEMPO_SPREAD if tempo_spread is None else tempo_spread

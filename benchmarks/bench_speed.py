@@ -204,7 +204,8 @@ def interval(xs) -> tuple[float, float]:
 
 
 def quality(seeds: int):
-    from longdancediff.music import synth_music, music_features, beat_column
+    from longdancediff.music import music_features, beat_column
+    from longdancediff.toy_music import synth_music
     from longdancediff.metrics import freezing_rate, beat_align, foot_sliding
     from longdancediff.cli import _asset, DEMO_CHECKPOINT
     dm = load_dance_model(_asset(DEMO_CHECKPOINT))

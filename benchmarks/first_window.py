@@ -28,7 +28,8 @@ from scipy import stats
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.files import atomic_path
 from longdancediff.metrics import beat_align, freezing_rate
-from longdancediff.music import beat_column, music_features, synth_music
+from longdancediff.music import beat_column, music_features
+from longdancediff.toy_music import synth_music
 from longdancediff.sampling import LEAD_INS, generate, load_dance_model, training_padding, window_padding
 
 OUT = Path(__file__).parent / "results" / "first_window.json"

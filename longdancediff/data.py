@@ -22,8 +22,8 @@ from .skeleton import (N_JOINTS, FOOT_JOINTS, axis_angle_to_rot6d, rot6d_to_axis
                                     matrix_to_axis_angle, forward_kinematics, foot_contacts,
                                     rest_joints)
 from .files import atomic_path, check_number, load_array, read_text
-from .music import (FPS, GENRES as MUSIC_GENRES, _seed, music_features, music_window, synth_music,
-                                 write_wav, n_frames, _check_set)
+from .music import FPS, music_features, music_window, write_wav, n_frames, _check_set
+from .toy_music import GENRES as MUSIC_GENRES, _seed, synth_music
 
 # %% auto #0
 __all__ = ['MAX_NORMALIZER_BYTES', 'MAX_PICKLE_BYTES', 'AIST_FPS', 'AIST_GENRES', 'AIST_SPLITS', 'MAX_LIST_BYTES', 'DOFS',

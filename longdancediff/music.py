@@ -11,21 +11,17 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import scipy.ndimage
 import soundfile as sf
-import librosa
-from librosa.core.pitch import _parabolic_interpolation
-import numba
+import librosa          # librosa loads its submodules on first use: importing it costs milliseconds
 import torch
 
 from .files import atomic_path, check_number, load_array
 
 # %% auto #0
 __all__ = ['SR', 'HOP', 'FPS', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE', 'MAX_CHANNELS', 'MAX_AUDIO_SECONDS', 'MAX_SAMPLE_PEAK',
-           'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'SPAN_CONTEXT', 'GENRES', 'n_frames', 'frame_times',
-           'load_audio', 'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'music_features',
-           'tempo_from_beats', 'detect_beats', 'estimate_tempo', 'onset_envelope', 'beat_frames', 'music_window',
-           'tempo_sections', 'synth_music', 'beat_f_measure']
+           'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'SPAN_CONTEXT', 'n_frames', 'frame_times', 'load_audio',
+           'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'music_features', 'tempo_from_beats',
+           'detect_beats', 'estimate_tempo', 'onset_envelope', 'beat_frames', 'music_window']
 
 # %% ../nbs/01_music.ipynb #7021e9ab
 SR: int = 30720   # feature sampling rate, Hz
@@ -210,96 +206,6 @@ def write_wav(path, audio: np.ndarray, sr: int = SR, subtype: str | None = None,
                              f"with subtype {subtype} ({' '.join(str(e).split())[:120]}); use .wav, .flac, .ogg or .mp3") from None
     return path
 
-# %% ../nbs/01_music.ipynb #0aff3b09
-def _median_1d(S: np.ndarray, size: int, axis: int) -> np.ndarray:
-    "Median filter of `S` (F, T) along one axis, mode 'reflect': equal to `scipy.ndimage.median_filter` with a 1-D window."
-    shape = [1, 1]; shape[axis] = size
-    if S.shape[axis] < size:                  # tiny inputs: the plain 2-D call
-        return scipy.ndimage.median_filter(S, size=shape, mode="reflect")
-    h = size // 2
-    X = S if axis == 1 else S.T
-    P = np.pad(X, ((0, 0), (h, h)), mode="symmetric")   # scipy's 'reflect' boundary, written out per line
-    out = scipy.ndimage.median_filter(P.ravel(), size=size, mode="reflect").reshape(P.shape)[:, h:-h]
-    return np.ascontiguousarray(out if axis == 1 else out.T)
-
-@numba.njit(cache=True, nogil=True)
-def _running_median_rows(P, size, out):  # pragma: no cover  (compiled)
-    "Median of each `size`-long window of each row of `P` (R, L + size - 1), written to `out` (R, L)."
-    h = size // 2
-    w = np.empty(size, P.dtype)                      # the window, kept sorted
-    for r in range(P.shape[0]):
-        row = P[r]
-        for i in range(size): w[i] = row[i]
-        w.sort()
-        out[r, 0] = w[h]
-        for j in range(1, out.shape[1]):
-            old, new = row[j - 1], row[j + size - 1]
-            po = 0; pn = 0                           # ranks of the leaving and the entering value
-            for i in range(size):
-                po += w[i] < old
-                pn += w[i] < new
-            if new > old:                            # close the gap at po, open one just below new's place
-                for i in range(po, pn - 1): w[i] = w[i + 1]
-                w[pn - 1] = new
-            elif new < old:
-                for i in range(po, pn, -1): w[i] = w[i - 1]
-                w[pn] = new
-            out[r, j] = w[h]
-
-def _running_median(S: np.ndarray, size: int, axis: int) -> np.ndarray:
-    "`_median_1d` without Python's global lock (compiled), so that two can run at once. (F, T) -> (F, T)"
-    if S.shape[axis] < size: return _median_1d(S, size, axis)
-    h = size // 2
-    X = np.ascontiguousarray(S if axis == 1 else S.T)
-    P = np.pad(X, ((0, 0), (h, h)), mode="symmetric")
-    out = np.empty(X.shape, S.dtype)
-    _running_median_rows(P, size, out)
-    return out if axis == 1 else np.ascontiguousarray(out.T)
-
-@numba.njit(cache=True, nogil=True)
-def _masked_spectra(D, S, H, P, tiny):  # pragma: no cover  (compiled)
-    """Harmonic and percussive spectra `(S M_H) phase`, `(S M_P) phase` (F, T) complex64 from the STFT `D`, its
-    magnitude `S` and the two median-filtered magnitudes `H`, `P` (F, T) float32: librosa's `magphase` and
-    `softmask(power=2, split_zeros=True)`, operation for operation in float32, in one pass."""
-    Dh = np.empty_like(D); Dp = np.empty_like(D)
-    half, one, zero = np.float32(0.5), np.float32(1.0), np.float32(0.0)
-    for f in range(D.shape[0]):
-        for t in range(D.shape[1]):
-            s, h, p = S[f, t], H[f, t], P[f, t]
-            z = max(h, p)
-            if z < tiny:                             # both filtered magnitudes ~0: split evenly
-                mh = half; mp = half
-            else:
-                a = h / z; a = a * a
-                b = p / z; b = b * b
-                mh = a / (a + b); mp = b / (b + a)
-            zero_mag = one if s == 0 else zero       # magphase: phase 1 where the magnitude is 0
-            nz = s + zero_mag
-            d = D[f, t]
-            pr = d.real / nz + zero_mag; pi = d.imag / nz
-            m = s * mh; Dh[f, t] = complex(m * pr, m * pi)
-            m = s * mp; Dp[f, t] = complex(m * pr, m * pi)
-    return Dh, Dp
-
-_TINY32 = np.float32(np.finfo(np.float32).tiny)
-
-def _hpss(y: np.ndarray, D: np.ndarray | None = None, kernel: int = 31, S: np.ndarray | None = None,
-          pool: ThreadPoolExecutor | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """librosa.effects.hpss(y) (n,), bit for bit, fast. `D`: precomputed `librosa.stft(y)` (1025, T) and `S`: its magnitude;
-    `pool`: a one-thread executor that runs half the work beside this thread. Returns (harmonic (n,), percussive (n,))."""
-    if D is None: D = librosa.stft(y)
-    if S is None: S = np.abs(D)
-    if pool is None: H, P = _median_1d(S, kernel, axis=1), _median_1d(S, kernel, axis=0)
-    else:
-        h = pool.submit(_running_median, S, kernel, 1)
-        P = _running_median(S, kernel, 0); H = h.result()
-    Dh, Dp = _masked_spectra(np.ascontiguousarray(D), np.ascontiguousarray(S), H, P, _TINY32)
-    if pool is None:
-        return librosa.istft(Dh, dtype=y.dtype, length=len(y)), librosa.istft(Dp, dtype=y.dtype, length=len(y))
-    h = pool.submit(librosa.istft, Dh, dtype=y.dtype, length=len(y))
-    yp = librosa.istft(Dp, dtype=y.dtype, length=len(y))
-    return h.result(), yp
-
 # %% ../nbs/01_music.ipynb #bc49dfc1
 _LAYOUTS: dict[str, tuple[tuple[str, int], ...]] = {
     "paper": (("mfcc", 20), ("mfcc_delta", 20), ("chroma_cqt", 12), ("onset", 1), ("beat", 1), ("tempogram", 384)),
@@ -355,6 +261,7 @@ def _tuning(y: np.ndarray, bins_per_octave: int = 36, fmin: float = 150.0, fmax:
             n_fft: int = 2048, threshold: float = 0.1) -> float:
     """`librosa.estimate_tuning(y=y, sr=SR, bins_per_octave=...)` (its defaults), with the peak picking done only on the
     bins it reads. y (n,) -> tuning in fractions of a bin, in [-0.5, 0.5)."""
+    from librosa.core.pitch import _parabolic_interpolation     # librosa's own; importing it loads numba
     S = np.abs(librosa.stft(y, n_fft=n_fft, hop_length=n_fft // 4))                  # (1025, T), as piptrack's
     freqs = librosa.fft_frequencies(sr=SR, n_fft=n_fft)
     band = np.flatnonzero((fmin <= freqs) & (freqs < min(fmax, SR / 2)))
@@ -377,11 +284,12 @@ def _chroma(yh: np.ndarray) -> np.ndarray:
 
 def _paper(y: np.ndarray, workers: int = 1) -> np.ndarray:
     "The 438 rows (438, T) of the paper set from audio `y` (n,) at SR; `workers` 1 or 2 threads, same result."
+    from longdancediff.hpss import hpss       # here, not at the top: a cached dance needs neither it nor numba
     D = librosa.stft(y, hop_length=HOP)
     S = np.abs(D)
     pool = ThreadPoolExecutor(1) if workers > 1 else None
     try:
-        yh, yp = _hpss(y, D, S=S, pool=pool)
+        yh, yp = hpss(y, D, S=S, pool=pool)
         chroma = pool.submit(_chroma, yh) if pool is not None else None
         mfcc = _mfcc_db(S, 20)
         env = _percussive_onset(yp)
@@ -414,9 +322,10 @@ def beat_phase(onehot: np.ndarray) -> np.ndarray:
     return np.stack([np.sin(2 * np.pi * ph), np.cos(2 * np.pi * ph)]).astype(np.float32)
 
 def _toy(y: np.ndarray, workers: int = 1) -> np.ndarray:
+    from longdancediff.hpss import hpss
     D = librosa.stft(y, hop_length=HOP)
     S = np.abs(D)
-    env = _percussive_onset(_hpss(y, D, S=S)[1])
+    env = _percussive_onset(hpss(y, D, S=S)[1])
     return np.concatenate([_mfcc_db(S, 14), env[None], _beat_onehot(env, varying=True)[None]], axis=0)
 
 def _toy_phase(y: np.ndarray, workers: int = 1) -> np.ndarray:
@@ -592,8 +501,9 @@ def estimate_tempo(path_or_audio, sr: int | None = None) -> float:
 
 def onset_envelope(audio: np.ndarray) -> np.ndarray:
     "Percussive onset strength of `audio` (n,) at `SR`, the paper set's column 52, untrimmed: (1 + n // 512,)."
+    from longdancediff.hpss import hpss
     y = np.ascontiguousarray(audio, dtype=np.float32)
-    return _percussive_onset(_hpss(y)[1])
+    return _percussive_onset(hpss(y)[1])
 
 def beat_frames(features: np.ndarray, feature_set: str = "paper") -> np.ndarray:
     "Indices of the frames marked as beats in `features` (T, D)."
@@ -616,162 +526,3 @@ def music_window(features: np.ndarray, start: int, length: int, pad: str = "zero
     lo, hi = max(start, 0), min(start + length, T)
     if hi > lo: out[lo - start:hi - start] = features[lo:hi]
     return out
-
-# %% ../nbs/01_music.ipynb #ac1618bd
-GENRES: tuple[str, ...] = ("house", "hiphop", "rock", "jazz")
-
-_PROGRESSIONS = ((0, 4, 5, 3), (5, 3, 0, 4), (0, 3, 4, 3), (1, 4, 0, 5))  # scale degrees, one chord per bar
-_MAJOR = (0, 2, 4, 5, 7, 9, 11)
-
-def _hz(midi): return 440.0 * 2.0 ** ((np.asarray(midi, dtype=np.float64) - 69) / 12)
-
-def _osc(kind: str, f: float, t: np.ndarray) -> np.ndarray:
-    "Band-limited oscillator of frequency `f` Hz at times `t` (s)."
-    ph = 2 * np.pi * f * t
-    if kind == "sine": return np.sin(ph)
-    if kind == "epiano": return np.sin(ph + 1.2 * np.exp(-t / 0.3) * np.sin(2 * ph))     # FM bell
-    ks = np.arange(1, 12)
-    ks = ks[ks * f < 0.45 * SR]
-    if kind == "saw": return (np.sin(np.outer(t, ks) * 2 * np.pi * f) / ks).sum(1) * 0.6
-    if kind == "square":
-        ks = ks[ks % 2 == 1]
-        return (np.sin(np.outer(t, ks) * 2 * np.pi * f) / ks).sum(1) * 0.8
-    if kind == "dist": return np.tanh(3 * _osc("saw", f, t))
-    if kind == "organ": return sum(a * np.sin(m * ph) for m, a in ((1, 1.0), (2, 0.6), (3, 0.4), (4, 0.25)) if m * f < 0.45 * SR) * 0.6
-    if kind == "triangle":
-        ks = ks[ks % 2 == 1]
-        return (np.sin(np.outer(t, ks) * 2 * np.pi * f) * ((-1.0) ** (ks // 2)) / ks ** 2).sum(1)
-    raise ValueError(kind)
-
-def _kick(sr, rng, gain):
-    t = np.arange(int(0.35 * sr)) / sr
-    f = 45 + 110 * np.exp(-t / 0.035)
-    click = np.diff(rng.standard_normal(len(t) + 1)) * np.exp(-t / 0.012)   # broadband beater click
-    return gain * (np.sin(2 * np.pi * np.cumsum(f) / sr) * np.exp(-t / 0.12) + 0.35 * click)
-
-def _snare(sr, rng, gain):
-    t = np.arange(int(0.2 * sr)) / sr
-    noise = np.diff(rng.standard_normal(len(t) + 1))
-    return gain * (0.5 * noise * np.exp(-t / 0.05) + 0.6 * np.sin(2 * np.pi * 190 * t) * np.exp(-t / 0.04))
-
-def _hat(sr, rng, gain, decay=0.02, lowcut=0.0):
-    "Noise burst; `lowcut` (Hz) removes everything below it (a thin, high shaker)."
-    t = np.arange(int(0.1 * sr)) / sr
-    noise = rng.standard_normal(len(t))
-    if lowcut > 0:
-        X = np.fft.rfft(noise); X[np.fft.rfftfreq(len(t), 1 / sr) < lowcut] = 0; noise = np.fft.irfft(X, len(t)) * 2
-    return gain * noise * np.exp(-t / decay) * 0.5
-
-def _shaker(sr, rng, gain): return _hat(sr, rng, gain, decay=0.015, lowcut=7000.0)
-
-# Per style: drum hits per beat as (offset in beats, instrument, gain); chord timbre and level; bass timbre and
-# note length (fraction of a beat); the lowest key (MIDI), transposed by 0-4 semitones per clip. Beats get broadband hits (kick click, hat); off-beats only a thin high shaker, so
-# that the beat, not the eighth note, is what the onset envelope (a median over mel bands) pulses with.
-_STYLES = {
-    "house": dict(drums=((0, "kick", 1.0), (0, "hat", 0.3), (0.5, "shaker", 0.25)), chord="saw", chord_gain=0.12,
-                  bass="saw", bass_len=0.5, key=45),
-    "hiphop": dict(drums=((0, "kick", 1.0), (0, "hat", 0.15), (0.5, "shaker", 0.12), (0.75, "shaker", 0.08)),
-                   chord="epiano", chord_gain=0.08, bass="sine", bass_len=0.95, key=41),
-    "rock": dict(drums=((0, "kick", 0.9), (0, "hat", 0.3), (0.5, "shaker", 0.2)), chord="dist", chord_gain=0.2,
-                 bass="square", bass_len=0.7, key=52),
-    "jazz": dict(drums=((0, "kick", 0.5), (0, "hat", 0.3), (0.67, "shaker", 0.2)), chord="organ", chord_gain=0.12,
-                 bass="triangle", bass_len=0.9, key=48),
-}
-
-def _seed(*key) -> int:
-    "A seed derived from the integers `key` (one independent random stream per key; the toy dataset uses it too)."
-    return int(np.random.SeedSequence([int(k) for k in key]).generate_state(1)[0])
-
-def _add(buf: np.ndarray, start: int, sig: np.ndarray):
-    if start >= len(buf): return
-    n = min(len(sig), len(buf) - start)
-    buf[start:start + n] += sig[:n]
-
-def tempo_sections(bpm: float, seconds: float, t0: float, spread: float, seed: int = 0,
-                   bars: tuple[int, int] = (2, 4), jump: float = 0.0) -> np.ndarray:
-    """Beat times (B,) from `t0` to past `seconds`: sections of `bars[0]`..`bars[1]` four-beat bars, the first at `bpm`,
-    each later one at `bpm` times a factor drawn uniformly from [1 - spread, 1 + spread]; the tempo changes at bar lines.
-    `jump` > 0: at each change the last beat of the old section is, at random, `jump` beats longer, `jump` beats shorter
-    or unchanged, so the new section's beats fall off the old grid."""
-    if not 0 <= spread < 1: raise ValueError(f"tempo spread must be in [0, 1), got {spread}")
-    if not 0 <= jump < 1: raise ValueError(f"tempo jump must be in [0, 1), got {jump}")
-    lo, hi = int(bars[0]), int(bars[1])
-    if not 1 <= lo <= hi: raise ValueError(f"section bars must satisfy 1 <= min <= max, got {bars}")
-    rng = np.random.default_rng(seed)
-    out, t, f = [], float(t0), 1.0
-    while t < seconds:
-        p = 60.0 / (bpm * f)
-        nb = 4 * int(rng.integers(lo, hi + 1))
-        out.append(t + p * np.arange(nb)); t += p * nb
-        if jump > 0: t += p * jump * int(rng.integers(-1, 2))            # a held, pushed or plain last beat
-        f = float(rng.uniform(1 - spread, 1 + spread))
-    return np.concatenate(out)
-
-def synth_music(bpm: float, seconds: float, seed: int = 0, genre: str | None = None, sr: int = SR,
-                tempo_spread: float = 0.0, section_bars: tuple[int, int] = (2, 4),
-                tempo_jump: float = 0.0) -> tuple[np.ndarray, int, np.ndarray]:
-    """Procedural music: drums on the beats, bass and a chord per 4-beat bar. `tempo_spread` > 0: the tempo changes
-    every `section_bars` bars, by up to that fraction of `bpm`, and the beat before a change may be held or cut short
-    by `tempo_jump` beats (`tempo_sections`); 0 keeps it steady.
-    Returns (audio float32 (n,) in [-0.9, 0.9], sr, beat_times (B,) in seconds, all beats < `seconds`)."""
-    if not 40 <= bpm <= 240: raise ValueError(f"synth_music: bpm must be in [40, 240], got {bpm}")
-    if seconds <= 0: raise ValueError(f"synth_music: seconds must be > 0, got {seconds}")
-    if not 0 <= tempo_spread < 1: raise ValueError(f"synth_music: tempo_spread must be in [0, 1), got {tempo_spread}")
-    if not 0 <= tempo_jump < 1: raise ValueError(f"synth_music: tempo_jump must be in [0, 1), got {tempo_jump}")
-    if not 40 <= bpm * (1 - tempo_spread) <= bpm * (1 + tempo_spread) <= 240:
-        raise ValueError(f"synth_music: bpm {bpm} with tempo_spread {tempo_spread} leaves [40, 240] BPM")
-    rng = np.random.default_rng(seed)
-    genre = GENRES[int(rng.integers(len(GENRES)))] if genre is None else genre
-    if genre not in _STYLES: raise ValueError(f"synth_music: unknown genre {genre!r}; choose one of {GENRES}")
-    style = _STYLES[genre]
-    n = int(round(seconds * sr))
-    period = 60.0 / bpm
-    t0 = float(rng.uniform(0, period))                                    # phase of the first beat
-    if tempo_spread > 0 or tempo_jump > 0:                                # own stream: steady songs stay as they were
-        grid = tempo_sections(bpm, seconds, t0, tempo_spread, seed=_seed(seed, 1), bars=section_bars, jump=tempo_jump)
-        periods = np.diff(grid, append=grid[-1] + (grid[-1] - grid[-2]))                     # each beat's length
-    else:
-        grid = t0 + period * np.arange(int(np.ceil((seconds - t0) / period)) + 1)
-        periods = np.full(len(grid), period)
-    beat_times = grid[grid < seconds]
-    key = style["key"] + int(rng.integers(0, 5))                          # each style has its own register
-    prog = _PROGRESSIONS[int(rng.integers(len(_PROGRESSIONS)))]
-    drums = np.zeros(n); tonal = np.zeros(n)
-    inst = {"kick": _kick, "snare": _snare, "hat": _hat, "shaker": _shaker}
-    for i, bt in enumerate(np.concatenate([[t0 - period], beat_times])):  # one beat before t0 fills the intro
-        k = i - 1                                                          # beat count, -1 for the pickup
-        bar, pos = divmod(k, 4)
-        period = periods[max(k, 0)]
-        vel = 1.0 + 0.08 * rng.standard_normal()
-        for off, name, gain in style["drums"]:
-            if bt + off * period >= 0: _add(drums, int(round((bt + off * period) * sr)), inst[name](sr, rng, gain * vel))
-        if pos in (1, 3) and bt >= 0: _add(drums, int(round(bt * sr)), _snare(sr, rng, 0.7 * vel))
-        if bt < 0: continue
-        deg = prog[bar % 4]
-        root = key + _MAJOR[deg]
-        triad = [key + 12 + _MAJOR[(deg + s) % 7] + 12 * ((deg + s) // 7) for s in (0, 2, 4)]  # root, third, fifth
-        if pos == 0:                                                       # a chord held for the bar
-            tb = np.arange(int(4 * period * sr)) / sr
-            env = np.minimum(1, tb / 0.02) * np.exp(-tb / (3 * period))
-            _add(tonal, int(round(bt * sr)), style["chord_gain"] * env * sum(_osc(style["chord"], f, tb) for f in _hz(triad)))
-        dur = style["bass_len"] * period                                      # bass: the chord root on every beat
-        tb = np.arange(int(dur * sr)) / sr
-        env = np.minimum(1, tb / 0.005) * np.exp(-tb / (0.6 * dur)) * np.minimum(1, (dur - tb) / 0.01)
-        _add(tonal, int(round(bt * sr)), 0.35 * env * _osc(style["bass"], float(_hz(root - 12 + 12 * (pos == 2))), tb))
-    audio = drums + tonal
-    audio = 0.9 * audio / max(np.abs(audio).max(), 1e-9)
-    return audio.astype(np.float32), int(sr), beat_times
-
-# %% ../nbs/01_music.ipynb #e2c18a75
-def beat_f_measure(reference, estimated, window: float = 0.07, skip: float = 5.0) -> float:
-    "Beat F-measure: one-to-one matches within +-`window` s, ignoring beats before `skip` s (mir_eval's convention)."
-    from scipy.optimize import linear_sum_assignment
-    ref = np.asarray(reference, dtype=np.float64); est = np.asarray(estimated, dtype=np.float64)
-    ref, est = ref[ref >= skip], est[est >= skip]
-    if len(ref) == 0 or len(est) == 0: return 0.0
-    close = np.abs(ref[:, None] - est[None, :]) <= window
-    r, c = linear_sum_assignment(-close.astype(float))
-    hits = int(close[r, c].sum())
-    if hits == 0: return 0.0
-    p, rc = hits / len(est), hits / len(ref)
-    return float(2 * p * rc / (p + rc))

@@ -131,7 +131,8 @@ def build_world(root, measure_baseline: bool = True) -> World:
     from longdancediff.model import Config, Denoiser
     from longdancediff.data import Normalizer
     from longdancediff.train import save_checkpoint, RunNormalizer
-    from longdancediff.music import synth_music, write_wav
+    from longdancediff.music import write_wav
+    from longdancediff.toy_music import synth_music
     from longdancediff.sampling import Dance, idle_motion
     torch.manual_seed(0)
     c = Config.preset("toy", sample_steps=2, cond_drop_prob=0.1)    # trained-with-dropout config: guidance is allowed

@@ -172,7 +172,8 @@ def tiny(tmp_path_factory):
     from longdancediff.model import Config, Denoiser
     from longdancediff.data import Normalizer
     from longdancediff.train import save_checkpoint, RunNormalizer
-    from longdancediff.music import synth_music, write_wav
+    from longdancediff.music import write_wav
+    from longdancediff.toy_music import synth_music
     d = tmp_path_factory.mktemp("tiny")
     torch.manual_seed(0)
     c = Config.preset("toy", sample_steps=2)

@@ -17,10 +17,11 @@ import librosa
 import torch
 
 from longdancediff import music as M
-from longdancediff.music import (SR, HOP, FPS, FEATURE_SETS, BEAT_COLUMN, GENRES, load_audio, write_wav,
-                                 music_features, n_frames, beat_column, beat_frames, detect_beats, estimate_tempo,
-                                 tempo_from_beats, music_window, synth_music, beat_f_measure, feature_slices, beat_phase,
-                                 tempo_sections)
+from longdancediff import hpss as H
+from longdancediff.music import (SR, HOP, FPS, FEATURE_SETS, BEAT_COLUMN, load_audio, write_wav, music_features, n_frames,
+                                 beat_column, beat_frames, detect_beats, estimate_tempo, tempo_from_beats, music_window,
+                                 feature_slices, beat_phase)
+from longdancediff.toy_music import GENRES, synth_music, beat_f_measure, tempo_sections
 
 
 @pytest.fixture(scope="module")
@@ -179,7 +180,7 @@ def test_sr_for_files_is_refused(tmp_path, clip):
 def test_fast_hpss_is_bit_identical_to_librosa(n):
     y = (np.random.default_rng(n).standard_normal(n) * 0.1).astype(np.float32)
     y[: n // 3] = 0  # exact zeros exercise the soft-mask's zero split
-    for ours, ref in zip(M._hpss(y), librosa.effects.hpss(y)):
+    for ours, ref in zip(H.hpss(y), librosa.effects.hpss(y)):
         np.testing.assert_array_equal(ours, ref)
 
 
@@ -279,7 +280,7 @@ def test_running_median_equals_scipy_at_awkward_sizes():
         S[:, ::7] = S[:, 3:4]                             # ties
         S[::5] = 0
         for axis in (0, 1):
-            np.testing.assert_array_equal(M._running_median(S, 31, axis), M._median_1d(S, 31, axis))
+            np.testing.assert_array_equal(H._running_median(S, 31, axis), H._median_1d(S, 31, axis))
 
 
 def test_workers_is_checked(clip):

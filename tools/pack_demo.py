@@ -13,7 +13,8 @@ from pathlib import Path
 
 import torch
 
-from longdancediff.music import synth_music, write_wav
+from longdancediff.music import write_wav
+from longdancediff.toy_music import synth_music
 from longdancediff.train import load_checkpoint, save_checkpoint
 
 ASSETS = Path(__file__).resolve().parents[1] / "longdancediff" / "assets"
