@@ -10,9 +10,9 @@ import argparse, errno, importlib, json, math, os, pickle, re, sys, traceback, w
 from pathlib import Path
 
 # %% auto #0
-__all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'MAX_SECONDS', 'MAX_DANCES', 'MAX_SAMPLE_STEPS',
-           'MAX_TRAIN_STEPS', 'MAX_GUIDANCE', 'MAX_SEED', 'MAX_THREADS', 'MAX_FPS', 'MAX_FRAMES', 'MAX_TOY_DANCES',
-           'MAX_TOY_SECONDS', 'NAME_MAX', 'DANCE_FORMATS', 'COMMANDS', 'EPILOG', 'CLIError', 'need',
+__all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'DEMO_FEATURES', 'MAX_SECONDS', 'MAX_DANCES',
+           'MAX_SAMPLE_STEPS', 'MAX_TRAIN_STEPS', 'MAX_GUIDANCE', 'MAX_SEED', 'MAX_THREADS', 'MAX_FPS', 'MAX_FRAMES',
+           'MAX_TOY_DANCES', 'MAX_TOY_SECONDS', 'NAME_MAX', 'DANCE_FORMATS', 'COMMANDS', 'EPILOG', 'CLIError', 'need',
            'bundled_checkpoint', 'bundled_music', 'write_dances', 'write_dance', 'cmd_dance', 'cmd_train',
            'cmd_evaluate', 'cmd_toy', 'cmd_render', 'cmd_skeleton', 'build_parser', 'main']
 
@@ -48,6 +48,7 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
 DEMO_CHECKPOINT = "assets/demo.pt"      # inside the installed package
 DEMO_MUSIC = "assets/demo"              # the demo track, any of DEMO_MUSIC_SUFFIXES
 DEMO_MUSIC_SUFFIXES = (".wav", ".flac", ".ogg", ".mp3")
+DEMO_FEATURES = "assets"                # the demo track's music features, stored as feature-cache entries
 
 def _asset(rel: str) -> Path:
     "Path of a file shipped inside the package (it may not exist)."
@@ -222,6 +223,9 @@ def _add_dance(p):
     p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
                    help="arithmetic of the network: fp32, or bf16 (bfloat16 autocast: about twice as fast for large models "
                         "on CPUs with bf16 units and on GPUs, with a small difference in the dance); default fp32")
+    p.add_argument("--no-cache", action="store_true",
+                   help="compute the music features afresh: read and write no feature cache (by default they are cached in "
+                        "$LONGDANCEDIFF_CACHE or ~/.cache/longdancediff/features, and the bundled track's ship with the package)")
     p.add_argument("--threads", type=_threads_arg, default="auto",
                    help="CPU threads for torch; auto: half the cores, at most 4 (small models run "
                         "fastest on few threads, especially on a busy machine)")
@@ -342,7 +346,8 @@ def cmd_dance(args) -> int:
     model = sampling.load_dance_model(ckpt, device=device)
     if not quiet: print(f"{music.name}: computing music features ({model.config.feature_set} set), then dancing", file=sys.stderr)
     constraints = _constraints(args, model.config) if editing else None
-    dances = sampling.generate(model, music, seconds=args.seconds, constraints=constraints,
+    cache = None if args.no_cache else [need("music", "music features").user_cache_dir(), _asset(DEMO_FEATURES)]
+    dances = sampling.generate(model, music, seconds=args.seconds, constraints=constraints, cache_dir=cache,
                                seed_motion=args.seed_motion, keep_seed=args.keep_seed, lead_in=args.lead_in, steps=args.steps, sampler=args.sampler,
                                guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend, precision=args.precision,
                                seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed, progress=not quiet)

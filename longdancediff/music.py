@@ -19,9 +19,9 @@ from .files import atomic_path, check_number, load_array
 
 # %% auto #0
 __all__ = ['SR', 'HOP', 'FPS', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE', 'MAX_CHANNELS', 'MAX_AUDIO_SECONDS', 'MAX_SAMPLE_PEAK',
-           'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'SPAN_CONTEXT', 'n_frames', 'frame_times', 'load_audio',
-           'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'music_features', 'tempo_from_beats',
-           'detect_beats', 'estimate_tempo', 'onset_envelope', 'beat_frames', 'music_window']
+           'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'SPAN_CONTEXT', 'CACHE_ENV', 'n_frames', 'frame_times',
+           'load_audio', 'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'user_cache_dir', 'music_features',
+           'tempo_from_beats', 'detect_beats', 'estimate_tempo', 'onset_envelope', 'beat_frames', 'music_window']
 
 # %% ../nbs/01_music.ipynb #7021e9ab
 SR: int = 30720   # feature sampling rate, Hz
@@ -412,19 +412,49 @@ def _extract(y: np.ndarray, name: str, feature_set: str, min_frames: int, worker
     if not np.isfinite(F).all(): raise ValueError(f"{name}: feature extraction produced NaN or inf")
     return F
 
+
+# %% ../nbs/01_music.ipynb #5b7c6486
+CACHE_ENV = "LONGDANCEDIFF_CACHE"   # environment variable: the directory the command line caches features in
+
+def user_cache_dir() -> Path:
+    """The per-user directory for cached music features: `$LONGDANCEDIFF_CACHE` if set, else
+    `$XDG_CACHE_HOME/longdancediff/features`, else `~/.cache/longdancediff/features`."""
+    if os.environ.get(CACHE_ENV): return Path(os.environ[CACHE_ENV]).expanduser()
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache").expanduser() / "longdancediff" / "features"
+
+def _cache_dirs(cache_dir) -> list[Path]:
+    "The directories of `cache_dir`: None (no cache), one directory, or a list of them."
+    if cache_dir is None: return []
+    dirs = [cache_dir] if isinstance(cache_dir, (str, os.PathLike)) else cache_dir
+    if not isinstance(dirs, (list, tuple)) or not all(isinstance(d, (str, os.PathLike)) for d in dirs):
+        raise TypeError(f"cache_dir: expected a directory or a list of directories, got {type(cache_dir).__name__}")
+    return [Path(d) for d in dirs]
+
 def _load_cached(path: Path, feature_set: str) -> np.ndarray | None:
     "A cached array, or None when missing, unreadable or implausible (then it is recomputed and overwritten)."
     if not path.is_file(): return None
     D = FEATURE_SETS[feature_set]
     try: F = load_array(path, max_bytes=int(MAX_AUDIO_SECONDS * FPS + 1) * D * 4)
-    except ValueError: return None
+    except (ValueError, OSError): return None
     ok = isinstance(F, np.ndarray) and F.ndim == 2 and F.shape[1] == D and F.dtype == np.float32 and np.isfinite(F).all()
     return F if ok else None
 
-def _save_atomic(path: Path, F: np.ndarray):
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh: np.save(fh, F, allow_pickle=False)
+def _from_cache(dirs: list[Path], file: str, feature_set: str) -> np.ndarray | None:
+    "The first usable cached array named `file` in `dirs`, or None."
+    for d in dirs:
+        F = _load_cached(d / file, feature_set)
+        if F is not None: return F
+    return None
 
+def _save_cached(path: Path, F: np.ndarray):
+    "Store `F` at `path` atomically; a cache that cannot be written is a warning, not a failure."
+    try:
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh: np.save(fh, F, allow_pickle=False)
+    except OSError as e: warnings.warn(f"{path}: could not cache the music features ({e.strerror or e})")
+
+
+# %% ../nbs/01_music.ipynb #4ba53223
 def _span(offset, duration) -> tuple[int, int | None]:
     "(first frame, number of frames or None for 'to the end') of `offset`/`duration` in seconds, rounded to whole frames."
     offset = check_number("offset", offset, 0, MAX_AUDIO_SECONDS)
@@ -438,7 +468,8 @@ def music_features(path_or_audio, sr: int | None = None, feature_set: str = "pap
     `path_or_audio`: a file path, or a float array (n,) / (C, n) (numpy or torch) sampled at `sr` (default `SR`).
     `offset`, `duration` (seconds, rounded to whole frames): only the frames of that span (row 0 is at `offset`),
     analysed with `SPAN_CONTEXT` seconds of music on each side; only that part of a file is read.
-    `min_frames`: refuse clips shorter than this (the model's music window). `cache_dir`: on-disk cache.
+    `min_frames`: refuse clips shorter than this (the model's music window). `cache_dir`: an on-disk cache, one
+    directory or a list (read in order, written to the first).
     `workers`: 1 or 2 threads for the paper set's analysis; the result is the same."""
     _check_set(feature_set)
     workers = check_number("workers", workers, 1, 2, integer=True)
@@ -447,13 +478,12 @@ def music_features(path_or_audio, sr: int | None = None, feature_set: str = "pap
     spanned = start > 0 or n is not None
     name = _name(path_or_audio)
     if not isinstance(path_or_audio, (str, os.PathLike)): path_or_audio = _as_array(path_or_audio)
-    cache = None
-    if cache_dir is not None:
-        cache = Path(cache_dir) / f"{feature_set}-{_key(path_or_audio, sr, feature_set, (start, n) if spanned else None)}.npy"
-        F = _load_cached(cache, feature_set)
-        if F is not None:
-            _check_length(len(F), name, min_frames)
-            return F
+    dirs = _cache_dirs(cache_dir)
+    file = f"{feature_set}-{_key(path_or_audio, sr, feature_set, (start, n) if spanned else None)}.npy" if dirs else None
+    F = _from_cache(dirs, file, feature_set) if dirs else None
+    if F is not None:
+        _check_length(len(F), name, min_frames)
+        return F
     if not spanned:
         y, name = _as_audio(path_or_audio, sr)
         F = _extract(y, name, feature_set, min_frames, workers)
@@ -467,8 +497,9 @@ def music_features(path_or_audio, sr: int | None = None, feature_set: str = "pap
         F = _extract(y, name, feature_set, 0, workers)[start - lo:None if n is None else start - lo + n]
         if len(F) == 0: raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the music")
         _check_length(len(F), name, min_frames)
-    if cache is not None: _save_atomic(cache, F)
+    if dirs: _save_cached(dirs[0] / file, F)
     return F
+
 
 # %% ../nbs/01_music.ipynb #4476814f
 def tempo_from_beats(beat_times) -> float:

@@ -1,0 +1,105 @@
+"""How long the documented demo command takes, start-up included, and where the time goes.
+
+    python benchmarks/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages]
+
+1. End to end: `longdancediff dance --seconds 20 --out <tmp>/d --format npz --quiet`, as a user runs it, in a fresh
+   process each time. *cold*: the first run after installing, with an empty feature cache (`LONGDANCEDIFF_CACHE`)
+   and an empty numba cache (`NUMBA_CACHE_DIR`); *warm*: the same command again with those caches kept;
+   *no cache*: `--no-cache`, the music features computed afresh (numba cache warm). Wall clock and CPU time
+   (user + system of the child) per run, mean and 95 % interval (Student t) over the repeats.
+2. Stages: the steps of `cmd_dance` timed one by one in a fresh process (imports, loading the checkpoint, the music
+   features from the cache, the dance itself, writing the file).
+
+Wall-clock figures depend on how busy the machine is; the script prints the load average before and after.
+"""
+import argparse, json, math, os, subprocess, sys, tempfile, time
+from pathlib import Path
+
+T95 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
+
+STAGES = r"""
+import json, sys, time
+t0 = t = time.perf_counter(); c = time.process_time(); out = {}
+def lap(name):
+    global t, c
+    now, cpu = time.perf_counter(), time.process_time(); out[name] = (now - t, cpu - c); t, c = now, cpu
+import longdancediff.cli as cli; lap("import cli (torch-free)")
+import torch; lap("import torch")
+import longdancediff.sampling as sampling; lap("import sampling (data, music, model, ...)")
+cli._threads("auto"); model = sampling.load_dance_model(cli.bundled_checkpoint()); lap("load the checkpoint")
+music = cli.need("music", "music features")
+cache = [music.user_cache_dir(), cli._asset(cli.DEMO_FEATURES)]
+F, _ = sampling._load_music(cli.bundled_music(), model.config, cache_dir=cache, seconds=SECONDS); lap("music features")
+dance = sampling.generate(model, F, seconds=SECONDS, seed=0); lap("dance (generate)")
+dance.save(OUT); lap("write npz")
+out["total"] = (time.perf_counter() - t0, time.process_time())
+out["heavy modules"] = sorted(m for m in ("librosa.core.pitch", "numba", "matplotlib", "torch._dynamo", "sympy",
+                                          "scipy.signal", "longdancediff.hpss") if m in sys.modules)
+print(json.dumps(out))
+"""
+
+
+def interval(xs):
+    m = sum(xs) / len(xs)
+    if len(xs) < 2: return m, float("nan")
+    sd = math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1))
+    return m, T95.get(len(xs) - 1, 1.96) * sd / math.sqrt(len(xs))
+
+
+def run(cmd, env):
+    r0 = os.times()
+    t = time.perf_counter()
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    r1 = os.times()
+    if p.returncode: sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
+    return wall, (r1.children_user - r0.children_user) + (r1.children_system - r0.children_system), p.stdout
+
+
+def show(name, walls, cpus):
+    (w, dw), (c, dc) = interval(walls), interval(cpus)
+    print(f"  {name:10s} wall {w:6.2f} s +- {dw:4.2f}   cpu {c:6.2f} s +- {dc:4.2f}   "
+          f"(n={len(walls)}: {', '.join(f'{x:.2f}' for x in walls)})")
+
+
+def end_to_end(args, tmp: Path):
+    exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
+    dance = ["dance", "--seconds", str(args.seconds), "--format", "npz", "--quiet", "--overwrite"]
+    res = {"cold": ([], []), "warm": ([], []), "no cache": ([], [])}
+    for i in range(args.repeats):
+        env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / f"features{i}"), NUMBA_CACHE_DIR=str(tmp / f"numba{i}"))
+        for name, extra in (("cold", []), ("warm", []), ("no cache", ["--no-cache"])):
+            w, c, _ = run(exe + dance + ["--out", str(tmp / "d")] + extra, env)
+            res[name][0].append(w); res[name][1].append(c)
+    print(f"end to end: longdancediff {' '.join(dance)} (fresh process each run)")
+    for name, (w, c) in res.items(): show(name, w, c)
+
+
+def stages(args, tmp: Path):
+    code = STAGES.replace("SECONDS", repr(args.seconds)).replace("OUT", repr(str(tmp / "s.npz")))
+    env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-stages"))
+    rows = [json.loads(run([sys.executable, "-c", code], env)[2].strip().splitlines()[-1]) for _ in range(args.repeats)]
+    print("stages of the dance command (fresh process each run, feature cache as a user's first run):")
+    for k in rows[0]:
+        if k == "heavy modules": continue
+        (m, d), (cm, cd) = interval([r[k][0] for r in rows]), interval([r[k][1] for r in rows])
+        print(f"  {k:42s} wall {m:6.2f} s +- {d:4.2f}   cpu {cm:6.2f} s +- {cd:4.2f}")
+    print(f"  heavy modules imported: {', '.join(rows[0]['heavy modules']) or 'none'}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--stages-only", action="store_true")
+    ap.add_argument("--no-stages", action="store_true")
+    args = ap.parse_args()
+    print(f"load average before: {os.getloadavg()[0]:.2f}   cores: {os.cpu_count()}")
+    with tempfile.TemporaryDirectory() as d:
+        if not args.stages_only: end_to_end(args, Path(d))
+        if not args.no_stages: stages(args, Path(d))
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
