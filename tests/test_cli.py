@@ -5,8 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from longdancediff import cli
-from longdancediff.cli import main, COMMANDS
+from longdancediff import cli, commands
+from longdancediff.cli import main
+from longdancediff.commands import COMMANDS
 
 EXE = shutil.which("longdancediff")
 
@@ -17,6 +18,14 @@ def run(*argv, capsys=None):
     except SystemExit as e: code = e.code
     out, err = capsys.readouterr()
     return code, out, err
+
+
+@pytest.fixture(autouse=True)
+def own_feature_cache(tmp_path_factory, monkeypatch):
+    "Every test caches music features in a directory of its own (inherited by the subprocesses), never the user's."
+    d = tmp_path_factory.mktemp("feature-cache")
+    monkeypatch.setenv("LONGDANCEDIFF_CACHE", str(d))
+    return d
 
 
 def have(mod):
@@ -47,8 +56,8 @@ def test_each_subcommand_has_complete_help(command, capsys):
 
 def test_help_imports_nothing_heavy():
     "`--help` of the command and of every subcommand but `evaluate` (whose options the metrics module defines) is instant."
-    code = ("import sys, longdancediff.cli as c\n"
-            "for cmd in [[], *[[k] for k in c.COMMANDS if k not in c._HEAVY]]:\n"
+    code = ("import sys, longdancediff.cli as c, longdancediff.commands as k\n"
+            "for cmd in [[], *[[n] for n in k.COMMANDS if n not in k.HEAVY]]:\n"
             "    try: c.main(cmd + ['--help'])\n"
             "    except SystemExit: pass\n"
             "print(sorted(m for m in ('torch', 'librosa', 'numpy', 'matplotlib') if m in sys.modules))")
@@ -155,12 +164,12 @@ def test_skeleton_bad_format(tmp_path, capsys):
 # ---------------------------------------------------------------- helpers
 
 def test_dance_output_names():
-    assert cli._dance_outputs("d", "npz, PKL", 1) == [{"npz": Path("d.npz"), "pkl": Path("d.pkl")}]
-    assert [p["pkl"].name for p in cli._dance_outputs("a/d", "pkl", 2)] == ["d_0.pkl", "d_1.pkl"]
+    assert commands._dance_outputs("d", "npz, PKL", 1) == [{"npz": Path("d.npz"), "pkl": Path("d.pkl")}]
+    assert [p["pkl"].name for p in commands._dance_outputs("a/d", "pkl", 2)] == ["d_0.pkl", "d_1.pkl"]
 
 
 def test_parse_set():
-    assert cli._parse_set(["a=1", "b=true", "c=x=y", "d=[1, 2]"]) == {"a": 1, "b": True, "c": "x=y", "d": [1, 2]}
+    assert commands._parse_set(["a=1", "b=true", "c=x=y", "d=[1, 2]"]) == {"a": 1, "b": True, "c": "x=y", "d": [1, 2]}
 
 
 # ---------------------------------------------------------------- end to end, with a tiny checkpoint
@@ -482,6 +491,48 @@ def test_dance_reads_only_the_music_it_needs(tiny, tmp_path, monkeypatch, capsys
     assert seen["duration"] == pytest.approx(1 + c.music_len / c.fps)
     from longdancediff.sampling import Dance
     assert Dance.load(tmp_path / "d.npz").music == str(song)
+
+
+def test_dance_caches_music_features_and_no_cache_turns_it_off(tiny, tmp_path, own_feature_cache, monkeypatch, capsys):
+    "The second dance to a song reads its features from the user's cache, with the same dance; --no-cache reads none."
+    ck, song = tiny
+    from longdancediff import music
+    args = ["dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--quiet", "--overwrite"]
+    assert run(*args, "--out", str(tmp_path / "a.npz"), capsys=capsys)[0] == 0
+    assert len(list(own_feature_cache.glob("toy-*.npy"))) == 1
+    def boom(*a, **k): raise AssertionError("features recomputed")
+    monkeypatch.setattr(music, "_extract", boom)
+    code, out, err = run(*args, "--out", str(tmp_path / "b.npz"), capsys=capsys)
+    assert code == 0, err
+    a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
+    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    code, out, err = run(*args, "--no-cache", "--out", str(tmp_path / "c.npz"), capsys=capsys)
+    assert code == 1 and "features recomputed" in err                     # --no-cache computes them afresh
+
+
+def test_dance_with_an_unwritable_cache_still_dances(tiny, tmp_path, monkeypatch, capsys):
+    "A cache that cannot be written costs a one-line warning, not the dance."
+    ck, song = tiny
+    (tmp_path / "file").write_text("not a directory")
+    monkeypatch.setenv("LONGDANCEDIFF_CACHE", str(tmp_path / "file" / "cache"))
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--quiet",
+                         "--out", str(tmp_path / "d.npz"), capsys=capsys)
+    assert code == 0, err
+    assert (tmp_path / "d.npz").exists() and "could not cache the music features" in err
+
+
+def test_shipped_demo_features_are_current():
+    "The bundled track's features in the package are what the extraction computes now, for both spans `dance` reads."
+    from longdancediff import music
+    from longdancediff.sampling import load_dance_model
+    c = load_dance_model(cli.bundled_checkpoint()).config
+    track = cli.bundled_music()
+    fresh = music.music_features(track, feature_set=c.feature_set)
+    for seconds in (None, 20.0):                         # `dance` and `dance --seconds 20` (the README's commands)
+        span = None if seconds is None else music._span(0, seconds + c.music_len / c.fps)
+        p = cli._asset(cli.DEMO_FEATURES) / f"{c.feature_set}-{music._key(track, None, c.feature_set, span)}.npy"
+        assert p.is_file(), f"{p.name} missing: run python tools/demo_features.py"
+        np.testing.assert_array_equal(np.load(p), fresh[:len(np.load(p))])
 
 
 def test_evaluate_refuses_existing_metrics(tmp_path, capsys):

@@ -398,6 +398,42 @@ def test_cache_for_arrays_and_rates(tmp_path, clip):
     np.testing.assert_array_equal(music_features(audio, cache_dir=tmp_path, feature_set="toy"), F)
 
 
+def test_cache_list_reads_in_order_and_writes_the_first(tmp_path, clip, monkeypatch):
+    path = write_wav(tmp_path / "a.wav", clip[0])
+    F = music_features(path, cache_dir=tmp_path / "b", feature_set="toy")
+    monkeypatch.setattr(M, "_extract", lambda *a, **k: pytest.fail("recomputed"))
+    np.testing.assert_array_equal(music_features(path, cache_dir=[tmp_path / "a", tmp_path / "b"], feature_set="toy"), F)
+    assert not (tmp_path / "a").exists()                     # a hit in a later directory writes nothing
+    monkeypatch.undo()
+    music_features(path, cache_dir=[tmp_path / "a", tmp_path / "c"], feature_set="toy")
+    assert len(list((tmp_path / "a").glob("toy-*.npy"))) == 1 and not (tmp_path / "c").exists()
+    for bad in (3, [tmp_path, 3], {"a": 1}):
+        with pytest.raises(TypeError, match="cache_dir: expected a directory"): music_features(path, cache_dir=bad)
+
+
+def test_unwritable_cache_warns_and_returns_the_features(tmp_path, clip):
+    path = write_wav(tmp_path / "a.wav", clip[0])
+    (tmp_path / "f").write_text("a file, not a directory")
+    with pytest.warns(UserWarning, match="could not cache the music features"):
+        F = music_features(path, cache_dir=tmp_path / "f" / "c", feature_set="toy")
+    np.testing.assert_array_equal(F, music_features(path, feature_set="toy"))
+
+
+def test_user_cache_dir(monkeypatch, tmp_path):
+    monkeypatch.setenv("LONGDANCEDIFF_CACHE", str(tmp_path / "x"))
+    assert M.user_cache_dir() == tmp_path / "x"
+    monkeypatch.delenv("LONGDANCEDIFF_CACHE"); monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert M.user_cache_dir() == tmp_path / "longdancediff" / "features"
+
+
+def test_importing_music_loads_neither_numba_nor_the_separation():
+    "A dance whose features are cached never pays for numba or librosa's feature modules."
+    code = "import sys, longdancediff.music\nprint(sorted(m for m in ('numba', 'longdancediff.hpss', 'librosa.core.pitch', 'librosa.feature') if m in sys.modules))"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]"
+
+
 def test_corrupt_cache_is_recomputed(tmp_path, clip):
     path = write_wav(tmp_path / "a.wav", clip[0][: 2 * SR])
     F = music_features(path, cache_dir=tmp_path / "c", feature_set="toy")
