@@ -1,12 +1,13 @@
 """How long the documented demo command takes, start-up included, and where the time goes.
 
-    python benchmarks/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages]
+    python benchmarks/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages] [--compare DIR]
 
 1. End to end: `longdancediff dance --seconds 20 --out <tmp>/d --format npz --quiet`, as a user runs it, in a fresh
    process each time. *cold*: the first run after installing, with an empty feature cache (`LONGDANCEDIFF_CACHE`)
    and an empty numba cache (`NUMBA_CACHE_DIR`); *warm*: the same command again with those caches kept;
    *no cache*: `--no-cache`, the music features computed afresh (numba cache warm). Wall clock and CPU time
-   (user + system of the child) per run, mean and 95 % interval (Student t) over the repeats.
+   (user + system of the child) per run, mean and 95 % interval (Student t) over the repeats. `--compare DIR` runs
+   the same command from another checkout (PYTHONPATH=DIR) in the same loop, e.g. the version before a change.
 2. Stages: the steps of `cmd_dance` timed one by one in a fresh process (imports, loading the checkpoint, the music
    features from the cache, the dance itself, writing the file).
 
@@ -65,13 +66,18 @@ def show(name, walls, cpus):
 def end_to_end(args, tmp: Path):
     exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
     dance = ["dance", "--seconds", str(args.seconds), "--format", "npz", "--quiet", "--overwrite"]
-    res = {"cold": ([], []), "warm": ([], []), "no cache": ([], [])}
-    for i in range(args.repeats):
-        env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / f"features{i}"), NUMBA_CACHE_DIR=str(tmp / f"numba{i}"))
-        for name, extra in (("cold", []), ("warm", []), ("no cache", ["--no-cache"])):
+    runs = [("cold", [], None), ("warm", [], None), ("no cache", ["--no-cache"], None)]
+    if args.compare: runs += [("other cold", [], args.compare), ("other warm", [], args.compare)]
+    res = {name: ([], []) for name, *_ in runs}
+    for i in range(args.repeats):             # interleaved, so that every variant sees the same load
+        for name, extra, tree in runs:
+            env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / f"features{i}{tree is not None}"),
+                       NUMBA_CACHE_DIR=str(tmp / f"numba{i}{tree is not None}"))
+            if tree is not None: env["PYTHONPATH"] = str(Path(tree).resolve())
             w, c, _ = run(exe + dance + ["--out", str(tmp / "d")] + extra, env)
             res[name][0].append(w); res[name][1].append(c)
-    print(f"end to end: longdancediff {' '.join(dance)} (fresh process each run)")
+    print(f"end to end: longdancediff {' '.join(dance)} (fresh process each run)"
+          + (f"; 'other' = the package at {args.compare}" if args.compare else ""))
     for name, (w, c) in res.items(): show(name, w, c)
 
 
@@ -93,6 +99,7 @@ def main():
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--stages-only", action="store_true")
     ap.add_argument("--no-stages", action="store_true")
+    ap.add_argument("--compare", metavar="DIR", help="also time the package in DIR (a checkout of another version), interleaved")
     args = ap.parse_args()
     print(f"load average before: {os.getloadavg()[0]:.2f}   cores: {os.cpu_count()}")
     with tempfile.TemporaryDirectory() as d:

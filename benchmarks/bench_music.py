@@ -90,14 +90,22 @@ def machine() -> str:
             f"scipy {scipy.__version__}, librosa {librosa.__version__}, torch {torch.__version__}")
 
 
+_T95 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
+
+def _mean_ci(xs) -> str:
+    "'mean +- half-width of the 95 % interval (Student t)' of the numbers `xs`."
+    xs = np.asarray(xs, dtype=np.float64)
+    if len(xs) < 2: return f"{xs.mean():.1f}"
+    return f"{xs.mean():.1f} +- {_T95.get(len(xs) - 1, 1.96) * xs.std(ddof=1) / np.sqrt(len(xs)):.1f}"
+
 def _timed(f, repeats: int):
-    "(result, best wall s, median wall s, best CPU s) of `repeats` calls of f()."
+    "(result, best wall s, median wall s, best CPU s, all wall s, all CPU s) of `repeats` calls of f()."
     walls, cpus = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
         out = f()
         walls.append(time.perf_counter() - t0); cpus.append(time.process_time() - c0)
-    return out, min(walls), float(np.median(walls)), min(cpus)
+    return out, min(walls), float(np.median(walls)), min(cpus), walls, cpus
 
 
 def speed_paper(seconds: float, threads: int, repeats: int):
@@ -106,16 +114,18 @@ def speed_paper(seconds: float, threads: int, repeats: int):
     audio, _, _ = synth_music(120, seconds, seed=7, genre="rock")
     music_features(audio[: 5 * SR], workers=threads); reference_paper(audio[: 5 * SR])   # compile / warm up, untimed
     load0 = os.getloadavg()[0]
-    F, w_ours, wm_ours, c_ours = _timed(lambda: music_features(audio, workers=threads), repeats)
-    R, w_ref, wm_ref, c_ref = _timed(lambda: reference_paper(audio), repeats)
+    F, w_ours, wm_ours, c_ours, ws_ours, cs_ours = _timed(lambda: music_features(audio, workers=threads), repeats)
+    R, w_ref, wm_ref, c_ref, ws_ref, cs_ref = _timed(lambda: reference_paper(audio), repeats)
     R = R[: len(F)].astype(np.float32)                 # librosa's extra end frame dropped, stored as float32 like ours
     diff = np.abs(F.astype(np.float64) - R)
     rel = max(float(diff[:, sl].max() / max(np.abs(R[:, sl]).max(), 1e-30)) for sl in feature_slices().values())
     print(f"threads {threads} | {seconds:g} s of audio ({len(F)} frames), best of {repeats} | load average {load0:.2f} -> "
           f"{os.getloadavg()[0]:.2f}")
-    for name, w, wm, c in (("ours", w_ours, wm_ours, c_ours), ("plain librosa", w_ref, wm_ref, c_ref)):
+    for name, w, wm, c, ws, cs in (("ours", w_ours, wm_ours, c_ours, ws_ours, cs_ours),
+                                   ("plain librosa", w_ref, wm_ref, c_ref, ws_ref, cs_ref)):
         print(f"  {name:14s} {w:6.2f} s wall (median {wm:6.2f}) = {seconds / w:5.1f}x real time | "
-              f"{c:6.2f} s CPU = {seconds / c:5.1f}x real time per CPU second")
+              f"{c:6.2f} s CPU = {seconds / c:5.1f}x real time per CPU second | over the {repeats} calls: "
+              f"{_mean_ci(seconds / np.array(ws))}x wall, {_mean_ci(seconds / np.array(cs))}x per CPU second")
     print(f"  ratio ours/plain: {w_ref / w_ours:.2f}x wall, {c_ref / c_ours:.2f}x CPU | max |difference| {diff.max():.3g} "
           f"(largest relative to its feature block's range: {rel:.3g}); bit-identical: {bool(diff.max() == 0)}; "
           f"beat column identical: {np.array_equal(F[:, BEAT_COLUMN], R[:, BEAT_COLUMN])}", flush=True)

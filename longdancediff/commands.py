@@ -177,7 +177,7 @@ def cmd_dance(args) -> int:
     quiet = getattr(args, "quiet", False)
     _threads(args.threads)
     model = sampling.load_dance_model(ckpt, device=device)
-    if not quiet: print(f"{music.name}: computing music features ({model.config.feature_set} set), then dancing", file=sys.stderr)
+    if not quiet: print(f"{music.name}: music features ({model.config.feature_set} set, cached or computed), then the dance", file=sys.stderr)
     constraints = _constraints(args, model.config) if editing else None
     cache = None if args.no_cache else [need("music", "music features").user_cache_dir(), _asset(DEMO_FEATURES)]
     dances = sampling.generate(model, music, seconds=args.seconds, constraints=constraints, cache_dir=cache,
