@@ -5,7 +5,8 @@
 1. End to end: `longdancediff dance --seconds 20 --out <tmp>/d --format npz --quiet`, as a user runs it, in a fresh
    process each time. *cold*: the first run after installing, with an empty feature cache (`LONGDANCEDIFF_CACHE`)
    and an empty numba cache (`NUMBA_CACHE_DIR`); *warm*: the same command again with those caches kept;
-   *no cache*: `--no-cache`, the music features computed afresh (numba cache warm). Wall clock and CPU time
+   *no cache*: `--no-cache`, the music features computed afresh (numba's caches as installed: warm on a machine
+   that has run librosa's beat tracker before). Wall clock and CPU time
    (user + system of the child) per run, mean and 95 % interval (Student t) over the repeats. `--compare DIR` runs
    the same command from another checkout (PYTHONPATH=DIR) in the same loop, e.g. the version before a change.
 2. Stages: the steps of `cmd_dance` timed one by one in a fresh process (imports, loading the checkpoint, the music
@@ -66,19 +67,27 @@ def show(name, walls, cpus):
 def end_to_end(args, tmp: Path):
     exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
     dance = ["dance", "--seconds", str(args.seconds), "--format", "npz", "--quiet", "--overwrite"]
-    runs = [("cold", [], None), ("warm", [], None), ("no cache", ["--no-cache"], None)]
-    if args.compare: runs += [("other cold", [], args.compare), ("other warm", [], args.compare)]
+    # (name, extra options, other checkout, caches): "fresh" = empty feature and numba caches of this repeat,
+    # "again" = the ones the run before left, "installed" = numba's caches as installed (warm on a used machine)
+    runs = [("cold", [], None, "fresh"), ("warm", [], None, "again"), ("no cache", ["--no-cache"], None, "installed")]
+    if args.compare: runs += [("other cold", [], args.compare, "fresh"), ("other warm", [], args.compare, "again")]
     res = {name: ([], []) for name, *_ in runs}
+    compiled = {}
     for i in range(args.repeats):             # interleaved, so that every variant sees the same load
-        for name, extra, tree in runs:
-            env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / f"features{i}{tree is not None}"),
-                       NUMBA_CACHE_DIR=str(tmp / f"numba{i}{tree is not None}"))
+        for k, (name, extra, tree, caches) in enumerate(runs):
+            env = dict(os.environ)
+            if caches != "installed":
+                d = tmp / f"caches{i}-{k if caches == 'fresh' else k - 1}"
+                env.update(LONGDANCEDIFF_CACHE=str(d / "features"), NUMBA_CACHE_DIR=str(d / "numba"))
+            else: env.update(LONGDANCEDIFF_CACHE=str(tmp / "unused"))
             if tree is not None: env["PYTHONPATH"] = str(Path(tree).resolve())
             w, c, _ = run(exe + dance + ["--out", str(tmp / "d")] + extra, env)
             res[name][0].append(w); res[name][1].append(c)
+            if caches == "fresh": compiled[name] = len(list((d / "numba").rglob("*.nbi")))
     print(f"end to end: longdancediff {' '.join(dance)} (fresh process each run)"
           + (f"; 'other' = the package at {args.compare}" if args.compare else ""))
     for name, (w, c) in res.items(): show(name, w, c)
+    print("  numba functions compiled by a cold run: " + ", ".join(f"{k} {v}" for k, v in compiled.items()))
 
 
 def stages(args, tmp: Path):
