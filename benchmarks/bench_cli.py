@@ -48,10 +48,11 @@ def interval(xs):
     return m, T95.get(len(xs) - 1, 1.96) * sd / math.sqrt(len(xs))
 
 
-def run(cmd, env):
+def run(cmd, env, cwd):
+    "(wall s, CPU s of the child, its stdout); the child runs in `cwd`, so that `python -c` imports the package from PYTHONPATH."
     r0 = os.times()
     t = time.perf_counter()
-    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=cwd)
     wall = time.perf_counter() - t
     r1 = os.times()
     if p.returncode: sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
@@ -81,7 +82,7 @@ def end_to_end(args, tmp: Path):
                 env.update(LONGDANCEDIFF_CACHE=str(d / "features"), NUMBA_CACHE_DIR=str(d / "numba"))
             else: env.update(LONGDANCEDIFF_CACHE=str(tmp / "unused"))
             if tree is not None: env["PYTHONPATH"] = str(Path(tree).resolve())
-            w, c, _ = run(exe + dance + ["--out", str(tmp / "d")] + extra, env)
+            w, c, _ = run(exe + dance + ["--out", str(tmp / "d")] + extra, env, tmp)
             res[name][0].append(w); res[name][1].append(c)
             if caches == "fresh": compiled[name] = len(list((d / "numba").rglob("*.nbi")))
     print(f"end to end: longdancediff {' '.join(dance)} (fresh process each run)"
@@ -93,7 +94,7 @@ def end_to_end(args, tmp: Path):
 def stages(args, tmp: Path):
     code = STAGES.replace("SECONDS", repr(args.seconds)).replace("OUT", repr(str(tmp / "s.npz")))
     env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-stages"))
-    rows = [json.loads(run([sys.executable, "-c", code], env)[2].strip().splitlines()[-1]) for _ in range(args.repeats)]
+    rows = [json.loads(run([sys.executable, "-c", code], env, tmp)[2].strip().splitlines()[-1]) for _ in range(args.repeats)]
     print("stages of the dance command (fresh process each run, feature cache as a user's first run):")
     for k in rows[0]:
         if k == "heavy modules": continue
