@@ -26,7 +26,8 @@ import torch
 import longdancediff
 from longdancediff.files import atomic_path, check_number
 from longdancediff.sampling import load_dance_model, generate
-from longdancediff.music import synth_music, music_features, beat_column
+from longdancediff.music import music_features, beat_column
+from longdancediff.toy_music import synth_music
 from longdancediff.data import toy_dance
 from longdancediff.metrics import (freezing_rate, beat_align, foot_sliding, prepare_dance, kinetic_features,
                                    geometric_features, fid, diversity)

@@ -19,7 +19,8 @@ from tqdm.auto import tqdm
 from .skeleton import (N_JOINTS, FOOT_JOINTS, matrix_to_axis_angle, forward_kinematics, foot_contacts,
                                     rest_joints)
 from .files import check_number
-from .music import FPS, GENRES as MUSIC_GENRES, _seed, synth_music, write_wav, n_frames
+from .music import FPS, write_wav, n_frames
+from .toy_music import GENRES as MUSIC_GENRES, _seed, synth_music
 from .data import kinematic_beats, _one_thread
 from .aist import AIST_GENRES, AIST_SPLITS, music_bpm
 

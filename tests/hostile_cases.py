@@ -131,7 +131,8 @@ def build_world(root, measure_baseline: bool = True) -> World:
     from longdancediff.model import Config, Denoiser
     from longdancediff.data import Normalizer
     from longdancediff.checkpoints import save_checkpoint, RunNormalizer
-    from longdancediff.music import synth_music, write_wav
+    from longdancediff.music import write_wav
+    from longdancediff.toy_music import synth_music
     from longdancediff.dance import Dance
     from longdancediff.sampling import idle_motion
     torch.manual_seed(0)

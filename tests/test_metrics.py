@@ -433,11 +433,10 @@ def test_cli_helpers(tmp_path, capsys):
 
 
 def test_audio_music_through_the_music_module(tmp_path):
-    music = pytest.importorskip("longdancediff.music")
-    if not hasattr(music, "music_features") or not hasattr(music, "synth_music"):
-        pytest.skip("music module without music_features/synth_music")
+    from longdancediff import music
+    from longdancediff.toy_music import synth_music
     write_dirs(tmp_path, n=2, T=240, music=None)
-    audio, sr, _ = music.synth_music(120, 4.5, seed=0)
+    audio, sr, _ = synth_music(120, 4.5, seed=0)
     for s in range(2): music.write_wav(tmp_path / "music" / f"mBR{s}.wav", audio, sr)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
