@@ -6,20 +6,21 @@ Docs: https://longdancediff.github.io/longdancediff/checkpoints.html.md"""
 
 # %% ../nbs/07a_checkpoints.ipynb #bbb8ec8d
 from __future__ import annotations
-import json, math, os, pickle, re, warnings, zipfile
+import contextlib, json, math, os, pickle, re, warnings, zipfile
 from pathlib import Path
 
 import torch
 
 from .model import Config, Denoiser, upgrade_state_dict
+from .config import _n_weights
 from .data import Normalizer
 from .mi import mi_term
 from .files import atomic_path, remove_stale_temps, read_text
 
 # %% auto #0
 __all__ = ['CHECKPOINT_NAME', 'CHECKPOINT_FORMAT', 'CHECKPOINT_VERSION', 'MAX_CHECKPOINT_BYTES', 'MAX_CHECKPOINT_MEMBERS',
-           'MAX_PICKLE_BYTES', 'LOG_NAME', 'MAX_LOG_BYTES', 'RunNormalizer', 'save_checkpoint', 'expected_shapes',
-           'check_fit', 'load_checkpoint', 'load_model', 'read_log', 'plot_losses']
+           'MAX_PICKLE_BYTES', 'SMALL_MODEL', 'LOG_NAME', 'MAX_LOG_BYTES', 'RunNormalizer', 'save_checkpoint',
+           'expected_shapes', 'check_fit', 'load_checkpoint', 'load_model', 'read_log', 'plot_losses']
 
 # %% ../nbs/07a_checkpoints.ipynb #967214e0
 class RunNormalizer:
@@ -108,9 +109,12 @@ def _is_state(sd) -> bool:
     "A state dict: `{str: tensor}`."
     return isinstance(sd, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items())
 
+SMALL_MODEL = 5_000_000   # weights: a network this small is built on the CPU (milliseconds, 20 MB); larger ones on the meta device
+
 def expected_shapes(config: Config) -> tuple[dict, dict | None]:
-    "Shapes of the denoiser's and the MI heads' (None when I is off) state dicts for `config`, built on the meta device (no memory)."
-    with torch.device("meta"):
+    """Shapes of the denoiser's and the MI heads' (None when I is off) state dicts for `config`: a small network is built
+    on the CPU and thrown away; a larger one on the meta device, which allocates nothing but costs a second on first use."""
+    with (contextlib.nullcontext() if _n_weights(config) <= SMALL_MODEL else torch.device("meta")):
         model = Denoiser(config)
         mi = mi_term(config) if config.I else None
     shapes = lambda m: {k: tuple(v.shape) for k, v in m.state_dict().items()}

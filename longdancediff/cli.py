@@ -12,8 +12,8 @@ from pathlib import Path
 # %% auto #0
 __all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'DEMO_FEATURES', 'MAX_SECONDS', 'MAX_DANCES',
            'MAX_SAMPLE_STEPS', 'MAX_TRAIN_STEPS', 'MAX_GUIDANCE', 'MAX_SEED', 'MAX_THREADS', 'MAX_FPS', 'MAX_FRAMES',
-           'MAX_TOY_DANCES', 'MAX_TOY_SECONDS', 'NAME_MAX', 'EPILOG', 'CLIError', 'need', 'bundled_checkpoint',
-           'bundled_music', 'build_parser', 'main']
+           'MAX_TOY_DANCES', 'MAX_TOY_SECONDS', 'NAME_MAX', 'EPILOG', 'COMMANDS', 'HEAVY', 'CLIError', 'need',
+           'bundled_checkpoint', 'bundled_music', 'build_parser', 'main']
 
 # %% ../nbs/12_cli.ipynb #2dff060f
 PROG = "longdancediff"
@@ -197,6 +197,9 @@ EPILOG = """examples:
 Each command has its own --help. Existing files are never replaced without --overwrite.
 Errors are one line; add --debug (anywhere on the line) for the traceback."""
 
+COMMANDS: dict[str, tuple] = {}   # name -> (one-line help, add its options to a parser, run it); filled by `commands`
+HEAVY: set[str] = set()           # subcommands whose options come from a module that must be imported: built only when chosen
+
 def _harden(p: argparse.ArgumentParser, ranges: dict | None = None):
     "Give every plain `float`/`int` option of `p` a converter that refuses NaN, infinity and values outside `ranges[dest]`."
     for a in p._actions:
@@ -206,7 +209,7 @@ def _harden(p: argparse.ArgumentParser, ranges: dict | None = None):
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The `longdancediff` argument parser with all subcommands. Given the command line `argv`, only the chosen
     subcommand's options are built when building them means importing a module (`evaluate`); without it, all are."""
-    from longdancediff.commands import COMMANDS, HEAVY       # standard library and this module only: --help stays light
+    import longdancediff.commands      # fills COMMANDS and HEAVY; it imports the standard library and this module only
     chosen = next((a for a in argv if a in COMMANDS), None) if argv is not None else None
     from longdancediff import __version__
     p = _Parser(prog=PROG, description="LongDanceDiff: long-term dance generation from music with a conditional diffusion model.",

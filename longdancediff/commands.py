@@ -9,15 +9,15 @@ from __future__ import annotations
 import argparse, importlib, json, math, os, sys
 from pathlib import Path
 
-from .cli import (PROG, CLIError, need, DEMO_FEATURES, MAX_SECONDS, MAX_DANCES, MAX_SAMPLE_STEPS,
+from .cli import (COMMANDS, HEAVY, PROG, CLIError, need, DEMO_FEATURES, MAX_SECONDS, MAX_DANCES, MAX_SAMPLE_STEPS,
                                MAX_TRAIN_STEPS, MAX_GUIDANCE, MAX_SEED, MAX_THREADS, MAX_FPS, MAX_FRAMES, MAX_TOY_DANCES,
                                MAX_TOY_SECONDS, _asset, bundled_checkpoint, bundled_music, _number, _path, _input_file,
                                _input_dir, _writable_dir, _check_outputs, _common, _device, _threads_arg, _threads,
                                _harden, _one_line)
 
 # %% auto #0
-__all__ = ['DANCE_FORMATS', 'COMMANDS', 'HEAVY', 'write_dances', 'write_dance', 'cmd_dance', 'cmd_train', 'cmd_evaluate',
-           'cmd_toy', 'cmd_render', 'cmd_skeleton']
+__all__ = ['DANCE_FORMATS', 'write_dances', 'write_dance', 'cmd_dance', 'cmd_train', 'cmd_evaluate', 'cmd_toy', 'cmd_render',
+           'cmd_skeleton']
 
 # %% ../nbs/12a_commands.ipynb #35edc2b8
 DANCE_FORMATS = ("npz", "pkl", "mp4", "gif", "bvh")
@@ -435,14 +435,14 @@ def cmd_skeleton(args) -> int:
     return 0
 
 # %% ../nbs/12a_commands.ipynb #ffa391fe
-COMMANDS = {
+COMMANDS.update({
     "dance": ("make a dance for a piece of music", _add_dance, cmd_dance),
     "train": ("train a model (toy, demo or paper preset)", _add_train, cmd_train),
     "evaluate": ("score generated dances against ground truth (Table 1 metrics)", _add_evaluate, cmd_evaluate),
     "make-toy-data": ("write the procedural toy dataset in the AIST++ layout", _add_toy, cmd_toy),
     "render": ("turn a dance file into a video, an image or a BVH file", _add_render, cmd_render),
     "skeleton": ("draw the labelled SMPL rest skeleton (a quick installation check)", _add_skeleton, cmd_skeleton),
-}
+})
 
-HEAVY = {"evaluate"}    # subcommands whose options come from a module that must be imported
+HEAVY.add("evaluate")   # its options come from a module that must be imported
 

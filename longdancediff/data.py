@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import torch
 from scipy.ndimage import gaussian_filter1d
-from scipy.signal import argrelextrema
 
 from .skeleton import (N_JOINTS, FOOT_JOINTS, axis_angle_to_rot6d, rot6d_to_axis_angle,
                                     forward_kinematics, foot_contacts)
@@ -196,6 +195,7 @@ def kinematic_beats(joints: np.ndarray, sigma: float = 5.0) -> np.ndarray:
     "Frames of the local minima of the mean joint speed of `joints` (T, 24, 3), Gaussian-smoothed with `sigma` frames."
     J = np.asarray(joints, dtype=np.float64)
     v = np.linalg.norm(np.diff(J, axis=0), axis=-1).mean(-1)                 # (T-1,): frame t -> t+1
+    from scipy.signal import argrelextrema          # imported here: scipy.signal costs 0.7 s to import
     return argrelextrema(gaussian_filter1d(v, sigma) if sigma > 0 else v, np.less)[0]
 
 # %% ../nbs/02_data.ipynb #fc4ce32b
