@@ -6,14 +6,15 @@ Docs: https://longdancediff.github.io/longdancediff/files.html.md"""
 
 # %% ../nbs/00_files.ipynb #36251edc
 from __future__ import annotations
-import contextlib, math, numbers, os, secrets, zipfile
+import contextlib, math, numbers, os, secrets, shutil, zipfile
 from pathlib import Path
 import numpy as np
 import torch
 
 # %% auto #0
 __all__ = ['TMP_PREFIX', 'MAX_ARRAY_BYTES', 'MAX_FPS', 'MAX_NPZ_MEMBERS', 'temp_path', 'refuse_existing', 'atomic_path',
-           'atomic_paths', 'remove_stale_temps', 'check_number', 'as_float_tensor', 'load_array', 'read_text']
+           'atomic_paths', 'remove_stale_temps', 'temp_dir_path', 'check_dir_target', 'remove_stale_dirs', 'commit_dir',
+           'check_number', 'as_float_tensor', 'load_array', 'read_text']
 
 # %% ../nbs/00_files.ipynb #7b436d72
 TMP_PREFIX = ".ldd-"
@@ -100,6 +101,42 @@ def remove_stale_temps(directory) -> list[Path]:
         if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
             p.unlink(missing_ok=True); removed.append(p)
     return removed
+
+# %% ../nbs/00_files.ipynb #48376044
+def temp_dir_path(parent, prefix: str, old: bool = False) -> Path:
+    "A unique sibling build directory name in `parent`: `<prefix><pid>-<hex>`, with `-old` for one renamed aside."
+    return Path(parent) / f"{prefix}{os.getpid()}-{secrets.token_hex(3)}{'-old' if old else ''}"
+
+def check_dir_target(out: Path, overwrite: bool, replaceable, what: str):
+    """Refuse an `out` that may not be written: a file, a symbolic link, a non-empty directory unless `overwrite`,
+    and even then one for which `replaceable(out)` gives a reason (it is not a `what` this writer made)."""
+    if out.is_symlink(): raise FileExistsError(f"{out}: is a symbolic link; give the path of a directory to write")
+    if not out.exists(): return
+    if not out.is_dir(): raise NotADirectoryError(f"{out}: exists and is not a directory")
+    if not any(out.iterdir()): return
+    if not overwrite: raise FileExistsError(f"{out}: exists and is not empty (pass overwrite=True to replace it)")
+    why = replaceable(out)
+    if why: raise FileExistsError(f"{out}: does not look like {what} ({why}), so it is not replaced")
+
+def remove_stale_dirs(parent, prefix: str, marker: str) -> list[Path]:
+    "Delete build directories `<prefix><pid>-...` in `parent` whose writer is gone and that hold `marker` or nothing."
+    removed = []
+    for p in Path(parent).iterdir():
+        if not p.name.startswith(prefix) or p.is_symlink() or not p.is_dir(): continue
+        pid = p.name[len(prefix):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)): continue
+        if (p / marker).is_file() or not any(p.iterdir()):
+            shutil.rmtree(p, ignore_errors=True); removed.append(p)
+    return removed
+
+def commit_dir(tmp: Path, out: Path, overwrite: bool, replaceable, what: str, prefix: str):
+    "Move the finished directory `tmp` to `out`: into a new or empty place, or replacing a replaceable one if `overwrite`."
+    check_dir_target(out, overwrite, replaceable, what)        # again: someone may have written there meanwhile
+    if out.exists() and any(out.iterdir()):
+        old = temp_dir_path(out.parent, prefix, old=True)
+        os.replace(out, old); os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else: os.replace(tmp, out)                                  # a directory may be renamed onto an empty one
 
 # %% ../nbs/00_files.ipynb #5e34c4d3
 def check_number(name: str, value, lo=None, hi=None, *, lo_open: bool = False, hi_open: bool = False,

@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/toy.html.md"""
 
 # %% ../nbs/02b_toy.ipynb #60e7e3f2
 from __future__ import annotations
-import json, math, os, pickle, secrets, shutil
+import json, math, os, pickle, shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -18,7 +18,7 @@ from tqdm.auto import tqdm
 
 from .skeleton import (N_JOINTS, FOOT_JOINTS, matrix_to_axis_angle, forward_kinematics, foot_contacts,
                                     rest_joints)
-from .files import check_number
+from .files import check_number, temp_dir_path, check_dir_target, remove_stale_dirs, commit_dir
 from .music import FPS, write_wav, n_frames
 from .toy_music import GENRES as MUSIC_GENRES, _seed, synth_music
 from .data import kinematic_beats, _one_thread
@@ -439,12 +439,10 @@ _TOY_MAKER = "longdancediff.toy.make_toy_dataset"   # written into the marker an
 _OLD_TOY_MAKERS = (_TOY_MAKER, "longdancediff.data.make_toy_dataset")   # what sets made by earlier versions say
 
 TOY_MARKER = ".longdancediff-toy-data"   # in every toy dataset; only a directory holding it is ever replaced
+_TOY_WHAT = "a toy dataset made by make_toy_dataset"
 _TOY_TMP = ".ldd-toydata-"               # sibling directories a build writes into: .ldd-toydata-<pid>-<hex>[-old]
 _TOY_ENTRIES = {"motions": ".pkl", "all_musics": ".wav", "splits": ".txt",
                 "ignore_list.txt": None, "toy_info.json": None, TOY_MARKER: None}
-
-def _toy_temp(parent: Path, old: bool = False) -> Path:
-    return parent / f"{_TOY_TMP}{os.getpid()}-{secrets.token_hex(3)}{'-old' if old else ''}"
 
 def _not_toy(d: Path) -> str | None:
     "None if directory `d` is a toy dataset this function made (its marker, and only what it writes); else the reason."
@@ -462,40 +460,6 @@ def _not_toy(d: Path) -> str | None:
                 if q.is_symlink() or not q.is_file() or q.suffix != suffix:
                     return f"it holds {p.name}/{q.name}, which make_toy_dataset does not write"
     return None
-
-def _check_target(out: Path, overwrite: bool):
-    "Refuse an `out` that may not be written: a file, a symbolic link, a non-empty directory (a foreign one even with `overwrite`)."
-    if out.is_symlink(): raise FileExistsError(f"{out}: is a symbolic link; give the path of a directory to write")
-    if not out.exists(): return
-    if not out.is_dir(): raise NotADirectoryError(f"{out}: exists and is not a directory")
-    if not any(out.iterdir()): return
-    if not overwrite: raise FileExistsError(f"{out}: exists and is not empty (pass overwrite=True to replace it)")
-    why = _not_toy(out)
-    if why: raise FileExistsError(f"{out}: does not look like a toy dataset made by make_toy_dataset ({why}), so it is not replaced")
-
-def _remove_stale_builds(parent: Path) -> list[Path]:
-    "Delete build directories in `parent` left by toy-dataset writers that died; returns them."
-    removed = []
-    for p in parent.iterdir():
-        if not p.name.startswith(_TOY_TMP) or p.is_symlink() or not p.is_dir(): continue
-        pid = p.name[len(_TOY_TMP):].split("-", 1)[0]
-        if not pid.isdigit() or int(pid) == os.getpid(): continue
-        try: os.kill(int(pid), 0); continue                 # its writer is still running
-        except ProcessLookupError: pass
-        except (PermissionError, OverflowError, OSError): continue
-        if (p / TOY_MARKER).is_file() or not any(p.iterdir()):
-            shutil.rmtree(p, ignore_errors=True); removed.append(p)
-    return removed
-
-def _commit_dir(tmp: Path, out: Path, overwrite: bool):
-    "Move the finished `tmp` directory to `out`: into a new or empty place, or replacing a toy dataset if `overwrite`."
-    _check_target(out, overwrite)                           # again: someone may have written there meanwhile
-    if out.exists() and any(out.iterdir()):
-        old = _toy_temp(out.parent, old=True)
-        os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else: os.replace(tmp, out)                              # a directory may be renamed onto an empty one
 
 # %% ../nbs/02b_toy.ipynb #d16fd55b
 def _check_toy_args(n, seconds, seed, dances_per_music, tempo_spread, tempo_jump) -> tuple:
@@ -607,11 +571,11 @@ def make_toy_dataset(out, n: int = 64, seconds: float = 30.0, seed: int = 0, pro
     out = Path(out)
     n, seconds, seed, dances_per_music, tempo_spread, tempo_jump = _check_toy_args(
         n, seconds, seed, dances_per_music, tempo_spread, tempo_jump)
-    _check_target(out, overwrite)
+    check_dir_target(out, overwrite, _not_toy, _TOY_WHAT)
     music_ids, split_of = _plan_music(n, dances_per_music, np.random.default_rng(seed))
     out.parent.mkdir(parents=True, exist_ok=True)
-    _remove_stale_builds(out.parent)
-    tmp = _toy_temp(out.parent)
+    remove_stale_dirs(out.parent, _TOY_TMP, TOY_MARKER)
+    tmp = temp_dir_path(out.parent, _TOY_TMP)
     info = {"generator": _TOY_MAKER, "version": TOY_VERSION, "seed": seed, "n": n, "seconds": seconds, "fps": FPS,
             "dances_per_music": dances_per_music, "tempo_spread": tempo_spread, "tempo_jump": tempo_jump,
             "section_bars": list(TOY_SECTION_BARS), "music": {}, "sequences": {}}
@@ -622,7 +586,7 @@ def make_toy_dataset(out, n: int = 64, seconds: float = 30.0, seed: int = 0, pro
         splits, names, first = _write_dances(tmp, n, music_ids, songs, split_of, info, bar)
         bar.close()
         _write_lists(tmp, splits, _write_bad_fit(tmp, first, names, seed), info)   # every set has a training dance
-        _commit_dir(tmp, out, overwrite)
+        commit_dir(tmp, out, overwrite, _not_toy, _TOY_WHAT, _TOY_TMP)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
