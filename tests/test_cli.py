@@ -532,7 +532,8 @@ def test_shipped_demo_features_are_current():
         span = None if seconds is None else music._span(0, seconds + c.music_len / c.fps)
         p = cli._asset(cli.DEMO_FEATURES) / f"{c.feature_set}-{music._key(track, None, c.feature_set, span)}.npy"
         assert p.is_file(), f"{p.name} missing: run python tools/demo_features.py"
-        np.testing.assert_array_equal(np.load(p), fresh[:len(np.load(p))])
+        # equal to float32 rounding: the BLAS thread count changes the last bits of the mel and tempogram products
+        np.testing.assert_allclose(np.load(p), fresh[:len(np.load(p))], rtol=1e-5, atol=1e-4)
 
 
 def test_evaluate_refuses_existing_metrics(tmp_path, capsys):
