@@ -665,3 +665,9 @@ def test_dance_precision_option(tiny, tmp_path, capsys):
     code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--precision", "fp16",
                          "--out", str(tmp_path / "q"), "--quiet", capsys=capsys)
     assert code == 2 and "--precision" in err and "invalid choice" in err and not (tmp_path / "q.npz").exists()
+
+
+def test_option_caps_match_the_package_limits():
+    "The parser keeps its own copies of two limits (so that --help imports neither numpy nor torch): they must agree."
+    from longdancediff import config, files
+    assert (cli.MAX_FPS, cli.MAX_GUIDANCE) == (files.MAX_FPS, config.MAX_GUIDANCE)
