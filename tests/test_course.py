@@ -275,3 +275,10 @@ def test_docs_static_math_check():
     assert "unrendered" in cd.static_math_problems(raw, "a.html")[0]
     lost = '<annotation encoding="application/x-tex">&#12;rac{1}{n}</annotation>'
     assert "control character" in cd.static_math_problems(lost, "a.html")[0]
+
+
+def test_the_index_module_table_is_the_map():
+    "The index's table of notebooks names every notebook once, in the order of the files (the course's order)."
+    index = "\n".join(c.source for c in _read("index.ipynb").cells if c.cell_type == "markdown")
+    rows = re.findall(r"^\| `(\w+)` \|", index, re.M)
+    assert rows == [n[:-len(".ipynb")] for n in COURSE], rows
