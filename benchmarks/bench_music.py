@@ -132,24 +132,30 @@ def speed_paper(seconds: float, threads: int, repeats: int):
     return seconds / w_ours, seconds / w_ref, seconds / c_ours, seconds / c_ref, float(diff.max())
 
 
-def speed(seconds: float, sets):
-    "Uncached and cached `music_features` on a wav file, per feature set (this process's thread settings)."
+def speed(seconds: float, sets, repeats: int = 3):
+    """Uncached and cached `music_features` on a wav file, per feature set (this process's thread settings): the first
+    full-length call of the process on its own (it also pays one-off costs: fresh memory pages, plans for the new
+    sizes), then `repeats` more uncached calls, each with an empty cache directory, as mean +- 95 % interval."""
     audio, _, _ = synth_music(120, seconds, seed=7, genre="rock")
     out = {}
     with tempfile.TemporaryDirectory() as d:
         path = write_wav(Path(d) / "clip.wav", audio)
         music_features(audio[: 5 * SR])  # warm up numba / FFT plans
         for fs in sets:
-            t0, c0 = time.perf_counter(), time.process_time()
-            F = music_features(path, feature_set=fs, cache_dir=Path(d) / "cache")
-            t_unc, c_unc = time.perf_counter() - t0, time.process_time() - c0
-            t0 = time.perf_counter(); F2 = music_features(path, feature_set=fs, cache_dir=Path(d) / "cache")
+            walls, cpus = [], []
+            for i in range(1 + repeats):
+                t0, c0 = time.perf_counter(), time.process_time()
+                F = music_features(path, feature_set=fs, cache_dir=Path(d) / f"cache_{fs}_{i}")
+                walls.append(time.perf_counter() - t0); cpus.append(time.process_time() - c0)
+            t0 = time.perf_counter(); F2 = music_features(path, feature_set=fs, cache_dir=Path(d) / f"cache_{fs}_0")
             t_c = time.perf_counter() - t0
             assert np.array_equal(F, F2)
-            out[fs] = (seconds / t_unc, seconds / t_c, seconds / c_unc)
-            print(f"{fs:9} ({FEATURE_SETS[fs]:3d}-d, {F.shape[0]} frames, from a wav file): uncached {t_unc:6.2f} s wall = "
-                  f"{seconds / t_unc:6.1f}x real time ({c_unc:5.2f} s CPU = {seconds / c_unc:5.1f}x); cached "
-                  f"{t_c * 1000:6.1f} ms = {seconds / t_c:8.0f}x", flush=True)
+            rt = seconds / np.array(walls[1:])
+            out[fs] = (float(rt.mean()), seconds / t_c, float((seconds / np.array(cpus[1:])).mean()))
+            print(f"{fs:9} ({FEATURE_SETS[fs]:3d}-d, {F.shape[0]} frames, from a wav file), uncached: first call {walls[0]:5.2f} s "
+                  f"= {seconds / walls[0]:5.1f}x real time; the next {repeats}: {_mean_ci(rt)}x wall, "
+                  f"{_mean_ci(seconds / np.array(cpus[1:]))}x per CPU second | cached {t_c * 1000:6.1f} ms = {seconds / t_c:8.0f}x",
+                  flush=True)
     return out
 
 
@@ -216,8 +222,9 @@ def main():
         f, within = accuracy(clips, secs)
         summary.append(f"beat F median {f:.3f} ({clips} clips x {secs:g} s), tempo within 2 % on {within * 100:.0f} %")
     print()
-    rt = speed(speed_secs, sets)
-    summary += [f"{fs} {u:.1f}x real time uncached ({cpu:.1f}x per CPU second), {c:.0f}x cached ({speed_secs:g}-s clip)"
+    rt = speed(speed_secs, sets, a.repeats)
+    summary += [f"{fs} {u:.1f}x real time uncached (mean of {a.repeats} calls after the first; {cpu:.1f}x per CPU second), "
+                f"{c:.0f}x cached ({speed_secs:g}-s clip)"
                 for fs, (u, c, cpu) in rt.items()]
     if not a.no_reference:
         print("\nours against the plain librosa pipeline, same clip, same process:")

@@ -5,22 +5,26 @@ Sections (each prints its figures and says what is measured and what is extrapol
   [forward]  one paper-preset denoiser forward pass (batch 1, 380 tokens): plain fp32, and each lever alone and together:
              `reuse` (music and past embedded once a chunk, the last block computing the 20 future tokens only; exact)
              and bf16 autocast; guidance as two forward passes against one batch of two.
-  [dance]    a 20 s paper-preset dance (60 chunks of 20 frames): per setting one chunk at 2 and at 10 DDIM steps timed
-             with `DanceSampler`, the whole dance extrapolated (chunks are sequential and all cost the same). The
-             default (what `generate` does with no options: the paper preset's `sample_steps`, its default precision
-             on this CPU) comes first and is marked; fp32/bf16 at 50, 20 and 10 steps follow as the alternatives.
+  [dance]    a 20 s paper-preset dance (60 chunks of 20 frames): per setting (sampler, precision, reuse) one chunk at 2
+             and at 10 steps timed with `DanceSampler`, the whole dance extrapolated (chunks are sequential and all cost
+             the same). The default (what `generate` does with no options: the paper preset's sampler, steps and
+             precision on this CPU) comes first and is marked; DDIM and DPM-Solver++ in fp32/bf16 at 50, 20, 15 and 10
+             steps follow as the alternatives.
   [edge]     with --edge PATH (an EDGE checkout): its DanceDecoder as EDGE.py builds it (512 wide, 8 layers, 8 heads,
              5 s windows of 150 frames at 30 fps, 4800 Jukebox features), for the same 20 s dance: 7 half-overlapping
-             windows in one batch, guidance as its two forward passes, 50 DDIM steps; `--edge-steps` steps timed,
+             windows in one batch, guidance as its two forward passes, 50 DDIM steps; one step timed per round,
              50 extrapolated. Then the ratio ours / EDGE. Without --edge this section is skipped.
+  [full]     with --edge and --full: the whole 20 s dance timed end to end, our default through `generate` and EDGE's
+             50 guided steps, interleaved, with the ratio of each round.
   [cli]      wall time of `longdancediff dance --seconds 20` (bundled demo model and track; a fresh process each,
              start-up, music features and writing included) with the defaults and with the options given.
-  [quality]  with --quality: benchmarks/sampler_settings.py, the paired study of fp32/bf16 and 50/20/10 DDIM steps on
+  [quality]  with --quality: benchmarks/sampler_settings.py, the paired study of the samplers, precisions and steps on
              the bundled demo model (`--seeds` dances of `--quality-seconds`), which stores its result in
              benchmarks/results/sampler_settings.json.
 
-    python benchmarks/bench_speed.py --edge /tmp/edge              # speed; about 3 minutes here
-    python benchmarks/bench_speed.py --no-speed --no-cli --quality  # quality of the levers (demo model); about 20 minutes
+    python benchmarks/bench_speed.py --edge PATH --no-cli           # speed; about 5 minutes on one thread
+    python benchmarks/bench_speed.py --edge PATH --no-cli --full 2  # and the whole dance, both models; about 12 minutes
+    python benchmarks/bench_speed.py --no-speed --no-cli --quality  # quality of the levers (demo model); about 40 minutes
 """
 import argparse, os, platform, statistics, subprocess, sys, tempfile, time
 from pathlib import Path
@@ -55,14 +59,20 @@ def machine() -> str:
             f"torch {torch.__version__}; {torch.get_num_threads()} torch thread(s); load average {os.getloadavg()[0]:.1f}")
 
 
-def default_setting() -> tuple[str, int]:
-    "What `generate` does on this CPU for the paper preset when given no options: (precision, DDIM steps)."
-    import inspect
-    from longdancediff import sampling
-    p = inspect.signature(generate).parameters["precision"].default
-    if hasattr(sampling, "resolve_precision"): p = sampling.resolve_precision(p, "cpu")
-    return p, Config.from_preset("paper").sample_steps
+def default_setting() -> tuple[str, str, int]:
+    "What `generate` does on this CPU for the paper preset when given no options: (sampler, precision, steps)."
+    from longdancediff.model import resolve_precision
+    c = Config.from_preset("paper")
+    return c.sampler, resolve_precision(c.sample_precision, "cpu"), c.sample_steps
 
+
+def setting_name(sampler: str, precision: str, reuse: bool, steps: int) -> str:
+    return f"{sampler} {precision}, {'reuse' if reuse else 'plain'}, {steps} steps"
+
+
+# (sampler, precision, reuse): the step counts shown for each
+DANCE_SETTINGS = {("ddim", "fp32", False): (50,), ("ddim", "fp32", True): (50, 20, 10), ("ddim", "bf16", True): (50, 20, 10),
+                  ("dpm++", "fp32", True): (20,), ("dpm++", "bf16", True): (20, 15, 10)}
 
 def timed(f, n: int, warmup: int = 1) -> float:
     "Median seconds of `n` calls of `f` after `warmup` calls."
@@ -120,12 +130,12 @@ def forward_rows(n: int, rounds: int) -> dict:
     return {k: min(v) for k, v in rows.items()}
 
 
-def chunk_seconds(dm: DanceModel, steps: int, precision: str, reuse: bool) -> float:
-    "Wall seconds of one `DanceSampler` chunk (music window, `steps` DDIM steps, decoding), after one warm-up chunk."
+def chunk_seconds(dm: DanceModel, steps: int, precision: str, reuse: bool, sampler: str = "ddim") -> float:
+    "Wall seconds of one `DanceSampler` chunk (music window, `steps` steps of `sampler`, decoding), after one warm-up chunk."
     c = dm.config
     music = np.random.default_rng(0).normal(size=(int(DANCE_SECONDS * c.fps), c.music_dim)).astype(np.float32)
     s = DanceSampler(dm.model, dm.motion_norm, dm.music_norm, [music], [len(music)], [0], [idle_motion(c.past_len)],
-                     steps=steps, precision=precision, reuse=reuse)
+                     sampler=sampler, steps=steps, precision=precision, reuse=reuse)
     s.step()
     t0 = time.perf_counter(); s.step()
     return time.perf_counter() - t0
@@ -143,38 +153,54 @@ def edge_net(path: Path):
     return net, (torch.randn(B, horizon, repr_dim), torch.randn(B, horizon, feature_dim), torch.full((B,), 500))
 
 
-def head_to_head(edge_path, rounds: int, edge_bf16: bool = False) -> None:
+def whole_dance(dm: DanceModel, sampler: str, precision: str, steps: int) -> float:
+    "Wall seconds of `generate` making the whole 20 s dance (random music features), nothing extrapolated."
+    c = dm.config
+    music = np.random.default_rng(0).normal(size=(int(DANCE_SECONDS * c.fps), c.music_dim)).astype(np.float32)
+    t0 = time.perf_counter()
+    generate(dm, music, sampler=sampler, precision=precision, steps=steps)
+    return time.perf_counter() - t0
+
+
+def edge_dance(net, x, cond, t, steps: int = 50) -> float:
+    "Wall seconds of `steps` guided EDGE denoiser calls (two forward passes each) for its 7 windows: its whole dance."
+    t0 = time.perf_counter()
+    with torch.inference_mode():
+        for _ in range(steps): net.guided_forward(x, cond, t, 2.0)
+    return time.perf_counter() - t0
+
+
+def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0) -> None:
     "Our 20 s paper-preset dance per setting and EDGE's, measured interleaved in `rounds` rounds (least of the rounds)."
     n_chunks = int(DANCE_SECONDS * 60 // 20)
     dm = untrained("paper")
-    ours = {(p, r): [] for p, r in (("fp32", False), ("fp32", True), ("bf16", True))}
+    ours = {k: [] for k in DANCE_SETTINGS}
     edge = {"fp32": [], "bf16": []} if edge_bf16 else {"fp32": []}
     if edge_path is not None:
         net, (x, cond, t) = edge_net(edge_path)
-        nets = {"fp32": net, "bf16": net}                    # EDGE's attention keeps its own weights: plain autocast
     for _ in range(rounds):
-        for (p, r), v in ours.items():
-            c2, c10 = chunk_seconds(dm, 2, p, r), chunk_seconds(dm, 10, p, r)
+        for (smp, p, r), v in ours.items():
+            c2, c10 = chunk_seconds(dm, 2, p, r, smp), chunk_seconds(dm, 10, p, r, smp)
             step = (c10 - c2) / 8
             v.append((step, max(0.0, c2 - 2 * step)))
         if edge_path is not None:
             for p in edge:
-                with precision_context("cpu", p): edge[p].append(best(lambda: nets[p].guided_forward(x, cond, t, 2.0), 1))
+                with precision_context("cpu", p): edge[p].append(best(lambda: net.guided_forward(x, cond, t, 2.0), 1))
     print(f"\n[dance] paper preset (untrained weights: speed only), a {DANCE_SECONDS:g} s dance = {n_chunks} chunks. Per setting, "
-          f"one chunk at 2 and at 10 DDIM steps gives the cost of a step and of the rest of a chunk; the dance is EXTRAPOLATED "
-          f"as {n_chunks} x (rest + steps x step). Least of {rounds} interleaved rounds.")
-    d_prec, d_steps = default_setting()
-    default = f"{d_prec}, reuse, DDIM {d_steps}"
+          f"one chunk at 2 and at 10 steps gives the cost of a step and of the rest of a chunk (for bf16 that includes the "
+          f"last step's float32 pass); the dance is EXTRAPOLATED as {n_chunks} x (rest + steps x step). Least of {rounds} "
+          f"interleaved rounds.")
+    d = default_setting()
+    default = setting_name(d[0], d[1], True, d[2])
     rows = {}
-    for (p, r), v in ours.items():
+    for (smp, p, r), v in ours.items():
         step, fixed = min(s for s, _ in v), min(f for _, f in v)
-        for steps in sorted({50, 20, 10, d_steps}, reverse=True):
-            if not r and steps != 50: continue
-            rows[f"{p}, {'reuse' if r else 'plain'}, DDIM {steps}"] = n_chunks * (fixed + steps * step)
+        shown = set(DANCE_SETTINGS[smp, p, r]) | ({d[2]} if (smp, p, r) == (d[0], d[1], True) else set())
+        for steps in sorted(shown, reverse=True): rows[setting_name(smp, p, r, steps)] = n_chunks * (fixed + steps * step)
         rest = f"{fixed * 1e3:5.1f} ms" if fixed > 0 else "below the timing noise"
-        print(f"  {p}, {'reuse' if r else 'plain'}: {step * 1e3:6.1f} ms a step; the rest of a chunk (music window, decoding): {rest}", flush=True)
+        print(f"  {smp} {p}, {'reuse' if r else 'plain'}: {step * 1e3:6.1f} ms a step; the rest of a chunk: {rest}", flush=True)
     rows = {default: rows[default], **{k: v for k, v in rows.items() if k != default}}     # the default first
-    for k, v in rows.items(): print(f"  {k:24s} {v:7.1f} s for the dance" + ("   <- the default (generate, no options)" if k == default else ""))
+    for k, v in rows.items(): print(f"  {k:30s} {v:7.1f} s for the dance" + ("   <- the default (generate, no options)" if k == default else ""))
     if edge_path is None:
         print("\n[edge] skipped: pass --edge PATH (a Stanford-TML/EDGE checkout) to time EDGE's DanceDecoder in this process")
         return
@@ -184,9 +210,18 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False) -> None:
     for p in edge: print(f"  EDGE {p}: {min(edge[p]):5.2f} s a step -> {e[p]:6.1f} s for the dance")
     print("  ratio ours / EDGE (same process, same threads):")
     for k, v in rows.items():
-        print(f"    ours {k:24s} / EDGE fp32 {v / e['fp32']:5.2f}" + (f"    / EDGE bf16 {v / e['bf16']:5.2f}" if "bf16" in e else "")
+        print(f"    ours {k:30s} / EDGE fp32 {v / e['fp32']:5.2f}" + (f"    / EDGE bf16 {v / e['bf16']:5.2f}" if "bf16" in e else "")
               + ("   <- the default" if k == default else ""))
-
+    if full:
+        print(f"\n[full] the whole {DANCE_SECONDS:g} s dance, nothing extrapolated: our default (`generate` with no options: "
+              f"{default}) and EDGE's 50 guided steps, interleaved, {full} rounds")
+        w_ours, w_edge = [], []
+        for _ in range(full):
+            w_ours.append(whole_dance(dm, *d)); w_edge.append(edge_dance(net, x, cond, t))
+            print(f"  round {len(w_ours)}: ours {w_ours[-1]:6.1f} s, EDGE {w_edge[-1]:6.1f} s, ratio {w_ours[-1] / w_edge[-1]:4.2f}", flush=True)
+        r = np.array(w_ours) / np.array(w_edge)
+        print(f"  least: ours {min(w_ours):.1f} s, EDGE {min(w_edge):.1f} s; ratio ours / EDGE per round: mean {r.mean():.2f}, "
+              f"range {r.min():.2f} to {r.max():.2f}")
 
 def cli_wall(extra: list[str], tmp: Path) -> float:
     exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
@@ -232,6 +267,8 @@ def main():
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--repeats", type=int, default=3, help="timed forward passes per setting and round (the least is kept)")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the timings (the least is reported)")
+    ap.add_argument("--full", type=int, default=0, metavar="ROUNDS", help="with --edge: also time the whole dance, ours at the "
+                    "default and EDGE's, nothing extrapolated, in ROUNDS interleaved rounds (about 4 minutes a round on one thread)")
     ap.add_argument("--no-cli", action="store_true", help="skip the `longdancediff dance` timings")
     ap.add_argument("--cli-options", nargs="*", default=["--precision bf16", "--steps 10"],
                     help="option sets for the `dance` timings besides the defaults")
@@ -248,7 +285,7 @@ def main():
         rows = forward_rows(args.repeats, args.rounds)
         base = rows["fp32 plain forward"]
         for k, v in rows.items(): print(f"  {k:34s} {v * 1e3:7.1f} ms  ({base / v:4.2f}x the plain fp32 pass)", flush=True)
-        head_to_head(args.edge, args.rounds, args.edge_bf16)
+        head_to_head(args.edge, args.rounds, args.edge_bf16, args.full)
 
     if not args.no_cli:
         print(f"\n[cli] longdancediff dance --seconds {DANCE_SECONDS:g} (bundled demo model and track; a fresh process: "

@@ -1,18 +1,20 @@
 #!/usr/bin/env python
 """Does a faster sampler setting change the dances? Paired differences on the bundled demo model.
 
-The only trained model here is the bundled demo model (`longdancediff/assets/demo.pt`, demo preset, 20 DDIM steps by
-default). For `--dances` synthesized songs (song i at its own tempo, seed i) each setting makes the same dances: same
-music, same seed, only the setting changed. Per dance: freezing rate, Beat Align, foot sliding, mean joint speed. Per set,
-against toy ground-truth dances to the same songs (`data.toy_dance`): FID_k, FID_g, Dist_k, Dist_g.
+The only trained model here is the bundled demo model (`longdancediff/assets/demo.pt`, demo preset). A setting is a
+sampler, a precision and a number of steps, written "ddim fp32 50". For `--dances` synthesized songs (song i at its
+own tempo, seed i) each setting makes the same dances: same music, same seed, only the setting changed. Per dance:
+freezing rate, Beat Align, foot sliding, mean joint speed. Per set, against toy ground-truth dances to the same songs
+(`data.toy_dance`): FID_k, FID_g, Dist_k, Dist_g.
 
-Each setting is compared with the baseline (fp32 at the model's own 20 steps) by the paired relative difference
-`mean(setting - baseline) / mean(baseline)`: for the per-dance metrics a 95 % t interval over the dances, for the set
-metrics a paired bootstrap over the dances (the same resampled dances for both settings; the ground truth is fixed).
-FID and Dist are computed in the ground truth's standardized units, over the feature dimensions that vary in it.
-A setting passes the 5 % bar for a metric when its whole interval lies within +-5 %.
+Each setting is compared with the baseline (`--baseline`, default DDIM in fp32 at 50 steps, the paper preset's
+sampler) by the paired relative difference `mean(setting - baseline) / mean(baseline)`: for the per-dance metrics a
+95 % t interval over the dances, for the set metrics a paired bootstrap over the dances (the same resampled dances for
+both settings; the ground truth is fixed). FID and Dist are computed in the ground truth's standardized units, over
+the feature dimensions that vary in it. A setting passes the 5 % bar for a metric when its whole interval lies within
++-5 %.
 
-    python benchmarks/sampler_settings.py --dances 32 --seconds 6 --jobs 1     # about 20 minutes wall, under load
+    python benchmarks/sampler_settings.py --dances 32 --seconds 6 --jobs 2     # about 10 minutes wall on 2 quiet cores
 
 The result is written to benchmarks/results/sampler_settings.json (with the command, the seeds and the package version).
 """
@@ -32,11 +34,22 @@ from longdancediff.data import toy_dance
 from longdancediff.metrics import (freezing_rate, beat_align, foot_sliding, prepare_dance, kinetic_features,
                                    geometric_features, fid, diversity)
 
-SETTINGS = {"fp32, 20 steps": dict(precision="fp32", steps=20),         # the baseline: the demo model's defaults
-            "bf16, 20 steps": dict(precision="bf16", steps=20),
-            "fp32, 50 steps": dict(precision="fp32", steps=50),
-            "fp32, 10 steps": dict(precision="fp32", steps=10)}
-BASE = "fp32, 20 steps"
+DEFAULT_SETTINGS = ("ddim fp32 50", "ddim bf16 50", "ddim fp32 100", "ddim fp32 20", "ddim bf16 20", "ddim fp32 10",
+                    "dpm++ fp32 10", "dpm++ fp32 15", "dpm++ fp32 20", "dpm++ bf16 20", "dpm++ fp32 30")
+BASE = "ddim fp32 50"                  # the paper preset's sampler
+
+
+def parse_setting(name: str) -> dict:
+    "'<sampler> <precision> <steps>' -> the keyword arguments of `generate`; a ValueError names what is wrong."
+    from longdancediff.diffusion import SAMPLERS
+    from longdancediff.model import PRECISIONS
+    parts = name.split()
+    if len(parts) != 3 or parts[0] not in SAMPLERS or parts[1] not in PRECISIONS or not parts[2].isdigit():
+        raise ValueError(f"setting {name!r}: expected '<sampler> <precision> <steps>' with a sampler in {SAMPLERS} "
+                         f"and a precision in {PRECISIONS}, e.g. 'dpm++ bf16 20'")
+    return dict(sampler=parts[0], precision=parts[1], steps=int(parts[2]))
+
+
 DANCE_METRICS = ("freezing", "beat_align", "foot_sliding", "speed")
 SET_METRICS = ("FID_k", "FID_g", "Dist_k", "Dist_g")
 BAR = 0.05
@@ -62,14 +75,14 @@ def songs(n: int, seconds: float, feature_set: str) -> list[dict]:
 def run_setting(name: str, feats: list, seconds: float, cache: Path | None = None) -> tuple[list[np.ndarray], float]:
     """Joints `(T, 24, 3)` of one dance per song (seed i for song i) at setting `name`, and the wall seconds. With `cache`
     (a directory), a finished setting is stored there and read back by a later run with the same songs and length."""
-    f = None if cache is None else Path(cache) / f"{name.replace(', ', '_').replace(' ', '')}_{len(feats)}x{seconds:g}s.npz"
+    f = None if cache is None else Path(cache) / f"{name.replace(' ', '_')}_{len(feats)}x{seconds:g}s.npz"
     if f is not None and f.exists():
         z = np.load(f)
         return list(z["joints"]), float(z["wall"])
     torch.set_num_threads(1)
     dm = demo_model()
     t0 = time.perf_counter()
-    ds = generate(dm, feats, seconds=seconds, seed=list(range(len(feats))), **SETTINGS[name])
+    ds = generate(dm, feats, seconds=seconds, seed=list(range(len(feats))), **parse_setting(name))
     wall = time.perf_counter() - t0
     if f is not None:
         f.parent.mkdir(parents=True, exist_ok=True)
@@ -167,10 +180,16 @@ def main(argv=None):
     ap.add_argument("--boot", type=int, default=500, help="bootstrap resamples for the set metrics (default 500)")
     ap.add_argument("--cache", type=Path, help="a directory keeping each finished setting's dances (a rerun reuses them)")
     ap.add_argument("--out", type=Path, default=OUT, help=f"where the JSON goes (default {OUT})")
+    ap.add_argument("--baseline", default=BASE, help=f"the setting the others are compared with (default {BASE!r})")
+    ap.add_argument("--settings", default=",".join(DEFAULT_SETTINGS), help="comma-separated settings to compare "
+                    f"(default: {','.join(DEFAULT_SETTINGS)})")
     a = ap.parse_args(argv)
+    names = [a.baseline] + [k.strip() for k in a.settings.split(",") if k.strip() and k.strip() != a.baseline]
+    try: settings = {k: parse_setting(k) for k in names}
+    except ValueError as e: ap.error(str(e))
     n = check_number("--dances", a.dances, 8, 1000, integer=True)     # fewer make the bootstrap degenerate
     seconds = check_number("--seconds", a.seconds, 2, 120)
-    jobs = check_number("--jobs", a.jobs, 1, len(SETTINGS), integer=True)
+    jobs = check_number("--jobs", a.jobs, 1, len(settings), integer=True)
     torch.set_num_threads(1)
     print(f"[machine] {machine()}; one torch thread per setting, {jobs} job(s)", flush=True)
     c = demo_model().config
@@ -182,7 +201,7 @@ def main(argv=None):
           for i, s in enumerate(ss)]
     print(f"{n} songs and their toy ground truth in {time.perf_counter() - t0:.1f} s", flush=True)
     with ProcessPoolExecutor(jobs) if jobs > 1 else _Serial() as pool:
-        futs = {k: pool.submit(run_setting, k, feats, seconds, a.cache) for k in SETTINGS}
+        futs = {k: pool.submit(run_setting, k, feats, seconds, a.cache) for k in settings}
         runs = {}
         for k, f in futs.items():
             runs[k] = f.result(); print(f"  {k}: {n} dances of {seconds:g} s in {runs[k][1]:.1f} s", flush=True)
@@ -191,18 +210,19 @@ def main(argv=None):
     gtf = features(gt, frames)
     rng = np.random.default_rng(0)
     comp = {}
-    for k in SETTINGS:
-        if k == BASE: continue
-        comp[k] = {m: paired_dance(per[BASE][m], per[k][m]) for m in DANCE_METRICS}
-        comp[k].update(paired_set(fe[BASE], fe[k], gtf, a.boot, rng))
+    base = a.baseline
+    for k in settings:
+        if k == base: continue
+        comp[k] = {m: paired_dance(per[base][m], per[k][m]) for m in DANCE_METRICS}
+        comp[k].update(paired_set(fe[base], fe[k], gtf, a.boot, rng))
         comp[k]["passes_5pct"] = {m: bool(-BAR < v["rel_lo"] and v["rel_hi"] < BAR) for m, v in comp[k].items()}
-    report(comp, per, fe, gtf, runs)
+    report(comp, per, fe, gtf, runs, base)
     res = dict(command="python benchmarks/sampler_settings.py " + " ".join(sys.argv[1:] if argv is None else argv), version=longdancediff.__version__,
-               machine=machine(), model="longdancediff/assets/demo.pt", baseline=BASE, settings=SETTINGS,
+               machine=machine(), model="longdancediff/assets/demo.pt", baseline=base, settings=settings,
                dances=n, seconds=seconds, seeds=list(range(n)), song_seeds=[100 + i for i in range(n)],
                bpm=[s["bpm"] for s in ss], ground_truth="data.toy_dance(beats of song i, seed=i)", bar=BAR,
                boot=a.boot, wall_s={k: r[1] for k, r in runs.items()},
-               set_metrics={k: set_metrics(*fe[k], *gtf) for k in SETTINGS}, per_dance=per, comparison=comp)
+               set_metrics={k: set_metrics(*fe[k], *gtf) for k in settings}, per_dance=per, comparison=comp)
     with atomic_path(a.out) as tmp: Path(tmp).write_text(json.dumps(res, indent=1))
     print(f"written {a.out}")
 
@@ -216,14 +236,14 @@ class _Serial:
         return type("Done", (), {"result": lambda self: r})()
 
 
-def report(comp, per, fe, gtf, runs):
+def report(comp, per, fe, gtf, runs, base):
     print(f"\nmeans per setting (per-dance metrics over the dances; set metrics against the toy ground truth):")
-    print(f"  {'setting':16s} " + " ".join(f"{m:>12s}" for m in DANCE_METRICS + SET_METRICS) + f" {'wall s':>8s}")
-    for k in SETTINGS:
+    print(f"  {'setting':18s} " + " ".join(f"{m:>12s}" for m in DANCE_METRICS + SET_METRICS) + f" {'wall s':>8s}")
+    for k in runs:
         sm = set_metrics(*fe[k], *gtf)
-        print(f"  {k:16s} " + " ".join(f"{np.mean(per[k][m]):12.4f}" for m in DANCE_METRICS)
+        print(f"  {k:18s} " + " ".join(f"{np.mean(per[k][m]):12.4f}" for m in DANCE_METRICS)
               + " ".join(f"{sm[m]:12.4f}" for m in SET_METRICS) + f" {runs[k][1]:8.1f}")
-    print(f"\npaired relative difference against '{BASE}': mean [95 % interval]; * = the whole interval within +-{BAR:.0%}")
+    print(f"\npaired relative difference against '{base}': mean [95 % interval]; * = the whole interval within +-{BAR:.0%}")
     for k, r in comp.items():
         cells = [f"{m} {r[m]['rel'] * 100:+.1f} % [{r[m]['rel_lo'] * 100:+.1f}, {r[m]['rel_hi'] * 100:+.1f}]"
                  + ("*" if r["passes_5pct"][m] else "") for m in DANCE_METRICS + SET_METRICS]

@@ -11,9 +11,9 @@ from pathlib import Path
 
 # %% auto #0
 __all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'DEMO_FEATURES', 'MAX_SECONDS', 'MAX_DANCES',
-           'MAX_SAMPLE_STEPS', 'MAX_TRAIN_STEPS', 'MAX_GUIDANCE', 'MAX_SEED', 'MAX_THREADS', 'MAX_FPS', 'MAX_FRAMES',
-           'MAX_TOY_DANCES', 'MAX_TOY_SECONDS', 'NAME_MAX', 'EPILOG', 'COMMANDS', 'HEAVY', 'CLIError', 'need',
-           'bundled_checkpoint', 'bundled_music', 'build_parser', 'main']
+           'MAX_SAMPLE_STEPS', 'MAX_TRAIN_STEPS', 'MAX_GUIDANCE', 'SAMPLERS', 'MAX_SEED', 'MAX_THREADS', 'MAX_FPS',
+           'MAX_FRAMES', 'MAX_TOY_DANCES', 'MAX_TOY_SECONDS', 'NAME_MAX', 'EPILOG', 'COMMANDS', 'HEAVY', 'CLIError',
+           'need', 'bundled_checkpoint', 'bundled_music', 'build_parser', 'main']
 
 # %% ../nbs/12_cli.ipynb #2dff060f
 PROG = "longdancediff"
@@ -78,6 +78,7 @@ MAX_DANCES = 256              # dance --n: dances made in one batched pass, each
 MAX_SAMPLE_STEPS = 10_000     # dance --steps: every preset has T = 1000 diffusion steps, DDIM takes at most T
 MAX_TRAIN_STEPS = 100_000_000 # train --steps: the paper's schedule is well under a million
 MAX_GUIDANCE = 50.0           # dance --guidance: useful weights are 1-5; far beyond, the dance is noise
+SAMPLERS = ("ddim", "ddpm", "dpm++")   # dance --sampler: a copy of diffusion.SAMPLERS, so that --help loads no torch
 MAX_SEED = 2**31 - 1          # seeds are non-negative and, with seed + i for --n dances, stay within 32 bits
 MAX_THREADS = 1024            # --threads: no machine this runs on has more cores
 MAX_FPS = 1000.0              # render --fps, evaluate --fps: AIST++ is 60 fps, video players top out far below

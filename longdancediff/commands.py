@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse, importlib, json, math, os, sys
 from pathlib import Path
 
-from .cli import (COMMANDS, HEAVY, PROG, CLIError, need, DEMO_FEATURES, MAX_SECONDS, MAX_DANCES, MAX_SAMPLE_STEPS,
+from .cli import (COMMANDS, HEAVY, PROG, CLIError, need, DEMO_FEATURES, MAX_SECONDS, MAX_DANCES, MAX_SAMPLE_STEPS, SAMPLERS,
                                MAX_TRAIN_STEPS, MAX_GUIDANCE, MAX_SEED, MAX_THREADS, MAX_FPS, MAX_FRAMES, MAX_TOY_DANCES,
                                MAX_TOY_SECONDS, _asset, bundled_checkpoint, bundled_music, _number, _path, _input_file,
                                _input_dir, _writable_dir, _check_outputs, _common, _device, _threads_arg, _threads,
@@ -28,7 +28,7 @@ def _add_dance(p):
     p.add_argument("--out", default="dance", help="output path: a stem (writes every --format) or a file name with its suffix")
     p.add_argument("--format", default="npz,pkl", help=f"comma-separated formats for a stem --out, from {','.join(DANCE_FORMATS)}")
     p.add_argument("--checkpoint", help="model checkpoint (.pt) or a run directory holding checkpoint.pt; default: the bundled demo checkpoint")
-    p.add_argument("--sampler", choices=("ddim", "ddpm"), help="reverse process; default: the checkpoint's config")
+    p.add_argument("--sampler", choices=SAMPLERS, help="reverse process; default: the checkpoint's config")
     p.add_argument("--steps", type=_number(1, MAX_SAMPLE_STEPS, integer=True),
                    help="DDIM steps (DDPM always takes T); default: the checkpoint's config")
     p.add_argument("--guidance", type=_number(0, MAX_GUIDANCE),
@@ -53,9 +53,9 @@ def _add_dance(p):
     e.add_argument("--path", metavar="FILE", help="root path to dance along: a dance file (its root) or a .npy of (M, 3) positions in metres")
     e.add_argument("--span", type=_times, metavar="A,B", help="seconds of the dance that --keep and --path cover (default: all of it)")
     e.add_argument("--ease", type=_number(0, 10), default=0.25, help="seconds over which the dance eases into and out of what is given")
-    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
-                   help="arithmetic of the network: fp32, or bf16 (bfloat16 autocast: about twice as fast for large models "
-                        "on CPUs with bf16 units and on GPUs, with a small difference in the dance); default fp32")
+    p.add_argument("--precision", choices=("fp32", "bf16", "auto"),
+                   help="arithmetic of the network: fp32, bf16 (bfloat16 autocast, the last step in fp32; fast on CPUs with "
+                        "bf16 units and on GPUs) or auto (bf16 where the hardware has it); default: the checkpoint's config")
     p.add_argument("--no-cache", action="store_true",
                    help="compute the music features afresh: read and write no feature cache (by default they are cached in "
                         "$LONGDANCEDIFF_CACHE or ~/.cache/longdancediff/features, and the bundled track's ship with the package)")

@@ -14,14 +14,14 @@ from .files import atomic_path, check_number, read_text
 from .music import FEATURE_SETS
 from .data import MotionRep
 from .windows import MUSIC_ALIGNS
-from .diffusion import SCHEDULES, MAX_T
+from .diffusion import SCHEDULES, MAX_T, SAMPLERS
 from fastcore.basics import patch
 
 # %% auto #0
 __all__ = ['MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM', 'MAX_PARAMS', 'MAX_GUIDANCE',
            'MAX_COUNT', 'MAX_CONFIG_BYTES', 'NUMBER_RANGES', 'OPEN_BELOW', 'OPEN_ABOVE', 'EMBED_PADDINGS', 'T_EMBEDS',
-           'VEL_SPACES', 'MI_FORMS', 'SAMPLERS', 'CHOICES', 'PRESETS', 'SWITCHES', 'LEGACY', 'RETIRED', 'Config',
-           'check_config', 'spelled_out']
+           'VEL_SPACES', 'MI_FORMS', 'SAMPLE_PRECISIONS', 'CHOICES', 'PRESETS', 'SWITCHES', 'LEGACY', 'RETIRED',
+           'Config', 'check_config', 'spelled_out']
 
 # %% ../nbs/03a_config.ipynb #7c042365
 @dataclass(frozen=True)
@@ -85,8 +85,9 @@ class Config:
     seed: int = 0
     num_workers: int = 0
     # -- sampling
-    sampler: str = "ddim"            # "ddim" | "ddpm"
+    sampler: str = "ddim"            # "ddim" | "ddpm" | "dpm++" (SAMPLERS)
     sample_steps: int = 50           # DDIM steps (DDPM runs all T)
+    sample_precision: str = "auto"   # the network's arithmetic when sampling: "fp32" | "bf16" | "auto" (bf16 where the hardware has it)
     seam_blend: int = 0              # frames over which a chunk's jump from its past is faded out (0: off)
 
     def __post_init__(self): check_config(self)                      # a Config that exists is a valid one
@@ -128,10 +129,11 @@ NUMBER_RANGES: dict[str, tuple] = dict(  # field: (lo, hi); integers where the f
     num_workers=(0, 256), sample_steps=(1, MAX_T), seam_blend=(0, MAX_WINDOW))
 OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}   # ends left out
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
-T_EMBEDS, VEL_SPACES, MI_FORMS, SAMPLERS = ("add", "token"), ("fk", "rep"), ("code", "vsd"), ("ddim", "ddpm")
+T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd")
+SAMPLE_PRECISIONS = ("fp32", "bf16", "auto")
 CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS, embed_padding=EMBED_PADDINGS,
                                  t_embed=T_EMBEDS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
-                                 sampler=SAMPLERS)
+                                 sampler=SAMPLERS, sample_precision=SAMPLE_PRECISIONS)
 
 # %% ../nbs/03a_config.ipynb #0f268472
 def _check_types(c):
@@ -197,17 +199,17 @@ PRESETS: dict[str, dict] = {      # each preset: the fields it sets differently 
                  stride=20, d_model=128, n_heads=4, n_layers=3, ff_dim=256, dropout=0.1, embed_kernel=1, T=1000,
                  cond_drop_prob=0.1, guidance_weight=2.5, aligned_music=True, phase_jitter=8.0,
                  batch_size=32, lr=1e-3, mi_lr=2e-3, steps=3000, warmup_steps=100, ema_decay=0.995,
-                 log_every=50, val_every=500, ckpt_every=500, sample_steps=20, seam_blend=20),
+                 log_every=50, val_every=500, ckpt_every=500, sample_steps=20, sample_precision="fp32", seam_blend=20),
     "toy": dict(feature_set="toy", music_dim=FEATURE_SETS["toy"], music_len=60, past_len=30, future_len=10, stride=10,
                 d_model=64, n_heads=4, n_layers=2, ff_dim=128, dropout=0.0, T=100,
                 batch_size=16, lr=1e-3, steps=300, warmup_steps=20, ema_decay=0.99,
-                log_every=20, val_every=100, ckpt_every=100, sample_steps=10),
+                log_every=20, val_every=100, ckpt_every=100, sample_steps=10, sample_precision="fp32"),
 }
 
 # %% ../nbs/03a_config.ipynb #9980cf92
 SWITCHES: dict[str, str] = dict(M="perceptual_losses", G="gtm", S="shared_embedding", I="mi")   # Table 2's letter -> field
 # What a stored config that lacks a field meant: the behaviour before the field existed
-LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code")
+LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code", sample_precision="fp32")
 # Fields an earlier version had and this one dropped, with the value that meant "off"
 RETIRED: dict[str, object] = dict(past_drop_prob=0.0)
 

@@ -15,8 +15,8 @@ import torch.nn as nn
 from .files import check_number
 
 # %% auto #0
-__all__ = ['SCHEDULES', 'MAX_T', 'make_betas', 'NoiseSchedule', 'q_sample', 'partial_noising', 'q_posterior', 'ddpm_step',
-           'predict_eps', 'ddim_step', 'ddim_timesteps', 'sample_loop']
+__all__ = ['SCHEDULES', 'MAX_T', 'SAMPLERS', 'make_betas', 'NoiseSchedule', 'q_sample', 'partial_noising', 'q_posterior',
+           'ddpm_step', 'predict_eps', 'ddim_step', 'ddim_timesteps', 'dpm_solver_step', 'sample_loop']
 
 # %% ../nbs/03_diffusion.ipynb #501ef7bb
 SCHEDULES = ("linear", "cosine")
@@ -140,6 +140,35 @@ def ddim_timesteps(T: int, n: int) -> torch.Tensor:
     if n == 1: return torch.tensor([T - 1])
     return torch.linspace(T - 1, 0, n).round().long()
 
+# %% ../nbs/03_diffusion.ipynb #993a9a87
+SAMPLERS = ("ddim", "ddpm", "dpm++")   # reverse processes: DDIM steps, all T ancestral steps, DPM-Solver++(2M) steps
+
+def _half_log_snr(sched: NoiseSchedule, t: torch.Tensor, ndim: int) -> torch.Tensor:
+    "$\\lambda = \\log(\\sqrt{\\bar\\alpha} / \\sqrt{1-\\bar\\alpha})$ at `t` `(B,)` (`t >= 0`), shaped to broadcast."
+    la = _log_abar(sched, t, ndim)
+    return 0.5 * (la - torch.log(-torch.expm1(la)))
+
+def dpm_solver_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: torch.Tensor, t_prev: torch.Tensor,
+                    x0_before: torch.Tensor | None = None, t_before: torch.Tensor | None = None) -> torch.Tensor:
+    """One DPM-Solver++(2M) step $x_t \\to x_{t_{prev}}$ (`t_prev < t`, `-1` = the end) from the prediction `x0_pred`
+    `(B, ...)` at `t` and, for the second-order correction, the prediction `x0_before` at the step `t_before > t` before
+    it (None: a first-order step, the same as `ddim_step` with `eta=0`)."""
+    t = torch.as_tensor(t, device=xt.device).long().expand(len(xt))
+    t_prev = torch.as_tensor(t_prev, device=xt.device).long().expand(len(xt))
+    if (t_prev >= t).any(): raise ValueError("dpm_solver_step needs t_prev < t")
+    if (t_prev < 0).all(): return x0_pred                              # sigma = 0 at the end: the prediction itself
+    lam_t, lam_s = _half_log_snr(sched, t, xt.ndim), _half_log_snr(sched, t_prev, xt.ndim)
+    h = lam_s - lam_t
+    D = x0_pred
+    if x0_before is not None:
+        t_before = torch.as_tensor(t_before, device=xt.device).long().expand(len(xt))
+        if (t_before <= t).any(): raise ValueError("dpm_solver_step needs t_before > t")
+        r = (lam_t - _half_log_snr(sched, t_before, xt.ndim)) / h
+        D = x0_pred + (x0_pred - x0_before) / (2 * r)
+    la_t, la_s = _log_abar(sched, t, xt.ndim), _log_abar(sched, t_prev, xt.ndim)
+    sigma_ratio = torch.exp(0.5 * (torch.log(-torch.expm1(la_s)) - torch.log(-torch.expm1(la_t))))
+    return sigma_ratio * xt - torch.exp(0.5 * la_s) * torch.expm1(-h) * D
+
 # %% ../nbs/03_diffusion.ipynb #1b464c27
 def _finite(x: torch.Tensor, t: int) -> torch.Tensor:
     "`x` unchanged if it is finite; a `FloatingPointError` naming the reverse step `t` otherwise."
@@ -152,11 +181,13 @@ def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], s
                 generator: torch.Generator | None = None, device=None, progress: bool = False,
                 noise: Callable[[tuple], torch.Tensor] | None = None) -> torch.Tensor:
     """Run the reverse process from noise `x_T` `shape` = `(B, ...)` to a clean sample `(B, ...)`.
-    `denoise(x_t, t)` returns the predicted clean data; `sampler` is 'ddpm' (all `T` steps) or 'ddim' (`steps` <= T, default 50).
+    `denoise(x_t, t)` returns the predicted clean data; `sampler` is 'ddpm' (all `T` steps), 'ddim' or 'dpm++' (DPM-Solver++(2M),
+    deterministic); the last two take `steps` <= T (default 50) and call `denoise` once per step.
     `noise(shape)`: standard normal numbers of `shape` (default: `torch.randn` with `generator`)."""
     from tqdm.auto import tqdm
     eta = check_number("eta", eta, 0, 1)
-    if sampler not in ("ddpm", "ddim"): raise ValueError(f"sampler must be 'ddpm' or 'ddim', got {sampler!r}")
+    if sampler not in SAMPLERS: raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
+    if sampler == "dpm++" and eta > 0: raise ValueError(f"eta={eta}: the dpm++ sampler is deterministic (eta applies to ddim)")
     if steps is not None: steps = check_number("steps", steps, 1, sched.T, integer=True)
     if x_T is not None and tuple(x_T.shape) != tuple(shape):
         raise ValueError(f"x_T has shape {tuple(x_T.shape)}, expected {tuple(shape)}")
@@ -176,4 +207,13 @@ def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], s
             tb = torch.full((B,), t, device=device, dtype=torch.long)
             x = _finite(ddim_step(sched, denoise(x, tb), x, tb, torch.full((B,), s, device=device, dtype=torch.long),
                                   eta=eta, noise=draw(shape) if eta > 0 else None), t)
+    else:
+        ts, before = ddim_timesteps(sched.T, min(50, sched.T) if steps is None else steps).tolist(), (None, None)
+        for t, s in tqdm(list(zip(ts, ts[1:] + [-1])), disable=not progress, desc="dpm++"):
+            tb = torch.full((B,), t, device=device, dtype=torch.long)
+            x0 = denoise(x, tb)
+            last = s == ts[-1]                                         # the step into t = 0: first order
+            x = _finite(dpm_solver_step(sched, x0, x, tb, torch.full((B,), s, device=device, dtype=torch.long),
+                                        *((None, None) if last else before)), t)
+            before = (x0, tb)
     return x

@@ -14,7 +14,7 @@ import librosa
 import numba
 
 # %% auto #0
-__all__ = ['hpss']
+__all__ = ['hpss_spectra', 'hpss']
 
 # %% ../nbs/00a_hpss.ipynb #a4def0fd
 def _median_1d(S: np.ndarray, size: int, axis: int) -> np.ndarray:
@@ -63,13 +63,12 @@ def _running_median(S: np.ndarray, size: int, axis: int) -> np.ndarray:
     return out if axis == 1 else np.ascontiguousarray(out.T)
 
 @numba.njit(cache=True, nogil=True)
-def _masked_spectra(D, S, H, P, tiny):  # pragma: no cover  (compiled)
-    """Harmonic and percussive spectra `(S M_H) phase`, `(S M_P) phase` (F, T) complex64 from the STFT `D`, its
-    magnitude `S` and the two median-filtered magnitudes `H`, `P` (F, T) float32: librosa's `magphase` and
-    `softmask(power=2, split_zeros=True)`, operation for operation in float32, in one pass."""
-    Dh = np.empty_like(D); Dp = np.empty_like(D)
+def _masked_rows(D, S, H, P, tiny, Dh, Dp, lo, hi):  # pragma: no cover  (compiled)
+    """Rows `lo:hi` of the harmonic and percussive spectra `(S M_H) phase`, `(S M_P) phase`, written to `Dh`, `Dp`
+    (F, T) complex64, from the STFT `D`, its magnitude `S` and the two median-filtered magnitudes `H`, `P` (F, T)
+    float32: librosa's `magphase` and `softmask(power=2, split_zeros=True)`, operation for operation in float32."""
     half, one, zero = np.float32(0.5), np.float32(1.0), np.float32(0.0)
-    for f in range(D.shape[0]):
+    for f in range(lo, hi):
         for t in range(D.shape[1]):
             s, h, p = S[f, t], H[f, t], P[f, t]
             z = max(h, p)
@@ -85,21 +84,37 @@ def _masked_spectra(D, S, H, P, tiny):  # pragma: no cover  (compiled)
             pr = d.real / nz + zero_mag; pi = d.imag / nz
             m = s * mh; Dh[f, t] = complex(m * pr, m * pi)
             m = s * mp; Dp[f, t] = complex(m * pr, m * pi)
-    return Dh, Dp
 
 _TINY32 = np.float32(np.finfo(np.float32).tiny)
+
+def _masked_spectra(D, S, H, P, pool: ThreadPoolExecutor | None = None) -> tuple[np.ndarray, np.ndarray]:
+    "Both masked spectra (F, T) complex64 in one compiled pass; with `pool`, the upper half of the rows on its thread."
+    D, S = np.ascontiguousarray(D), np.ascontiguousarray(S)
+    Dh, Dp = np.empty_like(D), np.empty_like(D)
+    F = len(D)
+    if pool is None: _masked_rows(D, S, H, P, _TINY32, Dh, Dp, 0, F)
+    else:
+        upper = pool.submit(_masked_rows, D, S, H, P, _TINY32, Dh, Dp, F // 2, F)
+        _masked_rows(D, S, H, P, _TINY32, Dh, Dp, 0, F // 2); upper.result()
+    return Dh, Dp
+
+def hpss_spectra(D: np.ndarray, S: np.ndarray | None = None, kernel: int = 31,
+                 pool: ThreadPoolExecutor | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The harmonic and percussive spectra (F, T) of the STFT `D` (F, T) with magnitude `S`: what `hpss` inverts.
+    `pool`: a one-thread executor that runs half the work beside this thread (the same result)."""
+    if S is None: S = np.abs(D)
+    if pool is None: H, P = _median_1d(S, kernel, axis=1), _median_1d(S, kernel, axis=0)
+    else:
+        h = pool.submit(_running_median, S, kernel, 1)
+        P = _running_median(S, kernel, 0); H = h.result()
+    return _masked_spectra(D, S, H, P, pool)
 
 def hpss(y: np.ndarray, D: np.ndarray | None = None, kernel: int = 31, S: np.ndarray | None = None,
           pool: ThreadPoolExecutor | None = None) -> tuple[np.ndarray, np.ndarray]:
     """`librosa.effects.hpss(y)` (n,), bit for bit, fast. `D`: precomputed `librosa.stft(y)` (1025, T) and `S`: its magnitude;
     `pool`: a one-thread executor that runs half the work beside this thread. Returns (harmonic (n,), percussive (n,))."""
     if D is None: D = librosa.stft(y)
-    if S is None: S = np.abs(D)
-    if pool is None: H, P = _median_1d(S, kernel, axis=1), _median_1d(S, kernel, axis=0)
-    else:
-        h = pool.submit(_running_median, S, kernel, 1)
-        P = _running_median(S, kernel, 0); H = h.result()
-    Dh, Dp = _masked_spectra(np.ascontiguousarray(D), np.ascontiguousarray(S), H, P, _TINY32)
+    Dh, Dp = hpss_spectra(D, S, kernel, pool)
     if pool is None:
         return librosa.istft(Dh, dtype=y.dtype, length=len(y)), librosa.istft(Dp, dtype=y.dtype, length=len(y))
     h = pool.submit(librosa.istft, Dh, dtype=y.dtype, length=len(y))

@@ -26,8 +26,8 @@ from fastcore.basics import patch
 __all__ = ['RENAMED_KEYS', 'PRECISIONS', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'TokenPositions',
            'SharedMotionEmbedding', 'SeparateMotionEmbeddings', 'motion_embedding', 'SelfAttention', 'Block',
            'FutureHead', 'AlignedMusic', 'mask_music', 'Denoiser', 'upgrade_state_dict', 'example_inputs',
-           'attention_maps', 'check_precision', 'precision_context', 'count_parameters', 'forward_flops',
-           'measured_flops', 'sample_future']
+           'attention_maps', 'check_precision', 'fast_bf16', 'resolve_precision', 'precision_context',
+           'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
 
 # %% ../nbs/05_model.ipynb #1e537ccf
 class FrameEmbedding(nn.Module):
@@ -388,6 +388,19 @@ PRECISIONS: tuple[str, ...] = ("fp32", "bf16")   # arithmetic of the denoiser's 
 def check_precision(precision: str) -> str:
     "`precision` if it is one of `PRECISIONS`, else a `ValueError` naming them."
     if precision not in PRECISIONS: raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    return precision
+
+def fast_bf16(device) -> bool:
+    "Whether `device` has bfloat16 arithmetic in hardware: a GPU that supports it, or a CPU with AMX or AVX-512 bf16 units."
+    device = torch.device(device)
+    if device.type == "cuda": return bool(torch.cuda.is_bf16_supported())
+    if device.type != "cpu": return False
+    return any(getattr(torch.cpu, f, lambda: False)() for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"))
+
+def resolve_precision(precision: str, device) -> str:
+    "The arithmetic `precision` asks for on `device`: 'auto' is 'bf16' where `fast_bf16(device)`, else 'fp32'."
+    if precision == "auto": return "bf16" if fast_bf16(device) else "fp32"
+    if precision not in PRECISIONS: raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, auto, got {precision!r}")
     return precision
 
 def precision_context(device, precision: str = "fp32"):

@@ -20,8 +20,9 @@ from .files import atomic_path, check_number, load_array
 # %% auto #0
 __all__ = ['SR', 'HOP', 'FPS', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE', 'MAX_CHANNELS', 'MAX_AUDIO_SECONDS', 'MAX_SAMPLE_PEAK',
            'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'SPAN_CONTEXT', 'CACHE_ENV', 'n_frames', 'frame_times',
-           'load_audio', 'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'user_cache_dir', 'music_features',
-           'tempo_from_beats', 'detect_beats', 'estimate_tempo', 'onset_envelope', 'beat_frames', 'music_window']
+           'load_audio', 'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'user_cache_dir',
+           'default_workers', 'music_features', 'tempo_from_beats', 'detect_beats', 'estimate_tempo', 'onset_envelope',
+           'beat_frames', 'music_window']
 
 # %% ../nbs/01_music.ipynb #7021e9ab
 SR: int = 30720   # feature sampling rate, Hz
@@ -284,18 +285,19 @@ def _chroma(yh: np.ndarray) -> np.ndarray:
 
 def _paper(y: np.ndarray, workers: int = 1) -> np.ndarray:
     "The 438 rows (438, T) of the paper set from audio `y` (n,) at SR; `workers` 1 or 2 threads, same result."
-    from longdancediff.hpss import hpss       # here, not at the top: a cached dance needs neither it nor numba
+    from longdancediff.hpss import hpss_spectra    # here, not at the top: a cached dance needs neither it nor numba
     D = librosa.stft(y, hop_length=HOP)
     S = np.abs(D)
     pool = ThreadPoolExecutor(1) if workers > 1 else None
+    invert = lambda X: librosa.istft(X, dtype=y.dtype, length=len(y))
     try:
-        yh, yp = hpss(y, D, S=S, pool=pool)
-        chroma = pool.submit(_chroma, yh) if pool is not None else None
-        mfcc = _mfcc_db(S, 20)
-        env = _percussive_onset(yp)
+        Dh, Dp = hpss_spectra(D, S, pool=pool)
+        chroma = pool.submit(lambda: _chroma(invert(Dh))) if pool is not None else None   # the harmonic half, on its own thread
+        env = _percussive_onset(invert(Dp))
         tempogram = librosa.feature.tempogram(onset_envelope=env, sr=SR, hop_length=HOP)
         beats = _beat_onehot(env)
-        chroma = chroma.result() if pool is not None else _chroma(yh)
+        mfcc = _mfcc_db(S, 20)
+        chroma = chroma.result() if pool is not None else _chroma(invert(Dh))
     finally:
         if pool is not None: pool.shutdown()
     return np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), chroma, env[None], beats[None], tempogram], axis=0)
@@ -461,18 +463,24 @@ def _span(offset, duration) -> tuple[int, int | None]:
     if duration is not None: duration = check_number("duration", duration, 0, MAX_AUDIO_SECONDS, lo_open=True)
     return round(offset * FPS), None if duration is None else max(1, round(duration * FPS))
 
+def default_workers() -> int:
+    "Threads `music_features` uses when not told: 2 where this process may run on two or more cores, else 1."
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return 2 if cores >= 2 else 1
+
 def music_features(path_or_audio, sr: int | None = None, feature_set: str = "paper",
                    cache_dir=None, min_frames: int = 0, offset: float = 0.0, duration: float | None = None,
-                   workers: int = 1) -> np.ndarray:
+                   workers: int | None = None) -> np.ndarray:
     """Frame-level music features (T, D) float32; frame k is at time k/60 s; T = (samples at 30720 Hz) // 512.
     `path_or_audio`: a file path, or a float array (n,) / (C, n) (numpy or torch) sampled at `sr` (default `SR`).
     `offset`, `duration` (seconds, rounded to whole frames): only the frames of that span (row 0 is at `offset`),
     analysed with `SPAN_CONTEXT` seconds of music on each side; only that part of a file is read.
     `min_frames`: refuse clips shorter than this (the model's music window). `cache_dir`: an on-disk cache, one
     directory or a list (read in order, written to the first).
-    `workers`: 1 or 2 threads for the paper set's analysis; the result is the same."""
+    `workers`: 1 or 2 threads for the paper set's analysis (None: 2 where this process may use two cores); the result
+    is the same."""
     _check_set(feature_set)
-    workers = check_number("workers", workers, 1, 2, integer=True)
+    workers = default_workers() if workers is None else check_number("workers", workers, 1, 2, integer=True)
     min_frames = check_number("min_frames", min_frames, 0, None, integer=True)
     start, n = _span(offset, duration)
     spanned = start > 0 or n is not None

@@ -19,8 +19,8 @@ from .windows import music_span
 from .dance import Dance, MAX_DANCE_FRAMES, joints_from_poses, read_dance
 _all_ = ["Dance", "joints_from_poses", "MAX_DANCE_FRAMES"]   # re-exported: `from longdancediff.sampling import Dance` keeps working
 from .music import music_features, music_window
-from .diffusion import NoiseSchedule, sample_loop, q_sample
-from .model import MAX_GUIDANCE, check_precision, precision_context
+from .diffusion import NoiseSchedule, SAMPLERS, sample_loop, q_sample
+from .model import MAX_GUIDANCE, check_precision, precision_context, resolve_precision
 from .files import MAX_FPS, as_float_tensor, check_number
 
 # %% auto #0
@@ -126,17 +126,22 @@ def bf16_weights(model: torch.nn.Module) -> torch.nn.Module:
 @torch.no_grad()
 def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[torch.Generator], sched: NoiseSchedule,
                   sampler: str = "ddim", steps: int | None = None, guidance: float | None = None,
-                  eta: float = 0.0, known: tuple | None = None, precision: str = "fp32", reuse: bool = True) -> torch.Tensor:
+                  eta: float = 0.0, known: tuple | None = None, precision: str = "fp32", reuse: bool = True,
+                  full=None) -> torch.Tensor:
     """Clean future `(B, future_len, motion_dim)` (normalized) for `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`.
     `known` = `(target, weight, noise)` pulls the sample towards the clean `target` `(B, future_len, motion_dim)` by `weight`
     (same shape, in [0, 1]; 1 holds it there), noised to each step's level with `noise(shape)` (inpainting: editing a dance).
-    `precision`: 'fp32' or 'bf16' (the network under `autocast`; the sampler's own arithmetic stays float32).
+    `precision`: 'fp32' or 'bf16': the network under `autocast` at every step but the last (`t = 0`), whose prediction is
+    the chunk itself and runs in float32, on `full` (the float32 network when `model` holds bfloat16 weights; default
+    `model`). The sampler's own arithmetic stays float32.
     `reuse`: embed music and past once for all steps (`Denoiser.conditioned`); the same result as calling the network anew."""
     c = model.config
-    if sampler == "ddim" and steps is None: steps = c.sample_steps
+    if sampler != "ddpm" and steps is None: steps = c.sample_steps
     amp = lambda: precision_context(past.device, precision)
     with amp(): net = model.conditioned(music, past, guidance, reuse=reuse)
+    last = None if precision == "fp32" else (model if full is None else full).conditioned(music, past, guidance, reuse=reuse)
     def guided(x, t):
+        if last is not None and bool((t == 0).all()): return last(x, t)      # the final prediction in float32
         with amp(): return net(x, t).float()
     def denoise(x, t):
         if known is None: return guided(x, t)
@@ -175,14 +180,15 @@ def prepare_music(features: np.ndarray, music_norm: Normalizer | None) -> np.nda
     return f
 
 # %% ../nbs/09_sampling.ipynb #85a91ded
-def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None, precision="fp32") -> tuple:
+def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None, precision=None) -> tuple:
     "`(sampler, steps, guidance, eta, seam_blend)` checked against config `c`, defaults filled in; `ValueError` naming the first bad one."
-    check_precision(precision)
+    if precision is not None: resolve_precision(precision, "cpu")             # checked; resolved later for the device
     sampler = c.sampler if sampler is None else sampler
-    if sampler not in ("ddim", "ddpm"): raise ValueError(f"sampler must be 'ddim' or 'ddpm', got {sampler!r}")
-    steps = (c.sample_steps if sampler == "ddim" else c.T) if steps is None else check_number("steps", steps, 1, c.T, integer=True)
+    if sampler not in SAMPLERS: raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
+    steps = (c.sample_steps if sampler != "ddpm" else c.T) if steps is None else check_number("steps", steps, 1, c.T, integer=True)
     if guidance is not None: guidance = check_number("guidance", guidance, 0, MAX_GUIDANCE)
     eta = check_number("eta", eta, 0, 1)
+    if sampler == "dpm++" and eta > 0: raise ValueError(f"eta={eta}: the dpm++ sampler is deterministic (eta applies to ddim)")
     seam_blend = c.seam_blend if seam_blend is None else check_number("seam_blend", seam_blend, 0, c.future_len, integer=True)
     return sampler, steps, guidance, eta, seam_blend
 
@@ -192,7 +198,7 @@ class DanceSampler:
                  n_frames: list[int], seeds: list[int], seed_motions: list[Dance], keep_seed: bool = False,
                  sampler: str | None = None, steps: int | None = None, guidance: float | None = None, eta: float = 0.0,
                  music_paths: list[str | None] | None = None, seam_blend: int | None = None, constraints: list | None = None,
-                 lead_in: str = "silence", precision: str = "fp32", reuse: bool = True):
+                 lead_in: str = "silence", precision: str | None = None, reuse: bool = True):
         c = self.config = model.config
         B = len(music)
         if not (B == len(n_frames) == len(seeds) == len(seed_motions)):
@@ -201,8 +207,9 @@ class DanceSampler:
         self.device = next(model.parameters()).device
         self.sampler, self.steps, self.guidance, self.eta, self.seam_blend = _check_settings(c, sampler, steps, guidance, eta,
                                                                                              seam_blend, precision)
-        self.precision, self.reuse = precision, bool(reuse)
-        self.net = bf16_weights(model) if precision == "bf16" else self.model     # the weights cast once, not at every step
+        self.precision = resolve_precision(c.sample_precision if precision is None else precision, self.device)
+        self.reuse = bool(reuse)
+        self.net = bf16_weights(model) if self.precision == "bf16" else self.model     # the weights cast once, not at every step
         self.keep_seed = bool(keep_seed)
         _check_lead_in(lead_in)
         self.lead_in = "silence" if self.keep_seed else lead_in   # a kept seed already stands on the song
@@ -248,7 +255,7 @@ class DanceSampler:
         music = torch.from_numpy(np.stack([chunk_music(m, s, c, self.lead_in) for m in self.music])).to(self.device)
         known = self.known(s)
         try: x = denoise_chunk(self.net, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance,
-                               self.eta, known, precision=self.precision, reuse=self.reuse)
+                               self.eta, known, precision=self.precision, reuse=self.reuse, full=self.model)
         except FloatingPointError: x = None
         if x is not None: x = blend_seam(x, self.past, self.seam_blend)
         if x is not None and known is not None: x = torch.lerp(x, known[0], known[1])   # the given parts exactly, seam blend or not
@@ -328,7 +335,7 @@ def _load_music(m, config, cache_dir=None, seconds: float | None = None) -> tupl
 def generate(model: DanceModel, music, seconds: float | list | None = None, seed_motion=None, steps: int | None = None,
              sampler: str | None = None, guidance: float | None = None, seed: int | list = 0, keep_seed: bool = False,
              eta: float = 0.0, cache_dir=None, progress: bool = False, seam_blend: int | None = None,
-             constraints=None, lead_in: str = "silence", precision: str = "fp32") -> Dance | list[Dance]:
+             constraints=None, lead_in: str = "silence", precision: str | None = None) -> Dance | list[Dance]:
     """A dance for `music` (a file, or features `(N, music_dim)`), `seconds` long (default: the whole music).
     `seed_motion`: None (neutral idle), a `Dance` or a dance file. `sampler`/`steps`/`guidance`/`seam_blend` default to the
     model's config. Lists for `music`, `seed`, `seconds` or `seed_motion` make a batch and return a list of dances.
@@ -336,7 +343,8 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
     dance (keyframes, a body part, a root path): anything whose `chunk(start, length)` returns `(target, weight)`, each
     `(length, motion_dim)`, in physical units and in [0, 1]; one for all dances or a list, one per dance.
     `lead_in`: what the first chunks hear before the song, 'silence' (padding) or 'mirror' (see `chunk_music`).
-    `precision`: the network's arithmetic, 'fp32' or 'bf16' (torch autocast; see "Speed")."""
+    `precision`: the network's arithmetic, 'fp32', 'bf16' (torch autocast; see "Speed") or 'auto' (bf16 where the hardware
+    has it); default: the config's `sample_precision`."""
     if not isinstance(model, DanceModel):
         raise TypeError(f"generate needs a DanceModel (the denoiser with its normalizers), got {type(model).__name__}; "
                         "see load_dance_model")

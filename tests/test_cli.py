@@ -662,12 +662,19 @@ def test_dance_precision_option(tiny, tmp_path, capsys):
     from longdancediff.dance import Dance
     d = Dance.load(tmp_path / "p.npz")
     assert d.meta["precision"] == "bf16" and np.isfinite(d.joints).all() and len(d) == 60
+    from longdancediff.model import resolve_precision
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--precision", "auto",
+                         "--sampler", "dpm++", "--steps", "2", "--out", str(tmp_path / "a"), "--format", "npz", "--quiet",
+                         "--threads", "1", capsys=capsys)
+    assert code == 0, err
+    d = Dance.load(tmp_path / "a.npz")
+    assert (d.meta["precision"], d.meta["sampler"], d.meta["steps"]) == (resolve_precision("auto", "cpu"), "dpm++", 2)
     code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--precision", "fp16",
                          "--out", str(tmp_path / "q"), "--quiet", capsys=capsys)
     assert code == 2 and "--precision" in err and "invalid choice" in err and not (tmp_path / "q.npz").exists()
 
 
 def test_option_caps_match_the_package_limits():
-    "The parser keeps its own copies of two limits (so that --help imports neither numpy nor torch): they must agree."
-    from longdancediff import config, files
-    assert (cli.MAX_FPS, cli.MAX_GUIDANCE) == (files.MAX_FPS, config.MAX_GUIDANCE)
+    "The parser keeps its own copies of two limits and the samplers (so that --help imports neither numpy nor torch): they must agree."
+    from longdancediff import config, files, diffusion
+    assert (cli.MAX_FPS, cli.MAX_GUIDANCE, cli.SAMPLERS) == (files.MAX_FPS, config.MAX_GUIDANCE, diffusion.SAMPLERS)

@@ -87,7 +87,7 @@ def test_partial_noising_errors():
 
 
 @pytest.mark.parametrize("schedule", ["linear", "cosine"])
-@pytest.mark.parametrize("sampler,steps", [("ddpm", None), ("ddim", 1), ("ddim", 13), ("ddim", 100)])
+@pytest.mark.parametrize("sampler,steps", [("ddpm", None), ("ddim", 1), ("ddim", 13), ("ddim", 100), ("dpm++", 1), ("dpm++", 13), ("dpm++", 100)])
 def test_reverse_with_true_x0_recovers_it(schedule, sampler, steps):
     s = NoiseSchedule(100, schedule)
     x0 = torch.randn(1, 10, 295, generator=torch.Generator().manual_seed(0))
@@ -111,7 +111,7 @@ def test_ddim_is_deterministic_and_ddpm_is_not():
 def test_sample_loop_errors():
     s = NoiseSchedule(20)
     with pytest.raises(ValueError, match="DDPM sampler runs all"): sample_loop(lambda x, t: x, s, (1, 2), "ddpm", 5)
-    with pytest.raises(ValueError, match="sampler must be 'ddpm' or 'ddim'"): sample_loop(lambda x, t: x, s, (1, 2), "euler")
+    with pytest.raises(ValueError, match="sampler must be one of ddim, ddpm, dpm"): sample_loop(lambda x, t: x, s, (1, 2), "euler")
     with pytest.raises(ValueError, match=r"\[1, 20\]"): ddim_timesteps(20, 21)
 
 
@@ -667,3 +667,23 @@ def test_attention_maps_are_the_weights_the_blocks_use(kw):
         torch.testing.assert_close(attn.out((A[l] @ v).transpose(1, 2).reshape(B, L, d)), out, atol=1e-5, rtol=1e-4)
     masked = attention_maps(m, mu, pa, fu, t, music_mask=torch.zeros(2, dtype=torch.bool))
     assert not torch.allclose(masked, A)                                # the null music changes what is attended to
+
+
+@pytest.mark.parametrize("schedule", ["linear", "cosine"])
+def test_dpm_solver_lands_closer_to_the_ode_solution_than_ddim(schedule):
+    "Gaussian data N(mu, s^2): the exact x0 predictor is known, and so is where the probability-flow ODE carries x_T."
+    from longdancediff.diffusion import dpm_solver_step
+    s = NoiseSchedule(1000, schedule)
+    mu, sd = -0.3, 0.5
+    ab = s.alphas_cumprod
+    def x0(x, t):
+        a = ab[t].reshape(-1, 1)
+        return mu + a.sqrt() * sd**2 / (a * sd**2 + 1 - a) * (x - a.sqrt() * mu)
+    xT = torch.randn(512, 1, generator=torch.Generator().manual_seed(3))
+    exact = mu + sd * (xT - ab[-1].sqrt() * mu) / (ab[-1] * sd**2 + 1 - ab[-1]).sqrt()
+    err = lambda smp, n: (sample_loop(x0, s, xT.shape, smp, n, x_T=xT) - exact).abs().mean().item()
+    for n in (10, 20, 40):
+        assert err("dpm++", n) < err("ddim", n) / (1 if n == 10 else 2), (n, err("dpm++", n), err("ddim", n))
+    assert err("dpm++", 40) < err("dpm++", 20) < err("dpm++", 10)               # it converges
+    with pytest.raises(ValueError, match="t_before > t"):
+        dpm_solver_step(s, xT, xT, torch.tensor([5]), torch.tensor([2]), xT, torch.tensor([5]))

@@ -111,7 +111,7 @@ def test_ddpm_and_guidance(toy):
     d = generate(toy, music(c, 0.5), sampler="ddpm")
     assert len(d) == 30 and d.meta["steps"] == c.T and np.isfinite(d.poses).all()
     with pytest.raises(ValueError, match="cond_drop_prob > 0"): generate(toy, music(c, 0.5), guidance=2.0)
-    with pytest.raises(ValueError, match="sampler must be 'ddim' or 'ddpm'"): generate(toy, music(c, 0.5), sampler="euler")
+    with pytest.raises(ValueError, match="sampler must be one of ddim, ddpm, dpm"): generate(toy, music(c, 0.5), sampler="euler")
     cfg = DanceModel(Denoiser(Config.from_preset("toy", sample_steps=2, cond_drop_prob=0.1)).eval(), identity())
     g = generate(cfg, music(c, 0.5), guidance=2.0)
     assert np.isfinite(g.poses).all() and g.meta["guidance"] == 2.0
@@ -316,11 +316,57 @@ def test_bf16_runs_and_stays_close_to_fp32(toy):
     assert 0 < (x16 - x32).norm() / x32.norm() < 0.02           # one chunk: within 2 % (bfloat16 keeps 8 bits of mantissa)
 
 
-@pytest.mark.parametrize("bad", ["fp16", "FP32", None, 32])
+@pytest.mark.parametrize("bad", ["fp16", "FP32", 32])
 def test_precision_is_checked_before_any_work(toy, bad):
-    with pytest.raises(ValueError, match="precision must be one of fp32, bf16"): generate(toy, "/no/such/music.wav", precision=bad)
+    with pytest.raises(ValueError, match="precision must be one of fp32, bf16, auto"): generate(toy, "/no/such/music.wav", precision=bad)
     with pytest.raises(ValueError, match="precision must be one of"):
         DanceSampler(toy.model, toy.motion_norm, None, [music(toy.config, 1)], [60], [0], [idle_motion(30)], precision=bad)
+
+
+def test_precision_defaults_to_the_config_and_auto_follows_the_hardware(toy):
+    from longdancediff.model import resolve_precision, fast_bf16
+    m = music(toy.config, 0.5)
+    assert generate(toy, m, seed=0).meta["precision"] == toy.config.sample_precision == "fp32"
+    net = Denoiser(toy.config.replace(sample_precision="auto")).eval()
+    net.load_state_dict(toy.model.state_dict())
+    d = generate(DanceModel(net, toy.motion_norm, toy.music_norm), m, seed=0)
+    assert d.meta["precision"] == resolve_precision("auto", "cpu") == ("bf16" if fast_bf16("cpu") else "fp32")
+
+
+def test_bf16_runs_every_step_but_the_last_under_autocast(toy):
+    "The last step's prediction is the chunk: it runs in float32, every earlier step under bfloat16 autocast."
+    from longdancediff.diffusion import ddim_timesteps
+    c = toy.config
+    seen = []
+    class Spy(torch.nn.Module):
+        def __init__(self, m): super().__init__(); self.m, self.config = m, m.config
+        def conditioned(self, *a, **k):
+            f = self.m.conditioned(*a, **k)
+            def g(x, t):
+                seen.append((int(t[0]), torch.is_autocast_enabled("cpu"))); return f(x, t)
+            return g
+    g = torch.Generator().manual_seed(0)
+    mu, pa = torch.randn(1, c.music_len, c.music_dim, generator=g), torch.randn(1, c.past_len, c.motion_dim, generator=g)
+    for sampler in ("ddim", "dpm++"):
+        seen.clear()
+        S.denoise_chunk(Spy(toy.model), mu, pa, [torch.Generator().manual_seed(0)], S.NoiseSchedule(c.T, c.schedule),
+                        sampler=sampler, steps=4, precision="bf16")
+        assert [t for t, _ in seen] == ddim_timesteps(c.T, 4).tolist() and seen[-1][0] == 0
+        assert [amp for _, amp in seen] == [True, True, True, False], seen
+        seen.clear()
+        S.denoise_chunk(Spy(toy.model), mu, pa, [torch.Generator().manual_seed(0)], S.NoiseSchedule(c.T, c.schedule),
+                        sampler=sampler, steps=4, precision="fp32")
+        assert not any(amp for _, amp in seen)
+
+
+def test_dpm_solver_makes_dances_and_refuses_noise(toy):
+    m = music(toy.config, 0.5)
+    d = generate(toy, m, seed=0, sampler="dpm++", steps=3)
+    assert d.meta["sampler"] == "dpm++" and d.meta["steps"] == 3 and np.isfinite(d.joints).all()
+    assert np.array_equal(d.joints, generate(toy, m, seed=0, sampler="dpm++", steps=3).joints)     # deterministic
+    assert not np.array_equal(d.joints, generate(toy, m, seed=0, sampler="ddim", steps=3).joints)
+    with pytest.raises(ValueError, match="dpm\\+\\+ sampler is deterministic"): generate(toy, m, sampler="dpm++", eta=0.5)
+    with pytest.raises(ValueError, match="sampler must be one of ddim, ddpm, dpm\\+\\+"): generate(toy, m, sampler="euler")
 
 
 def test_bf16_weights_compute_what_autocast_computes():
