@@ -5,11 +5,11 @@ Sections (each prints its figures and says what is measured and what is extrapol
   [forward]  one paper-preset denoiser forward pass (batch 1, 380 tokens): plain fp32, and each lever alone and together:
              `reuse` (music and past embedded once a chunk, the last block computing the 20 future tokens only; exact)
              and bf16 autocast; guidance as two forward passes against one batch of two.
-  [dance]    a 20 s paper-preset dance (60 chunks of 20 frames): per setting (sampler, precision, reuse) one chunk at 2
-             and at 10 steps timed with `DanceSampler`, the whole dance extrapolated (chunks are sequential and all cost
-             the same). The default (what `generate` does with no options: the paper preset's sampler, steps and
-             precision on this CPU) comes first and is marked; DDIM and DPM-Solver++ in fp32/bf16 at 50, 20, 15 and 10
-             steps follow as the alternatives.
+  [dance]    a 20 s paper-preset dance (60 chunks of 20 frames): per setting (sampler, precision, reuse, steps) one
+             chunk timed with `DanceSampler` at its own number of steps, the whole dance extrapolated as 60 chunks
+             (chunks are sequential and all cost the same). The default (what `generate` does with no options: the
+             paper preset's sampler, steps and precision on this CPU) comes first and is marked; DDIM and
+             DPM-Solver++ in fp32/bf16 at 50, 20, 15 and 10 steps follow as the alternatives.
   [edge]     with --edge PATH (an EDGE checkout): its DanceDecoder as EDGE.py builds it (512 wide, 8 layers, 8 heads,
              5 s windows of 150 frames at 30 fps, 4800 Jukebox features), for the same 20 s dance: 7 half-overlapping
              windows in one batch, guidance as its two forward passes, 50 DDIM steps; one step timed per round,
@@ -174,31 +174,25 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0)
     "Our 20 s paper-preset dance per setting and EDGE's, measured interleaved in `rounds` rounds (least of the rounds)."
     n_chunks = int(DANCE_SECONDS * 60 // 20)
     dm = untrained("paper")
-    ours = {k: [] for k in DANCE_SETTINGS}
     edge = {"fp32": [], "bf16": []} if edge_bf16 else {"fp32": []}
     if edge_path is not None:
         net, (x, cond, t) = edge_net(edge_path)
+    d = default_setting()
+    default = setting_name(d[0], d[1], True, d[2])
+    counts = {k: sorted(set(v) | ({d[2]} if k == (d[0], d[1], True) else set()), reverse=True) for k, v in DANCE_SETTINGS.items()}
+    ours = {(k, n): [] for k in DANCE_SETTINGS for n in counts[k]}
     for _ in range(rounds):
-        for (smp, p, r), v in ours.items():
-            c2, c10 = chunk_seconds(dm, 2, p, r, smp), chunk_seconds(dm, 10, p, r, smp)
-            step = (c10 - c2) / 8
-            v.append((step, max(0.0, c2 - 2 * step)))
+        for ((smp, p, r), n), v in ours.items(): v.append(chunk_seconds(dm, n, p, r, smp))
         if edge_path is not None:
             for p in edge:
                 with precision_context("cpu", p): edge[p].append(best(lambda: net.guided_forward(x, cond, t, 2.0), 1))
-    print(f"\n[dance] paper preset (untrained weights: speed only), a {DANCE_SECONDS:g} s dance = {n_chunks} chunks. Per setting, "
-          f"one chunk at 2 and at 10 steps gives the cost of a step and of the rest of a chunk (for bf16 that includes the "
-          f"last step's float32 pass); the dance is EXTRAPOLATED as {n_chunks} x (rest + steps x step). Least of {rounds} "
-          f"interleaved rounds.")
-    d = default_setting()
-    default = setting_name(d[0], d[1], True, d[2])
+    print(f"\n[dance] paper preset (untrained weights: speed only), a {DANCE_SECONDS:g} s dance = {n_chunks} chunks. Per setting "
+          f"one chunk timed with `DanceSampler` at the setting's own number of steps (for bf16 that includes the last "
+          f"step's float32 pass); the dance is EXTRAPOLATED as {n_chunks} x the chunk. Least of {rounds} interleaved rounds.")
     rows = {}
-    for (smp, p, r), v in ours.items():
-        step, fixed = min(s for s, _ in v), min(f for _, f in v)
-        shown = set(DANCE_SETTINGS[smp, p, r]) | ({d[2]} if (smp, p, r) == (d[0], d[1], True) else set())
-        for steps in sorted(shown, reverse=True): rows[setting_name(smp, p, r, steps)] = n_chunks * (fixed + steps * step)
-        rest = f"{fixed * 1e3:5.1f} ms" if fixed > 0 else "below the timing noise"
-        print(f"  {smp} {p}, {'reuse' if r else 'plain'}: {step * 1e3:6.1f} ms a step; the rest of a chunk: {rest}", flush=True)
+    for ((smp, p, r), n), v in ours.items():
+        rows[setting_name(smp, p, r, n)] = n_chunks * min(v)
+        print(f"  {setting_name(smp, p, r, n):30s} {min(v) * 1e3:7.1f} ms a chunk", flush=True)
     rows = {default: rows[default], **{k: v for k, v in rows.items() if k != default}}     # the default first
     for k, v in rows.items(): print(f"  {k:30s} {v:7.1f} s for the dance" + ("   <- the default (generate, no options)" if k == default else ""))
     if edge_path is None:
@@ -222,6 +216,7 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0)
         r = np.array(w_ours) / np.array(w_edge)
         print(f"  least: ours {min(w_ours):.1f} s, EDGE {min(w_edge):.1f} s; ratio ours / EDGE per round: mean {r.mean():.2f}, "
               f"range {r.min():.2f} to {r.max():.2f}")
+
 
 def cli_wall(extra: list[str], tmp: Path) -> float:
     exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
