@@ -17,7 +17,7 @@ from .data import MotionRep
 from .windows import music_span
 from .diffusion import NoiseSchedule, sample_loop
 from .files import check_number
-from .config import Config, EMBED_PADDINGS, MAX_GUIDANCE
+from .config import Config, EMBED_PADDINGS, MAX_GUIDANCE, SAMPLE_PRECISIONS
 from .config import PRESETS, SWITCHES, check_config   # importable from `model` too, as before
 from .gtm import GTM, TRAJ_DIM, root_trajectory, trajectory_columns
 from fastcore.basics import patch
@@ -399,9 +399,9 @@ def fast_bf16(device) -> bool:
 
 def resolve_precision(precision: str, device) -> str:
     "The arithmetic `precision` asks for on `device`: 'auto' is 'bf16' where `fast_bf16(device)`, else 'fp32'."
-    if precision == "auto": return "bf16" if fast_bf16(device) else "fp32"
-    if precision not in PRECISIONS: raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, auto, got {precision!r}")
-    return precision
+    if precision not in SAMPLE_PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(SAMPLE_PRECISIONS)}, got {precision!r}")
+    return ("bf16" if fast_bf16(device) else "fp32") if precision == "auto" else precision
 
 def precision_context(device, precision: str = "fp32"):
     "A context in which the network runs at `precision` on `device` ('bf16': torch.autocast to bfloat16; 'fp32': nothing changes)."
