@@ -4,12 +4,15 @@
 Sections (each prints its figures and says what is measured and what is extrapolated):
   [forward]  one paper-preset denoiser forward pass (batch 1, 380 tokens): plain fp32, and each lever alone and together:
              `reuse` (music and past embedded once a chunk, the last block computing the 20 future tokens only; exact)
-             and bf16 autocast; guidance as two forward passes against one batch of two.
-  [dance]    a 20 s paper-preset dance (60 chunks of 20 frames): per setting (sampler, precision, reuse, steps) one
+             and bf16 autocast, the bf16 weights plain or packed for oneDNN (exact); the pass of the 20 future tokens
+             alone against kept music and past keys and values (what `refresh` does between full passes); guidance as
+             two forward passes against one batch of two.
+  [dance]    a 20 s paper-preset dance (60 chunks of 20 frames): per setting (sampler, precision, reuse, steps, refresh) one
              chunk timed with `DanceSampler` at its own number of steps, the whole dance extrapolated as 60 chunks
              (chunks are sequential and all cost the same). The default (what `generate` does with no options: the
              paper preset's sampler, steps and precision on this CPU) comes first and is marked; DDIM and
-             DPM-Solver++ in fp32/bf16 at 50, 20, 15 and 10 steps follow as the alternatives.
+             DPM-Solver++ in fp32/bf16 at 50, 20, 15 and 10 steps, and DDIM 50 in bf16 with the states kept (refresh
+             2, the default; 2/4; 3), follow as the alternatives.
   [edge]     with --edge PATH (an EDGE checkout): its DanceDecoder as EDGE.py builds it (512 wide, 8 layers, 8 heads,
              5 s windows of 150 frames at 30 fps, 4800 Jukebox features), for the same 20 s dance: 7 half-overlapping
              windows in one batch, guidance as its two forward passes, 50 DDIM steps; one step timed per round,
@@ -59,20 +62,24 @@ def machine() -> str:
             f"torch {torch.__version__}; {torch.get_num_threads()} torch thread(s); load average {os.getloadavg()[0]:.1f}")
 
 
-def default_setting() -> tuple[str, str, int]:
-    "What `generate` does on this CPU for the paper preset when given no options: (sampler, precision, steps)."
+def default_setting() -> tuple[str, str, int, tuple]:
+    "What `generate` does on this CPU for the paper preset given no options: (sampler, precision, steps, (refresh, late))."
     from longdancediff.model import resolve_precision
     c = Config.from_preset("paper")
-    return c.sampler, resolve_precision(c.sample_precision, "cpu"), c.sample_steps
+    return c.sampler, resolve_precision(c.sample_precision, "cpu"), c.sample_steps, (c.sample_refresh, c.sample_refresh_late)
 
 
-def setting_name(sampler: str, precision: str, reuse: bool, steps: int) -> str:
-    return f"{sampler} {precision}, {'reuse' if reuse else 'plain'}, {steps} steps"
+def setting_name(sampler: str, precision: str, reuse: bool, steps: int, refresh: tuple = (1, 1)) -> str:
+    k, m = refresh
+    kept = "" if (k, m) == (1, 1) else f", refresh {k}" if k == m else f", refresh {k}/{m}"
+    return f"{sampler} {precision}, {'reuse' if reuse else 'plain'}, {steps} steps{kept}"
 
 
-# (sampler, precision, reuse): the step counts shown for each
-DANCE_SETTINGS = {("ddim", "fp32", False): (50,), ("ddim", "fp32", True): (50, 20, 10), ("ddim", "bf16", True): (50, 20, 10),
-                  ("dpm++", "fp32", True): (20,), ("dpm++", "bf16", True): (20, 15, 10)}
+# (sampler, precision, reuse, (refresh, late)): the step counts shown for each
+ONE = (1, 1)
+DANCE_SETTINGS = {("ddim", "fp32", False, ONE): (50,), ("ddim", "fp32", True, ONE): (50, 20, 10), ("ddim", "bf16", True, ONE): (50, 20, 10),
+                  ("ddim", "bf16", True, (2, 2)): (50,), ("ddim", "bf16", True, (2, 4)): (50,), ("ddim", "bf16", True, (3, 3)): (50,),
+                  ("dpm++", "fp32", True, ONE): (20,), ("dpm++", "bf16", True, ONE): (20, 15, 10)}
 
 def timed(f, n: int, warmup: int = 1) -> float:
     "Median seconds of `n` calls of `f` after `warmup` calls."
@@ -110,16 +117,21 @@ def math_attention(f):
 def forward_rows(n: int, rounds: int) -> dict:
     "Seconds per paper-preset forward pass (batch 1) per setting: best of `n` passes, the settings interleaved `rounds` times."
     m = untrained("paper", cond_drop_prob=0.1).model             # music dropout only so that guidance can be timed
-    fast = bf16_weights(m)
+    fast, unpacked = bf16_weights(m), bf16_weights(m, pack=False)
     mu, pa, fu, t = example_inputs(m.config, 1)
     one, zero = torch.ones(1, dtype=torch.bool), torch.zeros(1, dtype=torch.bool)
     with torch.inference_mode():
-        with precision_context("cpu", "bf16"): nb, nbf = m.conditioned(mu, pa, 1.0), fast.conditioned(mu, pa, 1.0)
+        with precision_context("cpu", "bf16"):
+            nb, nbf, nbu = m.conditioned(mu, pa, 1.0), fast.conditioned(mu, pa, 1.0), unpacked.conditioned(mu, pa, 1.0)
+            cond, kept = fast.condition(mu, pa), []
+            fast.predict(cond, fu, t, future_only=True, keep=kept)        # the keys and values a refreshing pass keeps
         settings = {"fp32 plain forward": ("fp32", lambda: m(mu, pa, fu, t)),
                     "fp32 reuse": ("fp32", (lambda f: lambda: f(fu, t))(m.conditioned(mu, pa, 1.0))),
                     "bf16 autocast, plain forward": ("bf16", lambda: m(mu, pa, fu, t)),
                     "bf16 autocast, reuse": ("bf16", lambda: nb(fu, t)),
-                    "bf16 weights cast once, reuse": ("bf16", lambda: nbf(fu, t)),
+                    "bf16 weights cast once, unpacked, reuse": ("bf16", lambda: nbu(fu, t)),
+                    "bf16 weights cast once and packed, reuse": ("bf16", lambda: nbf(fu, t)),
+                    "bf16 packed, future tokens alone": ("bf16", lambda: fast.predict_future(cond, kept, fu, t)),
                     "fp32 plain, attention on the math backend": ("fp32", lambda: math_attention(lambda: m(mu, pa, fu, t))),
                     "fp32 guidance as two forwards": ("fp32", lambda: (m(mu, pa, fu, t, music_mask=one), m(mu, pa, fu, t, music_mask=zero))),
                     "fp32 guidance, one batch of two": ("fp32", lambda: m.guided(mu, pa, fu, t, 2.0))}
@@ -130,12 +142,12 @@ def forward_rows(n: int, rounds: int) -> dict:
     return {k: min(v) for k, v in rows.items()}
 
 
-def chunk_seconds(dm: DanceModel, steps: int, precision: str, reuse: bool, sampler: str = "ddim") -> float:
+def chunk_seconds(dm: DanceModel, steps: int, precision: str, reuse: bool, sampler: str = "ddim", refresh: tuple = ONE) -> float:
     "Wall seconds of one `DanceSampler` chunk (music window, `steps` steps of `sampler`, decoding), after one warm-up chunk."
     c = dm.config
     music = np.random.default_rng(0).normal(size=(int(DANCE_SECONDS * c.fps), c.music_dim)).astype(np.float32)
     s = DanceSampler(dm.model, dm.motion_norm, dm.music_norm, [music], [len(music)], [0], [idle_motion(c.past_len)],
-                     sampler=sampler, steps=steps, precision=precision, reuse=reuse)
+                     sampler=sampler, steps=steps, precision=precision, reuse=reuse, refresh=refresh)
     s.step()
     t0 = time.perf_counter(); s.step()
     return time.perf_counter() - t0
@@ -153,12 +165,12 @@ def edge_net(path: Path):
     return net, (torch.randn(B, horizon, repr_dim), torch.randn(B, horizon, feature_dim), torch.full((B,), 500))
 
 
-def whole_dance(dm: DanceModel, sampler: str, precision: str, steps: int) -> float:
+def whole_dance(dm: DanceModel, sampler: str, precision: str, steps: int, refresh: tuple = ONE) -> float:
     "Wall seconds of `generate` making the whole 20 s dance (random music features), nothing extrapolated."
     c = dm.config
     music = np.random.default_rng(0).normal(size=(int(DANCE_SECONDS * c.fps), c.music_dim)).astype(np.float32)
     t0 = time.perf_counter()
-    generate(dm, music, sampler=sampler, precision=precision, steps=steps)
+    generate(dm, music, sampler=sampler, precision=precision, steps=steps, refresh=refresh)
     return time.perf_counter() - t0
 
 
@@ -178,23 +190,25 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0)
     if edge_path is not None:
         net, (x, cond, t) = edge_net(edge_path)
     d = default_setting()
-    default = setting_name(d[0], d[1], True, d[2])
-    counts = {k: sorted(set(v) | ({d[2]} if k == (d[0], d[1], True) else set()), reverse=True) for k, v in DANCE_SETTINGS.items()}
-    ours = {(k, n): [] for k in DANCE_SETTINGS for n in counts[k]}
+    default = setting_name(d[0], d[1], True, d[2], d[3])
+    keys = dict.fromkeys([*DANCE_SETTINGS, (d[0], d[1], True, d[3])])
+    counts = {k: sorted(set(DANCE_SETTINGS.get(k, ())) | ({d[2]} if k == (d[0], d[1], True, d[3]) else set()), reverse=True)
+              for k in keys}
+    ours = {(k, n): [] for k in keys for n in counts[k]}
     for _ in range(rounds):
-        for ((smp, p, r), n), v in ours.items(): v.append(chunk_seconds(dm, n, p, r, smp))
+        for ((smp, p, r, f), n), v in ours.items(): v.append(chunk_seconds(dm, n, p, r, smp, f))
         if edge_path is not None:
             for p in edge:
                 with precision_context("cpu", p): edge[p].append(best(lambda: net.guided_forward(x, cond, t, 2.0), 1))
     print(f"\n[dance] paper preset (untrained weights: speed only), a {DANCE_SECONDS:g} s dance = {n_chunks} chunks. Per setting "
-          f"one chunk timed with `DanceSampler` at the setting's own number of steps (for bf16 that includes the last "
-          f"step's float32 pass); the dance is EXTRAPOLATED as {n_chunks} x the chunk. Least of {rounds} interleaved rounds.")
+          f"one chunk timed with `DanceSampler` at the setting's own number of steps; the dance is EXTRAPOLATED as "
+          f"{n_chunks} x the chunk. Least of {rounds} interleaved rounds.")
     rows = {}
-    for ((smp, p, r), n), v in ours.items():
-        rows[setting_name(smp, p, r, n)] = n_chunks * min(v)
-        print(f"  {setting_name(smp, p, r, n):30s} {min(v) * 1e3:7.1f} ms a chunk", flush=True)
+    for ((smp, p, r, f), n), v in ours.items():
+        rows[setting_name(smp, p, r, n, f)] = n_chunks * min(v)
+        print(f"  {setting_name(smp, p, r, n, f):40s} {min(v) * 1e3:7.1f} ms a chunk", flush=True)
     rows = {default: rows[default], **{k: v for k, v in rows.items() if k != default}}     # the default first
-    for k, v in rows.items(): print(f"  {k:30s} {v:7.1f} s for the dance" + ("   <- the default (generate, no options)" if k == default else ""))
+    for k, v in rows.items(): print(f"  {k:40s} {v:7.1f} s for the dance" + ("   <- the default (generate, no options)" if k == default else ""))
     if edge_path is None:
         print("\n[edge] skipped: pass --edge PATH (a Stanford-TML/EDGE checkout) to time EDGE's DanceDecoder in this process")
         return
@@ -204,7 +218,7 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0)
     for p in edge: print(f"  EDGE {p}: {min(edge[p]):5.2f} s a step -> {e[p]:6.1f} s for the dance")
     print("  ratio ours / EDGE (same process, same threads):")
     for k, v in rows.items():
-        print(f"    ours {k:30s} / EDGE fp32 {v / e['fp32']:5.2f}" + (f"    / EDGE bf16 {v / e['bf16']:5.2f}" if "bf16" in e else "")
+        print(f"    ours {k:40s} / EDGE fp32 {v / e['fp32']:5.2f}" + (f"    / EDGE bf16 {v / e['bf16']:5.2f}" if "bf16" in e else "")
               + ("   <- the default" if k == default else ""))
     if full:
         print(f"\n[full] the whole {DANCE_SECONDS:g} s dance, nothing extrapolated: our default (`generate` with no options: "
@@ -279,7 +293,7 @@ def main():
         print(f"\n[forward] paper preset, batch 1, 380 tokens: least of {args.repeats} passes, settings interleaved {args.rounds} times")
         rows = forward_rows(args.repeats, args.rounds)
         base = rows["fp32 plain forward"]
-        for k, v in rows.items(): print(f"  {k:34s} {v * 1e3:7.1f} ms  ({base / v:4.2f}x the plain fp32 pass)", flush=True)
+        for k, v in rows.items(): print(f"  {k:42s} {v * 1e3:7.1f} ms  ({base / v:4.2f}x the plain fp32 pass)", flush=True)
         head_to_head(args.edge, args.rounds, args.edge_bf16, args.full)
 
     if not args.no_cli:

@@ -2,7 +2,9 @@
 """Does a faster sampler setting change the dances? Paired differences on the bundled demo model.
 
 The only trained model here is the bundled demo model (`longdancediff/assets/demo.pt`, demo preset). A setting is a
-sampler, a precision and a number of steps, written "ddim fp32 50". For `--dances` synthesized songs (song i at its
+sampler, a precision and a number of steps, written "ddim fp32 50", optionally with "r<k>" for the music and past
+tokens recomputed at every k-th step only ("ddim bf16 50 r3", `generate(refresh=3)`) or every k-th while t > T/2
+and every m-th after ("ddim bf16 50 r2/4", `generate(refresh=(2, 4))`, the paper preset's default). For `--dances` synthesized songs (song i at its
 own tempo, seed i) each setting makes the same dances: same music, same seed, only the setting changed. Per dance:
 freezing rate, Beat Align, foot sliding, mean joint speed. Per set, against toy ground-truth dances to the same songs
 (`data.toy_dance`): FID_k, FID_g, Dist_k, Dist_g.
@@ -18,7 +20,7 @@ the feature dimensions that vary in it. A setting passes the 5 % bar for a metri
 
 The result is written to benchmarks/results/sampler_settings.json (with the command, the seeds and the package version).
 """
-import argparse, json, os, platform, sys, time
+import argparse, json, os, platform, shlex, sys, time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -34,20 +36,26 @@ from longdancediff.data import toy_dance
 from longdancediff.metrics import (freezing_rate, beat_align, foot_sliding, prepare_dance, kinetic_features,
                                    geometric_features, fid, diversity)
 
-DEFAULT_SETTINGS = ("ddim fp32 50", "ddim bf16 50", "ddim fp32 100", "ddim fp32 20", "ddim bf16 20", "ddim fp32 10",
+DEFAULT_SETTINGS = ("ddim fp32 50", "ddim bf16 50", "ddim bf16 50 r2/4", "ddim bf16 50 r2", "ddim bf16 50 r2/3",
+                    "ddim bf16 50 r3", "ddim bf16 50 r3/2", "ddim bf16 50 r4/2", "ddim bf16 40 r2",
+                    "ddim fp32 100", "ddim fp32 20", "ddim bf16 20", "ddim fp32 10",
                     "dpm++ fp32 10", "dpm++ fp32 15", "dpm++ fp32 20", "dpm++ bf16 20", "dpm++ fp32 30")
 BASE = "ddim fp32 50"                  # the paper preset's sampler
 
 
 def parse_setting(name: str) -> dict:
-    "'<sampler> <precision> <steps>' -> the keyword arguments of `generate`; a ValueError names what is wrong."
+    """'<sampler> <precision> <steps>', optionally followed by 'r<k>' (the music and past tokens recomputed at every k-th
+    step only, `refresh=k`) or 'r<k>/<m>' (every m-th once t <= T/2, `refresh=(k, m)`) -> the keyword arguments of
+    `generate`; a ValueError names what is wrong."""
     from longdancediff.diffusion import SAMPLERS
     from longdancediff.model import PRECISIONS
     parts = name.split()
-    if len(parts) != 3 or parts[0] not in SAMPLERS or parts[1] not in PRECISIONS or not parts[2].isdigit():
-        raise ValueError(f"setting {name!r}: expected '<sampler> <precision> <steps>' with a sampler in {SAMPLERS} "
-                         f"and a precision in {PRECISIONS}, e.g. 'dpm++ bf16 20'")
-    return dict(sampler=parts[0], precision=parts[1], steps=int(parts[2]))
+    refresh = (parts[3][1:] if len(parts) == 4 and parts[3].startswith("r") else "1" if len(parts) == 3 else "").split("/")
+    if len(parts) not in (3, 4) or parts[0] not in SAMPLERS or parts[1] not in PRECISIONS or not parts[2].isdigit() \
+            or len(refresh) > 2 or not all(k.isdigit() and int(k) >= 1 for k in refresh):
+        raise ValueError(f"setting {name!r}: expected '<sampler> <precision> <steps> [r<k>[/<m>]]' with a sampler in {SAMPLERS} "
+                         f"and a precision in {PRECISIONS}, e.g. 'dpm++ bf16 20' or 'ddim bf16 50 r2/4'")
+    return dict(sampler=parts[0], precision=parts[1], steps=int(parts[2]), refresh=(int(refresh[0]), int(refresh[-1])))
 
 
 DANCE_METRICS = ("freezing", "beat_align", "foot_sliding", "speed")
@@ -56,9 +64,10 @@ BAR = 0.05
 OUT = Path(__file__).parent / "results" / "sampler_settings.json"
 
 
-def demo_model():
+def demo_model(checkpoint: Path | None = None):
+    "The model under study: `checkpoint` (a training checkpoint or run directory), or the bundled demo model."
     from longdancediff.cli import _asset, DEMO_CHECKPOINT
-    return load_dance_model(_asset(DEMO_CHECKPOINT))
+    return load_dance_model(_asset(DEMO_CHECKPOINT) if checkpoint is None else checkpoint)
 
 
 def songs(n: int, seconds: float, feature_set: str) -> list[dict]:
@@ -72,15 +81,17 @@ def songs(n: int, seconds: float, feature_set: str) -> list[dict]:
     return out
 
 
-def run_setting(name: str, feats: list, seconds: float, cache: Path | None = None) -> tuple[list[np.ndarray], float]:
+def run_setting(name: str, feats: list, seconds: float, cache: Path | None = None,
+                checkpoint: Path | None = None) -> tuple[list[np.ndarray], float]:
     """Joints `(T, 24, 3)` of one dance per song (seed i for song i) at setting `name`, and the wall seconds. With `cache`
-    (a directory), a finished setting is stored there and read back by a later run with the same songs and length."""
-    f = None if cache is None else Path(cache) / f"{name.replace(' ', '_')}_{len(feats)}x{seconds:g}s.npz"
+    (a directory), a finished setting is stored there and read back by a later run with the same songs, length and model."""
+    who = "" if checkpoint is None else Path(checkpoint).stem + "_"
+    f = None if cache is None else Path(cache) / f"{who}{name.replace(' ', '_').replace('/', '-')}_{len(feats)}x{seconds:g}s.npz"
     if f is not None and f.exists():
         z = np.load(f)
         return list(z["joints"]), float(z["wall"])
     torch.set_num_threads(1)
-    dm = demo_model()
+    dm = demo_model(checkpoint)
     t0 = time.perf_counter()
     ds = generate(dm, feats, seconds=seconds, seed=list(range(len(feats))), **parse_setting(name))
     wall = time.perf_counter() - t0
@@ -179,6 +190,8 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=1, help="settings run side by side in separate processes (default 1)")
     ap.add_argument("--boot", type=int, default=500, help="bootstrap resamples for the set metrics (default 500)")
     ap.add_argument("--cache", type=Path, help="a directory keeping each finished setting's dances (a rerun reuses them)")
+    ap.add_argument("--checkpoint", type=Path, help="study this trained model (a checkpoint or run directory) instead of the "
+                    "bundled demo model; the songs are synthesized in its feature set, the set scores stay against toy dances")
     ap.add_argument("--out", type=Path, default=OUT, help=f"where the JSON goes (default {OUT})")
     ap.add_argument("--baseline", default=BASE, help=f"the setting the others are compared with (default {BASE!r})")
     ap.add_argument("--settings", default=",".join(DEFAULT_SETTINGS), help="comma-separated settings to compare "
@@ -192,7 +205,7 @@ def main(argv=None):
     jobs = check_number("--jobs", a.jobs, 1, len(settings), integer=True)
     torch.set_num_threads(1)
     print(f"[machine] {machine()}; one torch thread per setting, {jobs} job(s)", flush=True)
-    c = demo_model().config
+    c = demo_model(a.checkpoint).config
     t0 = time.perf_counter()
     ss = songs(n, seconds, c.feature_set)
     feats, beats = [s["feats"] for s in ss], [s["beats"] for s in ss]
@@ -201,7 +214,7 @@ def main(argv=None):
           for i, s in enumerate(ss)]
     print(f"{n} songs and their toy ground truth in {time.perf_counter() - t0:.1f} s", flush=True)
     with ProcessPoolExecutor(jobs) if jobs > 1 else _Serial() as pool:
-        futs = {k: pool.submit(run_setting, k, feats, seconds, a.cache) for k in settings}
+        futs = {k: pool.submit(run_setting, k, feats, seconds, a.cache, a.checkpoint) for k in settings}
         runs = {}
         for k, f in futs.items():
             runs[k] = f.result(); print(f"  {k}: {n} dances of {seconds:g} s in {runs[k][1]:.1f} s", flush=True)
@@ -217,8 +230,12 @@ def main(argv=None):
         comp[k].update(paired_set(fe[base], fe[k], gtf, a.boot, rng))
         comp[k]["passes_5pct"] = {m: bool(-BAR < v["rel_lo"] and v["rel_hi"] < BAR) for m, v in comp[k].items()}
     report(comp, per, fe, gtf, runs, base)
-    res = dict(command="python benchmarks/sampler_settings.py " + " ".join(sys.argv[1:] if argv is None else argv), version=longdancediff.__version__,
-               machine=machine(), model="longdancediff/assets/demo.pt", baseline=base, settings=settings,
+    given = list(sys.argv[1:] if argv is None else argv)
+    for i in range(len(given) - 1, -1, -1):                 # the cache directory changes no number: leave it out
+        if given[i] == "--cache": del given[i:i + 2]
+        elif given[i].startswith("--cache="): del given[i]
+    res = dict(command="python benchmarks/sampler_settings.py " + shlex.join(given), version=longdancediff.__version__,
+               machine=machine(), model=str(a.checkpoint or "longdancediff/assets/demo.pt"), baseline=base, settings=settings,
                dances=n, seconds=seconds, seeds=list(range(n)), song_seeds=[100 + i for i in range(n)],
                bpm=[s["bpm"] for s in ss], ground_truth="data.toy_dance(beats of song i, seed=i)", bar=BAR,
                boot=a.boot, wall_s={k: r[1] for k, r in runs.items()},

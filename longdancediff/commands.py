@@ -54,8 +54,12 @@ def _add_dance(p):
     e.add_argument("--span", type=_times, metavar="A,B", help="seconds of the dance that --keep and --path cover (default: all of it)")
     e.add_argument("--ease", type=_number(0, 10), default=0.25, help="seconds over which the dance eases into and out of what is given")
     p.add_argument("--precision", choices=("fp32", "bf16", "auto"),
-                   help="arithmetic of the network: fp32, bf16 (bfloat16 autocast, the last step in fp32; fast on CPUs with "
+                   help="arithmetic of the network: fp32, bf16 (bfloat16 autocast, the head in fp32; fast on CPUs with "
                         "bf16 units and on GPUs) or auto (bf16 where the hardware has it); default: the checkpoint's config")
+    p.add_argument("--refresh", type=_refresh, metavar="N[,M]",
+                   help="recompute the music and past tokens at every N-th diffusion step only (every M-th once the noise "
+                        "is below half), keeping their keys and values in between: an approximation that saves time; "
+                        "1: exact; default: the checkpoint's config")
     p.add_argument("--no-cache", action="store_true",
                    help="compute the music features afresh: read and write no feature cache (by default they are cached in "
                         "$LONGDANCEDIFF_CACHE or ~/.cache/longdancediff/features, and the bundled track's ship with the package)")
@@ -64,6 +68,13 @@ def _add_dance(p):
                         "fastest on few threads, especially on a busy machine)")
     _common(p, device=True, overwrite="replace existing output files (all of them are written first, then swapped in together); "
                                       "without it, any existing output stops the command before it starts")
+
+def _refresh(s: str) -> tuple[int, int]:
+    "An argparse type: `N` or `N,M`, whole numbers of diffusion steps in [1, 1000], as the pair `(N, M)` (`N,N` for `N`)."
+    conv = _number(1, 1000, integer=True)
+    parts = [conv(k.strip()) for k in s.split(",")]
+    if len(parts) not in (1, 2): raise argparse.ArgumentTypeError(f"{s!r}: expected N or N,M, such as 2 or 2,4")
+    return (parts[0], parts[-1])
 
 def _times(s: str) -> list[float]:
     "An argparse type: comma-separated times in seconds, each a finite number in [0, MAX_SECONDS]."
@@ -182,7 +193,7 @@ def cmd_dance(args) -> int:
     cache = None if args.no_cache else [need("music", "music features").user_cache_dir(), _asset(DEMO_FEATURES)]
     dances = sampling.generate(model, music, seconds=args.seconds, constraints=constraints, cache_dir=cache,
                                seed_motion=args.seed_motion, keep_seed=args.keep_seed, lead_in=args.lead_in, steps=args.steps, sampler=args.sampler,
-                               guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend, precision=args.precision,
+                               guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend, precision=args.precision, refresh=args.refresh,
                                seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed, progress=not quiet)
     dances = dances if isinstance(dances, list) else [dances]
     for d in dances: d.music = str(music)

@@ -88,6 +88,8 @@ class Config:
     sampler: str = "ddim"            # "ddim" | "ddpm" | "dpm++" (SAMPLERS)
     sample_steps: int = 50           # DDIM steps (DDPM runs all T)
     sample_precision: str = "auto"   # the network's arithmetic when sampling: "fp32" | "bf16" | "auto" (bf16 where the hardware has it)
+    sample_refresh: int = 2          # music and past states recomputed every this many steps, kept in between (1: exact; 05_model)
+    sample_refresh_late: int = 2     # the same once t <= T/2, where the noised future moves less from step to step
     seam_blend: int = 0              # frames over which a chunk's jump from its past is faded out (0: off)
 
     def __post_init__(self): check_config(self)                      # a Config that exists is a valid one
@@ -126,7 +128,8 @@ NUMBER_RANGES: dict[str, tuple] = dict(  # field: (lo, hi); integers where the f
     lambda_mp=(0, 1e6), lambda_mi=(0, 1e6), mi_codes=(1, 1024), mi_lr=(0, 1), batch_size=(1, 65536), lr=(0, 1),
     weight_decay=(0, 10), steps=(1, MAX_COUNT), grad_clip=(0, 1e6), ema_decay=(0, 1), warmup_steps=(0, MAX_COUNT),
     log_every=(1, MAX_COUNT), val_every=(1, MAX_COUNT), ckpt_every=(1, MAX_COUNT), seed=(0, 2**63 - 1),
-    num_workers=(0, 256), sample_steps=(1, MAX_T), seam_blend=(0, MAX_WINDOW))
+    num_workers=(0, 256), sample_steps=(1, MAX_T), sample_refresh=(1, MAX_T), sample_refresh_late=(1, MAX_T),
+    seam_blend=(0, MAX_WINDOW))
 OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}   # ends left out
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
 T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd")
@@ -177,6 +180,9 @@ def _check_agreement(c):
     if c.d_model % c.n_heads or c.d_model % 2: bad(f"d_model={c.d_model} must be even and divisible by n_heads={c.n_heads}")
     if c.embed_kernel % 2 == 0: bad(f"embed_kernel must be odd, got {c.embed_kernel}")
     if c.sample_steps > c.T: bad(f"sample_steps={c.sample_steps} exceeds T={c.T}")
+    if max(c.sample_refresh, c.sample_refresh_late) > 1 and c.t_embed != "add":
+        bad(f"sample_refresh={c.sample_refresh}, sample_refresh_late={c.sample_refresh_late} need t_embed='add' (with a "
+            "timestep token the future tokens alone never see t); with t_embed='token' set both to 1")
     if c.seam_blend > c.future_len: bad(f"seam_blend must be in [0, future_len={c.future_len}], got {c.seam_blend}")
     if c.phase_jitter >= c.future_len: bad(f"phase_jitter must be in [0, future_len={c.future_len}) frames, got {c.phase_jitter}")
     if c.aligned_music and c.music_len < c.past_len + c.future_len:
@@ -199,17 +205,20 @@ PRESETS: dict[str, dict] = {      # each preset: the fields it sets differently 
                  stride=20, d_model=128, n_heads=4, n_layers=3, ff_dim=256, dropout=0.1, embed_kernel=1, T=1000,
                  cond_drop_prob=0.1, guidance_weight=2.5, aligned_music=True, phase_jitter=8.0,
                  batch_size=32, lr=1e-3, mi_lr=2e-3, steps=3000, warmup_steps=100, ema_decay=0.995,
-                 log_every=50, val_every=500, ckpt_every=500, sample_steps=20, sample_precision="fp32", seam_blend=20),
+                 log_every=50, val_every=500, ckpt_every=500, sample_steps=20, sample_precision="fp32", sample_refresh=1,
+                 sample_refresh_late=1, seam_blend=20),
     "toy": dict(feature_set="toy", music_dim=FEATURE_SETS["toy"], music_len=60, past_len=30, future_len=10, stride=10,
                 d_model=64, n_heads=4, n_layers=2, ff_dim=128, dropout=0.0, T=100,
                 batch_size=16, lr=1e-3, steps=300, warmup_steps=20, ema_decay=0.99,
-                log_every=20, val_every=100, ckpt_every=100, sample_steps=10, sample_precision="fp32"),
+                log_every=20, val_every=100, ckpt_every=100, sample_steps=10, sample_precision="fp32", sample_refresh=1,
+                sample_refresh_late=1),
 }
 
 # %% ../nbs/03a_config.ipynb #9980cf92
 SWITCHES: dict[str, str] = dict(M="perceptual_losses", G="gtm", S="shared_embedding", I="mi")   # Table 2's letter -> field
 # What a stored config that lacks a field meant: the behaviour before the field existed
-LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code", sample_precision="fp32")
+LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code", sample_precision="fp32",
+                                 sample_refresh=1, sample_refresh_late=1)
 # Fields an earlier version had and this one dropped, with the value that meant "off"
 RETIRED: dict[str, object] = dict(past_drop_prob=0.0)
 

@@ -101,7 +101,9 @@ def motion_embedding(motion_dim: int, d_model: int, kernel: int = 3, padding: st
 # %% ../nbs/05_model.ipynb #07ed1c70
 class SelfAttention(nn.Module):
     """Multi-head full self-attention `(B, L, d) -> (B, L, d)` with torch's fused scaled-dot-product attention.
-    `queries=n`: only the last `n` tokens ask, all `L` answer: `(B, L, d) -> (B, n, d)`."""
+    `queries=n`: only the last `n` tokens ask, all `L` answer: `(B, L, d) -> (B, n, d)`. `keep`: a list that receives
+    the keys and values of the `L` tokens, `(2, B, H, L, d/H)`. `memory` `(2, B, H, C + L, d/H)`: keys and values kept
+    from an earlier pass; `x` attends to its first `C` rows as well as to itself (its own are written into the last `L`)."""
     def __init__(self, d_model: int, n_heads: int, dropout: float = 0.0):
         super().__init__()
         self.n_heads, self.dropout = n_heads, dropout
@@ -118,9 +120,15 @@ class SelfAttention(nn.Module):
         q, k, _ = self.heads(x)
         return torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1]), -1)
 
-    def forward(self, x: torch.Tensor, queries: int | None = None) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, queries: int | None = None, memory: torch.Tensor | None = None,
+                keep: list | None = None) -> torch.Tensor:
         B, L, d = x.shape
         q, k, v = self.heads(x)                                            # each (B, H, L, d/H)
+        if keep is not None: keep.append(torch.stack([k, v]))              # (2, B, H, L, d/H)
+        if memory is not None:                                             # the kept tokens answer too
+            n = memory.shape[3] - L
+            memory[0, :, :, n:], memory[1, :, :, n:] = k, v
+            k, v = memory[0], memory[1]                                    # (B, H, C + L, d/H)
         if queries is not None: q = q[:, :, L - queries:]                  # (B, H, n, d/H)
         o = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
         return self.out(o.transpose(1, 2).reshape(B, q.shape[2], d))
@@ -128,7 +136,7 @@ class SelfAttention(nn.Module):
 class Block(nn.Module):
     """Pre-LN Transformer block over `(B, L, d)`: full attention, then (with a GTM) the last `F` tokens modulated by a
     trajectory `(B, F, 6)`, then the feed-forward network. `queries=n` computes only the last `n` output tokens
-    `(B, n, d)` (n >= F); every token is still attended to."""
+    `(B, n, d)` (n >= F); every token is still attended to. `memory` and `keep`: as in `SelfAttention`."""
     def __init__(self, d_model: int, n_heads: int, ff_dim: int, dropout: float = 0.0, gtm: bool = False):
         super().__init__()
         self.ln1, self.attn = nn.LayerNorm(d_model), SelfAttention(d_model, n_heads, dropout)
@@ -137,23 +145,30 @@ class Block(nn.Module):
         self.drop = nn.Dropout(dropout)
         self.gtm = GTM(d_model) if gtm else None
 
-    def forward(self, x: torch.Tensor, traj: torch.Tensor | None = None, queries: int | None = None) -> torch.Tensor:
-        a = self.drop(self.attn(self.ln1(x), queries))
+    def forward(self, x: torch.Tensor, traj: torch.Tensor | None = None, queries: int | None = None,
+                memory: torch.Tensor | None = None, keep: list | None = None) -> torch.Tensor:
+        a = self.drop(self.attn(self.ln1(x), queries, memory, keep))
         x = (x if queries is None else x[:, x.shape[1] - queries:]) + a
         h = self.ln2(x)
         if self.gtm is not None:                                           # GTM modulates the future tokens only
             n = traj.shape[1]
-            h = torch.cat([h[:, :-n], self.gtm(h[:, -n:], traj)], 1)
+            if h.shape[1] == n: h = self.gtm(h, traj)                      # the future tokens alone
+            elif not torch.is_grad_enabled(): h[:, -n:] = self.gtm(h[:, -n:], traj)   # in place: no copy of the rest
+            else: h = torch.cat([h[:, :-n], self.gtm(h[:, -n:], traj)], 1)
         return x + self.drop(self.ff(h))
 
 # %% ../nbs/05_model.ipynb #7fe46f8d
 class FutureHead(nn.Linear):
-    "The head: a linear map of the last `future_len` tokens only, `(B, L, d_model) -> (B, future_len, motion_dim)`."
+    """The head: a linear map of the last `future_len` tokens only, `(B, L, d_model) -> (B, future_len, motion_dim)`, in
+    float32 whatever the autocast region or the dtype of its input."""
     def __init__(self, d_model: int, motion_dim: int, future_len: int):
         super().__init__(d_model, motion_dim)
         self.future_len = future_len
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor: return super().forward(x[:, -self.future_len:])
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x[:, -self.future_len:].float()
+        with torch.autocast(x.device.type, enabled=False):
+            return F.linear(x, self.weight.float(), None if self.bias is None else self.bias.float())
 
 # %% ../nbs/05_model.ipynb #d6469d17
 class AlignedMusic(nn.Linear):
@@ -217,10 +232,11 @@ class Denoiser(nn.Module):
         return dict(music=m + self.positions.music, past=p + self.positions.past, future_music=future_music)
 
     def predict(self, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor, return_features: bool = False,
-                future_only: bool = False):
+                future_only: bool = False, keep: list | None = None):
         """The prediction of `forward` from a `condition` `cond`, `noisy_future` `(B, future_len, motion_dim)` and `t`
         `(B,)` long, unchecked. `future_only`: the last block computes the future tokens alone (every token is still
-        attended to); the prediction is the same, the features of the music and past are not there."""
+        attended to); the prediction is the same, the features of the music and past are not there. `keep`: a list that
+        receives each block's keys and values `(2, B, H, L, d/H)` (for `predict_future`)."""
         c = self.config
         f = self.motion_embed.future_frames(noisy_future)
         if cond["future_music"] is not None: f = f + cond["future_music"]
@@ -228,7 +244,7 @@ class Denoiser(nn.Module):
         x = self._with_timestep(x, t)
         traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
         last = c.future_len if future_only and not return_features else None
-        for i, blk in enumerate(self.blocks): x = blk(x, traj, last if i == len(self.blocks) - 1 else None)
+        for i, blk in enumerate(self.blocks): x = blk(x, traj, last if i == len(self.blocks) - 1 else None, keep=keep)
         x = self.norm(x)
         x0 = self.head(x)
         return self._features(x, x0) if return_features else x0
@@ -354,19 +370,58 @@ def guided(self: Denoiser, music, past, noisy_future, t, guidance_weight: float 
     return _blend(out, w)
 
 @patch
-def conditioned(self: Denoiser, music, past, guidance_weight: float | None = None, reuse: bool = True):
+def conditioned(self: Denoiser, music, past, guidance_weight: float | None = None, reuse: bool = True, refresh: int = 1,
+                refresh_late: int | None = None):
     """The guided denoiser of one chunk, `f(noisy_future (B, future_len, motion_dim), t (B,)) -> x0`, for fixed `music`
     `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`. `reuse=True` embeds music and past once
     (`condition`) and lets the last block compute the future tokens only; `reuse=False` calls `guided` at every step.
-    Both give the same prediction."""
+    Both give the same prediction. `refresh=k > 1` (with `reuse`): an approximation that recomputes the music and past
+    tokens at every k-th call only, every `refresh_late`-th once t <= T/2 (default: k; `refreshing`, below)."""
     w = self._guidance(guidance_weight)
-    if not reuse: return lambda x, t: self.guided(music, past, x, t, w)
+    refresh = check_number("refresh", refresh, 1, self.config.T, integer=True)
+    late = refresh if refresh_late is None else check_number("refresh_late", refresh_late, 1, self.config.T, integer=True)
+    if not reuse:
+        if max(refresh, late) > 1: raise ValueError(f"refresh={refresh} keeps states between calls; it needs reuse=True")
+        return lambda x, t: self.guided(music, past, x, t, w)
     music, past = self._inputs(music, past, None, None)
-    if w == 1.0:
-        cond = self._condition(music, past, None)
-        return lambda x, t: self.predict(cond, x, t, future_only=True)
-    cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), _with_and_without_music(len(music), music.device))
-    return lambda x, t: _blend(self.predict(cond, x.repeat(2, 1, 1), t.repeat(2), future_only=True), w)
+    both = w != 1.0                                                   # guidance: with and without music in one batch
+    cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), _with_and_without_music(len(music), music.device)) \
+           if both else self._condition(music, past, None)
+    f = self.refreshing(cond, refresh, late) if max(refresh, late) > 1 else lambda x, t: self.predict(cond, x, t, future_only=True)
+    return (lambda x, t: _blend(f(x.repeat(2, 1, 1), t.repeat(2)), w)) if both else f
+
+# %% ../nbs/05_model.ipynb #592ce25e
+@patch
+def predict_future(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """The prediction `(B, future_len, motion_dim)` computed for the future tokens alone: in each block they attend to the
+    music and past keys and values kept in `memory` (one `(2, B, H, L, d/H)` per block, from `predict(..., keep=)`)
+    and to their own. With `memory` from the same `noisy_future` and `t` this is `predict`, up to rounding."""
+    c = self.config
+    if c.t_embed != "add": raise ValueError("predict_future needs t_embed='add': with a timestep token the future tokens alone never see t")
+    f = self.motion_embed.future_frames(noisy_future)
+    if cond["future_music"] is not None: f = f + cond["future_music"]
+    x = self._with_timestep(f + self.positions.future, t)                          # (B, F, d)
+    traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
+    for blk, mem in zip(self.blocks, memory): x = blk(x, traj, memory=mem)
+    return self.head(self.norm(x))
+
+@patch
+def refreshing(self: Denoiser, cond: dict, refresh: int, late: int | None = None):
+    """A per-chunk denoiser `f(noisy_future, t) -> x0` for condition `cond`: a full pass (`predict`, keeping the keys
+    and values) at the first call, then once `refresh` calls have passed since the last one (`late` calls while
+    t <= T/2; default `refresh`), and at `t = 0`; `predict_future` at the others."""
+    if self.config.t_embed != "add": raise ValueError(f"refresh={refresh} needs t_embed='add' (this model has {self.config.t_embed!r})")
+    late, half = (refresh if late is None else late), self.config.T // 2
+    state = dict(since=None, memory=None)
+    def f(x, t):
+        k = late if bool((t <= half).all()) else refresh
+        if state["since"] is None or state["since"] >= k or bool((t == 0).all()):
+            state["memory"], state["since"] = [], 0
+            out = self.predict(cond, x, t, future_only=True, keep=state["memory"])
+        else: out = self.predict_future(cond, state["memory"], x, t)
+        state["since"] += 1
+        return out
+    return f
 
 # %% ../nbs/05_model.ipynb #de43fe5a
 @torch.no_grad()

@@ -20,14 +20,14 @@ from .dance import Dance, MAX_DANCE_FRAMES, joints_from_poses, read_dance
 _all_ = ["Dance", "joints_from_poses", "MAX_DANCE_FRAMES"]   # re-exported: `from longdancediff.sampling import Dance` keeps working
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, SAMPLERS, sample_loop, q_sample
-from .model import MAX_GUIDANCE, check_precision, precision_context, resolve_precision
+from .model import MAX_GUIDANCE, FutureHead, check_precision, precision_context, resolve_precision
 from .files import MAX_FPS, as_float_tensor, check_number
 
 # %% auto #0
 __all__ = ['IDLE_SHOULDER', 'IDLE_BREATH_HZ', 'IDLE_SWAY', 'LEAD_INS', 'idle_motion', 'as_seed', 'chunk_starts', 'chunk_music',
-           'window_padding', 'training_padding', 'bf16_weights', 'denoise_chunk', 'decode_chunk', 'blend_seam',
-           'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model', 'Dance',
-           'joints_from_poses', 'MAX_DANCE_FRAMES']
+           'window_padding', 'training_padding', 'PackedLinear', 'PackedConv1d', 'can_pack', 'bf16_weights',
+           'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel',
+           'generate', 'load_dance_model', 'Dance', 'joints_from_poses', 'MAX_DANCE_FRAMES']
 
 # %% ../nbs/09_sampling.ipynb #d9710db3
 IDLE_SHOULDER = 1.25       # radians the arms hang below the T-pose
@@ -113,36 +113,95 @@ def _noise(gens: list[torch.Generator], shape: tuple, device) -> torch.Tensor:
     "Standard normal noise `(B, *shape)`, row `i` drawn from `gens[i]` (on the CPU, so any device gives the same numbers)."
     return torch.stack([torch.randn(shape, generator=g) for g in gens]).to(device)
 
-def bf16_weights(model: torch.nn.Module) -> torch.nn.Module:
+class PackedLinear(torch.nn.Module):
+    """A linear layer for bfloat16 inference on CPU, `(..., in) -> (..., out)` in bfloat16: its weight reordered once into
+    oneDNN's blocked layout (`torch.ops.mkldnn._reorder_linear_weight`), which `F.linear` on a plain bfloat16 weight
+    redoes at every call. The same numbers as the layer under bf16 autocast. `gelu=True`: the exact GELU applied in the
+    same call, before the result is rounded to bfloat16 (so within one rounding of `GELU(linear(x))`)."""
+    def __init__(self, linear: torch.nn.Linear, gelu: bool = False):
+        super().__init__()
+        self.in_features, self.out_features, self.gelu = linear.in_features, linear.out_features, gelu
+        self.packed = torch.ops.mkldnn._reorder_linear_weight(linear.weight.detach().to(torch.bfloat16))
+        self.bias = None if linear.bias is None else linear.bias.detach().to(torch.bfloat16)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        post = ("gelu", [], "none") if self.gelu else ("none", [], "")
+        return torch.ops.mkldnn._linear_pointwise(x.to(torch.bfloat16), self.packed, self.bias, *post)
+
+class PackedConv1d(torch.nn.Module):
+    """A Conv1d that keeps the length (odd kernel `k`, padding `k // 2`, zeros or replicate) as one `PackedLinear` over the
+    `k` neighbouring frames of each frame: `(B, in, L) -> (B, out, L)` in bfloat16. A short window (20 frames) runs
+    several times sooner than oneDNN's convolution; the numbers agree to bfloat16 rounding (the sums run in another order)."""
+    def __init__(self, conv: torch.nn.Conv1d):
+        super().__init__()
+        k = conv.kernel_size[0]
+        if conv.stride != (1,) or conv.dilation != (1,) or conv.groups != 1 or k % 2 == 0 or conv.padding != (k // 2,):
+            raise ValueError(f"PackedConv1d packs length-keeping convolutions only, got {conv}")
+        self.k, self.mode = k, "constant" if conv.padding_mode == "zeros" else conv.padding_mode
+        flat = torch.nn.Linear(conv.in_channels * k, conv.out_channels, bias=conv.bias is not None)
+        with torch.no_grad():                                              # (out, in, k) -> (out, k * in), frame-major
+            flat.weight.copy_(conv.weight.detach().float().permute(0, 2, 1).reshape(conv.out_channels, -1))
+            if conv.bias is not None: flat.bias.copy_(conv.bias.detach().float())
+        self.linear = PackedLinear(flat)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        L, h = x.shape[-1], self.k // 2
+        xp = torch.nn.functional.pad(x.to(torch.bfloat16), (h, h), mode=self.mode) if h else x.to(torch.bfloat16)
+        frames = torch.cat([xp[..., i:i + L] for i in range(self.k)], 1).transpose(1, 2)    # (B, L, k * in)
+        return self.linear(frames).transpose(1, 2)
+
+def can_pack(device) -> bool:
+    "Whether `PackedLinear` works on `device`: a CPU whose torch has oneDNN, checked on a small layer against `F.linear`."
+    if torch.device(device).type != "cpu" or not torch.backends.mkldnn.is_available(): return False
+    try:
+        lin, x = torch.nn.Linear(8, 4).to(torch.bfloat16), torch.ones(2, 3, 8, dtype=torch.bfloat16)
+        with torch.no_grad(): return bool(torch.equal(PackedLinear(lin)(x), lin(x)))
+    except (RuntimeError, AttributeError): return False                # a torch without these oneDNN ops
+
+def bf16_weights(model: torch.nn.Module, pack: bool | None = None) -> torch.nn.Module:
     """A copy of `model` whose linear and convolution weights are stored in bfloat16, the type autocast would cast them to
-    at every call; everything else (norms, position codes) stays. Under `precision_context(..., 'bf16')` it computes
-    exactly what `model` does, without casting 19 M weights at every forward pass."""
+    at every call; everything else (norms, position codes, the float32 head) stays. Under `precision_context(..., 'bf16')`
+    it computes exactly what `model` does, without casting 19 M weights at every forward pass. `pack` (default: where
+    `can_pack`): the plain `nn.Linear` layers become `PackedLinear` (the same numbers, sooner; a linear layer followed
+    by a GELU takes the GELU into the same call) and the embeddings' convolutions `PackedConv1d` (equal to bfloat16
+    rounding)."""
     import copy
     fast = copy.deepcopy(model).eval()
     for mod in fast.modules():
-        if isinstance(mod, (torch.nn.Linear, torch.nn.Conv1d)): mod.to(torch.bfloat16)
+        if isinstance(mod, (torch.nn.Linear, torch.nn.Conv1d)) and not isinstance(mod, FutureHead): mod.to(torch.bfloat16)
+    if pack is None: pack = can_pack(next(model.parameters()).device)
+    if pack:
+        for mod in list(fast.modules()):
+            kids = list(mod.named_children())
+            for i, (name, child) in enumerate(kids):
+                nxt = kids[i + 1][1] if i + 1 < len(kids) else None
+                if type(child) is torch.nn.Linear:                              # not the subclasses (the head)
+                    fused = isinstance(mod, torch.nn.Sequential) and type(nxt) is torch.nn.GELU and nxt.approximate == "none"
+                    setattr(mod, name, PackedLinear(child, gelu=fused))
+                    if fused: setattr(mod, kids[i + 1][0], torch.nn.Identity())
+                elif type(child) is torch.nn.Conv1d: setattr(mod, name, PackedConv1d(child))
     return fast
 
 @torch.no_grad()
 def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[torch.Generator], sched: NoiseSchedule,
                   sampler: str = "ddim", steps: int | None = None, guidance: float | None = None,
                   eta: float = 0.0, known: tuple | None = None, precision: str = "fp32", reuse: bool = True,
-                  full=None) -> torch.Tensor:
+                  refresh: int | tuple = 1) -> torch.Tensor:
     """Clean future `(B, future_len, motion_dim)` (normalized) for `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`.
     `known` = `(target, weight, noise)` pulls the sample towards the clean `target` `(B, future_len, motion_dim)` by `weight`
     (same shape, in [0, 1]; 1 holds it there), noised to each step's level with `noise(shape)` (inpainting: editing a dance).
-    `precision`: 'fp32' or 'bf16': the network under `autocast` at every step but the last (`t = 0`), whose prediction is
-    the chunk itself and runs in float32, on `full` (the float32 network when `model` holds bfloat16 weights; default
-    `model`). The sampler's own arithmetic stays float32.
-    `reuse`: embed music and past once for all steps (`Denoiser.conditioned`); the same result as calling the network anew."""
+    `precision`: 'fp32' or 'bf16': the network under `autocast` at every step; its head, whose prediction in the last
+    step is the chunk itself, computes in float32 (`FutureHead`), and so does the sampler's own arithmetic.
+    `reuse`: embed music and past once for all steps (`Denoiser.conditioned`); the same result as calling the network anew.
+    `refresh=k`: the music and past tokens' keys and values recomputed at every k-th step only (`Denoiser.refreshing`;
+    1: every step, exact); `(k, m)`: every k-th step while t > T/2, every m-th after."""
     c = model.config
     if sampler != "ddpm" and steps is None: steps = c.sample_steps
     amp = lambda: precision_context(past.device, precision)
-    with amp(): net = model.conditioned(music, past, guidance, reuse=reuse)
-    last = None if precision == "fp32" else (model if full is None else full).conditioned(music, past, guidance, reuse=reuse)
+    early, late = refresh if isinstance(refresh, (tuple, list)) else (refresh, refresh)
+    with amp(): net = model.conditioned(music, past, guidance, reuse=reuse, refresh=early, refresh_late=late)
     def guided(x, t):
-        if last is not None and bool((t == 0).all()): return last(x, t)      # the final prediction in float32
-        with amp(): return net(x, t).float()
+        with amp(): return net(x, t)
     def denoise(x, t):
         if known is None: return guided(x, t)
         target, w, draw = known
@@ -180,8 +239,8 @@ def prepare_music(features: np.ndarray, music_norm: Normalizer | None) -> np.nda
     return f
 
 # %% ../nbs/09_sampling.ipynb #85a91ded
-def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None, precision=None) -> tuple:
-    "`(sampler, steps, guidance, eta, seam_blend)` checked against config `c`, defaults filled in; `ValueError` naming the first bad one."
+def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None, precision=None, refresh=None) -> tuple:
+    "`(sampler, steps, guidance, eta, seam_blend, refresh)` checked against config `c`, defaults filled in; `ValueError` naming the first bad one."
     if precision is not None: resolve_precision(precision, "cpu")             # checked; resolved later for the device
     sampler = c.sampler if sampler is None else sampler
     if sampler not in SAMPLERS: raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
@@ -190,7 +249,16 @@ def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_bl
     eta = check_number("eta", eta, 0, 1)
     if sampler == "dpm++" and eta > 0: raise ValueError(f"eta={eta}: the dpm++ sampler is deterministic (eta applies to ddim)")
     seam_blend = c.seam_blend if seam_blend is None else check_number("seam_blend", seam_blend, 0, c.future_len, integer=True)
-    return sampler, steps, guidance, eta, seam_blend
+    refresh = (c.sample_refresh, c.sample_refresh_late) if refresh is None else _refresh_pair(refresh, c.T)
+    if max(refresh) > 1 and c.t_embed != "add":
+        raise ValueError(f"refresh={refresh} needs a model with t_embed='add' (this one has {c.t_embed!r}); use refresh=1")
+    return sampler, steps, guidance, eta, seam_blend, refresh
+
+def _refresh_pair(refresh, T: int) -> tuple[int, int]:
+    "`refresh` as `(early, late)`: an integer is both; each a whole number of steps in [1, T]."
+    pair = tuple(refresh) if isinstance(refresh, (tuple, list)) else (refresh, refresh)
+    if len(pair) != 2: raise ValueError(f"refresh must be an integer or a pair (early, late), got {refresh!r}")
+    return tuple(check_number("refresh", k, 1, T, integer=True) for k in pair)
 
 class DanceSampler:
     "Auto-regressive generation of a batch of dances, one chunk per `step()`; `run()` does all and returns the `Dance`s."
@@ -198,17 +266,18 @@ class DanceSampler:
                  n_frames: list[int], seeds: list[int], seed_motions: list[Dance], keep_seed: bool = False,
                  sampler: str | None = None, steps: int | None = None, guidance: float | None = None, eta: float = 0.0,
                  music_paths: list[str | None] | None = None, seam_blend: int | None = None, constraints: list | None = None,
-                 lead_in: str = "silence", precision: str | None = None, reuse: bool = True):
+                 lead_in: str = "silence", precision: str | None = None, reuse: bool = True, refresh: int | tuple | None = None):
         c = self.config = model.config
         B = len(music)
         if not (B == len(n_frames) == len(seeds) == len(seed_motions)):
             raise ValueError(f"batch sizes differ: {B} music, {len(n_frames)} lengths, {len(seeds)} seeds, {len(seed_motions)} seed motions")
         self.model, self.motion_norm = model.eval(), motion_norm
         self.device = next(model.parameters()).device
-        self.sampler, self.steps, self.guidance, self.eta, self.seam_blend = _check_settings(c, sampler, steps, guidance, eta,
-                                                                                             seam_blend, precision)
+        self.sampler, self.steps, self.guidance, self.eta, self.seam_blend, self.refresh = _check_settings(
+            c, sampler, steps, guidance, eta, seam_blend, precision, refresh)
         self.precision = resolve_precision(c.sample_precision if precision is None else precision, self.device)
         self.reuse = bool(reuse)
+        if max(self.refresh) > 1 and not self.reuse: raise ValueError(f"refresh={self.refresh} needs reuse=True")
         self.net = bf16_weights(model) if self.precision == "bf16" else self.model     # the weights cast once, not at every step
         self.keep_seed = bool(keep_seed)
         _check_lead_in(lead_in)
@@ -255,7 +324,7 @@ class DanceSampler:
         music = torch.from_numpy(np.stack([chunk_music(m, s, c, self.lead_in) for m in self.music])).to(self.device)
         known = self.known(s)
         try: x = denoise_chunk(self.net, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance,
-                               self.eta, known, precision=self.precision, reuse=self.reuse, full=self.model)
+                               self.eta, known, precision=self.precision, reuse=self.reuse, refresh=self.refresh)
         except FloatingPointError: x = None
         if x is not None: x = blend_seam(x, self.past, self.seam_blend)
         if x is not None and known is not None: x = torch.lerp(x, known[0], known[1])   # the given parts exactly, seam blend or not
@@ -293,7 +362,7 @@ class DanceSampler:
         "The dances generated so far, each trimmed to its own length."
         c = self.config
         meta = dict(sampler=self.sampler, steps=self.steps, guidance=self.guidance, eta=self.eta, keep_seed=self.keep_seed,
-                    lead_in=self.lead_in, precision=self.precision,
+                    lead_in=self.lead_in, precision=self.precision, refresh=list(self.refresh),
                     seam_blend=self.seam_blend,
                     chunk=c.future_len, chunk_offset=int(self.starts[0]), past_len=c.past_len, preset=c.preset)
         return [Dance(self.poses[i, :n], self.trans[i, :n], self.joints[i, :n], c.fps, self.music_paths[i],    # views: no copy
@@ -335,7 +404,8 @@ def _load_music(m, config, cache_dir=None, seconds: float | None = None) -> tupl
 def generate(model: DanceModel, music, seconds: float | list | None = None, seed_motion=None, steps: int | None = None,
              sampler: str | None = None, guidance: float | None = None, seed: int | list = 0, keep_seed: bool = False,
              eta: float = 0.0, cache_dir=None, progress: bool = False, seam_blend: int | None = None,
-             constraints=None, lead_in: str = "silence", precision: str | None = None) -> Dance | list[Dance]:
+             constraints=None, lead_in: str = "silence", precision: str | None = None,
+             refresh: int | tuple | None = None) -> Dance | list[Dance]:
     """A dance for `music` (a file, or features `(N, music_dim)`), `seconds` long (default: the whole music).
     `seed_motion`: None (neutral idle), a `Dance` or a dance file. `sampler`/`steps`/`guidance`/`seam_blend` default to the
     model's config. Lists for `music`, `seed`, `seconds` or `seed_motion` make a batch and return a list of dances.
@@ -344,12 +414,15 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
     `(length, motion_dim)`, in physical units and in [0, 1]; one for all dances or a list, one per dance.
     `lead_in`: what the first chunks hear before the song, 'silence' (padding) or 'mirror' (see `chunk_music`).
     `precision`: the network's arithmetic, 'fp32', 'bf16' (torch autocast; see "Speed") or 'auto' (bf16 where the hardware
-    has it); default: the config's `sample_precision`."""
+    has it); default: the config's `sample_precision`. `refresh`: recompute the music and past tokens at every
+    `refresh`-th diffusion step only, an approximation (see "Speed"); a pair `(k, m)`: every k-th step while t > T/2 and
+    every m-th after; default: the config's `(sample_refresh, sample_refresh_late)`."""
     if not isinstance(model, DanceModel):
         raise TypeError(f"generate needs a DanceModel (the denoiser with its normalizers), got {type(model).__name__}; "
                         "see load_dance_model")
     c = model.config
-    sampler, steps, guidance, eta, seam_blend = _check_settings(c, sampler, steps, guidance, eta, seam_blend, precision)   # before any work
+    sampler, steps, guidance, eta, seam_blend, refresh = _check_settings(c, sampler, steps, guidance, eta, seam_blend,
+                                                                         precision, refresh)   # before any work
     _check_lead_in(lead_in)
     batched = any(isinstance(x, (list, tuple)) for x in (music, seed, seconds, seed_motion, constraints))
     B = max(len(x) if isinstance(x, (list, tuple)) else 1 for x in (music, seed, seconds, seed_motion, constraints))
@@ -372,7 +445,7 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
     ds = DanceSampler(model.model, model.motion_norm, model.music_norm, feats, n_frames, rand, seeds,
                       keep_seed=keep_seed, sampler=sampler, steps=steps, guidance=guidance, eta=eta,
                       music_paths=paths, seam_blend=seam_blend, constraints=_as_list(constraints, B, "constraints"), lead_in=lead_in,
-                      precision=precision).run(progress)
+                      precision=precision, refresh=refresh).run(progress)
     return ds if batched else ds[0]
 
 # %% ../nbs/09_sampling.ipynb #399115ef

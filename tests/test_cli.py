@@ -674,6 +674,24 @@ def test_dance_precision_option(tiny, tmp_path, capsys):
     assert code == 2 and "--precision" in err and "invalid choice" in err and not (tmp_path / "q.npz").exists()
 
 
+def test_dance_refresh_option(tiny, tmp_path, capsys):
+    ck, song = tiny
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--refresh", "2",
+                         "--steps", "4", "--out", str(tmp_path / "r"), "--format", "npz", "--quiet", "--threads", "1", capsys=capsys)
+    assert code == 0, err
+    from longdancediff.dance import Dance
+    d = Dance.load(tmp_path / "r.npz")
+    assert (d.meta["refresh"], d.meta["steps"]) == ([2, 2], 4) and np.isfinite(d.joints).all()
+    code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "1", "--refresh", "2,4",
+                         "--steps", "4", "--out", str(tmp_path / "s"), "--format", "npz", "--quiet", "--threads", "1", capsys=capsys)
+    assert code == 0, err
+    assert Dance.load(tmp_path / "s.npz").meta["refresh"] == [2, 4]
+    for bad in ("0", "2,0", "1,2,3", "two"):
+        code, out, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--refresh", bad,
+                             "--out", str(tmp_path / "q"), "--quiet", capsys=capsys)
+        assert code == 2 and "--refresh" in err and not (tmp_path / "q.npz").exists(), bad
+
+
 def test_option_caps_match_the_package_limits():
     "The parser keeps its own copies of two limits and the samplers (so that --help imports neither numpy nor torch): they must agree."
     from longdancediff import config, files, diffusion

@@ -687,3 +687,66 @@ def test_dpm_solver_lands_closer_to_the_ode_solution_than_ddim(schedule):
     assert err("dpm++", 40) < err("dpm++", 20) < err("dpm++", 10)               # it converges
     with pytest.raises(ValueError, match="t_before > t"):
         dpm_solver_step(s, xT, xT, torch.tensor([5]), torch.tensor([2]), xT, torch.tensor([5]))
+
+
+# ---------------------------------------------------------------- keeping the music and past states between steps
+@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True, cond_drop_prob=0.1), dict(G=False, shared_embedding=False)])
+def test_future_tokens_alone_reproduce_the_prediction_from_their_own_memory(kw):
+    "With the keys and values kept from the same input, the 20 future tokens alone give what the whole pass gives."
+    torch.manual_seed(0)
+    c = Config.from_preset("toy", **kw)
+    m = Denoiser(c).eval()
+    mu, pa, fu, t = example_inputs(c, 3)
+    with torch.no_grad():
+        cond, kept = m.condition(mu, pa), []
+        x0 = m.predict(cond, fu, t, keep=kept)
+        assert len(kept) == c.n_layers and kept[0].shape == (2, 3, c.n_heads, c.n_tokens, c.d_model // c.n_heads)
+        torch.testing.assert_close(m.predict_future(cond, kept, fu, t), x0, atol=1e-5, rtol=1e-5)
+        other = m.predict_future(cond, kept, fu.flip(0), t)               # stale memory: close, but not the same
+        assert not torch.allclose(other, m.predict(cond, fu.flip(0), t), atol=1e-5)
+
+
+@pytest.mark.parametrize("guidance", [1.0, 2.0])
+def test_refresh_makes_full_passes_at_every_kth_call_and_at_t0(guidance):
+    torch.manual_seed(0)
+    c = Config.from_preset("toy", cond_drop_prob=0.1)
+    m = Denoiser(c).eval()
+    mu, pa, fu, _ = example_inputs(c, 2)
+    full, spy = [], m.predict
+    m.predict = lambda *a, **k: (full.append(len(a[1])), spy(*a, **k))[1]
+    ts = [90, 80, 70, 60, 50, 40, 30, 0]
+    with torch.no_grad():
+        exact, approx = m.conditioned(mu, pa, guidance), m.conditioned(mu, pa, guidance, refresh=3)
+        full.clear(); e = [exact(fu, torch.full((2,), s)) for s in ts]
+        assert len(full) == len(ts)
+        full.clear(); a = [approx(fu, torch.full((2,), s)) for s in ts]
+    assert len(full) == 4 and set(full) == {2 * (2 if guidance != 1 else 1)}      # calls 0, 3, 6 and t = 0
+    for i, (x, y) in enumerate(zip(a, e)):
+        same = torch.allclose(x, y, atol=1e-5)
+        assert same == (i in (0, 3, 6, 7)), i                      # the others use keys and values of an older t
+
+
+def test_refresh_is_refused_where_it_cannot_work():
+    c = Config.from_preset("toy")
+    m = Denoiser(c).eval()
+    mu, pa, fu, t = example_inputs(c)
+    with pytest.raises(ValueError, match="needs reuse=True"): m.conditioned(mu, pa, refresh=2, reuse=False)
+    with pytest.raises(ValueError, match="refresh must be"): m.conditioned(mu, pa, refresh=0)
+    with pytest.raises(ValueError, match="t_embed='add'"): Denoiser(c.replace(t_embed="token")).conditioned(mu, pa, refresh=2)
+    with pytest.raises(ValueError, match="need t_embed='add'"): Config.from_preset("toy", t_embed="token", sample_refresh=2)
+    with pytest.raises(ValueError, match="refresh_late must be"): m.conditioned(mu, pa, refresh=2, refresh_late=0)
+    assert m.conditioned(mu, pa, refresh=1)(fu, t).shape == (2, c.future_len, c.motion_dim)
+
+
+def test_refresh_late_keeps_the_states_longer_below_half_the_noise():
+    "refresh=2, late=4 on T=100: full passes at calls 0 and 2 (t > 50), then once 4 calls have passed (call 6), and at t = 0."
+    torch.manual_seed(0)
+    c = Config.from_preset("toy")
+    m = Denoiser(c).eval()
+    mu, pa, fu, _ = example_inputs(c, 1)
+    full, spy = [], m.predict
+    m.predict = lambda *a, **k: (full.append(int(a[2][0])), spy(*a, **k))[1]
+    with torch.no_grad():
+        f = m.conditioned(mu, pa, refresh=2, refresh_late=4)
+        for s in (90, 80, 70, 60, 50, 40, 30, 20, 10, 0): f(fu, torch.full((1,), s))
+    assert full == [90, 70, 30, 0]

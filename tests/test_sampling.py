@@ -333,8 +333,8 @@ def test_precision_defaults_to_the_config_and_auto_follows_the_hardware(toy):
     assert d.meta["precision"] == resolve_precision("auto", "cpu") == ("bf16" if fast_bf16("cpu") else "fp32")
 
 
-def test_bf16_runs_every_step_but_the_last_under_autocast(toy):
-    "The last step's prediction is the chunk: it runs in float32, every earlier step under bfloat16 autocast."
+def test_bf16_runs_every_step_under_autocast_with_a_float32_head(toy):
+    "Every step's network pass runs under bfloat16 autocast; the head, whose last prediction is the chunk, in float32."
     from longdancediff.diffusion import ddim_timesteps
     c = toy.config
     seen = []
@@ -343,20 +343,39 @@ def test_bf16_runs_every_step_but_the_last_under_autocast(toy):
         def conditioned(self, *a, **k):
             f = self.m.conditioned(*a, **k)
             def g(x, t):
-                seen.append((int(t[0]), torch.is_autocast_enabled("cpu"))); return f(x, t)
+                out = f(x, t)
+                seen.append((int(t[0]), torch.is_autocast_enabled("cpu"), out.dtype)); return out
             return g
     g = torch.Generator().manual_seed(0)
     mu, pa = torch.randn(1, c.music_len, c.music_dim, generator=g), torch.randn(1, c.past_len, c.motion_dim, generator=g)
     for sampler in ("ddim", "dpm++"):
-        seen.clear()
-        S.denoise_chunk(Spy(toy.model), mu, pa, [torch.Generator().manual_seed(0)], S.NoiseSchedule(c.T, c.schedule),
-                        sampler=sampler, steps=4, precision="bf16")
-        assert [t for t, _ in seen] == ddim_timesteps(c.T, 4).tolist() and seen[-1][0] == 0
-        assert [amp for _, amp in seen] == [True, True, True, False], seen
-        seen.clear()
-        S.denoise_chunk(Spy(toy.model), mu, pa, [torch.Generator().manual_seed(0)], S.NoiseSchedule(c.T, c.schedule),
-                        sampler=sampler, steps=4, precision="fp32")
-        assert not any(amp for _, amp in seen)
+        for precision, amp in (("bf16", True), ("fp32", False)):
+            seen.clear()
+            x = S.denoise_chunk(Spy(S.bf16_weights(toy.model) if amp else toy.model), mu, pa, [torch.Generator().manual_seed(0)],
+                                S.NoiseSchedule(c.T, c.schedule), sampler=sampler, steps=4, precision=precision)
+            assert [t for t, _, _ in seen] == ddim_timesteps(c.T, 4).tolist() and seen[-1][0] == 0
+            assert [(a, d) for _, a, d in seen] == [(amp, torch.float32)] * 4, seen
+            assert x.dtype == torch.float32
+
+
+def test_the_head_rounds_nothing_under_bf16():
+    "Under autocast the body rounds to bfloat16, the head does not: its output equals the float32 head applied to the body's features."
+    torch.manual_seed(0)
+    c = Config.from_preset("toy")
+    m = Denoiser(c).eval()
+    fast = S.bf16_weights(m)
+    assert fast.head.weight.dtype == torch.float32 and fast.blocks[0].ff[0] is not m.blocks[0].ff[0]
+    mu, pa, fu = torch.randn(2, c.music_len, c.music_dim), torch.randn(2, c.past_len, c.motion_dim), torch.randn(2, c.future_len, c.motion_dim)
+    t = torch.tensor([0, 40])
+    with torch.no_grad(), S.precision_context("cpu", "bf16"):
+        feats = fast(mu, pa, fu, t, return_features=True)
+        x0 = feats["x0"]
+    assert x0.dtype == torch.float32
+    with torch.no_grad():
+        ref = torch.nn.functional.linear(feats["future"].float(), m.head.weight, m.head.bias)    # the normed features
+    torch.testing.assert_close(x0, ref, rtol=1e-6, atol=1e-6)
+    on_grid = x0.to(torch.bfloat16).float()
+    assert (x0 != on_grid).float().mean() > 0.5                # most numbers are not on bfloat16's grid
 
 
 def test_dpm_solver_makes_dances_and_refuses_noise(toy):
@@ -372,11 +391,109 @@ def test_dpm_solver_makes_dances_and_refuses_noise(toy):
 def test_bf16_weights_compute_what_autocast_computes():
     dm = guided_toy(aligned_music=True)
     m = dm.model
-    fast = S.bf16_weights(m)
-    assert fast.head.weight.dtype == torch.bfloat16 and fast.norm.weight.dtype == torch.float32 and m.head.weight.dtype == torch.float32
+    fast = S.bf16_weights(m, pack=False)
+    assert fast.head.weight.dtype == torch.float32 and fast.norm.weight.dtype == torch.float32                # the head stays float32
+    assert isinstance(fast.blocks[0].attn.out, S.PackedLinear) or fast.blocks[0].attn.out.weight.dtype == torch.bfloat16
     c = dm.config
     mu, pa, fu = torch.randn(2, c.music_len, c.music_dim), torch.randn(2, c.past_len, c.motion_dim), torch.randn(2, c.future_len, c.motion_dim)
     t = torch.tensor([3, 70])
     with torch.no_grad(), S.precision_context("cpu", "bf16"):
         assert torch.equal(fast.conditioned(mu, pa, 2.0)(fu, t), m.conditioned(mu, pa, 2.0)(fu, t))
     with pytest.raises(ValueError, match="precision must be one of"): S.precision_context("cpu", "half")
+
+
+# ---------------------------------------------------------------- refresh and packed bfloat16 weights
+def test_refresh_one_is_the_exact_sampler_and_more_keeps_states(toy):
+    m = music(toy.config, 1.0)
+    base = generate(toy, m, seed=0, steps=6)
+    assert base.meta["refresh"] == [toy.config.sample_refresh, toy.config.sample_refresh_late] == [1, 1]
+    assert np.array_equal(generate(toy, m, seed=0, steps=6, refresh=1).joints, base.joints)
+    r3 = generate(toy, m, seed=0, steps=6, refresh=3)
+    assert r3.meta["refresh"] == [3, 3] and np.isfinite(r3.joints).all()
+    assert generate(toy, m, seed=0, steps=6, refresh=(2, 4)).meta["refresh"] == [2, 4]
+    assert 0 < np.abs(r3.joints - base.joints).max()                # an approximation: the dance moves a little
+
+
+def test_refresh_counts_full_passes_per_chunk(toy):
+    c = toy.config
+    net = toy.model
+    full, spy = [], net.predict
+    net.predict = lambda *a, **k: (full.append(1), spy(*a, **k))[1]
+    try:
+        g = torch.Generator().manual_seed(0)
+        mu, pa = torch.randn(1, c.music_len, c.music_dim, generator=g), torch.randn(1, c.past_len, c.motion_dim, generator=g)
+        for refresh, n in ((1, 10), (2, 5 + 1), (4, 3 + 1), ((2, 4), 5)):   # t = 99, 88, ..., 11, 0: calls 0, k, 2k, ... and t = 0
+            full.clear()
+            S.denoise_chunk(net, mu, pa, [torch.Generator().manual_seed(0)], S.NoiseSchedule(c.T, c.schedule), steps=10,
+                            refresh=refresh)
+            assert len(full) == n, (refresh, len(full))
+    finally: del net.predict
+
+
+def test_refresh_is_checked_before_any_work(toy):
+    with pytest.raises(ValueError, match="refresh must be an integer in"): generate(toy, "/no/such/music.wav", refresh=0)
+    with pytest.raises(ValueError, match="refresh must be an integer in"): generate(toy, "/no/such/music.wav", refresh=(2, 0))
+    with pytest.raises(ValueError, match="an integer or a pair"): generate(toy, "/no/such/music.wav", refresh=(2, 3, 4))
+    with pytest.raises(ValueError, match="needs reuse=True"):
+        DanceSampler(toy.model, toy.motion_norm, None, [music(toy.config, 1)], [60], [0], [idle_motion(30)], refresh=2, reuse=False)
+    tok = DanceModel(Denoiser(toy.config.replace(t_embed="token")).eval(), identity())
+    with pytest.raises(ValueError, match="t_embed='add'"): generate(tok, music(toy.config, 1), refresh=2)
+
+
+needs_packing = pytest.mark.skipif(not S.can_pack("cpu"), reason="this torch has no oneDNN linear packing")
+
+
+@needs_packing
+def test_packed_linear_is_the_bf16_linear_and_fuses_gelu_within_one_rounding():
+    torch.manual_seed(0)
+    lin, x = torch.nn.Linear(64, 96), torch.randn(2, 7, 64)
+    with torch.no_grad():
+        plain = torch.nn.functional.linear(x.bfloat16(), lin.weight.bfloat16(), lin.bias.bfloat16())
+        assert torch.equal(S.PackedLinear(lin)(x), plain)                       # bit for bit
+        fused = S.PackedLinear(lin, gelu=True)(x).float()
+        ref = torch.nn.functional.gelu(plain.float())
+        assert fused.dtype == torch.float32 and (fused - ref).abs().max() <= 2 * 2 ** -8 * ref.abs().max()
+        assert not torch.equal(fused, ref)                                        # the GELU does run inside
+
+
+@needs_packing
+@pytest.mark.parametrize("k,mode", [(1, "zeros"), (3, "zeros"), (3, "replicate"), (5, "replicate")])
+def test_packed_conv_is_the_convolution_to_bf16_rounding(k, mode):
+    torch.manual_seed(0)
+    conv, x = torch.nn.Conv1d(30, 48, k, padding=k // 2, padding_mode=mode), torch.randn(2, 30, 20)
+    with torch.no_grad():
+        ref, out = conv(x), S.PackedConv1d(conv)(x).float()
+    assert out.shape == ref.shape and (out - ref).abs().max() < 1e-2 * ref.abs().max()
+    wrong = x.clone(); wrong[..., 0] += 10                                       # the first frame reaches its neighbours only
+    with torch.no_grad(): moved = (S.PackedConv1d(conv)(wrong).float() - out).abs().amax((0, 1))
+    assert (moved[:k // 2 + 1] > 0.1).all() and (moved[k // 2 + 1:] < 0.05).all()
+
+
+def test_packed_conv_refuses_what_it_cannot_pack():
+    with pytest.raises(ValueError, match="length-keeping"): S.PackedConv1d(torch.nn.Conv1d(4, 4, 3, stride=2, padding=1))
+    with pytest.raises(ValueError, match="length-keeping"): S.PackedConv1d(torch.nn.Conv1d(4, 4, 2))
+
+
+@needs_packing
+def test_packed_weights_stay_within_bf16_rounding_of_plain_bf16():
+    dm = guided_toy(aligned_music=True)
+    m, c = dm.model, dm.config
+    plain, packed = S.bf16_weights(m, pack=False), S.bf16_weights(m)
+    n_lin, n_conv = (sum(type(x) is kind for x in m.modules()) for kind in (torch.nn.Linear, torch.nn.Conv1d))
+    assert sum(isinstance(x, S.PackedConv1d) for x in packed.modules()) == n_conv > 0
+    assert sum(isinstance(x, S.PackedLinear) for x in packed.modules()) == n_lin + n_conv > n_conv    # a conv holds one
+    assert sum(isinstance(x, S.PackedLinear) and x.gelu for x in packed.modules()) == c.n_layers    # each block's GELU fused
+    assert not any(isinstance(x, (S.PackedLinear, S.PackedConv1d)) for x in plain.modules())
+    assert type(packed.head) is type(m.head)                        # the head slices its input first: kept as it is
+    mu, pa, fu = torch.randn(2, c.music_len, c.music_dim), torch.randn(2, c.past_len, c.motion_dim), torch.randn(2, c.future_len, c.motion_dim)
+    t = torch.tensor([3, 70])
+    with torch.no_grad(), S.precision_context("cpu", "bf16"):
+        a, b = packed.conditioned(mu, pa, 2.0)(fu, t), plain.conditioned(mu, pa, 2.0)(fu, t)
+        f, g = packed.conditioned(mu, pa, 2.0, refresh=2), plain.conditioned(mu, pa, 2.0, refresh=2)
+        pairs = [(f(fu, torch.full((2,), s)), g(fu, torch.full((2,), s))) for s in (90, 60, 30)]
+    for x, y in [(a, b), *pairs]:
+        assert 0 < (x - y).norm() / y.norm() < 0.02
+
+
+def test_can_pack_is_false_off_the_cpu():
+    assert S.can_pack("meta") is False
