@@ -20,7 +20,7 @@ from .dance import Dance, MAX_DANCE_FRAMES, joints_from_poses, read_dance
 _all_ = ["Dance", "joints_from_poses", "MAX_DANCE_FRAMES"]   # re-exported: `from longdancediff.sampling import Dance` keeps working
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, SAMPLERS, sample_loop, q_sample
-from .model import MAX_GUIDANCE, FutureHead, check_precision, precision_context, resolve_precision
+from .model import MAX_GUIDANCE, FutureHead, precision_context, resolve_precision
 from .files import MAX_FPS, as_float_tensor, check_number
 
 # %% auto #0
@@ -182,6 +182,12 @@ def bf16_weights(model: torch.nn.Module, pack: bool | None = None) -> torch.nn.M
                 elif type(child) is torch.nn.Conv1d: setattr(mod, name, PackedConv1d(child))
     return fast
 
+def _refresh_pair(refresh, T: int) -> tuple[int, int]:
+    "`refresh` as `(early, late)`: an integer is both; each a whole number of steps in [1, T]."
+    pair = tuple(refresh) if isinstance(refresh, (tuple, list)) else (refresh, refresh)
+    if len(pair) != 2: raise ValueError(f"refresh must be an integer or a pair (early, late), got {refresh!r}")
+    return tuple(check_number("refresh", k, 1, T, integer=True) for k in pair)
+
 @torch.no_grad()
 def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[torch.Generator], sched: NoiseSchedule,
                   sampler: str = "ddim", steps: int | None = None, guidance: float | None = None,
@@ -198,7 +204,7 @@ def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[tor
     c = model.config
     if sampler != "ddpm" and steps is None: steps = c.sample_steps
     amp = lambda: precision_context(past.device, precision)
-    early, late = refresh if isinstance(refresh, (tuple, list)) else (refresh, refresh)
+    early, late = _refresh_pair(refresh, c.T)
     with amp(): net = model.conditioned(music, past, guidance, reuse=reuse, refresh=early, refresh_late=late)
     def guided(x, t):
         with amp(): return net(x, t)
@@ -253,12 +259,6 @@ def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_bl
     if max(refresh) > 1 and c.t_embed != "add":
         raise ValueError(f"refresh={refresh} needs a model with t_embed='add' (this one has {c.t_embed!r}); use refresh=1")
     return sampler, steps, guidance, eta, seam_blend, refresh
-
-def _refresh_pair(refresh, T: int) -> tuple[int, int]:
-    "`refresh` as `(early, late)`: an integer is both; each a whole number of steps in [1, T]."
-    pair = tuple(refresh) if isinstance(refresh, (tuple, list)) else (refresh, refresh)
-    if len(pair) != 2: raise ValueError(f"refresh must be an integer or a pair (early, late), got {refresh!r}")
-    return tuple(check_number("refresh", k, 1, T, integer=True) for k in pair)
 
 class DanceSampler:
     "Auto-regressive generation of a batch of dances, one chunk per `step()`; `run()` does all and returns the `Dance`s."
