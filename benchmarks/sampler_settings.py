@@ -70,10 +70,11 @@ def demo_model(checkpoint: Path | None = None):
     return load_dance_model(_asset(DEMO_CHECKPOINT) if checkpoint is None else checkpoint)
 
 
-def songs(n: int, seconds: float, feature_set: str) -> list[dict]:
-    "`n` synthesized songs `seconds` + 2 s long, tempos spread over 90 to 150 BPM: features and beat frames of each."
+def songs(n: int, seconds: float, feature_set: str, first: int = 0) -> list[dict]:
+    """Synthesized songs `first` to `first + n - 1`, each `seconds` + 2 s long, tempos spread over 90 to 150 BPM: features
+    and beat frames of each. Song i is the same in every study, so studies with disjoint ranges share no song."""
     out = []
-    for i in range(n):
+    for i in range(first, first + n):
         bpm = 90.0 + 60.0 * ((i * 0.618034) % 1.0)                  # tempos spread evenly, not in order of i
         audio, sr, _ = synth_music(bpm, seconds + 2, seed=100 + i)
         f = music_features(audio, sr, feature_set=feature_set)
@@ -82,18 +83,20 @@ def songs(n: int, seconds: float, feature_set: str) -> list[dict]:
 
 
 def run_setting(name: str, feats: list, seconds: float, cache: Path | None = None,
-                checkpoint: Path | None = None) -> tuple[list[np.ndarray], float]:
-    """Joints `(T, 24, 3)` of one dance per song (seed i for song i) at setting `name`, and the wall seconds. With `cache`
-    (a directory), a finished setting is stored there and read back by a later run with the same songs, length and model."""
+                checkpoint: Path | None = None, first: int = 0) -> tuple[list[np.ndarray], float]:
+    """Joints `(T, 24, 3)` of one dance per song (seed `first + j` for the j-th song, song `first + j`) at setting `name`,
+    and the wall seconds. With `cache` (a directory), a finished setting is stored there and read back by a later run
+    with the same songs, length and model."""
     who = "" if checkpoint is None else Path(checkpoint).stem + "_"
-    f = None if cache is None else Path(cache) / f"{who}{name.replace(' ', '_').replace('/', '-')}_{len(feats)}x{seconds:g}s.npz"
+    span = f"{len(feats)}" if first == 0 else f"{first}+{len(feats)}"
+    f = None if cache is None else Path(cache) / f"{who}{name.replace(' ', '_').replace('/', '-')}_{span}x{seconds:g}s.npz"
     if f is not None and f.exists():
         z = np.load(f)
         return list(z["joints"]), float(z["wall"])
     torch.set_num_threads(1)
     dm = demo_model(checkpoint)
     t0 = time.perf_counter()
-    ds = generate(dm, feats, seconds=seconds, seed=list(range(len(feats))), **parse_setting(name))
+    ds = generate(dm, feats, seconds=seconds, seed=list(range(first, first + len(feats))), **parse_setting(name))
     wall = time.perf_counter() - t0
     if f is not None:
         f.parent.mkdir(parents=True, exist_ok=True)
@@ -186,6 +189,8 @@ def machine() -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dances", type=int, default=32, help="songs, one dance each per setting (at least 8; default 32)")
+    ap.add_argument("--first", type=int, default=0, help="the first song and seed (default 0): a study with --first N "
+                    "uses songs and seeds N to N + dances - 1, none of those of a study over 0 to N - 1")
     ap.add_argument("--seconds", type=float, default=6.0, help="length of each dance (default 6)")
     ap.add_argument("--jobs", type=int, default=1, help="settings run side by side in separate processes (default 1)")
     ap.add_argument("--boot", type=int, default=500, help="bootstrap resamples for the set metrics (default 500)")
@@ -203,18 +208,19 @@ def main(argv=None):
     n = check_number("--dances", a.dances, 8, 1000, integer=True)     # fewer make the bootstrap degenerate
     seconds = check_number("--seconds", a.seconds, 2, 120)
     jobs = check_number("--jobs", a.jobs, 1, len(settings), integer=True)
+    first = check_number("--first", a.first, 0, 10**6, integer=True)
     torch.set_num_threads(1)
     print(f"[machine] {machine()}; one torch thread per setting, {jobs} job(s)", flush=True)
     c = demo_model(a.checkpoint).config
     t0 = time.perf_counter()
-    ss = songs(n, seconds, c.feature_set)
+    ss = songs(n, seconds, c.feature_set, first)
     feats, beats = [s["feats"] for s in ss], [s["beats"] for s in ss]
     frames = int(round(seconds * c.fps))
-    gt = [toy_dance(np.flatnonzero(s["feats"][:, beat_column(c.feature_set)] > 0.5) / c.fps, frames, seed=i).joints
+    gt = [toy_dance(np.flatnonzero(s["feats"][:, beat_column(c.feature_set)] > 0.5) / c.fps, frames, seed=first + i).joints
           for i, s in enumerate(ss)]
     print(f"{n} songs and their toy ground truth in {time.perf_counter() - t0:.1f} s", flush=True)
     with ProcessPoolExecutor(jobs) if jobs > 1 else _Serial() as pool:
-        futs = {k: pool.submit(run_setting, k, feats, seconds, a.cache, a.checkpoint) for k in settings}
+        futs = {k: pool.submit(run_setting, k, feats, seconds, a.cache, a.checkpoint, first) for k in settings}
         runs = {}
         for k, f in futs.items():
             runs[k] = f.result(); print(f"  {k}: {n} dances of {seconds:g} s in {runs[k][1]:.1f} s", flush=True)
@@ -236,7 +242,7 @@ def main(argv=None):
         elif given[i].startswith("--cache="): del given[i]
     res = dict(command="python benchmarks/sampler_settings.py " + shlex.join(given), version=longdancediff.__version__,
                machine=machine(), model=str(a.checkpoint or "longdancediff/assets/demo.pt"), baseline=base, settings=settings,
-               dances=n, seconds=seconds, seeds=list(range(n)), song_seeds=[100 + i for i in range(n)],
+               dances=n, seconds=seconds, seeds=list(range(first, first + n)), song_seeds=[100 + i for i in range(first, first + n)],
                bpm=[s["bpm"] for s in ss], ground_truth="data.toy_dance(beats of song i, seed=i)", bar=BAR,
                boot=a.boot, wall_s={k: r[1] for k, r in runs.items()},
                set_metrics={k: set_metrics(*fe[k], *gtf) for k in settings}, per_dance=per, comparison=comp)
