@@ -12,7 +12,7 @@ Sections (each prints its figures and says what is measured and what is extrapol
              (chunks are sequential and all cost the same). The default (what `generate` does with no options: the
              paper preset's sampler, steps and precision on this CPU) comes first and is marked; DDIM and
              DPM-Solver++ in fp32/bf16 at 50, 20, 15 and 10 steps, and DDIM 50 in bf16 with the states kept (refresh
-             2, the default; 2/4; 3), follow as the alternatives.
+             2; 2/4; 3), follow as the alternatives.
   [edge]     with --edge PATH (an EDGE checkout): its DanceDecoder as EDGE.py builds it (512 wide, 8 layers, 8 heads,
              5 s windows of 150 frames at 30 fps, 4800 Jukebox features), for the same 20 s dance: 7 half-overlapping
              windows in one batch, guidance as its two forward passes, 50 DDIM steps; one step timed per round,

@@ -4,7 +4,7 @@
 The only trained model here is the bundled demo model (`longdancediff/assets/demo.pt`, demo preset). A setting is a
 sampler, a precision and a number of steps, written "ddim fp32 50", optionally with "r<k>" for the music and past
 tokens recomputed at every k-th step only ("ddim bf16 50 r3", `generate(refresh=3)`) or every k-th while t > T/2
-and every m-th after ("ddim bf16 50 r2/4", `generate(refresh=(2, 4))`, the paper preset's default). For `--dances` synthesized songs (song i at its
+and every m-th after ("ddim bf16 50 r2/4", `generate(refresh=(2, 4))`). For `--dances` synthesized songs (song i at its
 own tempo, seed i) each setting makes the same dances: same music, same seed, only the setting changed. Per dance:
 freezing rate, Beat Align, foot sliding, mean joint speed. Per set, against toy ground-truth dances to the same songs
 (`data.toy_dance`): FID_k, FID_g, Dist_k, Dist_g.
@@ -140,6 +140,18 @@ def set_metrics(kp, gp, kg, gg, idx=None) -> dict:
                 Dist_k=diversity(k), Dist_g=diversity(g))
 
 
+def feature_shift(feats_b, feats_o, gt) -> dict:
+    """How far each dance's kinetic and geometric features moved from the baseline's dance, in the ground truth's
+    standardized units: `{"k": [...], "g": [...]}`, one distance per dance, and the baseline dances' own distances from
+    the ground truth's mean (`"k_norm"`, `"g_norm"`) for scale."""
+    out = {}
+    for name, b, o, ref in (("k", feats_b[0], feats_o[0], gt[0]), ("g", feats_b[1], feats_o[1], gt[1])):
+        zb, zo = gt_scaled(b, ref), gt_scaled(o, ref)
+        out[name] = np.linalg.norm(zo - zb, axis=1).tolist()
+        out[name + "_norm"] = np.linalg.norm(zb, axis=1).tolist()
+    return out
+
+
 def t_interval(d: np.ndarray) -> float:
     "Half-width of the 95 % t interval of the mean of `d`."
     from scipy import stats
@@ -235,7 +247,8 @@ def main(argv=None):
         comp[k] = {m: paired_dance(per[base][m], per[k][m]) for m in DANCE_METRICS}
         comp[k].update(paired_set(fe[base], fe[k], gtf, a.boot, rng))
         comp[k]["passes_5pct"] = {m: bool(-BAR < v["rel_lo"] and v["rel_hi"] < BAR) for m, v in comp[k].items()}
-    report(comp, per, fe, gtf, runs, base)
+    shift = {k: feature_shift(fe[base], fe[k], gtf) for k in settings if k != base}
+    report(comp, per, fe, gtf, runs, base, shift, first)
     given = list(sys.argv[1:] if argv is None else argv)
     for i in range(len(given) - 1, -1, -1):                 # the cache directory changes no number: leave it out
         if given[i] == "--cache": del given[i:i + 2]
@@ -245,7 +258,8 @@ def main(argv=None):
                dances=n, seconds=seconds, seeds=list(range(first, first + n)), song_seeds=[100 + i for i in range(first, first + n)],
                bpm=[s["bpm"] for s in ss], ground_truth="data.toy_dance(beats of song i, seed=i)", bar=BAR,
                boot=a.boot, wall_s={k: r[1] for k, r in runs.items()},
-               set_metrics={k: set_metrics(*fe[k], *gtf) for k in settings}, per_dance=per, comparison=comp)
+               set_metrics={k: set_metrics(*fe[k], *gtf) for k in settings}, per_dance=per, comparison=comp,
+               feature_shift=shift)
     with atomic_path(a.out) as tmp: Path(tmp).write_text(json.dumps(res, indent=1))
     print(f"written {a.out}")
 
@@ -259,7 +273,7 @@ class _Serial:
         return type("Done", (), {"result": lambda self: r})()
 
 
-def report(comp, per, fe, gtf, runs, base):
+def report(comp, per, fe, gtf, runs, base, shift=None, first=0):
     print(f"\nmeans per setting (per-dance metrics over the dances; set metrics against the toy ground truth):")
     print(f"  {'setting':18s} " + " ".join(f"{m:>12s}" for m in DANCE_METRICS + SET_METRICS) + f" {'wall s':>8s}")
     for k in runs:
@@ -271,6 +285,11 @@ def report(comp, per, fe, gtf, runs, base):
         cells = [f"{m} {r[m]['rel'] * 100:+.1f} % [{r[m]['rel_lo'] * 100:+.1f}, {r[m]['rel_hi'] * 100:+.1f}]"
                  + ("*" if r["passes_5pct"][m] else "") for m in DANCE_METRICS + SET_METRICS]
         print(f"  {k}:\n    " + "\n    ".join(cells))
+        if shift:
+            d = np.asarray(shift[k]["k"]); top = np.argsort(-d)[:3]
+            print(f"    kinetic features moved from the baseline's dance by: median {np.median(d):.2f}, largest "
+                  + ", ".join(f"{d[i]:.1f} (song {first + i})" for i in top)
+                  + f"; a dance's own distance from the ground truth's mean: median {np.median(shift[k]['k_norm']):.1f}")
 
 
 if __name__ == "__main__":

@@ -88,8 +88,8 @@ class Config:
     sampler: str = "ddim"            # "ddim" | "ddpm" | "dpm++" (SAMPLERS)
     sample_steps: int = 50           # DDIM steps (DDPM runs all T)
     sample_precision: str = "auto"   # the network's arithmetic when sampling: "fp32" | "bf16" | "auto" (bf16 where the hardware has it)
-    sample_refresh: int = 2          # music and past states recomputed every this many steps, kept in between (1: exact; 05_model)
-    sample_refresh_late: int = 2     # the same once t <= T/2, where the noised future moves less from step to step
+    sample_refresh: int = 1          # music and past states recomputed every this many steps, kept in between (1: exact; 05_model)
+    sample_refresh_late: int = 1     # the same once t <= T/2, where the noised future moves less from step to step
     seam_blend: int = 0              # frames over which a chunk's jump from its past is faded out (0: off)
 
     def __post_init__(self): check_config(self)                      # a Config that exists is a valid one
