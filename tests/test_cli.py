@@ -28,6 +28,15 @@ def own_feature_cache(tmp_path_factory, monkeypatch):
     return d
 
 
+@pytest.fixture(autouse=True)
+def own_working_dir(tmp_path_factory, monkeypatch):
+    """Every test runs in an empty directory of its own, so that the files a user's own `longdancediff dance` left in
+    the checkout (`dance.npz`, `dance.mp4`: the README's first command) neither stop a test nor get written over."""
+    d = tmp_path_factory.mktemp("cwd")
+    monkeypatch.chdir(d)
+    return d
+
+
 def have(mod):
     try: return importlib.util.find_spec(f"longdancediff.{mod}") is not None
     except ImportError: return False
