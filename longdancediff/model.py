@@ -231,6 +231,12 @@ class Denoiser(nn.Module):
             p = p + past_music
         return dict(music=m + self.positions.music, past=p + self.positions.past, future_music=future_music)
 
+    def _future_tokens(self, cond: dict, noisy_future: torch.Tensor) -> torch.Tensor:
+        "The tokens `(B, F, d)` of `noisy_future` `(B, F, motion_dim)`: embedded, with what the music adds (if any) and their position codes."
+        f = self.motion_embed.future_frames(noisy_future)
+        if cond["future_music"] is not None: f = f + cond["future_music"]
+        return f + self.positions.future
+
     def predict(self, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor, return_features: bool = False,
                 future_only: bool = False, keep: list | None = None):
         """The prediction of `forward` from a `condition` `cond`, `noisy_future` `(B, future_len, motion_dim)` and `t`
@@ -238,9 +244,7 @@ class Denoiser(nn.Module):
         attended to); the prediction is the same, the features of the music and past are not there. `keep`: a list that
         receives each block's keys and values `(2, B, H, L, d/H)` (for `predict_future`)."""
         c = self.config
-        f = self.motion_embed.future_frames(noisy_future)
-        if cond["future_music"] is not None: f = f + cond["future_music"]
-        x = torch.cat([cond["music"], cond["past"], f + self.positions.future], 1)     # eq. 2, (B, M + P + F, d)
+        x = torch.cat([cond["music"], cond["past"], self._future_tokens(cond, noisy_future)], 1)     # eq. 2, (B, M + P + F, d)
         x = self._with_timestep(x, t)
         traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
         last = c.future_len if future_only and not return_features else None
@@ -398,9 +402,7 @@ def predict_future(self: Denoiser, cond: dict, memory: list, noisy_future: torch
     and to their own. With `memory` from the same `noisy_future` and `t` this is `predict`, up to rounding."""
     c = self.config
     if c.t_embed != "add": raise ValueError("predict_future needs t_embed='add': with a timestep token the future tokens alone never see t")
-    f = self.motion_embed.future_frames(noisy_future)
-    if cond["future_music"] is not None: f = f + cond["future_music"]
-    x = self._with_timestep(f + self.positions.future, t)                          # (B, F, d)
+    x = self._with_timestep(self._future_tokens(cond, noisy_future), t)            # (B, F, d)
     traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
     for blk, mem in zip(self.blocks, memory): x = blk(x, traj, memory=mem)
     return self.head(self.norm(x))
