@@ -28,6 +28,9 @@ Sections (each prints its figures and says what is measured and what is extrapol
     python benchmarks/bench_speed.py --edge PATH --no-cli           # speed; about 5 minutes on one thread
     python benchmarks/bench_speed.py --edge PATH --no-cli --full 2  # and the whole dance, both models; about 12 minutes
     python benchmarks/bench_speed.py --no-speed --no-cli --quality  # quality of the levers (demo model); about 40 minutes
+
+On a CPU without bfloat16 units (no AMX, no AVX512-BF16: `model.fast_bf16` is False) every bf16 row is skipped, and
+says so: torch would emulate bfloat16 there, several times slower than fp32, and the default is fp32 anyway.
 """
 import argparse, os, platform, statistics, subprocess, sys, tempfile, time
 from pathlib import Path
@@ -35,12 +38,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from longdancediff.model import Config, Denoiser, example_inputs
+from longdancediff.model import Config, Denoiser, example_inputs, fast_bf16
 from longdancediff.data import Normalizer
 from longdancediff.sampling import (DanceModel, DanceSampler, idle_motion, precision_context, bf16_weights,
                                     load_dance_model, generate)
 
 DANCE_SECONDS = 20.0
+BF16 = fast_bf16("cpu")                  # bfloat16 in hardware; without it the bf16 rows are skipped
+NO_BF16 = "skipped: this CPU has no bfloat16 units (bf16 would be emulated, slower than fp32; the default here is fp32)"
 
 
 def cpu_bf16_flags() -> list[str]:
@@ -135,6 +140,9 @@ def forward_rows(n: int, rounds: int) -> dict:
                     "fp32 plain, attention on the math backend": ("fp32", lambda: math_attention(lambda: m(mu, pa, fu, t))),
                     "fp32 guidance as two forwards": ("fp32", lambda: (m(mu, pa, fu, t, music_mask=one), m(mu, pa, fu, t, music_mask=zero))),
                     "fp32 guidance, one batch of two": ("fp32", lambda: m.guided(mu, pa, fu, t, 2.0))}
+    if not BF16:
+        print(f"  bf16 rows {NO_BF16}")
+        settings = {k: v for k, v in settings.items() if v[0] != "bf16"}
     rows = {k: [] for k in settings}
     for _ in range(rounds):
         for k, (prec, f) in settings.items():
@@ -186,13 +194,16 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0)
     "Our 20 s paper-preset dance per setting and EDGE's, measured interleaved in `rounds` rounds (least of the rounds)."
     n_chunks = int(DANCE_SECONDS * 60 // 20)
     dm = untrained("paper")
-    edge = {"fp32": [], "bf16": []} if edge_bf16 else {"fp32": []}
+    if edge_bf16 and not BF16: print(f"\n[edge] EDGE under bf16 {NO_BF16}")
+    edge = {"fp32": [], "bf16": []} if edge_bf16 and BF16 else {"fp32": []}
     if edge_path is not None:
         net, (x, cond, t) = edge_net(edge_path)
     d = default_setting()
     default = setting_name(d[0], d[1], True, d[2], d[3])
-    keys = dict.fromkeys([*DANCE_SETTINGS, (d[0], d[1], True, d[3])])
-    counts = {k: sorted(set(DANCE_SETTINGS.get(k, ())) | ({d[2]} if k == (d[0], d[1], True, d[3]) else set()), reverse=True)
+    settings = {k: v for k, v in DANCE_SETTINGS.items() if BF16 or k[1] != "bf16"}
+    if not BF16: print(f"\n[dance] bf16 settings {NO_BF16}")
+    keys = dict.fromkeys([*settings, (d[0], d[1], True, d[3])])
+    counts = {k: sorted(set(settings.get(k, ())) | ({d[2]} if k == (d[0], d[1], True, d[3]) else set()), reverse=True)
               for k in keys}
     ours = {(k, n): [] for k in keys for n in counts[k]}
     for _ in range(rounds):
@@ -300,7 +311,8 @@ def main():
         print(f"\n[cli] longdancediff dance --seconds {DANCE_SECONDS:g} (bundled demo model and track; a fresh process: "
               "start-up, music features and writing included)")
         startup()
-        sets = [""] + list(args.cli_options)
+        sets = [""] + [o for o in args.cli_options if BF16 or "bf16" not in o.split()]
+        if len(sets) < 1 + len(args.cli_options): print(f"  options with bf16 {NO_BF16}")
         walls = {o: [] for o in sets}
         with tempfile.TemporaryDirectory() as tmp:
             for _ in range(args.rounds):                     # interleaved, so that a burst of other work hits all alike
