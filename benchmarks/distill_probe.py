@@ -60,6 +60,15 @@ def two_steps(teacher, sched, after: dict, music, past, x, t):
     return ddim_step(sched, teacher.guided(music, past, x1, t1), x1, t1, t2), t2
 
 
+def student_target(sched, x, t, x2, t2) -> tuple[torch.Tensor, torch.Tensor]:
+    """The clean prediction `(B, F, D)` whose one DDIM step takes `x` at `t` to `x2` at `t2`, and the weight
+    a'' - (s''/s_t) a_t `(B, 1, 1)` that turns an error in it into an error of the landing point."""
+    a, s = landing_coef(sched, t)
+    a2, s2 = landing_coef(sched, t2)
+    w = a2 - s2 / s * a
+    return (x2 - s2 / s * x) / w, w
+
+
 def distill(teacher, sched, train_ds, steps: int, lr: float, batch: int = 32, seed: int = 0, ema_decay: float = 0.99):
     "One round: a student for every second step of the teacher's 50-step grid, trained `steps` steps; its EMA copy and the losses."
     grid = ddim_timesteps(sched.T, 50)
@@ -79,10 +88,7 @@ def distill(teacher, sched, train_ds, steps: int, lr: float, batch: int = 32, se
         t = sgrid[torch.randint(0, len(sgrid), (batch,), generator=g)]
         x, _ = q_sample(sched, b["future"], t, torch.randn(b["future"].shape, generator=g))
         with torch.no_grad(): x2, t2 = two_steps(teacher, sched, after, b["music"], b["past"], x, t)
-        a, s = landing_coef(sched, t)
-        a2, s2 = landing_coef(sched, t2)
-        w = a2 - s2 / s * a
-        target = (x2 - s2 / s * x) / w
+        target, w = student_target(sched, x, t, x2, t2)
         loss = (w * (student.guided(b["music"], b["past"], x, t) - target)).square().mean() / w.square().mean()
         opt.zero_grad(); loss.backward()
         torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0); opt.step()

@@ -28,8 +28,7 @@ def setup(seed=0):
 def target_of(mod, teacher, sched, grid, music, past, x, t):
     after = dict(zip(grid.tolist(), grid[1:].tolist() + [-1]))
     x2, t2 = mod.two_steps(teacher, sched, after, music, past, x, t)
-    a, s = mod.landing_coef(sched, t); a2, s2 = mod.landing_coef(sched, t2)
-    return (x2 - s2 / s * x) / (a2 - s2 / s * a), x2, t2
+    return mod.student_target(sched, x, t, x2, t2)[0], x2, t2
 
 
 @torch.no_grad()
