@@ -1,6 +1,6 @@
 """How long the documented demo command takes, start-up included, and where the time goes.
 
-    python benchmarks/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages] [--compare DIR]
+    python benchmarks/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages] [--compare DIR] [--threads 1,2]
 
 1. End to end: `longdancediff dance --seconds 20 --out <tmp>/d --format npz --quiet`, as a user runs it, in a fresh
    process each time. *cold*: the first run after installing, with an empty feature cache (`LONGDANCEDIFF_CACHE`)
@@ -11,11 +11,16 @@
    the same command from another checkout (PYTHONPATH=DIR) in the same loop, e.g. the version before a change.
 2. Stages: the steps of `cmd_dance` timed one by one in a fresh process (imports, loading the checkpoint, the music
    features from the cache, the dance itself, writing the file).
+3. `--threads N[,M...]` (instead of 1 and 2): warm runs with `--threads auto` and `--threads N` in `--repeats` pairs,
+   the order alternating within each: wall clock and CPU time, each the mean paired difference with its 95 % interval. A shared machine's
+   speed drifts over minutes; pairs run one after the other cancel most of that drift.
 
 Wall-clock figures depend on how busy the machine is; the script prints the load average before and after.
 """
 import argparse, json, math, os, subprocess, sys, tempfile, time
 from pathlib import Path
+
+from longdancediff.cli import physical_cores, _auto_threads
 
 T95 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
 
@@ -91,6 +96,30 @@ def end_to_end(args, tmp: Path):
     print("  numba functions compiled by a cold run: " + ", ".join(f"{k} {v}" for k, v in compiled.items()))
 
 
+def paired_threads(args, tmp: Path):
+    """`--threads N` against `--threads auto`, warm caches, in pairs whose order alternates (so that neither variant
+    always runs first, or always after the other); the mean paired difference with its 95 % interval."""
+    exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
+    dance = ["dance", "--seconds", str(args.seconds), "--format", "npz", "--quiet", "--overwrite", "--out", str(tmp / "d")]
+    env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-pairs"))
+    env.pop("OMP_NUM_THREADS", None)          # it would stop `auto` from choosing
+    run(exe + dance, env, tmp)                # fills the feature cache
+    auto = _auto_threads()
+    print(f"paired: warm runs of longdancediff {' '.join(dance[:-2])}, --threads auto (= {auto}) against --threads N, "
+          f"{args.repeats} pairs, the order alternating")
+    for n in args.threads:
+        walls, cpus = {"auto": [], n: []}, {"auto": [], n: []}
+        for i in range(args.repeats):
+            for v in (("auto", n) if i % 2 == 0 else (n, "auto")):
+                w, c, _ = run(exe + dance + ["--threads", str(v)], env, tmp)
+                walls[v].append(w); cpus[v].append(c)
+        for what, xs in (("wall", walls), ("cpu", cpus)):
+            (ma, _), (mn, _) = interval(xs["auto"]), interval(xs[n])
+            d, hw = interval([a - b for a, b in zip(xs["auto"], xs[n])])
+            print(f"  {what:4s} auto {ma:6.2f} s, --threads {n} {mn:6.2f} s; auto minus {n}: {d:+.2f} s +- {hw:.2f}   "
+                  f"(auto: {', '.join(f'{x:.2f}' for x in xs['auto'])}; {n}: {', '.join(f'{x:.2f}' for x in xs[n])})")
+
+
 def stages(args, tmp: Path):
     code = STAGES.replace("SECONDS", repr(args.seconds)).replace("OUT", repr(str(tmp / "s.npz")))
     env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-stages"))
@@ -109,12 +138,17 @@ def main():
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--stages-only", action="store_true")
     ap.add_argument("--no-stages", action="store_true")
+    ap.add_argument("--threads", type=lambda s: [int(x) for x in s.split(",")], default=[], metavar="N,M",
+                    help="instead: warm runs with --threads N (then M, ...) paired with warm runs with --threads auto")
     ap.add_argument("--compare", metavar="DIR", help="also time the package in DIR (a checkout of another version), interleaved")
     args = ap.parse_args()
-    print(f"load average before: {os.getloadavg()[0]:.2f}   cores: {os.cpu_count()}")
+    print(f"load average before: {os.getloadavg()[0]:.2f}   logical CPUs: {os.cpu_count()}, physical cores: "
+          f"{physical_cores() or 'unknown'}, --threads auto: {_auto_threads()}")
     with tempfile.TemporaryDirectory() as d:
-        if not args.stages_only: end_to_end(args, Path(d))
-        if not args.no_stages: stages(args, Path(d))
+        if args.threads: paired_threads(args, Path(d))
+        else:
+            if not args.stages_only: end_to_end(args, Path(d))
+            if not args.no_stages: stages(args, Path(d))
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 __all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'DEMO_FEATURES', 'MAX_SECONDS', 'MAX_DANCES',
            'MAX_SAMPLE_STEPS', 'MAX_TRAIN_STEPS', 'MAX_GUIDANCE', 'SAMPLERS', 'MAX_SEED', 'MAX_THREADS', 'MAX_FPS',
            'MAX_FRAMES', 'MAX_TOY_DANCES', 'MAX_TOY_SECONDS', 'NAME_MAX', 'EPILOG', 'COMMANDS', 'HEAVY', 'CLIError',
-           'need', 'bundled_checkpoint', 'bundled_music', 'build_parser', 'main']
+           'need', 'bundled_checkpoint', 'bundled_music', 'physical_cores', 'build_parser', 'main']
 
 # %% ../nbs/12_cli.ipynb #2dff060f
 PROG = "longdancediff"
@@ -178,12 +178,33 @@ def _threads_arg(s: str):
     return "auto" if s == "auto" else _number(1, MAX_THREADS, integer=True)(s)
 _threads_arg.__name__ = "thread count"
 
+
+# %% ../nbs/12_cli.ipynb #31789af0
+def physical_cores(cpus=None, sysfs: str = "/sys/devices/system/cpu") -> int | None:
+    """The number of physical cores among the logical CPUs `cpus` (default: those this process may run on), read from
+    Linux's CPU topology under `sysfs`; hyperthreads of one core count once. None where the topology is not readable."""
+    if cpus is None:
+        if not hasattr(os, "sched_getaffinity"): return None
+        cpus = os.sched_getaffinity(0)
+    cores = set()
+    for cpu in cpus:
+        top = Path(sysfs) / f"cpu{cpu}" / "topology"
+        try: cores.add((top.joinpath("physical_package_id").read_text().strip(), top.joinpath("core_id").read_text().strip()))
+        except (OSError, UnicodeDecodeError): return None
+    return len(cores) or None
+
+def _auto_threads() -> int:
+    "The thread count of `--threads auto`: the physical cores (half the logical CPUs where unknown), 1 to 4."
+    n = physical_cores()
+    if n is None: n = (os.cpu_count() or 2) // 2
+    return max(1, min(4, n))
+
 def _threads(spec):
-    "Apply `--threads`: a number, or `auto` (half the cores, 1 to 4; left alone when OMP_NUM_THREADS is set)."
+    "Apply `--threads`: a number, or `auto` (`_auto_threads`; left alone when OMP_NUM_THREADS is set)."
     import torch
     if spec == "auto":
         if "OMP_NUM_THREADS" in os.environ: return
-        spec = max(1, min(4, (os.cpu_count() or 2) // 2))
+        spec = _auto_threads()
     torch.set_num_threads(int(spec))
 
 # %% ../nbs/12_cli.ipynb #11539741

@@ -64,8 +64,8 @@ def _add_dance(p):
                    help="compute the music features afresh: read and write no feature cache (by default they are cached in "
                         "$LONGDANCEDIFF_CACHE or ~/.cache/longdancediff/features, and the bundled track's ship with the package)")
     p.add_argument("--threads", type=_threads_arg, default="auto",
-                   help="CPU threads for torch; auto: half the cores, at most 4 (small models run "
-                        "fastest on few threads, especially on a busy machine)")
+                   help="CPU threads for torch; auto: one per physical core, at most 4 (small models run "
+                        "fastest on few threads: on a busy machine use 1)")
     _common(p, device=True, overwrite="replace existing output files (all of them are written first, then swapped in together); "
                                       "without it, any existing output stops the command before it starts")
 
