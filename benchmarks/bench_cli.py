@@ -11,9 +11,9 @@
    the same command from another checkout (PYTHONPATH=DIR) in the same loop, e.g. the version before a change.
 2. Stages: the steps of `cmd_dance` timed one by one in a fresh process (imports, loading the checkpoint, the music
    features from the cache, the dance itself, writing the file).
-3. `--threads N[,M...]` (instead of 1 and 2): warm runs with `--threads auto` and `--threads N` in `--repeats` pairs,
-   the order alternating within each: wall clock and CPU time, each the mean paired difference with its 95 % interval. A shared machine's
-   speed drifts over minutes; pairs run one after the other cancel most of that drift.
+3. `--threads N[,M...]`, run instead of 1 and 2: warm runs with `--threads auto` and with `--threads N`, in
+   `--repeats` pairs whose order alternates; wall clock and CPU time, each as the mean paired difference with its
+   95 % interval. A shared machine's speed drifts over minutes; pairs run back to back cancel most of that drift.
 
 Wall-clock figures depend on how busy the machine is; the script prints the load average before and after.
 """
