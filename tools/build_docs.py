@@ -168,6 +168,9 @@ def inline_md(text: str) -> str:
     return re.sub(r"(?<![*\w])\*([^*]+)\*(?![*\w])", r"<em>\1</em>", t)
 
 
+KEEP = ("README.md",)   # files of the output folder that are tracked in git: a rebuild leaves them as they are
+
+
 def build(out: Path) -> list[dict]:
     proc = proc_notebooks()
     paths = sorted(proc.glob("*.ipynb"), key=lambda p: (p.stem != "index", p.stem))
@@ -179,8 +182,10 @@ def build(out: Path) -> list[dict]:
                           description=inline_md(fm.get("description", "")),
                           out=page_name(p, fm)))
     names = {pg["src"]: pg["out"] for pg in pages}
+    kept = {n: (out / n).read_bytes() for n in KEEP if (out / n).is_file()}   # the folder's tracked files
     if out.exists(): shutil.rmtree(out)
     out.mkdir(parents=True)
+    for n, data in kept.items(): (out / n).write_bytes(data)
     for extra in (proc / "images",):
         if extra.exists(): shutil.copytree(extra, out / extra.name)
     (out / "site.css").write_text(CSS + HIGHLIGHT_CSS)
