@@ -70,9 +70,14 @@ def show(name, walls, cpus):
           f"(n={len(walls)}: {', '.join(f'{x:.2f}' for x in walls)})")
 
 
-def end_to_end(args, tmp: Path):
+def dance_command(args) -> tuple[list[str], list[str]]:
+    "The interpreter running our CLI, and the documented `dance` command's options (no --out)."
     exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
-    dance = ["dance", "--seconds", str(args.seconds), "--format", "npz", "--quiet", "--overwrite"]
+    return exe, ["dance", "--seconds", str(args.seconds), "--format", "npz", "--quiet", "--overwrite"]
+
+
+def end_to_end(args, tmp: Path):
+    exe, dance = dance_command(args)
     # (name, extra options, other checkout, caches): "fresh" = empty feature and numba caches of this repeat,
     # "again" = the ones the run before left, "installed" = numba's caches as installed (warm on a used machine)
     runs = [("cold", [], None, "fresh"), ("warm", [], None, "again"), ("no cache", ["--no-cache"], None, "installed")]
@@ -99,8 +104,8 @@ def end_to_end(args, tmp: Path):
 def paired_threads(args, tmp: Path):
     """`--threads N` against `--threads auto`, warm caches, in pairs whose order alternates (so that neither variant
     always runs first, or always after the other); the mean paired difference with its 95 % interval."""
-    exe = [sys.executable, "-c", "import sys; from longdancediff.cli import main; sys.exit(main())"]
-    dance = ["dance", "--seconds", str(args.seconds), "--format", "npz", "--quiet", "--overwrite", "--out", str(tmp / "d")]
+    exe, dance = dance_command(args)
+    dance = dance + ["--out", str(tmp / "d")]
     env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-pairs"))
     env.pop("OMP_NUM_THREADS", None)          # it would stop `auto` from choosing
     run(exe + dance, env, tmp)                # fills the feature cache
