@@ -60,7 +60,10 @@ ROWS = [  # name, switches; Table 2 of the paper from top to bottom
 ]
 # Not a row of the paper's table: the full model with the MI term as eq. 6 prints it (07_mi's "vsd" form) instead of
 # the code-MI estimator the presets use, so that the harness compares the two readings.
-VARIANTS = [("M+G+S+I(vsd)", dict(M=True, G=True, S=True, I=True, mi_form="vsd"))]
+# And the full model with attention='prefix' (05_model: music and past attend only to each other, so that sampling keeps
+# their states exactly), to measure what that change costs the dances.
+VARIANTS = [("M+G+S+I(vsd)", dict(M=True, G=True, S=True, I=True, mi_form="vsd")),
+            ("M+G+S+I(prefix)", dict(M=True, G=True, S=True, I=True, attention="prefix"))]
 HARNESS_ROWS = ROWS + VARIANTS
 PAPER = {  # Table 2 (AIST++ test set); Freezing as a fraction
     "none":    dict(FID_k=35.6, FID_g=15.03, Dist_k=6.11, Dist_g=5.01, BeatAlign=0.229, Freezing=0.305),
@@ -89,6 +92,8 @@ CLAIMS = [
     ("I(vsd)", "M+G+S+I(vsd)", "M+G+S", "Dist_k", +1), ("I(vsd)", "M+G+S+I(vsd)", "M+G+S", "Freezing", -1),
     ("I(vsd)", "M+G+S+I(vsd)", "M+G+S", "LowMotion", -1),
 ]
+# Not claims: does attention='prefix' change the scores of the full model? (sign 0: either way would be news)
+CLAIMS += [("prefix", "M+G+S+I(prefix)", "M+G+S+I", k, 0) for k in METRICS]
 NF = " (no noise)"   # suffix of a row's model sampled without noise (x_T = 0, DDIM with eta 0): a deterministic regressor
 # Does sampling noise keep a dancer moving? (row with noise, the same model without, metric, claimed sign)
 NOISE_CLAIMS = [("noise", r, r + NF, k, -1) for r, _ in HARNESS_ROWS for k in ("LowMotion", "FreezeLate")]
@@ -125,8 +130,10 @@ def t_interval(xs, level: float = 0.95):
 
 def verdict(lo, hi, sign: int) -> str:
     """'holds' when the interval [lo, hi] of on - off excludes 0 on the claimed side `sign`, 'opposite' when it
-    excludes 0 on the other, 'not resolved' otherwise (or without an interval)."""
+    excludes 0 on the other, 'not resolved' otherwise (or without an interval). With no claimed side (`sign` 0):
+    'differs' when the interval excludes 0, else 'no difference resolved'."""
     if lo is None or hi is None: return "not resolved"
+    if sign == 0: return "differs" if lo > 0 or hi < 0 else "no difference resolved"
     if sign * lo > 0 and sign * hi > 0: return "holds"
     if sign * lo < 0 and sign * hi < 0: return "opposite"
     return "not resolved"
@@ -151,7 +158,7 @@ def paired(per_seed: dict, claims=CLAIMS) -> list:
              if per_seed[on][s].get(key) is not None and per_seed[off][s].get(key) is not None]
         m, lo, hi = t_interval(d)
         out.append(dict(switch=switch, on=on, off=off, metric=key, claimed=sign, diffs=d, mean=m, lo=lo, hi=hi,
-                        agree=sum(1 for v in d if sign * v > 0), n=len(d), verdict=verdict(lo, hi, sign)))
+                        agree=sum(1 for v in d if (sign or 1) * v > 0), n=len(d), verdict=verdict(lo, hi, sign)))
     return out
 
 
@@ -279,10 +286,11 @@ def report(result: dict) -> str:
                                                 for r in rows if r in PAPER))
     lines.append("paired comparisons (same seed; on - off, mean [95 % t-interval], seeds agreeing with the claim):")
     for c in result["paired"]:
-        want = "up" if c["claimed"] > 0 else "down"
         ci = "-" if c["lo"] is None else f"[{c['lo']:+.4g}, {c['hi']:+.4g}]"
-        lines.append(f"  {c['switch']}: {c['on']} vs {c['off']}, {c['metric']} claimed {want}: "
-                     f"diff {c['mean']:+.4g} {ci}  {c['agree']}/{c['n']} agree  -> {c['verdict']}")
+        claim, seeds = ((f"claimed {'up' if c['claimed'] > 0 else 'down'}", "agree") if c["claimed"] else
+                        ("no direction claimed", "higher"))
+        lines.append(f"  {c['switch']}: {c['on']} vs {c['off']}, {c['metric']} {claim}: "
+                     f"diff {c['mean']:+.4g} {ci}  {c['agree']}/{c['n']} {seeds}  -> {c['verdict']}")
     lines.append("wall time per row (all seeds, train + generate + score): " +
                  ", ".join(f"{r} {v:.0f} s" for r, v in result["wall_s"].items()) +
                  f"; whole run {result['elapsed_s']:.0f} s with --jobs {b['jobs']}")
@@ -448,10 +456,12 @@ FULL_BUDGET = dict(seeds=5, steps=300, seconds=60.0, samples=2, n_dances=48)
 
 
 def run_label(small: bool, budget: dict) -> str:
-    "What a run is: the small version, the full budget, or a reduced one (and what it reduces)."
+    "What a run is: the small version, the full budget, or one that differs from it (and how: reduced or enlarged)."
     if small: return SMALL
-    less = [f"{k} {budget[k]:g} (full {v:g})" for k, v in FULL_BUDGET.items() if budget.get(k) != v]
-    return "full budget" if not less else "reduced budget: " + ", ".join(less)
+    diff = {k: (budget[k], v) for k, v in FULL_BUDGET.items() if budget.get(k) != v}
+    if not diff: return "full budget"
+    kind = "reduced" if all(a < v for a, v in diff.values()) else "enlarged" if all(a > v for a, v in diff.values()) else "changed"
+    return f"{kind} budget: " + ", ".join(f"{k} {a:g} (full {v:g})" for k, (a, v) in diff.items())
 
 
 def _progress(r, i, n, t0):

@@ -1,6 +1,7 @@
 """How long the documented demo command takes, start-up included, and where the time goes.
 
     python benchmarks/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages] [--compare DIR] [--threads 1,2]
+    python benchmarks/bench_cli.py --prefix --repeats 8
 
 1. End to end: `longdancediff dance --seconds 20 --out <tmp>/d --format npz --quiet`, as a user runs it, in a fresh
    process each time. *cold*: the first run after installing, with an empty feature cache (`LONGDANCEDIFF_CACHE`)
@@ -14,6 +15,10 @@
 3. `--threads N[,M...]`, run instead of 1 and 2: warm runs with `--threads auto` and with `--threads N`, in
    `--repeats` pairs whose order alternates; wall clock and CPU time, each as the mean paired difference with its
    95 % interval. A shared machine's speed drifts over minutes; pairs run back to back cancel most of that drift.
+4. `--prefix`, run instead of 1 and 2: warm runs with the bundled checkpoint and with the same weights in a network
+   with attention='prefix' (written to a temporary checkpoint), in `--repeats` pairs whose order alternates: what the
+   command would take with a demo model trained that way. Speed only: weights trained with full attention make no
+   meaningful dance in the other network.
 
 Wall-clock figures depend on how busy the machine is; the script prints the load average before and after.
 """
@@ -125,6 +130,39 @@ def paired_threads(args, tmp: Path):
                   f"(auto: {', '.join(f'{x:.2f}' for x in xs['auto'])}; {n}: {', '.join(f'{x:.2f}' for x in xs[n])})")
 
 
+def prefix_checkpoint(path: Path) -> Path:
+    "The bundled checkpoint with its config's attention set to 'prefix', written to `path` (the weights fit both networks)."
+    from longdancediff.checkpoints import load_checkpoint, save_checkpoint
+    from longdancediff.cli import bundled_checkpoint
+    ck = load_checkpoint(bundled_checkpoint())
+    ck = {k: v for k, v in ck.items() if k not in ("format", "version")}
+    ck["config"] = ck["config"].replace(attention="prefix").to_dict()
+    ck["normalizer"] = ck["normalizer"].state_dict()
+    return save_checkpoint(path, ck)
+
+
+def paired_prefix(args, tmp: Path):
+    """The documented command with the bundled checkpoint against the same weights with attention='prefix', warm caches,
+    in pairs whose order alternates; the mean paired difference with its 95 % interval."""
+    exe, dance = dance_command(args)
+    dance = dance + ["--out", str(tmp / "d")]
+    env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-pairs"))
+    pre = prefix_checkpoint(tmp / "prefix.pt")
+    run(exe + dance, env, tmp)                # fills the feature cache
+    print(f"paired: warm runs of longdancediff {' '.join(dance[:-2])}, the bundled checkpoint against its weights with "
+          f"attention='prefix' (speed only), {args.repeats} pairs, the order alternating")
+    opts = {"bundled": [], "prefix": ["--checkpoint", str(pre)]}
+    walls, cpus = {k: [] for k in opts}, {k: [] for k in opts}
+    for i in range(args.repeats):
+        for v in (("bundled", "prefix") if i % 2 == 0 else ("prefix", "bundled")):
+            w, c, _ = run(exe + dance + opts[v], env, tmp)
+            walls[v].append(w); cpus[v].append(c)
+    for what, xs in (("wall", walls), ("cpu", cpus)):
+        (mb, hb), (mp, hp) = interval(xs["bundled"]), interval(xs["prefix"])
+        d, hw = interval([a - b for a, b in zip(xs["prefix"], xs["bundled"])])
+        print(f"  {what:4s} bundled {mb:6.2f} s +- {hb:.2f}, prefix {mp:6.2f} s +- {hp:.2f}; prefix minus bundled: {d:+.2f} s +- {hw:.2f}")
+
+
 def stages(args, tmp: Path):
     code = STAGES.replace("SECONDS", repr(args.seconds)).replace("OUT", repr(str(tmp / "s.npz")))
     env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-stages"))
@@ -145,12 +183,15 @@ def main():
     ap.add_argument("--no-stages", action="store_true")
     ap.add_argument("--threads", type=lambda s: [int(x) for x in s.split(",")], default=[], metavar="N,M",
                     help="instead: warm runs with --threads N (then M, ...) paired with warm runs with --threads auto")
+    ap.add_argument("--prefix", action="store_true", help="paired runs: the bundled checkpoint against its weights with "
+                    "attention='prefix' (speed only)")
     ap.add_argument("--compare", metavar="DIR", help="also time the package in DIR (a checkout of another version), interleaved")
     args = ap.parse_args()
     print(f"load average before: {os.getloadavg()[0]:.2f}   logical CPUs: {os.cpu_count()}, physical cores: "
           f"{physical_cores() or 'unknown'}, --threads auto: {_auto_threads()}")
     with tempfile.TemporaryDirectory() as d:
         if args.threads: paired_threads(args, Path(d))
+        elif args.prefix: paired_prefix(args, Path(d))
         else:
             if not args.stages_only: end_to_end(args, Path(d))
             if not args.no_stages: stages(args, Path(d))

@@ -5,20 +5,22 @@ Sections (each prints its figures and says what is measured and what is extrapol
   [forward]  one paper-preset denoiser forward pass (batch 1, 380 tokens): plain fp32, and each lever alone and together:
              `reuse` (music and past embedded once a chunk, the last block computing the 20 future tokens only; exact)
              and bf16 autocast, the bf16 weights plain or packed for oneDNN (exact); the pass of the 20 future tokens
-             alone against kept music and past keys and values (what `refresh` does between full passes); guidance as
-             two forward passes against one batch of two.
+             alone against kept music and past keys and values (what `refresh` does between full passes); the two
+             parts of a model with attention='prefix' (the music and past once a chunk, then each step's future tokens
+             alone, exact for that model); guidance as two forward passes against one batch of two.
   [dance]    a 20 s paper-preset dance (60 chunks of 20 frames): per setting (sampler, precision, reuse, steps, refresh) one
              chunk timed with `DanceSampler` at its own number of steps, the whole dance extrapolated as 60 chunks
              (chunks are sequential and all cost the same). The default (what `generate` does with no options: the
              paper preset's sampler, steps and precision on this CPU) comes first and is marked; DDIM and
              DPM-Solver++ in fp32/bf16 at 50, 20, 15 and 10 steps, and DDIM 50 in bf16 with the states kept (refresh
-             2; 2/4; 3), follow as the alternatives.
+             2; 2/4; 3), follow as the alternatives, and the default sampler with attention='prefix' at 50 and 20
+             steps (a different network, which must be trained that way; untrained weights time it).
   [edge]     with --edge PATH (an EDGE checkout): its DanceDecoder as EDGE.py builds it (512 wide, 8 layers, 8 heads,
              5 s windows of 150 frames at 30 fps, 4800 Jukebox features), for the same 20 s dance: 7 half-overlapping
              windows in one batch, guidance as its two forward passes, 50 DDIM steps; one step timed per round,
              50 extrapolated. Then the ratio ours / EDGE. Without --edge this section is skipped.
-  [full]     with --edge and --full: the whole 20 s dance timed end to end, our default through `generate` and EDGE's
-             50 guided steps, interleaved, with the ratio of each round.
+  [full]     with --edge and --full: the whole 20 s dance timed end to end, our default through `generate`, EDGE's
+             50 guided steps and our default sampler with attention='prefix', interleaved, with the ratios of each round.
   [cli]      wall time of `longdancediff dance --seconds 20` (bundled demo model and track; a fresh process each,
              start-up, music features and writing included) with the defaults and with the options given.
   [quality]  with --quality: benchmarks/sampler_settings.py, the paired study of the samplers, precisions and steps on
@@ -86,6 +88,13 @@ DANCE_SETTINGS = {("ddim", "fp32", False, ONE): (50,), ("ddim", "fp32", True, ON
                   ("ddim", "bf16", True, (2, 2)): (50,), ("ddim", "bf16", True, (2, 4)): (50,), ("ddim", "bf16", True, (3, 3)): (50,),
                   ("dpm++", "fp32", True, ONE): (20,), ("dpm++", "bf16", True, ONE): (20, 15, 10)}
 
+PREFIX_STEPS = (50, 20)        # step counts of the default sampler timed with attention='prefix'
+
+def prefix_name(d: tuple, steps: int) -> str:
+    "The row name of the default sampler `d` (from `default_setting`) at `steps` steps with attention='prefix'."
+    return f"{d[0]} {d[1]}, prefix attention, {steps} steps"
+
+
 def timed(f, n: int, warmup: int = 1) -> float:
     "Median seconds of `n` calls of `f` after `warmup` calls."
     with torch.inference_mode():
@@ -123,6 +132,7 @@ def forward_rows(n: int, rounds: int) -> dict:
     "Seconds per paper-preset forward pass (batch 1) per setting: best of `n` passes, the settings interleaved `rounds` times."
     m = untrained("paper", cond_drop_prob=0.1).model             # music dropout only so that guidance can be timed
     fast, unpacked = bf16_weights(m), bf16_weights(m, pack=False)
+    mp = untrained("paper", attention="prefix").model             # the same network with music and past among themselves
     mu, pa, fu, t = example_inputs(m.config, 1)
     one, zero = torch.ones(1, dtype=torch.bool), torch.zeros(1, dtype=torch.bool)
     with torch.inference_mode():
@@ -130,6 +140,8 @@ def forward_rows(n: int, rounds: int) -> dict:
             nb, nbf, nbu = m.conditioned(mu, pa, 1.0), fast.conditioned(mu, pa, 1.0), unpacked.conditioned(mu, pa, 1.0)
             cond, kept = fast.condition(mu, pa), []
             fast.predict(cond, fu, t, future_only=True, keep=kept)        # the keys and values a refreshing pass keeps
+        pcond = mp.condition(mu, pa)
+        pmem = mp.remember(pcond)[0]                                      # what a prefix model keeps for its chunk
         settings = {"fp32 plain forward": ("fp32", lambda: m(mu, pa, fu, t)),
                     "fp32 reuse": ("fp32", (lambda f: lambda: f(fu, t))(m.conditioned(mu, pa, 1.0))),
                     "bf16 autocast, plain forward": ("bf16", lambda: m(mu, pa, fu, t)),
@@ -137,6 +149,8 @@ def forward_rows(n: int, rounds: int) -> dict:
                     "bf16 weights cast once, unpacked, reuse": ("bf16", lambda: nbu(fu, t)),
                     "bf16 weights cast once and packed, reuse": ("bf16", lambda: nbf(fu, t)),
                     "bf16 packed, future tokens alone": ("bf16", lambda: fast.predict_future(cond, kept, fu, t)),
+                    "fp32 prefix attention, music and past once": ("fp32", lambda: mp.remember(pcond)),
+                    "fp32 prefix attention, a step (future alone)": ("fp32", lambda: mp.predict_future(pcond, pmem, fu, t)),
                     "fp32 plain, attention on the math backend": ("fp32", lambda: math_attention(lambda: m(mu, pa, fu, t))),
                     "fp32 guidance as two forwards": ("fp32", lambda: (m(mu, pa, fu, t, music_mask=one), m(mu, pa, fu, t, music_mask=zero))),
                     "fp32 guidance, one batch of two": ("fp32", lambda: m.guided(mu, pa, fu, t, 2.0))}
@@ -190,10 +204,10 @@ def edge_dance(net, x, cond, t, steps: int = 50) -> float:
     return time.perf_counter() - t0
 
 
-def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0) -> None:
+def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0, full_default: bool = True) -> None:
     "Our 20 s paper-preset dance per setting and EDGE's, measured interleaved in `rounds` rounds (least of the rounds)."
     n_chunks = int(DANCE_SECONDS * 60 // 20)
-    dm = untrained("paper")
+    dm, dm_prefix = untrained("paper"), untrained("paper", attention="prefix")
     if edge_bf16 and not BF16: print(f"\n[edge] EDGE under bf16 {NO_BF16}")
     edge = {"fp32": [], "bf16": []} if edge_bf16 and BF16 else {"fp32": []}
     if edge_path is not None:
@@ -206,8 +220,10 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0)
     counts = {k: sorted(set(settings.get(k, ())) | ({d[2]} if k == (d[0], d[1], True, d[3]) else set()), reverse=True)
               for k in keys}
     ours = {(k, n): [] for k in keys for n in counts[k]}
+    prefix = {n: [] for n in PREFIX_STEPS}                      # the default sampler with attention='prefix'
     for _ in range(rounds):
         for ((smp, p, r, f), n), v in ours.items(): v.append(chunk_seconds(dm, n, p, r, smp, f))
+        for n, v in prefix.items(): v.append(chunk_seconds(dm_prefix, n, d[1], True, d[0]))
         if edge_path is not None:
             for p in edge:
                 with precision_context("cpu", p): edge[p].append(best(lambda: net.guided_forward(x, cond, t, 2.0), 1))
@@ -218,6 +234,9 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0)
     for ((smp, p, r, f), n), v in ours.items():
         rows[setting_name(smp, p, r, n, f)] = n_chunks * min(v)
         print(f"  {setting_name(smp, p, r, n, f):40s} {min(v) * 1e3:7.1f} ms a chunk", flush=True)
+    for n, v in prefix.items():
+        rows[prefix_name(d, n)] = n_chunks * min(v)
+        print(f"  {prefix_name(d, n):40s} {min(v) * 1e3:7.1f} ms a chunk", flush=True)
     rows = {default: rows[default], **{k: v for k, v in rows.items() if k != default}}     # the default first
     for k, v in rows.items(): print(f"  {k:40s} {v:7.1f} s for the dance" + ("   <- the default (generate, no options)" if k == default else ""))
     if edge_path is None:
@@ -234,13 +253,19 @@ def head_to_head(edge_path, rounds: int, edge_bf16: bool = False, full: int = 0)
     if full:
         print(f"\n[full] the whole {DANCE_SECONDS:g} s dance, nothing extrapolated: our default (`generate` with no options: "
               f"{default}) and EDGE's 50 guided steps, interleaved, {full} rounds")
-        w_ours, w_edge = [], []
-        for _ in range(full):
-            w_ours.append(whole_dance(dm, *d)); w_edge.append(edge_dance(net, x, cond, t))
-            print(f"  round {len(w_ours)}: ours {w_ours[-1]:6.1f} s, EDGE {w_edge[-1]:6.1f} s, ratio {w_ours[-1] / w_edge[-1]:4.2f}", flush=True)
-        r = np.array(w_ours) / np.array(w_edge)
-        print(f"  least: ours {min(w_ours):.1f} s, EDGE {min(w_edge):.1f} s; ratio ours / EDGE per round: mean {r.mean():.2f}, "
-              f"range {r.min():.2f} to {r.max():.2f}")
+        print(f"  and the same sampler with attention='prefix' ({prefix_name(d, d[2])})"
+              + ("" if full_default else "; our default's whole dance skipped (--no-full-default)"))
+        w_ours, w_prefix, w_edge = [], [], []
+        for i in range(full):
+            if full_default: w_ours.append(whole_dance(dm, *d))
+            w_edge.append(edge_dance(net, x, cond, t)); w_prefix.append(whole_dance(dm_prefix, *d))
+            print(f"  round {i + 1}: " + (f"ours {w_ours[-1]:6.1f} s, ratio {w_ours[-1] / w_edge[-1]:4.2f}; " if full_default else "")
+                  + f"EDGE {w_edge[-1]:6.1f} s; prefix {w_prefix[-1]:6.1f} s, ratio {w_prefix[-1] / w_edge[-1]:4.2f}", flush=True)
+        for name, w in (("ours", w_ours), ("prefix", w_prefix)):
+            if not w: continue
+            r = np.array(w) / np.array(w_edge)
+            print(f"  {name:6s} least {min(w):6.1f} s, EDGE {min(w_edge):.1f} s; ratio {name} / EDGE per round: mean {r.mean():.2f}, "
+                  f"range {r.min():.2f} to {r.max():.2f}")
 
 
 def cli_wall(extra: list[str], tmp: Path) -> float:
@@ -289,6 +314,8 @@ def main():
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the timings (the least is reported)")
     ap.add_argument("--full", type=int, default=0, metavar="ROUNDS", help="with --edge: also time the whole dance, ours at the "
                     "default and EDGE's, nothing extrapolated, in ROUNDS interleaved rounds (about 4 minutes a round on one thread)")
+    ap.add_argument("--no-full-default", action="store_true", help="with --full: skip our default's whole dance (about "
+                    "600 s on a CPU without bfloat16 units) and time EDGE's and the prefix model's only")
     ap.add_argument("--no-cli", action="store_true", help="skip the `longdancediff dance` timings")
     ap.add_argument("--cli-options", nargs="*", default=["--precision bf16", "--steps 10"],
                     help="option sets for the `dance` timings besides the defaults")
@@ -305,7 +332,7 @@ def main():
         rows = forward_rows(args.repeats, args.rounds)
         base = rows["fp32 plain forward"]
         for k, v in rows.items(): print(f"  {k:42s} {v * 1e3:7.1f} ms  ({base / v:4.2f}x the plain fp32 pass)", flush=True)
-        head_to_head(args.edge, args.rounds, args.edge_bf16, args.full)
+        head_to_head(args.edge, args.rounds, args.edge_bf16, args.full, not args.no_full_default)
 
     if not args.no_cli:
         print(f"\n[cli] longdancediff dance --seconds {DANCE_SECONDS:g} (bundled demo model and track; a fresh process: "

@@ -20,8 +20,8 @@ from fastcore.basics import patch
 # %% auto #0
 __all__ = ['MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM', 'MAX_PARAMS', 'MAX_GUIDANCE',
            'MAX_COUNT', 'MAX_CONFIG_BYTES', 'NUMBER_RANGES', 'OPEN_BELOW', 'OPEN_ABOVE', 'EMBED_PADDINGS', 'T_EMBEDS',
-           'VEL_SPACES', 'MI_FORMS', 'SAMPLE_PRECISIONS', 'CHOICES', 'PRESETS', 'SWITCHES', 'LEGACY', 'RETIRED',
-           'Config', 'check_config', 'spelled_out']
+           'VEL_SPACES', 'MI_FORMS', 'ATTENTIONS', 'SAMPLE_PRECISIONS', 'CHOICES', 'PRESETS', 'SWITCHES', 'LEGACY',
+           'RETIRED', 'Config', 'check_config', 'spelled_out']
 
 # %% ../nbs/03a_config.ipynb #7c042365
 @dataclass(frozen=True)
@@ -49,6 +49,7 @@ class Config:
     embed_kernel: int = 3            # frames each Conv1d embedding sees (odd)
     embed_padding: str = "replicate" # what it sees beyond a window's ends: "replicate" (the end frame) | "zeros"
     t_embed: str = "add"             # the timestep: "add" (to every token) | "token" (one extra token)
+    attention: str = "full"          # "full": every token reads every token (the paper) | "prefix": music and past read only each other (05_model)
     aligned_music: bool = False      # add each motion token the music of its own frame (our addition)
     # -- the switches of Table 2
     perceptual_losses: bool = True   # M: motion perceptual losses
@@ -133,9 +134,10 @@ NUMBER_RANGES: dict[str, tuple] = dict(  # field: (lo, hi); integers where the f
 OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}   # ends left out
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
 T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd")
+ATTENTIONS: tuple[str, ...] = ("full", "prefix")   # who reads whom in every block (05_model)
 SAMPLE_PRECISIONS = ("fp32", "bf16", "auto")
 CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS, embed_padding=EMBED_PADDINGS,
-                                 t_embed=T_EMBEDS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
+                                 t_embed=T_EMBEDS, attention=ATTENTIONS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
                                  sampler=SAMPLERS, sample_precision=SAMPLE_PRECISIONS)
 
 # %% ../nbs/03a_config.ipynb #0f268472
@@ -183,6 +185,12 @@ def _check_agreement(c):
     if max(c.sample_refresh, c.sample_refresh_late) > 1 and c.t_embed != "add":
         bad(f"sample_refresh={c.sample_refresh}, sample_refresh_late={c.sample_refresh_late} need t_embed='add' (with a "
             "timestep token the future tokens alone never see t); with t_embed='token' set both to 1")
+    if c.attention == "prefix" and c.t_embed != "add":
+        bad("attention='prefix' needs t_embed='add': the timestep goes to the future tokens only, and a timestep token "
+            "would be one of them")
+    if c.attention == "prefix" and max(c.sample_refresh, c.sample_refresh_late) > 1:
+        bad(f"attention='prefix' keeps the music and past states exactly; sample_refresh={c.sample_refresh} and "
+            f"sample_refresh_late={c.sample_refresh_late} must both be 1")
     if c.seam_blend > c.future_len: bad(f"seam_blend must be in [0, future_len={c.future_len}], got {c.seam_blend}")
     if c.phase_jitter >= c.future_len: bad(f"phase_jitter must be in [0, future_len={c.future_len}) frames, got {c.phase_jitter}")
     if c.aligned_music and c.music_len < c.past_len + c.future_len:
@@ -218,7 +226,7 @@ PRESETS: dict[str, dict] = {      # each preset: the fields it sets differently 
 SWITCHES: dict[str, str] = dict(M="perceptual_losses", G="gtm", S="shared_embedding", I="mi")   # Table 2's letter -> field
 # What a stored config that lacks a field meant: the behaviour before the field existed
 LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code", sample_precision="fp32",
-                                 sample_refresh=1, sample_refresh_late=1)
+                                 sample_refresh=1, sample_refresh_late=1, attention="full")
 # Fields an earlier version had and this one dropped, with the value that meant "off"
 RETIRED: dict[str, object] = dict(past_drop_prob=0.0)
 

@@ -115,9 +115,19 @@ class SelfAttention(nn.Module):
         B, L, d = x.shape
         return self.qkv(x).view(B, L, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
 
-    def weights(self, x: torch.Tensor) -> torch.Tensor:
-        "The attention weights `(B, H, L, L)` for `x` `(B, L, d)`: softmax over keys of $q k^T / \\sqrt{d/H}$ (no dropout)."
+    def keys_values(self, x: torch.Tensor) -> torch.Tensor:
+        """Keys and values of `x` `(B, L, d)` alone, stacked `(2, B, H, L, d/H)`: the last two thirds of `qkv`, no queries
+        (a `qkv` replaced by a packed layer for inference, `sampling.PackedLinear`, computes all three and drops the queries)."""
+        B, L, d = x.shape
+        if isinstance(self.qkv, nn.Linear): kv = F.linear(x, self.qkv.weight[d:], None if self.qkv.bias is None else self.qkv.bias[d:])
+        else: kv = self.qkv(x)[..., d:]
+        return kv.view(B, L, 2, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
+
+    def weights(self, x: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:
+        """The attention weights `(B, H, L, L)` for `x` `(B, L, d)`: softmax over keys of $q k^T / \\sqrt{d/H}$ (no dropout).
+        With `memory` (as in `forward`) the keys are its first `C` rows and then `x`'s own: `(B, H, L, C + L)`."""
         q, k, _ = self.heads(x)
+        if memory is not None: k = torch.cat([memory[0, :, :, :memory.shape[3] - x.shape[1]], k], 2)
         return torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1]), -1)
 
     def forward(self, x: torch.Tensor, queries: int | None = None, memory: torch.Tensor | None = None,
@@ -135,7 +145,7 @@ class SelfAttention(nn.Module):
 
 class Block(nn.Module):
     """Pre-LN Transformer block over `(B, L, d)`: full attention, then (with a GTM) the last `F` tokens modulated by a
-    trajectory `(B, F, 6)`, then the feed-forward network. `queries=n` computes only the last `n` output tokens
+    trajectory `(B, F, 6)` (None: no modulation), then the feed-forward network. `queries=n` computes only the last `n` output tokens
     `(B, n, d)` (n >= F); every token is still attended to. `memory` and `keep`: as in `SelfAttention`."""
     def __init__(self, d_model: int, n_heads: int, ff_dim: int, dropout: float = 0.0, gtm: bool = False):
         super().__init__()
@@ -150,7 +160,7 @@ class Block(nn.Module):
         a = self.drop(self.attn(self.ln1(x), queries, memory, keep))
         x = (x if queries is None else x[:, x.shape[1] - queries:]) + a
         h = self.ln2(x)
-        if self.gtm is not None:                                           # GTM modulates the future tokens only
+        if self.gtm is not None and traj is not None:                      # GTM modulates the future tokens only
             n = traj.shape[1]
             if h.shape[1] == n: h = self.gtm(h, traj)                      # the future tokens alone
             elif not torch.is_grad_enabled(): h[:, -n:] = self.gtm(h[:, -n:], traj)   # in place: no copy of the rest
@@ -242,8 +252,15 @@ class Denoiser(nn.Module):
         """The prediction of `forward` from a `condition` `cond`, `noisy_future` `(B, future_len, motion_dim)` and `t`
         `(B,)` long, unchecked. `future_only`: the last block computes the future tokens alone (every token is still
         attended to); the prediction is the same, the features of the music and past are not there. `keep`: a list that
-        receives each block's keys and values `(2, B, H, L, d/H)` (for `predict_future`)."""
+        receives each block's keys and values `(2, B, H, L, d/H)` (for `predict_future`). With `attention='prefix'` the
+        music and past go through the blocks alone (`remember`) and the future tokens read them (`predict_future`)."""
         c = self.config
+        if c.attention == "prefix":                                       # the music and past never see the future or t
+            if keep is not None: raise ValueError("keep is for attention='full'; attention='prefix' keeps its states with remember")
+            memory, kept = self.remember(cond, features=return_features)
+            x = self._future_states(cond, memory, noisy_future, t)           # (B, F, d)
+            x0 = self.head(self.norm(x))
+            return self._features(self.norm(torch.cat([kept, x], 1)), x0) if return_features else x0
         x = torch.cat([cond["music"], cond["past"], self._future_tokens(cond, noisy_future)], 1)     # eq. 2, (B, M + P + F, d)
         x = self._with_timestep(x, t)
         traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
@@ -380,7 +397,9 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
     `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`. `reuse=True` embeds music and past once
     (`condition`) and lets the last block compute the future tokens only; `reuse=False` calls `guided` at every step.
     Both give the same prediction. `refresh=k > 1` (with `reuse`): an approximation that recomputes the music and past
-    tokens at every k-th call only, every `refresh_late`-th once t <= T/2 (default: k; `refreshing`, below)."""
+    tokens at every k-th call only, every `refresh_late`-th once t <= T/2 (default: k; `refreshing`, below). With
+    `attention='prefix'` the music and past run through the blocks once (`remember`), and every call computes the
+    future tokens alone (`predict_future`)."""
     w = self._guidance(guidance_weight)
     refresh = check_number("refresh", refresh, 1, self.config.T, integer=True)
     late = refresh if refresh_late is None else check_number("refresh_late", refresh_late, 1, self.config.T, integer=True)
@@ -391,7 +410,12 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
     both = w != 1.0                                                   # guidance: with and without music in one batch
     cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), _with_and_without_music(len(music), music.device)) \
            if both else self._condition(music, past, None)
-    f = self.refreshing(cond, refresh, late) if max(refresh, late) > 1 else lambda x, t: self.predict(cond, x, t, future_only=True)
+    if self.config.attention == "prefix":                             # exact: the music and past states once a chunk
+        if max(refresh, late) > 1: raise ValueError(f"refresh={refresh} approximates what attention='prefix' does exactly; use refresh=1")
+        memory = self.remember(cond)[0]
+        f = lambda x, t: self.predict_future(cond, memory, x, t)
+    elif max(refresh, late) > 1: f = self.refreshing(cond, refresh, late)
+    else: f = lambda x, t: self.predict(cond, x, t, future_only=True)
     return (lambda x, t: _blend(f(x.repeat(2, 1, 1), t.repeat(2)), w)) if both else f
 
 # %% ../nbs/05_model.ipynb #592ce25e
@@ -400,12 +424,17 @@ def predict_future(self: Denoiser, cond: dict, memory: list, noisy_future: torch
     """The prediction `(B, future_len, motion_dim)` computed for the future tokens alone: in each block they attend to the
     music and past keys and values kept in `memory` (one `(2, B, H, L, d/H)` per block, from `predict(..., keep=)`)
     and to their own. With `memory` from the same `noisy_future` and `t` this is `predict`, up to rounding."""
+    return self.head(self.norm(self._future_states(cond, memory, noisy_future, t)))
+
+@patch
+def _future_states(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    "The last block's states `(B, F, d)` of the future tokens alone, reading the keys and values in `memory` (`predict_future`)."
     c = self.config
     if c.t_embed != "add": raise ValueError("predict_future needs t_embed='add': with a timestep token the future tokens alone never see t")
     x = self._with_timestep(self._future_tokens(cond, noisy_future), t)            # (B, F, d)
     traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
     for blk, mem in zip(self.blocks, memory): x = blk(x, traj, memory=mem)
-    return self.head(self.norm(x))
+    return x
 
 @patch
 def refreshing(self: Denoiser, cond: dict, refresh: int, late: int | None = None):
@@ -425,19 +454,42 @@ def refreshing(self: Denoiser, cond: dict, refresh: int, late: int | None = None
         return out
     return f
 
+# %% ../nbs/05_model.ipynb #49970c06
+@patch
+def remember(self: Denoiser, cond: dict, features: bool = False) -> tuple[list, torch.Tensor | None]:
+    """`attention='prefix'`: the music and past tokens of `cond` through every block among themselves (no timestep, no
+    future tokens), once a chunk. Returns the `memory` of `predict_future`, one `(2, B, H, C + F, d/H)` per block
+    (C = music + past tokens, their keys and values first; F rows left for the future's own), and with `features`
+    their final-layer states `(B, C, d)` (else None: the last block then computes their keys and values only)."""
+    x, F_ = torch.cat([cond["music"], cond["past"]], 1), self.config.future_len        # (B, C, d)
+    memory = []
+    for i, blk in enumerate(self.blocks):
+        if features or i < len(self.blocks) - 1:
+            kept = []
+            x = blk(x, keep=kept)
+            kv = kept[0]                                                           # (2, B, H, C, d/H)
+        else: kv = blk.attn.keys_values(blk.ln1(x))                                # the last block: keys and values only
+        memory.append(torch.cat([kv, kv.new_zeros(*kv.shape[:3], F_, kv.shape[4])], 3))
+    return memory, (x if features else None)
+
 # %% ../nbs/05_model.ipynb #de43fe5a
 @torch.no_grad()
 def attention_maps(model: Denoiser, music, past, noisy_future, t, music_mask: torch.Tensor | None = None) -> torch.Tensor:
     """The attention weights of every block during one forward pass of `model` (in eval mode), `(n_layers, B, n_heads, L, L)`:
     softmax$(q k^T / \\sqrt{d/H})$ recomputed from each block's own projections of its input. Rows are the tokens that
-    ask, columns the tokens that answer, in sequence order (music, past, future; the timestep token first if there is one)."""
+    ask, columns the tokens that answer, in sequence order (music, past, future; the timestep token first if there is one).
+    With `attention='prefix'` the music and past rows are 0 in the future columns: they never read them."""
     seen, was = [], model.training
-    hooks = [b.attn.register_forward_pre_hook(lambda mod, args: seen.append(mod.weights(args[0]))) for b in model.blocks]
-    try: model.eval()(music, past, noisy_future, t, music_mask=music_mask)
+    def hook(mod, args): seen.append(mod.weights(args[0], args[2] if len(args) > 2 else None))   # args: x, queries, memory, keep
+    hooks = [b.attn.register_forward_pre_hook(hook) for b in model.blocks]
+    try: model.eval()(music, past, noisy_future, t, music_mask=music_mask, return_features=True)   # every block over every token
     finally:
         for h in hooks: h.remove()
         model.train(was)
-    return torch.stack(seen)
+    if model.config.attention == "full": return torch.stack(seen)
+    n = len(model.blocks)                                           # prefix: n passes over music and past, then n of the future
+    cond, fut = torch.stack(seen[:n]), torch.stack(seen[n:])        # (n, B, H, C, C), (n, B, H, F, C + F)
+    return torch.cat([torch.cat([cond, cond.new_zeros(*cond.shape[:-1], fut.shape[-2])], -1), fut], -2)
 
 # %% ../nbs/05_model.ipynb #e9db9544
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")   # arithmetic of the denoiser's forward passes
@@ -480,9 +532,14 @@ def forward_flops(config: Config, batch: int = 1) -> int:
     emb = c.music_len * c.music_dim * c.embed_kernel * d + (c.past_len + Lf) * c.motion_dim * c.embed_kernel * d
     emb += c.music_len * d * d if c.aligned_music else 0          # music tokens -> what they add to their frames' motion tokens
     time = 2 * d * d
-    block = L * d * 3 * d + 2 * L * L * d + L * d * d + 2 * L * d * c.ff_dim + (2 * Lf * TRAJ_DIM * d if c.gtm else 0)
+    def tokens(n, keys): return n * d * 3 * d + 2 * n * keys * d + n * d * d + 2 * n * d * c.ff_dim   # n tokens reading `keys`
+    gtm = 2 * Lf * TRAJ_DIM * d if c.gtm else 0
+    if c.attention == "full": blocks = c.n_layers * (tokens(L, L) + gtm)
+    else:                                      # prefix: music and past read each other; the last block needs only their keys and values
+        C = L - Lf
+        blocks = (c.n_layers - 1) * tokens(C, C) + C * d * 2 * d + c.n_layers * (tokens(Lf, L) + gtm)
     head = Lf * d * c.motion_dim
-    return 2 * batch * (emb + time + c.n_layers * block + head)
+    return 2 * batch * (emb + time + blocks + head)
 
 def measured_flops(model: nn.Module, batch: int = 1) -> int:
     "FLOPs of one forward pass as counted by `torch.utils.flop_counter.FlopCounterMode`."

@@ -258,6 +258,8 @@ def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_bl
     refresh = (c.sample_refresh, c.sample_refresh_late) if refresh is None else _refresh_pair(refresh, c.T)
     if max(refresh) > 1 and c.t_embed != "add":
         raise ValueError(f"refresh={refresh} needs a model with t_embed='add' (this one has {c.t_embed!r}); use refresh=1")
+    if max(refresh) > 1 and c.attention == "prefix":
+        raise ValueError(f"refresh={refresh} approximates what this model (attention='prefix') does exactly; use refresh=1")
     return sampler, steps, guidance, eta, seam_blend, refresh
 
 class DanceSampler:

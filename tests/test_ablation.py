@@ -48,7 +48,8 @@ def test_claims_name_real_rows_and_metrics():
     names = [r for r, _ in ab.HARNESS_ROWS]
     for sw, on, off, k, sign in ab.all_claims(names):
         base_on, base_off = on.replace(ab.NF, ""), off.replace(ab.NF, "")
-        assert base_on in names and base_off in names and k in ab.METRICS and sign in (-1, 1)
+        assert base_on in names and base_off in names and k in ab.METRICS and sign in (-1, 0, 1)
+        assert (sign == 0) == sw.startswith("prefix")      # only the prefix comparison claims no direction
         if sw in "MGSI":             # a switch claim compares rows that differ in that switch only
             a, b = dict(ab.HARNESS_ROWS)[on], dict(ab.HARNESS_ROWS)[off]
             assert [x for x in "MGSI" if a[x] != b[x]] == [sw] and a[sw]
@@ -81,6 +82,14 @@ def test_label_names_what_is_reduced():
     assert ab.run_label(True, {}) == ab.SMALL
     assert ab.run_label(False, dict(ab.FULL_BUDGET)) == "full budget"
     assert ab.run_label(False, dict(ab.FULL_BUDGET, seeds=2)) == "reduced budget: seeds 2 (full 5)"
+    assert ab.run_label(False, dict(ab.FULL_BUDGET, seeds=8)) == "enlarged budget: seeds 8 (full 5)"
+    assert ab.run_label(False, dict(ab.FULL_BUDGET, seeds=8, steps=100)).startswith("changed budget: seeds 8 (full 5), steps 100")
+
+
+def test_no_direction_verdicts():
+    assert ab.verdict(-0.1, 0.2, 0) == "no difference resolved"
+    assert ab.verdict(0.1, 0.2, 0) == ab.verdict(-0.3, -0.2, 0) == "differs"
+    assert ab.verdict(0.1, 0.2, 1) == "holds" and ab.verdict(0.1, 0.2, -1) == "opposite"
 
 
 def test_bad_set_refused():

@@ -143,7 +143,8 @@ def test_module_shapes(name):
 
 def test_denoiser_shapes_toy():
     c = Config.from_preset("toy")
-    for kw in ({}, dict(S=False), dict(G=False), dict(t_embed="token"), dict(S=False, G=False, t_embed="token")):
+    for kw in ({}, dict(S=False), dict(G=False), dict(t_embed="token"), dict(S=False, G=False, t_embed="token"),
+               dict(attention="prefix"), dict(attention="prefix", S=False, G=False)):
         m = Denoiser(c.replace(**kw)).eval()
         with torch.no_grad(): out = m(*inputs(c, 3), return_features=True)
         assert out["x0"].shape == (3, c.future_len, c.motion_dim), kw
@@ -314,7 +315,7 @@ def test_aligned_music_reaches_the_motion_token_of_its_frame(align):
 
 
 # ---------------------------------------------------------------- learning and sampling
-@pytest.mark.parametrize("kw", [{}, dict(S=False, G=False), dict(t_embed="token")])
+@pytest.mark.parametrize("kw", [{}, dict(S=False, G=False), dict(t_embed="token"), dict(attention="prefix")])
 def test_overfit_one_batch(kw):
     torch.manual_seed(0)
     c = Config.from_preset("toy", **kw)
@@ -357,7 +358,8 @@ def test_sample_future_paper_preset_one_step(paper_model):
 
 
 # ---------------------------------------------------------------- cost accounting, checkpoints, compile
-@pytest.mark.parametrize("kw", [{}, dict(G=False), dict(t_embed="token"), dict(S=False), dict(aligned_music=True)])
+@pytest.mark.parametrize("kw", [{}, dict(G=False), dict(t_embed="token"), dict(S=False), dict(aligned_music=True),
+                                dict(attention="prefix"), dict(attention="prefix", G=False, aligned_music=True)])
 def test_flop_count_matches_torch(kw):
     c = Config.from_preset("toy", **kw)
     m = Denoiser(c)
@@ -558,7 +560,8 @@ def test_attention_with_fewer_queries_is_the_tail_of_the_full_answer():
         assert blk(x, traj, queries=6).shape == (2, 6, 32)
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token"), dict(S=False, G=False)])
+@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token"), dict(S=False, G=False),
+                                dict(attention="prefix"), dict(attention="prefix", aligned_music=True, G=False)])
 def test_condition_then_predict_equals_forward(kw):
     torch.manual_seed(0)
     c = Config.from_preset("toy", cond_drop_prob=0.1, **kw)
@@ -750,3 +753,48 @@ def test_refresh_late_keeps_the_states_longer_below_half_the_noise():
         f = m.conditioned(mu, pa, refresh=2, refresh_late=4)
         for s in (90, 80, 70, 60, 50, 40, 30, 20, 10, 0): f(fu, torch.full((1,), s))
     assert full == [90, 70, 30, 0]
+
+
+def test_prefix_attention_never_lets_music_and_past_see_the_future():
+    "attention='prefix': the music and past features, and the prediction's dependence on them, ignore the noised future and t."
+    torch.manual_seed(0)
+    c = Config.from_preset("toy", attention="prefix", aligned_music=True)
+    m = Denoiser(c).eval()
+    mu, pa, fu, t = inputs(c, 2)
+    with torch.no_grad():
+        a = m(mu, pa, fu, t, return_features=True)
+        b = m(mu, pa, fu.flip(0) * 3, t.flip(0) + 1, return_features=True)
+        full = Denoiser(c.replace(attention="full")).eval()
+        full.load_state_dict(m.state_dict())                        # the same weights: only who reads whom differs
+        fa, fb = full(mu, pa, fu, t, return_features=True), full(mu, pa, fu.flip(0) * 3, t.flip(0) + 1, return_features=True)
+    assert torch.equal(a["music"], b["music"]) and torch.equal(a["past"], b["past"])
+    assert (fa["past"] - fb["past"]).abs().max() > 1e-3              # with full attention they do move
+    assert (a["x0"] - fa["x0"]).abs().max() > 1e-3                   # and the two networks predict differently
+    changed = m(mu, pa * 0, fu, t)                                   # the future still reads the past
+    assert (changed - a["x0"]).abs().max() > 1e-3
+
+
+def test_prefix_attention_config_rules():
+    with pytest.raises(ValueError, match="attention must be one of"): Config.from_preset("toy", attention="causal")
+    with pytest.raises(ValueError, match="needs t_embed='add'"): Config.from_preset("toy", attention="prefix", t_embed="token")
+    with pytest.raises(ValueError, match="must both be 1"): Config.from_preset("toy", attention="prefix", sample_refresh_late=2)
+    assert Config.from_stored({k: v for k, v in Config.from_preset("toy").to_dict().items() if k != "attention"}).attention == "full"
+    m = Denoiser(Config.from_preset("toy", attention="prefix", cond_drop_prob=0.1))
+    mu, pa, fu, t = inputs(m.config, 2)
+    with pytest.raises(ValueError, match="does exactly"): m.conditioned(mu, pa, 2.0, refresh=3)
+    with pytest.raises(ValueError, match="keep is for attention='full'"): m.predict(m.condition(mu, pa), fu, t, keep=[])
+
+
+def test_keys_values_alone_match_the_full_projection():
+    "SelfAttention.keys_values: the keys and values of `heads`, from the plain layer's weights or from any other layer."
+    torch.manual_seed(0)
+    att = SelfAttention(32, 4).eval()
+    x = torch.randn(2, 7, 32)
+    with torch.no_grad():
+        ref = att.heads(x)[1:]
+        torch.testing.assert_close(att.keys_values(x), ref)
+        class Opaque(torch.nn.Module):                       # like sampling.PackedLinear: no `.weight` to slice
+            def __init__(self, lin): super().__init__(); self.lin = lin
+            def forward(self, x): return self.lin(x)
+        att.qkv = Opaque(att.qkv)
+        torch.testing.assert_close(att.keys_values(x), ref)

@@ -255,7 +255,8 @@ def guided_toy(**kw):
     return DanceModel(Denoiser(c).eval(), identity())
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token", G=False)])
+@pytest.mark.parametrize("kw", [dict(), dict(aligned_music=True), dict(t_embed="token", G=False), dict(attention="prefix"),
+                                dict(attention="prefix", aligned_music=True)])
 @pytest.mark.parametrize("guidance", [1.0, 2.5])
 def test_reuse_gives_the_plain_path_in_fp32(kw, guidance):
     dm = guided_toy(**kw)
@@ -438,6 +439,26 @@ def test_refresh_is_checked_before_any_work(toy):
         DanceSampler(toy.model, toy.motion_norm, None, [music(toy.config, 1)], [60], [0], [idle_motion(30)], refresh=2, reuse=False)
     tok = DanceModel(Denoiser(toy.config.replace(t_embed="token")).eval(), identity())
     with pytest.raises(ValueError, match="t_embed='add'"): generate(tok, music(toy.config, 1), refresh=2)
+    pre = DanceModel(Denoiser(toy.config.replace(attention="prefix")).eval(), identity())
+    with pytest.raises(ValueError, match="attention='prefix'"): generate(pre, "/no/such/music.wav", refresh=2)
+
+
+def test_prefix_model_samples_in_bf16_close_to_fp32(toy):
+    "A prefix model through bf16 autocast, and through bf16 weights packed for oneDNN where this torch packs: near fp32."
+    torch.manual_seed(0)
+    dm = DanceModel(Denoiser(toy.config.replace(attention="prefix")).eval(), identity())
+    m = music(dm.config, 1.0, seed=2)
+    runs = {p: generate(dm, m, seed=4, precision=p) for p in ("fp32", "bf16")}
+    a, b = runs["fp32"].joints, runs["bf16"].joints
+    assert np.isfinite(b).all() and np.abs(a - b).max() < 0.05 * np.abs(a).max()
+    mu, pa = torch.randn(2, dm.config.music_len, dm.config.music_dim), torch.randn(2, dm.config.past_len, dm.config.motion_dim)
+    fu, t = torch.randn(2, dm.config.future_len, dm.config.motion_dim), torch.tensor([5, 50])
+    with torch.no_grad():
+        ref = dm.model.conditioned(mu, pa)(fu, t)
+        for pack in ([False, True] if S.can_pack("cpu") else [False]):
+            fast = S.bf16_weights(dm.model, pack=pack)
+            with S.precision_context("cpu", "bf16"): out = fast.conditioned(mu, pa)(fu, t)
+            assert (out.float() - ref).abs().max() < 0.05 * ref.abs().max(), pack
 
 
 needs_packing = pytest.mark.skipif(not S.can_pack("cpu"), reason="this torch has no oneDNN linear packing")
