@@ -106,28 +106,35 @@ def end_to_end(args, tmp: Path):
     print("  numba functions compiled by a cold run: " + ", ".join(f"{k} {v}" for k, v in compiled.items()))
 
 
+def alternating_pairs(cmd: list[str], env: dict, tmp: Path, a: tuple, b: tuple, repeats: int):
+    """Runs of `cmd` with the extra options of variant `a` = (name, options) and of `b`, in `repeats` pairs whose order
+    alternates (so that neither always runs first, or always after the other); prints each variant's wall and CPU
+    time and the mean paired difference a - b with its 95 % interval."""
+    (na, oa), (nb, ob) = a, b
+    walls, cpus = {na: [], nb: []}, {na: [], nb: []}
+    for i in range(repeats):
+        for name, opts in ((a, b) if i % 2 == 0 else (b, a)):
+            w, c, _ = run(cmd + opts, env, tmp)
+            walls[name].append(w); cpus[name].append(c)
+    for what, xs in (("wall", walls), ("cpu", cpus)):
+        (ma, ha), (mb, hb) = interval(xs[na]), interval(xs[nb])
+        d, hw = interval([x - y for x, y in zip(xs[na], xs[nb])])
+        print(f"  {what:4s} {na} {ma:6.2f} s +- {ha:.2f}, {nb} {mb:6.2f} s +- {hb:.2f}; {na} minus {nb}: {d:+.2f} s +- {hw:.2f}   "
+              f"({na}: {', '.join(f'{x:.2f}' for x in xs[na])}; {nb}: {', '.join(f'{x:.2f}' for x in xs[nb])})")
+
+
 def paired_threads(args, tmp: Path):
-    """`--threads N` against `--threads auto`, warm caches, in pairs whose order alternates (so that neither variant
-    always runs first, or always after the other); the mean paired difference with its 95 % interval."""
+    "`--threads N` against `--threads auto`, warm caches, in alternating pairs (`alternating_pairs`)."
     exe, dance = dance_command(args)
     dance = dance + ["--out", str(tmp / "d")]
     env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-pairs"))
     env.pop("OMP_NUM_THREADS", None)          # it would stop `auto` from choosing
     run(exe + dance, env, tmp)                # fills the feature cache
-    auto = _auto_threads()
-    print(f"paired: warm runs of longdancediff {' '.join(dance[:-2])}, --threads auto (= {auto}) against --threads N, "
-          f"{args.repeats} pairs, the order alternating")
+    print(f"paired: warm runs of longdancediff {' '.join(dance[:-2])}, --threads auto (= {_auto_threads()}) against "
+          f"--threads N, {args.repeats} pairs, the order alternating")
     for n in args.threads:
-        walls, cpus = {"auto": [], n: []}, {"auto": [], n: []}
-        for i in range(args.repeats):
-            for v in (("auto", n) if i % 2 == 0 else (n, "auto")):
-                w, c, _ = run(exe + dance + ["--threads", str(v)], env, tmp)
-                walls[v].append(w); cpus[v].append(c)
-        for what, xs in (("wall", walls), ("cpu", cpus)):
-            (ma, _), (mn, _) = interval(xs["auto"]), interval(xs[n])
-            d, hw = interval([a - b for a, b in zip(xs["auto"], xs[n])])
-            print(f"  {what:4s} auto {ma:6.2f} s, --threads {n} {mn:6.2f} s; auto minus {n}: {d:+.2f} s +- {hw:.2f}   "
-                  f"(auto: {', '.join(f'{x:.2f}' for x in xs['auto'])}; {n}: {', '.join(f'{x:.2f}' for x in xs[n])})")
+        alternating_pairs(exe + dance, env, tmp, ("auto", ["--threads", "auto"]), (f"--threads {n}", ["--threads", str(n)]),
+                          args.repeats)
 
 
 def prefix_checkpoint(path: Path) -> Path:
@@ -142,8 +149,7 @@ def prefix_checkpoint(path: Path) -> Path:
 
 
 def paired_prefix(args, tmp: Path):
-    """The documented command with the bundled checkpoint against the same weights with attention='prefix', warm caches,
-    in pairs whose order alternates; the mean paired difference with its 95 % interval."""
+    "The bundled checkpoint against its weights with attention='prefix', warm caches, in alternating pairs (`alternating_pairs`)."
     exe, dance = dance_command(args)
     dance = dance + ["--out", str(tmp / "d")]
     env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-pairs"))
@@ -151,16 +157,7 @@ def paired_prefix(args, tmp: Path):
     run(exe + dance, env, tmp)                # fills the feature cache
     print(f"paired: warm runs of longdancediff {' '.join(dance[:-2])}, the bundled checkpoint against its weights with "
           f"attention='prefix' (speed only), {args.repeats} pairs, the order alternating")
-    opts = {"bundled": [], "prefix": ["--checkpoint", str(pre)]}
-    walls, cpus = {k: [] for k in opts}, {k: [] for k in opts}
-    for i in range(args.repeats):
-        for v in (("bundled", "prefix") if i % 2 == 0 else ("prefix", "bundled")):
-            w, c, _ = run(exe + dance + opts[v], env, tmp)
-            walls[v].append(w); cpus[v].append(c)
-    for what, xs in (("wall", walls), ("cpu", cpus)):
-        (mb, hb), (mp, hp) = interval(xs["bundled"]), interval(xs["prefix"])
-        d, hw = interval([a - b for a, b in zip(xs["prefix"], xs["bundled"])])
-        print(f"  {what:4s} bundled {mb:6.2f} s +- {hb:.2f}, prefix {mp:6.2f} s +- {hp:.2f}; prefix minus bundled: {d:+.2f} s +- {hw:.2f}")
+    alternating_pairs(exe + dance, env, tmp, ("prefix", ["--checkpoint", str(pre)]), ("bundled", []), args.repeats)
 
 
 def stages(args, tmp: Path):
