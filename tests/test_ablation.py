@@ -1,16 +1,12 @@
 """The Table 2 harness (benchmarks/ablation.py): its statistics, its verdicts, and a tiny end-to-end run of --quick."""
-import importlib.util, json, math
-from pathlib import Path
+import json, math
 
 import pytest
+from script_module import load_script
 
-ROOT = Path(__file__).resolve().parent.parent
 
 
-def load():
-    spec = importlib.util.spec_from_file_location("benchmarks_ablation", ROOT / "benchmarks" / "ablation.py")
-    mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
-    return mod
+def load(): return load_script("benchmarks/ablation.py")
 
 
 ab = load()

@@ -266,9 +266,8 @@ def test_no_name_before_its_notebook():
 
 def test_docs_static_math_check():
     "tools/check_docs.py also checks the built pages' math without a browser: raw TeX left over, control characters."
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("check_docs", ROOT / "tools" / "check_docs.py")
-    cd = importlib.util.module_from_spec(spec); spec.loader.exec_module(cd)
+    from script_module import load_script
+    cd = load_script("tools/check_docs.py")
     ok = '<math><semantics><mn>1</mn><annotation encoding="application/x-tex">\\frac{1}{2}</annotation></semantics></math>'
     assert cd.static_math_problems(ok, "a.html") == []
     raw = '<p>a <span class="math inline">$\\fracc{1}{2}$</span></p>'

@@ -1,20 +1,15 @@
 "The distillation probe's target: one student DDIM step from x_t must land where the teacher's two steps land."
-import importlib.util
-from pathlib import Path
 
 import torch
 
 from longdancediff.config import Config
 from longdancediff.model import Denoiser, example_inputs
 from longdancediff.diffusion import NoiseSchedule, ddim_step, ddim_timesteps
+from script_module import load_script
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
-def probe():
-    spec = importlib.util.spec_from_file_location("benchmarks_distill_probe", ROOT / "benchmarks" / "distill_probe.py")
-    mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
-    return mod
+def probe(): return load_script("benchmarks/distill_probe.py")
 
 
 def setup(seed=0):
