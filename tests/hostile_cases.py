@@ -16,7 +16,7 @@ The rules (the hostile-input contract):
 """
 from __future__ import annotations
 
-import contextlib, dataclasses, hashlib, io, json, math, os, pickle, resource, shutil, struct, subprocess, sys, time
+import contextlib, dataclasses, functools, hashlib, io, json, math, os, pickle, resource, shutil, struct, subprocess, sys, time
 import warnings, zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +28,9 @@ MAX_SECONDS = 20.0          # every hostile input must be refused (or handled) w
                             # on a busy shared machine wall time says more about the neighbours than about the code)
 RSS_GROWTH_MB = 300         # a child may use this much more memory than a normal `dance` run at its peak
 MAX_RSS_MB = 1024           # and never more than this in all
-CHILD_AS_LIMIT = 4 << 30    # address-space cap of a child process, so a runaway allocation cannot hurt the machine
+CHILD_AS_HEADROOM = 13 << 28  # address space a child may map beyond what importing the package and torch maps (3.25 GiB):
+                            # a runaway allocation cannot hurt the machine. Relative, because torch's CUDA build maps
+                            # about 3.3 GB at import where its CPU build maps 0.8 GB
 CHILD_KILL_SECONDS = 45     # a child still running after this wall time is killed (and the case fails on time)
 CLASSES = {                 # benchmark rows: class id -> title
     "control": "0 control (normal runs)",
@@ -326,8 +328,17 @@ def run_in_process(argv: list[str], cwd: Path, env: dict) -> Result:
 
 CHILD_CODE = "import sys; from longdancediff.cli import main; sys.exit(main(sys.argv[1:]))"
 
-def _limit_child():
-    resource.setrlimit(resource.RLIMIT_AS, (CHILD_AS_LIMIT, CHILD_AS_LIMIT))
+@functools.cache
+def child_as_limit() -> int:
+    "The address-space cap of a child, in bytes: a fresh process's after importing the command line and torch, plus the headroom."
+    code = ("import torch, longdancediff.cli; torch.zeros(1); "
+            "print(next(l.split()[1] for l in open('/proc/self/status') if l.startswith('VmPeak')))")
+    if not Path("/proc/self/status").exists(): return (3 << 28) + CHILD_AS_HEADROOM     # no procfs: the CPU build's figure
+    kb = int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()[-1])
+    return kb * 1024 + CHILD_AS_HEADROOM
+
+def _limit_child(limit: int):
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 def run_child(argv: list[str], cwd: Path, env: dict, timeout: float = CHILD_KILL_SECONDS) -> Result:
     "The command in a fresh Python process (as the console script runs it): exit code, output, wall time, peak RSS."
@@ -335,7 +346,7 @@ def run_child(argv: list[str], cwd: Path, env: dict, timeout: float = CHILD_KILL
     with open(Path(cwd) / ".." / f".{Path(cwd).name}.out", "w+") as fo, open(Path(cwd) / ".." / f".{Path(cwd).name}.err", "w+") as fe:
         t0 = time.perf_counter()
         p = subprocess.Popen([sys.executable, "-c", CHILD_CODE, *argv], cwd=cwd, env=envs, stdout=fo, stderr=fe,
-                             preexec_fn=_limit_child)
+                             preexec_fn=functools.partial(_limit_child, child_as_limit()))
         killed = False
         while True:
             pid, status, ru = os.wait4(p.pid, os.WNOHANG)
