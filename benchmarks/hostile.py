@@ -41,7 +41,8 @@ def main(argv=None) -> int:
     world = H.build_world(root / "world")
     print(f"machine: {machine()}")
     print(f"world built in {time.perf_counter() - t0:.1f} s; a normal `dance` child peaks at {world.baseline_rss_mb:.0f} MB "
-          f"(limit per case {H.rss_limit(world):.0f} MB and {H.MAX_SECONDS:g} s of CPU)\n")
+          f"and a normal `train` child at {world.baseline_train_rss_mb:.0f} MB (limits per case {H.rss_limit(world):.0f} "
+          f"and {H.rss_limit(world, ['train']):.0f} MB, and {H.MAX_SECONDS:g} s of CPU)\n")
     rows, bad = {}, []
     for i, c in enumerate(cases):
         d = root / "cases" / c.id

@@ -11,8 +11,13 @@ The rules (the hostile-input contract):
   with "longdancediff", holds no traceback and no "internal error", and names the culprit (file, option or field);
 - nothing is written, changed or deleted in the case's directory (no stray temporary files either), unless the case
   says which outputs may change;
-- every case finishes within `MAX_SECONDS`; a child process stays within `RSS_GROWTH_MB` of a normal run's peak
-  memory and under `MAX_RSS_MB`.
+- every case finishes within `MAX_SECONDS`; a child process stays within `RSS_GROWTH_MB` of the peak memory of a normal
+  run of the same command (`train`, or `dance` for the others) and within `MAX_RSS_OVER_IMPORT_MB` of what importing
+  the package and torch takes.
+
+A child's peak memory is its own high-water mark (`VmHWM` in /proc, read while it runs and by the child as it exits).
+`ru_maxrss` from `wait4` would not do: Linux carries the forking parent's high-water mark into the child across
+`exec`, so every child of a large test process would report the parent's size.
 """
 from __future__ import annotations
 
@@ -26,8 +31,9 @@ import numpy as np
 
 MAX_SECONDS = 20.0          # every hostile input must be refused (or handled) within this much CPU time (user + sys:
                             # on a busy shared machine wall time says more about the neighbours than about the code)
-RSS_GROWTH_MB = 300         # a child may use this much more memory than a normal `dance` run at its peak
-MAX_RSS_MB = 1024           # and never more than this in all
+RSS_GROWTH_MB = 300         # a child may use this much more memory than a normal run of the same command at its peak
+MAX_RSS_OVER_IMPORT_MB = 800  # and never this much more than a process that has imported the package and torch
+                            # (relative, as torch's CUDA build takes more resident memory at import than its CPU build)
 CHILD_AS_HEADROOM = 13 << 28  # address space a child may map beyond what importing the package and torch maps (3.25 GiB):
                             # a runaway allocation cannot hurt the machine. Relative, because torch's CUDA build maps
                             # about 3.3 GB at import where its CPU build maps 0.8 GB
@@ -109,7 +115,8 @@ class World:
     dance_pkl: Path     # the same in the AIST++ format
     pred: Path          # a directory of "generated" dances for evaluate (copies of the toy motions)
     cache: Path         # $LDD_CACHE for every run
-    baseline_rss_mb: float | None = None
+    baseline_rss_mb: float | None = None        # peak memory of a normal `dance` child
+    baseline_train_rss_mb: float | None = None  # and of a normal `train` child (one step on `toy`)
 
     def env(self) -> dict:
         return {"LDD_CACHE": str(self.cache)}
@@ -168,13 +175,16 @@ def build_world(root, measure_baseline: bool = True) -> World:
     w = World(root, ck, song, toy, toy2, run, dance_npz, dance_pkl, pred, cache)
     if measure_baseline:
         bfile = root / "baseline.json"
-        if bfile.exists(): w.baseline_rss_mb = json.loads(bfile.read_text())["rss_mb"]
-        else:
-            d = root / "baseline"; shutil.rmtree(d, ignore_errors=True); d.mkdir()
-            r = run_child(dance_argv(w, d), d, w.env())
-            if r.code != 0: raise RuntimeError(f"the baseline dance run failed: {r.err}")
-            w.baseline_rss_mb = r.rss_mb
-            bfile.write_text(json.dumps({"rss_mb": r.rss_mb, "wall": r.wall}))
+        known = json.loads(bfile.read_text()) if bfile.exists() else {}
+        if "train_rss_mb" not in known:
+            normal = {"dance": lambda d: dance_argv(w, d), "train": lambda d: train_argv(w.toy, d / "run", "--steps", 1)}
+            for name, argv in normal.items():
+                d = root / f"baseline-{name}"; shutil.rmtree(d, ignore_errors=True); d.mkdir()
+                r = run_child(argv(d), d, w.env())
+                if r.code != 0: raise RuntimeError(f"the baseline {name} run failed: {r.err}")
+                known[f"{'' if name == 'dance' else name + '_'}rss_mb"] = r.rss_mb
+            bfile.write_text(json.dumps(known))
+        w.baseline_rss_mb, w.baseline_train_rss_mb = known["rss_mb"], known["train_rss_mb"]
     return w
 
 
@@ -326,29 +336,57 @@ def run_in_process(argv: list[str], cwd: Path, env: dict) -> Result:
     except Exception: pass
     return Result(code, out.getvalue(), _show_warnings(ws) + err.getvalue(), time.perf_counter() - t0, time.process_time() - c0)
 
-CHILD_CODE = "import sys; from longdancediff.cli import main; sys.exit(main(sys.argv[1:]))"
+PEAK_ENV = "LDD_HOSTILE_PEAK_FILE"   # where a child writes its own peak memory as it exits
+CHILD_CODE = ("import atexit, os, sys\n"
+              "def _peak():\n"
+              "    with open('/proc/self/status') as s, open(os.environ['" + PEAK_ENV + "'], 'w') as f:\n"
+              "        f.write(next(l.split()[1] for l in s if l.startswith('VmHWM')))\n"
+              "if os.environ.get('" + PEAK_ENV + "') and os.path.exists('/proc/self/status'): atexit.register(_peak)\n"
+              "from longdancediff.cli import main; sys.exit(main(sys.argv[1:]))")
+
+def proc_kb(pid, key: str) -> int | None:
+    "A `kB` line of /proc/PID/status (`VmHWM`, `VmPeak`, ...); None where there is no procfs or no such line (a zombie)."
+    try:
+        with open(f"/proc/{pid}/status") as fh: return next((int(l.split()[1]) for l in fh if l.startswith(key + ":")), None)
+    except OSError: return None
 
 @functools.cache
+def _after_import() -> tuple[int, int] | None:
+    "(VmPeak, VmHWM) in kB of a fresh process after importing the command line and torch; None without procfs."
+    if not Path("/proc/self/status").exists(): return None
+    code = ("import torch, longdancediff.cli; torch.zeros(1); "
+            "print(*(next(l.split()[1] for l in open('/proc/self/status') if l.startswith(k)) for k in ('VmPeak', 'VmHWM')))")
+    peak, hwm = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()[-2:]
+    return int(peak), int(hwm)
+
 def child_as_limit() -> int:
     "The address-space cap of a child, in bytes: a fresh process's after importing the command line and torch, plus the headroom."
-    code = ("import torch, longdancediff.cli; torch.zeros(1); "
-            "print(next(l.split()[1] for l in open('/proc/self/status') if l.startswith('VmPeak')))")
-    if not Path("/proc/self/status").exists(): return (3 << 28) + CHILD_AS_HEADROOM     # no procfs: the CPU build's figure
-    kb = int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()[-1])
-    return kb * 1024 + CHILD_AS_HEADROOM
+    got = _after_import()
+    return ((3 << 28) if got is None else got[0] * 1024) + CHILD_AS_HEADROOM     # no procfs: the CPU build's figure
+
+def import_rss_mb() -> float | None:
+    "Peak resident memory of a fresh process that has imported the command line and torch, MB (None without procfs)."
+    got = _after_import()
+    return None if got is None else got[1] / 1024
 
 def _limit_child(limit: int):
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 def run_child(argv: list[str], cwd: Path, env: dict, timeout: float = CHILD_KILL_SECONDS) -> Result:
-    "The command in a fresh Python process (as the console script runs it): exit code, output, wall time, peak RSS."
-    envs = dict(os.environ, **{k: str(v) for k, v in env.items()})
-    with open(Path(cwd) / ".." / f".{Path(cwd).name}.out", "w+") as fo, open(Path(cwd) / ".." / f".{Path(cwd).name}.err", "w+") as fe:
+    """The command in a fresh Python process (as the console script runs it): exit code, output, wall time, peak RSS.
+    The peak is the child's own (`VmHWM`): polled while it runs and written by the child as it exits, the larger of
+    the two; without procfs, `ru_maxrss`, which may be the parent's size."""
+    side = Path(cwd) / ".." / f".{Path(cwd).name}"
+    peak_file = Path(f"{side}.peak")
+    envs = dict(os.environ, **{k: str(v) for k, v in env.items()}, **{PEAK_ENV: str(peak_file)})
+    with open(f"{side}.out", "w+") as fo, open(f"{side}.err", "w+") as fe:
         t0 = time.perf_counter()
         p = subprocess.Popen([sys.executable, "-c", CHILD_CODE, *argv], cwd=cwd, env=envs, stdout=fo, stderr=fe,
                              preexec_fn=functools.partial(_limit_child, child_as_limit()))
-        killed = False
+        killed, polled = False, None
         while True:
+            hwm = proc_kb(p.pid, "VmHWM")                      # before reaping: a zombie has no memory lines
+            if hwm is not None: polled = max(polled or 0, hwm)
             pid, status, ru = os.wait4(p.pid, os.WNOHANG)
             if pid: break
             if time.perf_counter() - t0 > timeout:
@@ -359,7 +397,11 @@ def run_child(argv: list[str], cwd: Path, env: dict, timeout: float = CHILD_KILL
         fo.seek(0); fe.seek(0)
         out, err = fo.read(), fe.read()
     for f in (fo.name, fe.name): os.unlink(f)
-    return Result(p.returncode, out, err, wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024, killed=killed)
+    reported = int(peak_file.read_text() or 0) if peak_file.exists() else None
+    peak_file.unlink(missing_ok=True)
+    own = [k for k in (polled, reported) if k is not None]
+    rss_mb = max(own) / 1024 if own else ru.ru_maxrss / 1024
+    return Result(p.returncode, out, err, wall, ru.ru_utime + ru.ru_stime, rss_mb, killed=killed)
 
 def run_case(c: Case, w: World, d: Path, child: bool | None = None) -> tuple[Spec, Result]:
     "Build case `c` in the empty directory `d`, snapshot it, run it; returns the spec and the result (with `before`)."
@@ -383,9 +425,16 @@ def run_case(c: Case, w: World, d: Path, child: bool | None = None) -> tuple[Spe
 
 # ---------------------------------------------------------------- what must hold
 
-def rss_limit(w: World) -> float:
-    base = w.baseline_rss_mb or 400.0
-    return min(MAX_RSS_MB, base + RSS_GROWTH_MB)
+def rss_baseline(w: World, argv: list[str] | None = None) -> float:
+    "Peak memory (MB) of a normal run of the command `argv` starts with: `train`'s for train, `dance`'s for the others."
+    train = bool(argv) and argv[0] == "train" and w.baseline_train_rss_mb is not None
+    return (w.baseline_train_rss_mb if train else w.baseline_rss_mb) or 400.0
+
+def rss_limit(w: World, argv: list[str] | None = None) -> float:
+    "The most a child running `argv` may hold resident, MB."
+    base = import_rss_mb()
+    cap = float("inf") if base is None else base + MAX_RSS_OVER_IMPORT_MB
+    return min(cap, rss_baseline(w, argv) + RSS_GROWTH_MB)
 
 def _has(text: str, item) -> bool:
     alts = item if isinstance(item, tuple) else (item,)
@@ -410,8 +459,9 @@ def judge(spec: Spec, r: Result, w: World | None = None) -> list[str]:
             if not _has(r.err, m): p.append(f"the message lacks {m!r}: {first[:300]!r}")
     if hasattr(r, "before"): p += compare(r.before, r.after, spec.writes)
     if r.cpu > MAX_SECONDS: p.append(f"took {r.cpu:.1f} s of CPU ({r.wall:.1f} s wall; limit {MAX_SECONDS:g} s)")
-    if r.rss_mb is not None and w is not None and r.rss_mb > rss_limit(w):
-        p.append(f"peak RSS {r.rss_mb:.0f} MB (limit {rss_limit(w):.0f} MB: normal run {w.baseline_rss_mb or 0:.0f} + {RSS_GROWTH_MB})")
+    if r.rss_mb is not None and w is not None and r.rss_mb > rss_limit(w, spec.argv):
+        p.append(f"peak RSS {r.rss_mb:.0f} MB (limit {rss_limit(w, spec.argv):.0f} MB: a normal run of the command "
+                 f"{rss_baseline(w, spec.argv):.0f} + {RSS_GROWTH_MB}, at most {MAX_RSS_OVER_IMPORT_MB} over importing torch)")
     if spec.check is not None:
         try: p += spec.check(r)
         except Exception as e: p.append(f"check failed: {type(e).__name__}: {e}")

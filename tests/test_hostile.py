@@ -8,6 +8,7 @@ process. `python benchmarks/hostile.py` prints the same catalogue as a table.
 import os, sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -66,6 +67,19 @@ def test_snapshots_see_new_changed_and_deleted_files(tmp_path):
 def test_child_runs_are_measured(tmp_path):
     r = H.run_child(["--version"], tmp_path, {})
     assert r.code == 0 and "longdancediff" in r.out + r.err and 10 < r.rss_mb < 2000 and r.wall < 60
+
+def test_a_childs_peak_memory_is_its_own(tmp_path):
+    "A large parent does not make its children look large (ru_maxrss would report the parent's 800 MB here)."
+    if H.proc_kb("self", "VmHWM") is None: pytest.skip("no procfs")
+    ballast = np.ones(100 << 20)                                  # 800 MB, touched
+    r = H.run_child(["--version"], tmp_path, {})
+    assert r.code == 0 and ballast.sum() > 0
+    assert 5 < r.rss_mb < 400, r.rss_mb                           # `--version` imports no torch: tens of MB
+
+def test_memory_limits_are_per_command():
+    w = H.World(*[Path(".")] * 10, baseline_rss_mb=250.0, baseline_train_rss_mb=350.0)
+    assert H.rss_baseline(w, ["train", "--data", "x"]) == 350.0 and H.rss_baseline(w, ["dance"]) == 250.0
+    assert H.rss_limit(w, ["train"]) - H.rss_limit(w, ["render"]) == 100.0
 
 def test_crafted_files_declare_what_they_say(tmp_path):
     import numpy as np, soundfile as sf
