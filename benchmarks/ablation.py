@@ -117,15 +117,12 @@ def parse_set(items):
 
 # ---------------------------------------------------------------------------------------------------------- statistics
 def t_interval(xs, level: float = 0.95):
-    """Mean and the `level` t-interval `(mean, lo, hi)` of the numbers `xs` (lo = hi = None for fewer than 2)."""
-    import numpy as np
-    from scipy import stats
-    x = np.asarray([v for v in xs if v is not None], dtype=float)
-    if len(x) == 0: return None, None, None
-    m = float(x.mean())
-    if len(x) < 2: return m, None, None
-    h = float(stats.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
-    return m, m - h, m + h
+    """Mean and the `level` t-interval `(mean, lo, hi)` of the numbers `xs` (`evaluate.mean_interval`; lo = hi = None
+    for fewer than 2, all None for none)."""
+    from longdancediff.evaluate import mean_interval
+    m, h = mean_interval(xs, level)
+    if math.isnan(m): return None, None, None
+    return (m, None, None) if math.isnan(h) else (m, m - h, m + h)
 
 
 def verdict(lo, hi, sign: int) -> str:

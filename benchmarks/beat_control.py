@@ -18,10 +18,10 @@ import argparse, os, platform, time
 
 import numpy as np
 import torch
-from scipy import stats
 
 from longdancediff.cli import bundled_checkpoint
 from longdancediff.toy import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
+from longdancediff.evaluate import mean_interval
 from longdancediff.metrics import beat_align
 from longdancediff.music import music_features, feature_slices, beat_column
 from longdancediff.toy_music import synth_music
@@ -30,9 +30,9 @@ from longdancediff.sampling import generate, load_dance_model
 BPMS = (95, 110, 125, 140)          # as bench_sampling.py
 
 def ci(xs) -> str:
-    xs = np.asarray(xs, float)
-    h = stats.t.ppf(0.975, len(xs) - 1) * xs.std(ddof=1) / np.sqrt(len(xs))
-    return f"{xs.mean():.3f} ± {h:.3f}"
+    "'mean ± half-width' of the 95 % t interval (`evaluate.mean_interval`)."
+    m, h = mean_interval(xs)
+    return f"{m:.3f} ± {h:.3f}"
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])

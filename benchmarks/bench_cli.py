@@ -22,12 +22,10 @@
 
 Wall-clock figures depend on how busy the machine is; the script prints the load average before and after.
 """
-import argparse, json, math, os, subprocess, sys, tempfile, time
+import argparse, json, os, subprocess, sys, tempfile, time
 from pathlib import Path
 
 from longdancediff.cli import physical_cores, _auto_threads
-
-T95 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
 
 STAGES = r"""
 import json, sys, time
@@ -52,10 +50,9 @@ print(json.dumps(out))
 
 
 def interval(xs):
-    m = sum(xs) / len(xs)
-    if len(xs) < 2: return m, float("nan")
-    sd = math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1))
-    return m, T95.get(len(xs) - 1, 1.96) * sd / math.sqrt(len(xs))
+    "Mean and the half-width of its 95 % t interval (`evaluate.mean_interval`)."
+    from longdancediff.evaluate import mean_interval
+    return mean_interval(xs)
 
 
 def run(cmd, env, cwd):

@@ -21,9 +21,9 @@ import argparse, os, platform, time
 
 import numpy as np
 import torch
-from scipy import stats
 
 from longdancediff.cli import bundled_checkpoint, bundled_music
+from longdancediff.evaluate import mean_interval
 from longdancediff.editing import body_part, constraint_edges, joint_indices, keyframes, root_path, seam_jerk
 from longdancediff.metrics import freezing_rate
 from longdancediff.music import music_features
@@ -36,10 +36,9 @@ def R(p): return axis_angle_to_matrix(torch.as_tensor(p)).numpy()
 def speed(j, fps): return float(np.linalg.norm(np.diff(j, axis=0), axis=-1).mean() * fps)
 
 def ci(xs) -> str:
-    xs = np.asarray(xs, float)
-    if len(xs) < 2: return f"{xs.mean():.3g}"
-    h = stats.t.ppf(0.975, len(xs) - 1) * xs.std(ddof=1) / np.sqrt(len(xs))
-    return f"{xs.mean():.3g} ± {h:.2g}"
+    "'mean ± half-width' of the 95 % t interval (`evaluate.mean_interval`); the mean alone for one number."
+    m, h = mean_interval(xs)
+    return f"{m:.3g}" if np.isnan(h) else f"{m:.3g} ± {h:.2g}"
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])

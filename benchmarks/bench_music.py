@@ -90,13 +90,11 @@ def machine() -> str:
             f"scipy {scipy.__version__}, librosa {librosa.__version__}, torch {torch.__version__}")
 
 
-_T95 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
-
 def _mean_ci(xs) -> str:
     "'mean +- half-width of the 95 % interval (Student t)' of the numbers `xs`."
-    xs = np.asarray(xs, dtype=np.float64)
-    if len(xs) < 2: return f"{xs.mean():.1f}"
-    return f"{xs.mean():.1f} +- {_T95.get(len(xs) - 1, 1.96) * xs.std(ddof=1) / np.sqrt(len(xs)):.1f}"
+    from longdancediff.evaluate import mean_interval
+    m, h = mean_interval(xs)
+    return f"{m:.1f}" if np.isnan(h) else f"{m:.1f} +- {h:.1f}"
 
 def _timed(f, repeats: int):
     "(result, best wall s, median wall s, best CPU s, all wall s, all CPU s) of `repeats` calls of f()."

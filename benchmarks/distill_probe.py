@@ -108,9 +108,9 @@ def on_grid(net, sched, grid: torch.Tensor, music, past, x):
 
 
 def interval(v: np.ndarray) -> dict:
-    from scipy import stats
-    hw = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v))
-    return dict(mean=float(v.mean()), lo=float(v.mean() - hw), hi=float(v.mean() + hw))
+    from longdancediff.evaluate import mean_interval
+    m, hw = mean_interval(v)
+    return dict(mean=m, lo=m - hw, hi=m + hw)
 
 
 def cpu_name() -> str:

@@ -13,20 +13,16 @@ and a 95 % interval over seeds (Student t), and writes everything to a JSON file
     python benchmarks/edge_spike.py                      # 3 seeds x 2 paddings x 1500 steps, about 10-15 min on 1 thread
     python benchmarks/edge_spike.py --steps 300 --seeds 2 --out /tmp/edge.json     # a quick look
 """
-import argparse, json, math, sys, tempfile, time
+import argparse, json, sys, tempfile, time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-T_975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
-
-
 def mean_ci(xs) -> tuple[float, float]:
     "Mean and half-width of its 95 % Student-t interval (nan for fewer than 2 values)."
-    xs = np.asarray(xs, float)
-    if len(xs) < 2: return float(xs.mean()), float("nan")
-    return float(xs.mean()), float(T_975.get(len(xs) - 1, 1.96) * xs.std(ddof=1) / math.sqrt(len(xs)))
+    from longdancediff.evaluate import mean_interval
+    return mean_interval(xs)
 
 
 def step_speeds(motion: torch.Tensor, fps: float) -> torch.Tensor:

@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy import stats
 
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.files import atomic_path
@@ -37,9 +36,8 @@ OUT = Path(__file__).parent / "results" / "first_window.json"
 
 def ci(xs) -> tuple[float, float]:
     "Mean and the half-width of its 95 % t-interval."
-    xs = np.asarray(xs, float)
-    if len(xs) < 2: return float(xs.mean()), float("nan")
-    return float(xs.mean()), float(stats.t.ppf(0.975, len(xs) - 1) * xs.std(ddof=1) / np.sqrt(len(xs)))
+    from longdancediff.evaluate import mean_interval
+    return mean_interval(xs)
 
 
 def segment_scores(joints: np.ndarray, beats: np.ndarray, lo: int, hi: int, fps: float) -> dict:

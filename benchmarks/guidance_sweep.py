@@ -20,6 +20,11 @@ piece and seed, at each model's chosen weight: mean difference and 95 % t interv
 `--model LABEL=PATH` takes a checkpoint or run directory; `bundled` alone is the bundled demo model. With `--cache DIR`
 each (model, weight) run is kept in DIR, and a later call with the same pieces, seeds and length reuses the runs whose
 checkpoint file is unchanged: add a model to a finished sweep and only the new model's dances are made.
+
+`--group NAME=LABEL,LABEL,...` (twice) compares two networks trained with several seeds each, the model as the unit:
+per model the mean of each test score, per group the mean over its models, and the difference (second - first) with
+a 95 % Welch t interval over the model means. For Beat Align, foot sliding and PFC the difference itself; for beat
+lag and speed, whose best value is the data's, the difference in each model's distance from the data's mean.
 """
 import argparse, json, os, platform, shlex, sys, time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -126,10 +131,9 @@ def run(task: dict) -> dict:
 
 
 def ci(x) -> tuple[float, float]:
-    "Mean and 95 % t half-width (NaN-free values)."
-    x = np.asarray([v for v in x if np.isfinite(v)], float)
-    if len(x) < 2: return float(x.mean()) if len(x) else float("nan"), float("nan")
-    return float(x.mean()), float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x)))
+    "Mean and 95 % t half-width of the finite values (`evaluate.mean_interval`)."
+    from longdancediff.evaluate import mean_interval
+    return mean_interval(x)
 
 
 def col(rows: list[dict], k: str) -> list[float]:
@@ -138,6 +142,39 @@ def col(rows: list[dict], k: str) -> list[float]:
 
 
 def fmt(m, h, nd=3) -> str: return f"{m:.{nd}f} ± {h:.{nd}f}"
+
+
+TO_DATA = ("beat_lag", "speed")   # scores whose best value is the data's: groups compare the distance from it
+
+
+def parse_group(s: str) -> tuple[str, list[str]]:
+    "'NAME=A,B,C' -> ('NAME', ['A', 'B', 'C'])."
+    name, sep, labels = s.partition("=")
+    members = [m for m in labels.split(",") if m]
+    if not sep or not name or len(members) < 2: raise argparse.ArgumentTypeError(f"--group {s!r}: give NAME=LABEL,LABEL,... (two or more)")
+    return name, members
+
+
+def welch(a, b) -> tuple[float, float, float]:
+    "mean(b) - mean(a), its 95 % Welch t half-width, and the Welch degrees of freedom."
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    df = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1)) if va + vb > 0 else float("inf")
+    return float(b.mean() - a.mean()), float(stats.t.ppf(0.975, df) * np.sqrt(va + vb)), float(df)
+
+
+def compare_groups(model_means: dict, data: dict, groups: list) -> dict:
+    """Per score: each group's mean over its models, and the difference second - first with its Welch interval.
+    `model_means[label][score]`: a model's mean test score; `data[score]`: the ground truth's mean (for `TO_DATA`)."""
+    (g0, m0), (g1, m1) = groups
+    out = {}
+    for k in PER_DANCE:
+        val = (lambda lab: abs(model_means[lab][k] - data[k])) if k in TO_DATA else (lambda lab: model_means[lab][k])
+        a, b = [val(lab) for lab in m0], [val(lab) for lab in m1]
+        d, h, df = welch(a, b)
+        out[k] = dict(measure="distance from the data" if k in TO_DATA else "score", **{g0: a, g1: b},
+                      diff=d, half=h, df=df)
+    return out
 
 
 def main(argv=None):
@@ -156,10 +193,15 @@ def main(argv=None):
                     help="keep each (model, weight) run here and reuse a stored one that matches (same checkpoint file, "
                          "weight, pieces, seeds, length): a sweep stopped halfway, or one with a model added, redoes "
                          "only what is missing")
+    ap.add_argument("--group", type=parse_group, action="append", default=[],
+                    help="NAME=LABEL,LABEL,...: give two, to compare two networks over their models (the model as the unit)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "guidance_sweep.json")
     a = ap.parse_args(argv)
     labels = [m[0] for m in a.model]
     if len(set(labels)) != len(labels): ap.error(f"--model labels must differ, got {labels}")
+    if a.group and len(a.group) != 2: ap.error(f"--group: give exactly two, got {len(a.group)}")
+    for name, members in a.group:
+        if set(members) - set(labels): ap.error(f"--group {name}: no --model labelled {sorted(set(members) - set(labels))}")
     import torch
     from longdancediff import __version__
     from longdancediff.evaluate import evaluate, load_dance, load_music
@@ -237,6 +279,15 @@ def main(argv=None):
             summary["paired"][lab] = {k: ci(v) for k, v in diffs.items()}
             print(f"  {lab} - {ref}: " + ", ".join(f"{k} {m:+.3f} [{m - h:+.3f}, {m + h:+.3f}]"
                                                   for k, (m, h) in summary["paired"][lab].items()))
+    if a.group:
+        (g0, _), (g1, _) = a.group
+        means = {lab: {k: summary["models"][lab]["test"][k][0] for k in PER_DANCE} for lab in labels}
+        summary["groups"] = compare_groups(means, {k: summary["truth"]["test"][k][0] for k in PER_DANCE}, a.group)
+        print(f"\nNetworks, the model as the unit: {g1} - {g0}, 95 % Welch t interval over the model means "
+              f"(beat lag and speed: the distance from the data's mean)")
+        for k, r in summary["groups"].items():
+            print(f"  {k:12s} {g0} {' '.join(f'{v:.3f}' for v in r[g0])} | {g1} {' '.join(f'{v:.3f}' for v in r[g1])}"
+                  f" | {r['diff']:+.3f} [{r['diff'] - r['half']:+.3f}, {r['diff'] + r['half']:+.3f}] (df {r['df']:.1f})")
     summary.update(command="python benchmarks/" + " ".join(shlex.quote(s) for s in [Path(__file__).name] + (argv or sys.argv[1:])),
                    weights=a.weights, seeds=a.seeds, seconds=a.seconds, version=__version__, torch=torch.__version__,
                    checkpoints={lab: ck or "bundled" for lab, ck in a.model})

@@ -19,25 +19,16 @@ fit). Prints per-seed rows, the mean with a 95 % t-interval over seeds for every
     python benchmarks/mi_effect.py --json benchmarks/results/mi_effect.json  # 5 seeds x 500 steps
     python benchmarks/mi_effect.py --lambda-mi 0.1 --seeds 0 1 2 3 --variants "I off" vsd
 """
-import argparse, functools, json, math, platform, shutil, statistics, tempfile, time
+import argparse, functools, json, math, platform, shutil, tempfile, time
 from pathlib import Path
 
 VARIANTS = ("I off", "code", "code-detached", "vsd")
 KEYS = ("hsic", "r2", "diversity", "val_recon")
-# two-sided 95 % quantiles of Student's t, by degrees of freedom
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
-        12: 2.179, 15: 2.131, 20: 2.086, 30: 2.042}
-
-
-def t975(df: int) -> float:
-    "The 97.5 % quantile of Student's t with `df` degrees of freedom (the nearest tabulated df at or below)."
-    return T975[max(k for k in T975 if k <= df)]
-
-
 def mean_ci(xs) -> dict:
     "Mean and 95 % t-interval half-width of `xs` (None with fewer than 2 values)."
-    m = statistics.mean(xs)
-    h = t975(len(xs) - 1) * statistics.stdev(xs) / math.sqrt(len(xs)) if len(xs) > 1 else None
+    from longdancediff.evaluate import mean_interval
+    m, h = mean_interval(xs)
+    h = None if math.isnan(h) else h
     return {"mean": m, "half": h, "lo": None if h is None else m - h, "hi": None if h is None else m + h, "n": len(xs)}
 
 

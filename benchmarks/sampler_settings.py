@@ -153,9 +153,9 @@ def feature_shift(feats_b, feats_o, gt) -> dict:
 
 
 def t_interval(d: np.ndarray) -> float:
-    "Half-width of the 95 % t interval of the mean of `d`."
-    from scipy import stats
-    return float(stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan")
+    "Half-width of the 95 % t interval of the mean of `d` (`evaluate.mean_interval`)."
+    from longdancediff.evaluate import mean_interval
+    return mean_interval(d)[1]
 
 
 def paired_dance(base: list, other: list) -> dict:

@@ -11,12 +11,13 @@ lambda = s * (loss without the velocity term) / ((1 - s) * rep velocity loss). P
     python benchmarks/vel_weight.py                 # 5 seeds, batch 64, a few seconds
     python benchmarks/vel_weight.py --seeds 10
 """
-import argparse, math
+import argparse
 
 import numpy as np
 import torch
 
-T_975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+from longdancediff.evaluate import mean_interval
+
 
 
 def main(argv=None):
@@ -54,7 +55,7 @@ def main(argv=None):
               f"rep velocity {rp['vel'].item():.4f}, recon {rp['recon'].item():.4f} -> lambda_vel {lam:6.2f}")
     a = np.array(rows)
     for name, col in (("share of the fk term", 0), ("matching rep lambda_vel", 1)):
-        x = a[:, col]; half = T_975.get(len(x) - 1, 1.96) * x.std(ddof=1) / math.sqrt(len(x))
+        x = a[:, col]; half = mean_interval(x)[1]
         print(f"{name}: mean {x.mean():.3f} +- {half:.3f} (95 %), median {np.median(x):.3f}")
 
 

@@ -28,8 +28,8 @@ from .metrics import (EVAL_FPS, EVAL_SECONDS, FREEZE_POSE_MM, FREEZE_SMOOTH, FRE
 # %% auto #0
 __all__ = ['TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'SPLIT_NAMES', 'DEFAULT_SPLITS', 'PAPER_TABLE1',
            'BAILANDO_GT', 'GT_PROTOCOLS', 'evaluate', 'load_dance', 'parse_splits', 'list_dances', 'find_music',
-           'load_music', 'table_rows', 'format_table', 'write_results', 'evaluate_dirs', 'add_evaluate_args',
-           'evaluate_from_args']
+           'load_music', 'table_rows', 'format_table', 'write_results', 'evaluate_dirs', 'mean_interval',
+           'add_evaluate_args', 'evaluate_from_args']
 
 # %% ../nbs/10a_evaluate.ipynb #4a014b2e
 TABLE_KEYS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing", "PFC", "FootSliding", "BoundaryJerk")
@@ -409,6 +409,17 @@ def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float 
         paths = write_results(result, out, overwrite=overwrite)
         if verbose: print("wrote", *paths)
     return result
+
+# %% ../nbs/10a_evaluate.ipynb #a03067d5
+def mean_interval(xs, level: float = 0.95) -> tuple[float, float]:
+    """`(mean, half_width)` of the `level` Student t interval of the mean of the numbers `xs` (None and NaN are left
+    out: a score missing at one seed). The half-width is NaN with fewer than 2 numbers, the mean too with none."""
+    from scipy import stats
+    x = np.asarray([v for v in xs if v is not None], dtype=np.float64)
+    x = x[np.isfinite(x)]
+    if len(x) == 0: return float("nan"), float("nan")
+    if len(x) < 2: return float(x.mean()), float("nan")
+    return float(x.mean()), float(stats.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
 
 # %% ../nbs/10a_evaluate.ipynb #815e3d56
 def _number_option(kind, lo=None, hi=None, lo_open=False):

@@ -67,3 +67,32 @@ def test_a_stored_run_is_reused_only_for_the_same_task(tmp_path):
     ck.write_bytes(b"retrained weights")                             # the checkpoint changed on disk
     assert mod.load_cached(cache, task) is None
     assert mod.load_cached(None, task) is None
+
+
+def test_groups_compare_model_means_and_distances_from_the_data():
+    mod = sweep()
+    means = {lab: dict(BeatAlign=ba, beat_lag=lag, speed=sp, FootSliding=1.0, PFC=1.0)
+             for lab, ba, lag, sp in [("a", 0.6, 3.0, 0.5), ("b", 0.7, -3.0, 0.7), ("c", 0.8, 1.0, 0.3), ("d", 0.9, -1.0, 0.1)]}
+    data = dict(BeatAlign=0.75, beat_lag=0.0, speed=0.2, FootSliding=0.5, PFC=0.5)
+    g = mod.compare_groups(means, data, [("x", ["a", "b"]), ("y", ["c", "d"])])
+    assert g["BeatAlign"]["diff"] == pytest.approx(0.2) and g["BeatAlign"]["half"] > 0
+    assert g["beat_lag"]["x"] == [3.0, 3.0] and g["beat_lag"]["diff"] == pytest.approx(-2.0)    # closer to the data: negative
+    assert g["speed"]["y"] == pytest.approx([0.1, 0.1]) and g["speed"]["diff"] == pytest.approx(-0.3)
+    assert g["FootSliding"]["diff"] == 0.0 and g["FootSliding"]["half"] == 0.0
+
+
+def test_welch_interval_matches_scipy():
+    mod = sweep()
+    from scipy import stats
+    a, b = [0.61, 0.73, 0.66], [0.73, 0.66, 0.70, 0.52]
+    d, h, df = mod.welch(a, b)
+    r = stats.ttest_ind(b, a, equal_var=False)
+    lo, hi = r.confidence_interval(0.95)
+    assert d == pytest.approx((lo + hi) / 2) and h == pytest.approx((hi - lo) / 2) and df == pytest.approx(r.df)
+
+
+def test_group_arguments():
+    mod = sweep()
+    assert mod.parse_group("full=a,b,c") == ("full", ["a", "b", "c"])
+    for bad in ("full", "full=a", "=a,b"):
+        with pytest.raises(argparse.ArgumentTypeError): mod.parse_group(bad)
