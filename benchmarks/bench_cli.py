@@ -1,7 +1,7 @@
 """How long the documented demo command takes, start-up included, and where the time goes.
 
     python benchmarks/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages] [--compare DIR] [--threads 1,2]
-    python benchmarks/bench_cli.py --prefix --repeats 8
+    python benchmarks/bench_cli.py --full-attention --repeats 8
 
 1. End to end: `longdancediff dance --seconds 20 --out <tmp>/d --format npz --quiet`, as a user runs it, in a fresh
    process each time. *cold*: the first run after installing, with an empty feature cache (`LONGDANCEDIFF_CACHE`)
@@ -15,10 +15,9 @@
 3. `--threads N[,M...]`, run instead of 1 and 2: warm runs with `--threads auto` and with `--threads N`, in
    `--repeats` pairs whose order alternates; wall clock and CPU time, each as the mean paired difference with its
    95 % interval. A shared machine's speed drifts over minutes; pairs run back to back cancel most of that drift.
-4. `--prefix`, run instead of 1 and 2: warm runs with the bundled checkpoint and with the same weights in a network
-   with attention='prefix' (written to a temporary checkpoint), in `--repeats` pairs whose order alternates: what the
-   command would take with a demo model trained that way. Speed only: weights trained with full attention make no
-   meaningful dance in the other network.
+4. `--full-attention`, run instead of 1 and 2: warm runs with the bundled model (the demo preset, attention='prefix')
+   and with the full-attention demo model (`benchmarks/models/demo_full.pt`, the same recipe with attention='full'),
+   in `--repeats` pairs whose order alternates: what prefix attention saves in the documented command.
 
 Wall-clock figures depend on how busy the machine is; the script prints the load average before and after.
 """
@@ -134,27 +133,18 @@ def paired_threads(args, tmp: Path):
                           args.repeats)
 
 
-def prefix_checkpoint(path: Path) -> Path:
-    "The bundled checkpoint with its config's attention set to 'prefix', written to `path` (the weights fit both networks)."
-    from longdancediff.checkpoints import load_checkpoint, save_checkpoint
-    from longdancediff.cli import bundled_checkpoint
-    ck = load_checkpoint(bundled_checkpoint())
-    ck = {k: v for k, v in ck.items() if k not in ("format", "version")}
-    ck["config"] = ck["config"].replace(attention="prefix").to_dict()
-    ck["normalizer"] = ck["normalizer"].state_dict()
-    return save_checkpoint(path, ck)
+FULL_DEMO = Path(__file__).resolve().parent / "models" / "demo_full.pt"   # the demo preset with attention='full'
 
 
-def paired_prefix(args, tmp: Path):
-    "The bundled checkpoint against its weights with attention='prefix', warm caches, in alternating pairs (`alternating_pairs`)."
+def paired_full(args, tmp: Path):
+    "The bundled (prefix-attention) model against the full-attention demo model, warm caches, in alternating pairs."
     exe, dance = dance_command(args)
     dance = dance + ["--out", str(tmp / "d")]
     env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-pairs"))
-    pre = prefix_checkpoint(tmp / "prefix.pt")
     run(exe + dance, env, tmp)                # fills the feature cache
-    print(f"paired: warm runs of longdancediff {' '.join(dance[:-2])}, the bundled checkpoint against its weights with "
-          f"attention='prefix' (speed only), {args.repeats} pairs, the order alternating")
-    alternating_pairs(exe + dance, env, tmp, ("prefix", ["--checkpoint", str(pre)]), ("bundled", []), args.repeats)
+    print(f"paired: warm runs of longdancediff {' '.join(dance[:-2])}, the bundled model against the full-attention "
+          f"demo model ({FULL_DEMO.name}), {args.repeats} pairs, the order alternating")
+    alternating_pairs(exe + dance, env, tmp, ("full", ["--checkpoint", str(FULL_DEMO)]), ("bundled", []), args.repeats)
 
 
 def stages(args, tmp: Path):
@@ -177,15 +167,15 @@ def main():
     ap.add_argument("--no-stages", action="store_true")
     ap.add_argument("--threads", type=lambda s: [int(x) for x in s.split(",")], default=[], metavar="N,M",
                     help="instead: warm runs with --threads N (then M, ...) paired with warm runs with --threads auto")
-    ap.add_argument("--prefix", action="store_true", help="paired runs: the bundled checkpoint against its weights with "
-                    "attention='prefix' (speed only)")
+    ap.add_argument("--full-attention", action="store_true", help="paired runs: the bundled model (attention='prefix') "
+                    "against the full-attention demo model, benchmarks/models/demo_full.pt")
     ap.add_argument("--compare", metavar="DIR", help="also time the package in DIR (a checkout of another version), interleaved")
     args = ap.parse_args()
     print(f"load average before: {os.getloadavg()[0]:.2f}   logical CPUs: {os.cpu_count()}, physical cores: "
           f"{physical_cores() or 'unknown'}, --threads auto: {_auto_threads()}")
     with tempfile.TemporaryDirectory() as d:
         if args.threads: paired_threads(args, Path(d))
-        elif args.prefix: paired_prefix(args, Path(d))
+        elif args.full_attention: paired_full(args, Path(d))
         else:
             if not args.stages_only: end_to_end(args, Path(d))
             if not args.no_stages: stages(args, Path(d))

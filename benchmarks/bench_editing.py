@@ -9,7 +9,7 @@ over --seconds of the demo track (or --music):
     a path, every joint between keyframes) over the same in the free dance (1 = moves as much as an unedited dance);
   * seam jerk: jerk within 3 frames of where a given span starts or ends over the jerk elsewhere (`seam_jerk`; 1 = as
     smooth there as anywhere), beside the same for the free dance at the same frames;
-  * peak: the largest speed (m/s) of the body around the pelvis, a glitch detector (free dances peak at 1.4-3.7);
+  * peak: the largest speed (m/s) of the body around the pelvis, a glitch detector (free dances of the bundled model peak at about 5 m/s);
   * freezing: `freezing_rate` of the edited dance.
 Two control rows: keyframes held hard (ease=0), and a root path twice as wide (1.2 m) as the toy data's root ever
 wanders. Means with 95 % t-intervals over the seeds.

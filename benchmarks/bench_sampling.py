@@ -182,26 +182,8 @@ def quality(dm: DanceModel, seconds: float, bpms=QUALITY_BPMS, guidance: float |
     return out
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="short dances (5 s speed runs, 20 s quality run)")
-    ap.add_argument("--checkpoint", help="trained checkpoint for the quality part (default: the bundled demo checkpoint)")
-    ap.add_argument("--no-quality", action="store_true", help="skip the quality part")
-    ap.add_argument("--guidance", type=float, help="classifier-free guidance weight for the quality part (default: the model's)")
-    ap.add_argument("--tempo-spread", type=float, help="tempo changes of the quality songs (default: the toy dataset's 0.15)")
-    ap.add_argument("--tempo-jump", type=float, help="held or cut-short beats of the quality songs (default: the toy dataset's 0.5)")
-    args = ap.parse_args()
-    _threads("auto")                                                     # what `longdancediff dance` does
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {os.cpu_count()} CPU(s), load average "
-          f"{os.getloadavg()[0]:.1f}", flush=True)
-    speed_s, q_s = (5.0, 20.0) if args.quick else (20.0, 60.0)
-    ckpt = Path(args.checkpoint) if args.checkpoint else _asset(DEMO_CHECKPOINT)
-    trained = ckpt.is_file()
-    summary = []
-
-    # ---- speed at the demo preset
-    dm = load_dance_model(ckpt) if trained else untrained("demo")
-    c = dm.config
+def speed_and_memory(args, dm, c, ckpt, trained, speed_s, summary):
+    "The speed of `generate` and of the command at the demo preset, one paper-preset chunk, and peak memory."
     print(f"\n[speed] {'trained ' + str(ckpt) if trained else 'untrained demo-preset model'}: preset {c.preset}, "
           f"d_model {c.d_model}, {c.n_layers} layers, {c.n_tokens} tokens, chunk {c.future_len} frames, guidance {c.guidance_weight:g}"
           f"{' (two network passes a step)' if c.guidance_weight != 1 else ''}")
@@ -236,6 +218,29 @@ def main():
     ratio = mem[120.0]["peak"] / mem[20.0]["peak"] - 1
     print(f"  120 s vs 20 s peak: {ratio * 100:+.1f} % (target within 10 %)")
     summary.append(f"peak RSS 20s {mem[20.0]['peak'] / 1024:.0f}MB 120s {mem[120.0]['peak'] / 1024:.0f}MB ({ratio * 100:+.1f}%)")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="short dances (5 s speed runs, 20 s quality run)")
+    ap.add_argument("--checkpoint", help="trained checkpoint for the quality part (default: the bundled demo checkpoint)")
+    ap.add_argument("--no-quality", action="store_true", help="skip the quality part")
+    ap.add_argument("--quality-only", action="store_true", help="skip the speed, paper-preset and memory parts")
+    ap.add_argument("--guidance", type=float, help="classifier-free guidance weight for the quality part (default: the model's)")
+    ap.add_argument("--tempo-spread", type=float, help="tempo changes of the quality songs (default: the toy dataset's 0.15)")
+    ap.add_argument("--tempo-jump", type=float, help="held or cut-short beats of the quality songs (default: the toy dataset's 0.5)")
+    args = ap.parse_args()
+    _threads("auto")                                                     # what `longdancediff dance` does
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {os.cpu_count()} CPU(s), load average "
+          f"{os.getloadavg()[0]:.1f}", flush=True)
+    speed_s, q_s = (5.0, 20.0) if args.quick else (20.0, 60.0)
+    ckpt = Path(args.checkpoint) if args.checkpoint else _asset(DEMO_CHECKPOINT)
+    trained = ckpt.is_file()
+    summary = []
+
+    dm = load_dance_model(ckpt) if trained else untrained("demo")
+    c = dm.config
+    if not args.quality_only: speed_and_memory(args, dm, c, ckpt, trained, speed_s, summary)
 
     # ---- quality
     if args.no_quality: summary.append("quality skipped")

@@ -1,8 +1,8 @@
 #!/usr/bin/env python
-"""Can one round of progressive distillation halve the sampler's steps? A probe on the bundled demo model.
+"""Can one round of progressive distillation halve the sampler's steps? A probe on the full-attention demo model.
 
 Progressive distillation (Salimans & Ho, 2022) trains a student whose single DDIM step does what two steps of its
-teacher do. Here the teacher is the bundled demo model with its own guidance (w = 2.5), on a 50-step DDIM grid; the
+teacher do. Here the teacher is the full-attention demo model (benchmarks/models/demo_full.pt) with its own guidance (w = 2.5), on a 50-step DDIM grid; the
 student starts as a copy of it and is trained for the 25-step grid made of every second teacher step.
 
 For a noised training window x_t at a student step t, the teacher takes its two DDIM steps t -> t' -> t'' and lands
@@ -37,7 +37,6 @@ import torch
 from torch.utils.data import DataLoader
 
 from longdancediff.checkpoints import load_model
-from longdancediff.cli import _asset, DEMO_CHECKPOINT
 from longdancediff.diffusion import NoiseSchedule, q_sample, ddim_step, ddim_timesteps, sample_loop
 from longdancediff.files import atomic_path
 from longdancediff.train import build_datasets
@@ -135,7 +134,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=OUT)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    teacher, config, norm = load_model(_asset(DEMO_CHECKPOINT))
+    teacher, config, norm = load_model(Path(__file__).resolve().parent / "models" / "demo_full.pt")
     for p in teacher.parameters(): p.requires_grad_(False)
     sched = NoiseSchedule(config.T, config.schedule)
     train_ds, val_ds, _ = build_datasets(config, a.data, normalizer=norm)
@@ -151,7 +150,7 @@ def main(argv=None):
     before = rms(on_grid(teacher, sched, grid[::2], m, p, xT))
     res = dict(command="python benchmarks/distill_probe.py " + shlex.join(sys.argv[1:] if argv is None else argv),
                machine=f"{cpu_name()}; torch {torch.__version__}; {a.threads} thread(s)",
-               teacher="longdancediff/assets/demo.pt, DDIM 50, guidance w = %g" % config.guidance_weight,
+               teacher="benchmarks/models/demo_full.pt, DDIM 50, guidance w = %g" % config.guidance_weight,
                windows=a.eval, steps=a.steps, teacher_25=interval(plain), teacher_on_student_grid=interval(before), runs={})
     print(f"rms to the teacher's 50-step chunk over {a.eval} validation windows (mean [95 % interval]):")
     print(f"  teacher, DDIM 25 (evenly spaced)      {fmt(res['teacher_25'])}")

@@ -15,7 +15,7 @@ the test pieces' ground truth (few dances: rough). The last table compares each 
 piece and seed, at each model's chosen weight: mean difference and 95 % t interval.
 
     longdancediff make-toy-data toy_data --n 64 --seconds 30 --seed 0        # the demo model's data
-    python benchmarks/guidance_sweep.py --data toy_data --model bundled --model prefix=runs/demo_prefix --jobs 2
+    python benchmarks/guidance_sweep.py --data toy_data --model bundled --model full=benchmarks/models/demo_full.pt --jobs 2
 
 `--model LABEL=PATH` takes a checkpoint or run directory; `bundled` alone is the bundled demo model. With `--cache DIR`
 each (model, weight) run is kept in DIR, and a later call with the same pieces, seeds and length reuses the runs whose

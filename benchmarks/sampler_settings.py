@@ -1,7 +1,10 @@
 #!/usr/bin/env python
-"""Does a faster sampler setting change the dances? Paired differences on the bundled demo model.
+"""Does a faster sampler setting change the dances? Paired differences on the full-attention demo model.
 
-The only trained model here is the bundled demo model (`longdancediff/assets/demo.pt`, demo preset). A setting is a
+The model under study is the demo preset with the paper's full attention (`benchmarks/models/demo_full.pt`, trained
+like the bundled model but with attention='full'), whose every diffusion step is a full pass, as the paper preset's
+are; the bundled model's network (attention='prefix') samples exactly with the music and past run once a chunk, and
+has no kept states to approximate. A setting is a
 sampler, a precision and a number of steps, written "ddim fp32 50", optionally with "r<k>" for the music and past
 tokens recomputed at every k-th step only ("ddim bf16 50 r3", `generate(refresh=3)`) or every k-th while t > T/2
 and every m-th after ("ddim bf16 50 r2/4", `generate(refresh=(2, 4))`). For `--dances` synthesized songs (song i at its
@@ -28,6 +31,8 @@ import numpy as np
 import torch
 
 import longdancediff
+
+FULL_DEMO = Path(__file__).resolve().parent / "models" / "demo_full.pt"   # demo preset, attention='full'
 from longdancediff.files import atomic_path, check_number
 from longdancediff.sampling import load_dance_model, generate
 from longdancediff.music import music_features, beat_column
@@ -65,9 +70,8 @@ OUT = Path(__file__).parent / "results" / "sampler_settings.json"
 
 
 def demo_model(checkpoint: Path | None = None):
-    "The model under study: `checkpoint` (a training checkpoint or run directory), or the bundled demo model."
-    from longdancediff.cli import _asset, DEMO_CHECKPOINT
-    return load_dance_model(_asset(DEMO_CHECKPOINT) if checkpoint is None else checkpoint)
+    "The model under study: `checkpoint` (a training checkpoint or run directory), or the full-attention demo model."
+    return load_dance_model(FULL_DEMO if checkpoint is None else checkpoint)
 
 
 def songs(n: int, seconds: float, feature_set: str, first: int = 0) -> list[dict]:
@@ -254,7 +258,7 @@ def main(argv=None):
         if given[i] == "--cache": del given[i:i + 2]
         elif given[i].startswith("--cache="): del given[i]
     res = dict(command="python benchmarks/sampler_settings.py " + shlex.join(given), version=longdancediff.__version__,
-               machine=machine(), model=str(a.checkpoint or "longdancediff/assets/demo.pt"), baseline=base, settings=settings,
+               machine=machine(), model=str(a.checkpoint or "benchmarks/models/demo_full.pt"), baseline=base, settings=settings,
                dances=n, seconds=seconds, seeds=list(range(first, first + n)), song_seeds=[100 + i for i in range(first, first + n)],
                bpm=[s["bpm"] for s in ss], ground_truth="data.toy_dance(beats of song i, seed=i)", bar=BAR,
                boot=a.boot, wall_s={k: r[1] for k, r in runs.items()},

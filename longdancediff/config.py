@@ -211,7 +211,7 @@ PRESETS: dict[str, dict] = {      # each preset: the fields it sets differently 
     "demo": dict(vel_space="fk", lambda_vel=0.01, embed_padding="zeros",     # how the bundled demo.pt was trained
                  feature_set="toy_phase", music_dim=FEATURE_SETS["toy_phase"], music_len=120, past_len=60, future_len=20,
                  stride=20, d_model=128, n_heads=4, n_layers=3, ff_dim=256, dropout=0.1, embed_kernel=1, T=1000,
-                 cond_drop_prob=0.1, guidance_weight=2.5, aligned_music=True, phase_jitter=8.0,
+                 cond_drop_prob=0.1, guidance_weight=4.0, aligned_music=True, phase_jitter=8.0, attention="prefix",
                  batch_size=32, lr=1e-3, mi_lr=2e-3, steps=3000, warmup_steps=100, ema_decay=0.995,
                  log_every=50, val_every=500, ckpt_every=500, sample_steps=20, sample_precision="fp32", sample_refresh=1,
                  sample_refresh_late=1, seam_blend=20),

@@ -18,7 +18,13 @@ R = lambda p: axis_angle_to_matrix(torch.as_tensor(p)).numpy()
 @pytest.fixture(scope="module")
 def demo():
     "The demo model, its features for 6 s of the demo track, a free dance and a source dance (another seed), and three edits."
+    threads = torch.get_num_threads()
     torch.set_num_threads(2)
+    try: yield _demo()
+    finally: torch.set_num_threads(threads)      # later modules (training's exact-resume tests) count on their own
+
+
+def _demo():
     dm = load_dance_model(bundled_checkpoint()); c = dm.config
     feats = music_features(bundled_music(), feature_set=c.feature_set, duration=SECONDS + c.music_len / c.fps)
     N = SECONDS * int(c.fps)

@@ -1,5 +1,5 @@
 """The MI term (07_mi) in both forms: known answers, bounds, gradient directions, batch checks, the one constructor
-that training and checkpoint checking share, and the bundled demo checkpoint (code form) sampling as before."""
+that training and checkpoint checking share, and the full-attention demo checkpoint (code form) sampling as before."""
 import math, os
 from pathlib import Path
 from types import SimpleNamespace
@@ -179,10 +179,10 @@ def test_training_objective_and_shape_checks_use_the_same_constructor():
     assert expected_shapes(c.replace(I=False))[1] is None
 
 
-DEMO = Path(__file__).resolve().parents[1] / "longdancediff" / "assets" / "demo.pt"
+DEMO = Path(__file__).resolve().parents[1] / "benchmarks" / "models" / "demo_full.pt"   # stored before mi_form existed
 
 
-@pytest.mark.skipif(not DEMO.exists(), reason="the bundled demo checkpoint is not in this checkout")
+@pytest.mark.skipif(not DEMO.exists(), reason="the full-attention demo checkpoint is not in this checkout")
 def test_demo_checkpoint_loads_as_code_form_and_samples_as_before():
     from longdancediff.checkpoints import load_checkpoint, load_model, expected_shapes
     from longdancediff.model import sample_future

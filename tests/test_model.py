@@ -2,6 +2,7 @@
 shapes of every module at the toy and paper presets, learning (overfitting one batch), sampling, the ablation switches,
 classifier-free guidance, checkpoints, and torch.compile against eager."""
 import os
+from pathlib import Path
 import shutil
 
 import pytest
@@ -532,11 +533,14 @@ def test_embed_padding_reaches_every_embedding_and_keeps_the_weights():
     with pytest.raises(ValueError, match="vel_space must be one of"): Config.from_preset("toy", vel_space="xyz")
 
 
-def test_bundled_demo_checkpoint_loads_as_zeros_fk_and_samples_as_before():
-    from longdancediff.cli import _asset, DEMO_CHECKPOINT
+FULL_DEMO = Path(__file__).resolve().parents[1] / "benchmarks" / "models" / "demo_full.pt"   # stored before several fields existed
+
+
+def test_full_attention_demo_checkpoint_loads_as_zeros_fk_and_samples_as_before():
     from longdancediff.checkpoints import load_model
     torch.manual_seed(0)
-    m, c, _ = load_model(_asset(DEMO_CHECKPOINT))
+    m, c, _ = load_model(FULL_DEMO)
+    assert c.attention == "full"
     assert (c.embed_padding, c.vel_space, c.embed_kernel) == ("zeros", "fk", 1)
     assert all(e.conv.padding_mode == "zeros" for e in m.modules() if isinstance(e, FrameEmbedding))
     g = torch.Generator().manual_seed(3)
@@ -630,12 +634,19 @@ from longdancediff.config import SWITCHES
 from longdancediff.model import upgrade_state_dict, attention_maps, example_inputs
 
 
-def test_bundled_demo_config_holds_letters_and_loads():
-    ck = torch.load(os.path.join(os.path.dirname(__import__("longdancediff").__file__), "assets", "demo.pt"), weights_only=True)
-    assert set(SWITCHES) <= set(ck["config"])                                          # the letters, as stored in 2026
+def test_full_attention_demo_config_holds_letters_and_loads():
+    ck = torch.load(FULL_DEMO, weights_only=True)
+    assert set(SWITCHES) <= set(ck["config"])                                          # the letters, as stored then
     c = Config.from_stored(ck["config"])
     assert (c.perceptual_losses, c.gtm, c.shared_embedding, c.mi) == tuple(ck["config"][k] for k in "MGSI")
     m = Denoiser(c); m.load_state_dict(ck["model"])                                      # every weight name as stored
+
+
+def test_bundled_demo_checkpoint_is_the_demo_preset():
+    from longdancediff.cli import _asset, DEMO_CHECKPOINT
+    from longdancediff.checkpoints import load_model
+    m, c, _ = load_model(_asset(DEMO_CHECKPOINT))
+    assert c == Config.from_preset("demo")                     # `train --preset demo` (seed 0) makes this model again
 
 
 def test_old_separate_embedding_names_load():

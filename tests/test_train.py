@@ -36,7 +36,10 @@ def reference(toy, tmp_path_factory):
     "An uninterrupted 30-step run that the interrupted ones must reproduce."
     data, feats = toy
     out = tmp_path_factory.mktemp("reference")
-    res = T.train(tiny(steps=30), data, out, progress=False, cache_dir=feats)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)             # as the processes it is compared with: summation order depends on the threads
+    try: res = T.train(tiny(steps=30), data, out, progress=False, cache_dir=feats)
+    finally: torch.set_num_threads(threads)
     return out, res
 
 

@@ -1,8 +1,8 @@
 """Package a trained run as the bundled demo model and write the bundled demo track.
 
     longdancediff make-toy-data toy_data --n 64 --seconds 30 --seed 0
-    longdancediff train --data toy_data --preset demo --out runs/demo --threads 2
-    python tools/pack_demo.py runs/demo
+    longdancediff train --data toy_data --preset demo --out runs/demo --threads 1
+    python tools/pack_demo.py runs/demo --no-track
 
 writes `longdancediff/assets/demo.pt` (the EMA weights, configuration and normalization statistics; no
 optimizer state, so it is a few MB) and `longdancediff/assets/demo.ogg` (a synthesized toy track).
@@ -28,7 +28,8 @@ def pack(run: Path, out: Path = ASSETS / "demo.pt", guidance: float | None = Non
     state = {"config": config.to_dict(), "step": ck["step"],
              "model": {k: v.detach().clone().float().contiguous() for k, v in weights.items()},
              "ema": None, "mi": None, "optimizer": None, "normalizer": ck["normalizer"].state_dict(),
-             "source": f"EMA weights of {run} at step {ck['step']}"}
+             "source": f"EMA weights at step {ck['step']} of a run of the {config.preset} preset "
+                       f"(seed {config.seed}, attention={config.attention!r})"}
     return save_checkpoint(out, state)
 
 
@@ -42,10 +43,10 @@ def main(argv=None):
     ap.add_argument("run", type=Path, help="a run directory (or checkpoint.pt) from `longdancediff train`")
     ap.add_argument("--guidance", type=float, help="store this sampling guidance weight with the model instead of the "
                     "run's (a sampling setting: training never reads it)")
+    ap.add_argument("--no-track", action="store_true", help="leave the demo track (and its cached features) as they are")
     a = ap.parse_args(argv)
-    ck = pack(a.run, guidance=a.guidance)
-    tr = track()
-    for p in (ck, tr):
+    written = [pack(a.run, guidance=a.guidance)] + ([] if a.no_track else [track()])
+    for p in written:
         print(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
 
 
