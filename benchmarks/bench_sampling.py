@@ -182,8 +182,9 @@ def quality(dm: DanceModel, seconds: float, bpms=QUALITY_BPMS, guidance: float |
     return out
 
 
-def speed_and_memory(args, dm, c, ckpt, trained, speed_s, summary):
+def speed_and_memory(args, dm, ckpt, trained, speed_s, summary):
     "The speed of `generate` and of the command at the demo preset, one paper-preset chunk, and peak memory."
+    c = dm.config
     print(f"\n[speed] {'trained ' + str(ckpt) if trained else 'untrained demo-preset model'}: preset {c.preset}, "
           f"d_model {c.d_model}, {c.n_layers} layers, {c.n_tokens} tokens, chunk {c.future_len} frames, guidance {c.guidance_weight:g}"
           f"{' (two network passes a step)' if c.guidance_weight != 1 else ''}")
@@ -240,7 +241,7 @@ def main():
 
     dm = load_dance_model(ckpt) if trained else untrained("demo")
     c = dm.config
-    if not args.quality_only: speed_and_memory(args, dm, c, ckpt, trained, speed_s, summary)
+    if not args.quality_only: speed_and_memory(args, dm, ckpt, trained, speed_s, summary)
 
     # ---- quality
     if args.no_quality: summary.append("quality skipped")

@@ -2,8 +2,9 @@
 """Can one round of progressive distillation halve the sampler's steps? A probe on the full-attention demo model.
 
 Progressive distillation (Salimans & Ho, 2022) trains a student whose single DDIM step does what two steps of its
-teacher do. Here the teacher is the full-attention demo model (benchmarks/models/demo_full.pt) with its own guidance (w = 2.5), on a 50-step DDIM grid; the
-student starts as a copy of it and is trained for the 25-step grid made of every second teacher step.
+teacher do. Here the teacher is the full-attention demo model (benchmarks/models/demo_full.pt, every step a full pass)
+with its own guidance (w = 2.5), on a 50-step DDIM grid; the student starts as a copy of it and is trained for the
+25-step grid made of every second teacher step.
 
 For a noised training window x_t at a student step t, the teacher takes its two DDIM steps t -> t' -> t'' and lands
 on x_t''. The student's target is the clean prediction that takes x_t to that same x_t'' in one DDIM step:
@@ -42,6 +43,7 @@ from longdancediff.files import atomic_path
 from longdancediff.train import build_datasets
 
 OUT = Path(__file__).parent / "results" / "distill_probe.json"
+TEACHER = Path(__file__).resolve().parent / "models" / "demo_full.pt"   # the demo preset with attention='full'
 
 
 def landing_coef(sched: NoiseSchedule, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -134,7 +136,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=OUT)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    teacher, config, norm = load_model(Path(__file__).resolve().parent / "models" / "demo_full.pt")
+    teacher, config, norm = load_model(TEACHER)
     for p in teacher.parameters(): p.requires_grad_(False)
     sched = NoiseSchedule(config.T, config.schedule)
     train_ds, val_ds, _ = build_datasets(config, a.data, normalizer=norm)

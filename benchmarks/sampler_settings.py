@@ -31,8 +31,6 @@ import numpy as np
 import torch
 
 import longdancediff
-
-FULL_DEMO = Path(__file__).resolve().parent / "models" / "demo_full.pt"   # demo preset, attention='full'
 from longdancediff.files import atomic_path, check_number
 from longdancediff.sampling import load_dance_model, generate
 from longdancediff.music import music_features, beat_column
@@ -67,6 +65,7 @@ DANCE_METRICS = ("freezing", "beat_align", "foot_sliding", "speed")
 SET_METRICS = ("FID_k", "FID_g", "Dist_k", "Dist_g")
 BAR = 0.05
 OUT = Path(__file__).parent / "results" / "sampler_settings.json"
+FULL_DEMO = Path(__file__).resolve().parent / "models" / "demo_full.pt"   # the demo preset with attention='full'
 
 
 def demo_model(checkpoint: Path | None = None):

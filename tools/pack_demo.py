@@ -2,10 +2,11 @@
 
     longdancediff make-toy-data toy_data --n 64 --seconds 30 --seed 0
     longdancediff train --data toy_data --preset demo --out runs/demo --threads 1
-    python tools/pack_demo.py runs/demo --no-track
+    python tools/pack_demo.py runs/demo
 
 writes `longdancediff/assets/demo.pt` (the EMA weights, configuration and normalization statistics; no
-optimizer state, so it is a few MB) and `longdancediff/assets/demo.ogg` (a synthesized toy track).
+optimizer state, so it is a few MB) and `longdancediff/assets/demo.ogg` (a synthesized toy track); `--no-track`
+writes the model only.
 """
 import argparse
 import sys
