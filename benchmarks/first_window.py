@@ -12,11 +12,14 @@ compares per segment:
   * BA: Beat Align (music-beat average) against the song's own beats;
 over the opening segment (default the first 2 s, where 'silence' windows hold more padding than any training window)
 and the next segment of the same length (a control: both starts should agree there). Means with 95 % t-intervals
-over songs x seeds; a single song's seeds are not independent of the song, so read the intervals as the spread of
-this setting, not of music in general.
+over songs x seeds, per start; then, since both starts make the same dances but for the start (same song, seed and
+noise), the paired difference mirror - silence, over the dances and with the song as the unit (each song's mean
+difference: a song's seeds share its music, so that interval is the one that speaks for other songs).
 
     python benchmarks/first_window.py                  # demo track x 8 seeds
-    python benchmarks/first_window.py --seeds 8 --songs 3
+    python benchmarks/first_window.py --seeds 16 --songs 7      # 8 songs x 16 seeds; about 2 minutes on one thread
+    python benchmarks/first_window.py --seeds 16 --songs 7 --checkpoint benchmarks/models/demo_full.pt \
+        --out benchmarks/results/first_window_full.json          # the full-attention demo model
 """
 import argparse, json, os, platform, time
 from pathlib import Path
@@ -48,6 +51,27 @@ def segment_scores(joints: np.ndarray, beats: np.ndarray, lo: int, hi: int, fps:
     b = beats[(beats >= lo) & (beats < hi)] - lo
     ba = float(beat_align(j, b)) if len(b) else float("nan")
     return dict(speed=speed, still=still, BA=ba)
+
+
+def paired_differences(rows: dict, n_songs: int) -> dict:
+    """Per segment and score, mirror minus silence over the dances both starts made (same song and seed, same order,
+    songs one after another): the mean over dances with its 95 % interval and n (dances where either score is undefined,
+    no beat in the segment, left out), and the same with the song as the unit (each song's mean difference; the seeds
+    of one song share its music, so this interval is the one that speaks for other songs)."""
+    out = {}
+    for part in ("opening", "control"):
+        out[part] = {}
+        for k in ("speed", "still", "BA"):
+            d = np.array(rows["mirror"][part][k]) - np.array(rows["silence"][part][k])
+            by_song = [float(np.nanmean(x)) for x in np.array_split(d, n_songs) if np.isfinite(x).any()]
+            d = d[np.isfinite(d)]
+            m, h = ci(d)
+            cell = dict(mean=m, lo=m - h, hi=m + h, n=int(len(d)), by_song=by_song)
+            if len(by_song) > 1:
+                ms, hs = ci(by_song)
+                cell.update(song_lo=ms - hs, song_hi=ms + hs)
+            out[part][k] = cell
+    return out
 
 
 def main():
@@ -91,12 +115,20 @@ def main():
             cells = {k: ci([x for x in v if np.isfinite(x)]) for k, v in rows[lead][part].items()}
             summary[f"{lead}/{part}"] = {k: dict(mean=m, ci95=h) for k, (m, h) in cells.items()}
             print(f"{lead:9s} {part:8s} " + " ".join(f"{m:8.3f} ± {h:5.3f}" for m, h in cells.values()))
+    paired = paired_differences(rows, len(songs))
+    print(f"\nmirror - silence, paired (the same song and seed; only the start differs): the mean and its 95 % t-interval "
+          f"over the dances" + (f", then over the {len(songs)} songs' means (the song as the unit)" if len(songs) > 1 else ""))
+    for part, cells in paired.items():
+        for k, v in cells.items():
+            print(f"  {part:8s} {k:6s} {v['mean']:+7.3f} [{v['lo']:+.3f}, {v['hi']:+.3f}] (n = {v['n']})"
+                  + (f"   by song [{v['song_lo']:+.3f}, {v['song_hi']:+.3f}]" if "song_lo" in v else ""))
     print(f"\n{wall:.0f} s")
     result = dict(command="python benchmarks/first_window.py " + " ".join(
-                      f"--{k} {v}" for k, v in (("seeds", a.seeds), ("songs", a.songs), ("segment", a.segment))),
+                      f"--{k} {v}" for k, v in (("seeds", a.seeds), ("songs", a.songs), ("segment", a.segment))) +
+                      ("" if a.checkpoint is None else f" --checkpoint {a.checkpoint}"),
                   checkpoint="bundled demo" if a.checkpoint is None else str(a.checkpoint), preset=c.preset,
                   songs=[s for s, _ in songs], seeds=a.seeds, segment_frames=seg, first_window_padding=pad,
-                  training_padding=training_padding(c), summary=summary, per_dance=rows, seconds=wall,
+                  training_padding=training_padding(c), summary=summary, paired=paired, per_dance=rows, seconds=wall,
                   machine=f"{platform.node()}, {os.cpu_count()} cores, {a.threads} threads")
     with atomic_path(a.out) as tmp: Path(tmp).write_text(json.dumps(result, indent=1) + "\n")
     print("wrote", a.out)

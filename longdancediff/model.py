@@ -26,7 +26,7 @@ from fastcore.basics import patch
 __all__ = ['RENAMED_KEYS', 'PRECISIONS', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'TokenPositions',
            'SharedMotionEmbedding', 'SeparateMotionEmbeddings', 'motion_embedding', 'SelfAttention', 'Block',
            'FutureHead', 'AlignedMusic', 'mask_music', 'Denoiser', 'upgrade_state_dict', 'example_inputs',
-           'attention_maps', 'check_precision', 'fast_bf16', 'resolve_precision', 'precision_context',
+           'attention_maps', 'check_precision', 'fast_bf16', 'resolve_precision', 'precision_context', 'backend_policy',
            'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
 
 # %% ../nbs/05_model.ipynb #1e537ccf
@@ -519,6 +519,17 @@ def precision_context(device, precision: str = "fp32"):
     if device.type == "cuda" and not torch.cuda.is_bf16_supported():
         raise ValueError(f"precision='bf16': the GPU {torch.cuda.get_device_name(device)} has no bfloat16 support; use 'fp32'")
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+
+# %% ../nbs/05_model.ipynb #d1f232e5
+@contextlib.contextmanager
+def backend_policy():
+    """The `torch.backends` settings training and sampling run under, restored afterwards: float32 matrix products at
+    "highest" precision and cuDNN convolutions without TF32 (so "fp32" is float32 on every GPU), and no cuDNN autotuning."""
+    b = torch.backends.cudnn
+    old = torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark
+    torch.set_float32_matmul_precision("highest"); b.allow_tf32, b.benchmark = False, False
+    try: yield
+    finally: torch.set_float32_matmul_precision(old[0]); b.allow_tf32, b.benchmark = old[1], old[2]
 
 # %% ../nbs/05_model.ipynb #3c100c1d
 def count_parameters(model: nn.Module) -> int:

@@ -20,7 +20,7 @@ from .dance import Dance, MAX_DANCE_FRAMES, joints_from_poses, read_dance
 _all_ = ["Dance", "joints_from_poses", "MAX_DANCE_FRAMES"]   # re-exported: `from longdancediff.sampling import Dance` keeps working
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, SAMPLERS, sample_loop, q_sample
-from .model import MAX_GUIDANCE, FutureHead, precision_context, resolve_precision
+from .model import MAX_GUIDANCE, FutureHead, backend_policy, precision_context, resolve_precision
 from .files import MAX_FPS, as_float_tensor, check_number
 
 # %% auto #0
@@ -325,8 +325,10 @@ class DanceSampler:
         c, s = self.config, int(self.starts[self.next])
         music = torch.from_numpy(np.stack([chunk_music(m, s, c, self.lead_in) for m in self.music])).to(self.device)
         known = self.known(s)
-        try: x = denoise_chunk(self.net, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance,
-                               self.eta, known, precision=self.precision, reuse=self.reuse, refresh=self.refresh)
+        try:
+            with backend_policy():                      # float32 is float32 on any GPU (05_model)
+                x = denoise_chunk(self.net, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance,
+                                  self.eta, known, precision=self.precision, reuse=self.reuse, refresh=self.refresh)
         except FloatingPointError: x = None
         if x is not None: x = blend_seam(x, self.past, self.seam_blend)
         if x is not None and known is not None: x = torch.lerp(x, known[0], known[1])   # the given parts exactly, seam blend or not

@@ -16,7 +16,7 @@ import torch.nn as nn
 import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, BatchSampler
 
-from .model import Config, Denoiser, check_precision, precision_context
+from .model import Config, Denoiser, backend_policy, check_precision, precision_context
 from .diffusion import NoiseSchedule, q_sample
 from .data import Normalizer
 from .windows import DanceWindows
@@ -29,8 +29,8 @@ from .checkpoints import CHECKPOINT_FORMAT, load_model, expected_shapes, check_f
 
 # %% auto #0
 __all__ = ['RESUME_MAY_CHANGE', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
-           'step_draws', 'epoch_batches', 'backend_policy', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo',
-           'dist_info', 'pick_device', 'NonFiniteLossError', 'TrainResult', 'validation_loss', 'TrainRun', 'start_run',
+           'step_draws', 'epoch_batches', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo', 'dist_info',
+           'pick_device', 'NonFiniteLossError', 'TrainResult', 'validation_loss', 'TrainRun', 'start_run',
            'run_batches', 'train_step', 'RunLog', 'checkpoint_step', 'end_run', 'train']
 
 # %% ../nbs/08_train.ipynb #7461be1b
@@ -118,18 +118,6 @@ def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank:
     sampler = DistributedSampler(range(n), num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed, drop_last=True)
     sampler.set_epoch(epoch)
     return list(BatchSampler(sampler, config.batch_size // world_size, drop_last=True))
-
-# %% ../nbs/08_train.ipynb #154a8737
-@contextlib.contextmanager
-def backend_policy():
-    """The `torch.backends` settings a run trains under, restored afterwards: float32 matrix products at "highest"
-    precision and cuDNN convolutions without TF32 (so "fp32" is float32 on every GPU), and no cuDNN autotuning."""
-    b = torch.backends.cudnn
-    old = torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark
-    torch.set_float32_matmul_precision("highest"); b.allow_tf32, b.benchmark = False, False
-    try: yield
-    finally: torch.set_float32_matmul_precision(old[0]); b.allow_tf32, b.benchmark = old[1], old[2]
-
 
 # %% ../nbs/08_train.ipynb #4765916e
 class TrainObjective(nn.Module):

@@ -518,3 +518,19 @@ def test_packed_weights_stay_within_bf16_rounding_of_plain_bf16():
 
 def test_can_pack_is_false_off_the_cpu():
     assert S.can_pack("meta") is False
+
+
+def test_every_chunk_is_made_under_the_backend_policy(toy, monkeypatch):
+    "Float32 sampling is float32 on a GPU too: no TF32 convolutions or products while a chunk is denoised, the settings back after."
+    seen = []
+    denoise = S.denoise_chunk
+    def recording(*a, **kw):
+        seen.append((torch.backends.cudnn.allow_tf32, torch.get_float32_matmul_precision(), torch.backends.cudnn.benchmark))
+        return denoise(*a, **kw)
+    monkeypatch.setattr(S, "denoise_chunk", recording)
+    monkeypatch.setattr(torch.backends.cudnn, "allow_tf32", True)       # PyTorch's default
+    monkeypatch.setattr(torch.backends.cudnn, "benchmark", True)
+    c = toy.config
+    generate(toy, music(c, 2 * c.future_len / c.fps), seed=0)
+    assert len(seen) == 2 and set(seen) == {(False, "highest", False)}
+    assert torch.backends.cudnn.allow_tf32 and torch.backends.cudnn.benchmark
