@@ -237,6 +237,9 @@ def _add_train(p):
     p.add_argument("--allow-new-data", action="store_true",
                    help="with --resume: continue even though --data differs from the dataset the run was started on")
     p.add_argument("--threads", type=_number(1, MAX_THREADS, integer=True), help="CPU threads for torch; default: torch's choice")
+    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
+                   help="the denoiser's forward pass: fp32, or bf16 under autocast (weights, losses and optimizer stay "
+                        "float32; fast on GPUs and on CPUs with AMX or AVX-512 bf16 units); default fp32")
     _common(p, device=True)
 
 def _config(model, args, overrides: dict):
@@ -272,7 +275,7 @@ def cmd_train(args) -> int:
     train = need("train", "'train'")
     extra = {}
     if args.allow_new_data: extra["allow_new_data"] = True
-    res = train.train(config, data, out, resume=args.resume, device=device,
+    res = train.train(config, data, out, resume=args.resume, device=device, precision=args.precision,
                       progress=not getattr(args, "quiet", False), threads=args.threads, **extra)
     if int(os.environ.get("RANK", "0")) == 0:       # under torchrun, only rank 0 reports
         print(f"trained {config.preset} preset to step {res.step}; checkpoint {res.checkpoint}")

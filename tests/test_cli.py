@@ -294,6 +294,29 @@ def test_make_toy_data_and_train_and_evaluate(tmp_path, capsys):
     assert "generated" in res and "ground_truth" in res
 
 
+def test_train_precision_reaches_the_forward_pass(tmp_path, capsys):
+    "`train --precision bf16` trains the same run under bfloat16 autocast: the losses move by its rounding, no more."
+    import torch
+    from longdancediff.checkpoints import read_log
+    data = tmp_path / "toy"
+    assert run("make-toy-data", str(data), "--n", "3", "--seconds", "3", "--quiet", capsys=capsys)[0] == 0
+    n = torch.get_num_threads()
+    losses = {}
+    try:
+        for prec in ("fp32", "bf16"):
+            code, out, err = run("train", "--data", str(data), "--out", str(tmp_path / prec), "--preset", "toy", "--steps", "2",
+                                 "--set", "log_every=1", "--set", "val_every=1000", "--precision", prec, "--quiet",
+                                 "--threads", "1", capsys=capsys)
+            assert code == 0, err
+            losses[prec] = np.array([r["loss"] for r in read_log(tmp_path / prec)])
+    finally: torch.set_num_threads(n)
+    rel = np.abs(losses["bf16"] - losses["fp32"]) / losses["fp32"]
+    assert len(rel) == 2 and (rel > 0).all() and (rel < 0.05).all()
+    code, out, err = run("train", "--data", str(data), "--out", str(tmp_path / "x"), "--preset", "toy", "--precision", "fp16",
+                         capsys=capsys)
+    assert code == 2 and "--precision" in err and not (tmp_path / "x").exists()
+
+
 def test_dance_with_no_arguments_uses_the_bundled_demo(tiny, tmp_path, monkeypatch, capsys):
     "With the demo checkpoint and track in the package, `longdancediff dance` alone writes dance.npz and dance.pkl."
     ck, song = tiny
