@@ -211,7 +211,8 @@ def main(argv=None):
     ap.add_argument("--boot", type=int, default=500, help="bootstrap resamples for the set metrics (default 500)")
     ap.add_argument("--cache", type=Path, help="a directory keeping each finished setting's dances (a rerun reuses them)")
     ap.add_argument("--checkpoint", type=Path, help="study this trained model (a checkpoint or run directory) instead of the "
-                    "bundled demo model; the songs are synthesized in its feature set, the set scores stay against toy dances")
+                    "full-attention demo model (benchmarks/models/demo_full.pt); the songs are synthesized in its feature set, the set "
+                    "scores stay against toy dances")
     ap.add_argument("--out", type=Path, default=OUT, help=f"where the JSON goes (default {OUT})")
     ap.add_argument("--baseline", default=BASE, help=f"the setting the others are compared with (default {BASE!r})")
     ap.add_argument("--settings", default=",".join(DEFAULT_SETTINGS), help="comma-separated settings to compare "
