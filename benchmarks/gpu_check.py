@@ -37,7 +37,7 @@ import bench_speed, bench_train                       # noqa: E402  (the benchma
 from longdancediff.checkpoints import load_model     # noqa: E402
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.files import atomic_path
-from longdancediff.model import Config, example_inputs, fast_bf16
+from longdancediff.model import Config, example_inputs, fast_bf16, resolve_precision
 from longdancediff.music import music_features
 from longdancediff.sampling import DanceModel, generate, load_dance_model, precision_context
 from longdancediff.train import backend_policy, train
@@ -126,14 +126,6 @@ def check_throughput(device, presets: list, quick: bool) -> list[dict]:
             for p in presets for pr in precisions]
 
 
-def chunk(dm, steps: int, precision: str, device) -> float:
-    "Seconds of one chunk of DDIM `steps` on `device` (after one warm-up chunk)."
-    sync(device)
-    s = bench_speed.chunk_seconds(dm, steps, precision, True)
-    sync(device)
-    return s
-
-
 def check_speed(device, edge, whole: bool) -> dict:
     on = lambda dm: DanceModel(dm.model.to(device), dm.motion_norm, dm.music_norm)
     n_chunks = int(bench_speed.DANCE_SECONDS * 60 // 20)
@@ -141,12 +133,12 @@ def check_speed(device, edge, whole: bool) -> dict:
     nets = {"full": on(bench_speed.untrained("paper")), "prefix": on(bench_speed.untrained("paper", attention="prefix"))}
     out = {"chunks": n_chunks}
     for name, dm in nets.items():
-        for p in precisions: out[f"{name} {p} chunk_s"] = chunk(dm, 50, p, device)
+        # a chunk ends by checking its result for NaN on the host, which waits for the GPU: the timing needs no sync
+        for p in precisions: out[f"{name} {p} chunk_s"] = bench_speed.chunk_seconds(dm, 50, p, True)
     if whole:
         c = nets["full"].config
-        music = np.random.default_rng(0).normal(size=(int(bench_speed.DANCE_SECONDS * c.fps), c.music_dim)).astype(np.float32)
-        t0 = time.perf_counter(); generate(nets["full"], music); sync(device)
-        out["full default dance_s"] = time.perf_counter() - t0
+        out["full default dance_s"] = bench_speed.whole_dance(nets["full"], c.sampler, resolve_precision(c.sample_precision, device),
+                                                              c.sample_steps, (c.sample_refresh, c.sample_refresh_late))
     if edge is not None:
         net, (x, cond, t) = bench_speed.edge_net(edge)
         net, x, cond, t = net.to(device), x.to(device), cond.to(device), t.to(device)
