@@ -30,6 +30,9 @@ ablation.png (each metric per row, seeds as dots, mean and interval).
 import argparse, json, math, os, platform, shlex, sys, time
 from pathlib import Path
 
+from bench_common import cpu_name
+
+
 def torch_version():
     import torch
     return torch.__version__
@@ -431,7 +434,7 @@ def main(argv=None):
         rows=names, switches={r: dict(HARNESS_ROWS)[r] for r in rows}, metrics=list(METRICS), better=BETTER,
         noise_free=bool(args.noise_free), summary=summarize(flat), paired=paired(flat, all_claims(rows)), per_seed=per_seed,
         wall_s={r: sum(v["total_s"] for v in per_seed[r].values()) for r in rows}, elapsed_s=elapsed,
-        machine=dict(python=platform.python_version(), cpus=os.cpu_count(), cpu=platform.processor() or platform.machine(),
+        machine=dict(python=platform.python_version(), cpus=os.cpu_count(), cpu=cpu_name(),
                      torch=torch_version()), code=code_version(), paper=PAPER)
     result["label"] = run_label(small, result["budget"])
     write_json(result, out / "ablation.json")

@@ -14,11 +14,12 @@ chance. Means with 95 % t-intervals over songs x seeds.
     python benchmarks/beat_control.py                 # 4 songs x 2 seeds x 20 s, about 4 minutes on 2 cores
     python benchmarks/beat_control.py --seeds 3 --seconds 30
 """
-import argparse, os, platform, time
+import argparse, time
 
 import numpy as np
 import torch
 
+from bench_common import machine
 from longdancediff.cli import bundled_checkpoint
 from longdancediff.toy import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
 from longdancediff.evaluate import mean_interval
@@ -40,7 +41,7 @@ def main():
     ap.add_argument("--seconds", type=float, default=20.0); ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
-    print(f"machine: {platform.node()} | {os.cpu_count()} cores | torch {torch.__version__} | {a.threads} threads")
+    print("machine:", machine())
     dm = load_dance_model(a.checkpoint or bundled_checkpoint()); c = dm.config
     sl = feature_slices(c.feature_set)
     if "beat_phase" not in sl: raise SystemExit(f"feature set {c.feature_set!r} has no beat-phase columns: nothing to control")

@@ -24,6 +24,7 @@ Wall-clock figures depend on how busy the machine is; the script prints the load
 import argparse, json, os, subprocess, sys, tempfile, time
 from pathlib import Path
 
+from bench_common import DEMO_FULL, machine
 from longdancediff.cli import physical_cores, _auto_threads
 
 STAGES = r"""
@@ -133,9 +134,6 @@ def paired_threads(args, tmp: Path):
                           args.repeats)
 
 
-FULL_DEMO = Path(__file__).resolve().parent / "models" / "demo_full.pt"   # the demo preset with attention='full'
-
-
 def paired_full(args, tmp: Path):
     "The bundled (prefix-attention) model against the full-attention demo model, warm caches, in alternating pairs."
     exe, dance = dance_command(args)
@@ -143,8 +141,8 @@ def paired_full(args, tmp: Path):
     env = dict(os.environ, LONGDANCEDIFF_CACHE=str(tmp / "features-pairs"))
     run(exe + dance, env, tmp)                # fills the feature cache
     print(f"paired: warm runs of longdancediff {' '.join(dance[:-2])}, the bundled model against the full-attention "
-          f"demo model ({FULL_DEMO.name}), {args.repeats} pairs, the order alternating")
-    alternating_pairs(exe + dance, env, tmp, ("full", ["--checkpoint", str(FULL_DEMO)]), ("bundled", []), args.repeats)
+          f"demo model ({DEMO_FULL.name}), {args.repeats} pairs, the order alternating")
+    alternating_pairs(exe + dance, env, tmp, ("full", ["--checkpoint", str(DEMO_FULL)]), ("bundled", []), args.repeats)
 
 
 def stages(args, tmp: Path):
@@ -171,8 +169,7 @@ def main():
                     "against the full-attention demo model, benchmarks/models/demo_full.pt")
     ap.add_argument("--compare", metavar="DIR", help="also time the package in DIR (a checkout of another version), interleaved")
     args = ap.parse_args()
-    print(f"load average before: {os.getloadavg()[0]:.2f}   logical CPUs: {os.cpu_count()}, physical cores: "
-          f"{physical_cores() or 'unknown'}, --threads auto: {_auto_threads()}")
+    print(f"machine: {machine()}; physical cores: {physical_cores() or 'unknown'}, --threads auto: {_auto_threads()}")
     with tempfile.TemporaryDirectory() as d:
         if args.threads: paired_threads(args, Path(d))
         elif args.full_attention: paired_full(args, Path(d))

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bench_common import machine
 from longdancediff import aist, toy, windows
 from longdancediff.music import beat_column, music_features
 from longdancediff.skeleton import forward_kinematics
@@ -38,6 +39,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     n = args.n or (8 if args.quick else 64)
     seconds = args.seconds or (12.0 if args.quick else 30.0)
+    print("machine:", machine())
     print(f"bench_data: {n} toy dances of {seconds:g} s, seed {args.seed}, torch threads {torch.get_num_threads()}")
 
     with tempfile.TemporaryDirectory() as tmp:

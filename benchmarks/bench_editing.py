@@ -17,11 +17,12 @@ wanders. Means with 95 % t-intervals over the seeds.
     python benchmarks/bench_editing.py               # 5 seeds x 10 s, about 2 minutes on 2 cores
     python benchmarks/bench_editing.py --seeds 3 --seconds 6
 """
-import argparse, os, platform, time
+import argparse, os, time
 
 import numpy as np
 import torch
 
+from bench_common import machine
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.evaluate import mean_interval
 from longdancediff.editing import body_part, constraint_edges, joint_indices, keyframes, root_path, seam_jerk
@@ -47,7 +48,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
-    print(f"machine: {platform.node()} | {os.cpu_count()} cores | torch {torch.__version__} | {a.threads} threads")
+    print("machine:", machine())
     dm = load_dance_model(a.checkpoint or bundled_checkpoint()); c = dm.config; fps = c.fps
     feats = music_features(a.music or bundled_music(), feature_set=c.feature_set, duration=a.seconds + c.music_len / fps)
     N = int(round(a.seconds * fps)); S = a.seconds

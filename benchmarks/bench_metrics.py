@@ -18,13 +18,14 @@ zero in the reference are compared against the scale of their feature type, not 
     python benchmarks/bench_metrics.py --bailando /path/to/Bailando      # about 2 s a dance for the reference
     python benchmarks/bench_metrics.py --quick                           # loop oracles on 2 dances, extrapolated
 """
-import argparse, contextlib, io, os, platform, sys, time, warnings
+import argparse, contextlib, io, sys, time, warnings
 from pathlib import Path
 
 import numpy as np
 import scipy
 import torch
 
+from bench_common import machine
 from longdancediff.metrics import diversity, fid, geometric_features, kinetic_features, prepare_dance, procedural_dance
 from longdancediff.evaluate import evaluate
 
@@ -39,19 +40,6 @@ def best_of(fn, repeat=3):
     for _ in range(repeat):
         t = time.perf_counter(); out = fn(); best = min(best, time.perf_counter() - t)
     return best, out
-
-
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"): cpu = line.split(":", 1)[1].strip(); break
-    except OSError: pass
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    threads = {k: os.environ.get(k, "unset") for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    return (f"machine: {cpu}, {os.cpu_count()} cores ({usable} usable), torch threads {torch.get_num_threads()}, "
-            f"{', '.join(f'{k}={v}' for k, v in threads.items())}\n"
-            f"versions: python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, torch {torch.__version__}")
 
 
 def rel_diff(ours, ref) -> tuple[float, int]:
@@ -110,7 +98,7 @@ def main():
     a = ap.parse_args()
     n, T = a.dances, a.frames
     if n < 4: raise SystemExit("--dances: need at least 4 (two sets of two for FID and Dist)")
-    print(machine())
+    print("machine:", machine(np, scipy))
     print(f"command: {' '.join([Path(sys.executable).name] + sys.argv)}")
     print(f"building {n} procedural dances of {T} frames ...", flush=True)
     dances = np.stack([prepare_dance(procedural_dance("dance", T, seed=s, jitter_mm=1.0), T) for s in range(n)])

@@ -17,6 +17,8 @@ Time: median wall time of `--repeats` passes after `--warmup` passes, in ms.
 """
 import argparse, json, os, statistics, subprocess, sys, time
 
+from bench_common import machine
+
 
 def _rss_kib(field: str) -> int:
     with open("/proc/self/status") as fh:
@@ -77,6 +79,7 @@ def main(argv=None):
         print(json.dumps(run_case(p, int(b), a.device, warmup, repeats, a.threads)))
         return
     rows = []
+    print("machine:", machine(), "(the parent; each case runs in its own process with the threads in column thr)")
     print(f"{'preset':6s} {'batch':>5s} {'device':6s} {'thr':>3s} {'params':>11s} {'GFLOP':>8s} {'median ms':>10s} "
           f"{'min ms':>9s} {'GFLOP/s':>8s} {'peak MiB':>9s}")
     for p in a.presets:

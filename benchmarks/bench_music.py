@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench_common import machine
 from longdancediff.music import (SR, HOP, FEATURE_SETS, BEAT_COLUMN, detect_beats, music_features, write_wav, feature_slices)
 from longdancediff.toy_music import GENRES, synth_music, beat_f_measure
 
@@ -74,20 +75,6 @@ def reference_paper(y):
     _, beats = librosa.beat.beat_track(onset_envelope=env, sr=SR, hop_length=HOP)
     onehot = np.zeros(len(env)); onehot[beats] = 1
     return np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), chroma, env[None], onehot[None], tg], 0).T
-
-
-def machine() -> str:
-    "CPU model, cores, and the versions that matter for these timings."
-    import platform, librosa, scipy, torch
-    model = platform.processor() or "unknown CPU"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"): model = line.split(":", 1)[1].strip(); break
-    except OSError:
-        pass
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return (f"{model}, {os.cpu_count()} cores ({usable} usable) | python {platform.python_version()}, numpy {np.__version__}, "
-            f"scipy {scipy.__version__}, librosa {librosa.__version__}, torch {torch.__version__}")
 
 
 def _mean_ci(xs) -> str:
@@ -208,7 +195,8 @@ def main():
     if a.child_threads is not None:                       # one thread setting, in its own process
         speed_paper(speed_secs, a.child_threads, a.repeats)
         return
-    print(machine())
+    import librosa, scipy
+    print("machine:", machine(np, scipy, librosa))
     if a.profile:
         profile(speed_secs)
         return

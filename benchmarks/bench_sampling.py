@@ -21,15 +21,16 @@ Speed and memory do not depend on the weights: without a trained checkpoint an u
     python benchmarks/bench_sampling.py                # the figures the issue asks for
     python benchmarks/bench_sampling.py --checkpoint runs/demo/checkpoint.pt
 """
-import argparse, json, os, subprocess, sys, tempfile, time
+import argparse, json, subprocess, sys, tempfile, time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from bench_common import machine
 from longdancediff.model import Config, Denoiser
 from longdancediff.data import Normalizer
-from longdancediff.sampling import DanceModel, generate, load_dance_model, idle_motion, DanceSampler
+from longdancediff.sampling import DanceModel, generate, load_dance_model
 from longdancediff.cli import _threads, _asset, DEMO_CHECKPOINT
 
 
@@ -232,8 +233,7 @@ def main():
     ap.add_argument("--tempo-jump", type=float, help="held or cut-short beats of the quality songs (default: the toy dataset's 0.5)")
     args = ap.parse_args()
     _threads("auto")                                                     # what `longdancediff dance` does
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {os.cpu_count()} CPU(s), load average "
-          f"{os.getloadavg()[0]:.1f}", flush=True)
+    print("machine:", machine(), flush=True)
     speed_s, q_s = (5.0, 20.0) if args.quick else (20.0, 60.0)
     ckpt = Path(args.checkpoint) if args.checkpoint else _asset(DEMO_CHECKPOINT)
     trained = ckpt.is_file()

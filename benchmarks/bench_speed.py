@@ -34,12 +34,13 @@ Sections (each prints its figures and says what is measured and what is extrapol
 On a CPU without bfloat16 units (no AMX, no AVX512-BF16: `model.fast_bf16` is False) every bf16 row is skipped, and
 says so: torch would emulate bfloat16 there, several times slower than fp32, and the default is fp32 anyway.
 """
-import argparse, os, platform, statistics, subprocess, sys, tempfile, time
+import argparse, statistics, subprocess, sys, tempfile, time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from bench_common import machine
 from longdancediff.model import Config, Denoiser, example_inputs, fast_bf16
 from longdancediff.data import Normalizer
 from longdancediff.sampling import (DanceModel, DanceSampler, idle_motion, precision_context, bf16_weights,
@@ -48,25 +49,6 @@ from longdancediff.sampling import (DanceModel, DanceSampler, idle_motion, preci
 DANCE_SECONDS = 20.0
 BF16 = fast_bf16("cpu")                  # bfloat16 in hardware; without it the bf16 rows are skipped
 NO_BF16 = "skipped: this CPU has no bfloat16 units (bf16 would be emulated, slower than fp32; the default here is fp32)"
-
-
-def cpu_bf16_flags() -> list[str]:
-    "The CPU's bfloat16 instructions from /proc/cpuinfo (AMX tiles, AVX512-BF16); empty where there are none or no cpuinfo."
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"): return [f for f in ("amx_bf16", "avx512_bf16") if f in line.split()]
-    except OSError: pass
-    return []
-
-
-def machine() -> str:
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"): cpu = line.split(":", 1)[1].strip(); break
-    except OSError: pass
-    return (f"{cpu}; {os.cpu_count()} logical CPUs; bf16 units: {', '.join(cpu_bf16_flags()) or 'none'}; "
-            f"torch {torch.__version__}; {torch.get_num_threads()} torch thread(s); load average {os.getloadavg()[0]:.1f}")
 
 
 def default_setting() -> tuple[str, str, int, tuple]:

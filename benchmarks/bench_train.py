@@ -99,14 +99,13 @@ def main():
         Path(args.result.format(rank=res["rank"])).write_text(json.dumps(res))
         return
     threads = args.threads or None
-    import platform, torch
+    import torch
+    from bench_common import machine
     precisions = [p for p in args.precisions.split(",") if p]
     bad = [p for p in precisions if p not in ("fp32", "bf16")]
     if bad: raise SystemExit(f"--precisions: unknown {bad}; choose from fp32, bf16")
-    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor()) \
-        if os.path.exists("/proc/cpuinfo") else platform.processor()
-    dev = torch.cuda.get_device_name(0) if args.device.startswith("cuda") and torch.cuda.is_available() else cpu
-    print(f"machine: {dev}; {os.cpu_count()} CPUs; torch {torch.__version__}; {threads or 'default'} thread(s) per process")
+    gpu = f"{torch.cuda.get_device_name(0)} (CUDA {torch.version.cuda}); " if args.device.startswith("cuda") and torch.cuda.is_available() else ""
+    print(f"machine: {gpu}{machine()}; {threads or 'default'} thread(s) per training process")
     steps = {"toy": 12, "demo": 4, "paper": 3} if args.quick else {"toy": 60, "demo": 20, "paper": 6}
     cases = [(p, steps[p], 1, pr) for p in args.presets for pr in precisions]
     if not args.no_torchrun and "toy" in args.presets: cases.append(("toy", steps["toy"], 2, precisions[0]))

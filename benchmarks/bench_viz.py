@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench_common import machine
 from longdancediff import video, viz
 from longdancediff.bvh import read_bvh, write_bvh
 
@@ -59,6 +60,7 @@ def main():
     size = tuple(int(v) for v in args.size.lower().split("x"))
     d = viz.demo_dance(seconds, fps=60.0)
     T = len(d["joints"])
+    print("machine:", machine())
     print(f"dance: {seconds:g} s, {T} frames at 60 fps; panel {size[0]}x{size[1]} px")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp); click_track(tmp / "click.wav", seconds)

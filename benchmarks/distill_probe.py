@@ -30,20 +30,20 @@ grid. One training run per learning rate: a demonstration, not a study.
 
 The result is written to benchmarks/results/distill_probe.json.
 """
-import argparse, copy, json, platform, shlex, sys, time
+import argparse, copy, json, shlex, sys, time
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from bench_common import DEMO_FULL, DEMO_FULL_NAME, machine
 from longdancediff.checkpoints import load_model
 from longdancediff.diffusion import NoiseSchedule, q_sample, ddim_step, ddim_timesteps, sample_loop
 from longdancediff.files import atomic_path
 from longdancediff.train import build_datasets
 
 OUT = Path(__file__).parent / "results" / "distill_probe.json"
-TEACHER = Path(__file__).resolve().parent / "models" / "demo_full.pt"   # the demo preset with attention='full'
 
 
 def landing_coef(sched: NoiseSchedule, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -114,15 +114,6 @@ def interval(v: np.ndarray) -> dict:
     return dict(mean=m, lo=m - hw, hi=m + hw)
 
 
-def cpu_name() -> str:
-    "The CPU's model name from /proc/cpuinfo (else what `platform` knows)."
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"): return line.split(":", 1)[1].strip()
-    except OSError: pass
-    return platform.processor() or platform.machine() or "?"
-
-
 def fmt(v: dict) -> str: return f"{v['mean']:.4f} [{v['lo']:.4f}, {v['hi']:.4f}]"
 
 
@@ -136,7 +127,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=OUT)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    teacher, config, norm = load_model(TEACHER)
+    teacher, config, norm = load_model(DEMO_FULL)
     for p in teacher.parameters(): p.requires_grad_(False)
     sched = NoiseSchedule(config.T, config.schedule)
     train_ds, val_ds, _ = build_datasets(config, a.data, normalizer=norm)
@@ -151,8 +142,8 @@ def main(argv=None):
     plain = rms(on_grid(teacher, sched, ddim_timesteps(config.T, 25), m, p, xT))
     before = rms(on_grid(teacher, sched, grid[::2], m, p, xT))
     res = dict(command="python benchmarks/distill_probe.py " + shlex.join(sys.argv[1:] if argv is None else argv),
-               machine=f"{cpu_name()}; torch {torch.__version__}; {a.threads} thread(s)",
-               teacher="benchmarks/models/demo_full.pt, DDIM 50, guidance w = %g" % config.guidance_weight,
+               machine=machine(),
+               teacher=f"{DEMO_FULL_NAME}, DDIM 50, guidance w = {config.guidance_weight:g}",
                windows=a.eval, steps=a.steps, teacher_25=interval(plain), teacher_on_student_grid=interval(before), runs={})
     print(f"rms to the teacher's 50-step chunk over {a.eval} validation windows (mean [95 % interval]):")
     print(f"  teacher, DDIM 25 (evenly spaced)      {fmt(res['teacher_25'])}")

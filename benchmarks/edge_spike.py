@@ -19,6 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bench_common import machine
+
+
 def mean_ci(xs) -> tuple[float, float]:
     "Mean and half-width of its 95 % Student-t interval (nan for fewer than 2 values)."
     from longdancediff.evaluate import mean_interval
@@ -81,6 +84,7 @@ def main(argv=None):
     items = [val[int(i)] for i in idx]
     windows = tuple(torch.stack([x[k] for x in items]) for k in ("music", "past", "future"))
     truth = summarise(norm.denormalize(windows[1]), norm.denormalize(windows[2]), c.fps)
+    print("machine:", machine())
     print(f"toy preset, embed_kernel={c.embed_kernel}, vel_space={c.vel_space}, lambda_vel={c.lambda_vel}, {args.steps} steps, {n} validation windows of {data}")
     print(f"data: seam {truth['seam']:.3f}  first {truth['first']:.3f}  interior {truth['interior']:.3f}  last {truth['last']:.3f} m/s")
     runs = []

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bench_common import machine
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.files import atomic_path
 from longdancediff.metrics import beat_align, freezing_rate
@@ -84,7 +85,7 @@ def main():
     ap.add_argument("--out", default=str(OUT))
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
-    print(f"machine: {platform.node()} | {os.cpu_count()} cores | torch {torch.__version__} | {a.threads} threads")
+    print("machine:", machine())
     dm = load_dance_model(a.checkpoint or bundled_checkpoint()); c = dm.config
     seg = int(round(a.segment * c.fps)); n = 2 * seg
     span = 2 * a.segment + c.music_len / c.fps + 1                 # the seconds the dances hear, and a window beyond

@@ -26,14 +26,14 @@ up to the order of the sums, bfloat16 keeps about 3 significant digits. The scri
     python benchmarks/gpu_check.py --edge PATH          # and EDGE's decoder (a Stanford-TML/EDGE checkout)
     python benchmarks/gpu_check.py --device cpu --quick # the script itself, on the CPU (every comparison CPU vs CPU)
 """
-import argparse, json, os, platform, sys, tempfile, time
+import argparse, json, platform, sys, tempfile, time
 from pathlib import Path
 
 import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import bench_speed, bench_train                       # noqa: E402  (the benchmarks' own helpers, from this folder)
+import bench_common, bench_speed, bench_train                       # noqa: E402  (the benchmarks' own helpers, from this folder)
 from longdancediff.checkpoints import load_model     # noqa: E402
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.files import atomic_path
@@ -60,7 +60,7 @@ def backends() -> dict:
 
 def machine(device: torch.device) -> dict:
     out = {"torch": torch.__version__, "cuda": torch.version.cuda, "python": platform.python_version(),
-           "cpu": bench_speed.machine(), "device": str(device)}
+           "cpu": bench_common.machine(), "device": str(device)}
     if device.type == "cuda":
         p = torch.cuda.get_device_properties(device)
         out.update(gpu=p.name, capability=f"{p.major}.{p.minor}", memory_gib=round(p.total_memory / 2**30, 1),

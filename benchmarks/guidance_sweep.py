@@ -26,12 +26,14 @@ per model the mean of each test score, per group the mean over its models, and t
 a 95 % Welch t interval over the model means. For Beat Align, foot sliding and PFC the difference itself; for beat
 lag and speed, whose best value is the data's, the difference in each model's distance from the data's mean.
 """
-import argparse, json, os, platform, shlex, sys, time
+import argparse, json, shlex, sys, time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
+
+from bench_common import machine
 
 PER_DANCE = ("BeatAlign", "beat_lag", "speed", "FootSliding", "PFC")
 SCALE = {"PFC": 1e4}          # tables and summaries give PFC x 10^4, as EDGE reports it; the per-dance rows keep pfc()'s value
@@ -205,7 +207,7 @@ def main(argv=None):
     import torch
     from longdancediff import __version__
     from longdancediff.evaluate import evaluate, load_dance, load_music
-    print(f"machine: {platform.machine()} | {os.cpu_count()} cores | torch {torch.__version__} | longdancediff {__version__} | "
+    print(f"machine: {machine()} | longdancediff {__version__} | "
           f"{a.jobs} jobs x {a.threads} threads", flush=True)
     ps = {s: pieces(a.data, s) for s in ("val", "test")}
     jobs_pieces = {s: [(n, str(m), str(g)) for n, m, g in v] for s, v in ps.items()}

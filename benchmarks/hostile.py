@@ -8,21 +8,12 @@ Cases of class `resources` always run in a child process (its peak memory is wha
 every command-line case in one, which is slower but measures memory everywhere. Exits 0 whatever the cases did.
 """
 from __future__ import annotations
-import argparse, os, platform, shutil, sys, tempfile, time
+import argparse, os, shutil, sys, tempfile, time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 import hostile_cases as H
-
-
-def machine() -> str:
-    import torch
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"): cpu = line.split(":", 1)[1].strip(); break
-    except OSError: pass
-    return f"{platform.node()} | {cpu} | {os.cpu_count()} cores | Python {platform.python_version()} | torch {torch.__version__}"
+from bench_common import machine
 
 
 def main(argv=None) -> int:

@@ -17,6 +17,8 @@ import sys
 import numpy as np
 import torch
 
+from bench_common import machine
+
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -46,6 +48,7 @@ def main(argv=None):
     sched = NoiseSchedule(c.T, c.schedule)
     other = torch.roll(torch.arange(n), 1)
     g = torch.Generator().manual_seed(args.seed)
+    print("machine:", machine())
     print(f"{ckpt}: preset {c.preset}, {n} validation windows of {data}; mean squared values in normalized units")
     print(f"  {'t':>4s} {'error':>8s} {'music swapped':>14s} {'null music':>11s} {'past swapped':>13s} "
           f"{'change (music)':>15s} {'change (past)':>14s}")

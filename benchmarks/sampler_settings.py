@@ -23,7 +23,7 @@ the feature dimensions that vary in it. A setting passes the 5 % bar for a metri
 
 The result is written to benchmarks/results/sampler_settings.json (with the command, the seeds and the package version).
 """
-import argparse, json, os, platform, shlex, sys, time
+import argparse, json, shlex, sys, time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 import longdancediff
+from bench_common import DEMO_FULL, DEMO_FULL_NAME, machine
 from longdancediff.files import atomic_path, check_number
 from longdancediff.sampling import load_dance_model, generate
 from longdancediff.music import music_features, beat_column
@@ -65,12 +66,11 @@ DANCE_METRICS = ("freezing", "beat_align", "foot_sliding", "speed")
 SET_METRICS = ("FID_k", "FID_g", "Dist_k", "Dist_g")
 BAR = 0.05
 OUT = Path(__file__).parent / "results" / "sampler_settings.json"
-FULL_DEMO = Path(__file__).resolve().parent / "models" / "demo_full.pt"   # the demo preset with attention='full'
 
 
 def demo_model(checkpoint: Path | None = None):
     "The model under study: `checkpoint` (a training checkpoint or run directory), or the full-attention demo model."
-    return load_dance_model(FULL_DEMO if checkpoint is None else checkpoint)
+    return load_dance_model(DEMO_FULL if checkpoint is None else checkpoint)
 
 
 def songs(n: int, seconds: float, feature_set: str, first: int = 0) -> list[dict]:
@@ -189,18 +189,6 @@ def paired_set(feats_b, feats_o, gt, boot: int, rng) -> dict:
     return out
 
 
-def machine() -> str:
-    cpu = platform.processor() or "?"
-    flags = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"): cpu = line.split(":", 1)[1].strip()
-            if line.startswith("flags"): flags = line; break
-    except OSError: pass
-    bf16 = [f for f in ("amx_bf16", "avx512_bf16") if f in flags.split()]
-    return f"{cpu}; {os.cpu_count()} logical CPUs; bf16 units: {', '.join(bf16) or 'none'}; torch {torch.__version__}"
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dances", type=int, default=32, help="songs, one dance each per setting (at least 8; default 32)")
@@ -258,7 +246,7 @@ def main(argv=None):
         if given[i] == "--cache": del given[i:i + 2]
         elif given[i].startswith("--cache="): del given[i]
     res = dict(command="python benchmarks/sampler_settings.py " + shlex.join(given), version=longdancediff.__version__,
-               machine=machine(), model=str(a.checkpoint or "benchmarks/models/demo_full.pt"), baseline=base, settings=settings,
+               machine=machine(), model=str(a.checkpoint or DEMO_FULL_NAME), baseline=base, settings=settings,
                dances=n, seconds=seconds, seeds=list(range(first, first + n)), song_seeds=[100 + i for i in range(first, first + n)],
                bpm=[s["bpm"] for s in ss], ground_truth="data.toy_dance(beats of song i, seed=i)", bar=BAR,
                boot=a.boot, wall_s={k: r[1] for k, r in runs.items()},

@@ -16,6 +16,7 @@ import argparse
 import numpy as np
 import torch
 
+from bench_common import machine
 from longdancediff.evaluate import mean_interval
 
 
@@ -34,6 +35,7 @@ def main(argv=None):
     rep_cfg = fk_cfg.replace(vel_space="rep", lambda_vel=1.0)
     train_ds, _, norm = build_datasets(fk_cfg, toy_data_dir(n=8, seconds=12, seed=0), progress=False)[:3]
     rows = []
+    print("machine:", machine())
     print(f"{args.preset} preset at initialisation, {args.batch} toy training windows per seed")
     for seed in range(args.seeds):
         g = torch.Generator().manual_seed(seed)
