@@ -22,18 +22,22 @@ from pathlib import Path
 
 
 def synthetic_data(config, n: int):
-    "Deterministic random windows `(music, past, future)` of the config's shapes and an identity normalizer."
+    """`n` deterministic random windows `(music, past, future)` of the config's shapes, one batch of them drawn once and
+    repeated, and an identity normalizer."""
     import numpy as np, torch
     from longdancediff.data import Normalizer
     from longdancediff.checkpoints import RunNormalizer
 
+    def window(i: int) -> dict:
+        g = torch.Generator().manual_seed(i)
+        return {"music": torch.randn(config.music_len, config.music_dim, generator=g),
+                "past": torch.randn(config.past_len, config.motion_dim, generator=g),
+                "future": torch.randn(config.future_len, config.motion_dim, generator=g)}
+    pool = [window(i) for i in range(min(n, config.batch_size))]   # drawn once: a GPU step must not wait for randn
+
     class Windows(torch.utils.data.Dataset):
         def __len__(self): return n
-        def __getitem__(self, i):
-            g = torch.Generator().manual_seed(i)
-            return {"music": torch.randn(config.music_len, config.music_dim, generator=g),
-                    "past": torch.randn(config.past_len, config.motion_dim, generator=g),
-                    "future": torch.randn(config.future_len, config.motion_dim, generator=g)}
+        def __getitem__(self, i): return pool[i % len(pool)]
     norm = RunNormalizer(Normalizer(np.zeros(config.motion_dim), np.ones(config.motion_dim)),
                          Normalizer(np.zeros(config.music_dim), np.ones(config.music_dim)))
     return Windows(), None, norm
@@ -65,7 +69,7 @@ def run_case(preset: str, steps: int, nproc: int, device: str, threads: int | No
     with tempfile.TemporaryDirectory(prefix="ldd-bench-train-") as tmp:
         res_files = [Path(tmp) / f"res{r}.json" for r in range(nproc)]
         cmd = [__file__, "--child", "--preset", preset, "--steps", str(steps), "--out", str(Path(tmp) / "run"),
-               "--device", device, "--precision", precision, "--result", str(Path(tmp) / "res{rank}.json")] + (["--threads", str(threads)] if threads else [])
+               "--device", device, "--precision", precision, "--result", str(Path(tmp) / "res{rank}.json")] + ["--threads", str(threads or 0)]
         if nproc > 1: cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", str(nproc)] + cmd
         else: cmd = [sys.executable] + cmd
         env = {**os.environ, **({"OMP_NUM_THREADS": str(threads)} if threads else {})}
@@ -108,7 +112,9 @@ def main():
     print(f"machine: {gpu}{machine()}; {threads or 'default'} thread(s) per training process")
     steps = {"toy": 12, "demo": 4, "paper": 3} if args.quick else {"toy": 60, "demo": 20, "paper": 6}
     cases = [(p, steps[p], 1, pr) for p in args.presets for pr in precisions]
-    if not args.no_torchrun and "toy" in args.presets: cases.append(("toy", steps["toy"], 2, precisions[0]))
+    one_gpu = args.device.startswith("cuda") and torch.cuda.device_count() < 2
+    if one_gpu and not args.no_torchrun: print("the 2-process case skipped: it needs two GPUs, and this machine has fewer")
+    if not args.no_torchrun and not one_gpu and "toy" in args.presets: cases.append(("toy", steps["toy"], 2, precisions[0]))
     rows = []
     print(f"{'preset':7s} {'prec':>5s} {'procs':>5s} {'batch':>5s} {'steps':>5s} {'ex/s':>9s} {'s/step':>8s} {'1st step s':>10s} "
           f"{'peak MiB':>9s} {'full preset at this rate':>25s}")

@@ -2,16 +2,17 @@
 """One short, prepared check of the CUDA path: does training and sampling on a GPU give what the CPU gives, and how
 fast is it. Made to finish in a few minutes on one GPU, so that it can run whenever a GPU is at hand.
 
-Sections (each prints its figures; `--out` stores them all as JSON):
+Sections (each prints its figures as soon as it ends, and `--out` is rewritten after each, so a section that fails
+loses nothing before it; a section that raises is recorded with its traceback and the run goes on):
   [machine]  the GPU (name, compute capability, memory), torch, CUDA, cuDNN, whether it has bfloat16, and the
-             `torch.backends` settings that training runs under (`train.backend_policy`) and that sampling sees.
+             `torch.backends` settings that training and sampling run under (`model.backend_policy`) and torch's own.
   [train]    the same toy-preset run (synthetic windows, fixed seeds) trained for a few steps on the CPU, on the GPU in
              float32 and on the GPU under bfloat16 autocast: the largest relative difference of the logged loss from the
              CPU's, step by step. Then the GPU run's checkpoint loaded on the CPU and on the GPU: their predictions on
              one batch, compared.
   [sample]   the bundled demo model makes the same 2 s dance (same music, seed and starting noise, which is drawn on
-             the CPU) on the CPU, on the GPU in float32 and on the GPU in bfloat16: the largest joint-position
-             difference from the CPU's dance, in metres.
+             the CPU) on the CPU, on the GPU in float32 and on the GPU in bfloat16: the largest distance of a joint
+             from where it is in the CPU's dance, in metres (the GPU's wall times after one untimed warm-up dance).
   [throughput]  `bench_train.py`'s cases on the GPU: examples per second at the demo and paper presets, float32 and
              bfloat16, each in a fresh process, with the peak GPU memory.
   [speed]    a 20 s paper-preset dance (untrained weights: speed only): one chunk of the default sampler (DDIM 50) timed
@@ -20,13 +21,14 @@ Sections (each prints its figures; `--out` stores them all as JSON):
              passes a step, 50 steps) and the ratios.
 
 A check passes when its difference is under the bound printed beside it: float32 on both sides is the same arithmetic
-up to the order of the sums, bfloat16 keeps about 3 significant digits. The script exits with status 1 if one fails.
+up to the order of the sums, bfloat16 keeps about 3 significant digits. The script exits with status 1 if a check
+fails, and with 2 if a section raised.
 
     python benchmarks/gpu_check.py                      # on cuda:0; about 3 minutes on one recent GPU
     python benchmarks/gpu_check.py --edge PATH          # and EDGE's decoder (a Stanford-TML/EDGE checkout)
     python benchmarks/gpu_check.py --device cpu --quick # the script itself, on the CPU (every comparison CPU vs CPU)
 """
-import argparse, json, platform, sys, tempfile, time
+import argparse, json, platform, sys, tempfile, time, traceback
 from pathlib import Path
 
 import numpy as np
@@ -37,10 +39,10 @@ import bench_common, bench_speed, bench_train                       # noqa: E402
 from longdancediff.checkpoints import load_model     # noqa: E402
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.files import atomic_path
-from longdancediff.model import Config, example_inputs, fast_bf16, resolve_precision
+from longdancediff.model import Config, backend_policy, example_inputs, fast_bf16, float32_settings, resolve_precision
 from longdancediff.music import music_features
 from longdancediff.sampling import DanceModel, generate, load_dance_model, precision_context
-from longdancediff.train import backend_policy, train
+from longdancediff.train import train
 
 OUT = Path(__file__).parent / "results" / "gpu_check.json"
 # Bounds of the checks (relative for losses and predictions, metres for joints); see the docstring
@@ -51,13 +53,6 @@ def sync(device: torch.device):
     if device.type == "cuda": torch.cuda.synchronize(device)
 
 
-def backends() -> dict:
-    "The `torch.backends` settings that decide float32 arithmetic on a GPU."
-    return {"float32_matmul_precision": torch.get_float32_matmul_precision(),
-            "cuda.matmul.allow_tf32": torch.backends.cuda.matmul.allow_tf32,
-            "cudnn.allow_tf32": torch.backends.cudnn.allow_tf32, "cudnn.benchmark": torch.backends.cudnn.benchmark}
-
-
 def machine(device: torch.device) -> dict:
     out = {"torch": torch.__version__, "cuda": torch.version.cuda, "python": platform.python_version(),
            "cpu": bench_common.machine(), "device": str(device)}
@@ -66,8 +61,8 @@ def machine(device: torch.device) -> dict:
         out.update(gpu=p.name, capability=f"{p.major}.{p.minor}", memory_gib=round(p.total_memory / 2**30, 1),
                    gpus=torch.cuda.device_count(), cudnn=torch.backends.cudnn.version())
     out["bf16"] = fast_bf16(device)
-    out["backends_sampling"] = backends()
-    with backend_policy(): out["backends_training"] = backends()
+    out["backends_torch"] = float32_settings()
+    with backend_policy(): out["backends_training"] = float32_settings()
     return out
 
 
@@ -80,9 +75,15 @@ def toy_losses(device, precision: str, steps: int, out: Path) -> list[float]:
 
 
 def rel(a, b) -> float:
-    "Largest relative difference of `a` from the reference `b` (arrays or tensors)."
+    "Largest relative difference of `a` from the reference `b` (arrays or tensors), against the reference's largest value."
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-12))
+
+
+def rel_each(a, b) -> float:
+    "Largest relative difference of `a[i]` from `b[i]`, each against its own reference value (the losses, step by step)."
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    return float((np.abs(a - b) / np.maximum(np.abs(b), 1e-12)).max())
 
 
 def check_train(device, steps: int, tmp: Path) -> dict:
@@ -91,11 +92,11 @@ def check_train(device, steps: int, tmp: Path) -> dict:
     precisions = ["fp32"] + (["bf16"] if fast_bf16(device) else [])
     for p in precisions:
         dev = toy_losses(device, p, steps, tmp / f"dev_{p}")
-        out[f"loss_{p}"], out[f"train {p}"] = dev, rel(dev, cpu)
+        out[f"loss_{p}"], out[f"train {p}"] = dev, rel_each(dev, cpu)
     model_dev, config, _ = load_model(tmp / "dev_fp32", device=device)
     model_cpu, _, _ = load_model(tmp / "dev_fp32", device="cpu")
     inputs = example_inputs(config, 4)
-    with torch.inference_mode():
+    with torch.inference_mode(), backend_policy():              # float32 on the GPU too: no TF32 in the convolutions
         a = model_dev(*(x.to(device) for x in inputs)).cpu()
         b = model_cpu(*inputs)
     out["checkpoint"] = rel(a, b)
@@ -106,16 +107,18 @@ def check_sample(device, seconds: float) -> dict:
     "The bundled model's dance on the CPU and on `device` (fp32, and bf16 where it has it): joint differences in metres."
     dm = load_dance_model(bundled_checkpoint())
     f = music_features(bundled_music(), feature_set=dm.config.feature_set, duration=seconds + 5)
-    dances = {}
+    dances, warm = {}, set()
     for name, dev, prec in [("cpu", "cpu", "fp32"), ("fp32", device, "fp32")] + ([("bf16", device, "bf16")] if fast_bf16(device) else []):
         dm = DanceModel(dm.model.to(dev), dm.motion_norm, dm.music_norm)
+        if dev not in warm and torch.device(dev).type == "cuda":       # CUDA's start-up and kernel loading, untimed
+            generate(dm, f, seconds=seconds, seed=0, precision=prec); warm.add(dev)
         t0 = time.perf_counter()
         dances[name] = generate(dm, f, seconds=seconds, seed=0, precision=prec).joints
         sync(torch.device(dev))
         dances[name + "_s"] = time.perf_counter() - t0
     out = {"seconds": seconds, **{f"wall_{k}_s": dances[k + "_s"] for k in ("cpu", "fp32", "bf16") if k in dances}}
     for k in ("fp32", "bf16"):
-        if k in dances: out[f"sample {k}"] = float(np.abs(dances[k] - dances["cpu"]).max())
+        if k in dances: out[f"sample {k}"] = float(np.linalg.norm(dances[k] - dances["cpu"], axis=-1).max())
     return out
 
 
@@ -152,33 +155,43 @@ def check_speed(device, edge, whole: bool) -> dict:
     return out
 
 
-def report(res: dict) -> list[str]:
-    "Print every section; return the names of the checks over their bounds."
-    m = res["machine"]
+def line(failed: list, name: str, value: float, unit: str = ""):
+    "Print one check beside its bound; add its name to `failed` when it is over."
+    ok = value <= BOUNDS[name]
+    if not ok: failed.append(name)
+    print(f"  {name:12s} {value:10.2e}{unit}   bound {BOUNDS[name]:.0e}   {'pass' if ok else 'FAIL'}")
+
+
+def show_machine(m: dict, failed: list):
     print(f"[machine] {m.get('gpu', m['cpu'])}" + (f", capability {m['capability']}, {m['memory_gib']} GiB, "
           f"{m['gpus']} GPU(s), cuDNN {m['cudnn']}" if "gpu" in m else "") +
           f"; torch {m['torch']}, CUDA {m['cuda']}; bfloat16 {'yes' if m['bf16'] else 'no'}")
-    print(f"  training under backend_policy: {m['backends_training']}")
-    print(f"  sampling (torch's defaults):   {m['backends_sampling']}")
-    failed = []
-    def line(name, value, unit=""):
-        ok = value <= BOUNDS[name]
-        if not ok: failed.append(name)
-        print(f"  {name:12s} {value:10.2e}{unit}   bound {BOUNDS[name]:.0e}   {'pass' if ok else 'FAIL'}")
-    tr = res["train"]
-    print(f"[train] toy preset, {tr['steps']} steps on synthetic windows: largest relative difference of the loss from the CPU's")
+    print(f"  training and sampling (backend_policy): {m['backends_training']}")
+    print(f"  torch's own, outside them:              {m['backends_torch']}")
+
+
+def show_train(tr: dict, failed: list):
+    print(f"[train] toy preset, {tr['steps']} steps on synthetic windows: largest relative difference from the CPU's "
+          f"(the loss, step by step; the checkpoint's predictions)")
     for k in ("train fp32", "train bf16", "checkpoint"):
-        if k in tr: line(k, tr[k])
-    sa = res["sample"]
-    print(f"[sample] bundled demo model, a {sa['seconds']:g} s dance, seed 0: largest joint difference from the CPU's dance")
+        if k in tr: line(failed, k, tr[k])
+
+
+def show_sample(sa: dict, failed: list):
+    print(f"[sample] bundled demo model, a {sa['seconds']:g} s dance, seed 0: largest distance of a joint from the CPU's dance")
     for k in ("sample fp32", "sample bf16"):
-        if k in sa: line(k, sa[k], " m")
+        if k in sa: line(failed, k, sa[k], " m")
     print("  wall: " + ", ".join(f"{k[5:-2]} {v:.2f} s" for k, v in sa.items() if k.startswith("wall_")))
+
+
+def show_throughput(rows: list, failed: list):
     print("[throughput] train() in a fresh process per case (bench_train.py)")
-    for r in res["throughput"]:
+    for r in rows:
         print(f"  {r['preset']:6s} {r['precision']}: {r['examples_per_s']:8.1f} examples/s (batch {r['batch']}, {r['steps']} steps)"
               + (f", peak GPU memory {r['cuda_peak_mib']:.0f} MiB" if "cuda_peak_mib" in r else ""))
-    sp = res["speed"]
+
+
+def show_speed(sp: dict, failed: list):
     n = sp["chunks"]
     print(f"[speed] paper preset, untrained weights, a 20 s dance = {n} chunks of DDIM 50 (one chunk timed, x {n}: extrapolated)")
     edge = {k.split()[1]: v for k, v in sp.items() if k.startswith("edge ")}
@@ -189,7 +202,27 @@ def report(res: dict) -> list[str]:
                   + (f"; / EDGE {p} {n * v / edge[p]:.2f}" if p in edge else ""))
     if "full default dance_s" in sp: print(f"  the default's whole dance through generate, measured: {sp['full default dance_s']:.1f} s")
     for p, v in edge.items(): print(f"  EDGE {p}: {v:.1f} s a dance (10 steps timed, x 5)")
+
+
+SHOW = {"machine": show_machine, "train": show_train, "sample": show_sample, "throughput": show_throughput, "speed": show_speed}
+
+
+def show(name: str, value) -> list[str]:
+    "Print one section (or the error it raised); return the names of its checks over their bounds."
+    failed = []
+    if isinstance(value, dict) and "error" in value: print(f"[{name}] ERROR: the section raised\n{value['error']}")
+    else: SHOW[name](value, failed)
     return failed
+
+
+def report(res: dict) -> list[str]:
+    "Print every section of `res`; return the names of the checks over their bounds."
+    return [k for name in SHOW if name in res for k in show(name, res[name])]
+
+
+def save(res: dict, out: Path):
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp: Path(tmp).write_text(json.dumps(res, indent=1) + "\n")
 
 
 def main(argv=None):
@@ -206,21 +239,27 @@ def main(argv=None):
     if a.edge is not None and not (a.edge / "model" / "model.py").is_file():
         raise SystemExit(f"--edge {a.edge}: not an EDGE checkout (no model/model.py there)")
     if device.type == "cpu": torch.set_num_threads(1)
+
+    def train_section():
+        with tempfile.TemporaryDirectory(prefix="ldd-gpu-check-") as tmp: return check_train(device, 3 if a.quick else 6, Path(tmp))
+    sections = {"train": train_section,
+                "sample": lambda: check_sample(device, 1.0 if a.quick else 2.0),
+                "throughput": lambda: check_throughput(device, ["demo"] if a.quick else ["demo", "paper"], a.quick),
+                "speed": lambda: check_speed(device, a.edge, whole=not a.quick)}
     t0 = time.perf_counter()
     res = {"command": "python benchmarks/gpu_check.py " + " ".join(sys.argv[1:] if argv is None else argv),
-           "machine": machine(device)}
-    with tempfile.TemporaryDirectory(prefix="ldd-gpu-check-") as tmp:
-        res["train"] = check_train(device, 3 if a.quick else 6, Path(tmp))
-    res["sample"] = check_sample(device, 1.0 if a.quick else 2.0)
-    res["throughput"] = check_throughput(device, ["demo"] if a.quick else ["demo", "paper"], a.quick)
-    res["speed"] = check_speed(device, a.edge, whole=not a.quick)
-    res["wall_s"] = time.perf_counter() - t0
-    failed = report(res)
-    res["failed"] = failed
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(a.out) as tmp: Path(tmp).write_text(json.dumps(res, indent=1) + "\n")
-    print(f"{res['wall_s']:.0f} s; wrote {a.out}" + (f"; FAILED: {', '.join(failed)}" if failed else "; every check passed"))
-    return 1 if failed else 0
+           "machine": machine(device), "failed": [], "errors": []}
+    show("machine", res["machine"]); save(res, a.out)
+    for name, run in sections.items():
+        try: res[name] = run()
+        except Exception: res[name] = {"error": traceback.format_exc()}; res["errors"].append(name)
+        res["failed"] += show(name, res[name])
+        res["wall_s"] = time.perf_counter() - t0
+        save(res, a.out); sys.stdout.flush()
+    failed, errors = res["failed"], res["errors"]
+    print(f"{res['wall_s']:.0f} s; wrote {a.out}" + (f"; FAILED: {', '.join(failed)}" if failed else "")
+          + (f"; sections that raised: {', '.join(errors)}" if errors else "") + ("" if failed or errors else "; every check passed"))
+    return 2 if errors else 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -71,10 +71,15 @@ class NoiseSchedule(nn.Module):
         return self.alphas_cumprod / (1 - self.alphas_cumprod)
 
 # %% ../nbs/03_diffusion.ipynb #5f9a2449
+def _randn(shape, device, dtype=None, generator: torch.Generator | None = None) -> torch.Tensor:
+    "Standard normal numbers of `shape` on `device`, drawn where `generator` lives (a CPU generator may feed a GPU)."
+    x = torch.randn(shape, generator=generator, device=generator.device if generator is not None else device, dtype=dtype)
+    return x.to(device)
+
 def q_sample(sched: NoiseSchedule, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor | None = None,
              generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     "Noise clean data `x0` `(B, ...)` to steps `t` `(B,)`: returns `(x_t, noise)`, both shaped like `x0`."
-    if noise is None: noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
+    if noise is None: noise = _randn(x0.shape, x0.device, x0.dtype, generator)
     elif noise.shape != x0.shape: raise ValueError(f"noise has shape {tuple(noise.shape)}, x0 has {tuple(x0.shape)}")
     if len(t) != len(x0): raise ValueError(f"t has {len(t)} steps for a batch of {len(x0)}")
     return sched.at("sqrt_alphas_cumprod", t, x0.ndim) * x0 + sched.at("sqrt_one_minus_alphas_cumprod", t, x0.ndim) * noise, noise
@@ -101,7 +106,7 @@ def ddpm_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: 
               noise: torch.Tensor | None = None, generator: torch.Generator | None = None) -> torch.Tensor:
     "One ancestral step $x_t \\to x_{t-1}$ given the predicted clean data `x0_pred` `(B, ...)`; no noise is added where `t == 0`."
     mean, var = q_posterior(sched, x0_pred, xt, t)
-    if noise is None: noise = torch.randn(xt.shape, generator=generator, device=xt.device, dtype=xt.dtype)
+    if noise is None: noise = _randn(xt.shape, xt.device, xt.dtype, generator)
     nonzero = (torch.as_tensor(t, device=xt.device) > 0).float().reshape(-1, *([1] * (xt.ndim - 1)))
     return mean + nonzero * var.sqrt() * noise
 
@@ -129,7 +134,7 @@ def ddim_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: 
     sigma2 = eta ** 2 * om_s / om_t * -torch.expm1(la_t - la_s)
     out = torch.exp(0.5 * la_s) * x0_pred + (om_s - sigma2).clamp(min=0).sqrt() * eps
     if eta > 0:
-        if noise is None: noise = torch.randn(xt.shape, generator=generator, device=xt.device, dtype=xt.dtype)
+        if noise is None: noise = _randn(xt.shape, xt.device, xt.dtype, generator)
         out = out + sigma2.sqrt() * noise
     return out
 
@@ -192,7 +197,7 @@ def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], s
     if x_T is not None and tuple(x_T.shape) != tuple(shape):
         raise ValueError(f"x_T has shape {tuple(x_T.shape)}, expected {tuple(shape)}")
     device = device if device is not None else sched.betas.device
-    draw = (lambda shp: noise(shp).to(device)) if noise is not None else (lambda shp: torch.randn(shp, generator=generator, device=device))
+    draw = (lambda shp: noise(shp).to(device)) if noise is not None else (lambda shp: _randn(shp, device, generator=generator))
     x = draw(shape) if x_T is None else x_T.to(device)
     B = shape[0]
     if sampler == "ddpm":

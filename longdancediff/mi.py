@@ -178,7 +178,7 @@ def _hsic_u(K: torch.Tensor, L: torch.Tensor) -> torch.Tensor:
     "Unbiased HSIC estimate (Song et al. 2012) from two kernel matrices `(n, n)`."
     n = len(K)
     K, L = K - torch.diag(K.diagonal()), L - torch.diag(L.diagonal())
-    one = torch.ones(n, dtype=K.dtype)
+    one = torch.ones(n, dtype=K.dtype, device=K.device)
     return ((K * L).sum() + K.sum() * L.sum() / ((n - 1) * (n - 2)) - 2 / (n - 2) * (K @ one) @ (L @ one)) / (n * (n - 3))
 
 # %% ../nbs/07_mi.ipynb #5ef73bf4
@@ -201,7 +201,7 @@ def linear_predictability(x: torch.Tensor, y: torch.Tensor, alphas=(1e-3, 1e-2, 
     X = (X - X[tr].mean(0)) / (X[tr].std(0) + 1e-6)
     Y = Y - Y[tr].mean(0)
     G = X[tr] @ X[tr].T                                               # kernel (dual) form: n << number of features
-    eye, scale = torch.eye(len(tr), dtype=G.dtype), G.diagonal().mean()
+    eye, scale = torch.eye(len(tr), dtype=G.dtype, device=G.device), G.diagonal().mean()
     def fit(a): return torch.linalg.solve(G + a * scale * eye, Y[tr])
     def r2(i, A): return 1 - (Y[i] - X[i] @ X[tr].T @ A).square().sum() / Y[i].square().sum()
     best = max(alphas, key=lambda a: r2(va, fit(a)).item())

@@ -26,8 +26,8 @@ from fastcore.basics import patch
 __all__ = ['RENAMED_KEYS', 'PRECISIONS', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'TokenPositions',
            'SharedMotionEmbedding', 'SeparateMotionEmbeddings', 'motion_embedding', 'SelfAttention', 'Block',
            'FutureHead', 'AlignedMusic', 'mask_music', 'Denoiser', 'upgrade_state_dict', 'example_inputs',
-           'attention_maps', 'check_precision', 'fast_bf16', 'resolve_precision', 'precision_context', 'backend_policy',
-           'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
+           'attention_maps', 'check_precision', 'fast_bf16', 'resolve_precision', 'precision_context',
+           'float32_settings', 'backend_policy', 'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
 
 # %% ../nbs/05_model.ipynb #1e537ccf
 class FrameEmbedding(nn.Module):
@@ -500,9 +500,9 @@ def check_precision(precision: str) -> str:
     return precision
 
 def fast_bf16(device) -> bool:
-    "Whether `device` has bfloat16 arithmetic in hardware: a GPU that supports it, or a CPU with AMX or AVX-512 bf16 units."
+    "Whether `device` has bfloat16 arithmetic in hardware: a GPU with compute capability 8.0 or later (Ampere on), or a CPU with AMX or AVX-512 bf16 units."
     device = torch.device(device)
-    if device.type == "cuda": return bool(torch.cuda.is_bf16_supported())
+    if device.type == "cuda": return torch.cuda.is_available() and torch.cuda.get_device_capability(device)[0] >= 8
     if device.type != "cpu": return False
     return any(getattr(torch.cpu, f, lambda: False)() for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"))
 
@@ -521,15 +521,39 @@ def precision_context(device, precision: str = "fp32"):
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
 
 # %% ../nbs/05_model.ipynb #d1f232e5
+def _backend(name: str):
+    "The `torch.backends` object called `name` ('cuda.matmul', 'cudnn.conv', ...)."
+    obj = torch.backends
+    for part in name.split("."): obj = getattr(obj, part)
+    return obj
+
+def _float32_switches(per_backend: bool | None = None) -> dict:
+    """name -> (read, write, the value `backend_policy` sets) for each setting that decides float32 arithmetic: torch's
+    per-backend `fp32_precision` switches where it has them (`per_backend=None`: torch >= 2.9), else its older flags."""
+    if per_backend is None: per_backend = hasattr(torch.backends.cuda.matmul, "fp32_precision")
+    def flag(obj, attr, value): return (lambda: getattr(obj, attr)), (lambda v: setattr(obj, attr, v)), value
+    if per_backend:
+        names = ("cuda.matmul", "cudnn.conv", "cudnn.rnn", "mkldnn.matmul", "mkldnn.conv", "mkldnn.rnn")
+        out = {f"{n}.fp32_precision": flag(_backend(n), "fp32_precision", "ieee") for n in names}
+    else:
+        out = {"float32_matmul_precision": (torch.get_float32_matmul_precision, torch.set_float32_matmul_precision, "highest"),
+               "cudnn.allow_tf32": flag(torch.backends.cudnn, "allow_tf32", False)}
+    return out | {"cudnn.benchmark": flag(torch.backends.cudnn, "benchmark", False)}
+
+def float32_settings() -> dict:
+    "The current value of each setting `backend_policy` pins, named as in `torch.backends`."
+    return {k: read() for k, (read, _, _) in _float32_switches().items()}
+
 @contextlib.contextmanager
 def backend_policy():
-    """The `torch.backends` settings training and sampling run under, restored afterwards: float32 matrix products at
-    "highest" precision and cuDNN convolutions without TF32 (so "fp32" is float32 on every GPU), and no cuDNN autotuning."""
-    b = torch.backends.cudnn
-    old = torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark
-    torch.set_float32_matmul_precision("highest"); b.allow_tf32, b.benchmark = False, False
+    """The `torch.backends` settings training and sampling run under, restored afterwards: float32 matrix products and
+    convolutions in IEEE float32 (so "fp32" is float32 on every GPU and CPU) and no cuDNN autotuning."""
+    switches = _float32_switches()
+    old = {k: read() for k, (read, _, _) in switches.items()}
+    for _, write, value in switches.values(): write(value)
     try: yield
-    finally: torch.set_float32_matmul_precision(old[0]); b.allow_tf32, b.benchmark = old[1], old[2]
+    finally:
+        for k, (_, write, _) in switches.items(): write(old[k])
 
 # %% ../nbs/05_model.ipynb #3c100c1d
 def count_parameters(model: nn.Module) -> int:

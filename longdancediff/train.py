@@ -201,6 +201,9 @@ def pick_device(device=None, info: DistInfo = DistInfo()) -> torch.device:
                              f"{'a CPU-only build of torch' if torch.version.cuda is None else 'no GPU or no driver'}); use device='cpu'")
         n, i = torch.cuda.device_count(), info.local_rank if d.index is None else d.index
         if i >= n: raise ValueError(f"device {str(device)!r} is not available here (cuda:{i} asked for, {n} GPU(s): cuda:0 to cuda:{n - 1})")
+        if info.enabled and i != info.local_rank and info.local_rank < n:     # every rank would share one GPU, which NCCL refuses
+            raise ValueError(f"device {str(device)!r} under torchrun: all {info.world_size} processes would use cuda:{i}; "
+                             f"give 'cuda' (or no device), and process LOCAL_RANK uses cuda:LOCAL_RANK")
         return torch.device("cuda", i)
     if d.type == "mps":
         if not (hasattr(torch.backends, "mps") and torch.backends.mps.is_available()):

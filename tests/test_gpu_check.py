@@ -24,7 +24,7 @@ def test_training_twice_on_one_device_gives_the_same_losses(tmp_path):
 
 
 def result(train_fp32: float) -> dict:
-    m = {"cpu": "test CPU", "torch": torch.__version__, "cuda": None, "bf16": False, "backends_training": {}, "backends_sampling": {}}
+    m = {"cpu": "test CPU", "torch": torch.__version__, "cuda": None, "bf16": False, "backends_training": {}, "backends_torch": {}}
     return {"machine": m, "train": {"steps": 2, "train fp32": train_fp32, "checkpoint": 0.0},
             "sample": {"seconds": 1.0, "sample fp32": 0.0, "wall_cpu_s": 0.1, "wall_fp32_s": 0.1},
             "throughput": [], "speed": {"chunks": 60, "full fp32 chunk_s": 1.0}}
@@ -43,3 +43,28 @@ def test_without_a_gpu_it_says_so(tmp_path):
     with pytest.raises(SystemExit, match="torch sees no CUDA GPU here .*use --device cpu"):
         mod.main(["--device", "cuda", "--out", str(tmp_path / "r.json")])
     assert not (tmp_path / "r.json").exists()
+
+
+def test_losses_are_compared_step_by_step():
+    "A loss that falls tenfold must be held to its own size, not to the first step's."
+    mod = gpu_check()
+    assert mod.rel_each([10.0, 1.1], [10.0, 1.0]) == pytest.approx(0.1)
+    assert mod.rel([10.0, 1.1], [10.0, 1.0]) == pytest.approx(0.01)    # the same numbers against the largest reference
+
+
+def test_a_section_that_raises_loses_nothing_before_it(tmp_path, monkeypatch, capsys):
+    "An error in one section is recorded with its traceback, the later sections still run, the JSON holds them all, exit 2."
+    import json
+    mod = gpu_check()
+    monkeypatch.setattr(mod, "check_train", lambda device, steps, tmp: {"steps": steps, "train fp32": 0.0, "checkpoint": 0.0})
+    def broken(device, seconds): raise RuntimeError("out of memory, say")
+    monkeypatch.setattr(mod, "check_sample", broken)
+    monkeypatch.setattr(mod, "check_throughput", lambda device, presets, quick: [])
+    monkeypatch.setattr(mod, "check_speed", lambda device, edge, whole: {"chunks": 60, "full fp32 chunk_s": 1.0})
+    out = tmp_path / "r.json"
+    assert mod.main(["--device", "cpu", "--quick", "--out", str(out)]) == 2
+    res = json.loads(out.read_text())
+    assert res["errors"] == ["sample"] and "out of memory, say" in res["sample"]["error"]
+    assert res["train"]["train fp32"] == 0.0 and res["speed"]["chunks"] == 60 and res["failed"] == []
+    printed = capsys.readouterr().out
+    assert "[sample] ERROR" in printed and "[speed]" in printed and "sections that raised: sample" in printed

@@ -809,3 +809,14 @@ def test_keys_values_alone_match_the_full_projection():
             def forward(self, x): return self.lin(x)
         att.qkv = Opaque(att.qkv)
         torch.testing.assert_close(att.keys_values(x), ref)
+
+
+def test_auto_picks_bf16_only_on_gpus_with_bfloat16_units(monkeypatch):
+    "torch reports bfloat16 support on a V100 too, where it is emulated and slow: 'auto' must look at the compute capability."
+    from longdancediff.model import fast_bf16, resolve_precision
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "is_bf16_supported", lambda *a, **k: True)
+    for cap, fast in [((7, 0), False), ((7, 5), False), ((8, 0), True), ((9, 0), True)]:
+        monkeypatch.setattr(torch.cuda, "get_device_capability", lambda device=None, cap=cap: cap)
+        assert fast_bf16("cuda:0") is fast
+        assert resolve_precision("auto", "cuda:0") == ("bf16" if fast else "fp32")

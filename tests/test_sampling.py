@@ -8,7 +8,7 @@ import torch
 
 from longdancediff import sampling as S
 from longdancediff.sampling import Dance, DanceModel, DanceSampler, generate, idle_motion, chunk_starts
-from longdancediff.model import Config, Denoiser
+from longdancediff.model import Config, Denoiser, backend_policy, float32_settings
 from longdancediff.data import Normalizer
 
 
@@ -525,12 +525,14 @@ def test_every_chunk_is_made_under_the_backend_policy(toy, monkeypatch):
     seen = []
     denoise = S.denoise_chunk
     def recording(*a, **kw):
-        seen.append((torch.backends.cudnn.allow_tf32, torch.get_float32_matmul_precision(), torch.backends.cudnn.benchmark))
+        seen.append(tuple(float32_settings().items()))
         return denoise(*a, **kw)
     monkeypatch.setattr(S, "denoise_chunk", recording)
     monkeypatch.setattr(torch.backends.cudnn, "allow_tf32", True)       # PyTorch's default
     monkeypatch.setattr(torch.backends.cudnn, "benchmark", True)
+    outside = float32_settings()
+    with backend_policy(): policy = float32_settings()
     c = toy.config
     generate(toy, music(c, 2 * c.future_len / c.fps), seed=0)
-    assert len(seen) == 2 and set(seen) == {(False, "highest", False)}
-    assert torch.backends.cudnn.allow_tf32 and torch.backends.cudnn.benchmark
+    assert len(seen) == 2 and set(seen) == {tuple(policy.items())} and policy != outside
+    assert float32_settings() == outside and torch.backends.cudnn.allow_tf32 and torch.backends.cudnn.benchmark

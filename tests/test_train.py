@@ -7,6 +7,7 @@ import torch
 
 from longdancediff import train as T
 from longdancediff.toy import toy_data_dir
+from longdancediff import model as M
 from longdancediff.model import Config
 
 torch.set_num_threads(1)
@@ -586,30 +587,79 @@ def test_the_steps_by_hand_equal_train(toy, tmp_path):
     assert states_equal(T.load_checkpoint(tmp_path / "hand")["model"], T.load_checkpoint(tmp_path / "train")["model"])
 
 
+def pinned(settings: dict) -> bool:
+    "Whether `settings` (float32_settings()) are the policy's: IEEE float32 everywhere, no cuDNN autotuning."
+    if settings["cudnn.benchmark"]: return False
+    rest = {k: v for k, v in settings.items() if k != "cudnn.benchmark"}
+    if "cudnn.conv.fp32_precision" in rest: return set(rest.values()) == {"ieee"}
+    return rest == {"float32_matmul_precision": "highest", "cudnn.allow_tf32": False}
+
+
+def test_one_gpu_named_for_every_torchrun_process_is_refused(monkeypatch):
+    "Two processes on one GPU would fail later inside NCCL; the device check says it first. A per-process single GPU is fine."
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    rank1 = T.DistInfo(rank=1, world_size=2, local_rank=1)
+    one_line_error(ValueError, lambda: T.pick_device("cuda:0", rank1), r"device 'cuda:0' under torchrun: all 2 processes would use cuda:0")
+    assert T.pick_device("cuda", rank1) == torch.device("cuda", 1) and T.pick_device(None, rank1) == torch.device("cuda", 1)
+    assert T.pick_device("cuda:1", rank1) == torch.device("cuda", 1)
+    assert T.pick_device("cuda:0", T.DistInfo()) == torch.device("cuda", 0)          # one process: any GPU it names
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)                      # each process sees its own one GPU
+    assert T.pick_device("cuda:0", rank1) == torch.device("cuda", 0)
+
+
 def test_backend_policy_pins_float32_and_restores():
+    "Set by a program in the older way (TF32 allowed, autotuning on): the policy holds inside, even through an error, and restores."
     b = torch.backends.cudnn
     before = torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark
     torch.set_float32_matmul_precision("high"); b.allow_tf32, b.benchmark = True, True
     try:
+        outside = M.float32_settings()
+        assert not pinned(outside)
         with pytest.raises(RuntimeError, match="inside"):
             with T.backend_policy():
-                assert (torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark) == ("highest", False, False)
-                assert not torch.backends.cuda.matmul.allow_tf32
+                assert pinned(M.float32_settings())
                 raise RuntimeError("inside")
+        assert M.float32_settings() == outside
         assert (torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark) == ("high", True, True)
     finally:
         torch.set_float32_matmul_precision(before[0]); b.allow_tf32, b.benchmark = before[1], before[2]
+
+
+@pytest.mark.skipif(not hasattr(torch.backends.cuda.matmul, "fp32_precision"), reason="torch < 2.9 has no per-backend switches")
+def test_backend_policy_after_a_program_used_the_per_backend_switches():
+    "PyTorch's recommended way (torch >= 2.9) mixed with the older flags makes the older getters raise; the policy must not read them."
+    m, conv = torch.backends.cuda.matmul, torch.backends.cudnn.conv
+    before = m.fp32_precision, conv.fp32_precision
+    m.fp32_precision, conv.fp32_precision = "tf32", "tf32"
+    try:
+        with T.backend_policy():
+            assert pinned(M.float32_settings())
+        assert (m.fp32_precision, conv.fp32_precision) == ("tf32", "tf32")
+    finally:
+        m.fp32_precision, conv.fp32_precision = before
+
+
+def test_backend_policy_with_the_older_flags(monkeypatch):
+    "On torch before 2.9 the policy sets the older flags; the same torch still takes them while they are not mixed."
+    switches = M._float32_switches
+    monkeypatch.setattr(M, "_float32_switches", lambda: switches(per_backend=False))
+    b = torch.backends.cudnn
+    before = torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark
+    with T.backend_policy():
+        assert (torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark) == ("highest", False, False)
+    assert (torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark) == before
 
 
 def test_train_runs_under_the_backend_policy(toy, tmp_path, monkeypatch):
     data, feats = toy
     seen, real = [], T.train_step
     def spy(*a, **k):
-        seen.append((torch.get_float32_matmul_precision(), torch.backends.cudnn.allow_tf32))
+        seen.append(pinned(M.float32_settings()))
         return real(*a, **k)
     monkeypatch.setattr(T, "train_step", spy)
     T.train(tiny(steps=2), data, tmp_path, progress=False, cache_dir=feats)
-    assert seen == [("highest", False)] * 2
+    assert seen == [True] * 2 and not pinned(M.float32_settings())
 
 
 def test_checkpoint_names_are_also_reachable_from_train():
