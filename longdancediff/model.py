@@ -529,7 +529,7 @@ def _backend(name: str):
 
 def _float32_switches(per_backend: bool | None = None) -> dict:
     """name -> (read, write, the value `backend_policy` sets) for each setting that decides float32 arithmetic: torch's
-    per-backend `fp32_precision` switches where it has them (`per_backend=None`: torch >= 2.9), else its older flags."""
+    per-backend `fp32_precision` switches where it has them (`per_backend=None`: look), else its older flags."""
     if per_backend is None: per_backend = hasattr(torch.backends.cuda.matmul, "fp32_precision")
     def flag(obj, attr, value): return (lambda: getattr(obj, attr)), (lambda v: setattr(obj, attr, v)), value
     if per_backend:

@@ -626,7 +626,7 @@ def test_backend_policy_pins_float32_and_restores():
         torch.set_float32_matmul_precision(before[0]); b.allow_tf32, b.benchmark = before[1], before[2]
 
 
-@pytest.mark.skipif(not hasattr(torch.backends.cuda.matmul, "fp32_precision"), reason="torch < 2.9 has no per-backend switches")
+@pytest.mark.skipif(not hasattr(torch.backends.cuda.matmul, "fp32_precision"), reason="this torch has no per-backend switches")
 def test_backend_policy_after_a_program_used_the_per_backend_switches():
     "PyTorch's recommended way (torch >= 2.9) mixed with the older flags makes the older getters raise; the policy must not read them."
     m, conv = torch.backends.cuda.matmul, torch.backends.cudnn.conv
