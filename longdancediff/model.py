@@ -522,9 +522,9 @@ def precision_context(device, precision: str = "fp32"):
 
 # %% ../nbs/05_model.ipynb #d1f232e5
 def _backend(name: str):
-    "The `torch.backends` object called `name` ('cuda.matmul', 'cudnn.conv', ...)."
+    "The `torch.backends` object called `name` ('cuda.matmul', 'cudnn.conv', ...), or None where this torch has none."
     obj = torch.backends
-    for part in name.split("."): obj = getattr(obj, part)
+    for part in name.split("."): obj = getattr(obj, part, None)
     return obj
 
 def _float32_switches(per_backend: bool | None = None) -> dict:
@@ -534,7 +534,8 @@ def _float32_switches(per_backend: bool | None = None) -> dict:
     def flag(obj, attr, value): return (lambda: getattr(obj, attr)), (lambda v: setattr(obj, attr, v)), value
     if per_backend:
         names = ("cuda.matmul", "cudnn.conv", "cudnn.rnn", "mkldnn.matmul", "mkldnn.conv", "mkldnn.rnn")
-        out = {f"{n}.fp32_precision": flag(_backend(n), "fp32_precision", "ieee") for n in names}
+        out = {f"{n}.fp32_precision": flag(_backend(n), "fp32_precision", "ieee") for n in names
+               if hasattr(_backend(n), "fp32_precision")}                     # a torch may lack some of them
     else:
         out = {"float32_matmul_precision": (torch.get_float32_matmul_precision, torch.set_float32_matmul_precision, "highest"),
                "cudnn.allow_tf32": flag(torch.backends.cudnn, "allow_tf32", False)}
@@ -548,8 +549,7 @@ def float32_settings() -> dict:
 def backend_policy():
     """The `torch.backends` settings training and sampling run under, restored afterwards: float32 matrix products and
     convolutions in IEEE float32 (so "fp32" is float32 on every GPU and CPU) and no cuDNN autotuning."""
-    switches = _float32_switches()
-    old = {k: read() for k, (read, _, _) in switches.items()}
+    switches, old = _float32_switches(), float32_settings()
     for _, write, value in switches.values(): write(value)
     try: yield
     finally:
