@@ -20,8 +20,8 @@ from fastcore.basics import patch
 # %% auto #0
 __all__ = ['MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS', 'MAX_FRAME_DIM', 'MAX_PARAMS', 'MAX_GUIDANCE',
            'MAX_COUNT', 'MAX_CONFIG_BYTES', 'NUMBER_RANGES', 'OPEN_BELOW', 'OPEN_ABOVE', 'EMBED_PADDINGS', 'T_EMBEDS',
-           'VEL_SPACES', 'MI_FORMS', 'ATTENTIONS', 'SAMPLE_PRECISIONS', 'CHOICES', 'PRESETS', 'SWITCHES', 'LEGACY',
-           'RETIRED', 'Config', 'check_config', 'spelled_out']
+           'VEL_SPACES', 'MI_FORMS', 'ATTENTIONS', 'READOUTS', 'SAMPLE_PRECISIONS', 'CHOICES', 'PRESETS', 'SWITCHES',
+           'LEGACY', 'RETIRED', 'Config', 'check_config', 'spelled_out']
 
 # %% ../nbs/03a_config.ipynb #7c042365
 @dataclass(frozen=True)
@@ -51,6 +51,7 @@ class Config:
     t_embed: str = "add"             # the timestep: "add" (to every token) | "token" (one extra token)
     attention: str = "full"          # "full": every token reads every token (the paper) | "prefix": music and past read only each other (05_model)
     aligned_music: bool = False      # add each motion token the music of its own frame (our addition)
+    readout: str = "direct"          # how the head's output becomes the clean future: READOUTS (our addition; 05_model)
     # -- the switches of Table 2
     perceptual_losses: bool = True   # M: motion perceptual losses
     gtm: bool = True                 # G: a Global-Trajectory Modulation layer in every block
@@ -135,9 +136,10 @@ OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_pr
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
 T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd")
 ATTENTIONS: tuple[str, ...] = ("full", "prefix")   # who reads whom in every block (05_model)
+READOUTS: tuple[str, ...] = ("direct", "anchor", "skip", "anchor-skip")   # the head's output -> the clean future (05_model)
 SAMPLE_PRECISIONS = ("fp32", "bf16", "auto")
 CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS, embed_padding=EMBED_PADDINGS,
-                                 t_embed=T_EMBEDS, attention=ATTENTIONS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
+                                 t_embed=T_EMBEDS, attention=ATTENTIONS, readout=READOUTS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
                                  sampler=SAMPLERS, sample_precision=SAMPLE_PRECISIONS)
 
 # %% ../nbs/03a_config.ipynb #0f268472

@@ -221,6 +221,7 @@ class Denoiser(nn.Module):
         self.blocks = nn.ModuleList(Block(d, c.n_heads, c.ff_dim, c.dropout, gtm=c.gtm) for _ in range(c.n_layers))
         self.norm = nn.LayerNorm(d)
         self.head = FutureHead(d, c.motion_dim, c.future_len)
+        self.register_buffer("signal", NoiseSchedule(c.T, c.schedule).sqrt_alphas_cumprod.float(), persistent=False)  # (T,)
         self.register_load_state_dict_pre_hook(_renamed_keys)   # old checkpoints' names (RENAMED_KEYS)
 
     def forward(self, music, past, noisy_future, t, music_mask: torch.Tensor | None = None,
@@ -232,14 +233,25 @@ class Denoiser(nn.Module):
         return self.predict(self._condition(music, past, music_mask), noisy_future, t, return_features=return_features)
 
     def _condition(self, music, past, music_mask) -> dict:
-        "The music `(B, M, d)` and past `(B, P, d)` tokens, and what the music adds to the future tokens (or None)."
+        """The music `(B, M, d)` and past `(B, P, d)` tokens, what the music adds to the future tokens (or None), and the
+        `anchor` the prediction is read against: the past's last frame `(B, 1, motion_dim)` for an anchored `readout`, else None."""
         if music_mask is None and self.training and self.config.cond_drop_prob > 0: music_mask = self.drop_mask(len(music))
         m = mask_music(self.music_embed(music), music_mask, self.null_music)
         p, future_music = self.motion_embed.past_frames(past), None
         if self.music_to_motion is not None:
             past_music, future_music = self.music_to_motion(m)        # the null music too, when music_mask drops it
             p = p + past_music
-        return dict(music=m + self.positions.music, past=p + self.positions.past, future_music=future_music)
+        anchor = past[:, -1:] if self.config.readout.startswith("anchor") else None
+        return dict(music=m + self.positions.music, past=p + self.positions.past, future_music=future_music, anchor=anchor)
+
+    def _read_out(self, h: torch.Tensor, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        "The clean future `(B, F, motion_dim)` from final states `h` `(B, L, d)`, the noised future and `t` `(B,)`, by `readout`."
+        out, c = self.head(h), self.config
+        anchor = cond.get("anchor")
+        anchor = 0.0 if anchor is None else anchor.float()
+        if c.readout in ("direct", "anchor"): return anchor + out
+        a = self.signal[t][:, None, None]                                 # sqrt(alpha-bar_t), (B, 1, 1)
+        return anchor + a * (noisy_future.float() - a * anchor) + (1 - a * a).sqrt() * out
 
     def _future_tokens(self, cond: dict, noisy_future: torch.Tensor) -> torch.Tensor:
         "The tokens `(B, F, d)` of `noisy_future` `(B, F, motion_dim)`: embedded, with what the music adds (if any) and their position codes."
@@ -259,7 +271,7 @@ class Denoiser(nn.Module):
             if keep is not None: raise ValueError("keep is for attention='full'; attention='prefix' keeps its states with remember")
             memory, kept = self.remember(cond, features=return_features)
             x = self._future_states(cond, memory, noisy_future, t)           # (B, F, d)
-            x0 = self.head(self.norm(x))
+            x0 = self._read_out(self.norm(x), cond, noisy_future, t)
             return self._features(self.norm(torch.cat([kept, x], 1)), x0) if return_features else x0
         x = torch.cat([cond["music"], cond["past"], self._future_tokens(cond, noisy_future)], 1)     # eq. 2, (B, M + P + F, d)
         x = self._with_timestep(x, t)
@@ -267,7 +279,7 @@ class Denoiser(nn.Module):
         last = c.future_len if future_only and not return_features else None
         for i, blk in enumerate(self.blocks): x = blk(x, traj, last if i == len(self.blocks) - 1 else None, keep=keep)
         x = self.norm(x)
-        x0 = self.head(x)
+        x0 = self._read_out(x, cond, noisy_future, t)
         return self._features(x, x0) if return_features else x0
 
 # %% ../nbs/05_model.ipynb #3c33578c
@@ -424,7 +436,7 @@ def predict_future(self: Denoiser, cond: dict, memory: list, noisy_future: torch
     """The prediction `(B, future_len, motion_dim)` computed for the future tokens alone: in each block they attend to the
     music and past keys and values kept in `memory` (one `(2, B, H, L, d/H)` per block, from `predict(..., keep=)`)
     and to their own. With `memory` from the same `noisy_future` and `t` this is `predict`, up to rounding."""
-    return self.head(self.norm(self._future_states(cond, memory, noisy_future, t)))
+    return self._read_out(self.norm(self._future_states(cond, memory, noisy_future, t)), cond, noisy_future, t)
 
 @patch
 def _future_states(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:

@@ -820,3 +820,29 @@ def test_auto_picks_bf16_only_on_gpus_with_bfloat16_units(monkeypatch):
         monkeypatch.setattr(torch.cuda, "get_device_capability", lambda device=None, cap=cap: cap)
         assert fast_bf16("cuda:0") is fast
         assert resolve_precision("auto", "cuda:0") == ("bf16" if fast else "fp32")
+
+
+@pytest.mark.parametrize("readout", ["anchor", "skip", "anchor-skip"])
+@pytest.mark.parametrize("overrides", [dict(), dict(attention="prefix"), dict(cond_drop_prob=0.1, guidance_weight=2.0),
+                                       dict(sample_refresh=3)])
+def test_readout_in_every_path(readout, overrides):
+    "Every path (plain, prefix, guided, refreshed) reads the head the same way: the direct network's output, read out."
+    c = Config.from_preset("toy", readout=readout, **overrides)
+    torch.manual_seed(0)
+    plain = Denoiser(c.replace(readout="direct")).eval()
+    read = Denoiser(c).eval()
+    read.load_state_dict(plain.state_dict())
+    mu, pa, fu, t = example_inputs(c)
+    w, refresh = c.guidance_weight, c.sample_refresh
+
+    def want(f, x, tt):
+        anchor = pa[:, -1:] if readout.startswith("anchor") else 0.0
+        if readout == "anchor": return anchor + f
+        a = plain.signal[tt][:, None, None]
+        return anchor + a * (x - a * anchor) + (1 - a * a).sqrt() * f
+
+    with torch.no_grad():
+        torch.testing.assert_close(read.guided(mu, pa, fu, t, w), want(plain.guided(mu, pa, fu, t, w), fu, t), atol=1e-5, rtol=0)
+        f, g = read.conditioned(mu, pa, w, refresh=refresh), plain.conditioned(mu, pa, w, refresh=refresh)
+        for step in (t, t // 2, torch.zeros_like(t)):              # several calls: a refreshing denoiser keeps state
+            torch.testing.assert_close(f(fu, step), want(g(fu, step), fu, step), atol=1e-5, rtol=0)
