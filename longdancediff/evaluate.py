@@ -23,12 +23,13 @@ from .skeleton import N_JOINTS
 from .metrics import (EVAL_FPS, EVAL_SECONDS, FREEZE_POSE_MM, FREEZE_SMOOTH, FREEZE_TRANS_MM, FREEZE_WINDOW,
                                    MAX_FREEZE_MM, MAX_NORM_EPS, MAX_SMOOTH, NORM_EPS, as_joints, beat_align, boundary_jerk,
                                    diversity, fid, foot_sliding, freezing_rate, geometric_features, kinetic_features, pfc,
+                                   motion_against_data,
                                    prepare_dance, _fps, _freeze_thresholds, _norm_eps, _smooth_sigma)
 
 # %% auto #0
-__all__ = ['TABLE_KEYS', 'MAX_EVAL_SECONDS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'SPLIT_NAMES', 'DEFAULT_SPLITS', 'PAPER_TABLE1',
-           'BAILANDO_GT', 'GT_PROTOCOLS', 'evaluate', 'load_dance', 'parse_splits', 'list_dances', 'find_music',
-           'load_music', 'table_rows', 'format_table', 'write_results', 'evaluate_dirs', 'mean_interval',
+__all__ = ['TABLE_KEYS', 'MAX_EVAL_SECONDS', 'MOTION_KEYS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'SPLIT_NAMES', 'DEFAULT_SPLITS',
+           'PAPER_TABLE1', 'BAILANDO_GT', 'GT_PROTOCOLS', 'evaluate', 'load_dance', 'parse_splits', 'list_dances',
+           'find_music', 'load_music', 'table_rows', 'format_table', 'write_results', 'evaluate_dirs', 'mean_interval',
            'add_evaluate_args', 'evaluate_from_args']
 
 # %% ../nbs/10a_evaluate.ipynb #4a014b2e
@@ -131,17 +132,29 @@ def _body_measures(P: np.ndarray, names: list, o: dict) -> dict:
     return dict(Freezing=float(frozen.mean()), PFC=float(np.mean([pfc(p, o["fps"]) for p in P]) * 1e4),
                 FootSliding=float(np.mean(fs)) if fs else None, BoundaryJerk=float(np.mean(bj)) if bj else None)
 
+MOTION_KEYS = ("SpeedRatio", "GlitchRate", "SeamRatio", "FootSlidingRatio")   # against the ground truth, beyond Table 1
+
+def _motion_of(P: np.ndarray, gt: list, gt_names: list, n: int, gt_full_length: bool, meta, fps: float) -> dict:
+    """How the generated block `P` `(N, n, 24, 3)` moves against the ground truth that FID uses (cut to `n` frames, or
+    whole): MOTION_KEYS, and every number of `motion_against_data` under 'motion'."""
+    G = [prepare_dance(j, None if gt_full_length else n, nm) for j, nm in zip(gt, gt_names)]
+    m = motion_against_data(list(P), G, meta, fps, with_fid=False)
+    return dict(SpeedRatio=m["speed_ratio"], GlitchRate=m["glitch_rate"], SeamRatio=m["seam_ratio"],
+                FootSlidingRatio=m["foot_sliding_ratio"], motion=m)
+
 def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: int | None = None, fps: float = EVAL_FPS,
              allow_short: bool = False, accel: str = "reference", chunk: int | None = None, chunk_offset: int | None = None,
              freeze_pose_mm: float = FREEZE_POSE_MM, freeze_trans_mm: float = FREEZE_TRANS_MM, freeze_smooth: float = FREEZE_SMOOTH,
              ba_average: str = "music", norm_eps: float = NORM_EPS,
              pred_names: Sequence[str] | None = None, gt_names: Sequence[str] | None = None,
-             gt_full_length: bool = False) -> dict:
+             gt_full_length: bool = False, meta: Sequence[dict] | None = None) -> dict:
     """Table 1's metrics of generated dances `pred` against ground truth `gt` (each a list of `(T, 24, 3)` /
     `(T, 72)` arrays or an array `(N, T, 24, 3)`); `music`: one entry per generated dance (features `(T, 438)`,
     beat frames, or None), or None for no Beat Align. Returns a dict with TABLE_KEYS (None where not computed:
-    BeatAlign without music, FootSliding when no generated dance touches the floor, BoundaryJerk without `chunk`);
-    every number in it is finite, or it raises ValueError. `gt_full_length`: the ground truth's features come from
+    BeatAlign without music, FootSliding when no generated dance touches the floor, BoundaryJerk without `chunk`),
+    and MOTION_KEYS (`motion_against_data` against the same ground truth; `meta`: one `Dance.meta` per generated dance,
+    for SeamRatio, which is None with the reason in `motion['seam_note']` without it); every number in it is finite, or
+    it raises ValueError. `gt_full_length`: the ground truth's features come from
     each whole dance (Bailando's protocol) instead of its first `n_frames`."""
     o = _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm, freeze_smooth,
                       ba_average, norm_eps)
@@ -155,6 +168,7 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
     n_gt = res.pop("n_gt")
     res["BeatAlign"] = _beat_align_of(P, music, pred_names, ba_average)
     res.update(_body_measures(P, pred_names, o))
+    res.update(_motion_of(P, gt, gt_names, n, gt_full_length, meta, o["fps"]))
     res.update(n_pred=len(P), n_gt=n_gt, n_frames=n, gt_full_length=bool(gt_full_length), fps=o["fps"], kinetic_accel=accel,
                norm_eps=o["norm_eps"], freeze=dict(window=FREEZE_WINDOW, pose_mm=o["freeze_pose_mm"],
                                                    trans_mm=o["freeze_trans_mm"], smooth=o["freeze_smooth"]))
@@ -165,11 +179,16 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
 DANCE_SUFFIXES = (".npz", ".pkl", ".npy")
 AUDIO_SUFFIXES = (".wav", ".mp3", ".flac", ".ogg", ".m4a")
 
+def _load_with_meta(path, fps: float = EVAL_FPS) -> tuple[np.ndarray, dict]:
+    "Joint positions `(T, 24, 3)` float64 of a dance file (see `load_dance`) and its `meta` (`{}` if it has none)."
+    d = read_dance(path, _fps(fps))
+    return as_joints(d.joints, str(path)), d.meta
+
 def load_dance(path, fps: float = EVAL_FPS) -> np.ndarray:
     """Joint positions `(T, 24, 3)` float64 of a dance file (our `.npz`, an AIST++ motion `.pkl`, a `.bvh`, or a joint
     array `.npy`), read by `read_dance` at the evaluation's frame rate `fps`: headers checked first, pickles with the
     restricted unpickler, a file at another frame rate refused."""
-    return as_joints(read_dance(path, _fps(fps)).joints, str(path))
+    return _load_with_meta(path, fps)[0]
 
 def _names_in(path: Path) -> set[str]:
     "The names in a split or ignore list (the data module's reader: bounded, UTF-8, comments skipped)."
@@ -294,6 +313,25 @@ def _fmt(k, v):
     if abs(v) >= 1e5: return f"{v:.2e}"
     return f"{v:.3f}" if k == "BeatAlign" else f"{v:.2f}"
 
+def _motion_lines(result: dict) -> list[str]:
+    "The generated set's motion against the ground truth (`evaluate`'s 'motion'), as lines of text; none without it."
+    g = result["generated"]; m = g.get("motion")
+    if not m: return []
+    f2 = lambda v, unit="": "-" if v is None else f"{v:.2f}{unit}"
+    seam = (f"{m['seam_ratio']:.2f}    body speed into each chunk's first frame over the other frames (1 = seamless)"
+            if m.get("seam_ratio") is not None else f"not measured: {m.get('seam_note')}")
+    return ["", f"motion against the {m['n_ref']} ground-truth dances (1 = moves like them):",
+            f"  speed ratio         {f2(m['speed_ratio'])}    mean joint speed {m['speed']:.3f} m/s, "
+            f"ground truth {m['ref_speed']:.3f} m/s",
+            f"  glitch rate         {f2(100 * m['glitch_rate'], '%')}   frames with a joint faster than "
+            f"{m['glitch_threshold']:.2f} m/s, the ground truth's {m['glitch_percentile']:g}th-percentile frame peak "
+            f"(its own {100 * m['ref_glitch_rate']:.2f}%)",
+            f"  foot-sliding ratio  {f2(m['foot_sliding_ratio'])}    {f2(m['foot_sliding'])} against "
+            f"{f2(m['ref_foot_sliding'])} "
+            "mm/frame of feet in contact",
+            f"  seam ratio          {seam}",
+            f"  FID_k               {_fmt('FID_k', g.get('FID_k'))}   the table's, against the same ground truth"]
+
 def format_table(result: dict) -> str:
     "The table as text: our rows, a rule, the paper's rows, and notes on units and comparability."
     heads = dict(FID_k="FID_k↓", FID_g="FID_g↓", Dist_k="Dist_k↑", Dist_g="Dist_g↑", BeatAlign="BeatAlign↑", Freezing="Freezing↓",
@@ -317,7 +355,7 @@ def format_table(result: dict) -> str:
             "Gaussian smoothing, 60-frame sub-sequences); the paper's are unpublished, so ours and the paper's column are not comparable.",
             "PFC (x10000, EDGE), FootSlide (mm/frame in contact), BndJerk (jerk at chunk boundaries / inside; needs --chunk): beyond the paper.",
             "paper (AIST++) rows are the published numbers, not computed here."]
-    return "\n".join(out)
+    return "\n".join(out + _motion_lines(result))
 
 def _out_paths(out) -> tuple[Path, Path]:
     out = Path(out)
@@ -380,8 +418,10 @@ def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float 
     progress = verbose if progress is None else progress
     pred_files, gt_files = list_dances(pred_dir, splits), list_dances(gt_dir, splits)
     ref_files = list_dances(gt_dir, "all") if full else gt_files      # the set the features are compared with
-    read = lambda files, label: [load_dance(f, fps) for f in tqdm(files, desc=f"reading {label}", disable=not progress, leave=False)]
-    pred, ref = read(pred_files, "generated"), read(ref_files, "ground truth")
+    read = lambda files, label: [_load_with_meta(f, fps) for f in tqdm(files, desc=f"reading {label}",
+                                                                        disable=not progress, leave=False)]
+    pred_read, ref = read(pred_files, "generated"), [j for j, _ in read(ref_files, "ground truth")]
+    pred, pred_meta = [j for j, _ in pred_read], [m for _, m in pred_read]    # meta: where chunks start (SeamRatio)
     gt = [ref[ref_files.index(f)] for f in gt_files] if full else ref
     pred_music, gt_music = _music_sets(music_dir, pred_files, gt_files, fps)
     kw = dict(seconds=seconds, n_frames=n_frames, fps=fps, allow_short=allow_short, accel=accel, chunk=chunk, chunk_offset=chunk_offset,
@@ -390,7 +430,7 @@ def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float 
     pn, gn, rn = [str(f) for f in pred_files], [str(f) for f in gt_files], [str(f) for f in ref_files]
     with warnings.catch_warnings():
         if not verbose: warnings.simplefilter("ignore")
-        gen = evaluate(pred, ref, pred_music, pred_names=pn, gt_names=rn, gt_full_length=full, **kw)
+        gen = evaluate(pred, ref, pred_music, pred_names=pn, gt_names=rn, gt_full_length=full, meta=pred_meta, **kw)
     kw.update(n_frames=gen["n_frames"], allow_short=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -1,5 +1,6 @@
-"""Table 1's columns (FID_k, FID_g, Dist_k, Dist_g, Beat Align, Freezing rate) and three measures
-beyond the paper (PFC, foot sliding, boundary jerk), each checked on dances with known answers.
+"""Table 1's columns (FID_k, FID_g, Dist_k, Dist_g, Beat Align, Freezing rate), three measures
+beyond the paper (PFC, foot sliding, boundary jerk) and how a generated set moves against its data
+(speed, glitches, seams, sliding), each checked on dances with known answers.
 
 Docs: https://longdancediff.github.io/longdancediff/metrics.html.md"""
 
@@ -26,10 +27,12 @@ __all__ = ['EVAL_FPS', 'EVAL_SECONDS', 'EVAL_FRAMES', 'MAX_ABS_POSITION', 'KINET
            'KINETIC_FEATURE_NAMES', 'HL', 'SW', 'HW', 'GEO_TIME_PER_FRAME', 'GEOMETRIC_FEATURES',
            'GEOMETRIC_FEATURE_NAMES', 'GEOMETRIC_CHUNK', 'NORM_EPS', 'MAX_NORM_EPS', 'MAX_FEATURE_DIM',
            'MAX_ABS_FEATURE', 'MAX_SMOOTH', 'FREEZE_WINDOW', 'FREEZE_SMOOTH', 'FREEZE_POSE_MM', 'FREEZE_TRANS_MM',
-           'MAX_FREEZE_MM', 'MAX_HEIGHT_TOL', 'as_joints', 'prepare_dance', 'procedural_dance', 'kinetic_features',
-           'kinetic_features_corrected', 'geometric_features', 'normalize_features', 'frechet_distance', 'fid',
-           'diversity', 'motion_beats', 'music_beats', 'beat_align', 'freeze_stats', 'freezing_rate', 'pfc',
-           'foot_sliding', 'boundary_jerk']
+           'MAX_FREEZE_MM', 'MAX_HEIGHT_TOL', 'GLITCH_PERCENTILE', 'as_joints', 'prepare_dance', 'procedural_dance',
+           'kinetic_features', 'kinetic_features_corrected', 'geometric_features', 'normalize_features',
+           'frechet_distance', 'fid', 'diversity', 'motion_beats', 'music_beats', 'beat_align', 'freeze_stats',
+           'freezing_rate', 'pfc', 'foot_sliding', 'boundary_jerk', 'joint_speeds', 'body_speed', 'frame_peaks',
+           'mean_speed', 'speed_ratio', 'glitch_threshold', 'glitch_rate', 'seam_grid', 'seam_speeds', 'seam_ratio',
+           'mean_foot_sliding', 'fid_k', 'motion_against_data']
 
 # %% ../nbs/10_metrics.ipynb #2190821d
 EVAL_FPS = float(FPS)  # frames per second of the benchmark: AIST++'s and the music features' 60
@@ -550,3 +553,148 @@ def boundary_jerk(joints, chunk: int, offset: int | None = None, fps: float = EV
     elif at == 0: ratio = 1.0
     else: raise ValueError(f"boundary jerk: no jerk inside the chunks but {at:.3g} m/s^3 at their boundaries; the ratio is unbounded")
     return (ratio, at, inside) if return_parts else ratio
+
+# %% ../nbs/10_metrics.ipynb #b7a1c002
+GLITCH_PERCENTILE = 99.9   # of the reference's frame peaks: one reference frame in a thousand is faster
+
+def _dance_set(dances, name: str, min_frames: int = 2) -> list[np.ndarray]:
+    """One dance `(T, 24, 3)` / `(T, 72)`, an array `(N, T, 24, 3)` or a list of dances -> a list of checked float64
+    `(T, 24, 3)`; ValueError naming `name` for an empty set."""
+    if isinstance(dances, (np.ndarray, torch.Tensor)):
+        one = dances.ndim == 2 or (dances.ndim == 3 and tuple(dances.shape[1:]) == (N_JOINTS, 3))
+        dances = [dances] if one else list(dances)
+    elif isinstance(dances, (str, bytes, dict)) or not hasattr(dances, "__iter__"):
+        raise TypeError(f"{name}: expected a dance (T, 24, 3), an array (N, T, 24, 3) or a list of dances, "
+                        f"got {type(dances).__name__}")
+    dances = list(dances)
+    if not dances: raise ValueError(f"{name}: no dances")
+    return [as_joints(d, f"{name} {i}", min_frames) for i, d in enumerate(dances)]
+
+def joint_speeds(joints, fps: float = EVAL_FPS) -> np.ndarray:
+    "Speed (m/s) of every joint into frames 1..T-1 of one dance `(T, 24, 3)`: `(T-1, 24)`."
+    p = as_joints(joints, min_frames=2)
+    return np.linalg.norm(p[1:] - p[:-1], axis=-1) * _fps(fps)
+
+def body_speed(joints, fps: float = EVAL_FPS) -> np.ndarray:
+    "Mean joint speed (m/s) into frames 1..T-1 of one dance `(T, 24, 3)`: `(T-1,)`."
+    return joint_speeds(joints, fps).mean(-1)
+
+def frame_peaks(joints, fps: float = EVAL_FPS) -> np.ndarray:
+    "Speed (m/s) of the fastest joint into frames 1..T-1 of one dance `(T, 24, 3)`: `(T-1,)`."
+    return joint_speeds(joints, fps).max(-1)
+
+def mean_speed(dances, fps: float = EVAL_FPS) -> float:
+    "Mean joint speed (m/s) over the joints and frames of a set of dances (each `(T, 24, 3)`; all frames weigh alike)."
+    s = np.concatenate([body_speed(d, fps) for d in _dance_set(dances, "dances")])
+    return float(s.mean())
+
+def speed_ratio(pred, ref, fps: float = EVAL_FPS) -> float:
+    "Mean joint speed of the generated dances `pred` over that of the reference dances `ref` (sets as in `mean_speed`)."
+    r = mean_speed(ref, fps)
+    if r == 0: raise ValueError("speed ratio: the reference dances never move; the ratio is unbounded")
+    return mean_speed(pred, fps) / r
+
+# %% ../nbs/10_metrics.ipynb #b7a1c005
+def glitch_threshold(ref, fps: float = EVAL_FPS, percentile: float = GLITCH_PERCENTILE) -> float:
+    "The `percentile` (99.9) of the frame peaks (`frame_peaks`, m/s) over all frames of the reference dances `ref`."
+    percentile = check_number("percentile", percentile, 0, 100)
+    return float(np.percentile(np.concatenate([frame_peaks(d, fps) for d in _dance_set(ref, "reference dances")]),
+                               percentile))
+
+def glitch_rate(dances, threshold: float, fps: float = EVAL_FPS) -> float:
+    """Share of the frames of `dances` (a set as in `mean_speed`; a dance of T frames has T-1 frames with a speed)
+    whose fastest joint moves faster than `threshold` m/s (see `glitch_threshold`)."""
+    threshold = check_number("threshold", threshold, 0)
+    peaks = np.concatenate([frame_peaks(d, fps) for d in _dance_set(dances, "dances")])
+    return float((peaks > threshold).mean())
+
+# %% ../nbs/10_metrics.ipynb #b7a1c008
+def seam_grid(meta: dict) -> tuple[int, int]:
+    """`(chunk, chunk_offset)` of a generated dance from its `meta` (`Dance.meta`, as `generate` writes it); ValueError
+    saying why its seams cannot be measured: no chunk information, or seam blending on (`seam_blend` > 0)."""
+    if not isinstance(meta, dict): raise TypeError(f"meta: expected a dict (Dance.meta), got {type(meta).__name__}")
+    if meta.get("chunk") is None or meta.get("chunk_offset") is None:
+        raise ValueError("no chunk and chunk_offset in the dance's meta (not a dance written by generate)")
+    blend = meta.get("seam_blend")
+    if blend is None: raise ValueError("the dance's meta does not say whether seam blending was on (no seam_blend)")
+    if blend:
+        raise ValueError(f"seam blending was on (seam_blend={blend}), which hides the seams; "
+                         "generate with seam_blend=0")
+    return (check_number("meta chunk", meta["chunk"], 1, integer=True),
+            check_number("meta chunk_offset", meta["chunk_offset"], 0, integer=True))
+
+def seam_speeds(joints, chunk: int, offset: int, fps: float = EVAL_FPS) -> tuple[np.ndarray, np.ndarray]:
+    """Body speeds (m/s) of one dance `(T, 24, 3)` whose chunks of `chunk` frames start at frame `offset`: into each
+    chunk's first frame `(K,)`, and into the chunks' other frames `(M,)` (frames before `offset` are left out)."""
+    chunk = check_number("chunk", chunk, 1, integer=True)
+    offset = check_number("offset", offset, 0, integer=True)
+    s = body_speed(joints, fps)                                    # s[t - 1]: the speed into frame t
+    t = np.arange(max(offset, 1), len(s) + 1)
+    first = (t - offset) % chunk == 0
+    return s[t[first] - 1], s[t[~first] - 1]
+
+def _speed_ratio_of(at: np.ndarray, inside: np.ndarray, what: str) -> float:
+    if len(at) == 0 or len(inside) == 0:
+        raise ValueError(f"{what}: need both chunk-start frames and other frames after the first generated frame")
+    a, b = float(at.mean()), float(inside.mean())
+    if b > 0: return a / b
+    if a == 0: return 1.0
+    raise ValueError(f"{what}: still inside the chunks but moving at {a:.3g} m/s into their first frames; "
+                     "the ratio is unbounded")
+
+def seam_ratio(joints, chunk: int, offset: int, fps: float = EVAL_FPS) -> float:
+    """Mean body speed into the first frame of each chunk over that into the chunks' other frames, for one dance
+    `(T, 24, 3)` (see `seam_speeds`); 1 = seamless. A still dance is seamless (1)."""
+    return _speed_ratio_of(*seam_speeds(joints, chunk, offset, fps), "seam ratio")
+
+# %% ../nbs/10_metrics.ipynb #b7a1c00e
+def mean_foot_sliding(dances) -> float | None:
+    "Mean `foot_sliding` (mm/frame in contact) over those of `dances` (a set) whose feet touch the floor; None if none."
+    fs = []
+    for d in _dance_set(dances, "dances"):
+        try: fs.append(foot_sliding(d))
+        except ValueError: pass                                     # feet never on the floor: nothing to measure
+    return float(np.mean(fs)) if fs else None
+
+def fid_k(pred, ref, fps: float = EVAL_FPS, accel: str = "reference", norm_eps: float = NORM_EPS) -> float:
+    "FID of the kinetic features of the whole generated dances `pred` against those of the reference dances `ref`."
+    kin = lambda ds, nm: np.stack([kinetic_features(prepare_dance(d, None), fps, accel=accel)
+                                   for d in _dance_set(ds, nm, 3)])
+    return fid(kin(pred, "generated dances"), kin(ref, "reference dances"), norm_eps=norm_eps)
+
+def _set_seam_ratio(pred: list, meta, fps: float) -> tuple[float | None, str]:
+    "Seam ratio of a set (speeds pooled over dances) from one meta dict per dance, or None and why not."
+    if meta is None: return None, "no meta given (chunk, chunk_offset and seam_blend of each dance)"
+    meta = list(meta)
+    if len(meta) != len(pred):
+        raise ValueError(f"{len(meta)} meta dicts for {len(pred)} generated dances: give one per dance")
+    at, inside = [], []
+    for i, (d, m) in enumerate(zip(pred, meta)):
+        try: chunk, off = seam_grid(m)
+        except ValueError as e: return None, f"generated dance {i}: {e}"
+        a, b = seam_speeds(d, chunk, off, fps)
+        at.append(a); inside.append(b)
+    return _speed_ratio_of(np.concatenate(at), np.concatenate(inside), "seam ratio"), ""
+
+# %% ../nbs/10_metrics.ipynb #b7a1c00f
+def motion_against_data(pred, ref, meta=None, fps: float = EVAL_FPS, accel: str = "reference",
+                        norm_eps: float = NORM_EPS, percentile: float = GLITCH_PERCENTILE,
+                        with_fid: bool = True) -> dict:
+    """How the generated dances `pred` move against the reference dances `ref` (each a dance `(T, 24, 3)`, an array
+    `(N, T, 24, 3)` or a list). `meta`: one `Dance.meta` per generated dance, for the seam ratio. Returns a dict:
+    speed_ratio, speed and ref_speed (m/s), glitch_rate and ref_glitch_rate (shares of frames), glitch_threshold (m/s,
+    the reference's glitch_percentile of frame peaks), seam_ratio and seam_note (why it is None), foot_sliding_ratio,
+    foot_sliding and ref_foot_sliding (mm/frame), FID_k (None with fewer than 2 dances in a set, or without
+    `with_fid`) and the counts n_pred, n_ref."""
+    pred, ref = _dance_set(pred, "generated dances"), _dance_set(ref, "reference dances")
+    thr = glitch_threshold(ref, fps, percentile)
+    fs, ref_fs = mean_foot_sliding(pred), mean_foot_sliding(ref)
+    seam, note = _set_seam_ratio(pred, meta, fps)
+    enough = with_fid and len(pred) >= 2 and len(ref) >= 2 and min(len(d) for d in pred + ref) >= 3
+    return dict(speed_ratio=speed_ratio(pred, ref, fps), speed=mean_speed(pred, fps), ref_speed=mean_speed(ref, fps),
+                glitch_rate=glitch_rate(pred, thr, fps), ref_glitch_rate=glitch_rate(ref, thr, fps),
+                glitch_threshold=thr,
+                glitch_percentile=float(percentile), seam_ratio=seam, seam_note=note,
+                foot_sliding_ratio=fs / ref_fs if fs is not None and ref_fs else None, foot_sliding=fs,
+                ref_foot_sliding=ref_fs, FID_k=fid_k(pred, ref, fps, accel, norm_eps) if enough else None,
+                n_pred=len(pred), n_ref=len(ref))

@@ -814,3 +814,189 @@ def test_gt_full_length_allows_short_ground_truth():
         warnings.simplefilter("ignore")
         r = E.evaluate(preds, gts, n_frames=120, gt_full_length=True, norm_eps=0.01)
     assert r["n_gt"] == 3 and r["gt_full_length"] is True and r["n_frames"] == 120
+
+
+# ---------------------------------------------------------------- motion against its data: known answers
+FPS = 60.0
+
+
+def walk(v, T=301, direction=(1.0, 0.0, 0.0)):
+    "Every joint of the rest pose moving at `v` m/s along `direction`: `(T, 24, 3)`."
+    return rest_joints().astype(np.float64)[None] + np.arange(T)[:, None, None] / FPS * v * np.asarray(direction)
+
+
+def chunked(v=1.0, jump=0.05, chunk=20, offset=60, T=301):
+    "`walk(v)` whose first frame of every chunk (from `offset`) jumps `jump` m further along x."
+    d = walk(v, T)
+    for s in range(offset, T, chunk): d[s:] += np.array([jump, 0.0, 0.0])
+    return d
+
+
+def test_speeds_have_the_documented_shapes_and_units():
+    d = walk(2.0, T=50)
+    assert M.joint_speeds(d).shape == (49, 24) and M.body_speed(d).shape == (49,) and M.frame_peaks(d).shape == (49,)
+    np.testing.assert_allclose(M.joint_speeds(d), 2.0, rtol=1e-9)
+    np.testing.assert_allclose(M.body_speed(d, fps=30.0), 1.0, rtol=1e-9)       # the same steps at half the frame rate
+    np.testing.assert_allclose(M.body_speed(d.reshape(50, 72)), 2.0, rtol=1e-9)  # (T, 72) as well
+
+
+@pytest.mark.parametrize("make", [lambda x: x, lambda x: torch.from_numpy(x), lambda x: list(x)])
+def test_speed_ratio_twice_as_fast_is_2(make):
+    ref = np.stack([walk(1.0), walk(1.0, direction=(0.0, 0.0, 1.0))])          # (N, T, 24, 3)
+    assert M.speed_ratio(walk(2.0), make(ref)) == pytest.approx(2.0, rel=1e-9)
+    assert M.speed_ratio(make(ref), make(ref)) == pytest.approx(1.0, rel=1e-12)
+    assert M.speed_ratio([walk(1.0, T=101), walk(4.0, T=201)], walk(1.0)) == pytest.approx((100 + 4 * 200) / 300, rel=1e-9)
+
+
+def test_speed_ratio_refuses_a_still_reference_and_empty_sets():
+    still = walk(0.0)
+    with pytest.raises(ValueError, match="never move"): M.speed_ratio(walk(1.0), still)
+    with pytest.raises(ValueError, match="generated dances: no dances|dances: no dances"): M.speed_ratio([], walk(1.0))
+    with pytest.raises(TypeError, match="expected a dance"): M.speed_ratio("dance.npz", walk(1.0))
+    bad = walk(1.0); bad[5, 3, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"): M.speed_ratio(bad, walk(1.0))
+
+
+@pytest.mark.parametrize("k", [1, 5, 12])
+def test_glitch_rate_of_k_teleports_is_k_over_frames(k):
+    ref = [walk(1.0), walk(1.5)]
+    thr = M.glitch_threshold(ref)
+    assert thr == pytest.approx(1.5, rel=1e-9)
+    d = walk(1.0)
+    for t in range(30, 30 + 17 * k, 17): d[t:, 22] += np.array([0.0, 0.0, 0.4])   # a hand jumps 40 cm, k times
+    assert M.glitch_rate(d, thr) == pytest.approx(k / (len(d) - 1), abs=1e-12)
+    assert M.glitch_rate(walk(1.0), thr) == 0.0
+
+
+def test_glitch_threshold_is_the_percentile_of_frame_peaks():
+    rng = np.random.default_rng(0)
+    ref = [rng.normal(scale=0.01, size=(400, 24, 3)).cumsum(0) for _ in range(3)]
+    peaks = np.concatenate([[max(np.linalg.norm(r[t] - r[t - 1], axis=-1)) * FPS for t in range(1, len(r))] for r in ref])
+    assert M.glitch_threshold(ref) == pytest.approx(np.percentile(peaks, 99.9), rel=1e-12)
+    assert M.glitch_rate(ref, M.glitch_threshold(ref)) <= 0.002            # the reference's own: about 1 in 1000
+    assert M.glitch_rate(ref, M.glitch_threshold(ref, percentile=50)) == pytest.approx(0.5, abs=0.01)
+    with pytest.raises(ValueError, match="percentile must be"): M.glitch_threshold(ref, percentile=101)
+    with pytest.raises(ValueError, match="threshold must be"): M.glitch_rate(ref, -1.0)
+
+
+def _seam_ratio_loop(p, chunk, offset):
+    "The definition, frame by frame: body speed into each chunk's first frame over that into the other chunk frames."
+    at, inside = [], []
+    for t in range(max(offset, 1), len(p)):
+        s = np.mean([np.linalg.norm(p[t, j] - p[t - 1, j]) for j in range(24)]) * FPS
+        (at if (t - offset) % chunk == 0 else inside).append(s)
+    return np.mean(at) / np.mean(inside)
+
+
+@pytest.mark.parametrize("jump", [0.0, 0.02, 0.05])
+def test_seam_ratio_known_answer(jump):
+    assert M.seam_ratio(chunked(1.0, jump), 20, 60) == pytest.approx(1.0 + jump * FPS, rel=1e-9)
+
+
+@pytest.mark.parametrize("chunk,offset", [(20, 60), (20, 0), (7, 3), (10, 1)])
+def test_seam_ratio_matches_the_loop(chunk, offset):
+    p = random_walk(150, 3)
+    assert M.seam_ratio(p, chunk, offset) == pytest.approx(_seam_ratio_loop(p, chunk, offset), rel=1e-9)
+    at, inside = M.seam_speeds(p, chunk, offset)
+    assert len(at) + len(inside) == len(p) - max(offset, 1)
+
+
+def test_seam_ratio_degenerate_cases():
+    assert M.seam_ratio(walk(0.0), 20, 60) == 1.0                        # still: seamless
+    step = walk(0.0); step[80:] += 1.0                                   # one jump, still otherwise
+    with pytest.raises(ValueError, match="ratio is unbounded"): M.seam_ratio(step, 20, 60)
+    with pytest.raises(ValueError, match="need both"): M.seam_ratio(walk(1.0), 20, 400)
+    with pytest.raises(ValueError, match="chunk must be"): M.seam_ratio(walk(1.0), 0, 60)
+
+
+def test_seam_grid_says_why_seams_cannot_be_measured():
+    assert M.seam_grid(dict(chunk=20, chunk_offset=60, seam_blend=0, seed=3)) == (20, 60)
+    for meta, why in (({}, "no chunk and chunk_offset"), (dict(chunk=20, chunk_offset=60), "does not say whether seam blending"),
+                      (dict(chunk=20, chunk_offset=60, seam_blend=20), "seam blending was on \\(seam_blend=20\\)"),
+                      (dict(chunk=0, chunk_offset=60, seam_blend=0), "meta chunk must be")):
+        with pytest.raises(ValueError, match=why): M.seam_grid(meta)
+    with pytest.raises(TypeError, match="meta: expected a dict"): M.seam_grid([20, 60])
+
+
+def test_seam_grid_of_a_generated_dance_matches_the_sampler():
+    from longdancediff.cli import bundled_checkpoint
+    from longdancediff.sampling import generate, load_dance_model
+    dm = load_dance_model(bundled_checkpoint())
+    c = dm.config
+    music = np.zeros((int(1.5 * c.fps), c.music_dim), np.float32)
+    d = generate(dm, music, steps=1, seam_blend=0)
+    chunk, offset = M.seam_grid(d.meta)
+    assert chunk == c.future_len and 0 <= offset < len(d)
+    assert np.isfinite(M.seam_ratio(d.joints, chunk, offset))
+    with pytest.raises(ValueError, match="seam blending was on"): M.seam_grid(generate(dm, music, steps=1, seam_blend=5).meta)
+
+
+def test_foot_sliding_ratio_and_fid_k():
+    ref = [walk(0.5), walk(0.6), walk(0.7)]
+    assert M.mean_foot_sliding(ref) == pytest.approx(0.6 / FPS * 1000, rel=1e-9)    # mm per frame
+    rising = walk(1.0, direction=(0.0, 30.0, 0.0))                     # 50 cm a frame upwards: on the floor in frame 0 only
+    assert M.mean_foot_sliding([rising]) is None
+    assert M.mean_foot_sliding([rising, walk(0.6)]) == pytest.approx(10.0, rel=1e-9)   # the dances that touch the floor
+    dances = [M.procedural_dance("dance", 200, seed=s) for s in range(4)]
+    want = M.fid(np.stack([M.kinetic_features(M.prepare_dance(d, None)) for d in dances[:2]]),
+                 np.stack([M.kinetic_features(M.prepare_dance(d, None)) for d in dances[2:]]))
+    assert M.fid_k(dances[:2], dances[2:]) == pytest.approx(want, rel=1e-12)
+
+
+def test_motion_against_data_dict():
+    ref = [walk(0.9), walk(1.0), walk(1.1)]
+    meta = dict(chunk=20, chunk_offset=60, seam_blend=0)
+    r = M.motion_against_data([chunked(2.0, 0.05), walk(2.0)], ref, [meta, meta])
+    assert r["speed_ratio"] == pytest.approx(M.speed_ratio([chunked(2.0, 0.05), walk(2.0)], ref), rel=1e-12)
+    assert r["ref_speed"] == pytest.approx(1.0, rel=1e-9)
+    assert r["seam_ratio"] == pytest.approx((2.0 + 3.0 + 2.0) / 2 / 2.0, rel=1e-9)   # pooled over the two dances
+    assert r["glitch_rate"] == 1.0 and r["ref_glitch_rate"] <= 0.002 and r["glitch_percentile"] == 99.9
+    assert r["foot_sliding_ratio"] == pytest.approx(r["foot_sliding"] / r["ref_foot_sliding"], rel=1e-12)
+    assert r["FID_k"] == pytest.approx(M.fid_k([chunked(2.0, 0.05), walk(2.0)], ref), rel=1e-12)
+    assert (r["n_pred"], r["n_ref"], r["seam_note"]) == (2, 3, "")
+    assert M.motion_against_data(walk(2.0), ref, with_fid=False)["FID_k"] is None
+    blended = M.motion_against_data([walk(2.0)], ref, [dict(meta, seam_blend=20)])
+    assert blended["seam_ratio"] is None and "generated dance 0: seam blending was on" in blended["seam_note"]
+    assert M.motion_against_data(walk(2.0), ref)["seam_note"].startswith("no meta")
+    with pytest.raises(ValueError, match="1 meta dicts for 2 generated dances"): M.motion_against_data([walk(2.0)] * 2, ref, [meta])
+
+
+def _write_meta_dirs(root, seam_blend):
+    "Generated .npz dances with a meta (chunks of 20 after 60 frames, each jumping 5 cm) and ground-truth .npy dances."
+    from longdancediff.dance import Dance
+    (root / "pred").mkdir(); (root / "gt").mkdir()
+    for s in range(3):
+        Dance(None, None, chunked(1.0 + 0.1 * s, 0.05, T=240).astype(np.float32), 60.0, None,
+              dict(chunk=20, chunk_offset=60, seam_blend=seam_blend, seed=s)).save(root / "pred" / f"gen{s}.npz")
+        np.save(root / "gt" / f"gt{s}.npy", walk(0.5 + 0.1 * s, T=240).astype(np.float32))
+
+
+def test_evaluate_reports_the_motion_against_its_data(tmp_path, capsys):
+    _write_meta_dirs(tmp_path, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = E.evaluate_dirs(tmp_path / "pred", tmp_path / "gt", n_frames=240, verbose=True, progress=False)
+    g = res["generated"]
+    assert g["SpeedRatio"] == pytest.approx(M.speed_ratio([chunked(1.0 + 0.1 * s, 0.05, T=240) for s in range(3)],
+                                                          [walk(0.5 + 0.1 * s, T=240) for s in range(3)]), rel=1e-5)
+    assert g["SeamRatio"] == pytest.approx(np.mean([1.0 + 0.1 * s + 3.0 for s in range(3)]) / 1.1, rel=1e-4)
+    assert g["motion"]["FID_k"] is None and g["FID_k"] is not None          # FID_k: the table's, computed once
+    out = capsys.readouterr().out
+    assert "motion against the 3 ground-truth dances" in out and f"speed ratio         {g['SpeedRatio']:.2f}" in out
+    assert f"seam ratio          {g['SeamRatio']:.2f}" in out and "glitch rate" in out and "foot-sliding ratio" in out
+
+
+def test_evaluate_command_says_why_seams_were_not_measured(tmp_path, capsys):
+    from longdancediff.cli import main
+    _write_meta_dirs(tmp_path, 20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["evaluate", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--n-frames", "240", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "seam ratio          not measured: generated dance 0: seam blending was on (seam_blend=20)" in out
+    assert "speed ratio" in out
+    for f in (tmp_path / "pred").iterdir(): np.save(f.with_suffix(".npy"), np.load(f)["joints"]); f.unlink()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["evaluate", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--n-frames", "240", "--quiet"]) == 0
+    assert "seam ratio          not measured: generated dance 0: no chunk and chunk_offset" in capsys.readouterr().out
