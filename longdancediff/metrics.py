@@ -674,7 +674,8 @@ def _set_seam_ratio(pred: list, meta, fps: float) -> tuple[float | None, str]:
         except ValueError as e: return None, f"generated dance {i}: {e}"
         a, b = seam_speeds(d, chunk, off, fps)
         at.append(a); inside.append(b)
-    return _speed_ratio_of(np.concatenate(at), np.concatenate(inside), "seam ratio"), ""
+    try: return _speed_ratio_of(np.concatenate(at), np.concatenate(inside), "seam ratio"), ""
+    except ValueError as e: return None, str(e)                  # too short for a seam, or unbounded: say so
 
 # %% ../nbs/10_metrics.ipynb #b7a1c00f
 def motion_against_data(pred, ref, meta=None, fps: float = EVAL_FPS, accel: str = "reference",
@@ -682,16 +683,17 @@ def motion_against_data(pred, ref, meta=None, fps: float = EVAL_FPS, accel: str 
                         with_fid: bool = True) -> dict:
     """How the generated dances `pred` move against the reference dances `ref` (each a dance `(T, 24, 3)`, an array
     `(N, T, 24, 3)` or a list). `meta`: one `Dance.meta` per generated dance, for the seam ratio. Returns a dict:
-    speed_ratio, speed and ref_speed (m/s), glitch_rate and ref_glitch_rate (shares of frames), glitch_threshold (m/s,
-    the reference's glitch_percentile of frame peaks), seam_ratio and seam_note (why it is None), foot_sliding_ratio,
-    foot_sliding and ref_foot_sliding (mm/frame), FID_k (None with fewer than 2 dances in a set, or without
-    `with_fid`) and the counts n_pred, n_ref."""
+    speed_ratio (None for a still reference), speed and ref_speed (m/s), glitch_rate and ref_glitch_rate (shares of
+    frames), glitch_threshold (m/s, the reference's glitch_percentile of frame peaks), seam_ratio and seam_note (why it
+    is None), foot_sliding_ratio, foot_sliding and ref_foot_sliding (mm/frame), FID_k (None with fewer than 2 dances in
+    a set, or without `with_fid`) and the counts n_pred, n_ref."""
     pred, ref = _dance_set(pred, "generated dances"), _dance_set(ref, "reference dances")
     thr = glitch_threshold(ref, fps, percentile)
     fs, ref_fs = mean_foot_sliding(pred), mean_foot_sliding(ref)
     seam, note = _set_seam_ratio(pred, meta, fps)
     enough = with_fid and len(pred) >= 2 and len(ref) >= 2 and min(len(d) for d in pred + ref) >= 3
-    return dict(speed_ratio=speed_ratio(pred, ref, fps), speed=mean_speed(pred, fps), ref_speed=mean_speed(ref, fps),
+    speed, ref_speed = mean_speed(pred, fps), mean_speed(ref, fps)
+    return dict(speed_ratio=speed / ref_speed if ref_speed else None, speed=speed, ref_speed=ref_speed,
                 glitch_rate=glitch_rate(pred, thr, fps), ref_glitch_rate=glitch_rate(ref, thr, fps),
                 glitch_threshold=thr,
                 glitch_percentile=float(percentile), seam_ratio=seam, seam_note=note,

@@ -959,6 +959,10 @@ def test_motion_against_data_dict():
     assert blended["seam_ratio"] is None and "generated dance 0: seam blending was on" in blended["seam_note"]
     assert M.motion_against_data(walk(2.0), ref)["seam_note"].startswith("no meta")
     with pytest.raises(ValueError, match="1 meta dicts for 2 generated dances"): M.motion_against_data([walk(2.0)] * 2, ref, [meta])
+    still = M.motion_against_data(walk(2.0), [walk(0.0)] * 2)                 # a still reference: no ratios, no error
+    assert (still["speed_ratio"], still["foot_sliding_ratio"], still["glitch_rate"]) == (None, None, 1.0)
+    short = M.motion_against_data(walk(2.0), ref, [dict(meta, chunk_offset=400)])
+    assert short["seam_ratio"] is None and "need both" in short["seam_note"]
 
 
 def _write_meta_dirs(root, seam_blend):
