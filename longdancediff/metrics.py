@@ -615,8 +615,9 @@ def seam_grid(meta: dict) -> tuple[int, int]:
     if not isinstance(meta, dict): raise TypeError(f"meta: expected a dict (Dance.meta), got {type(meta).__name__}")
     if meta.get("chunk") is None or meta.get("chunk_offset") is None:
         raise ValueError("no chunk and chunk_offset in the dance's meta (not a dance written by generate)")
-    blend = meta.get("seam_blend")
-    if blend is None: raise ValueError("the dance's meta does not say whether seam blending was on (no seam_blend)")
+    if meta.get("seam_blend") is None:
+        raise ValueError("the dance's meta does not say whether seam blending was on (no seam_blend)")
+    blend = check_number("meta seam_blend", meta["seam_blend"], 0, integer=True)
     if blend:
         raise ValueError(f"seam blending was on (seam_blend={blend}), which hides the seams; "
                          "generate with seam_blend=0")

@@ -913,7 +913,9 @@ def test_seam_grid_says_why_seams_cannot_be_measured():
     assert M.seam_grid(dict(chunk=20, chunk_offset=60, seam_blend=0, seed=3)) == (20, 60)
     for meta, why in (({}, "no chunk and chunk_offset"), (dict(chunk=20, chunk_offset=60), "does not say whether seam blending"),
                       (dict(chunk=20, chunk_offset=60, seam_blend=20), "seam blending was on \\(seam_blend=20\\)"),
-                      (dict(chunk=0, chunk_offset=60, seam_blend=0), "meta chunk must be")):
+                      (dict(chunk=0, chunk_offset=60, seam_blend=0), "meta chunk must be"),
+                      (dict(chunk=20, chunk_offset=60, seam_blend=-1), "meta seam_blend must be"),
+                      (dict(chunk=20, chunk_offset="60", seam_blend=0), "meta chunk_offset must be")):
         with pytest.raises(ValueError, match=why): M.seam_grid(meta)
     with pytest.raises(TypeError, match="meta: expected a dict"): M.seam_grid([20, 60])
 
