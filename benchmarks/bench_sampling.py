@@ -391,13 +391,11 @@ def _positive(kind):
 
 
 def write_result(path: Path, args, argv, ref_info, songs, r, extra: dict):
-    "The JSON record: the command, the code's commit, the machine, the date, the settings and every number."
-    from datetime import datetime, timezone
-    from ablation import code_version
+    "The JSON record: the command, the commit, machine and date as the run began (`extra`), the settings, every number."
     from longdancediff.evaluate import _clean
     from longdancediff.files import atomic_path
-    out = dict(command=" ".join(["python", "benchmarks/bench_sampling.py", *argv]), code=code_version(), machine=machine(),
-               date=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    out = dict(command=" ".join(["python", "benchmarks/bench_sampling.py", *argv]), code=extra["code"], machine=extra["machine"],
+               date=extra["date"],
                settings=dict(checkpoint=str(extra["checkpoint"]), songs=[x["bpm"] for x in songs], seeds=args.seeds,
                              seconds=args.seconds, threads=args.threads, beat_control=not args.no_beat_control,
                              generation=r["meta"]),
@@ -489,7 +487,10 @@ def data_part(args, argv, dm, ckpt, trained, summary):
     if not trained:
         print(f"\n[against the data] skipped: no trained checkpoint ({ckpt} is missing; pass --checkpoint)")
         summary.append("against the data skipped (no checkpoint)"); return
-    quick = args.quick
+    from datetime import datetime, timezone
+    from ablation import code_version
+    start = dict(code=code_version(), machine=machine(), date=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+    quick = args.quick                                         # the record names the code and machine as the run began
     seconds = args.seconds or (20.0 if quick else 60.0)
     toy_n, toy_s = args.toy_n or (16 if quick else TOY_DATA["n"]), args.toy_seconds or (10.0 if quick else TOY_DATA["seconds"])
     with tempfile.TemporaryDirectory() as tmp:
@@ -505,7 +506,7 @@ def data_part(args, argv, dm, ckpt, trained, summary):
             f"BA/truth {_ci(*s['beat_align_ratio'][:2])} (beat-column control {_ci(*s['beat_control_ratio'][:2])}), "
             f"FID_k {fk}")
     summary.append(line)
-    if args.out: write_result(Path(args.out), args, argv, ref_info, songs, r, dict(checkpoint=ckpt, summary=[line]))
+    if args.out: write_result(Path(args.out), args, argv, ref_info, songs, r, dict(start, checkpoint=ckpt, summary=[line]))
 
 
 if __name__ == "__main__":
