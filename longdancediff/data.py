@@ -210,7 +210,7 @@ _MOVED = {**dict.fromkeys(("MAX_PICKLE_BYTES", "UnsafePickleError", "safe_pickle
                           "windows")}
 
 def __getattr__(name: str):
-    "A name that moved out of this module, from the module that defines it now (`_MOVED`)."
+    "A name of `aist`, `toy` or `windows` asked of this module (`_MOVED`), from the module that defines it."
     if name not in _MOVED: raise AttributeError(f"module 'longdancediff.data' has no attribute {name!r}")
     import importlib
     return getattr(importlib.import_module(f"longdancediff.{_MOVED[name]}"), name)

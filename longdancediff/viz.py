@@ -22,8 +22,8 @@ from matplotlib.colors import to_rgb, to_rgba_array
 from .skeleton import CONTACT_HEIGHT_TOL, JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics, joint_speeds
 from .files import MAX_FPS, atomic_path, check_number
 from .dance import as_dance
-# BVH lives in its own module; re-exported (with `as_dance`) so that
-# `from longdancediff.viz import write_bvh, read_bvh, as_dance` keeps working.
+# BVH lives in its own module; re-exported here (with `as_dance`), so that
+# `from longdancediff.viz import write_bvh, read_bvh, as_dance` works too.
 from .bvh import write_bvh, to_bvh, read_bvh, MAX_BVH_BYTES, MAX_BVH_JOINTS, MAX_BVH_JOINT_FRAMES
 _all_ = ["as_dance", "write_bvh", "to_bvh", "read_bvh", "MAX_BVH_BYTES", "MAX_BVH_JOINTS", "MAX_BVH_JOINT_FRAMES"]
 
@@ -524,6 +524,6 @@ def ground_paths(dances, joint: str = "right_foot", labels: Sequence[str] | None
 _MOVED = {name: "video" for name in ("animate", "side_by_side", "render", "MAX_VIDEO_SECONDS", "MAX_VIDEO_FRAMES")}
 
 def __getattr__(name: str):
-    "Names that moved to another module, looked up there on first use (`viz.animate` is `video.animate`)."
+    "Names of the video module asked of this one, looked up there on first use (`viz.animate` is `video.animate`)."
     if name in _MOVED: return getattr(importlib.import_module(f"longdancediff.{_MOVED[name]}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -6,6 +6,7 @@ format:
     theme: cosmo
     css: styles.css
     toc: true
+    code-overflow: wrap
     keep-md: true
   commonmark: default
 

@@ -14,6 +14,15 @@ The rules, checked for every notebook in `nbs/` (the index, the overview page, i
     section whose `##` heading contains "the trained model" may use the package as a black box (its prose says
     so), e.g. the bundled demo model dancing with the package's `generate` before the sampler is taught.
     A dictionary key or parameter that happens to share a later public name is written quoted in prose, `"diversity"`.
+(e) **Pointers.** Where prose (markdown, or a comment in code) says which notebook or module a name lives in, that
+    notebook defines it: "`music_span` (`02e_windows`)", "`02e_windows` (`music_span`)", "the `Config` of
+    `03a_config`", "`02d_dance`'s `Dance`", "the toy dataset (`02b_toy`)" (a few phrases stand for the name that is
+    their home, `CONCEPTS`); and every name a "What we have now" bullet opens with is defined by that notebook.
+    Only names the package exports are checked, so a parameter or a command's name in backticks is not a pointer.
+(f) **Readable exported code.** No exported cell over 60 lines, no exported line over 120 characters, no `;`
+    chaining statements in exported code. The notebooks that break a rule today are listed with their count
+    (`STYLE_DEBT`): a count may only shrink, and no other notebook may break the rule.
+The index's tables of notebooks are the map: every notebook once, with the module it exports, in reading order.
 
     pytest -q tests/test_course.py
 """
@@ -202,6 +211,132 @@ def order_problems(nbs: dict) -> list[str]:
     return out
 
 
+# (e) every pointer names the right notebook ---------------------------------------------------------------------
+def _top_names(nb) -> set:
+    "Every name notebook `nb` defines at the top level of a code cell (exported or not; imports do not count)."
+    names = set()
+    for c in nb.cells:
+        tree = _parse(c.source) if c.cell_type == "code" else None
+        for node in (tree.body if tree else []):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)): names.add(node.name)
+            elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+                for t in (node.targets if isinstance(node, ast.Assign) else [node.target]):
+                    names.update(n.id for n in ast.walk(t) if isinstance(n, ast.Name))
+    return names
+
+def _module_of(nb):
+    "The module notebook `nb` exports (its `#| default_exp`), or None."
+    for c in nb.cells:
+        m = re.search(r"^#\|\s*default_exp\s+(\S+)", c.source, re.M) if c.cell_type == "code" else None
+        if m: return m.group(1)
+
+# things the prose names by a phrase rather than by a name, and the name that is their home
+CONCEPTS = {"toy dataset": "make_toy_dataset", "synthesizer": "synth_music", "AIST++ parser": "load_aist_motion",
+            "AIST++ pickle parser": "load_aist_motion", "restricted unpickler": "safe_pickle_load",
+            "reader of split and ignore lists": "read_names", "presets": "PRESETS", "named configurations": "PRESETS",
+            "40 test pieces": "DEFAULT_SPLITS"}
+_SPAN = r"`[A-Za-z_][\w.]*(?:\([^`]*\))?`"                               # a code span that starts with a name
+_SPANS = rf"{_SPAN}(?:(?:,\s*|,?\s+and\s+|\s*/\s*){_SPAN})*"             # `a`, `b` and `c`
+_REF = r"`(?P<ref>[\w.]+)`"                                             # a notebook (`02e_windows`) or a module (`windows`)
+_CONCEPT = "|".join(re.escape(k) for k in sorted(CONCEPTS, key=len, reverse=True))
+_MOD = r"the (?P<mod>\w+) module's\s+"                                   # the data module's ...
+POINTER_RES = [
+    re.compile(rf"(?P<names>{_SPANS})(?:\s+[a-z]+)?\s*\((?:defined in\s+|see\s+)?{_REF}[;:,)\s]"),   # `name` (`NB`)
+    re.compile(rf"(?P<names>{_SPANS})\s+(?:of|in|defined in)\s+(?:notebook\s+)?{_REF}"),     # the `Name` of `NB`
+    re.compile(rf"(?:{_REF}'s|{_MOD})\s*(?P<names>{_SPAN})"),                               # `NB`'s `name`
+    re.compile(rf"{_REF}\s+\((?P<parens>[^()]*(?:\([^()]*\)[^()]*)*)\)"),                   # `NB` (`name`, ...; `name2`)
+    re.compile(rf"(?P<concept>{_CONCEPT})\s+(?:\((?:defined in\s+)?|of\s+|in\s+){_REF}"),     # toy dataset (`NB`)
+    re.compile(rf"(?:{_REF}(?:'s\s+|\s+\((?:[^()`]*?,\s*(?:and\s+)?)?(?:the\s+)?)|{_MOD})(?P<concept>{_CONCEPT})\b"),
+]
+
+def _pointer_texts(nb):
+    "`(cell, text)` of the prose of `nb`: its markdown without fenced code, and the comments of its code cells."
+    for i, c in enumerate(nb.cells):
+        if c.cell_type == "markdown": yield i, re.sub(r"```.*?```", "", c.source, flags=re.S)
+        elif c.cell_type == "code":
+            try: toks = list(tokenize.generate_tokens(io.StringIO(c.source).readline))
+            except (tokenize.TokenError, IndentationError, SyntaxError): continue
+            comments = [t.string for t in toks if t.type == tokenize.COMMENT and not t.string.startswith("#|")]
+            if comments: yield i, "\n".join(comments)
+
+def pointers(nb) -> list[tuple[int, str, str]]:
+    "`(cell, name, notebook or module)` for every place the prose of `nb` says where a name is defined."
+    out = []
+    for i, text in _pointer_texts(nb):
+        for para in re.split(r"\n\s*\n|\n(?=\s*\|)", text):         # paragraphs, and table rows one by one
+            para = " ".join(para.split())
+            for rx in POINTER_RES:
+                for m in rx.finditer(para):
+                    d = m.groupdict()
+                    if d.get("concept"): names = [CONCEPTS[d["concept"]]]
+                    elif d.get("parens") is not None:        # the names that open the parenthesis or one of its clauses
+                        names = re.findall(r"(?:^|[;,]\s*)`([A-Za-z_]\w*)", d["parens"].strip())
+                    else: names = re.findall(r"`([A-Za-z_]\w*)", d["names"])
+                    ref = d.get("ref") or d.get("mod")
+                    out += [(i, n, ref.removeprefix("longdancediff.")) for n in names]
+    return out
+
+def summary_names(nb) -> list[tuple[int, str]]:
+    "`(cell, name)` for the names a bullet of the notebook's 'What we have now' summary starts with (before its colon)."
+    out = []
+    for i, c in enumerate(nb.cells):
+        if c.cell_type != "markdown" or not re.match(r"\s*## What we have now", c.source): continue
+        body = re.split(r"\n## ", c.source.split("\n", 1)[1])[0]
+        for bullet in re.split(r"\n(?=\* )", body):
+            if not bullet.startswith("* ") or re.search(r"re-export", bullet): continue
+            m = re.match(rf"\* (?P<names>{_SPANS}):\s", bullet)      # a bullet that opens with the names it is about
+            if m: out += [(i, n) for n in re.findall(r"`([A-Za-z_]\w*)", m.group("names"))]
+    return out
+
+def pointer_problems(nbs: dict) -> list[str]:
+    """For `{notebook name: notebook}`: every place whose prose says a name lives in a notebook (or module) that does not
+    define it, and every name a notebook's summary lists that the notebook does not define. Only names the package
+    exports are checked (a parameter or a word in backticks is not a pointer)."""
+    stems = {Path(n).stem: nb for n, nb in nbs.items()}
+    defines = {s: _top_names(nb) for s, nb in stems.items()}
+    modules = {m: s for s, nb in stems.items() if (m := _module_of(nb))}
+    exported = {}
+    for s, nb in stems.items():
+        for n in defined_names(nb): exported.setdefault(n, []).append(s)
+    out = []
+    for s, nb in stems.items():
+        for i, name, ref in sorted(set(pointers(nb))):
+            home = ref if ref in stems else modules.get(ref)
+            if home is None or name not in exported or name in defines[home]: continue
+            where = ", ".join(f"`{h}`" for h in exported[name])
+            out.append(f"{s} cell {i}: `{name}` is said to be in `{ref}`, which does not define it (it is in {where})")
+        for i, name in sorted(set(summary_names(nb))):
+            if name in exported and name not in defines[s]:
+                out.append(f"{s} cell {i}: the summary lists `{name}`, which this notebook does not define (it is in "
+                           + ", ".join(f"`{h}`" for h in exported[name]) + ")")
+    return out
+
+
+# (f) readable exported code ---------------------------------------------------------------------------------------
+MAX_CELL_LINES, MAX_LINE_CHARS = 60, 120
+
+def _exported_cells(nb):
+    "`(cell index, source without its `#|` lines)` for every cell of `nb` whose code goes into the package."
+    for i, c in enumerate(nb.cells):
+        if c.cell_type == "code" and _directives(c.source) & {"export", "exports", "exporti"}:
+            yield i, "\n".join(l for l in c.source.splitlines() if not l.startswith("#|"))
+
+def _semicolon_lines(src: str) -> set:
+    "Line numbers (1-based) of `src` where a `;` chains statements (a `;` token, not one in a string or comment)."
+    try: return {t.start[0] for t in tokenize.generate_tokens(io.StringIO(src).readline) if t.type == tokenize.OP and t.string == ";"}
+    except (tokenize.TokenError, IndentationError, SyntaxError): return set()
+
+def style_problems(nb) -> dict:
+    "The readability debts of notebook `nb`'s exported code: `{'long cells': [..], 'long lines': [..], 'chained': [..]}`."
+    out = {"long cells": [], "long lines": [], "chained": []}
+    for i, src in _exported_cells(nb):
+        lines = src.splitlines()
+        if len(lines) > MAX_CELL_LINES: out["long cells"].append(f"cell {i}: {len(lines)} lines")
+        out["long lines"] += [f"cell {i} line {k + 1}: {len(l)} characters" for k, l in enumerate(lines) if len(l) > MAX_LINE_CHARS]
+        out["chained"] += [f"cell {i} line {k}: {lines[k - 1].strip()[:60]!r}" for k in sorted(_semicolon_lines(src))]
+    return out
+
+
 # the checks on tiny crafted notebooks: each one fails when it should ----------------------------------------------
 def _nb(*cells): return new_notebook(cells=list(cells))
 
@@ -247,6 +382,36 @@ def test_order_check():
     assert order_problems({"index.ipynb": bad_code, "03_c.ipynb": later}) == []      # the overview may name anything
 
 
+def test_pointer_check():
+    home = _nb(new_code_cell("#| default_exp windows"), new_code_cell("#| export\ndef music_span(n): return n"))
+    toy = _nb(new_code_cell("#| default_exp toy"), new_code_cell("#| export\ndef make_toy_dataset(out): return out"))
+    ok = _nb(new_code_cell("#| default_exp data"),
+             new_markdown_cell("`music_span` (`02e_windows`); `02e_windows` (`Normalizer`, `music_span`); the toy dataset "
+                               "(`02b_toy`); `music_span` of `windows`; a `music_span` parameter in `02_data`, our own"),
+             new_code_cell("x = 1   # music_span lives in 02e_windows"))
+    nbs = {"02_data.ipynb": ok, "02b_toy.ipynb": toy, "02e_windows.ipynb": home}
+    assert pointer_problems(nbs) == []
+    stale = [new_markdown_cell(t) for t in ("`02_data` (`MotionRep`, the frame; `music_span`).", "the `music_span` of `02_data`",
+                                            "`02_data`'s `music_span`", "the small toy dataset of `02_data`",
+                                            "`music_span` (`data`)", "the data module's `music_span`")]
+    for cell in stale:
+        probs = pointer_problems({**nbs, "03_x.ipynb": _nb(cell)})
+        assert len(probs) == 1 and "is said to be in" in probs[0] and "`02_data`" not in probs[0].split("(it is in")[1], (cell.source, probs)
+    summary = _nb(new_markdown_cell("## What we have now\n\n* `music_span`: windows.\n* `Other`: ours.\n\n## Exercises\n\n* `music_span`: x"),
+                  new_code_cell("#| export\nclass Other: pass"))
+    assert pointer_problems({**nbs, "09_s.ipynb": summary}) == ["09_s cell 0: the summary lists `music_span`, which this notebook "
+                                                                 "does not define (it is in `02e_windows`)"]
+
+def test_style_check():
+    long_cell = "#| export\n" + "\n".join(f"x{i} = {i}" for i in range(61))
+    cells = [new_code_cell(long_cell), new_code_cell("#| export\ny = 1; z = 2\ns = 'a; b'   # c; d\n" + "w = 0" + " " * 120),
+             new_code_cell("a = 1; b = 2" + " " * 130)]                     # not exported: not the package's code
+    p = style_problems(_nb(*cells))
+    assert p == {"long cells": ["cell 0: 61 lines"], "long lines": ["cell 1 line 3: 125 characters"],
+                 "chained": ["cell 1 line 1: 'y = 1; z = 2'"]}, p
+    assert style_problems(_nb(new_code_cell("#| export\ndef f(): return 1"))) == {"long cells": [], "long lines": [], "chained": []}
+
+
 # the checks over the course ---------------------------------------------------------------------------------------
 @lru_cache(None)
 def _read(name: str): return nbformat.read(NBS / name, as_version=4)
@@ -264,6 +429,39 @@ def test_no_name_before_its_notebook():
     assert order_problems({n: _read(n) for n in NOTEBOOKS}) == []
 
 
+def test_pointers_name_the_right_notebook():
+    assert pointer_problems({n: _read(n) for n in NOTEBOOKS}) == []
+
+
+# What the exported code of each notebook owes the rules of (f) today: a count may only shrink (lower it when you
+# shorten a cell, wrap a line or split a chained statement); a notebook that is not listed owes nothing.
+STYLE_DEBT = {
+    "long cells": {
+        "00a_hpss": 1, "01_music": 3, "01a_toy_music": 1, "02_data": 1, "02a_aist": 2, "02b_toy": 2, "02d_dance": 3,
+        "02e_windows": 1, "03a_config": 1, "05_model": 4, "07a_checkpoints": 1, "08_train": 1, "09_sampling": 2,
+        "10_metrics": 4, "10a_evaluate": 3, "11_visualize": 3, "11b_video": 1, "12_cli": 1, "12a_commands": 2},
+    "long lines": {
+        "00_files": 17, "00_skeleton": 18, "00a_hpss": 3, "01_music": 28, "01a_toy_music": 5, "02_data": 15,
+        "02a_aist": 21, "02b_toy": 17, "02c_bvh": 33, "02d_dance": 25, "02e_windows": 16, "03_diffusion": 16,
+        "03a_config": 25, "04_gtm": 2, "05_model": 54, "06_losses": 13, "07_mi": 12, "07a_checkpoints": 21,
+        "08_train": 44, "09_sampling": 53, "10_metrics": 36, "10a_evaluate": 82, "10b_editing": 15, "11_visualize": 33,
+        "11b_video": 19, "12_cli": 16, "12a_commands": 54},
+    "chained": {
+        "00_files": 7, "00_skeleton": 6, "00a_hpss": 11, "01_music": 11, "01a_toy_music": 4, "02_data": 3, "02a_aist": 4,
+        "02b_toy": 9, "02c_bvh": 9, "02e_windows": 3, "04_gtm": 1, "05_model": 1, "07_mi": 3, "07a_checkpoints": 5,
+        "08_train": 7, "09_sampling": 3, "10_metrics": 8, "10a_evaluate": 2, "10b_editing": 3, "11_visualize": 40,
+        "11b_video": 7, "12_cli": 6, "12a_commands": 3},
+}
+
+@pytest.mark.parametrize("rule", list(STYLE_DEBT))
+def test_exported_code_debt_only_shrinks(rule):
+    over = {}
+    for name in NOTEBOOKS:
+        found = style_problems(_read(name))[rule]
+        if len(found) > STYLE_DEBT[rule].get(name[:-len(".ipynb")], 0): over[name] = found
+    assert over == {}, f"{rule}: more than STYLE_DEBT allows (the limits: {MAX_CELL_LINES} lines a cell, {MAX_LINE_CHARS} characters a line, no `;`): {over}"
+
+
 def test_docs_static_math_check():
     "tools/check_docs.py also checks the built pages' math without a browser: raw TeX left over, control characters."
     from script_module import load_script
@@ -276,8 +474,41 @@ def test_docs_static_math_check():
     assert "control character" in cd.static_math_problems(lost, "a.html")[0]
 
 
+def index_map_rows(nb) -> list[tuple[str, list[tuple[str, str]]]]:
+    "The map of the index `nb`: `(section heading, [(notebook, module)])` for each `##` section holding a table of notebooks."
+    text = "\n".join(c.source for c in nb.cells if c.cell_type == "markdown")
+    out = []
+    for sec in re.split(r"^## ", text, flags=re.M)[1:]:
+        rows = re.findall(r"^\| `(\w+)` \| (`\w+`|none) \|", sec, re.M)
+        if rows: out.append((sec.split("\n", 1)[0].strip(), [(n, m.strip("`")) for n, m in rows]))
+    return out
+
 def test_the_index_module_table_is_the_map():
-    "The index's table of notebooks names every notebook once, in the order of the files (the course's order)."
-    index = "\n".join(c.source for c in _read("index.ipynb").cells if c.cell_type == "markdown")
-    rows = re.findall(r"^\| `(\w+)` \|", index, re.M)
-    assert rows == [n[:-len(".ipynb")] for n in COURSE], rows
+    """The index's tables of notebooks (the course, then the engineering beside it) name every notebook once, each
+    table in the order of the files, each row with the module its notebook exports; every module of the package
+    has its row. The docs' sidebar follows the same tables (tools/build_docs.py)."""
+    sections = index_map_rows(_read("index.ipynb"))
+    assert [h for h, _ in sections][:2] == ["The course", "Beside the course: the engineering"], sections
+    rows = [r for _, rs in sections for r in rs]
+    assert sorted(n for n, _ in rows) == [n[:-len(".ipynb")] for n in COURSE], rows
+    for head, rs in sections: assert [n for n, _ in rs] == sorted(n for n, _ in rs), (head, rs)
+    for n, m in rows: assert m == (_module_of(_read(n + ".ipynb")) or "none"), (n, m)
+    modules = {p.stem for p in (ROOT / "longdancediff").glob("*.py") if not p.stem.startswith("_")}
+    assert modules == {m for _, m in rows if m != "none"}, modules ^ {m for _, m in rows}
+
+def test_the_quarto_sidebar_follows_the_map():
+    "nbdev-docs (Quarto) reads nbs/sidebar.yml: it is the one tools/build_docs.py writes from the index's map."
+    from script_module import load_script
+    bd = load_script("tools/build_docs.py")
+    assert (NBS / "sidebar.yml").read_text() == bd.sidebar_yml(), "run: python tools/build_docs.py --sidebar"
+
+
+def test_the_benchmarks_readme_is_their_index():
+    "benchmarks/README.md has a row for every script of benchmarks/ and names every file of benchmarks/results/."
+    text = (ROOT / "benchmarks" / "README.md").read_text()
+    scripts = set(re.findall(r"^\| `(\w+\.py)` \|", text, re.M))
+    assert scripts == {p.name for p in (ROOT / "benchmarks").glob("*.py")}, scripts ^ {p.name for p in (ROOT / "benchmarks").glob("*.py")}
+    results = ROOT / "benchmarks" / "results"
+    named = set(re.findall(r"`([\w./-]+\.(?:json|png|txt|md))`", text))
+    missing = [p.relative_to(results).as_posix() for p in results.rglob("*") if p.is_file()]
+    assert [m for m in missing if m not in named] == []

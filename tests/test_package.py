@@ -79,9 +79,9 @@ def test_model_card_is_packaged_and_linked():
     assert "assets/*" in _pyproject()["tool"]["setuptools"]["package-data"]["longdancediff"]
     readme = (ROOT / "README.md").read_text()
     assert "longdancediff/assets/MODEL_CARD.md" in readme
-    # the card quotes the README's benchmark row for the demo model; the two must not drift apart
-    row = re.search(r"^\| demo model \|.*$", readme, re.M).group(0)
-    assert row in card
+    # the README gives the model a paragraph; its scores are the card's, with the benchmark's row for the demo model
+    assert re.search(r"^\| demo model \| 0 % \| [0-9.]+ \|", card, re.M)
+    assert not re.search(r"^\| demo model \|", readme, re.M)
     assert "Beat Align" in card and "for free" in card
 
 
@@ -122,7 +122,8 @@ def test_wheel_contents(dists):
 def test_sdist_contents(dists):
     top = f"longdancediff-{longdancediff.__version__}"
     with tarfile.open(dists[0]) as t: names = set(t.getnames())
-    for f in ("LICENSE", "CITATION.cff", "README.md", "pyproject.toml", "longdancediff/assets/MODEL_CARD.md"):
+    for f in ("LICENSE", "CITATION.cff", "README.md", "CHANGELOG.md", "CONTRIBUTING.md", "pyproject.toml",
+              "longdancediff/assets/MODEL_CARD.md", "nbs/speed.md", "nbs/sidebar.yml"):
         assert f"{top}/{f}" in names, f
     # the notebooks are the source of the package and of its docs: an sdist without them could not be rebuilt
     nbs = sorted(p.name for p in (ROOT / "nbs").glob("*.ipynb"))

@@ -9,9 +9,12 @@ installed on our CI machines, so this script renders them with tools from the pa
    (figures extracted to files);
 3. pandoc turns the Markdown into HTML with MathML equations, which browsers render natively, so the
    site needs no JavaScript math library and no network;
-4. each page is wrapped in one template with the sidebar in the notebooks' (the paper's) order.
+4. each page is wrapped in one template with the sidebar in the course's reading order: the index, then the
+   notebooks in the order of the index's map (the course, then the engineering beside it), then the Markdown pages
+   (`nbs/*.md`, `CONTRIBUTING.md`, `CHANGELOG.md`).
 
     python tools/build_docs.py [--out docs]
+    python tools/build_docs.py --sidebar     # write nbs/sidebar.yml, the same order for nbdev-docs (Quarto)
 """
 import argparse
 import json
@@ -72,8 +75,11 @@ main { flex: 1; min-width: 0; max-width: 920px; padding: 1.5em 3em; box-sizing: 
 h1.title { font-size: 2em; margin-bottom: 0.2em; }
 header .description { color: #555; font-size: 1.1em; margin-top: -0.5em; }
 a { color: #1a5fb4; } img { max-width: 100%; }
-pre { background: #f4f4f4; padding: 0.7em; overflow-x: auto; border-radius: 4px; font-size: 0.88em; }
-code { font-family: "DejaVu Sans Mono", monospace; font-size: 0.92em; }
+pre { background: #f4f4f4; padding: 0.7em; overflow-x: auto; border-radius: 4px; font-size: 0.88em; max-width: 100%;
+  white-space: pre-wrap; overflow-wrap: anywhere; }
+pre code { white-space: inherit; }
+code { font-family: "DejaVu Sans Mono", monospace; font-size: 0.92em; overflow-wrap: anywhere; }
+nav.sidebar li.section { margin-top: 1.1em; font-size: 0.8em; text-transform: uppercase; letter-spacing: 0.05em; color: #667; }
 table { border-collapse: collapse; margin: 1em 0; } th, td { border: 1px solid #ccc; padding: 0.3em 0.6em; }
 blockquote { color: #555; border-left: 4px solid #ddd; margin-left: 0; padding-left: 1em; }
 math[display="block"] { margin: 0.8em 0; overflow-x: auto; }
@@ -135,12 +141,64 @@ def page_name(path: Path, fm: dict) -> str:
     return Path(fm.get("output-file") or (path.stem + ".html")).with_suffix(".html").name
 
 
-def fix_links(md: str, names: dict) -> str:
-    "Links between notebooks (`02_data.ipynb#x`) point at the rendered pages."
+def repo_url() -> str:
+    "The repository's web address (nbdev.yml's `repo-url`), for links to files that are not pages of the site."
+    cfg = yaml.safe_load((ROOT / "nbs" / "nbdev.yml").read_text())
+    return cfg["website"]["repo-url"].rstrip("/") + "/blob/" + cfg["website"].get("repo-branch", "main")
+
+
+def fix_links(md: str, names: dict, src_dir: str = "nbs") -> str:
+    """Relative links of a page whose source lies in `src_dir` (relative to the root): a link to another page's source
+    (`02_data.ipynb#x`, `speed.md`, `../CHANGELOG.md`) points at the rendered page, a link to another file of the
+    repository (`../benchmarks/README.md`) at that file on the repository's site; figures and anything else stay."""
     def sub(m):
-        target = names.get(m.group(1))
-        return f"]({target}{m.group(2) or ''})" if target else m.group(0)
-    return re.sub(r"\]\((?:\./)?([\w.-]+\.ipynb)(#[\w-]+)?\)", sub, md)
+        target, frag = m.group(1), m.group(2) or ""
+        if target in names: return f"]({names[target]}{frag})"
+        path = (ROOT / src_dir / target).resolve()
+        if not path.is_relative_to(ROOT) or not path.exists(): return m.group(0)
+        rel = path.relative_to(ROOT).as_posix()
+        if rel in names: return f"]({names[rel]}{frag})"
+        if rel.startswith("nbs/images/"): return m.group(0)
+        return f"]({repo_url()}/{rel}{frag})"
+    return re.sub(r"\]\((?:\./)?((?![a-z]+:|#)[^)\s#]+)(#[\w-]+)?\)", sub, md)
+
+
+def index_map(nb) -> list[tuple[str, list[str]]]:
+    """The map of notebook `nb` (the index): `(heading, [notebook stems])` for each `##` section that holds a table of
+    notebooks, rows in the table's order. The sidebar follows it."""
+    text = "\n".join(c.source for c in nb.cells if c.cell_type == "markdown")
+    out = []
+    for sec in re.split(r"^## ", text, flags=re.M)[1:]:
+        rows = re.findall(r"^\| `(\w+)` \|", sec, re.M)
+        if rows: out.append((sec.split("\n", 1)[0].strip(), rows))
+    return out
+
+
+def sidebar_yml(nbs: Path = ROOT / "nbs") -> str:
+    """Quarto's sidebar (`nbs/sidebar.yml`, read by `nbdev-docs`) in the same order as this site's: the index, a section
+    for each table of the index's map, the other notebooks and the Markdown pages of nbs/ under "More"."""
+    index = nbformat.read(nbs / "index.ipynb", as_version=4)
+    contents, seen = ["index.ipynb"], {"index"}
+    for head, stems in index_map(index):
+        names = [f"{s}.ipynb" for s in stems if (nbs / f"{s}.ipynb").exists() and s not in seen]
+        seen.update(stems)
+        if names: contents.append({"section": head, "contents": names})
+    more = [p.name for p in sorted(nbs.glob("*.ipynb")) if p.stem not in seen] + [p.name for p in sorted(nbs.glob("*.md"))]
+    if more: contents.append({"section": "More", "contents": more})
+    return yaml.safe_dump({"website": {"sidebar": {"contents": contents}}}, sort_keys=False, width=120)
+
+
+EXTRA_PAGES = ("CONTRIBUTING.md", "CHANGELOG.md")   # pages from Markdown files at the root, after those of nbs/*.md
+
+
+def markdown_page(path: Path) -> tuple[dict, object]:
+    "A Markdown page as `(front matter, notebook of one markdown cell)`: its YAML header, or its `# ` title, is the front matter."
+    text, fm = path.read_text(), {}
+    m = re.match(r"---\n(.*?)\n---\n", text, re.S)
+    if m: fm, text = yaml.safe_load(m.group(1)) or {}, text[m.end():]
+    t = re.match(r"\s*# (.+)\n", text)
+    if t and "title" not in fm: fm["title"], text = t.group(1).strip(), text[t.end():]
+    return fm, nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell(text)], metadata={"language_info": {"name": "python"}})
 
 
 def to_html(md: str) -> str:
@@ -171,17 +229,41 @@ def inline_md(text: str) -> str:
 KEEP = ("README.md",)   # files of the output folder that are tracked in git: a rebuild leaves them as they are
 
 
+def ordered_pages(proc: Path) -> list[dict]:
+    """Every page, in the sidebar's order: the index, the notebooks of its map in the map's order (each section's first
+    page carries the section's heading), the other notebooks, then the Markdown pages."""
+    nbs = {p.stem: (p, load_nb(p)) for p in sorted(proc.glob("*.ipynb"))}
+    sections = index_map(nbs["index"][1]) if "index" in nbs else []
+    order, label = ["index"], {}
+    for head, stems in sections:
+        stems = [s for s in stems if s in nbs and s not in order]
+        if stems: label[stems[0]] = head
+        order += stems
+    rest = [s for s in nbs if s not in order]
+    if rest: label.setdefault(rest[0], "More")
+    pages = []
+    for stem in order + rest:
+        p, nb = nbs[stem]
+        fm = front_matter(nb)
+        pages.append(dict(src=p.name, src_dir="nbs", nb=nb, fm=fm, out=page_name(p, fm), label=label.get(stem)))
+    extras = sorted((ROOT / "nbs").glob("*.md")) + [ROOT / n for n in EXTRA_PAGES if (ROOT / n).is_file()]
+    for k, path in enumerate(extras):
+        fm, nb = markdown_page(path)
+        src = path.relative_to(ROOT).as_posix()
+        pages.append(dict(src=src, src_dir=path.parent.relative_to(ROOT).as_posix() or ".", nb=nb, fm=fm,
+                          out=page_name(path, fm).lower(), label="More" if k == 0 and not rest else None))
+    for pg in pages:
+        pg["title"] = inline_md(pg["fm"].get("title") or Path(pg["src"]).stem)
+        pg["description"] = inline_md(pg["fm"].get("description", ""))
+    return pages
+
+
 def build(out: Path) -> list[dict]:
     proc = proc_notebooks()
-    paths = sorted(proc.glob("*.ipynb"), key=lambda p: (p.stem != "index", p.stem))
-    nbs = [(p, load_nb(p)) for p in paths]
-    pages = []
-    for p, nb in nbs:
-        fm = front_matter(nb)
-        pages.append(dict(src=p.name, nb=nb, title=inline_md(fm.get("title") or p.stem),
-                          description=inline_md(fm.get("description", "")),
-                          out=page_name(p, fm)))
+    pages = ordered_pages(proc)
+    # a page is named by its source as a link from nbs/ writes it (`02_data.ipynb`, `speed.md`) and from the root
     names = {pg["src"]: pg["out"] for pg in pages}
+    names.update({f"nbs/{pg['src']}": pg["out"] for pg in pages if pg["src_dir"] == "nbs"})
     kept = {n: (out / n).read_bytes() for n in KEEP if (out / n).is_file()}   # the folder's tracked files
     if out.exists(): shutil.rmtree(out)
     out.mkdir(parents=True)
@@ -199,8 +281,10 @@ def build(out: Path) -> list[dict]:
         md, res = exporter.from_notebook_node(nb, resources={"output_files_dir": f"{stem}_files"})
         for name, data in res.get("outputs", {}).items():
             f = out / name; f.parent.mkdir(parents=True, exist_ok=True); f.write_bytes(data)
-        body = to_html(fix_links(md, names))
-        nav = "".join(f'<li class="{"current" if q is pg else ""}"><a href="{q["out"]}">{q["title"]}</a></li>' for q in pages)
+        local = {k.removeprefix(f"{pg['src_dir']}/"): v for k, v in names.items()} if pg["src_dir"] != "." else names
+        body = to_html(fix_links(md, {**names, **local}, pg["src_dir"]))
+        nav = "".join((f'<li class="section">{q["label"]}</li>' if q["label"] else "")
+                      + f'<li class="{"current" if q is pg else ""}"><a href="{q["out"]}">{q["title"]}</a></li>' for q in pages)
         prev = f'<a href="{pages[i-1]["out"]}">← {pages[i-1]["title"]}</a>' if i > 0 else "<span></span>"
         nxt = f'<a href="{pages[i+1]["out"]}">{pages[i+1]["title"]} →</a>' if i + 1 < len(pages) else "<span></span>"
         desc = f'<p class="description">{pg["description"]}</p>' if pg["description"] else ""
@@ -214,7 +298,11 @@ def build(out: Path) -> list[dict]:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="docs", help="output folder (default: docs)")
+    ap.add_argument("--sidebar", action="store_true", help="only write nbs/sidebar.yml (Quarto's sidebar) from the index's map")
     a = ap.parse_args(argv)
+    if a.sidebar:
+        (ROOT / "nbs" / "sidebar.yml").write_text(sidebar_yml())
+        return print("wrote nbs/sidebar.yml")
     manifest = build(ROOT / a.out)
     for m in manifest:
         print(f"{m['page']:28s} {m['images']:3d} figures {m['math']:4d} equations  ({m['title']})")

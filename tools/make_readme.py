@@ -13,6 +13,15 @@ ROOT = Path(__file__).resolve().parents[1]
 HEADER = "<!-- generated from nbs/index.ipynb by tools/make_readme.py: edit the notebook, not this file -->\n\n"
 
 
+def relink(md: str) -> str:
+    """Relative links and images are relative to nbs/ in the notebook and to the root in the README:
+    `images/x.png` and `13_reproduce.ipynb` gain `nbs/`, `../CHANGELOG.md` loses `../`."""
+    def sub(m):
+        t = m.group(1)
+        return "](" + (t[3:] if t.startswith("../") else "nbs/" + t)
+    return re.sub(r"\]\((?![a-z]+:|#|/)([^)\s]+)", sub, md)
+
+
 def render(nb_path: Path = ROOT / "nbs" / "index.ipynb") -> str:
     nb = nbformat.read(nb_path, as_version=4)
     parts = []
@@ -21,8 +30,7 @@ def render(nb_path: Path = ROOT / "nbs" / "index.ipynb") -> str:
         if not src or src.startswith("#| hide"):
             continue
         if cell.cell_type == "markdown":
-            # images are relative to nbs/ in the notebook, relative to the root in the README
-            src = re.sub(r"\]\((?!https?://)(images/[^)]+)\)", r"](nbs/\1)", src)
+            src = relink(src)
             parts.append(src)
         else:
             parts.append("```python\n" + src + "\n```")
