@@ -136,11 +136,11 @@ OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_pr
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
 T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd")
 ATTENTIONS: tuple[str, ...] = ("full", "prefix")   # who reads whom in every block (05_model)
-READOUTS: tuple[str, ...] = ("direct", "anchor", "skip", "anchor-skip")   # the head's output -> the clean future (05_model)
+READOUTS: tuple[str, ...] = ("direct", "anchor", "skip", "anchor-skip")   # head output -> clean future (05_model)
 SAMPLE_PRECISIONS = ("fp32", "bf16", "auto")
 CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS, embed_padding=EMBED_PADDINGS,
-                                 t_embed=T_EMBEDS, attention=ATTENTIONS, readout=READOUTS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
-                                 sampler=SAMPLERS, sample_precision=SAMPLE_PRECISIONS)
+                                 t_embed=T_EMBEDS, attention=ATTENTIONS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
+                                 sampler=SAMPLERS, sample_precision=SAMPLE_PRECISIONS, readout=READOUTS)
 
 # %% ../nbs/03a_config.ipynb #0f268472
 def _check_types(c):

@@ -315,7 +315,8 @@ def _fmt(k, v):
 
 def _motion_lines(result: dict) -> list[str]:
     "The generated set's motion against the ground truth (`evaluate`'s 'motion'), as lines of text; none without it."
-    g = result["generated"]; m = g.get("motion")
+    g = result["generated"]
+    m = g.get("motion")
     if not m: return []
     f2 = lambda v, unit="": "-" if v is None else f"{v:.2f}{unit}"
     seam = (f"{m['seam_ratio']:.2f}    body speed into each chunk's first frame over the other frames (1 = seamless)"

@@ -674,7 +674,8 @@ def _set_seam_ratio(pred: list, meta, fps: float) -> tuple[float | None, str]:
         try: chunk, off = seam_grid(m)
         except ValueError as e: return None, f"generated dance {i}: {e}"
         a, b = seam_speeds(d, chunk, off, fps)
-        at.append(a); inside.append(b)
+        at.append(a)
+        inside.append(b)
     try: return _speed_ratio_of(np.concatenate(at), np.concatenate(inside), "seam ratio"), ""
     except ValueError as e: return None, str(e)                  # too short for a seam, or unbounded: say so
 

@@ -221,7 +221,8 @@ class Denoiser(nn.Module):
         self.blocks = nn.ModuleList(Block(d, c.n_heads, c.ff_dim, c.dropout, gtm=c.gtm) for _ in range(c.n_layers))
         self.norm = nn.LayerNorm(d)
         self.head = FutureHead(d, c.motion_dim, c.future_len)
-        self.register_buffer("signal", NoiseSchedule(c.T, c.schedule).sqrt_alphas_cumprod.float(), persistent=False)  # (T,)
+        signal = NoiseSchedule(c.T, c.schedule).sqrt_alphas_cumprod.float()      # sqrt(alpha-bar_t) (T,): `readout`
+        self.register_buffer("signal", signal, persistent=False)
         self.register_load_state_dict_pre_hook(_renamed_keys)   # old checkpoints' names (RENAMED_KEYS)
 
     def forward(self, music, past, noisy_future, t, music_mask: torch.Tensor | None = None,
@@ -233,8 +234,9 @@ class Denoiser(nn.Module):
         return self.predict(self._condition(music, past, music_mask), noisy_future, t, return_features=return_features)
 
     def _condition(self, music, past, music_mask) -> dict:
-        """The music `(B, M, d)` and past `(B, P, d)` tokens, what the music adds to the future tokens (or None), and the
-        `anchor` the prediction is read against: the past's last frame `(B, 1, motion_dim)` for an anchored `readout`, else None."""
+        """The music `(B, M, d)` and past `(B, P, d)` tokens, what the music adds to the future tokens (or None), and
+        the `anchor` the prediction is read against: the past's last frame `(B, 1, motion_dim)` for an anchored
+        `readout`, else None."""
         if music_mask is None and self.training and self.config.cond_drop_prob > 0: music_mask = self.drop_mask(len(music))
         m = mask_music(self.music_embed(music), music_mask, self.null_music)
         p, future_music = self.motion_embed.past_frames(past), None
@@ -242,10 +244,11 @@ class Denoiser(nn.Module):
             past_music, future_music = self.music_to_motion(m)        # the null music too, when music_mask drops it
             p = p + past_music
         anchor = past[:, -1:] if self.config.readout.startswith("anchor") else None
-        return dict(music=m + self.positions.music, past=p + self.positions.past, future_music=future_music, anchor=anchor)
+        return dict(music=m + self.positions.music, past=p + self.positions.past, future_music=future_music,
+                    anchor=anchor)
 
     def _read_out(self, h: torch.Tensor, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        "The clean future `(B, F, motion_dim)` from final states `h` `(B, L, d)`, the noised future and `t` `(B,)`, by `readout`."
+        "The clean future `(B, F, motion_dim)` from states `h` `(B, L, d)`, the noised future and `t` `(B,)`: `readout`."
         out, c = self.head(h), self.config
         anchor = cond.get("anchor")
         anchor = 0.0 if anchor is None else anchor.float()
