@@ -16,10 +16,12 @@ import numba
 # %% auto #0
 __all__ = ['hpss_spectra', 'hpss']
 
-# %% ../nbs/00a_hpss.ipynb #a4def0fd
+# %% ../nbs/00a_hpss.ipynb #9fde9015
 def _median_1d(S: np.ndarray, size: int, axis: int) -> np.ndarray:
-    "Median filter of `S` (F, T) along one axis, mode 'reflect': equal to `scipy.ndimage.median_filter` with a 1-D window."
-    shape = [1, 1]; shape[axis] = size
+    """Median filter of `S` (F, T) along one axis, mode 'reflect': equal to `scipy.ndimage.median_filter` with a 1-D
+    window."""
+    shape = [1, 1]
+    shape[axis] = size
     if S.shape[axis] < size:                  # tiny inputs: the plain 2-D call
         return scipy.ndimage.median_filter(S, size=shape, mode="reflect")
     h = size // 2
@@ -28,6 +30,7 @@ def _median_1d(S: np.ndarray, size: int, axis: int) -> np.ndarray:
     out = scipy.ndimage.median_filter(P.ravel(), size=size, mode="reflect").reshape(P.shape)[:, h:-h]
     return np.ascontiguousarray(out if axis == 1 else out.T)
 
+# %% ../nbs/00a_hpss.ipynb #bf3d6c33
 @numba.njit(cache=True, nogil=True)
 def _running_median_rows(P, size, out):  # pragma: no cover  (compiled)
     "Median of each `size`-long window of each row of `P` (R, L + size - 1), written to `out` (R, L)."
@@ -40,7 +43,8 @@ def _running_median_rows(P, size, out):  # pragma: no cover  (compiled)
         out[r, 0] = w[h]
         for j in range(1, out.shape[1]):
             old, new = row[j - 1], row[j + size - 1]
-            po = 0; pn = 0                           # ranks of the leaving and the entering value
+            po = 0
+            pn = 0  # ranks of the leaving and the entering value
             for i in range(size):
                 po += w[i] < old
                 pn += w[i] < new
@@ -62,6 +66,7 @@ def _running_median(S: np.ndarray, size: int, axis: int) -> np.ndarray:
     _running_median_rows(P, size, out)
     return out if axis == 1 else np.ascontiguousarray(out.T)
 
+# %% ../nbs/00a_hpss.ipynb #69e5aec9
 @numba.njit(cache=True, nogil=True)
 def _masked_rows(D, S, H, P, tiny, Dh, Dp, lo, hi):  # pragma: no cover  (compiled)
     """Rows `lo:hi` of the harmonic and percussive spectra `(S M_H) phase`, `(S M_P) phase`, written to `Dh`, `Dp`
@@ -73,17 +78,24 @@ def _masked_rows(D, S, H, P, tiny, Dh, Dp, lo, hi):  # pragma: no cover  (compil
             s, h, p = S[f, t], H[f, t], P[f, t]
             z = max(h, p)
             if z < tiny:                             # both filtered magnitudes ~0: split evenly
-                mh = half; mp = half
+                mh = half
+                mp = half
             else:
-                a = h / z; a = a * a
-                b = p / z; b = b * b
-                mh = a / (a + b); mp = b / (b + a)
+                a = h / z
+                a = a * a
+                b = p / z
+                b = b * b
+                mh = a / (a + b)
+                mp = b / (b + a)
             zero_mag = one if s == 0 else zero       # magphase: phase 1 where the magnitude is 0
             nz = s + zero_mag
             d = D[f, t]
-            pr = d.real / nz + zero_mag; pi = d.imag / nz
-            m = s * mh; Dh[f, t] = complex(m * pr, m * pi)
-            m = s * mp; Dp[f, t] = complex(m * pr, m * pi)
+            pr = d.real / nz + zero_mag
+            pi = d.imag / nz
+            m = s * mh
+            Dh[f, t] = complex(m * pr, m * pi)
+            m = s * mp
+            Dp[f, t] = complex(m * pr, m * pi)
 
 _TINY32 = np.float32(np.finfo(np.float32).tiny)
 
@@ -95,9 +107,11 @@ def _masked_spectra(D, S, H, P, pool: ThreadPoolExecutor | None = None) -> tuple
     if pool is None: _masked_rows(D, S, H, P, _TINY32, Dh, Dp, 0, F)
     else:
         upper = pool.submit(_masked_rows, D, S, H, P, _TINY32, Dh, Dp, F // 2, F)
-        _masked_rows(D, S, H, P, _TINY32, Dh, Dp, 0, F // 2); upper.result()
+        _masked_rows(D, S, H, P, _TINY32, Dh, Dp, 0, F // 2)
+        upper.result()
     return Dh, Dp
 
+# %% ../nbs/00a_hpss.ipynb #3678fa12
 def hpss_spectra(D: np.ndarray, S: np.ndarray | None = None, kernel: int = 31,
                  pool: ThreadPoolExecutor | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The harmonic and percussive spectra (F, T) of the STFT `D` (F, T) with magnitude `S`: what `hpss` inverts.
@@ -106,13 +120,15 @@ def hpss_spectra(D: np.ndarray, S: np.ndarray | None = None, kernel: int = 31,
     if pool is None: H, P = _median_1d(S, kernel, axis=1), _median_1d(S, kernel, axis=0)
     else:
         h = pool.submit(_running_median, S, kernel, 1)
-        P = _running_median(S, kernel, 0); H = h.result()
+        P = _running_median(S, kernel, 0)
+        H = h.result()
     return _masked_spectra(D, S, H, P, pool)
 
 def hpss(y: np.ndarray, D: np.ndarray | None = None, kernel: int = 31, S: np.ndarray | None = None,
           pool: ThreadPoolExecutor | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """`librosa.effects.hpss(y)` (n,), bit for bit, fast. `D`: precomputed `librosa.stft(y)` (1025, T) and `S`: its magnitude;
-    `pool`: a one-thread executor that runs half the work beside this thread. Returns (harmonic (n,), percussive (n,))."""
+    """`librosa.effects.hpss(y)` (n,), bit for bit, fast. `D`: precomputed `librosa.stft(y)` (1025, T) and `S`: its
+    magnitude; `pool`: a one-thread executor that runs half the work beside this thread. Returns (harmonic (n,),
+    percussive (n,))."""
     if D is None: D = librosa.stft(y)
     Dh, Dp = hpss_spectra(D, S, kernel, pool)
     if pool is None:

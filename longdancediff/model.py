@@ -20,14 +20,20 @@ from .files import check_number
 from .config import Config, EMBED_PADDINGS, MAX_GUIDANCE, SAMPLE_PRECISIONS
 from .config import PRESETS, SWITCHES, check_config   # importable from `model` too, as before
 from .gtm import GTM, TRAJ_DIM, root_trajectory, trajectory_columns
+from .speed import refreshing
+from .speed import (PRECISIONS, check_precision, fast_bf16, resolve_precision, precision_context,
+                                 float32_settings, backend_policy, count_parameters, forward_flops, measured_flops)
+from .speed import _float32_switches
+_all_ = ["PRECISIONS", "check_precision", "fast_bf16", "resolve_precision", "precision_context", "float32_settings",
+         "backend_policy", "count_parameters", "forward_flops", "measured_flops"]   # re-exported: importable from `model`
 from fastcore.basics import patch
 
 # %% auto #0
-__all__ = ['RENAMED_KEYS', 'PRECISIONS', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'TokenPositions',
-           'SharedMotionEmbedding', 'SeparateMotionEmbeddings', 'motion_embedding', 'SelfAttention', 'Block',
-           'FutureHead', 'AlignedMusic', 'mask_music', 'Denoiser', 'upgrade_state_dict', 'example_inputs',
-           'attention_maps', 'check_precision', 'fast_bf16', 'resolve_precision', 'precision_context',
-           'float32_settings', 'backend_policy', 'count_parameters', 'forward_flops', 'measured_flops', 'sample_future']
+__all__ = ['RENAMED_KEYS', 'FrameEmbedding', 'sinusoidal', 'TimestepEmbedding', 'TokenPositions', 'SharedMotionEmbedding',
+           'SeparateMotionEmbeddings', 'motion_embedding', 'SelfAttention', 'Block', 'FutureHead', 'AlignedMusic',
+           'mask_music', 'Denoiser', 'upgrade_state_dict', 'example_inputs', 'attention_maps', 'sample_future',
+           'PRECISIONS', 'check_precision', 'fast_bf16', 'resolve_precision', 'precision_context', 'float32_settings',
+           'backend_policy', 'count_parameters', 'forward_flops', 'measured_flops']
 
 # %% ../nbs/05_model.ipynb #1e537ccf
 class FrameEmbedding(nn.Module):
@@ -397,7 +403,7 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
     `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`. `reuse=True` embeds music and past once
     (`condition`) and lets the last block compute the future tokens only; `reuse=False` calls `guided` at every step.
     Both give the same prediction. `refresh=k > 1` (with `reuse`): an approximation that recomputes the music and past
-    tokens at every k-th call only, every `refresh_late`-th once t <= T/2 (default: k; `refreshing`, below). With
+    tokens at every k-th call only, every `refresh_late`-th once t <= T/2 (default: k; `refreshing`, `20_speed_model`). With
     `attention='prefix'` the music and past run through the blocks once (`remember`), and every call computes the
     future tokens alone (`predict_future`)."""
     w = self._guidance(guidance_weight)
@@ -414,45 +420,9 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
         if max(refresh, late) > 1: raise ValueError(f"refresh={refresh} approximates what attention='prefix' does exactly; use refresh=1")
         memory = self.remember(cond)[0]
         f = lambda x, t: self.predict_future(cond, memory, x, t)
-    elif max(refresh, late) > 1: f = self.refreshing(cond, refresh, late)
+    elif max(refresh, late) > 1: f = refreshing(self, cond, refresh, late)
     else: f = lambda x, t: self.predict(cond, x, t, future_only=True)
     return (lambda x, t: _blend(f(x.repeat(2, 1, 1), t.repeat(2)), w)) if both else f
-
-# %% ../nbs/05_model.ipynb #592ce25e
-@patch
-def predict_future(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """The prediction `(B, future_len, motion_dim)` computed for the future tokens alone: in each block they attend to the
-    music and past keys and values kept in `memory` (one `(2, B, H, L, d/H)` per block, from `predict(..., keep=)`)
-    and to their own. With `memory` from the same `noisy_future` and `t` this is `predict`, up to rounding."""
-    return self.head(self.norm(self._future_states(cond, memory, noisy_future, t)))
-
-@patch
-def _future_states(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    "The last block's states `(B, F, d)` of the future tokens alone, reading the keys and values in `memory` (`predict_future`)."
-    c = self.config
-    if c.t_embed != "add": raise ValueError("predict_future needs t_embed='add': with a timestep token the future tokens alone never see t")
-    x = self._with_timestep(self._future_tokens(cond, noisy_future), t)            # (B, F, d)
-    traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
-    for blk, mem in zip(self.blocks, memory): x = blk(x, traj, memory=mem)
-    return x
-
-@patch
-def refreshing(self: Denoiser, cond: dict, refresh: int, late: int | None = None):
-    """A per-chunk denoiser `f(noisy_future, t) -> x0` for condition `cond`: a full pass (`predict`, keeping the keys
-    and values) at the first call, then once `refresh` calls have passed since the last one (`late` calls while
-    t <= T/2; default `refresh`), and at `t = 0`; `predict_future` at the others."""
-    if self.config.t_embed != "add": raise ValueError(f"refresh={refresh} needs t_embed='add' (this model has {self.config.t_embed!r})")
-    late, half = (refresh if late is None else late), self.config.T // 2
-    state = dict(since=None, memory=None)
-    def f(x, t):
-        k = late if bool((t <= half).all()) else refresh
-        if state["since"] is None or state["since"] >= k or bool((t == 0).all()):
-            state["memory"], state["since"] = [], 0
-            out = self.predict(cond, x, t, future_only=True, keep=state["memory"])
-        else: out = self.predict_future(cond, state["memory"], x, t)
-        state["since"] += 1
-        return out
-    return f
 
 # %% ../nbs/05_model.ipynb #49970c06
 @patch
@@ -472,6 +442,24 @@ def remember(self: Denoiser, cond: dict, features: bool = False) -> tuple[list, 
         memory.append(torch.cat([kv, kv.new_zeros(*kv.shape[:3], F_, kv.shape[4])], 3))
     return memory, (x if features else None)
 
+# %% ../nbs/05_model.ipynb #ae57dadc
+@patch
+def predict_future(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """The prediction `(B, future_len, motion_dim)` computed for the future tokens alone: in each block they attend to the
+    music and past keys and values kept in `memory` (one `(2, B, H, L, d/H)` per block, from `predict(..., keep=)`)
+    and to their own. With `memory` from the same `noisy_future` and `t` this is `predict`, up to rounding."""
+    return self.head(self.norm(self._future_states(cond, memory, noisy_future, t)))
+
+@patch
+def _future_states(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    "The last block's states `(B, F, d)` of the future tokens alone, reading the keys and values in `memory` (`predict_future`)."
+    c = self.config
+    if c.t_embed != "add": raise ValueError("predict_future needs t_embed='add': with a timestep token the future tokens alone never see t")
+    x = self._with_timestep(self._future_tokens(cond, noisy_future), t)            # (B, F, d)
+    traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
+    for blk, mem in zip(self.blocks, memory): x = blk(x, traj, memory=mem)
+    return x
+
 # %% ../nbs/05_model.ipynb #de43fe5a
 @torch.no_grad()
 def attention_maps(model: Denoiser, music, past, noisy_future, t, music_mask: torch.Tensor | None = None) -> torch.Tensor:
@@ -490,102 +478,6 @@ def attention_maps(model: Denoiser, music, past, noisy_future, t, music_mask: to
     n = len(model.blocks)                                           # prefix: n passes over music and past, then n of the future
     cond, fut = torch.stack(seen[:n]), torch.stack(seen[n:])        # (n, B, H, C, C), (n, B, H, F, C + F)
     return torch.cat([torch.cat([cond, cond.new_zeros(*cond.shape[:-1], fut.shape[-2])], -1), fut], -2)
-
-# %% ../nbs/05_model.ipynb #e9db9544
-PRECISIONS: tuple[str, ...] = ("fp32", "bf16")   # arithmetic of the denoiser's forward passes
-
-def check_precision(precision: str) -> str:
-    "`precision` if it is one of `PRECISIONS`, else a `ValueError` naming them."
-    if precision not in PRECISIONS: raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    return precision
-
-def fast_bf16(device) -> bool:
-    "Whether `device` has bfloat16 arithmetic in hardware: a GPU with compute capability 8.0 or later (Ampere on), or a CPU with AMX or AVX-512 bf16 units."
-    device = torch.device(device)
-    if device.type == "cuda": return torch.cuda.is_available() and torch.cuda.get_device_capability(device)[0] >= 8
-    if device.type != "cpu": return False
-    return any(getattr(torch.cpu, f, lambda: False)() for f in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"))
-
-def resolve_precision(precision: str, device) -> str:
-    "The arithmetic `precision` asks for on `device`: 'auto' is 'bf16' where `fast_bf16(device)`, else 'fp32'."
-    if precision not in SAMPLE_PRECISIONS:
-        raise ValueError(f"precision must be one of {', '.join(SAMPLE_PRECISIONS)}, got {precision!r}")
-    return ("bf16" if fast_bf16(device) else "fp32") if precision == "auto" else precision
-
-def precision_context(device, precision: str = "fp32"):
-    "A context in which the network runs at `precision` on `device` ('bf16': torch.autocast to bfloat16; 'fp32': nothing changes)."
-    device = torch.device(device)
-    if check_precision(precision) == "fp32": return contextlib.nullcontext()
-    if device.type == "cuda" and not torch.cuda.is_bf16_supported():
-        raise ValueError(f"precision='bf16': the GPU {torch.cuda.get_device_name(device)} has no bfloat16 support; use 'fp32'")
-    return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-
-# %% ../nbs/05_model.ipynb #d1f232e5
-def _backend(name: str):
-    "The `torch.backends` object called `name` ('cuda.matmul', 'cudnn.conv', ...), or None where this torch has none."
-    obj = torch.backends
-    for part in name.split("."): obj = getattr(obj, part, None)
-    return obj
-
-def _float32_switches(per_backend: bool | None = None) -> dict:
-    """name -> (read, write, the value `backend_policy` sets) for each setting that decides float32 arithmetic: torch's
-    per-backend `fp32_precision` switches where it has them (`per_backend=None`: look), else its older flags."""
-    if per_backend is None: per_backend = hasattr(torch.backends.cuda.matmul, "fp32_precision")
-    def flag(obj, attr, value): return (lambda: getattr(obj, attr)), (lambda v: setattr(obj, attr, v)), value
-    if per_backend:
-        names = ("cuda.matmul", "cudnn.conv", "cudnn.rnn", "mkldnn.matmul", "mkldnn.conv", "mkldnn.rnn")
-        out = {f"{n}.fp32_precision": flag(_backend(n), "fp32_precision", "ieee") for n in names
-               if hasattr(_backend(n), "fp32_precision")}                     # a torch may lack some of them
-    else:
-        out = {"float32_matmul_precision": (torch.get_float32_matmul_precision, torch.set_float32_matmul_precision, "highest"),
-               "cudnn.allow_tf32": flag(torch.backends.cudnn, "allow_tf32", False)}
-    return out | {"cudnn.benchmark": flag(torch.backends.cudnn, "benchmark", False)}
-
-def float32_settings() -> dict:
-    "The current value of each setting `backend_policy` pins, named as in `torch.backends`."
-    return {k: read() for k, (read, _, _) in _float32_switches().items()}
-
-@contextlib.contextmanager
-def backend_policy():
-    """The `torch.backends` settings training and sampling run under, restored afterwards: float32 matrix products and
-    convolutions in IEEE float32 (so "fp32" is float32 on every GPU and CPU) and no cuDNN autotuning."""
-    switches, old = _float32_switches(), float32_settings()
-    for _, write, value in switches.values(): write(value)
-    try: yield
-    finally:
-        for k, (_, write, _) in switches.items(): write(old[k])
-
-# %% ../nbs/05_model.ipynb #3c100c1d
-def count_parameters(model: nn.Module) -> int:
-    "Number of trainable parameters."
-    return sum(p.numel() for p in model.parameters() if p.requires_grad)
-
-def forward_flops(config: Config, batch: int = 1) -> int:
-    "FLOPs (2 per multiply-add) of one `Denoiser` forward pass at `batch`, counting matrix products and convolutions."
-    c, d = config, config.d_model
-    L, Lf = c.n_tokens, c.future_len
-    emb = c.music_len * c.music_dim * c.embed_kernel * d + (c.past_len + Lf) * c.motion_dim * c.embed_kernel * d
-    emb += c.music_len * d * d if c.aligned_music else 0          # music tokens -> what they add to their frames' motion tokens
-    time = 2 * d * d
-    def tokens(n, keys): return n * d * 3 * d + 2 * n * keys * d + n * d * d + 2 * n * d * c.ff_dim   # n tokens reading `keys`
-    gtm = 2 * Lf * TRAJ_DIM * d if c.gtm else 0
-    if c.attention == "full": blocks = c.n_layers * (tokens(L, L) + gtm)
-    else:                                      # prefix: music and past read each other; the last block needs only their keys and values
-        C = L - Lf
-        blocks = (c.n_layers - 1) * tokens(C, C) + C * d * 2 * d + c.n_layers * (tokens(Lf, L) + gtm)
-    head = Lf * d * c.motion_dim
-    return 2 * batch * (emb + time + blocks + head)
-
-def measured_flops(model: nn.Module, batch: int = 1) -> int:
-    "FLOPs of one forward pass as counted by `torch.utils.flop_counter.FlopCounterMode`."
-    from torch.utils.flop_counter import FlopCounterMode
-    from torch.nn.attention import sdpa_kernel, SDPBackend
-    c = model.config
-    dev = next(model.parameters()).device
-    args = [a.to(dev) for a in example_inputs(c, batch)]
-    # the counter has no formula for the fused CPU attention kernel; the math backend does the same products visibly
-    with torch.no_grad(), sdpa_kernel(SDPBackend.MATH), FlopCounterMode(display=False) as fc: model(*args)
-    return fc.get_total_flops()
 
 # %% ../nbs/05_model.ipynb #4273da4b
 @torch.no_grad()

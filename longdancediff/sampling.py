@@ -17,17 +17,22 @@ from .skeleton import N_JOINTS, rest_joints
 from .data import Normalizer, encode_motion, decode_motion
 from .windows import music_span
 from .dance import Dance, MAX_DANCE_FRAMES, joints_from_poses, read_dance
-_all_ = ["Dance", "joints_from_poses", "MAX_DANCE_FRAMES"]   # re-exported: `from longdancediff.sampling import Dance` keeps working
+_all_ = ["Dance", "joints_from_poses", "MAX_DANCE_FRAMES", "PackedLinear", "PackedConv1d", "can_pack", "bf16_weights",
+         "precision_context"]   # re-exported: `from longdancediff.sampling import Dance` keeps working
 from .music import music_features, music_window
 from .diffusion import NoiseSchedule, SAMPLERS, sample_loop, q_sample
-from .model import MAX_GUIDANCE, FutureHead, backend_policy, precision_context, resolve_precision
+from .model import MAX_GUIDANCE
+from .speed import backend_policy, precision_context, resolve_precision
+from .fast import PackedLinear, PackedConv1d, can_pack, bf16_weights
 from .files import MAX_FPS, as_float_tensor, check_number
+from fastcore.basics import patch
 
 # %% auto #0
 __all__ = ['IDLE_SHOULDER', 'IDLE_BREATH_HZ', 'IDLE_SWAY', 'LEAD_INS', 'idle_motion', 'as_seed', 'chunk_starts', 'chunk_music',
-           'window_padding', 'training_padding', 'PackedLinear', 'PackedConv1d', 'can_pack', 'bf16_weights',
-           'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed', 'prepare_music', 'DanceSampler', 'DanceModel',
-           'generate', 'load_dance_model', 'Dance', 'joints_from_poses', 'MAX_DANCE_FRAMES']
+           'window_padding', 'training_padding', 'denoise_chunk', 'decode_chunk', 'blend_seam', 'encode_seed',
+           'prepare_music', 'DanceSampler', 'DanceModel', 'generate', 'load_dance_model', 'ridge_baseline',
+           'baseline_rollout', 'Dance', 'joints_from_poses', 'MAX_DANCE_FRAMES', 'PackedLinear', 'PackedConv1d',
+           'can_pack', 'bf16_weights', 'precision_context']
 
 # %% ../nbs/09_sampling.ipynb #d9710db3
 IDLE_SHOULDER = 1.25       # radians the arms hang below the T-pose
@@ -46,14 +51,17 @@ def idle_motion(frames: int = 120, fps: float = 60.0) -> Dance:
     for j, share in ((3, 0.4), (6, 0.3), (9, 0.3)):                           # spine bends forward/back a little
         poses[:, j, 0] = IDLE_SWAY * share * breath
     poses[:, 15, 0] = -0.5 * IDLE_SWAY * breath                               # the head compensates
-    poses[:, 16, 2] -= 0.02 * breath; poses[:, 17, 2] += 0.02 * breath        # arms follow the chest
+    poses[:, 16, 2] -= 0.02 * breath
+    poses[:, 17, 2] += 0.02 * breath  # arms follow the chest
     height = -float(rest_joints()[[7, 8, 10, 11], 1].min())                   # toes on y = 0
-    trans = np.zeros((frames, 3), dtype=np.float32); trans[:, 1] = height
+    trans = np.zeros((frames, 3), dtype=np.float32)
+    trans[:, 1] = height
     return Dance(poses, trans, fps=fps, meta={"source": "idle"})
 
 # %% ../nbs/09_sampling.ipynb #ef8edd11
 def as_seed(seed_motion, past_len: int, fps: float = 60.0) -> Dance:
-    "The seed `Dance` of exactly `past_len` frames from None (idle), a `Dance` or a dance file; a longer seed keeps its last frames."
+    """The seed `Dance` of exactly `past_len` frames from None (idle), a `Dance` or a dance file; a longer seed keeps
+    its last frames."""
     if seed_motion is None: return idle_motion(past_len, fps)
     if not isinstance(seed_motion, (Dance, str, os.PathLike)):
         raise TypeError(f"seed_motion must be None, a Dance or a dance file, got {type(seed_motion).__name__}")
@@ -67,7 +75,8 @@ def as_seed(seed_motion, past_len: int, fps: float = 60.0) -> Dance:
 
 # %% ../nbs/09_sampling.ipynb #bf0e77d1
 def chunk_starts(n_frames: int, past_len: int, future_len: int, keep_seed: bool = False) -> np.ndarray:
-    "First dance frame of every generated chunk `(C,)`: from 0 (seed before the music) or `past_len` (seed kept), every `future_len`."
+    """First dance frame of every generated chunk `(C,)`: from 0 (seed before the music) or `past_len` (seed kept),
+    every `future_len`."""
     n_frames = check_number("n_frames", n_frames, 1, MAX_DANCE_FRAMES, integer=True)
     past_len = check_number("past_len", past_len, 1, MAX_DANCE_FRAMES, integer=True)
     future_len = check_number("future_len", future_len, 1, MAX_DANCE_FRAMES, integer=True)
@@ -78,16 +87,17 @@ def chunk_starts(n_frames: int, past_len: int, future_len: int, keep_seed: bool 
     return np.arange(s0, n_frames, future_len)
 
 # %% ../nbs/09_sampling.ipynb #b548c9f6
-LEAD_INS: tuple[str, ...] = ("silence", "mirror")   # what the music window holds before the song (see "The first window")
+# what the music window holds before the song (see "The first window")
+LEAD_INS: tuple[str, ...] = ("silence", "mirror")
 
 def _check_lead_in(lead_in: str) -> str:
     if lead_in not in LEAD_INS: raise ValueError(f"lead_in must be one of {', '.join(LEAD_INS)}, got {lead_in!r}")
     return lead_in
 
 def chunk_music(features: np.ndarray, start: int, config, lead_in: str = "silence") -> np.ndarray:
-    """The music window `(music_len, music_dim)` for the chunk whose future starts at dance frame `start`; `features` `(N, music_dim)`
-    normalized. Before the song: padding (`lead_in="silence"`), or under the seed's `past_len` frames the song's first frames
-    mirrored and padding before them (`"mirror"`)."""
+    """The music window `(music_len, music_dim)` for the chunk whose future starts at dance frame `start`; `features`
+    `(N, music_dim)` normalized. Before the song: padding (`lead_in="silence"`), or under the seed's `past_len`
+    frames the song's first frames mirrored and padding before them (`"mirror"`)."""
     _check_lead_in(lead_in)
     a, _ = music_span(start, config.music_len, config.past_len, config.future_len, config.music_align)
     if lead_in == "mirror" and a < 0:
@@ -98,7 +108,8 @@ def chunk_music(features: np.ndarray, start: int, config, lead_in: str = "silenc
 
 # %% ../nbs/09_sampling.ipynb #f3e7706b
 def window_padding(start: int, config, n_music: int, lead_in: str = "silence") -> int:
-    "How many frames of the music window of the chunk starting at dance frame `start` are padding, for a song of `n_music` frames."
+    """How many frames of the music window of the chunk starting at dance frame `start` are padding, for a song of
+    `n_music` frames."""
     _check_lead_in(lead_in)
     a, b = music_span(start, config.music_len, config.past_len, config.future_len, config.music_align)
     lo = -min(config.past_len, n_music) if lead_in == "mirror" else 0      # the first frame that is not padding
@@ -108,79 +119,11 @@ def training_padding(config) -> int:
     "The most padding a training window's music has: the earliest window, whose future starts at frame `past_len`."
     return window_padding(config.past_len, config, MAX_DANCE_FRAMES)
 
-# %% ../nbs/09_sampling.ipynb #76c08e1d
+# %% ../nbs/09_sampling.ipynb #b48975e1
 def _noise(gens: list[torch.Generator], shape: tuple, device) -> torch.Tensor:
-    "Standard normal noise `(B, *shape)`, row `i` drawn from `gens[i]` (on the CPU, so any device gives the same numbers)."
+    """Standard normal noise `(B, *shape)`, row `i` drawn from `gens[i]` (on the CPU, so any device gives the same
+    numbers)."""
     return torch.stack([torch.randn(shape, generator=g) for g in gens]).to(device)
-
-class PackedLinear(torch.nn.Module):
-    """A linear layer for bfloat16 inference on CPU, `(..., in) -> (..., out)` in bfloat16: its weight reordered once into
-    oneDNN's blocked layout (`torch.ops.mkldnn._reorder_linear_weight`), which `F.linear` on a plain bfloat16 weight
-    redoes at every call. The same numbers as the layer under bf16 autocast. `gelu=True`: the exact GELU applied in the
-    same call, before the result is rounded to bfloat16 (so within one rounding of `GELU(linear(x))`)."""
-    def __init__(self, linear: torch.nn.Linear, gelu: bool = False):
-        super().__init__()
-        self.in_features, self.out_features, self.gelu = linear.in_features, linear.out_features, gelu
-        self.packed = torch.ops.mkldnn._reorder_linear_weight(linear.weight.detach().to(torch.bfloat16))
-        self.bias = None if linear.bias is None else linear.bias.detach().to(torch.bfloat16)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        post = ("gelu", [], "none") if self.gelu else ("none", [], "")
-        return torch.ops.mkldnn._linear_pointwise(x.to(torch.bfloat16), self.packed, self.bias, *post)
-
-class PackedConv1d(torch.nn.Module):
-    """A Conv1d that keeps the length (odd kernel `k`, padding `k // 2`, zeros or replicate) as one `PackedLinear` over the
-    `k` neighbouring frames of each frame: `(B, in, L) -> (B, out, L)` in bfloat16. A short window (20 frames) runs
-    several times sooner than oneDNN's convolution; the numbers agree to bfloat16 rounding (the sums run in another order)."""
-    def __init__(self, conv: torch.nn.Conv1d):
-        super().__init__()
-        k = conv.kernel_size[0]
-        if conv.stride != (1,) or conv.dilation != (1,) or conv.groups != 1 or k % 2 == 0 or conv.padding != (k // 2,):
-            raise ValueError(f"PackedConv1d packs length-keeping convolutions only, got {conv}")
-        self.k, self.mode = k, "constant" if conv.padding_mode == "zeros" else conv.padding_mode
-        flat = torch.nn.Linear(conv.in_channels * k, conv.out_channels, bias=conv.bias is not None)
-        with torch.no_grad():                                              # (out, in, k) -> (out, k * in), frame-major
-            flat.weight.copy_(conv.weight.detach().float().permute(0, 2, 1).reshape(conv.out_channels, -1))
-            if conv.bias is not None: flat.bias.copy_(conv.bias.detach().float())
-        self.linear = PackedLinear(flat)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        L, h = x.shape[-1], self.k // 2
-        xp = torch.nn.functional.pad(x.to(torch.bfloat16), (h, h), mode=self.mode) if h else x.to(torch.bfloat16)
-        frames = torch.cat([xp[..., i:i + L] for i in range(self.k)], 1).transpose(1, 2)    # (B, L, k * in)
-        return self.linear(frames).transpose(1, 2)
-
-def can_pack(device) -> bool:
-    "Whether `PackedLinear` works on `device`: a CPU whose torch has oneDNN, checked on a small layer against `F.linear`."
-    if torch.device(device).type != "cpu" or not torch.backends.mkldnn.is_available(): return False
-    try:
-        lin, x = torch.nn.Linear(8, 4).to(torch.bfloat16), torch.ones(2, 3, 8, dtype=torch.bfloat16)
-        with torch.no_grad(): return bool(torch.equal(PackedLinear(lin)(x), lin(x)))
-    except (RuntimeError, AttributeError): return False                # a torch without these oneDNN ops
-
-def bf16_weights(model: torch.nn.Module, pack: bool | None = None) -> torch.nn.Module:
-    """A copy of `model` whose linear and convolution weights are stored in bfloat16, the type autocast would cast them to
-    at every call; everything else (norms, position codes, the float32 head) stays. Under `precision_context(..., 'bf16')`
-    it computes exactly what `model` does, without casting 19 M weights at every forward pass. `pack` (default: where
-    `can_pack`): the plain `nn.Linear` layers become `PackedLinear` (the same numbers, sooner; a linear layer followed
-    by a GELU takes the GELU into the same call) and the embeddings' convolutions `PackedConv1d` (equal to bfloat16
-    rounding)."""
-    import copy
-    fast = copy.deepcopy(model).eval()
-    for mod in fast.modules():
-        if isinstance(mod, (torch.nn.Linear, torch.nn.Conv1d)) and not isinstance(mod, FutureHead): mod.to(torch.bfloat16)
-    if pack is None: pack = can_pack(next(model.parameters()).device)
-    if pack:
-        for mod in list(fast.modules()):
-            kids = list(mod.named_children())
-            for i, (name, child) in enumerate(kids):
-                nxt = kids[i + 1][1] if i + 1 < len(kids) else None
-                if type(child) is torch.nn.Linear:                              # not the subclasses (the head)
-                    fused = isinstance(mod, torch.nn.Sequential) and type(nxt) is torch.nn.GELU and nxt.approximate == "none"
-                    setattr(mod, name, PackedLinear(child, gelu=fused))
-                    if fused: setattr(mod, kids[i + 1][0], torch.nn.Identity())
-                elif type(child) is torch.nn.Conv1d: setattr(mod, name, PackedConv1d(child))
-    return fast
 
 def _refresh_pair(refresh, T: int) -> tuple[int, int]:
     "`refresh` as `(early, late)`: an integer is both; each a whole number of steps in [1, T]."
@@ -188,19 +131,21 @@ def _refresh_pair(refresh, T: int) -> tuple[int, int]:
     if len(pair) != 2: raise ValueError(f"refresh must be an integer or a pair (early, late), got {refresh!r}")
     return tuple(check_number("refresh", k, 1, T, integer=True) for k in pair)
 
+# %% ../nbs/09_sampling.ipynb #d18c1624
 @torch.no_grad()
 def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[torch.Generator], sched: NoiseSchedule,
                   sampler: str = "ddim", steps: int | None = None, guidance: float | None = None,
                   eta: float = 0.0, known: tuple | None = None, precision: str = "fp32", reuse: bool = True,
                   refresh: int | tuple = 1) -> torch.Tensor:
-    """Clean future `(B, future_len, motion_dim)` (normalized) for `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`.
-    `known` = `(target, weight, noise)` pulls the sample towards the clean `target` `(B, future_len, motion_dim)` by `weight`
-    (same shape, in [0, 1]; 1 holds it there), noised to each step's level with `noise(shape)` (inpainting: editing a dance).
-    `precision`: 'fp32' or 'bf16': the network under `autocast` at every step; its head, whose prediction in the last
-    step is the chunk itself, computes in float32 (`FutureHead`), and so does the sampler's own arithmetic.
-    `reuse`: embed music and past once for all steps (`Denoiser.conditioned`); the same result as calling the network anew.
-    `refresh=k`: the music and past tokens' keys and values recomputed at every k-th step only (`Denoiser.refreshing`;
-    1: every step, exact); `(k, m)`: every k-th step while t > T/2, every m-th after."""
+    """Clean future `(B, future_len, motion_dim)` (normalized) for `music` `(B, music_len, music_dim)` and `past` `(B,
+    past_len, motion_dim)`. `known` = `(target, weight, noise)` pulls the sample towards the clean `target` `(B,
+    future_len, motion_dim)` by `weight` (same shape, in [0, 1] 1 holds it there), noised to each step's level with
+    `noise(shape)` (inpainting: editing a dance). `precision`: 'fp32' or 'bf16': the network under `autocast` at
+    every step its head, whose prediction in the last step is the chunk itself, computes in float32 (`FutureHead`),
+    and so does the sampler's own arithmetic. `reuse`: embed music and past once for all steps
+    (`Denoiser.conditioned`) the same result as calling the network anew. `refresh=k`: the music and past tokens'
+    keys and values recomputed at every k-th step only (`refreshing`, `20_speed_model`; 1: every step, exact); `(k,
+    m)`: every k-th step while t > T/2, every m-th after."""
     c = model.config
     if sampler != "ddpm" and steps is None: steps = c.sample_steps
     amp = lambda: precision_context(past.device, precision)
@@ -214,19 +159,22 @@ def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[tor
         x = torch.lerp(x, q_sample(sched, target, t, noise=draw(target.shape))[0], w)
         return torch.lerp(guided(x, t), target, w)
     return sample_loop(denoise, sched, (len(past), c.future_len, c.motion_dim),
-                       sampler=sampler, steps=steps, eta=eta, device=past.device, noise=lambda shape: _noise(gens, shape[1:], past.device))
+                       sampler=sampler, steps=steps, eta=eta, device=past.device,
+                       noise=lambda shape: _noise(gens, shape[1:], past.device))
 
 # %% ../nbs/09_sampling.ipynb #410098cb
 def decode_chunk(x: torch.Tensor, motion_norm: Normalizer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    "Normalized network output `(B, F, 295)` -> axis-angle poses `(B, F, 24, 3)`, root translation `(B, F, 3)`, joints `(B, F, 24, 3)` (numpy)."
+    """Normalized network output `(B, F, 295)` -> axis-angle poses `(B, F, 24, 3)`, root translation `(B, F, 3)`, joints
+    `(B, F, 24, 3)` (numpy)."""
     return decode_motion(motion_norm.denormalize(x.detach().float().cpu()).numpy(), return_joints=True)
 
 # %% ../nbs/09_sampling.ipynb #9157a7b1
 def blend_seam(x: torch.Tensor, past: torch.Tensor, frames: int) -> torch.Tensor:
-    """Chunk `x` `(B, F, D)` shifted so that its first frame continues `past` `(B, P, D)` at constant velocity, the shift
-    fading out (cosine) over `frames` frames; `frames=0` returns `x` unchanged."""
+    """Chunk `x` `(B, F, D)` shifted so that its first frame continues `past` `(B, P, D)` at constant velocity, the
+    shift fading out (cosine) over `frames` frames; `frames=0` returns `x` unchanged."""
     if frames == 0: return x
-    if not 0 < frames <= x.shape[1]: raise ValueError(f"seam_blend={frames}: must be between 0 and the chunk length {x.shape[1]}")
+    if not 0 < frames <= x.shape[1]:
+        raise ValueError(f"seam_blend={frames}: must be between 0 and the chunk length {x.shape[1]}")
     k = torch.arange(x.shape[1], device=x.device, dtype=x.dtype)
     w = torch.cos(0.5 * math.pi * k / max(frames - 1, 1)) ** 2 * (k < frames)
     target = 2 * past[:, -1:] - past[:, -2:-1]
@@ -234,45 +182,76 @@ def blend_seam(x: torch.Tensor, past: torch.Tensor, frames: int) -> torch.Tensor
 
 # %% ../nbs/09_sampling.ipynb #e2da9c98
 def encode_seed(seed: Dance, motion_norm: Normalizer) -> torch.Tensor:
-    "The network's view of a seed dance: normalized motion vectors `(T, 295)` (contacts against the seed's own floor, as in training)."
+    """The network's view of a seed dance: normalized motion vectors `(T, 295)` (contacts against the seed's own floor,
+    as in training)."""
     return torch.from_numpy(motion_norm.normalize(encode_motion(seed.poses, seed.trans, fps=seed.fps)))
 
 def prepare_music(features: np.ndarray, music_norm: Normalizer | None) -> np.ndarray:
     "Music features `(N, music_dim)` as the network reads them (normalized with the training statistics, if any)."
     f = as_float_tensor(features, "music features", (None, None))[0].numpy()
     f = f if music_norm is None else music_norm.normalize(f).astype(np.float32)
-    if not np.isfinite(f).all(): raise ValueError("music features: not finite after normalization (the model's music statistics are broken)")
+    if not np.isfinite(f).all():
+        raise ValueError("music features: not finite after normalization (the model's music statistics are broken)")
     return f
 
-# %% ../nbs/09_sampling.ipynb #85a91ded
-def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None, precision=None, refresh=None) -> tuple:
-    "`(sampler, steps, guidance, eta, seam_blend, refresh)` checked against config `c`, defaults filled in; `ValueError` naming the first bad one."
+# %% ../nbs/09_sampling.ipynb #4b3619a0
+def _check_refresh(c, refresh) -> tuple[int, int]:
+    """The `(early, late)` refresh intervals for config `c` (its own when `refresh` is None), refused where they cannot
+    apply."""
+    refresh = (c.sample_refresh, c.sample_refresh_late) if refresh is None else _refresh_pair(refresh, c.T)
+    if max(refresh) > 1 and c.t_embed != "add":
+        raise ValueError(f"refresh={refresh} needs a model with t_embed='add' (this one has {c.t_embed!r}); "
+                         "use refresh=1")
+    if max(refresh) > 1 and c.attention == "prefix":
+        raise ValueError(f"refresh={refresh} approximates what this model (attention='prefix') does exactly; "
+                         "use refresh=1")
+    return refresh
+
+def _check_settings(c, sampler=None, steps=None, guidance=None, eta=0.0, seam_blend=None, precision=None,
+                    refresh=None) -> tuple:
+    """`(sampler, steps, guidance, eta, seam_blend, refresh)` checked against config `c`, defaults filled in;
+    `ValueError` naming the first bad one."""
     if precision is not None: resolve_precision(precision, "cpu")             # checked; resolved later for the device
     sampler = c.sampler if sampler is None else sampler
     if sampler not in SAMPLERS: raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
-    steps = (c.sample_steps if sampler != "ddpm" else c.T) if steps is None else check_number("steps", steps, 1, c.T, integer=True)
+    if steps is None: steps = c.sample_steps if sampler != "ddpm" else c.T
+    else: steps = check_number("steps", steps, 1, c.T, integer=True)
     if guidance is not None: guidance = check_number("guidance", guidance, 0, MAX_GUIDANCE)
     eta = check_number("eta", eta, 0, 1)
-    if sampler == "dpm++" and eta > 0: raise ValueError(f"eta={eta}: the dpm++ sampler is deterministic (eta applies to ddim)")
-    seam_blend = c.seam_blend if seam_blend is None else check_number("seam_blend", seam_blend, 0, c.future_len, integer=True)
-    refresh = (c.sample_refresh, c.sample_refresh_late) if refresh is None else _refresh_pair(refresh, c.T)
-    if max(refresh) > 1 and c.t_embed != "add":
-        raise ValueError(f"refresh={refresh} needs a model with t_embed='add' (this one has {c.t_embed!r}); use refresh=1")
-    if max(refresh) > 1 and c.attention == "prefix":
-        raise ValueError(f"refresh={refresh} approximates what this model (attention='prefix') does exactly; use refresh=1")
-    return sampler, steps, guidance, eta, seam_blend, refresh
+    if sampler == "dpm++" and eta > 0:
+        raise ValueError(f"eta={eta}: the dpm++ sampler is deterministic (eta applies to ddim)")
+    if seam_blend is None: seam_blend = c.seam_blend
+    else: seam_blend = check_number("seam_blend", seam_blend, 0, c.future_len, integer=True)
+    return sampler, steps, guidance, eta, seam_blend, _check_refresh(c, refresh)
+
+# %% ../nbs/09_sampling.ipynb #61d61da1
+def _check_constraints(constraints: list | None, n_frames: list[int], c) -> list:
+    "The given parts of each dance (`None`: nothing given), checked against the dances' lengths and the config's fps."
+    out = list(constraints) if constraints is not None else [None] * len(n_frames)
+    if len(out) != len(n_frames): raise ValueError(f"constraints: {len(out)} for a batch of {len(n_frames)} dances")
+    for k, n in zip(out, n_frames):
+        if k is None: continue
+        if not callable(getattr(k, "chunk", None)):
+            raise TypeError(f"constraints: expected an object with chunk(start, length), got {type(k).__name__}")
+        if getattr(k, "n_frames", n) != n or abs(getattr(k, "fps", c.fps) - c.fps) > 1e-6:
+            raise ValueError(f"constraints are for {k.n_frames} frames at {k.fps:g} fps; "
+                             f"this dance has {n} frames at {c.fps:g} fps")
+    return out
 
 class DanceSampler:
-    "Auto-regressive generation of a batch of dances, one chunk per `step()`; `run()` does all and returns the `Dance`s."
+    """Auto-regressive generation of a batch of dances, one chunk per `step()`; `run()` does all and returns the
+    `Dance`s."""
     def __init__(self, model, motion_norm: Normalizer, music_norm: Normalizer | None, music: list[np.ndarray],
                  n_frames: list[int], seeds: list[int], seed_motions: list[Dance], keep_seed: bool = False,
                  sampler: str | None = None, steps: int | None = None, guidance: float | None = None, eta: float = 0.0,
-                 music_paths: list[str | None] | None = None, seam_blend: int | None = None, constraints: list | None = None,
-                 lead_in: str = "silence", precision: str | None = None, reuse: bool = True, refresh: int | tuple | None = None):
+                 music_paths: list[str | None] | None = None, seam_blend: int | None = None,
+                 constraints: list | None = None, lead_in: str = "silence", precision: str | None = None,
+                 reuse: bool = True, refresh: int | tuple | None = None):
         c = self.config = model.config
         B = len(music)
         if not (B == len(n_frames) == len(seeds) == len(seed_motions)):
-            raise ValueError(f"batch sizes differ: {B} music, {len(n_frames)} lengths, {len(seeds)} seeds, {len(seed_motions)} seed motions")
+            raise ValueError(f"batch sizes differ: {B} music, {len(n_frames)} lengths, {len(seeds)} seeds, "
+                             f"{len(seed_motions)} seed motions")
         self.model, self.motion_norm = model.eval(), motion_norm
         self.device = next(model.parameters()).device
         self.sampler, self.steps, self.guidance, self.eta, self.seam_blend, self.refresh = _check_settings(
@@ -280,7 +259,7 @@ class DanceSampler:
         self.precision = resolve_precision(c.sample_precision if precision is None else precision, self.device)
         self.reuse = bool(reuse)
         if max(self.refresh) > 1 and not self.reuse: raise ValueError(f"refresh={self.refresh} needs reuse=True")
-        self.net = bf16_weights(model) if self.precision == "bf16" else self.model     # the weights cast once, not at every step
+        self.net = bf16_weights(model) if self.precision == "bf16" else self.model   # cast once, not at every step
         self.keep_seed = bool(keep_seed)
         _check_lead_in(lead_in)
         self.lead_in = "silence" if self.keep_seed else lead_in   # a kept seed already stands on the song
@@ -290,87 +269,107 @@ class DanceSampler:
         self.music = [prepare_music(m, music_norm) for m in music]
         self.music_paths = music_paths or [None] * B
         self.gens = [torch.Generator().manual_seed(s) for s in self.seeds]
-        self.constraints = list(constraints) if constraints is not None else [None] * B     # given parts, or None
-        if len(self.constraints) != B: raise ValueError(f"constraints: {len(self.constraints)} for a batch of {B} dances")
-        for k, n in zip(self.constraints, self.n_frames):
-            if k is None: continue
-            if not callable(getattr(k, "chunk", None)): raise TypeError(f"constraints: expected an object with chunk(start, length), got {type(k).__name__}")
-            if getattr(k, "n_frames", n) != n or abs(getattr(k, "fps", c.fps) - c.fps) > 1e-6:
-                raise ValueError(f"constraints are for {k.n_frames} frames at {k.fps:g} fps; this dance has {n} frames at {c.fps:g} fps")
-        self.known_gens = [torch.Generator().manual_seed((s + 0x5EED) % 2**63) for s in self.seeds]  # noise of the given parts
+        self.constraints = _check_constraints(constraints, self.n_frames, c)          # given parts, or None
+        self.known_gens = [torch.Generator().manual_seed((s + 0x5EED) % 2**63) for s in self.seeds]  # their noise
         self.starts = chunk_starts(max(self.n_frames), c.past_len, c.future_len, keep_seed)
         self.next = 0
-        N = max(self.n_frames)
-        self.poses = np.zeros((B, N, N_JOINTS, 3), np.float32)
-        self.trans = np.zeros((B, N, 3), np.float32)
-        self.joints = np.zeros((B, N, N_JOINTS, 3), np.float32)
-        self.past = torch.stack([encode_seed(s, motion_norm) for s in seed_motions]).to(self.device)   # (B, K, D)
-        if keep_seed:
-            for i, s in enumerate(seed_motions):
-                k = min(c.past_len, self.n_frames[i])
-                self.poses[i, :k], self.trans[i, :k], self.joints[i, :k] = s.poses[:k], s.trans[:k], s.joints[:k]
+        self._allocate(seed_motions)
 
-    def __len__(self) -> int: return len(self.starts)
+# %% ../nbs/09_sampling.ipynb #3042c71a
+@patch
+def _allocate(self: DanceSampler, seed_motions: list[Dance]):
+    "The output arrays at the longest dance's length, the past from the seeds, and the seeds' frames if they are kept."
+    c, B, N = self.config, len(self.music), max(self.n_frames)
+    self.poses = np.zeros((B, N, N_JOINTS, 3), np.float32)
+    self.trans = np.zeros((B, N, 3), np.float32)
+    self.joints = np.zeros((B, N, N_JOINTS, 3), np.float32)
+    self.past = torch.stack([encode_seed(s, self.motion_norm) for s in seed_motions]).to(self.device)   # (B, K, D)
+    if self.keep_seed:
+        for i, s in enumerate(seed_motions):
+            k = min(c.past_len, self.n_frames[i])
+            self.poses[i, :k], self.trans[i, :k], self.joints[i, :k] = s.poses[:k], s.trans[:k], s.joints[:k]
 
-    @property
-    def done(self) -> bool: return self.next >= len(self.starts)
+@patch
+def __len__(self: DanceSampler) -> int: return len(self.starts)
 
-    def state_nbytes(self) -> int:
-        "Bytes of the state carried between chunks (the past and the generators): independent of the dance's length."
-        return self.past.numel() * self.past.element_size() + sum(g.get_state().numel() for g in self.gens)
+@patch(as_prop=True)
+def done(self: DanceSampler) -> bool: return self.next >= len(self.starts)
 
-    def step(self) -> int:
-        "Generate the next chunk for every dance; returns its first frame."
-        if self.done: raise RuntimeError("all chunks are generated")
-        c, s = self.config, int(self.starts[self.next])
-        music = torch.from_numpy(np.stack([chunk_music(m, s, c, self.lead_in) for m in self.music])).to(self.device)
-        known = self.known(s)
-        try:
-            with backend_policy():                      # float32 is float32 on any GPU (05_model)
-                x = denoise_chunk(self.net, music, self.past, self.gens, self.sched, self.sampler, self.steps, self.guidance,
-                                  self.eta, known, precision=self.precision, reuse=self.reuse, refresh=self.refresh)
-        except FloatingPointError: x = None
-        if x is not None: x = blend_seam(x, self.past, self.seam_blend)
-        if x is not None and known is not None: x = torch.lerp(x, known[0], known[1])   # the given parts exactly, seam blend or not
-        if x is None or not torch.isfinite(x).all():
-            raise FloatingPointError(f"generation produced NaN or inf at chunk {self.next} (frames {s} to {s + c.future_len - 1}); "
-                                     "nothing was returned or written")
-        poses, trans, joints = decode_chunk(x, self.motion_norm)
-        for i, n in enumerate(self.n_frames):
-            k = max(0, min(c.future_len, n - s))
-            self.poses[i, s:s + k], self.trans[i, s:s + k], self.joints[i, s:s + k] = poses[i, :k], trans[i, :k], joints[i, :k]
-        self.past = torch.cat([self.past[:, c.future_len:], x], 1)      # slide: the new chunk becomes the newest past
-        self.next += 1
-        return s
+@patch
+def state_nbytes(self: DanceSampler) -> int:
+    "Bytes of the state carried between chunks (the past and the generators): independent of the dance's length."
+    return self.past.numel() * self.past.element_size() + sum(g.get_state().numel() for g in self.gens)
 
-    def known(self, s: int) -> tuple | None:
-        "The `(target, weight, noise)` of the given parts of the chunk starting at frame `s`, normalized; None if nothing is given there."
-        c, D = self.config, self.config.motion_dim
-        if all(k is None for k in self.constraints): return None
-        zero = np.zeros((c.future_len, D), np.float32)
-        parts = [k.chunk(s, c.future_len) if k is not None else (zero, zero) for k in self.constraints]
-        w = torch.from_numpy(np.stack([w for _, w in parts])).to(self.device)
-        if not (w > 0).any(): return None
-        target = torch.from_numpy(np.stack([self.motion_norm.normalize(t).astype(np.float32) for t, _ in parts])).to(self.device)
-        return torch.where(w > 0, target, 0.0), w, lambda shape: _noise(self.known_gens, shape[1:], self.device)
+# %% ../nbs/09_sampling.ipynb #8abd5327
+@patch
+def _denoise(self: DanceSampler, s: int) -> torch.Tensor:
+    """The next chunk `(B, future_len, motion_dim)` (normalized) starting at frame `s`; `FloatingPointError` if not
+    finite."""
+    c = self.config
+    music = torch.from_numpy(np.stack([chunk_music(m, s, c, self.lead_in) for m in self.music])).to(self.device)
+    known = self.known(s)
+    try:
+        with backend_policy():                      # float32 is float32 on any GPU (20_speed_model)
+            x = denoise_chunk(self.net, music, self.past, self.gens, self.sched, self.sampler, self.steps,
+                              self.guidance, self.eta, known, precision=self.precision, reuse=self.reuse,
+                              refresh=self.refresh)
+    except FloatingPointError: x = None
+    if x is not None: x = blend_seam(x, self.past, self.seam_blend)
+    if x is not None and known is not None: x = torch.lerp(x, known[0], known[1])   # the given parts, exactly
+    if x is None or not torch.isfinite(x).all():
+        raise FloatingPointError(f"generation produced NaN or inf at chunk {self.next} "
+                                 f"(frames {s} to {s + c.future_len - 1}); nothing was returned or written")
+    return x
 
-    def run(self, progress: bool = False) -> list[Dance]:
-        "Generate all remaining chunks (with a progress bar if asked) and return the dances."
-        from tqdm.auto import tqdm
-        with tqdm(total=len(self), initial=self.next, disable=not progress, desc="dance", unit="chunk") as bar:
-            while not self.done:
-                self.step(); bar.update(1)
-        return self.dances()
+@patch
+def step(self: DanceSampler) -> int:
+    "Generate the next chunk for every dance; returns its first frame."
+    if self.done: raise RuntimeError("all chunks are generated")
+    c, s = self.config, int(self.starts[self.next])
+    x = self._denoise(s)
+    poses, trans, joints = decode_chunk(x, self.motion_norm)
+    for i, n in enumerate(self.n_frames):
+        k = max(0, min(c.future_len, n - s))
+        self.poses[i, s:s + k], self.trans[i, s:s + k] = poses[i, :k], trans[i, :k]
+        self.joints[i, s:s + k] = joints[i, :k]
+    self.past = torch.cat([self.past[:, c.future_len:], x], 1)      # slide: the new chunk becomes the newest past
+    self.next += 1
+    return s
 
-    def dances(self) -> list[Dance]:
-        "The dances generated so far, each trimmed to its own length."
-        c = self.config
-        meta = dict(sampler=self.sampler, steps=self.steps, guidance=self.guidance, eta=self.eta, keep_seed=self.keep_seed,
-                    lead_in=self.lead_in, precision=self.precision, refresh=list(self.refresh),
-                    seam_blend=self.seam_blend,
-                    chunk=c.future_len, chunk_offset=int(self.starts[0]), past_len=c.past_len, preset=c.preset)
-        return [Dance(self.poses[i, :n], self.trans[i, :n], self.joints[i, :n], c.fps, self.music_paths[i],    # views: no copy
-                      dict(meta, seed=self.seeds[i])) for i, n in enumerate(self.n_frames)]
+# %% ../nbs/09_sampling.ipynb #ba8078ed
+@patch
+def known(self: DanceSampler, s: int) -> tuple | None:
+    """The `(target, weight, noise)` of the given parts of the chunk starting at frame `s`, normalized; None if nothing
+    is given there."""
+    c, D = self.config, self.config.motion_dim
+    if all(k is None for k in self.constraints): return None
+    zero = np.zeros((c.future_len, D), np.float32)
+    parts = [k.chunk(s, c.future_len) if k is not None else (zero, zero) for k in self.constraints]
+    w = torch.from_numpy(np.stack([w for _, w in parts])).to(self.device)
+    if not (w > 0).any(): return None
+    target = np.stack([self.motion_norm.normalize(t).astype(np.float32) for t, _ in parts])
+    target = torch.from_numpy(target).to(self.device)
+    return torch.where(w > 0, target, 0.0), w, lambda shape: _noise(self.known_gens, shape[1:], self.device)
+
+@patch
+def run(self: DanceSampler, progress: bool = False) -> list[Dance]:
+    "Generate all remaining chunks (with a progress bar if asked) and return the dances."
+    from tqdm.auto import tqdm
+    with tqdm(total=len(self), initial=self.next, disable=not progress, desc="dance", unit="chunk") as bar:
+        while not self.done:
+            self.step()
+            bar.update(1)
+    return self.dances()
+
+@patch
+def dances(self: DanceSampler) -> list[Dance]:
+    "The dances generated so far, each trimmed to its own length."
+    c = self.config
+    meta = dict(sampler=self.sampler, steps=self.steps, guidance=self.guidance, eta=self.eta, keep_seed=self.keep_seed,
+                lead_in=self.lead_in, precision=self.precision, refresh=list(self.refresh), seam_blend=self.seam_blend,
+                chunk=c.future_len, chunk_offset=int(self.starts[0]), past_len=c.past_len, preset=c.preset)
+    return [Dance(self.poses[i, :n], self.trans[i, :n], self.joints[i, :n], c.fps, self.music_paths[i],    # views
+                  dict(meta, seed=self.seeds[i])) for i, n in enumerate(self.n_frames)]
 
 # %% ../nbs/09_sampling.ipynb #9ce6fbab
 @dataclass
@@ -411,16 +410,16 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
              constraints=None, lead_in: str = "silence", precision: str | None = None,
              refresh: int | tuple | None = None) -> Dance | list[Dance]:
     """A dance for `music` (a file, or features `(N, music_dim)`), `seconds` long (default: the whole music).
-    `seed_motion`: None (neutral idle), a `Dance` or a dance file. `sampler`/`steps`/`guidance`/`seam_blend` default to the
-    model's config. Lists for `music`, `seed`, `seconds` or `seed_motion` make a batch and return a list of dances.
-    `cache_dir`: where music features of files are cached (see `music_features`). `constraints`: the given parts of the
-    dance (keyframes, a body part, a root path): anything whose `chunk(start, length)` returns `(target, weight)`, each
-    `(length, motion_dim)`, in physical units and in [0, 1]; one for all dances or a list, one per dance.
-    `lead_in`: what the first chunks hear before the song, 'silence' (padding) or 'mirror' (see `chunk_music`).
-    `precision`: the network's arithmetic, 'fp32', 'bf16' (torch autocast; see "Speed") or 'auto' (bf16 where the hardware
-    has it); default: the config's `sample_precision`. `refresh`: recompute the music and past tokens at every
-    `refresh`-th diffusion step only, an approximation (see "Speed"); a pair `(k, m)`: every k-th step while t > T/2 and
-    every m-th after; default: the config's `(sample_refresh, sample_refresh_late)`."""
+    `seed_motion`: None (neutral idle), a `Dance` or a dance file. `sampler`/`steps`/`guidance`/`seam_blend` default
+    to the model's config. Lists for `music`, `seed`, `seconds` or `seed_motion` make a batch and return a list of
+    dances. `cache_dir`: where music features of files are cached (see `music_features`). `constraints`: the given
+    parts of the dance (keyframes, a body part, a root path): anything whose `chunk(start, length)` returns `(target,
+    weight)`, each `(length, motion_dim)`, in physical units and in [0, 1] one for all dances or a list, one per
+    dance. `lead_in`: what the first chunks hear before the song, 'silence' (padding) or 'mirror' (see
+    `chunk_music`). `precision`: the network's arithmetic, 'fp32', 'bf16' (torch autocast; see "Speed") or 'auto'
+    (bf16 where the hardware has it); default: the config's `sample_precision`. `refresh`: recompute the music and
+    past tokens at every `refresh`-th diffusion step only, an approximation (see "Speed") a pair `(k, m)`: every k-th
+    step while t > T/2 and every m-th after; default: the config's `(sample_refresh, sample_refresh_late)`."""
     if not isinstance(model, DanceModel):
         raise TypeError(f"generate needs a DanceModel (the denoiser with its normalizers), got {type(model).__name__}; "
                         "see load_dance_model")
@@ -448,7 +447,8 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
         n_frames.append(n)
     ds = DanceSampler(model.model, model.motion_norm, model.music_norm, feats, n_frames, rand, seeds,
                       keep_seed=keep_seed, sampler=sampler, steps=steps, guidance=guidance, eta=eta,
-                      music_paths=paths, seam_blend=seam_blend, constraints=_as_list(constraints, B, "constraints"), lead_in=lead_in,
+                      music_paths=paths, seam_blend=seam_blend, constraints=_as_list(constraints, B, "constraints"),
+                      lead_in=lead_in,
                       precision=precision, refresh=refresh).run(progress)
     return ds if batched else ds[0]
 
@@ -458,3 +458,34 @@ def load_dance_model(path, device: str = "cpu", ema: bool = True) -> DanceModel:
     from longdancediff.checkpoints import load_model      # here: only a model read from a file needs it
     model, config, norm = load_model(path, ema=ema, device=device)
     return DanceModel(model.eval(), norm.motion, norm.music)
+
+# %% ../nbs/09_sampling.ipynb #a3c5fa53
+def ridge_baseline(motions: list, past: int = 2, future: int = 1, lam: float = 1.0, stride: int = 1) -> np.ndarray:
+    """The deterministic auto-regressive baseline that freezes: weights `(past * D, future * D)` of the ridge regression
+    (penalty `lam`) of the next `future` frames on the last `past`, over every `stride`-th window of each normalized
+    motion `(T, D)` in `motions`. Solved in the dual form when there are fewer windows than inputs (the same
+    weights)."""
+    X, Y = [], []
+    for x in motions:
+        for s in range(past, len(x) - future + 1, stride):
+            X.append(np.ravel(x[s - past:s]))
+            Y.append(np.ravel(x[s:s + future]))
+    if not X: raise ValueError(f"ridge_baseline: no motion is longer than past + future = {past + future} frames")
+    X, Y = np.asarray(X, np.float64), np.asarray(Y, np.float64)
+    if len(X) < X.shape[1]: return X.T @ np.linalg.solve(X @ X.T + lam * np.eye(len(X)), Y)
+    return np.linalg.solve(X.T @ X + lam * np.eye(X.shape[1]), X.T @ Y)
+
+def baseline_rollout(W: np.ndarray, start: np.ndarray, frames: int) -> np.ndarray:
+    """The regressor `W` of `ridge_baseline` fed its own output: normalized motion `(frames, D)` after `start`
+    `(past, D)` (not included), NaN from where it blows up (a value over 1e4)."""
+    D = np.shape(start)[1]
+    past, future = W.shape[0] // D, W.shape[1] // D
+    out = [np.asarray(r, np.float64) for r in start[-past:]]
+    while len(out) < frames + past:
+        nxt = np.ravel(out[-past:]) @ W
+        if not np.abs(nxt).max() < 1e4: break                              # blown up: stop here
+        out += list(nxt.reshape(future, D))
+    x = np.full((frames, D), np.nan, np.float32)
+    got = np.asarray(out[past:past + frames], np.float32)
+    x[:len(got)] = got
+    return x

@@ -16,7 +16,8 @@ import torch.nn as nn
 import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, BatchSampler
 
-from .model import Config, Denoiser, backend_policy, check_precision, precision_context
+from .model import Config, Denoiser
+from .speed import backend_policy, check_precision, precision_context
 from .diffusion import NoiseSchedule, q_sample
 from .data import Normalizer
 from .windows import DanceWindows

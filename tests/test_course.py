@@ -14,6 +14,8 @@ The rules, checked for every notebook in `nbs/` (the index, the overview page, i
     section whose `##` heading contains "the trained model" may use the package as a black box (its prose says
     so), e.g. the bundled demo model dancing with the package's `generate` before the sampler is taught.
     A dictionary key or parameter that happens to share a later public name is written quoted in prose, `"diversity"`.
+    The engineering notebooks, numbered 20 and up, sit beside the course rather than after it: any notebook may use
+    their names (speed settings such as `precision_context`), and one that does links to them.
 
     pytest -q tests/test_course.py
 """
@@ -34,6 +36,7 @@ NBS = ROOT / "nbs"
 NOTEBOOKS = sorted(p.name for p in NBS.glob("*.ipynb"))
 COURSE = [n for n in NOTEBOOKS if n != "index.ipynb"]
 EXEMPT_HEADING = "the trained model"
+BESIDE_RE = re.compile(r"[2-9]\d")        # the engineering notebooks, 20 and up, beside the course
 
 
 def _md(nb): return [(i, c.source) for i, c in enumerate(nb.cells) if c.cell_type == "markdown"]
@@ -198,7 +201,8 @@ def order_problems(nbs: dict) -> list[str]:
     for k, name in enumerate(names):
         if name == "index.ipynb": continue
         for i, n in sorted(set(used_names(nbs[name]))):
-            if first.get(n, -1) > k: out.append(f"{name} cell {i}: uses `{n}`, defined later in {names[first[n]]}")
+            if first.get(n, -1) > k and not BESIDE_RE.match(names[first[n]]):
+                out.append(f"{name} cell {i}: uses `{n}`, defined later in {names[first[n]]}")
     return out
 
 
@@ -245,6 +249,9 @@ def test_order_check():
                  new_markdown_cell("## Next part"), new_code_cell("from longdancediff.c import generate"))
     assert order_problems({"02_b.ipynb": exempt, "03_c.ipynb": later}) == ["02_b.ipynb cell 3: uses `generate`, defined later in 03_c.ipynb"]
     assert order_problems({"index.ipynb": bad_code, "03_c.ipynb": later}) == []      # the overview may name anything
+    beside = _nb(new_code_cell("#| export\ndef generate(m): return m"))
+    assert order_problems({"02_b.ipynb": bad_code, "20_speed.ipynb": beside}) == []   # an engineering notebook: beside
+    assert order_problems({"02_b.ipynb": bad_code, "13_c.ipynb": beside}) != []       # a course notebook: not
 
 
 # the checks over the course ---------------------------------------------------------------------------------------

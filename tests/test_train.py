@@ -642,8 +642,9 @@ def test_backend_policy_after_a_program_used_the_per_backend_switches():
 
 def test_backend_policy_with_the_older_flags(monkeypatch):
     "On torch before 2.9 the policy sets the older flags; the same torch still takes them while they are not mixed."
-    switches = M._float32_switches
-    monkeypatch.setattr(M, "_float32_switches", lambda: switches(per_backend=False))
+    from longdancediff import speed as SP                 # where the policy lives (05_model re-exports it)
+    switches = SP._float32_switches
+    monkeypatch.setattr(SP, "_float32_switches", lambda: switches(per_backend=False))
     b = torch.backends.cudnn
     before = torch.get_float32_matmul_precision(), b.allow_tf32, b.benchmark
     with T.backend_policy():
