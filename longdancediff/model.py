@@ -25,7 +25,7 @@ from .speed import (PRECISIONS, check_precision, fast_bf16, resolve_precision, p
                                  float32_settings, backend_policy, count_parameters, forward_flops, measured_flops)
 from .speed import _float32_switches
 _all_ = ["PRECISIONS", "check_precision", "fast_bf16", "resolve_precision", "precision_context", "float32_settings",
-         "backend_policy", "count_parameters", "forward_flops", "measured_flops"]   # re-exported: importable from `model`
+         "backend_policy", "count_parameters", "forward_flops", "measured_flops"]   # re-exported from `model`
 from fastcore.basics import patch
 
 # %% auto #0
@@ -429,7 +429,8 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
 def remember(self: Denoiser, cond: dict, features: bool = False) -> tuple[list, torch.Tensor | None]:
     """`attention='prefix'`: the music and past tokens of `cond` through every block among themselves (no timestep, no
     future tokens), once a chunk. Returns the `memory` of `predict_future`, one `(2, B, H, C + F, d/H)` per block
-    (C = music + past tokens, their keys and values first; F rows left for the future's own), and with `features`
+    (C = music + past tokens, their keys and values first
+    F rows left for the future's own), and with `features`
     their final-layer states `(B, C, d)` (else None: the last block then computes their keys and values only)."""
     x, F_ = torch.cat([cond["music"], cond["past"]], 1), self.config.future_len        # (B, C, d)
     memory = []
@@ -438,23 +439,29 @@ def remember(self: Denoiser, cond: dict, features: bool = False) -> tuple[list, 
             kept = []
             x = blk(x, keep=kept)
             kv = kept[0]                                                           # (2, B, H, C, d/H)
-        else: kv = blk.attn.keys_values(blk.ln1(x))                                # the last block: keys and values only
+        # the last block: keys and values only
+        else: kv = blk.attn.keys_values(blk.ln1(x))
         memory.append(torch.cat([kv, kv.new_zeros(*kv.shape[:3], F_, kv.shape[4])], 3))
     return memory, (x if features else None)
 
 # %% ../nbs/05_model.ipynb #ae57dadc
 @patch
-def predict_future(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """The prediction `(B, future_len, motion_dim)` computed for the future tokens alone: in each block they attend to the
-    music and past keys and values kept in `memory` (one `(2, B, H, L, d/H)` per block, from `predict(..., keep=)`)
-    and to their own. With `memory` from the same `noisy_future` and `t` this is `predict`, up to rounding."""
+def predict_future(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor,
+                   t: torch.Tensor) -> torch.Tensor:
+    """The prediction `(B, future_len, motion_dim)` computed for the future tokens alone: in each block they attend to
+    the music and past keys and values kept in `memory` (one `(2, B, H, L, d/H)` per block, from `predict(...,
+    keep=)`) and to their own. With `memory` from the same `noisy_future` and `t` this is `predict`, up to rounding."""
     return self.head(self.norm(self._future_states(cond, memory, noisy_future, t)))
 
 @patch
-def _future_states(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    "The last block's states `(B, F, d)` of the future tokens alone, reading the keys and values in `memory` (`predict_future`)."
+def _future_states(self: Denoiser, cond: dict, memory: list, noisy_future: torch.Tensor,
+                   t: torch.Tensor) -> torch.Tensor:
+    """The last block's states `(B, F, d)` of the future tokens alone, reading the keys and values in `memory`
+    (`predict_future`)."""
     c = self.config
-    if c.t_embed != "add": raise ValueError("predict_future needs t_embed='add': with a timestep token the future tokens alone never see t")
+    if c.t_embed != "add":
+        raise ValueError("predict_future needs t_embed='add': with a timestep token the future tokens alone "
+                         "never see t")
     x = self._with_timestep(self._future_tokens(cond, noisy_future), t)            # (B, F, d)
     traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
     for blk, mem in zip(self.blocks, memory): x = blk(x, traj, memory=mem)
@@ -462,20 +469,25 @@ def _future_states(self: Denoiser, cond: dict, memory: list, noisy_future: torch
 
 # %% ../nbs/05_model.ipynb #de43fe5a
 @torch.no_grad()
-def attention_maps(model: Denoiser, music, past, noisy_future, t, music_mask: torch.Tensor | None = None) -> torch.Tensor:
-    """The attention weights of every block during one forward pass of `model` (in eval mode), `(n_layers, B, n_heads, L, L)`:
-    softmax$(q k^T / \\sqrt{d/H})$ recomputed from each block's own projections of its input. Rows are the tokens that
-    ask, columns the tokens that answer, in sequence order (music, past, future; the timestep token first if there is one).
-    With `attention='prefix'` the music and past rows are 0 in the future columns: they never read them."""
+def attention_maps(model: Denoiser, music, past, noisy_future, t,
+                   music_mask: torch.Tensor | None = None) -> torch.Tensor:
+    """The attention weights of every block during one forward pass of `model` (in eval mode), `(n_layers, B, n_heads,
+    L, L)`: softmax$(q k^T / \\sqrt{d/H})$ recomputed from each block's own projections of its input. Rows are the
+    tokens that ask, columns the tokens that answer, in sequence order (music, past, future the timestep token first
+    if there is one). With `attention='prefix'` the music and past rows are 0 in the future columns: they never read
+    them."""
     seen, was = [], model.training
-    def hook(mod, args): seen.append(mod.weights(args[0], args[2] if len(args) > 2 else None))   # args: x, queries, memory, keep
+    # args: x, queries, memory, keep
+    def hook(mod, args): seen.append(mod.weights(args[0], args[2] if len(args) > 2 else None))
     hooks = [b.attn.register_forward_pre_hook(hook) for b in model.blocks]
-    try: model.eval()(music, past, noisy_future, t, music_mask=music_mask, return_features=True)   # every block over every token
+    # every block over every token
+    try: model.eval()(music, past, noisy_future, t, music_mask=music_mask, return_features=True)
     finally:
         for h in hooks: h.remove()
         model.train(was)
     if model.config.attention == "full": return torch.stack(seen)
-    n = len(model.blocks)                                           # prefix: n passes over music and past, then n of the future
+    # prefix: n passes over music and past, then n of the future
+    n = len(model.blocks)
     cond, fut = torch.stack(seen[:n]), torch.stack(seen[n:])        # (n, B, H, C, C), (n, B, H, F, C + F)
     return torch.cat([torch.cat([cond, cond.new_zeros(*cond.shape[:-1], fut.shape[-2])], -1), fut], -2)
 
@@ -495,7 +507,8 @@ def sample_future(model: Denoiser, music: torch.Tensor, past: torch.Tensor, sche
     if sched.T != c.T: raise ValueError(f"schedule has T={sched.T}, the model was configured with T={c.T}")
     sampler = c.sampler if sampler is None else sampler
     steps = (c.sample_steps if sampler == "ddim" else None) if steps is None else steps
-    was_training = model.training; model.eval()
+    was_training = model.training
+    model.eval()
     try:
         music, past = torch.as_tensor(music).to(dev), torch.as_tensor(past).to(dev)
         denoise = lambda x, t: model.guided(music, past, x, t, guidance_weight)

@@ -26,7 +26,8 @@ from .mi import mi_term
 from .files import atomic_path, check_number
 from .checkpoints import (RunNormalizer, CHECKPOINT_NAME, LOG_NAME, save_checkpoint, load_checkpoint,
     _first_nonfinite, _short, _truncate_log, _clean_temps)
-from .checkpoints import CHECKPOINT_FORMAT, load_model, expected_shapes, check_fit, read_log, plot_losses  # importable from here too
+# importable from here too
+from .checkpoints import CHECKPOINT_FORMAT, load_model, expected_shapes, check_fit, read_log, plot_losses
 
 # %% auto #0
 __all__ = ['RESUME_MAY_CHANGE', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
@@ -49,9 +50,11 @@ def build_datasets(config: Config, data_dir, normalizer: RunNormalizer | None = 
     kw = dict(music_len=config.music_len, past_len=config.past_len, future_len=config.future_len, stride=config.stride,
               music_align=config.music_align, feature_set=config.feature_set,
               cache_dir=default_cache_dir() if cache_dir is None else cache_dir, progress=progress)
-    train_ds = DanceWindows(data_dir, "train", phase_jitter=config.phase_jitter, jitter_seed=config.seed, **kw)  # val: plain
+    # val: plain
+    train_ds = DanceWindows(data_dir, "train", phase_jitter=config.phase_jitter, jitter_seed=config.seed, **kw)
     if train_ds.motion_dim != config.motion_dim or train_ds.music_dim != config.music_dim:
-        raise ValueError(f"{data_dir}: windows have motion {train_ds.motion_dim} / music {train_ds.music_dim} numbers a frame, "
+        raise ValueError(f"{data_dir}: windows have motion {train_ds.motion_dim} / music {train_ds.music_dim} "
+                         "numbers a frame, "
                          f"the config expects {config.motion_dim} / {config.music_dim}")
     if normalizer is None: normalizer = RunNormalizer(*train_ds.fit_normalizers())
     else: train_ds.set_normalizers(normalizer.motion, normalizer.music)
@@ -69,7 +72,8 @@ def _size(p) -> int:
 
 def data_fingerprint(train_ds, val_ds=None) -> dict | None:
     """What a run trains on, cheaply: for each split the sorted `[name, motion bytes, music bytes]` of its sequences,
-    and a SHA-256 over them (`sha256`). None for datasets that do not list their sequences (anything but `DanceWindows`)."""
+    and a SHA-256 over them (`sha256`). None for datasets that do not list their sequences (anything but
+    `DanceWindows`)."""
     splits = {}
     for split, ds in (("train", train_ds), ("val", val_ds)):
         seqs = [] if ds is None else getattr(ds, "sequences", None)
@@ -81,7 +85,8 @@ def data_changes(old: dict, new: dict) -> list[str]:
     "What differs between two fingerprints, in words: sequences new, missing or changed in size, per split."
     out = []
     for split in ("train", "val"):
-        a = {r[0]: tuple(r[1:]) for r in old[split]}; b = {r[0]: tuple(r[1:]) for r in new[split]}
+        a = {r[0]: tuple(r[1:]) for r in old[split]}
+        b = {r[0]: tuple(r[1:]) for r in new[split]}
         for what, names in (("new", sorted(set(b) - set(a))), ("missing", sorted(set(a) - set(b))),
                             ("changed in size", sorted(k for k in set(a) & set(b) if a[k] != b[k]))):
             if names: out.append(f"{len(names)} {split} sequence(s) {what} (first: {names[0]})")
@@ -104,7 +109,8 @@ def step_seed(seed: int, step: int, stream: int = 0) -> int:
     return (int(seed) * 1_000_003 + int(step) * 7_919 + int(stream) * 104_729) % (2 ** 63 - 1)
 
 def step_draws(config: Config, step: int, batch: int) -> dict[str, torch.Tensor]:
-    "Diffusion steps `t` `(batch,)`, noise `(batch, future_len, motion_dim)` and the music mask `(batch,)` bool for one step."
+    """Diffusion steps `t` `(batch,)`, noise `(batch, future_len, motion_dim)` and the music mask `(batch,)` bool for
+    one step."""
     g = torch.Generator().manual_seed(step_seed(config.seed, step))
     t = torch.randint(0, config.T, (batch,), generator=g)
     noise = torch.randn(batch, config.future_len, config.motion_dim, generator=g)
@@ -116,7 +122,8 @@ def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank:
     "Window indices of every batch of `epoch` for `rank`: `batch_size // world_size` each, last partial batch dropped."
     if config.batch_size % world_size:
         raise ValueError(f"batch_size={config.batch_size} is not divisible by the {world_size} processes")
-    sampler = DistributedSampler(range(n), num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed, drop_last=True)
+    sampler = DistributedSampler(range(n), num_replicas=world_size, rank=rank, shuffle=True, seed=config.seed,
+                                 drop_last=True)
     sampler.set_epoch(epoch)
     return list(BatchSampler(sampler, config.batch_size // world_size, drop_last=True))
 
@@ -132,10 +139,11 @@ class TrainObjective(nn.Module):
 
     def forward(self, music: torch.Tensor, past: torch.Tensor, future: torch.Tensor, t: torch.Tensor,
                 noise: torch.Tensor, music_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        "Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`, noise like future."
+        """Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`,
+        noise like future."""
         c = self.config
         noisy, _ = q_sample(self.sched, future, t, noise)
-        with precision_context(noisy.device, self.precision):                  # the denoiser only; losses and FK stay fp32
+        with precision_context(noisy.device, self.precision):        # the denoiser only; losses and FK stay fp32
             x0 = self.model(music, past, noisy, t, music_mask=music_mask, check=False)   # the loss is checked instead
         x0 = x0.float()
         terms = motion_losses(x0, future, config=c, normalizer=self.normalizer)
@@ -151,7 +159,8 @@ def mi_lr(config: Config) -> float:
     return float(v) if v is not None else max(10 * config.lr, 1e-3)
 
 def lr_at(config: Config, step: int, group: str = "model") -> float:
-    "Learning rate of `group` ('model' or 'mi') at step `step` (0-based): linear warm-up over `warmup_steps`, then constant."
+    """Learning rate of `group` ('model' or 'mi') at step `step` (0-based): linear warm-up over `warmup_steps`, then
+    constant."""
     base = mi_lr(config) if group == "mi" else config.lr
     return base * min(1.0, (step + 1) / config.warmup_steps) if config.warmup_steps > 0 else base
 
@@ -171,7 +180,7 @@ class EMA:
     def state_dict(self) -> dict: return self.shadow
     def load_state_dict(self, sd: dict): self.shadow = {k: v.clone() for k, v in sd.items()}
 
-# %% ../nbs/08_train.ipynb #e979008c
+# %% ../nbs/08_train.ipynb #f5c9525d
 @dataclass(frozen=True)
 class DistInfo:
     "Where this process stands in a `torchrun` job (rank 0 of 1 when not distributed)."
@@ -185,25 +194,35 @@ class DistInfo:
 
 def dist_info() -> DistInfo:
     "Read `RANK`, `WORLD_SIZE`, `LOCAL_RANK` (set by torchrun)."
-    return DistInfo(int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1)), int(os.environ.get("LOCAL_RANK", 0)))
+    env = os.environ
+    return DistInfo(int(env.get("RANK", 0)), int(env.get("WORLD_SIZE", 1)), int(env.get("LOCAL_RANK", 0)))
 
+# %% ../nbs/08_train.ipynb #cf382948
 def pick_device(device=None, info: DistInfo = DistInfo()) -> torch.device:
     """The device to train on: `cuda:LOCAL_RANK` if there is a GPU, else the CPU, for `device=None`; otherwise `device`
     ('cpu', 'cuda', 'cuda:N', 'mps' or a `torch.device`) if it is usable here, else a `ValueError` saying why."""
     if device is None: return torch.device(f"cuda:{info.local_rank}" if torch.cuda.is_available() else "cpu")
     if not isinstance(device, (str, torch.device)):
-        raise TypeError(f"device must be a name such as 'cpu' or 'cuda:0' or a torch.device, got {type(device).__name__}")
+        raise TypeError(f"device must be a name such as 'cpu' or 'cuda:0' or a torch.device, "
+                        f"got {type(device).__name__}")
     try: d = torch.device(device)
-    except (RuntimeError, ValueError): raise ValueError(f"device {str(device)!r} is not a device name (expected 'cpu', 'cuda', 'cuda:N' or 'mps')") from None
+    except (RuntimeError, ValueError):
+        raise ValueError(f"device {str(device)!r} is not a device name "
+                         "(expected 'cpu', 'cuda', 'cuda:N' or 'mps')") from None
     if d.type == "cpu": return d
     if d.type == "cuda":
         if not torch.cuda.is_available():
             raise ValueError(f"device {str(device)!r} is not available here (torch finds no usable GPU: "
-                             f"{'a CPU-only build of torch' if torch.version.cuda is None else 'no GPU or no driver'}); use device='cpu'")
+                             f"{'a CPU-only build of torch' if torch.version.cuda is None else 'no GPU or no driver'}"
+                             "); "
+                             "use device='cpu'")
         n, i = torch.cuda.device_count(), info.local_rank if d.index is None else d.index
-        if i >= n: raise ValueError(f"device {str(device)!r} is not available here (cuda:{i} asked for, {n} GPU(s): cuda:0 to cuda:{n - 1})")
-        if info.enabled and i != info.local_rank and info.local_rank < n:     # every rank would share one GPU, which NCCL refuses
-            raise ValueError(f"device {str(device)!r} under torchrun: all {info.world_size} processes would use cuda:{i}; "
+        if i >= n:
+            raise ValueError(f"device {str(device)!r} is not available here (cuda:{i} asked for, {n} GPU(s): "
+                             f"cuda:0 to cuda:{n - 1})")
+        if info.enabled and i != info.local_rank and info.local_rank < n:   # all ranks on one GPU: NCCL refuses it
+            raise ValueError(f"device {str(device)!r} under torchrun: all {info.world_size} processes would use "
+                             f"cuda:{i}; "
                              f"give 'cuda' (or no device), and process LOCAL_RANK uses cuda:LOCAL_RANK")
         return torch.device("cuda", i)
     if d.type == "mps":
@@ -212,6 +231,7 @@ def pick_device(device=None, info: DistInfo = DistInfo()) -> torch.device:
         return d
     raise ValueError(f"device {str(device)!r} cannot train here; use 'cpu', 'cuda', 'cuda:N' or 'mps'")
 
+# %% ../nbs/08_train.ipynb #9243a4fe
 def _setup(info: DistInfo, device) -> torch.device:
     "Pick the device and join the process group if distributed."
     device = pick_device(device, info)
@@ -220,22 +240,30 @@ def _setup(info: DistInfo, device) -> torch.device:
     return device
 
 def _on_backend(x: torch.Tensor) -> torch.Tensor:
-    "A copy of `x` where the process group can reduce it: the GPU for NCCL (which cannot reduce CPU tensors), else the CPU."
+    """A copy of `x` where the process group can reduce it: the GPU for NCCL (which cannot reduce CPU tensors), else the
+    CPU."""
     return x.to(torch.device("cuda", torch.cuda.current_device()) if dist.get_backend() == "nccl" else "cpu", copy=True)
 
 def _all_max(x: torch.Tensor, info: DistInfo) -> torch.Tensor:
     "Element-wise maximum over processes (identity when not distributed); returned on `x`'s device."
-    if info.enabled: y = _on_backend(x); dist.all_reduce(y, op=dist.ReduceOp.MAX); x = y.to(x.device)
+    if info.enabled:
+        y = _on_backend(x)
+        dist.all_reduce(y, op=dist.ReduceOp.MAX)
+        x = y.to(x.device)
     return x
 
 def _all_mean(x: torch.Tensor, info: DistInfo) -> torch.Tensor:
     "Element-wise mean over processes (identity when not distributed); returned on `x`'s device."
-    if info.enabled: y = _on_backend(x); dist.all_reduce(y); x = (y / info.world_size).to(x.device)
+    if info.enabled:
+        y = _on_backend(x)
+        dist.all_reduce(y)
+        x = (y / info.world_size).to(x.device)
     return x
 
 # %% ../nbs/08_train.ipynb #aede45db
 class NonFiniteLossError(FloatingPointError, ValueError):
-    "A loss term, the gradient norm or the trained state became NaN or inf; the run stopped before saving anything from that step."
+    """A loss term, the gradient norm or the trained state became NaN or inf; the run stopped before saving anything
+    from that step."""
 
 def _last_good(ckpt: Path) -> str:
     return f"the last checkpoint {ckpt} is intact" if ckpt.exists() else "no checkpoint was written"
@@ -257,7 +285,7 @@ def _check_state(state: dict, step: int, info: DistInfo, ckpt: Path):
         raise NonFiniteLossError(f"step {step}: non-finite values in {bad or 'another process state'} "
                                  f"(the training diverged); nothing was saved; {_last_good(ckpt)}")
 
-# %% ../nbs/08_train.ipynb #184ad1cf
+# %% ../nbs/08_train.ipynb #c1205a72
 RESUME_MAY_CHANGE = ("steps", "log_every", "val_every", "ckpt_every", "num_workers")
 
 @dataclass
@@ -271,7 +299,8 @@ class TrainResult:
     stopped: bool = False
 
 def _check_resume(old: Config, new: Config, path: Path, step: int | None = None):
-    "Refuse to resume a run at `path` (its checkpoint at `step`) with a configuration that changes the computation or does not go further."
+    """Refuse to resume a run at `path` (its checkpoint at `step`) with a configuration that changes the computation or
+    does not go further."""
     a, b = old.to_dict(), new.to_dict()
     diff = [k for k in a if a[k] != b.get(k) and k not in RESUME_MAY_CHANGE]
     if diff:
@@ -281,22 +310,28 @@ def _check_resume(old: Config, new: Config, path: Path, step: int | None = None)
         raise ValueError(f"{path}: cannot resume to steps={new.steps}: the checkpoint is already at step {step}; "
                          f"ask for more steps (--steps) to train further")
 
+# %% ../nbs/08_train.ipynb #ca264a31
 def _check_same_data(ck: dict, path: Path, data_dir, train_ds, fingerprint: dict | None, allow_new_data: bool):
     "Refuse (or, with `allow_new_data`, warn) when the data differs from the data the checkpoint was trained on."
     old = ck.get("data")
     if old is None:
         warnings.warn(f"{path}: the checkpoint records no data fingerprint (a run from an older version); "
-                      "cannot check that the data is the one it was trained on"); return
+                      "cannot check that the data is the one it was trained on")
+        return
     if fingerprint is None:
-        warnings.warn(f"{path}: the given datasets do not list their sequences; cannot check that they are the run's data"); return
+        warnings.warn(f"{path}: the given datasets do not list their sequences; "
+                      "cannot check that they are the run's data")
+        return
     diffs = data_changes(old, fingerprint) if old["sha256"] != fingerprint["sha256"] else []
     if _stats_differ(ck["normalizer"], train_ds):
         diffs.append("the training frames' statistics differ from the run's normalizer")
     if not diffs: return
     msg = f"{data_dir}: not the data the run in {path.parent} was trained on: " + "; ".join(diffs)
     if allow_new_data: warnings.warn(msg + "; continuing with the run's normalization statistics (allow_new_data=True)")
-    else: raise ValueError(msg + "; pass allow_new_data=True (--allow-new-data) to continue on it with the run's normalization statistics")
+    else: raise ValueError(msg + "; pass allow_new_data=True (--allow-new-data) to continue on it with the run's "
+                           "normalization statistics")
 
+# %% ../nbs/08_train.ipynb #da4670a9
 def _check_training_numbers(config: Config):
     "Every float setting the loop uses, finite and in range, before any work (whatever built the config)."
     if not isinstance(config, Config): raise TypeError(f"config must be a Config, got {type(config).__name__}")
@@ -306,14 +341,16 @@ def _check_training_numbers(config: Config):
     try: check_number("grad_clip", config.grad_clip, 0, None)
     except ValueError as e: raise ValueError(f"{e} (0 turns clipping off)") from None
     if config.ema_decay is not None: check_number("ema_decay", config.ema_decay, 0, 1, lo_open=True, hi_open=True)
-    for k in ("lambda_pos", "lambda_vel", "lambda_contact", "lambda_mp", "lambda_mi"): check_number(k, getattr(config, k), 0, None)
+    for k in ("lambda_pos", "lambda_vel", "lambda_contact", "lambda_mp", "lambda_mi"):
+        check_number(k, getattr(config, k), 0, None)
     for k in ("dropout", "cond_drop_prob"): check_number(k, getattr(config, k), 0, 1, hi_open=True)
 
 def _load_optimizer(opt: torch.optim.Optimizer, sd: dict, path: Path):
     "Load an optimizer state from a checkpoint, checking that it fits the parameters and has sane settings."
     names = [g.get("name") for g in opt.param_groups]
     try: opt.load_state_dict(sd)
-    except Exception as e: raise ValueError(f"{path}: the optimizer state does not fit the model ({_short(e)})") from None
+    except Exception as e:
+        raise ValueError(f"{path}: the optimizer state does not fit the model ({_short(e)})") from None
     for gi, g in enumerate(opt.param_groups):
         if g.get("name") != names[gi]:
             raise ValueError(f"{path}: optimizer group {gi} is named {g.get('name')!r}, expected {names[gi]!r}")
@@ -325,8 +362,8 @@ def _load_optimizer(opt: torch.optim.Optimizer, sd: dict, path: Path):
         for p in g["params"]:
             for k, v in opt.state.get(p, {}).items():
                 if isinstance(v, torch.Tensor) and v.ndim and tuple(v.shape) != tuple(p.shape):
-                    raise ValueError(f"{path}: the optimizer state does not fit the model: {k} {tuple(v.shape)} vs parameter {tuple(p.shape)}")
-
+                    raise ValueError(f"{path}: the optimizer state does not fit the model: {k} {tuple(v.shape)} "
+                                     f"vs parameter {tuple(p.shape)}")
 
 # %% ../nbs/08_train.ipynb #dcc40e67
 @torch.no_grad()
@@ -336,7 +373,8 @@ def validation_loss(objective: TrainObjective, val_ds, config: Config, device, i
     B = config.batch_size
     n = min(max_batches, len(val_ds) // B)
     if n == 0: return {}
-    was = objective.training; objective.eval()
+    was = objective.training
+    objective.eval()
     tot = {}
     try:
         for k in range(n):
@@ -344,7 +382,8 @@ def validation_loss(objective: TrainObjective, val_ds, config: Config, device, i
             batch = torch.utils.data.default_collate([val_ds[i] for i in idx])
             dr = step_draws(config.replace(seed=config.seed + 1_000_000), k, B)
             terms = objective(batch["music"].to(device), batch["past"].to(device), batch["future"].to(device),
-                              dr["t"][info.rank::info.world_size].to(device), dr["noise"][info.rank::info.world_size].to(device))
+                              dr["t"][info.rank::info.world_size].to(device),
+                              dr["noise"][info.rank::info.world_size].to(device))
             for name, v in terms.items(): tot[name] = tot.get(name, 0.0) + v.float()
     finally: objective.train(was)
     names = list(tot)
@@ -354,7 +393,8 @@ def validation_loss(objective: TrainObjective, val_ds, config: Config, device, i
 # %% ../nbs/08_train.ipynb #9b3cdc72
 @dataclass
 class TrainRun:
-    "What one call of `train` works with: where it writes, what it trains on, what it trains, and its first and last step."
+    """What one call of `train` works with: where it writes, what it trains on, what it trains, and its first and last
+    step."""
     config: Config
     info: DistInfo
     device: torch.device
@@ -382,7 +422,8 @@ class TrainRun:
         return {"step": step, "config": self.config.to_dict(), "model": o.model.state_dict(),
                 "mi": o.mi.state_dict() if o.mi is not None else None,
                 "ema": self.ema.state_dict() if self.ema is not None else None, "optimizer": self.opt.state_dict(),
-                "normalizer": self.normalizer.state_dict(), "data": self.fingerprint, "world_size": self.info.world_size,
+                "normalizer": self.normalizer.state_dict(), "data": self.fingerprint,
+                "world_size": self.info.world_size,
                 "torch_version": str(torch.__version__)}
 
 
@@ -405,7 +446,9 @@ def _resume_point(config: Config, out: Path, resume: bool, info: DistInfo) -> di
     if info.is_main: _clean_temps(out)          # what a run killed while writing left behind
     if ckpt_path.is_dir(): raise IsADirectoryError(f"{ckpt_path}: is a directory, not a checkpoint file")
     if ckpt_path.exists() or ckpt_path.is_symlink():
-        if not resume: raise FileExistsError(f"{out}: already holds a checkpoint; pass resume=True (--resume) to continue it or choose another directory")
+        if not resume:
+            raise FileExistsError(f"{out}: already holds a checkpoint; pass resume=True (--resume) to continue it "
+                                  "or choose another directory")
         ck = load_checkpoint(ckpt_path, map_location="cpu")
         _check_resume(ck["config"], config, ckpt_path, ck["step"])
         return ck
@@ -434,12 +477,14 @@ def _restore(ck: dict, path: Path, objective: TrainObjective, opt, ema: EMA | No
     "Load a checkpoint's weights, MI heads, optimizer state and EMA into a freshly built run."
     objective.model.load_state_dict(ck["model"])          # shapes checked by load_checkpoint
     if objective.mi is not None:
-        if ck.get("mi") is None: raise ValueError(f"{path}: holds no MI-head weights (config I=True); it cannot be resumed")
+        if ck.get("mi") is None:
+            raise ValueError(f"{path}: holds no MI-head weights (config I=True); it cannot be resumed")
         objective.mi.load_state_dict(ck["mi"])
     if ck.get("optimizer") is None: raise ValueError(f"{path}: holds no optimizer state; it cannot be resumed")
     _load_optimizer(opt, ck["optimizer"], path)
     if ema is not None:
-        if ck.get("ema") is None: raise ValueError(f"{path}: holds no EMA weights but the config has ema_decay={ema.decay}")
+        if ck.get("ema") is None:
+            raise ValueError(f"{path}: holds no EMA weights but the config has ema_decay={ema.decay}")
         ema.load_state_dict(ck["ema"])
 
 def _run_model(config: Config, normalizer, precision: str, device, ck: dict | None, path: Path, info: DistInfo):
@@ -463,9 +508,11 @@ def start_run(config: Config, data_dir, out_dir, resume: bool = False, device=No
               allow_new_data: bool = False, precision: str = "fp32") -> TrainRun:
     """The set-up of a run (the arguments of `train`): arguments checked, device and process group, the checkpoint to
     resume, the data, the model and optimizer; then the run directory's `config.json`, and its log cut to the start."""
-    stop_after, threads = _check_train_args(config, precision, resume, allow_new_data, progress, stop_after, threads, datasets)
+    stop_after, threads = _check_train_args(config, precision, resume, allow_new_data, progress, stop_after, threads,
+                                            datasets)
     out = Path(out_dir)
-    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: not a directory; give a run directory for --out")
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out}: not a directory; give a run directory for --out")
     info = dist_info()
     device = _setup(info, device)
     if threads: torch.set_num_threads(threads)
@@ -486,14 +533,17 @@ def start_run(config: Config, data_dir, out_dir, resume: bool = False, device=No
 
 # %% ../nbs/08_train.ipynb #5a60060d
 def _epoch_loader(run: TrainRun, epoch: int, first: int):
-    "This rank's batches of `epoch` from batch `first` on; page-locked on CUDA, so the copies to the GPU overlap compute."
+    """This rank's batches of `epoch` from batch `first` on; page-locked on CUDA, so the copies to the GPU overlap
+    compute."""
     batches = epoch_batches(len(run.train_ds), run.config, epoch, run.info.world_size, run.info.rank)[first:]
-    if hasattr(run.train_ds, "set_epoch"): run.train_ds.set_epoch(epoch)   # this epoch's phase-jitter offsets (DanceWindows)
+    # this epoch's phase-jitter offsets (DanceWindows)
+    if hasattr(run.train_ds, "set_epoch"): run.train_ds.set_epoch(epoch)
     return iter(DataLoader(run.train_ds, batch_sampler=batches, num_workers=run.config.num_workers,
                            pin_memory=run.device.type == "cuda"))
 
 def run_batches(run: TrainRun):
-    "Yield `(step, epoch, batch)` for steps `run.start` to `run.end - 1`: step `s` reads batch `s mod n` of epoch `s // n`."
+    """Yield `(step, epoch, batch)` for steps `run.start` to `run.end - 1`: step `s` reads batch `s mod n` of epoch `s
+    // n`."""
     loader, loader_epoch = None, None
     for step in range(run.start, run.end):
         epoch, b = divmod(step, run.n_per_epoch)
@@ -501,8 +551,9 @@ def run_batches(run: TrainRun):
         yield step, epoch, next(loader)
 
 def train_step(run: TrainRun, step: int, batch: dict) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
-    """One optimizer step at `step` (0-based) on this rank's `batch` (music `(B/W, Lm, Dm)`, past, future `(B/W, L, 295)`):
-    the step's draws, the loss terms (checked), backward, clipping (checked), AdamW, EMA. Returns the terms and the grad norm."""
+    """One optimizer step at `step` (0-based) on this rank's `batch` (music `(B/W, Lm, Dm)`, past, future `(B/W, L,
+    295)`): the step's draws, the loss terms (checked), backward, clipping (checked), AdamW, EMA. Returns the terms
+    and the grad norm."""
     c, r, W = run.config, run.info.rank, run.info.world_size
     dr = step_draws(c, step, c.batch_size)                       # for the whole global batch; this rank takes [r::W]
     torch.manual_seed(step_seed(c.seed, step, stream=1 + r))     # dropout
@@ -522,11 +573,13 @@ def train_step(run: TrainRun, step: int, batch: dict) -> tuple[dict[str, torch.T
 
 # %% ../nbs/08_train.ipynb #47111df1
 class RunLog:
-    "The log side of a run: `log.jsonl` and the progress bar on rank 0, the rows of this call, the steps done and the clock."
+    """The log side of a run: `log.jsonl` and the progress bar on rank 0, the rows of this call, the steps done and the
+    clock."""
     def __init__(self, run: TrainRun, progress: bool = True):
         from tqdm.auto import tqdm
         self.run, self.rows, self.done = run, [], 0
-        self.bar = tqdm(total=run.config.steps, initial=run.start, desc="train", disable=not (progress and run.info.is_main))
+        self.bar = tqdm(total=run.config.steps, initial=run.start, desc="train",
+                        disable=not (progress and run.info.is_main))
         self.t0 = time.perf_counter()
         self.file = open(run.out / LOG_NAME, "a") if run.info.is_main else None
     def __enter__(self): return self
@@ -541,13 +594,16 @@ class RunLog:
         if s % c.log_every == 0 or s == self.run.end or (c.val_every and s % c.val_every == 0):
             row = self.row(step, epoch, terms, grad_norm)
             if self.file is not None:
-                self.file.write(json.dumps(row, allow_nan=False) + "\n"); self.file.flush()
-                self.bar.set_postfix({k: f"{row[k]:.3g}" for k in ("loss", "recon", "mp", "mi", "val_loss") if k in row})
+                self.file.write(json.dumps(row, allow_nan=False) + "\n")
+                self.file.flush()
+                shown = ("loss", "recon", "mp", "mi", "val_loss")
+                self.bar.set_postfix({k: f"{row[k]:.3g}" for k in shown if k in row})
             self.rows.append(row)
         self.bar.update(1)
 
     def row(self, step: int, epoch: int, terms: dict, grad_norm: torch.Tensor) -> dict:
-        "The log row of `step`: its terms averaged over ranks, lr, grad norm, seconds; the validation loss when it is due."
+        """The log row of `step`: its terms averaged over ranks, lr, grad norm, seconds; the validation loss when it is
+        due."""
         run, s = self.run, step + 1
         names = list(terms)
         vals = _all_mean(torch.stack([terms[k].detach().float().cpu() for k in names]), run.info).tolist()
@@ -563,7 +619,8 @@ class RunLog:
 
 # %% ../nbs/08_train.ipynb #1f1aa0cb
 def checkpoint_step(run: TrainRun, s: int):
-    "After `s` completed steps: every `ckpt_every` steps and at the last step of the schedule, check the state on every rank, save on rank 0."
+    """After `s` completed steps: every `ckpt_every` steps and at the last step of the schedule, check the state on
+    every rank, save on rank 0."""
     if s % run.config.ckpt_every and s != run.config.steps: return
     st = run.state(s)
     _check_state(st, s, run.info, run.checkpoint_path)          # every rank: all stop together
@@ -574,17 +631,18 @@ def end_run(run: TrainRun, log: RunLog) -> TrainResult:
     "The result of a finished (or stopped) run: the last step, the checkpoint, this call's log rows and its throughput."
     rate = log.done * run.config.batch_size / max(time.perf_counter() - log.t0, 1e-9)
     ckpt = run.checkpoint_path
-    return TrainResult(run.out, run.end, ckpt if ckpt.exists() else None, log.rows, rate, stopped=run.end < run.config.steps)
+    return TrainResult(run.out, run.end, ckpt if ckpt.exists() else None, log.rows, rate,
+                       stopped=run.end < run.config.steps)
 
 
 # %% ../nbs/08_train.ipynb #f4f8559a
 def train(config: Config, data_dir, out_dir, resume: bool = False, device=None, progress: bool = True,
           stop_after: int | None = None, cache_dir=None, threads: int | None = None, datasets=None,
           allow_new_data: bool = False, precision: str = "fp32") -> TrainResult:
-    """Train a `Denoiser` on the dataset at `data_dir`, writing checkpoints and a log to `out_dir`.
-    Single process, or one process per rank under `torchrun` (DDP). `resume` continues from `out_dir/checkpoint.pt`
-    (to a larger `steps`, on the same data unless `allow_new_data`). `stop_after`: stop after that step without a
-    final checkpoint (simulates a kill). `datasets`: an optional `(train_ds, val_ds, normalizer)` instead of reading `data_dir`.
+    """Train a `Denoiser` on the dataset at `data_dir`, writing checkpoints and a log to `out_dir`. Single process, or
+    one process per rank under `torchrun` (DDP). `resume` continues from `out_dir/checkpoint.pt` (to a larger
+    `steps`, on the same data unless `allow_new_data`). `stop_after`: stop after that step without a final checkpoint
+    (simulates a kill). `datasets`: an optional `(train_ds, val_ds, normalizer)` instead of reading `data_dir`.
     `precision`: "fp32", or "bf16" for the denoiser's forward pass under bfloat16 autocast (weights stay float32)."""
     run = start_run(config, data_dir, out_dir, resume=resume, device=device, progress=progress, stop_after=stop_after,
                     cache_dir=cache_dir, threads=threads, datasets=datasets, allow_new_data=allow_new_data,
