@@ -80,7 +80,7 @@ def _pack_children(mod: torch.nn.Module):
 
 def bf16_weights(model: torch.nn.Module, pack: bool | None = None) -> torch.nn.Module:
     """A copy of `model` whose linear and convolution weights are stored in bfloat16, the type autocast would cast them
-    to at every call
+    to at every call;
     everything else (norms, position codes, the float32 head) stays. Under
     `precision_context(..., 'bf16')` it computes exactly what `model` does, without casting 19 M weights at every
     forward pass. `pack` (default: where `can_pack`): the plain `nn.Linear` layers become `PackedLinear` (the same

@@ -429,7 +429,7 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
 def remember(self: Denoiser, cond: dict, features: bool = False) -> tuple[list, torch.Tensor | None]:
     """`attention='prefix'`: the music and past tokens of `cond` through every block among themselves (no timestep, no
     future tokens), once a chunk. Returns the `memory` of `predict_future`, one `(2, B, H, C + F, d/H)` per block
-    (C = music + past tokens, their keys and values first
+    (C = music + past tokens, their keys and values first;
     F rows left for the future's own), and with `features`
     their final-layer states `(B, C, d)` (else None: the last block then computes their keys and values only)."""
     x, F_ = torch.cat([cond["music"], cond["past"]], 1), self.config.future_len        # (B, C, d)
@@ -473,7 +473,7 @@ def attention_maps(model: Denoiser, music, past, noisy_future, t,
                    music_mask: torch.Tensor | None = None) -> torch.Tensor:
     """The attention weights of every block during one forward pass of `model` (in eval mode), `(n_layers, B, n_heads,
     L, L)`: softmax$(q k^T / \\sqrt{d/H})$ recomputed from each block's own projections of its input. Rows are the
-    tokens that ask, columns the tokens that answer, in sequence order (music, past, future the timestep token first
+    tokens that ask, columns the tokens that answer, in sequence order (music, past, future; the timestep token first
     if there is one). With `attention='prefix'` the music and past rows are 0 in the future columns: they never read
     them."""
     seen, was = [], model.training

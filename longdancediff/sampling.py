@@ -139,11 +139,11 @@ def denoise_chunk(model, music: torch.Tensor, past: torch.Tensor, gens: list[tor
                   refresh: int | tuple = 1) -> torch.Tensor:
     """Clean future `(B, future_len, motion_dim)` (normalized) for `music` `(B, music_len, music_dim)` and `past` `(B,
     past_len, motion_dim)`. `known` = `(target, weight, noise)` pulls the sample towards the clean `target` `(B,
-    future_len, motion_dim)` by `weight` (same shape, in [0, 1] 1 holds it there), noised to each step's level with
+    future_len, motion_dim)` by `weight` (same shape, in [0, 1]; 1 holds it there), noised to each step's level with
     `noise(shape)` (inpainting: editing a dance). `precision`: 'fp32' or 'bf16': the network under `autocast` at
-    every step its head, whose prediction in the last step is the chunk itself, computes in float32 (`FutureHead`),
+    every step; its head, whose prediction in the last step is the chunk itself, computes in float32 (`FutureHead`),
     and so does the sampler's own arithmetic. `reuse`: embed music and past once for all steps
-    (`Denoiser.conditioned`) the same result as calling the network anew. `refresh=k`: the music and past tokens'
+    (`Denoiser.conditioned`); the same result as calling the network anew. `refresh=k`: the music and past tokens'
     keys and values recomputed at every k-th step only (`refreshing`, `20_speed_model`; 1: every step, exact); `(k,
     m)`: every k-th step while t > T/2, every m-th after."""
     c = model.config
@@ -414,11 +414,11 @@ def generate(model: DanceModel, music, seconds: float | list | None = None, seed
     to the model's config. Lists for `music`, `seed`, `seconds` or `seed_motion` make a batch and return a list of
     dances. `cache_dir`: where music features of files are cached (see `music_features`). `constraints`: the given
     parts of the dance (keyframes, a body part, a root path): anything whose `chunk(start, length)` returns `(target,
-    weight)`, each `(length, motion_dim)`, in physical units and in [0, 1] one for all dances or a list, one per
+    weight)`, each `(length, motion_dim)`, in physical units and in [0, 1]; one for all dances or a list, one per
     dance. `lead_in`: what the first chunks hear before the song, 'silence' (padding) or 'mirror' (see
     `chunk_music`). `precision`: the network's arithmetic, 'fp32', 'bf16' (torch autocast; see "Speed") or 'auto'
     (bf16 where the hardware has it); default: the config's `sample_precision`. `refresh`: recompute the music and
-    past tokens at every `refresh`-th diffusion step only, an approximation (see "Speed") a pair `(k, m)`: every k-th
+    past tokens at every `refresh`-th diffusion step only, an approximation (see "Speed"); a pair `(k, m)`: every k-th
     step while t > T/2 and every m-th after; default: the config's `(sample_refresh, sample_refresh_late)`."""
     if not isinstance(model, DanceModel):
         raise TypeError(f"generate needs a DanceModel (the denoiser with its normalizers), got {type(model).__name__}; "
