@@ -35,6 +35,8 @@ website:
       - 07a_checkpoints.ipynb
       - 12_cli.ipynb
       - 12a_commands.ipynb
+      - 20_speed_model.ipynb
+      - 21_speed_sampling.ipynb
     - section: More
       contents:
       - speed.md
