@@ -30,27 +30,12 @@ ablation.png (each metric per row, seeds as dots, mean and interval).
 import argparse, json, math, os, platform, shlex, sys, time
 from pathlib import Path
 
-from bench_common import cpu_name
+from bench_common import code_version, cpu_name
 
 
 def torch_version():
     import torch
     return torch.__version__
-
-
-def code_version():
-    "The package version and, in a git checkout, the commit and whether the tree had local changes."
-    import subprocess
-    import longdancediff
-    out = dict(version=getattr(longdancediff, "__version__", "?"))
-    here = Path(__file__).resolve().parent.parent
-    try:
-        out["commit"] = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                       timeout=10, check=True).stdout.strip()
-        out["dirty"] = bool(subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-                                           capture_output=True, text=True, timeout=10).stdout.strip())
-    except (OSError, subprocess.SubprocessError): pass
-    return out
 
 
 ROWS = [  # name, switches; Table 2 of the paper from top to bottom

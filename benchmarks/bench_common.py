@@ -1,4 +1,5 @@
-"""What the benchmarks share: one description of the machine they ran on, and the stored model several of them study.
+"""What the benchmarks share: one description of the machine they ran on, the version of the code they ran
+(`code_version`), and the stored model several of them study.
 
 Every benchmark prints `machine()` before its figures, so that a figure copied from its output keeps the CPU, the
 versions and the threads it was measured with. Run a benchmark as `python benchmarks/NAME.py`: Python then finds
@@ -44,3 +45,18 @@ def machine(*modules) -> str:
     load = f"; load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
     return (f"{cpu}; {os.cpu_count()} logical CPUs ({usable} usable); bf16 units: {', '.join(bf16) or 'none'}; "
             f"{', '.join(versions)}; {torch.get_num_threads()} torch thread(s){omp}{load}")
+
+
+def code_version():
+    "The package version and, in a git checkout, the commit and whether the tree had local changes."
+    import subprocess
+    import longdancediff
+    out = dict(version=getattr(longdancediff, "__version__", "?"))
+    here = HERE.parent
+    try:
+        out["commit"] = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                       timeout=10, check=True).stdout.strip()
+        out["dirty"] = bool(subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                                           capture_output=True, text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError): pass
+    return out

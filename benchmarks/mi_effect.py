@@ -8,6 +8,7 @@ losses off so that the MI term is the only difference; lambda_mi as given):
   code            I on, mi_form="code" (debiased code MI, adversarial heads)
   code-detached   I on, mi_form="code", the mismatched-pairs term sends no gradient into the denoiser
   vsd             I on, mi_form="vsd" (eq. 6 as printed, bounded: -JS between one frozen head's predictions)
+  kl              I on, mi_form="kl" (eq. 6 as printed: -KL, capped, between a trained genre head's predictions)
 
 and measures on the validation windows (`dependence_report`): HSIC and linear predictability (held-out R^2) between
 past windows and generated futures (lower = less dependent), the diversity of futures drawn for the same past
@@ -18,11 +19,16 @@ fit). Prints per-seed rows, the mean with a 95 % t-interval over seeds for every
     python benchmarks/mi_effect.py --quick                                   # 2 seeds x 100 steps, a smoke test
     python benchmarks/mi_effect.py --json benchmarks/results/mi_effect.json  # 5 seeds x 500 steps
     python benchmarks/mi_effect.py --lambda-mi 0.1 --seeds 0 1 2 3 --variants "I off" vsd
+    python benchmarks/mi_effect.py --seeds 0 1 2 --variants "I off" code vsd kl --json benchmarks/results/mi_forms.json
+
+The JSON also records the date, the code version (git commit) and the machine (`bench_common`).
 """
-import argparse, functools, json, math, platform, shutil, tempfile, time
+import argparse, datetime, functools, json, math, platform, shlex, shutil, tempfile, time
 from pathlib import Path
 
-VARIANTS = ("I off", "code", "code-detached", "vsd")
+from bench_common import code_version, machine
+
+VARIANTS = ("I off", "code", "code-detached", "vsd", "kl")
 KEYS = ("hsic", "r2", "diversity", "val_recon")
 def mean_ci(xs) -> dict:
     "Mean and 95 % t-interval half-width of `xs` (None with fewer than 2 values)."
@@ -38,7 +44,7 @@ def fmt(ci, p=4) -> str:
 
 def variant_config(base, name: str, seed: int):
     if name == "I off": return base.replace(I=False, seed=seed)
-    return base.replace(I=True, mi_form="vsd" if name == "vsd" else "code", seed=seed)
+    return base.replace(I=True, mi_form=name if name in ("vsd", "kl") else "code", seed=seed)
 
 
 def main():
@@ -67,6 +73,7 @@ def main():
     base = Config.from_preset("toy", M=args.perceptual, lambda_mi=args.lambda_mi, steps=steps, log_every=steps,
                          val_every=steps, ckpt_every=steps)
     data = T.build_datasets(base, root)
+    print(machine())
     rows = {v: [] for v in args.variants}
     print(f"toy data: {len(data[0])} train / {len(data[1])} val windows; {steps} steps, lambda_mi={args.lambda_mi}, "
           f"M={'on' if args.perceptual else 'off'}, {args.threads} thread(s)")
@@ -103,12 +110,16 @@ def main():
         res = {"command": "python benchmarks/mi_effect.py" + (f" --steps {steps}" if args.steps else "") +
                           (f" --seeds {' '.join(map(str, seeds))}" if args.seeds else "") +
                           (" --quick" if args.quick else "") + f" --lambda-mi {args.lambda_mi}" +
-                          (" --perceptual" if args.perceptual else "") + f" --threads {args.threads}",
+                          (" --perceptual" if args.perceptual else "") + f" --threads {args.threads}" +
+                          (" --variants " + " ".join(map(shlex.quote, args.variants))
+                           if list(args.variants) != list(VARIANTS) else "") + f" --json {args.json}",
                "steps": steps, "seeds": seeds, "lambda_mi": args.lambda_mi, "perceptual": args.perceptual,
                "threads": args.threads, "preset": "toy", "train_windows": len(data[0]), "val_windows": len(data[1]),
                "torch": torch.__version__, "python": platform.python_version(),
                "variants": list(args.variants), "rows": rows, "summary": summary, "paired_vs_I_off": paired,
-               "interval": "95 % Student t over seeds (mean ± half)"}
+               "interval": "95 % Student t over seeds (mean ± half)",
+               "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+               "code": code_version(), "machine": machine()}
         args.json.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(args.json) as p: p.write_text(json.dumps(res, indent=1))
         print(f"wrote {args.json}")

@@ -133,7 +133,7 @@ NUMBER_RANGES: dict[str, tuple] = dict(  # field: (lo, hi); integers where the f
     seam_blend=(0, MAX_WINDOW))
 OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}   # ends left out
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
-T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd")
+T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd", "kl")
 ATTENTIONS: tuple[str, ...] = ("full", "prefix")   # who reads whom in every block (05_model)
 SAMPLE_PRECISIONS = ("fp32", "bf16", "auto")
 CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS, embed_padding=EMBED_PADDINGS,

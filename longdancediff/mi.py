@@ -14,7 +14,8 @@ import torch.nn.functional as F
 
 # %% auto #0
 __all__ = ['MI_TERMS', 'code_table', 'code_mutual_information', 'grad_reverse', 'CodeHead', 'MILoss', 'js_divergence',
-           'SharedHead', 'VSDLoss', 'mi_term', 'hsic', 'linear_predictability', 'future_diversity', 'dependence_report']
+           'SharedHead', 'VSDLoss', 'kl_divergence', 'KLLoss', 'mi_term', 'hsic', 'linear_predictability',
+           'future_diversity', 'dependence_report']
 
 # %% ../nbs/07_mi.ipynb #f7e9f38d
 class _AllReduceSum(torch.autograd.Function):
@@ -154,12 +155,62 @@ class VSDLoss(nn.Module):
         if len(past) < 1: raise ValueError("VSDLoss needs a batch of at least 1")
         return -js_divergence(self.head(past), self.head(future)).mean()
 
+# %% ../nbs/07_mi.ipynb #kl_fn
+def kl_divergence(a: torch.Tensor, b: torch.Tensor, cap: float | None = None, floor: float = -80.0) -> torch.Tensor:
+    """Per-sample $D_{KL}(\mathrm{softmax}\,a\,\|\,\mathrm{softmax}\,b)$ (nats) of two logit batches `a`, `b` `(B, K)`: `(B,)`.
+    Log-probabilities are floored at `floor` (value and gradient stay finite for any finite logits); `cap` caps each
+    sample's KL (no gradient above it). In `[0, cap]`."""
+    if a.ndim != 2 or a.shape != b.shape: raise ValueError(f"logits must both be (B, K), got {tuple(a.shape)} and {tuple(b.shape)}")
+    if cap is not None and not cap > 0: raise ValueError(f"kl_divergence: cap must be positive, got {cap}")
+    la, lb = F.log_softmax(a, -1).clamp(min=floor), F.log_softmax(b, -1).clamp(min=floor)
+    kl = (la.exp() * (la - lb)).sum(-1).clamp(min=0)
+    return kl if cap is None else kl.clamp(max=cap)
+
+# %% ../nbs/07_mi.ipynb #kl_cls
+class KLLoss(nn.Module):
+    r"""The "kl" form of the MI term (eq. 6 as printed, through a trained head): a `SharedHead` trained by
+    cross-entropy to tell a window's genre (`head_loss`) gives predictive distributions $d_p$ of the past window
+    `(B, past_len, D)` and $d_f$ of the predicted clean future `(B, future_len, D)`; the term is
+    $-D_{KL}(d_p\|d_f)$ per sample, capped at `cap` (default log K), averaged: in `[-cap, 0]`."""
+    def __init__(self, dim: int, n_classes: int = 10, hidden: int = 64, cap: float | None = None):
+        super().__init__()
+        self.n_classes, self.cap = n_classes, math.log(n_classes) if cap is None else float(cap)
+        if not self.cap > 0: raise ValueError(f"KLLoss: cap must be positive, got {cap}")
+        self.head = SharedHead(dim, n_classes, hidden)
+
+    @classmethod
+    def from_config(cls, config) -> "KLLoss":
+        "A head over the genres of `GENRE_CODES` (02e) sized for a `Config`'s motion vectors."
+        from longdancediff.windows import GENRE_CODES
+        return cls(config.motion_dim, n_classes=len(GENRE_CODES))
+
+    def predictions(self, past: torch.Tensor, future: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        "Predictive distributions $d_p$, $d_f$ `(B, K)` of the past and the future windows."
+        return self.head(past).softmax(-1), self.head(future).softmax(-1)
+
+    def forward(self, past: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
+        "The term (scalar, nats); its gradient reaches `future` only (the head's weights are held fixed here)."
+        if len(past) != len(future): raise ValueError(f"KLLoss: {len(past)} pasts but {len(future)} futures")
+        if len(past) < 1: raise ValueError("KLLoss needs a batch of at least 1")
+        with torch.no_grad(): lp = self.head(past)
+        fixed = {k: v.detach() for k, v in self.head.named_parameters()}
+        lf = torch.func.functional_call(self.head, fixed, (future,))
+        return -kl_divergence(lp, lf, cap=self.cap).mean()
+
+    def head_loss(self, past: torch.Tensor, future: torch.Tensor, genre: torch.Tensor) -> torch.Tensor:
+        "Cross-entropy (scalar) of the head's genre predictions for real past and future windows; `genre` `(B,)` int."
+        if genre.ndim != 1 or len(genre) != len(past) or len(future) != len(past):
+            raise ValueError(f"KLLoss.head_loss: {len(past)} pasts, {len(future)} futures, genre {tuple(genre.shape)}")
+        if genre.dtype.is_floating_point or genre.min() < 0 or genre.max() >= self.n_classes:
+            raise ValueError(f"KLLoss.head_loss: genre must hold class indices in [0, {self.n_classes})")
+        return 0.5 * (F.cross_entropy(self.head(past), genre) + F.cross_entropy(self.head(future), genre))
+
 # %% ../nbs/07_mi.ipynb #term_fn
-MI_TERMS = {"code": MILoss, "vsd": VSDLoss}
+MI_TERMS = {"code": MILoss, "vsd": VSDLoss, "kl": KLLoss}
 
 def mi_term(config, **kwargs) -> nn.Module:
-    """The MI term that `config.mi_form` names ("code": `MILoss`, "vsd": `VSDLoss`), sized for the config; both are
-    called as `term(past, future_x0) -> scalar`. `kwargs` go to the form's constructor."""
+    """The MI term that `config.mi_form` names ("code": `MILoss`, "vsd": `VSDLoss`, "kl": `KLLoss`), sized for the
+    config; all are called as `term(past, future_x0) -> scalar`. `kwargs` go to the form's constructor."""
     form = getattr(config, "mi_form", "code")
     if form not in MI_TERMS: raise ValueError(f"mi_form must be one of {sorted(MI_TERMS)}, got {form!r}")
     return MI_TERMS[form].from_config(config, **kwargs)

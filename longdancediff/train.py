@@ -130,8 +130,10 @@ class TrainObjective(nn.Module):
         self.sched = NoiseSchedule(config.T, config.schedule)
 
     def forward(self, music: torch.Tensor, past: torch.Tensor, future: torch.Tensor, t: torch.Tensor,
-                noise: torch.Tensor, music_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        "Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`, noise like future."
+                noise: torch.Tensor, music_mask: torch.Tensor | None = None,
+                genre: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`,
+        noise like future; `genre` `(B,)`: the windows' genre labels, which the "kl" form's head learns from."""
         c = self.config
         noisy, _ = q_sample(self.sched, future, t, noise)
         with precision_context(noisy.device, self.precision):                  # the denoiser only; losses and FK stay fp32
@@ -141,7 +143,16 @@ class TrainObjective(nn.Module):
         if self.mi is not None:
             terms["mi"] = self.mi(past, x0)
             terms["loss"] = terms["loss"] + c.lambda_mi * terms["mi"]
+            if hasattr(self.mi, "head_loss"): self._add_head_loss(terms, past, future, genre)
         return terms
+
+    def _add_head_loss(self, terms: dict, past, future, genre):
+        "The MI head's own loss on real windows: logged as `mi_ce`, added to `loss` with value 0 and its gradient."
+        if genre is None:
+            raise ValueError(f"mi_form={self.config.mi_form!r} trains its head on genre labels, and this batch has none "
+                             "(DanceWindows items carry 'genre')")
+        ce = self.mi.head_loss(past, future, genre)
+        terms["mi_ce"], terms["loss"] = ce, terms["loss"] + (ce - ce.detach())
 
 # %% ../nbs/08_train.ipynb #ef15a0e0
 def mi_lr(config: Config) -> float:
@@ -343,7 +354,8 @@ def validation_loss(objective: TrainObjective, val_ds, config: Config, device, i
             batch = torch.utils.data.default_collate([val_ds[i] for i in idx])
             dr = step_draws(config.replace(seed=config.seed + 1_000_000), k, B)
             terms = objective(batch["music"].to(device), batch["past"].to(device), batch["future"].to(device),
-                              dr["t"][info.rank::info.world_size].to(device), dr["noise"][info.rank::info.world_size].to(device))
+                              dr["t"][info.rank::info.world_size].to(device), dr["noise"][info.rank::info.world_size].to(device),
+                              genre=batch["genre"].to(device) if "genre" in batch else None)
             for name, v in terms.items(): tot[name] = tot.get(name, 0.0) + v.float()
     finally: objective.train(was)
     names = list(tot)
@@ -508,7 +520,7 @@ def train_step(run: TrainRun, step: int, batch: dict) -> tuple[dict[str, torch.T
     for g in run.opt.param_groups: g["lr"] = lr_at(c, step, g["name"])
     on = lambda x: x.to(run.device, non_blocking=True)
     terms = run.net(on(batch["music"]), on(batch["past"]), on(batch["future"]), on(dr["t"][r::W]),
-                    on(dr["noise"][r::W]), on(dr["music_mask"][r::W]))
+                    on(dr["noise"][r::W]), on(dr["music_mask"][r::W]), genre=on(batch["genre"]) if "genre" in batch else None)
     _check_finite(terms, step + 1, run.info, run.checkpoint_path)
     run.opt.zero_grad(set_to_none=True)
     terms["loss"].backward()

@@ -16,10 +16,10 @@ from tqdm.auto import tqdm
 from .files import check_number
 from .music import FPS, music_features, music_window, _check_set
 from .data import MotionRep, encode_motion, Normalizer, _one_thread
-from .aist import AISTPP
+from .aist import AISTPP, AIST_GENRES
 
 # %% auto #0
-__all__ = ['MUSIC_ALIGNS', 'MAX_WINDOW_FRAMES', 'music_span', 'jitter_times', 'retime', 'DanceWindows']
+__all__ = ['MUSIC_ALIGNS', 'MAX_WINDOW_FRAMES', 'GENRE_CODES', 'music_span', 'jitter_times', 'retime', 'DanceWindows']
 
 # %% ../nbs/02e_windows.ipynb #a0b8a20d
 MUSIC_ALIGNS: tuple[str, ...] = ("end", "start", "center")
@@ -59,6 +59,7 @@ def retime(x: np.ndarray, times: np.ndarray, fps: float = FPS) -> np.ndarray:
 
 # %% ../nbs/02e_windows.ipynb #7676f624
 MAX_WINDOW_FRAMES: int = 100_000   # 28 minutes at 60 fps: longer than any dance; bounds the memory of one item
+GENRE_CODES: tuple[str, ...] = tuple(AIST_GENRES)   # an item's `genre` is an index into these
 
 class DanceWindows(Dataset):
     "Training examples of (music, past motion, future motion) cut from the sequences of one AIST++ (or toy) split."
@@ -134,7 +135,8 @@ class DanceWindows(Dataset):
         k, s = (int(v) for v in self.index[i])
         a, _ = music_span(s, self.music_len, self.past_len, self.future_len, self.music_align)
         P, F = self.past_len, self.future_len
-        item = {"music": torch.from_numpy(music_window(self._m[k], a, self.music_len)), "seq": k, "start": s}
+        item = {"music": torch.from_numpy(music_window(self._m[k], a, self.music_len)), "seq": k, "start": s,
+                "genre": GENRE_CODES.index(self.sequences[k].genre)}
         if self.phase_jitter > 0:          # a function of (seed, epoch, item): the same with any number of workers, and on resume
             item["delta"] = float(np.random.default_rng((self.jitter_seed, self.epoch, int(i))).uniform(-self.phase_jitter, self.phase_jitter))
             w = retime(self.motions[k], jitter_times(s, P, F, item["delta"]))
