@@ -7,8 +7,8 @@ losses off so that the MI term is the only difference; lambda_mi as given):
   I off           no MI term
   code            I on, mi_form="code" (debiased code MI, adversarial heads)
   code-detached   I on, mi_form="code", the mismatched-pairs term sends no gradient into the denoiser
-  vsd             I on, mi_form="vsd" (eq. 6 as printed, bounded: -JS between one frozen head's predictions)
-  kl              I on, mi_form="kl" (eq. 6 as printed: -KL, capped, between a trained genre head's predictions)
+  vsd             I on, mi_form="vsd" (eq. 6's sign, bounded: -JS between one frozen head's predictions)
+  kl              I on, mi_form="kl" (eq. 6's -KL, capped per sample, between a trained genre head's predictions)
 
 and measures on the validation windows (`dependence_report`): HSIC and linear predictability (held-out R^2) between
 past windows and generated futures (lower = less dependent), the diversity of futures drawn for the same past
@@ -73,6 +73,7 @@ def main():
     base = Config.from_preset("toy", M=args.perceptual, lambda_mi=args.lambda_mi, steps=steps, log_every=steps,
                          val_every=steps, ckpt_every=steps)
     data = T.build_datasets(base, root)
+    started = dict(date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), code=code_version())
     print(machine())
     rows = {v: [] for v in args.variants}
     print(f"toy data: {len(data[0])} train / {len(data[1])} val windows; {steps} steps, lambda_mi={args.lambda_mi}, "
@@ -118,8 +119,7 @@ def main():
                "torch": torch.__version__, "python": platform.python_version(),
                "variants": list(args.variants), "rows": rows, "summary": summary, "paired_vs_I_off": paired,
                "interval": "95 % Student t over seeds (mean ± half)",
-               "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-               "code": code_version(), "machine": machine()}
+               **started, "machine": machine()}                     # the date and code version at the start
         args.json.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(args.json) as p: p.write_text(json.dumps(res, indent=1))
         print(f"wrote {args.json}")

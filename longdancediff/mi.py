@@ -132,7 +132,7 @@ class SharedHead(nn.Module):
 
 # %% ../nbs/07_mi.ipynb #vsd_loss
 class VSDLoss(nn.Module):
-    r"""The "vsd" form of the MI term (eq. 6 as printed, bounded): one shared, frozen head gives predictive distributions
+    r"""The "vsd" form of the MI term (eq. 6's sign, bounded): one shared, frozen head gives predictive distributions
     $d_p$ of the past window `(B, past_len, D)` and $d_f$ of the predicted clean future `(B, future_len, D)`;
     the term is $-\mathrm{JS}(d_p, d_f)$ averaged over the batch, in `[-log 2, 0]` (0: the two predictions agree)."""
     def __init__(self, dim: int, n_codes: int = 8, hidden: int = 64):
@@ -157,7 +157,7 @@ class VSDLoss(nn.Module):
 
 # %% ../nbs/07_mi.ipynb #kl_fn
 def kl_divergence(a: torch.Tensor, b: torch.Tensor, cap: float | None = None, floor: float = -80.0) -> torch.Tensor:
-    """Per-sample $D_{KL}(\mathrm{softmax}\,a\,\|\,\mathrm{softmax}\,b)$ (nats) of two logit batches `a`, `b` `(B, K)`: `(B,)`.
+    r"""Per-sample $D_{KL}(\mathrm{softmax}\,a\,\|\,\mathrm{softmax}\,b)$ (nats) of two logit batches `a`, `b` `(B, K)`: `(B,)`.
     Log-probabilities are floored at `floor` (value and gradient stay finite for any finite logits); `cap` caps each
     sample's KL (no gradient above it). In `[0, cap]`."""
     if a.ndim != 2 or a.shape != b.shape: raise ValueError(f"logits must both be (B, K), got {tuple(a.shape)} and {tuple(b.shape)}")

@@ -1,4 +1,4 @@
-"""The MI term (07_mi) in both forms: known answers, bounds, gradient directions, batch checks, the one constructor
+"""The MI term (07_mi) in its three forms: known answers, bounds, gradient directions, batch checks, the one constructor
 that training and checkpoint checking share, and the full-attention demo checkpoint (code form) sampling as before."""
 import math, os
 from pathlib import Path
@@ -7,8 +7,8 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from longdancediff.mi import (MILoss, VSDLoss, SharedHead, CodeHead, code_mutual_information, code_table,
-                              js_divergence, mi_term)
+from longdancediff.mi import (MILoss, VSDLoss, KLLoss, SharedHead, CodeHead, code_mutual_information, code_table,
+                              js_divergence, kl_divergence, mi_term)
 from longdancediff.model import Config
 
 torch.set_num_threads(1)
@@ -150,6 +150,99 @@ def test_vsd_form_batch_checks():
     with pytest.raises(ValueError, match="L >= 1"): SharedHead(10)(torch.randn(2, 0, 10))
 
 
+# ---- the kl form: eq. 6 as printed through a trained genre head
+def two_point(p: torch.Tensor) -> torch.Tensor:
+    "Logits (log-probabilities) of the two-point distributions (p, 1 - p), `p` `(B,)`."
+    return torch.stack([p, 1 - p], -1).log()
+
+
+def test_kl_divergence_known_answers():
+    a = torch.randn(32, 10, generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(kl_divergence(a, a), torch.zeros(32), atol=1e-6)                       # identical: 0
+    assert torch.allclose(kl_divergence(a, a + 3.0), torch.zeros(32), atol=1e-6)                 # logits up to a shift
+    u, v = torch.tensor([0.9, 0.2, 0.5, 0.01]), torch.tensor([0.3, 0.6, 0.5, 0.99])
+    closed = u * (u / v).log() + (1 - u) * ((1 - u) / (1 - v)).log()
+    assert torch.allclose(kl_divergence(two_point(u), two_point(v)), closed, atol=1e-5)
+    assert abs(kl_divergence(two_point(u), two_point(v))[0] - kl_divergence(two_point(v), two_point(u))[0]) > 0.1   # not symmetric
+    # a confident prediction against the uniform one: log K
+    hot = torch.full((1, 10), -1e4); hot[0, 3] = 0.0
+    assert kl_divergence(hot, torch.zeros(1, 10)).item() == pytest.approx(math.log(10), abs=1e-5)
+    assert (kl_divergence(two_point(u), two_point(v), cap=0.5) <= 0.5).all()
+    assert kl_divergence(two_point(u), two_point(v), cap=0.5)[3].item() == 0.5                   # 4.5 nats, capped
+    with pytest.raises(ValueError, match="must both be"): kl_divergence(a, a[:, :4])
+    with pytest.raises(ValueError, match="cap must be positive"): kl_divergence(a, a, cap=-1.0)
+
+
+@pytest.mark.parametrize("scale", [1e3, 1e10, 1e30])
+def test_kl_divergence_value_and_gradient_finite_for_extreme_logits(scale):
+    g = torch.Generator().manual_seed(1)
+    x, y = (scale * torch.randn(64, 10, generator=g)).requires_grad_(), (scale * torch.randn(64, 10, generator=g)).requires_grad_()
+    d = kl_divergence(x, y)                                                                      # uncapped: at most the floor
+    (d.sum() + kl_divergence(x, y, cap=math.log(10)).sum()).backward()
+    assert torch.isfinite(d).all() and (d >= 0).all() and (d <= 80.0 + 1e-3).all()
+    assert torch.isfinite(x.grad).all() and torch.isfinite(y.grad).all()
+    hot = scale * torch.eye(10)
+    assert torch.allclose(kl_divergence(hot, hot.roll(1, 1)), torch.full((10,), 80.0), atol=1e-3)   # disjoint one-hots
+
+
+def test_kl_form_term_is_bounded_and_finite_for_huge_inputs():
+    torch.manual_seed(0)
+    kl = KLLoss(7)
+    assert kl.cap == pytest.approx(math.log(10)) and kl.n_classes == 10
+    past, fut = torch.randn(16, 12, 7), torch.randn(16, 4, 7)
+    assert kl(past, past).item() == pytest.approx(0.0, abs=1e-6)                                # the same window: 0
+    big = (1e8 * torch.randn(16, 4, 7)).requires_grad_()
+    v = kl(-1e8 * past, big); v.backward()
+    assert torch.isfinite(v) and -math.log(10) - 1e-6 <= v.item() <= 0 and torch.isfinite(big.grad).all()
+    with pytest.raises(ValueError, match="16 pasts but 3 futures"): kl(past, fut[:3])
+    with pytest.raises(ValueError, match="cap must be positive"): KLLoss(7, cap=0.0)
+
+
+def test_kl_form_term_reaches_the_future_only_and_the_cross_entropy_the_head_only():
+    torch.manual_seed(0)
+    kl = KLLoss(7)
+    past, fut = torch.randn(16, 12, 7).requires_grad_(), torch.randn(16, 4, 7).requires_grad_()
+    kl(past, fut).backward()
+    assert all(p.grad is None for p in kl.parameters()) and past.grad is None
+    assert fut.grad.abs().sum() > 0
+    p2, f2 = past.detach().clone().requires_grad_(), fut.detach().clone().requires_grad_()
+    kl.head_loss(p2, f2, torch.randint(0, 10, (16,))).backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in kl.parameters())
+    with pytest.raises(ValueError, match=r"class indices in \[0, 10\)"): kl.head_loss(past, fut, torch.full((16,), -1))
+    with pytest.raises(ValueError, match="class indices"): kl.head_loss(past, fut, torch.zeros(16))
+    with pytest.raises(ValueError, match="genre"): kl.head_loss(past, fut, torch.zeros(15, dtype=torch.long))
+
+
+def test_kl_form_in_the_objective_head_from_cross_entropy_only_denoiser_from_kl_only():
+    "The head's gradient in the total loss is the cross-entropy's; the denoiser's is what recon, mp and the KL give."
+    from longdancediff.train import TrainObjective
+    c = Config.from_preset("toy", I=True, mi_form="kl", d_model=32, n_layers=1, ff_dim=64, dropout=0.0, lambda_mi=1.0)
+    torch.manual_seed(0)
+    obj = TrainObjective(c)
+    B, g = 6, torch.Generator().manual_seed(0)
+    args = (torch.randn(B, c.music_len, c.music_dim, generator=g), torch.randn(B, c.past_len, c.motion_dim, generator=g),
+            torch.randn(B, c.future_len, c.motion_dim, generator=g), torch.randint(0, c.T, (B,), generator=g),
+            torch.randn(B, c.future_len, c.motion_dim, generator=g))
+    genre = torch.randint(0, 10, (B,), generator=g)
+    def grads(pick):
+        obj.zero_grad(set_to_none=True)
+        terms = obj(*args, genre=genre); pick(terms).backward()
+        return terms, {n: (p.grad.clone() if p.grad is not None else torch.zeros_like(p)) for n, p in obj.named_parameters()}
+    terms, full = grads(lambda t: t["loss"])
+    _, ce = grads(lambda t: t["mi_ce"])
+    _, rest = grads(lambda t: t["recon"] + c.lambda_mp * t["mp"] + c.lambda_mi * t["mi"])
+    assert terms["loss"].item() == pytest.approx((terms["recon"] + c.lambda_mp * terms["mp"] + c.lambda_mi * terms["mi"]).item(), rel=1e-6)
+    head = [n for n in full if n.startswith("mi.")]
+    model = [n for n in full if n.startswith("model.")]
+    assert head and all(torch.allclose(full[n], ce[n], atol=1e-7) for n in head)             # head: cross-entropy only
+    assert all(rest[n].abs().max() == 0 for n in head)                                         # the KL sends none there
+    assert all(ce[n].abs().max() == 0 for n in model)                                          # the CE sends none here
+    assert all(torch.allclose(full[n], rest[n], atol=1e-7) for n in model)
+    _, kl_only = grads(lambda t: t["mi"])
+    assert sum(kl_only[n].abs().sum() for n in model) > 0                                      # the KL reaches the denoiser
+    with pytest.raises(ValueError, match="trains its head on genre labels"): obj(*args)
+
+
 # ---- the one constructor, training and checkpoints
 def test_mi_term_builds_the_named_form_sized_for_the_config():
     c = Config.from_preset("toy", I=True)
@@ -159,14 +252,14 @@ def test_mi_term_builds_the_named_form_sized_for_the_config():
     past, fut = torch.randn(4, c.past_len, c.motion_dim), torch.randn(4, c.future_len, c.motion_dim)
     assert code(past, fut).ndim == 0 and vsd(past, fut).ndim == 0
     assert mi_term(c, detach_mismatched=True).detach_mismatched
-    with pytest.raises(ValueError, match="mi_form must be one of"): mi_term(SimpleNamespace(mi_form="kl"))
+    with pytest.raises(ValueError, match="mi_form must be one of"): mi_term(SimpleNamespace(mi_form="js"))
 
 
 def test_training_objective_and_shape_checks_use_the_same_constructor():
     from longdancediff.train import TrainObjective
     from longdancediff.checkpoints import expected_shapes
     c = Config.from_preset("toy", I=True, d_model=32, n_layers=1, ff_dim=64)
-    for form, cls in (("code", MILoss), ("vsd", VSDLoss)):
+    for form, cls in (("code", MILoss), ("vsd", VSDLoss), ("kl", KLLoss)):
         cf = c.replace(mi_form=form)
         obj = TrainObjective(cf)
         assert type(obj.mi) is cls
@@ -174,8 +267,10 @@ def test_training_objective_and_shape_checks_use_the_same_constructor():
         assert expected_shapes(cf)[1] == shapes
         B = 4
         terms = obj(torch.randn(B, c.music_len, c.music_dim), torch.randn(B, c.past_len, c.motion_dim),
-                    torch.randn(B, c.future_len, c.motion_dim), torch.randint(0, c.T, (B,)), torch.randn(B, c.future_len, c.motion_dim))
+                    torch.randn(B, c.future_len, c.motion_dim), torch.randint(0, c.T, (B,)), torch.randn(B, c.future_len, c.motion_dim),
+                    genre=torch.randint(0, 10, (B,)))
         assert torch.isfinite(terms["mi"]) and torch.isfinite(terms["loss"])
+        assert ("mi_ce" in terms) == (form == "kl")
     assert expected_shapes(c.replace(I=False))[1] is None
 
 

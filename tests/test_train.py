@@ -148,6 +148,25 @@ def test_phase_jitter_is_train_only_and_resumes_exactly(toy, reference, tmp_path
     assert losses != [r["loss"] for r in T.read_log(reference[0])][:12]   # the jitter changed what was trained on
 
 
+def test_kl_form_trains_its_head_checkpoints_and_resumes_exactly(toy, tmp_path):
+    "mi_form='kl': the genre head is trained (logged mi_ce), stored under 'mi', and a resumed run equals an uninterrupted one."
+    data, feats = toy
+    c = tiny(steps=12, mi_form="kl", lambda_mi=1.0)
+    T.train(c, data, tmp_path / "full", progress=False, cache_dir=feats)
+    T.train(c, data, tmp_path / "part", progress=False, cache_dir=feats, stop_after=7)
+    assert T.load_checkpoint(tmp_path / "part")["step"] == 6
+    T.train(c, data, tmp_path / "part", resume=True, progress=False, cache_dir=feats)
+    a, b = T.load_checkpoint(tmp_path / "part"), T.load_checkpoint(tmp_path / "full")
+    for k in ("model", "ema", "mi"): assert states_equal(a[k], b[k]), k
+    assert [g["name"] for g in a["optimizer"]["param_groups"]] == ["model", "mi"]
+    log = T.read_log(tmp_path / "full")
+    assert [r["loss"] for r in T.read_log(tmp_path / "part")] == [r["loss"] for r in log]
+    assert all("mi_ce" in r and -math.log(10) <= r["mi"] <= 0 for r in log) and "val_mi_ce" in log[-1]
+    torch.manual_seed(c.seed)
+    init = T.TrainObjective(c).mi.state_dict()
+    assert set(a["mi"]) == set(init) and not states_equal(a["mi"], init)          # the head was trained
+
+
 def test_kill_and_resume(toy, reference, tmp_path):
     "SIGKILL a training process after its first checkpoint; --resume finishes it exactly like an uninterrupted run."
     data, feats = toy
@@ -230,16 +249,18 @@ WORKER = ("import sys, torch; torch.set_num_threads(1)\n"
           "train(Config.from_json(sys.argv[1]), sys.argv[2], sys.argv[3], progress=False, cache_dir=sys.argv[4], device='cpu')\n")
 
 
-def test_ddp_two_processes_match_one(toy, tmp_path):
+@pytest.mark.parametrize("mi_form", ["code", "kl"])
+def test_ddp_two_processes_match_one(toy, tmp_path, mi_form):
     """torchrun with 2 CPU processes (gloo) and global batch 8 computes what 1 process with batch 8 computes.
     Equal: the windows of every global batch, t, noise and music dropout of every example (drawn per step for the
     whole batch, sliced per rank), hence the losses. Dropout is off (its masks cannot match). What differs is
     float summation order (1e-5), and the attention *key* bias: its gradient is mathematically zero (softmax ignores
     a shift shared by all keys), so Adam turns float noise into steps; it does not change the function, which we
-    compare on a fixed batch instead."""
+    compare on a fixed batch instead. With mi_form='kl' the genre head's cross-entropy and the KL term are means over
+    each process's part of the batch, which the gradient averaging makes the global batch's."""
     data, feats = toy
     cfg = tmp_path / "cfg.json"
-    tiny(steps=6, cond_drop_prob=0.25, val_every=3).to_json(cfg)
+    tiny(steps=6, cond_drop_prob=0.25, val_every=3, mi_form=mi_form).to_json(cfg)
     worker = tmp_path / "worker.py"; worker.write_text(WORKER)
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     one, two = tmp_path / "one", tmp_path / "two"
@@ -259,7 +280,7 @@ def test_ddp_two_processes_match_one(toy, tmp_path):
     la, lb = T.read_log(one), T.read_log(two)
     assert [r["step"] for r in la] == [r["step"] for r in lb] == list(range(1, 7))   # rank 0 logs once per step
     for ra, rb in zip(la, lb):
-        for k in ("loss", "recon", "mi", "val_loss"):
+        for k in ("loss", "recon", "mi", "mi_ce", "val_loss", "val_mi_ce"):
             if k in ra: assert rb[k] == pytest.approx(ra[k], rel=1e-4, abs=1e-5), (ra["step"], k)   # mi is ~0 here
     ma, _, _ = T.load_model(one, ema=False); mb, c, _ = T.load_model(two, ema=False)
     g = torch.Generator().manual_seed(0)

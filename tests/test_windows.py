@@ -33,6 +33,16 @@ def test_music_span_covers_the_motion_window(align):
         assert b - a == 60 and a <= s - 30 and b >= s + 10
 
 
+def test_every_window_carries_the_genre_of_its_sequence_name(toy, feature_cache):
+    ds = W.DanceWindows(toy, "train", cache_dir=feature_cache, progress=False, **TOY)
+    assert W.GENRE_CODES == tuple(A.AIST_GENRES) and len(W.GENRE_CODES) == 10
+    for i in range(len(ds)):
+        it = ds[i]
+        assert ds.sequences[it["seq"]].name.startswith("g" + W.GENRE_CODES[it["genre"]] + "_")
+    batch = torch.utils.data.default_collate([ds[0], ds[len(ds) - 1]])
+    assert batch["genre"].dtype == torch.int64 and batch["genre"].shape == (2,)
+
+
 def test_windows_slice_motion_and_music_consistently(toy, feature_cache):
     ds = W.DanceWindows(toy, "train", cache_dir=feature_cache, progress=False, **TOY)
     T = [len(x) for x in ds.motions]
