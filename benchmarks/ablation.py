@@ -30,7 +30,7 @@ ablation.png (each metric per row, seeds as dots, mean and interval).
 import argparse, json, math, os, platform, shlex, sys, time
 from pathlib import Path
 
-from bench_common import cpu_name
+from bench_common import cpu_name, run_start, store_result
 
 
 def torch_version():
@@ -329,9 +329,9 @@ def figure(result: dict, path):
     plt.close(fig)
 
 
-def write_json(result: dict, path):
-    from longdancediff.files import atomic_path
-    with atomic_path(path) as tmp: Path(tmp).write_text(json.dumps(result, indent=1))
+def write_json(result: dict, path, start: dict | None, argv=None):
+    "Store `result` through the benchmarks' one writer (`start`: the code as the run began; None: a new reading of a stored run)."
+    store_result(path, result, start, argv, __file__)
 
 
 # ---------------------------------------------------------------------------------------------------------------- main
@@ -366,9 +366,10 @@ def main(argv=None):
         src = Path(args.from_json)
         result = reanalyze(json.loads(src.read_text()))
         out = Path(args.out) if args.out != build_parser().get_default("out") else src.parent
-        write_json(result, out / "ablation.json"); figure(result, out / "ablation.png")
+        write_json(result, out / "ablation.json", None, argv); figure(result, out / "ablation.png")
         print(report(result)); print(f"wrote {out / 'ablation.json'} and {out / 'ablation.png'}")
         return result
+    start = run_start()                # the code as the run begins: what the stored result names
     from longdancediff.files import check_number
     from longdancediff.model import Config
     from longdancediff.toy import toy_data_dir
@@ -437,7 +438,7 @@ def main(argv=None):
         machine=dict(python=platform.python_version(), cpus=os.cpu_count(), cpu=cpu_name(),
                      torch=torch_version()), code=code_version(), paper=PAPER)
     result["label"] = run_label(small, result["budget"])
-    write_json(result, out / "ablation.json")
+    write_json(result, out / "ablation.json", start, argv)
     figure(result, out / "ablation.png")
     print("\n" + report(result))
     print(f"wrote {out / 'ablation.json'} and {out / 'ablation.png'}")

@@ -3,6 +3,11 @@
 Every benchmark prints `machine()` before its figures, so that a figure copied from its output keeps the CPU, the
 versions and the threads it was measured with. Run a benchmark as `python benchmarks/NAME.py`: Python then finds
 this module beside it.
+
+A benchmark that stores its result in `benchmarks/results/` takes `run_start()` as it begins and writes through
+`store_result`, which adds `meta`: the command, the commit, the package's fingerprint and version, the machine and the
+dates. `result_status(path)` says whether a stored result was measured on the package as it is now, in one line for
+the docs; `python benchmarks/bench_common.py` lists every stored result that way.
 """
 import os
 import platform
@@ -44,3 +49,178 @@ def machine(*modules) -> str:
     load = f"; load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
     return (f"{cpu}; {os.cpu_count()} logical CPUs ({usable} usable); bf16 units: {', '.join(bf16) or 'none'}; "
             f"{', '.join(versions)}; {torch.get_num_threads()} torch thread(s){omp}{load}")
+
+
+# ------------------------------------------------------------------------------------------------ stored results
+# A stored result is a JSON object: the script's own fields, and `meta`, written by `store_result` alone: the command,
+# the commit (and the files that differed from it), the package's fingerprint and version, the machine and the dates.
+# The fingerprint is taken when the run begins (`run_start`), since the tree may change during a long run;
+# `result_status` compares it with the package as it is now.
+ROOT = HERE.parent
+PACKAGE = ROOT / "longdancediff"
+RESULTS = HERE / "results"
+FRESH, EARLIER, UNKNOWN = "fresh", "earlier", "unknown"
+
+
+def in_package(rel: str) -> bool:
+    "Whether `rel` (a path inside the package folder, '/'-separated) counts for the fingerprint: code and assets."
+    if rel.startswith("assets/"): return "__pycache__" not in rel
+    return "/" not in rel and rel.endswith(".py") and rel != "_modidx.py"   # the index nbdev writes is no code
+
+
+def _digest(items) -> str:
+    "sha256 over (name, bytes) pairs in name order: a name and a length before every file's bytes."
+    import hashlib
+    h = hashlib.sha256()
+    for name, data in sorted(items):
+        h.update(f"{name}\0{len(data)}\0".encode()); h.update(data)
+    return h.hexdigest()
+
+
+def fingerprint(package: str | Path = PACKAGE) -> str:
+    "The package's fingerprint: sha256 over its `*.py` (not `_modidx.py`) and its `assets/` (the bundled model too)."
+    package = Path(package)
+    if not (package / "__init__.py").is_file(): raise FileNotFoundError(f"{package}: not a package folder (no __init__.py)")
+    files = [p for p in package.rglob("*") if p.is_file() and in_package(p.relative_to(package).as_posix())]
+    return _digest((p.relative_to(package).as_posix(), p.read_bytes()) for p in files)
+
+
+def _git(*args, root=ROOT, data: bytes | None = None) -> bytes | None:
+    "What `git args` prints in `root`, or None where git or the repository is missing or refuses."
+    import subprocess
+    try:
+        r = subprocess.run(["git", "-C", str(root), *args], input=data, capture_output=True, timeout=60)
+    except (OSError, subprocess.SubprocessError): return None
+    return r.stdout if r.returncode == 0 else None
+
+
+def fingerprint_at(commit: str, root: str | Path = ROOT) -> str | None:
+    "The fingerprint of the package as `commit` stored it (`fingerprint`'s files), or None where git cannot tell."
+    names = _git("ls-tree", "-r", "--name-only", commit, "--", "longdancediff/", root=root)
+    if names is None: return None
+    rels = [n[len("longdancediff/"):] for n in names.decode().splitlines()]
+    rels = [r for r in rels if in_package(r)]
+    out = _git("cat-file", "--batch", root=root, data="".join(f"{commit}:longdancediff/{r}\n" for r in rels).encode())
+    if out is None or not rels: return None
+    items, pos = [], 0
+    for r in rels:                                        # each answer: "<sha> blob <size>\n<bytes>\n"
+        head_end = out.index(b"\n", pos)
+        size = int(out[pos:head_end].split()[2])
+        items.append((r, out[head_end + 1:head_end + 1 + size]))
+        pos = head_end + 2 + size
+    return _digest(items)
+
+
+def _now() -> str:
+    from datetime import datetime, timezone
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def run_start(*modules, root: str | Path = ROOT) -> dict:
+    """What a result says about its code and machine, taken as the run begins: the date, the git commit, whether the
+    tracked files differed from it and which, the package's fingerprint and version, and `machine(*modules)`."""
+    import longdancediff
+    package = Path(root) / "longdancediff"
+    commit = _git("rev-parse", "HEAD", root=root)
+    status = _git("status", "--porcelain", "--untracked-files=no", root=root)
+    dirty_files = sorted(line[3:] for line in status.decode().splitlines()) if status is not None else None
+    return dict(started=_now(), commit=commit.decode().strip() if commit else None,
+                dirty=None if dirty_files is None else bool(dirty_files), dirty_files=dirty_files,
+                fingerprint=fingerprint(package), version=getattr(longdancediff, "__version__", "?"),
+                machine=machine(*modules))
+
+
+def command_line(argv=None, script: str | Path | None = None) -> str:
+    "The command as typed from the repository root: `python SCRIPT ARGS` (the script relative to the root when inside it)."
+    import shlex
+    import sys
+    argv = sys.argv[1:] if argv is None else list(argv)
+    script = Path(script or sys.argv[0]).resolve()
+    try: script = script.relative_to(ROOT)
+    except ValueError: pass
+    return " ".join(["python", shlex.quote(str(script)), *map(shlex.quote, map(str, argv))])
+
+
+def store_result(path: str | Path, results: dict, start: dict | None, argv=None, script=None, **extra) -> Path:
+    """Write `results` (a dict: the script's own fields, kept as they are) to the JSON file `path` atomically, with
+    `meta`: `start` (from `run_start` as the run began), the command line (`argv`, `script`: see `command_line`), the
+    end date and `extra`. With `start=None` the results are a new reading of a stored measurement: the `meta` they
+    carry stays, and records the rewrite. Returns `path`."""
+    import json
+    from longdancediff.files import atomic_path
+    if not isinstance(results, dict): raise TypeError(f"{path}: results must be a dict, not {type(results).__name__}")
+    cmd = command_line(argv, script)
+    if start is None:
+        meta = dict(results.get("meta") or {}, rewritten=dict(command=cmd, date=_now(), **extra))
+    else:
+        missing = {"started", "commit", "fingerprint", "version", "machine"} - set(start)
+        if missing: raise ValueError(f"{path}: start lacks {sorted(missing)}; take it with run_start() as the run begins")
+        meta = dict(command=cmd, **start, finished=_now(), **extra)
+    text = json.dumps({**results, "meta": meta}, indent=1) + "\n"
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp: Path(tmp).write_text(text)
+    return path
+
+
+def _short(commit) -> str: return str(commit)[:7] if commit else "no commit"
+
+
+def result_state(path: str | Path, current: str | None = None, root: str | Path = ROOT) -> tuple[str, str]:
+    """(state, label) of the stored result `path` against the package of fingerprint `current` (default: the package
+    now): FRESH, EARLIER or UNKNOWN, and a line for the docs. A result written before results had `meta` is judged by
+    the commit it recorded (`code.commit`) where that commit had no local changes; otherwise it is UNKNOWN."""
+    import json
+    try: data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as e: raise ValueError(f"{path}: not a readable JSON result ({e})") from None
+    if not isinstance(data, dict): raise ValueError(f"{path}: a stored result is a JSON object, not {type(data).__name__}")
+    current = current or fingerprint(Path(root) / "longdancediff")
+    meta = data.get("meta") if isinstance(data.get("meta"), dict) else {}
+    if meta.get("fingerprint"):
+        fp, commit, date = meta["fingerprint"], meta.get("commit"), str(meta.get("started") or "")[:10]
+        files = meta.get("dirty_files")
+        changed = meta.get("dirty") if files is None else any(
+            f.startswith("longdancediff/") and in_package(f[len("longdancediff/"):]) for f in files)
+        where = _short(commit) + (" with local changes to the package" if changed else "")
+    else:
+        code = data.get("code") if isinstance(data.get("code"), dict) else {}
+        commit, date = code.get("commit"), str(data.get("date") or "")[:10]
+        if not commit: return UNKNOWN, "measured before results recorded their package version"
+        if code.get("dirty") is not False:
+            return UNKNOWN, (f"measured before results recorded their package version (commit {_short(commit)} "
+                             "with local changes)")
+        fp, where = fingerprint_at(commit, root), _short(commit)
+        if fp is None:
+            return UNKNOWN, f"measured before results recorded their package version (commit {where}, not in this repository)"
+    where += f", {date}" if date else ""
+    if fp == current: return FRESH, f"measured on this version of the package (commit {where})"
+    return EARLIER, f"measured with an earlier version of the package (commit {where})"
+
+
+def result_status(path: str | Path, current: str | None = None, root: str | Path = ROOT) -> tuple[bool, str]:
+    "(whether `path` was measured on the package as it is now, its one-line label for the docs): see `result_state`."
+    state, label = result_state(path, current, root)
+    return state == FRESH, label
+
+
+def load_result(path: str | Path, show: bool = True) -> dict:
+    "The stored result `path` (a dict); with `show`, its name and `result_status` label printed first, for the docs."
+    import json
+    if show:
+        try: name = Path(path).resolve().relative_to(RESULTS).as_posix()
+        except ValueError: name = Path(path).name
+        print(f"{name}: {result_status(path)[1]}")
+    return json.loads(Path(path).read_text())
+
+
+def result_table(results: str | Path = RESULTS, root: str | Path = ROOT) -> list[tuple[str, str, str]]:
+    "(path relative to `results`, state, label) of every JSON result under `results`, in path order."
+    current = fingerprint(Path(root) / "longdancediff")
+    return [(p.relative_to(results).as_posix(), *result_state(p, current, root))
+            for p in sorted(Path(results).rglob("*.json"))]
+
+
+if __name__ == "__main__":              # python benchmarks/bench_common.py: the stored results and what they were measured on
+    table = result_table()
+    for rel, state, label in table: print(f"{rel:40s} {state:8s} {label}")
+    print(", ".join(f"{sum(s == k for _, s, _ in table)} {k}" for k in (FRESH, EARLIER, UNKNOWN)))

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench_common import machine
+from bench_common import machine, run_start, store_result
 from longdancediff.model import Config, Denoiser
 from longdancediff.data import Normalizer
 from longdancediff.sampling import DanceModel, generate, load_dance_model
@@ -393,15 +393,13 @@ def _positive(kind):
 def write_result(path: Path, args, argv, ref_info, songs, r, extra: dict):
     "The JSON record: the command, the commit, machine and date as the run began (`extra`), the settings, every number."
     from longdancediff.evaluate import _clean
-    from longdancediff.files import atomic_path
     out = dict(command=" ".join(["python", "benchmarks/bench_sampling.py", *argv]), code=extra["code"], machine=extra["machine"],
                date=extra["date"],
                settings=dict(checkpoint=str(extra["checkpoint"]), songs=[x["bpm"] for x in songs], seeds=args.seeds,
                              seconds=args.seconds, threads=args.threads, beat_control=not args.no_beat_control,
                              generation=r["meta"]),
                reference=ref_info, results={k: v for k, v in r.items() if k != "meta"}, summary_lines=extra["summary"])
-    text = json.dumps(_clean(out), indent=1, allow_nan=False) + "\n"
-    with atomic_path(path) as tmp: Path(tmp).write_text(text)
+    store_result(path, _clean(out), extra["run"], argv, __file__)
     print("wrote", path)
 
 
@@ -489,7 +487,8 @@ def data_part(args, argv, dm, ckpt, trained, summary):
         summary.append("against the data skipped (no checkpoint)"); return
     from datetime import datetime, timezone
     from ablation import code_version
-    start = dict(code=code_version(), machine=machine(), date=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+    start = dict(code=code_version(), machine=machine(), date=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                 run=run_start())
     quick = args.quick                                         # the record names the code and machine as the run began
     seconds = args.seconds or (20.0 if quick else 60.0)
     toy_n, toy_s = args.toy_n or (16 if quick else TOY_DATA["n"]), args.toy_seconds or (10.0 if quick else TOY_DATA["seconds"])

@@ -37,10 +37,9 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from bench_common import DEMO_FULL, DEMO_FULL_NAME, machine
+from bench_common import DEMO_FULL, DEMO_FULL_NAME, machine, run_start, store_result
 from longdancediff.checkpoints import load_model
 from longdancediff.diffusion import NoiseSchedule, q_sample, ddim_step, ddim_timesteps, sample_loop
-from longdancediff.files import atomic_path
 from longdancediff.train import build_datasets
 
 OUT = Path(__file__).parent / "results" / "distill_probe.json"
@@ -126,6 +125,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=OUT)
     a = ap.parse_args(argv)
+    start = run_start()
     torch.set_num_threads(a.threads)
     teacher, config, norm = load_model(DEMO_FULL)
     for p in teacher.parameters(): p.requires_grad_(False)
@@ -157,8 +157,7 @@ def main(argv=None):
         res["runs"][f"{lr:g}"] = run
         print(f"  student, lr {lr:g}, {a.steps} steps      {fmt(run['student'])}; paired change {fmt(run['student_minus_before'])}; "
               f"loss {run['loss_first_50']:.4f} -> {run['loss_last_50']:.4f} ({run['wall_s']:.0f} s)", flush=True)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(a.out) as tmp: Path(tmp).write_text(json.dumps(res, indent=1))
+    store_result(a.out, res, start, argv, __file__)
     print(f"wrote {a.out}")
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench_common import machine
+from bench_common import machine, run_start, store_result
 
 
 def mean_ci(xs) -> tuple[float, float]:
@@ -69,11 +69,11 @@ def main(argv=None):
                     "fk also sets lambda_vel=0.01)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "edge_spike.json"))
     args = ap.parse_args(argv)
+    start = run_start()
     torch.set_num_threads(1)
     overrides = {} if args.vel_space is None else dict(vel_space=args.vel_space, **({"lambda_vel": 0.01} if args.vel_space == "fk" else {}))
     from longdancediff.model import Config
     from longdancediff.toy import toy_data_dir
-    from longdancediff.files import atomic_path
     from longdancediff.train import build_datasets
     data = toy_data_dir(n=8, seconds=12, seed=0)
     c = Config.from_preset("toy", **overrides)
@@ -111,9 +111,7 @@ def main(argv=None):
                   preset="toy", embed_kernel=c.embed_kernel, vel_space=c.vel_space, lambda_vel=c.lambda_vel, steps=args.steps, seeds=args.seeds, windows=n,
                   data=dict(n_songs=8, seconds=12, seed=0), truth=truth, summary=summary, runs=runs,
                   units="mean joint speed, m/s; intervals: 95 % Student t over seeds")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmpf: Path(tmpf).write_text(json.dumps(result, indent=1))
+    out = store_result(args.out, result, start, argv, __file__)
     print(f"wrote {out}")
 
 

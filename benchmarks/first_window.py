@@ -27,9 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench_common import machine
+from bench_common import machine, run_start, store_result
 from longdancediff.cli import bundled_checkpoint, bundled_music
-from longdancediff.files import atomic_path
 from longdancediff.metrics import beat_align, freezing_rate
 from longdancediff.music import beat_column, music_features
 from longdancediff.toy_music import synth_music
@@ -84,6 +83,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=str(OUT))
     a = ap.parse_args()
+    start = run_start()
     torch.set_num_threads(a.threads)
     print("machine:", machine())
     dm = load_dance_model(a.checkpoint or bundled_checkpoint()); c = dm.config
@@ -131,7 +131,7 @@ def main():
                   songs=[s for s, _ in songs], seeds=a.seeds, segment_frames=seg, first_window_padding=pad,
                   training_padding=training_padding(c), summary=summary, paired=paired, per_dance=rows, seconds=wall,
                   machine=f"{platform.node()}, {os.cpu_count()} cores, {a.threads} threads")
-    with atomic_path(a.out) as tmp: Path(tmp).write_text(json.dumps(result, indent=1) + "\n")
+    store_result(a.out, result, start, script=__file__)
     print("wrote", a.out)
 
 

@@ -38,7 +38,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_common, bench_speed, bench_train                       # noqa: E402  (the benchmarks' own helpers, from this folder)
 from longdancediff.checkpoints import load_model     # noqa: E402
 from longdancediff.cli import bundled_checkpoint, bundled_music
-from longdancediff.files import atomic_path
 from longdancediff.model import Config, backend_policy, example_inputs, fast_bf16, float32_settings, resolve_precision
 from longdancediff.music import music_features
 from longdancediff.sampling import DanceModel, generate, load_dance_model, precision_context
@@ -220,9 +219,9 @@ def report(res: dict) -> list[str]:
     return [k for name in SHOW if name in res for k in show(name, res[name])]
 
 
-def save(res: dict, out: Path):
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp: Path(tmp).write_text(json.dumps(res, indent=1) + "\n")
+def save(res: dict, out: Path, start: dict, argv=None):
+    "Write the result so far (each section as it ends) through the benchmarks' one writer."
+    bench_common.store_result(out, res, start, argv, __file__)
 
 
 def main(argv=None):
@@ -239,6 +238,7 @@ def main(argv=None):
     if a.edge is not None and not (a.edge / "model" / "model.py").is_file():
         raise SystemExit(f"--edge {a.edge}: not an EDGE checkout (no model/model.py there)")
     if device.type == "cpu": torch.set_num_threads(1)
+    start = bench_common.run_start()
 
     def train_section():
         with tempfile.TemporaryDirectory(prefix="ldd-gpu-check-") as tmp: return check_train(device, 3 if a.quick else 6, Path(tmp))
@@ -249,13 +249,13 @@ def main(argv=None):
     t0 = time.perf_counter()
     res = {"command": "python benchmarks/gpu_check.py " + " ".join(sys.argv[1:] if argv is None else argv),
            "machine": machine(device), "failed": [], "errors": []}
-    show("machine", res["machine"]); save(res, a.out)
+    show("machine", res["machine"]); save(res, a.out, start, argv)
     for name, run in sections.items():
         try: res[name] = run()
         except Exception: res[name] = {"error": traceback.format_exc()}; res["errors"].append(name)
         res["failed"] += show(name, res[name])
         res["wall_s"] = time.perf_counter() - t0
-        save(res, a.out); sys.stdout.flush()
+        save(res, a.out, start, argv); sys.stdout.flush()
     failed, errors = res["failed"], res["errors"]
     print(f"{res['wall_s']:.0f} s; wrote {a.out}" + (f"; FAILED: {', '.join(failed)}" if failed else "")
           + (f"; sections that raised: {', '.join(errors)}" if errors else "") + ("" if failed or errors else "; every check passed"))

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from bench_common import machine
+from bench_common import machine, run_start, store_result
 
 PER_DANCE = ("BeatAlign", "beat_lag", "speed", "FootSliding", "PFC")
 SCALE = {"PFC": 1e4}          # tables and summaries give PFC x 10^4, as EDGE reports it; the per-dance rows keep pfc()'s value
@@ -199,6 +199,7 @@ def main(argv=None):
                     help="NAME=LABEL,LABEL,...: give two, to compare two networks over their models (the model as the unit)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "guidance_sweep.json")
     a = ap.parse_args(argv)
+    start = run_start()
     labels = [m[0] for m in a.model]
     if len(set(labels)) != len(labels): ap.error(f"--model labels must differ, got {labels}")
     if a.group and len(a.group) != 2: ap.error(f"--group: give exactly two, got {len(a.group)}")
@@ -293,10 +294,7 @@ def main(argv=None):
     summary.update(command="python benchmarks/" + " ".join(shlex.quote(s) for s in [Path(__file__).name] + (argv or sys.argv[1:])),
                    weights=a.weights, seeds=a.seeds, seconds=a.seconds, version=__version__, torch=torch.__version__,
                    checkpoints={lab: ck or "bundled" for lab, ck in a.model})
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = a.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(summary, indent=1))
-    tmp.replace(a.out)
+    store_result(a.out, summary, start, argv, __file__)
     print(f"\nwrote {a.out}")
 
 

@@ -52,6 +52,8 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", type=Path, help="write the per-seed rows and the summaries to this JSON file")
     args = ap.parse_args()
+    from bench_common import run_start, store_result    # the code as the run begins; the benchmarks' one writer
+    start = run_start()
     if "I off" not in args.variants: ap.error("--variants must include 'I off' (the paired differences are against it)")
     import torch
     torch.set_num_threads(args.threads)
@@ -109,8 +111,7 @@ def main():
                "torch": torch.__version__, "python": platform.python_version(),
                "variants": list(args.variants), "rows": rows, "summary": summary, "paired_vs_I_off": paired,
                "interval": "95 % Student t over seeds (mean ± half)"}
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(args.json) as p: p.write_text(json.dumps(res, indent=1))
+        store_result(args.json, res, start, script=__file__)
         print(f"wrote {args.json}")
 
 

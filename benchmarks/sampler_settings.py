@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 import longdancediff
-from bench_common import DEMO_FULL, DEMO_FULL_NAME, machine
+from bench_common import DEMO_FULL, DEMO_FULL_NAME, machine, run_start, store_result
 from longdancediff.files import atomic_path, check_number
 from longdancediff.sampling import load_dance_model, generate
 from longdancediff.music import music_features, beat_column
@@ -206,6 +206,7 @@ def main(argv=None):
     ap.add_argument("--settings", default=",".join(DEFAULT_SETTINGS), help="comma-separated settings to compare "
                     f"(default: {','.join(DEFAULT_SETTINGS)})")
     a = ap.parse_args(argv)
+    start = run_start()
     names = [a.baseline] + [k.strip() for k in a.settings.split(",") if k.strip() and k.strip() != a.baseline]
     try: settings = {k: parse_setting(k) for k in names}
     except ValueError as e: ap.error(str(e))
@@ -252,7 +253,7 @@ def main(argv=None):
                boot=a.boot, wall_s={k: r[1] for k, r in runs.items()},
                set_metrics={k: set_metrics(*fe[k], *gtf) for k in settings}, per_dance=per, comparison=comp,
                feature_shift=shift)
-    with atomic_path(a.out) as tmp: Path(tmp).write_text(json.dumps(res, indent=1))
+    store_result(a.out, res, start, given, __file__)
     print(f"written {a.out}")
 
 

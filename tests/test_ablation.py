@@ -70,8 +70,12 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     assert not any((tmp_path / "runs").glob("*"))                             # run directories removed (no --keep-runs)
     assert stored["command"].startswith("python ") and "--quick" in stored["command"]
     assert res["per_seed"]["none"]["0"]["metrics"]["Freezing"] == stored["per_seed"]["none"]["0"]["metrics"]["Freezing"]
+    meta = stored["meta"]                                                    # the one writer's record of the run
+    assert meta["fingerprint"] and meta["started"] <= meta["finished"] and "--quick" in meta["command"]
     again = ab.main(["--from-json", str(tmp_path / "ablation.json")])       # statistics recomputed, nothing trained
     assert again["paired"] == stored["paired"] and again["summary"] == stored["summary"]
+    meta2 = json.loads((tmp_path / "ablation.json").read_text())["meta"]    # still the measurement's code, not today's
+    assert {k: meta2[k] for k in meta} == meta and "--from-json" in meta2["rewritten"]["command"]
 
 
 def test_label_names_what_is_reduced():

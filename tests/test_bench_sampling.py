@@ -27,6 +27,7 @@ def test_small_run_prints_and_records_every_measure(bench, tmp_path, capsys):
     r = json.loads((tmp_path / "r.json").read_text())
     assert r["command"].startswith("python benchmarks/bench_sampling.py --data-only") and r["machine"] and r["date"]
     assert "commit" in r["code"] or "version" in r["code"]
+    assert r["meta"]["fingerprint"] and r["meta"]["command"].startswith("python benchmarks/bench_sampling.py --data-only")
     assert r["reference"]["split"] == "all" and r["reference"]["n"] == 2 and r["reference"]["made"]["n"] == 2
     assert r["settings"]["generation"]["seam_blend"] == 20            # the dance command's default: the model's
     pairs = r["results"]["pairs"]
