@@ -26,7 +26,7 @@ The JSON also records the date, the code version (git commit) and the machine (`
 import argparse, datetime, functools, json, math, platform, shlex, shutil, tempfile, time
 from pathlib import Path
 
-from bench_common import code_version, machine
+from bench_common import machine
 
 VARIANTS = ("I off", "code", "code-detached", "vsd", "kl")
 KEYS = ("hsic", "r2", "diversity", "val_recon")
@@ -58,12 +58,13 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", type=Path, help="write the per-seed rows and the summaries to this JSON file")
     args = ap.parse_args()
+    from bench_common import run_start, store_result    # the code as the run begins; the benchmarks' one writer
+    start = run_start()
     if "I off" not in args.variants: ap.error("--variants must include 'I off' (the paired differences are against it)")
     import torch
     torch.set_num_threads(args.threads)
     from longdancediff.model import Config
     from longdancediff.toy import toy_data_dir
-    from longdancediff.files import atomic_path
     import longdancediff.train as T
     from longdancediff.mi import dependence_report, mi_term
 
@@ -73,7 +74,6 @@ def main():
     base = Config.from_preset("toy", M=args.perceptual, lambda_mi=args.lambda_mi, steps=steps, log_every=steps,
                          val_every=steps, ckpt_every=steps)
     data = T.build_datasets(base, root)
-    started = dict(date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), code=code_version())
     print(machine())
     rows = {v: [] for v in args.variants}
     print(f"toy data: {len(data[0])} train / {len(data[1])} val windows; {steps} steps, lambda_mi={args.lambda_mi}, "
@@ -118,10 +118,8 @@ def main():
                "threads": args.threads, "preset": "toy", "train_windows": len(data[0]), "val_windows": len(data[1]),
                "torch": torch.__version__, "python": platform.python_version(),
                "variants": list(args.variants), "rows": rows, "summary": summary, "paired_vs_I_off": paired,
-               "interval": "95 % Student t over seeds (mean ± half)",
-               **started, "machine": machine()}                     # the date and code version at the start
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(args.json) as p: p.write_text(json.dumps(res, indent=1))
+               "interval": "95 % Student t over seeds (mean ± half)"}
+        store_result(args.json, res, start, script=__file__)
         print(f"wrote {args.json}")
 
 
