@@ -18,9 +18,9 @@ from .files import read_text
 from .music import FPS
 
 # %% auto #0
-__all__ = ['MAX_PICKLE_BYTES', 'AIST_FPS', 'AIST_GENRES', 'AIST_SPLITS', 'MAX_LIST_BYTES', 'UnsafePickleError',
-           'safe_pickle_load', 'AISTMotion', 'load_aist_motion', 'music_bpm', 'parse_sequence_name', 'AISTSequence',
-           'read_names', 'AISTPP']
+__all__ = ['MAX_PICKLE_BYTES', 'MAX_PICKLE_DEPTH', 'AIST_FPS', 'MAX_POSE_RADIANS', 'MAX_ROOT_METRES', 'AIST_GENRES',
+           'AIST_SPLITS', 'MAX_LIST_BYTES', 'UnsafePickleError', 'safe_pickle_load', 'AISTMotion', 'load_aist_motion',
+           'check_motion_range', 'music_bpm', 'parse_sequence_name', 'AISTSequence', 'read_names', 'AISTPP']
 
 # %% ../nbs/02a_aist.ipynb #98a287c6
 MAX_PICKLE_BYTES: int = 512 << 20   # a motion pickle of AIST++ is a few MB (minutes at 60 fps, 75 numbers a frame)
@@ -60,9 +60,11 @@ class _SafeUnpickler(pickle._Unpickler):
         self._name, self._budget, self._declared = name, int(budget), 0
 
     def find_class(self, module, name):
-        obj = _safe_global("builtins" if module == "__builtin__" else module, name)    # protocol 2 names Python 2's module
+        # protocol 2 names Python 2's module
+        obj = _safe_global("builtins" if module == "__builtin__" else module, name)
         if obj is None:
-            raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays (it asks for '{module}.{name}')")
+            raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays "
+                                    f"(it asks for '{module}.{name}')")
         return obj
 
     def persistent_load(self, pid):
@@ -70,38 +72,48 @@ class _SafeUnpickler(pickle._Unpickler):
 
     def _dtype(self, dtype) -> np.dtype:
         try: dt = np.dtype(dtype)
-        except Exception: raise ValueError(f"{self._name}: not a readable pickle (a malformed dtype {dtype!r:.80})") from None
+        except Exception:
+            raise ValueError(f"{self._name}: not a readable pickle (a malformed dtype {dtype!r:.80})") from None
         return dt
 
     def _array(self, shape, dtype):
         "Count an array of `shape` and `dtype` against the budget before numpy allocates it."
         dt = self._dtype(dtype)
         try: shape = (int(shape),) if isinstance(shape, (int, np.integer)) else tuple(int(s) for s in shape)
-        except Exception: raise ValueError(f"{self._name}: not a readable pickle (a malformed array shape {shape!r:.80})") from None
-        if any(s < 0 for s in shape): raise ValueError(f"{self._name}: not a readable pickle (a negative array shape {shape})")
+        except Exception:
+            raise ValueError(f"{self._name}: not a readable pickle (a malformed array shape {shape!r:.80})") from None
+        if any(s < 0 for s in shape):
+            raise ValueError(f"{self._name}: not a readable pickle (a negative array shape {shape})")
         n = math.prod(shape) * dt.itemsize
         self._declared += n
         if n > self._budget or self._declared > self._budget:
-            raise ValueError(f"{self._name}: refused: it declares an array of shape {shape} of {dt} ({n / 2**30:.3g} GiB), "
-                             f"more than its {self._budget - _DECLARED_SLACK} bytes can hold")
+            raise ValueError(f"{self._name}: refused: it declares an array of shape {shape} of {dt} "
+                             f"({n / 2**30:.3g} GiB), more than its {self._budget - _DECLARED_SLACK} bytes can hold")
 
     def _call(self, func, args, kwargs=None, new: bool = False):
         "Call an admitted global (or, `new`, its `__new__`) after checking what it would allocate."
         args, kwargs = tuple(args), dict(kwargs or {})
-        if func is np.ndarray: self._array(args[0] if args else kwargs.get("shape", ()), args[1] if len(args) > 1 else kwargs.get("dtype", float))
+        if func is np.ndarray:
+            self._array(args[0] if args else kwargs.get("shape", ()),
+                        args[1] if len(args) > 1 else kwargs.get("dtype", float))
         elif func is _RECONSTRUCT:
             if len(args) != 3 or args[0] is not np.ndarray:
-                raise ValueError(f"{self._name}: not a readable pickle (an array reconstruction with unexpected arguments)")
+                raise ValueError(f"{self._name}: not a readable pickle "
+                                 "(an array reconstruction with unexpected arguments)")
             self._array(args[1], args[2])
         elif func is _FROMBUFFER and len(args) >= 3: self._array(args[2], args[1])
         elif func is _SCALAR and args: self._dtype(args[0])
         elif func is np.dtype and args: self._dtype(args[0])
         elif func in (bytes, bytearray) and any(isinstance(a, (int, np.integer)) for a in args):
-            raise ValueError(f"{self._name}: refused: it asks for {func.__name__}({args[0]!r:.40}), a buffer of a given size")
-        elif func is codecs.encode and str(args[1] if len(args) > 1 else kwargs.get("encoding", "utf-8")).lower() not in ("latin1", "latin-1", "iso-8859-1"):
-            raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays (it asks for codecs.encode with {args[1:2]!r:.40})")
+            raise ValueError(f"{self._name}: refused: it asks for {func.__name__}({args[0]!r:.40}), "
+                             "a buffer of a given size")
+        elif (func is codecs.encode and str(args[1] if len(args) > 1 else kwargs.get("encoding", "utf-8")).lower()
+              not in ("latin1", "latin-1", "iso-8859-1")):
+            raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays "
+                                    f"(it asks for codecs.encode with {args[1:2]!r:.40})")
         if new:
-            if not isinstance(func, type): raise ValueError(f"{self._name}: not a readable pickle (NEWOBJ of a non-class)")
+            if not isinstance(func, type):
+                raise ValueError(f"{self._name}: not a readable pickle (NEWOBJ of a non-class)")
             return func.__new__(func, *args, **kwargs)
         return func(*args, **kwargs)
 
@@ -111,12 +123,15 @@ class _SafeUnpickler(pickle._Unpickler):
     dispatch[pickle.REDUCE[0]] = load_reduce
 
     def load_newobj(self):
-        args = self.stack.pop(); cls = self.stack.pop()
+        args = self.stack.pop()
+        cls = self.stack.pop()
         self.append(self._call(cls, args, new=True))
     dispatch[pickle.NEWOBJ[0]] = load_newobj
 
     def load_newobj_ex(self):
-        kwargs = self.stack.pop(); args = self.stack.pop(); cls = self.stack.pop()
+        kwargs = self.stack.pop()
+        args = self.stack.pop()
+        cls = self.stack.pop()
         self.append(self._call(cls, args, kwargs, new=True))
     dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex
 
@@ -141,14 +156,37 @@ def safe_pickle_load(path, max_bytes: int = MAX_PICKLE_BYTES):
     if not path.exists(): raise FileNotFoundError(f"{path}: no such file")
     size = path.stat().st_size
     if size > max_bytes:
-        raise ValueError(f"{path}: {size / 2**20:.0f} MB, over the limit of {max_bytes / 2**20:.0f} MB for a motion pickle")
+        raise ValueError(f"{path}: {size / 2**20:.0f} MB, over the limit of {max_bytes / 2**20:.0f} MB "
+                         "for a motion pickle")
     with open(path, "rb") as fh: data = fh.read(max_bytes + 1)
-    try: return _SafeUnpickler(io.BytesIO(data), str(path), len(data) + _DECLARED_SLACK).load()
+    try: return _check_expansion(_SafeUnpickler(io.BytesIO(data), str(path), len(data) + _DECLARED_SLACK).load(),
+                                 str(path), len(data))
     except (UnsafePickleError, ValueError) as e:
         if str(e).startswith(str(path)): raise
         raise ValueError(f"{path}: not a readable pickle (ValueError: {' '.join(str(e).split())[:200]})") from None
     except Exception as e:
-        raise ValueError(f"{path}: not a readable pickle ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+        raise ValueError(f"{path}: not a readable pickle "
+                         f"({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+
+# %% ../nbs/02a_aist.ipynb #eb647772
+MAX_PICKLE_DEPTH = 32               # nesting of containers in a motion pickle (a dict of arrays has 2)
+
+def _check_expansion(obj, name: str, size: int):
+    """`obj` if the containers in it, counted every time they are reached (shared ones as often as they are shared),
+    hold at most about one element per byte of the `size`-byte file and nest at most `MAX_PICKLE_DEPTH` deep."""
+    budget, stack = size + 4096, [(obj, 0)]
+    while stack:
+        x, depth = stack.pop()
+        if depth > MAX_PICKLE_DEPTH:
+            raise ValueError(f"{name}: refused: containers nested more than {MAX_PICKLE_DEPTH} deep")
+        items = x.items() if isinstance(x, dict) else x if isinstance(x, (list, tuple, set, frozenset)) else ()
+        for it in items:
+            budget -= 1
+            if budget < 0:
+                raise ValueError(f"{name}: refused: its lists and dicts expand to more than {size + 4096} elements, "
+                                 f"more than its {size} bytes hold written out (shared or repeated structures)")
+            stack.append((it, depth + 1))
+    return obj
 
 # %% ../nbs/02a_aist.ipynb #f9b3fdc1
 AIST_FPS: float = float(FPS)   # AIST++ motion is 60 fps, the music features' frame rate
@@ -160,14 +198,16 @@ class AISTMotion(NamedTuple):
     fps: float
 
 _AIST_KEYS = ("smpl_poses", "smpl_trans", "smpl_scaling")
-_AIST_REQUIRED = _AIST_KEYS[:2]   # a file without smpl_scaling holds its translation in metres already (EDGE writes such files)
+# a file without smpl_scaling holds its translation in metres already (EDGE writes such files)
+_AIST_REQUIRED = _AIST_KEYS[:2]
 
 def load_aist_motion(path) -> AISTMotion:
     "Read one AIST++ motion pickle safely: `(poses (T, 24, 3), trans (T, 3) metres, fps)`; clear errors name the file."
     path = Path(path)
     obj = safe_pickle_load(path)
     if not isinstance(obj, dict):
-        raise ValueError(f"{path}: unknown motion layout: expected a dict with keys {list(_AIST_KEYS)}, got {type(obj).__name__}")
+        raise ValueError(f"{path}: unknown motion layout: expected a dict with keys {list(_AIST_KEYS)}, "
+                         f"got {type(obj).__name__}")
     missing = [k for k in _AIST_REQUIRED if k not in obj]
     if missing:
         raise ValueError(f"{path}: unknown motion layout: missing {missing}; the file has keys {sorted(map(str, obj))}")
@@ -197,7 +237,24 @@ def load_aist_motion(path) -> AISTMotion:
     with np.errstate(over="ignore"): trans = (trans / s).astype(np.float32)
     if not np.isfinite(trans).all():
         raise ValueError(f"{path}: smpl_scaling is {s:g}, so small that the translation in metres overflows")
+    check_motion_range(path, poses, trans, ("smpl_poses", "smpl_trans / smpl_scaling"))
     return AISTMotion(poses.astype(np.float32), trans, AIST_FPS)
+
+# %% ../nbs/02a_aist.ipynb #05bded50
+MAX_POSE_RADIANS: float = 1e3      # axis-angle components: a rotation is at most pi; unwrapped ones a few turns
+MAX_ROOT_METRES: float = 1e4       # root translation and joint positions: a dance floor is metres, not kilometres
+
+def check_motion_range(name, poses=None, trans=None, what=("poses", "trans"), joints=None):
+    """Refuse `poses` (T, 24, 3) radians beyond `MAX_POSE_RADIANS` or `trans` (T, 3) / `joints` (T, 24, 3) metres
+    beyond `MAX_ROOT_METRES`."""
+    for k, a, lim, unit in ((what[0], poses, MAX_POSE_RADIANS, "radians"), (what[1], trans, MAX_ROOT_METRES, "m"),
+                            ("joints", joints, MAX_ROOT_METRES, "m")):
+        if a is None or not np.size(a): continue
+        a = np.abs(np.asarray(a, np.float64).reshape(len(a), -1)).max(1)
+        if (a > lim).any():
+            f = int(np.flatnonzero(a > lim)[0])
+            raise ValueError(f"{name}: {k} reach {a.max():.3g} {unit} (first at frame {f}), "
+                             f"beyond the +-{lim:g} {unit} of any dance")
 
 # %% ../nbs/02a_aist.ipynb #cf9c70e6
 AIST_GENRES: dict[str, str] = {"BR": "break", "PO": "pop", "LO": "lock", "MH": "middle hip-hop",
@@ -209,7 +266,8 @@ def music_bpm(music_id: str) -> int:
     "Tempo of an AIST++ music piece from its id: `mBR0` -> 80, `mKR5` -> 130, `mHO5` -> 135."
     m = re.fullmatch(r"m([A-Z]{2})(\d)", str(music_id))
     if not m or m.group(1) not in AIST_GENRES:
-        raise ValueError(f"{music_id!r}: not an AIST++ music id (m + one of {sorted(AIST_GENRES)} + a digit, e.g. mBR0)")
+        raise ValueError(f"{music_id!r}: not an AIST++ music id "
+                         f"(m + one of {sorted(AIST_GENRES)} + a digit, e.g. mBR0)")
     d = int(m.group(2))
     return 110 + 5 * d if m.group(1) == "HO" else 80 + 10 * d
 
@@ -258,7 +316,8 @@ class AISTPP:
         if on_error not in ("raise", "skip"): raise ValueError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
         root = Path(root)
         if not root.exists(): raise FileNotFoundError(f"{root}: no such dataset directory")
-        if not root.is_dir(): raise NotADirectoryError(f"{root}: is a file, expected a dataset directory (aist_plusplus_final/)")
+        if not root.is_dir():
+            raise NotADirectoryError(f"{root}: is a file, expected a dataset directory (aist_plusplus_final/)")
         if not (root / "motions").is_dir() and (root / "aist_plusplus_final" / "motions").is_dir():
             root = root / "aist_plusplus_final"
         if not (root / "motions").is_dir():
@@ -278,7 +337,8 @@ class AISTPP:
         ign = root / "ignore_list.txt"
         if ign.exists(): ignored = set(read_names(ign))
         else:
-            warnings.warn(f"{ign}: no ignore list; using every listed sequence"); ignored = set()
+            warnings.warn(f"{ign}: no ignore list; using every listed sequence")
+            ignored = set()
         self.music_dir = self._find_music_dir(music_dir)
         self.sequences: list[AISTSequence] = []
         self.ignored: list[str] = []
@@ -287,7 +347,9 @@ class AISTPP:
         for name, listed_in in names:
             if name in seen: continue
             seen.add(name)
-            if name in ignored: self.ignored.append(name); continue
+            if name in ignored:
+                self.ignored.append(name)
+                continue
             try: self.sequences.append(self._index(name, listed_in))
             except (ValueError, FileNotFoundError) as e:
                 if on_error == "raise": raise
@@ -302,7 +364,8 @@ class AISTPP:
             if d.exists() and not d.is_dir(): raise NotADirectoryError(f"{d}: is a file, expected the music directory")
             if not d.is_dir(): raise FileNotFoundError(f"{d}: music directory not found")
             return d
-        cands = [self.root / "all_musics", self.root / "wavs", self.root.parent / "all_musics", self.root.parent / "wavs"]
+        cands = [self.root / "all_musics", self.root / "wavs",
+                 self.root.parent / "all_musics", self.root.parent / "wavs"]
         for d in cands:
             if d.is_dir(): return d
         raise FileNotFoundError(f"{self.root}: no music directory; looked for {', '.join(str(c) for c in cands)} "
@@ -312,7 +375,8 @@ class AISTPP:
         try: info = parse_sequence_name(name)
         except ValueError as e: raise ValueError(f"{listed_in}: {e}") from None
         motion = self.root / "motions" / f"{name}.pkl"
-        if not motion.exists(): raise FileNotFoundError(f"{motion}: motion file of {name} (listed in {listed_in.name}) is missing")
+        if not motion.exists():
+            raise FileNotFoundError(f"{motion}: motion file of {name} (listed in {listed_in.name}) is missing")
         for ext in _MUSIC_EXTS:
             music = self.music_dir / f"{info['music_id']}{ext}"
             if music.exists(): break
@@ -327,4 +391,5 @@ class AISTPP:
     @property
     def names(self) -> list[str]: return [s.name for s in self.sequences]
     def __repr__(self):
-        return f"AISTPP({str(self.root)!r}, split={self.split!r}: {len(self)} sequences, {len(self.ignored)} ignored, {len(self.skipped)} skipped)"
+        return (f"AISTPP({str(self.root)!r}, split={self.split!r}: {len(self)} sequences, "
+                f"{len(self.ignored)} ignored, {len(self.skipped)} skipped)")

@@ -19,9 +19,11 @@ __all__ = ['PROG', 'DEMO_CHECKPOINT', 'DEMO_MUSIC', 'DEMO_MUSIC_SUFFIXES', 'DEMO
 PROG = "longdancediff"
 
 class CLIError(Exception):
-    "A failure the user can fix, printed as one line; `code` is the exit status (2: misuse of the command line, 1: otherwise)."
+    """A failure the user can fix, printed as one line; `code` is the exit status (2: misuse of the command line,
+    1: otherwise)."""
     def __init__(self, message: str, code: int = 1, where: str | None = None):
-        super().__init__(message); self.code, self.where = code, where
+        super().__init__(message)
+        self.code, self.where = code, where
 
 def need(module: str, purpose: str):
     "Import `longdancediff.<module>` for `purpose`, or raise a one-line `CLIError` saying it is unavailable."
@@ -88,7 +90,8 @@ MAX_TOY_SECONDS = 600.0       # make-toy-data --seconds: real AIST++ sequences a
 NAME_MAX = 255                # bytes in one file name on the usual file systems (ext4, APFS, NTFS)
 
 def _number(lo=None, hi=None, *, integer: bool = False, lo_open: bool = False, hi_open: bool = False):
-    "An argparse type: a finite number (an integer if `integer`) in [lo, hi] (open ends if asked), checked by `check_number`."
+    """An argparse type: a finite number (an integer if `integer`) in [lo, hi] (open ends if asked), checked by
+    `check_number`."""
     what = "an integer" if integer else "a number"
     def conv(s: str):
         try: v = int(s) if integer else float(s)
@@ -105,8 +108,12 @@ def _path(path) -> Path:
     if "\x00" in str(path): raise ValueError(f"{str(path)!r}: a file name cannot contain a NUL byte")
     return Path(path)
 
-def _input_file(path, what: str) -> Path:
-    "`path` as an existing, readable file; otherwise the error that names it (missing, a directory, unreadable)."
+def _input_file(path, what: str, option: str | None = None) -> Path:
+    """`path` (of `option`, if given) as an existing, readable file; otherwise the error that names it (missing,
+    a directory, unreadable)."""
+    if re.match(r"[A-Za-z][A-Za-z0-9+.-]*://", str(path)):
+        raise ValueError(f"{option + ' ' if option else ''}{path}: a URL, not a local {what}; "
+                         "download it and pass the file")
     p = _path(path)
     if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory, not a {what}")
     if not p.exists(): raise FileNotFoundError(f"{p}: no such {what}")
@@ -122,11 +129,13 @@ def _input_dir(path, what: str, option: str) -> Path:
     return p
 
 def _writable_dir(p: Path):
-    "Raise if the directory that would hold `p` cannot be made or written: its nearest existing ancestor is a file or read-only."
+    """Raise if the directory that would hold `p` cannot be made or written: its nearest existing ancestor is a file
+    or read-only."""
     anc = Path(os.path.abspath(p)).parent
     while not anc.exists() and anc != anc.parent: anc = anc.parent
     if not anc.is_dir(): raise NotADirectoryError(f"{p}: cannot write here: {anc} is a file, not a directory")
-    if not os.access(anc, os.W_OK | os.X_OK): raise PermissionError(f"{p}: cannot write here: no permission to write in {anc}")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise PermissionError(f"{p}: cannot write here: no permission to write in {anc}")
 
 def _check_outputs(paths, overwrite: bool) -> list[Path]:
     """Check every output before any work: a short enough name, a writable place, and no existing file unless
@@ -135,7 +144,9 @@ def _check_outputs(paths, overwrite: bool) -> list[Path]:
     paths = [_path(p) for p in paths]
     for p in paths:
         n = len(os.fsencode(p.name))
-        if n > NAME_MAX: raise ValueError(f"{p.name[:40]}...: the file name is {n} bytes long; file systems allow at most {NAME_MAX}")
+        if n > NAME_MAX:
+            raise ValueError(f"{p.name[:40]}...: the file name is {n} bytes long; "
+                             f"file systems allow at most {NAME_MAX}")
         refuse_existing(p, overwrite, hint="use --overwrite to replace it")
         _writable_dir(p)
     for d in {p.parent for p in paths}: remove_stale_temps(d)
@@ -146,11 +157,14 @@ def _common(p: argparse.ArgumentParser, device: bool = False, overwrite: str | N
     "Options every subcommand accepts (those a module's own argument builder already added are left as they are)."
     have = p._option_string_actions
     if "--debug" not in have:
-        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show the full traceback when something fails")
-    if "--quiet" not in have: p.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS, help="no progress bars")
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show the full traceback when something fails")
+    if "--quiet" not in have:
+        p.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS, help="no progress bars")
     if overwrite and "--overwrite" not in have: p.add_argument("--overwrite", action="store_true", help=overwrite)
     if device:
-        p.add_argument("--device", default="auto", help="torch device: auto (cuda if available, else cpu), cpu, cuda, cuda:1, mps")
+        p.add_argument("--device", default="auto",
+                       help="torch device: auto (cuda if available, else cpu), cpu, cuda, cuda:1, mps")
 
 def _device(name: str) -> str:
     "Resolve `--device` and check that the device is there; `auto` means cuda when torch sees a GPU, else cpu."
@@ -167,8 +181,8 @@ def _device(name: str) -> str:
     elif dev.type == "mps":
         mps = getattr(torch.backends, "mps", None)
         if mps is None or not mps.is_available(): why = "torch sees no Apple MPS device on this machine"
-    elif dev.type != "cpu":
-        try: torch.empty(1, device=dev)
+    elif dev.type != "cpu":                              # a device that cannot compute (meta) or copy back is not one
+        try: torch.ones(2, device=dev).add(1).cpu().tolist()
         except Exception as e: why = _one_line(e)
     if why: raise CLIError(f"--device: device {name!r} is not available: {why}; use --device cpu or auto")
     return name
@@ -189,7 +203,8 @@ def physical_cores(cpus=None, sysfs: str = "/sys/devices/system/cpu") -> int | N
     cores = set()
     for cpu in cpus:
         top = Path(sysfs) / f"cpu{cpu}" / "topology"
-        try: cores.add((top.joinpath("physical_package_id").read_text().strip(), top.joinpath("core_id").read_text().strip()))
+        try: cores.add((top.joinpath("physical_package_id").read_text().strip(),
+                        top.joinpath("core_id").read_text().strip()))
         except (OSError, UnicodeDecodeError): return None
     return len(cores) or None
 
@@ -220,10 +235,12 @@ Each command has its own --help. Existing files are never replaced without --ove
 Errors are one line; add --debug (anywhere on the line) for the traceback."""
 
 COMMANDS: dict[str, tuple] = {}   # name -> (one-line help, add its options to a parser, run it); filled by `commands`
-HEAVY: set[str] = set()           # subcommands whose options come from a module that must be imported: built only when chosen
+# subcommands whose options come from a module that must be imported: built only when chosen
+HEAVY: set[str] = set()
 
 def _harden(p: argparse.ArgumentParser, ranges: dict | None = None):
-    "Give every plain `float`/`int` option of `p` a converter that refuses NaN, infinity and values outside `ranges[dest]`."
+    """Give every plain `float`/`int` option of `p` a converter that refuses NaN, infinity and values outside
+    `ranges[dest]`."""
     for a in p._actions:
         if a.type in (float, int):
             a.type = _number(integer=a.type is int, **(ranges or {}).get(a.dest, {}))
@@ -234,14 +251,18 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     import longdancediff.commands      # fills COMMANDS and HEAVY; it imports the standard library and this module only
     chosen = next((a for a in argv if a in COMMANDS), None) if argv is not None else None
     from longdancediff import __version__
-    p = _Parser(prog=PROG, description="LongDanceDiff: long-term dance generation from music with a conditional diffusion model.",
+    p = _Parser(prog=PROG,
+                description="LongDanceDiff: long-term dance generation from music with a conditional diffusion model.",
                 epilog=EPILOG, formatter_class=_Formatter)
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     p.add_argument("--debug", action="store_true", help="show the full traceback when something fails")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", title="commands")
     for name, (help_, add, run) in COMMANDS.items():
-        sp = sub.add_parser(name, help=help_, description=help_[0].upper() + help_[1:] + ".", formatter_class=_Formatter)
-        if argv is None or name == chosen or name not in HEAVY: add(sp); _harden(sp)
+        sp = sub.add_parser(name, help=help_, description=help_[0].upper() + help_[1:] + ".",
+                            formatter_class=_Formatter)
+        if argv is None or name == chosen or name not in HEAVY:
+            add(sp)
+            _harden(sp)
         sp.set_defaults(func=run)
     return p
 
@@ -252,13 +273,14 @@ _USER_ERRORS = (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirec
                 ValueError, FloatingPointError)
 
 # what makes each command need less memory
-_MEMORY_HINTS = {"dance": "try a shorter --seconds or a smaller --n", "train": "try a smaller batch (--set batch_size=...)",
+_MEMORY_HINTS = {"dance": "try a shorter --seconds or a smaller --n",
+                 "train": "try a smaller batch (--set batch_size=...)",
                  "evaluate": "try a shorter --seconds", "make-toy-data": "try a smaller --n or --seconds",
                  "render": "try a lower --fps or a shorter dance"}
 
 # messages of torch and its drivers that mean the device, not our code, failed
-_DEVICE_FAILURE = re.compile(r"CUDA error|CUDA driver|no CUDA GPUs|not compiled with CUDA|CUDA-capable device|NVIDIA driver|"
-                             r"cudaGetDeviceCount|MPS backend|device-side assert", re.I)
+_DEVICE_FAILURE = re.compile(r"CUDA error|CUDA driver|no CUDA GPUs|not compiled with CUDA|CUDA-capable device|"
+                             r"NVIDIA driver|cudaGetDeviceCount|MPS backend|device-side assert", re.I)
 
 def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split()) or type(e).__name__
@@ -303,22 +325,27 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         debug = debug or getattr(args, "debug", False)
         if args.command is None:
-            parser.print_help(sys.stderr); return 2
+            parser.print_help(sys.stderr)
+            return 2
         where, command = f"{PROG} {args.command}", args.command
         with warnings.catch_warnings():        # a warning is one line that says which command speaks, like an error
             if not debug:
-                warnings.showwarning = lambda msg, cat, *a, **k: print(f"{where}: warning: {_one_line(msg)}", file=sys.stderr)
+                warnings.showwarning = lambda msg, cat, *a, **k: print(f"{where}: warning: {_one_line(msg)}",
+                                                                       file=sys.stderr)
             return int(args.func(args) or 0)
     except CLIError as e:
         if debug: traceback.print_exc()
-        print(f"{e.where or where}: error: {_one_line(e)}", file=sys.stderr); return e.code
+        print(f"{e.where or where}: error: {_one_line(e)}", file=sys.stderr)
+        return e.code
     except KeyboardInterrupt:
-        print(f"{where}: interrupted", file=sys.stderr); return 130
+        print(f"{where}: interrupted", file=sys.stderr)
+        return 130
     except Exception as e:
         if debug: traceback.print_exc()
         msg = _user_message(e, command)
         if msg is not None:
-            print(f"{where}: error: {msg}", file=sys.stderr); return 1
+            print(f"{where}: error: {msg}", file=sys.stderr)
+            return 1
         print(f"{where}: internal error: {type(e).__name__}: {_one_line(e)}"
               + ("" if debug else " (rerun with --debug for the traceback)"), file=sys.stderr)
         return 1

@@ -9,11 +9,11 @@ from __future__ import annotations
 import argparse, importlib, json, math, os, sys
 from pathlib import Path
 
-from .cli import (COMMANDS, HEAVY, PROG, CLIError, need, DEMO_FEATURES, MAX_SECONDS, MAX_DANCES, MAX_SAMPLE_STEPS, SAMPLERS,
-                               MAX_TRAIN_STEPS, MAX_GUIDANCE, MAX_SEED, MAX_THREADS, MAX_FPS, MAX_FRAMES, MAX_TOY_DANCES,
-                               MAX_TOY_SECONDS, _asset, bundled_checkpoint, bundled_music, _number, _path, _input_file,
-                               _input_dir, _writable_dir, _check_outputs, _common, _device, _threads_arg, _threads,
-                               _harden, _one_line)
+from .cli import (COMMANDS, HEAVY, PROG, CLIError, need, DEMO_FEATURES, MAX_SECONDS, MAX_DANCES,
+                               MAX_SAMPLE_STEPS, SAMPLERS, MAX_TRAIN_STEPS, MAX_GUIDANCE, MAX_SEED, MAX_THREADS,
+                               MAX_FPS, MAX_FRAMES, MAX_TOY_DANCES, MAX_TOY_SECONDS, _asset, bundled_checkpoint,
+                               bundled_music, _number, _path, _input_file, _input_dir, _writable_dir, _check_outputs,
+                               _common, _device, _threads_arg, _threads, _harden, _one_line)
 
 # %% auto #0
 __all__ = ['DANCE_FORMATS', 'write_dances', 'write_dance', 'cmd_dance', 'cmd_train', 'cmd_evaluate', 'cmd_toy', 'cmd_render',
@@ -24,53 +24,74 @@ DANCE_FORMATS = ("npz", "pkl", "mp4", "gif", "bvh")
 
 def _add_dance(p):
     p.add_argument("--music", help="music file (wav, mp3, ...); default: the bundled demo track")
-    p.add_argument("--seconds", type=_number(0, MAX_SECONDS, lo_open=True), help="length of the dance; default: the whole music")
-    p.add_argument("--out", default="dance", help="output path: a stem (writes every --format) or a file name with its suffix")
-    p.add_argument("--format", default="npz,pkl", help=f"comma-separated formats for a stem --out, from {','.join(DANCE_FORMATS)}")
-    p.add_argument("--checkpoint", help="model checkpoint (.pt) or a run directory holding checkpoint.pt; default: the bundled demo checkpoint")
+    p.add_argument("--seconds", type=_number(0, MAX_SECONDS, lo_open=True),
+                   help="length of the dance; default: the whole music")
+    p.add_argument("--out", default="dance",
+                   help="output path: a stem (writes every --format) or a file name with its suffix")
+    p.add_argument("--format", default="npz,pkl",
+                   help=f"comma-separated formats for a stem --out, from {','.join(DANCE_FORMATS)}")
+    p.add_argument("--checkpoint", help="model checkpoint (.pt) or a run directory holding checkpoint.pt; "
+                                        "default: the bundled demo checkpoint")
     p.add_argument("--sampler", choices=SAMPLERS, help="reverse process; default: the checkpoint's config")
     p.add_argument("--steps", type=_number(1, MAX_SAMPLE_STEPS, integer=True),
                    help="DDIM steps (DDPM always takes T); default: the checkpoint's config")
     p.add_argument("--guidance", type=_number(0, MAX_GUIDANCE),
-                   help="classifier-free guidance weight (only for models trained with music dropout); default: the model's")
+                   help="classifier-free guidance weight (only for models trained with music dropout); "
+                        "default: the model's")
     p.add_argument("--eta", type=_number(0, 1), default=0.0, help="DDIM noise: 0 is deterministic DDIM, 1 is DDPM-like")
     p.add_argument("--seam-blend", type=_number(0, MAX_FRAMES, integer=True), metavar="FRAMES",
-                   help="fade out each chunk's jump from its past over this many frames, 0 = off (default: the model's)")
-    p.add_argument("--seed", type=_number(0, MAX_SEED, integer=True), default=0, help="random seed; dance i of --n uses seed+i")
+                   help="fade out each chunk's jump from its past over this many frames, 0 = off "
+                        "(default: the model's)")
+    p.add_argument("--seed", type=_number(0, MAX_SEED, integer=True), default=0,
+                   help="random seed; dance i of --n uses seed+i")
     p.add_argument("--n", type=_number(1, MAX_DANCES, integer=True), default=1,
                    help="how many dances (different seeds) to make in one batched pass")
-    p.add_argument("--seed-motion", help="dance file (.npz or AIST++ .pkl) whose last 2 s start the dance; default: a neutral idle")
-    p.add_argument("--keep-seed", action="store_true", help="the seed motion is the first 2 s of the dance (default: it comes before the music)")
+    p.add_argument("--seed-motion", help="dance file (.npz or AIST++ .pkl) whose last 2 s start the dance; "
+                                         "default: a neutral idle")
+    p.add_argument("--keep-seed", action="store_true",
+                   help="the seed motion is the first 2 s of the dance (default: it comes before the music)")
     p.add_argument("--lead-in", choices=("silence", "mirror"), default="silence",
-                   help="what the seed hears before the music: 'silence' (padding) or 'mirror' (the song's first seconds "
-                        "mirrored, so the first chunk hears no more padding than training windows); default silence")
+                   help="what the seed hears before the music: 'silence' (padding) or 'mirror' (the song's first "
+                        "seconds mirrored, so the first chunk hears no more padding than training windows); "
+                        "default silence")
     e = p.add_argument_group("editing", "give part of the dance and let the model dance the rest (needs --seconds)")
-    e.add_argument("--keyframes", metavar="FILE", help="dance file whose poses at the --at times are keyframes (or that holds one frame per time)")
+    e.add_argument("--keyframes", metavar="FILE",
+                   help="dance file whose poses at the --at times are keyframes (or that holds one frame per time)")
     e.add_argument("--at", type=_times, metavar="T1,T2,...", help="keyframe times in seconds")
-    e.add_argument("--key-root", choices=("height", "all", "none"), default="height", help="how much of the root each keyframe gives")
-    e.add_argument("--keep", metavar="PART", help="body part to take from --from: upper, lower, or comma-separated joint names")
-    e.add_argument("--from", dest="keep_from", metavar="FILE", help="dance file that gives the --keep body part (its frame i is frame i)")
-    e.add_argument("--path", metavar="FILE", help="root path to dance along: a dance file (its root) or a .npy of (M, 3) positions in metres")
-    e.add_argument("--span", type=_times, metavar="A,B", help="seconds of the dance that --keep and --path cover (default: all of it)")
-    e.add_argument("--ease", type=_number(0, 10), default=0.25, help="seconds over which the dance eases into and out of what is given")
+    e.add_argument("--key-root", choices=("height", "all", "none"), default="height",
+                   help="how much of the root each keyframe gives")
+    e.add_argument("--keep", metavar="PART",
+                   help="body part to take from --from: upper, lower, or comma-separated joint names")
+    e.add_argument("--from", dest="keep_from", metavar="FILE",
+                   help="dance file that gives the --keep body part (its frame i is frame i)")
+    e.add_argument("--path", metavar="FILE",
+                   help="root path to dance along: a dance file (its root) or a .npy of (M, 3) positions in metres")
+    e.add_argument("--span", type=_times, metavar="A,B",
+                   help="seconds of the dance that --keep and --path cover (default: all of it)")
+    e.add_argument("--ease", type=_number(0, 10), default=0.25,
+                   help="seconds over which the dance eases into and out of what is given")
     p.add_argument("--precision", choices=("fp32", "bf16", "auto"),
                    help="arithmetic of the network: fp32, bf16 (bfloat16 autocast, the head in fp32; fast on CPUs with "
-                        "bf16 units and on GPUs) or auto (bf16 where the hardware has it); default: the checkpoint's config")
+                        "bf16 units and on GPUs) or auto (bf16 where the hardware has it); "
+                        "default: the checkpoint's config")
     p.add_argument("--refresh", type=_refresh, metavar="N[,M]",
-                   help="recompute the music and past tokens at every N-th diffusion step only (every M-th once the noise "
-                        "is below half), keeping their keys and values in between: an approximation that saves time; "
-                        "1: exact; default: the checkpoint's config")
+                   help="recompute the music and past tokens at every N-th diffusion step only (every M-th once the "
+                        "noise is below half), keeping their keys and values in between: an approximation that "
+                        "saves time; 1: exact; default: the checkpoint's config")
     p.add_argument("--no-cache", action="store_true",
-                   help="compute the music features afresh: read and write no feature cache (by default they are cached in "
-                        "$LONGDANCEDIFF_CACHE or ~/.cache/longdancediff/features, and the bundled track's ship with the package)")
+                   help="compute the music features afresh: read and write no feature cache (by default they are "
+                        "cached in $LONGDANCEDIFF_CACHE or ~/.cache/longdancediff/features, and the bundled track's "
+                        "ship with the package)")
     p.add_argument("--threads", type=_threads_arg, default="auto",
                    help="CPU threads for torch; auto: one per physical core, at most 4 (small models run "
                         "fastest on few threads: on a busy machine use 1)")
-    _common(p, device=True, overwrite="replace existing output files (all of them are written first, then swapped in together); "
-                                      "without it, any existing output stops the command before it starts")
+    _common(p, device=True,
+            overwrite="replace existing output files (all of them are written first, then swapped in together); "
+                      "without it, any existing output stops the command before it starts")
 
 def _refresh(s: str) -> tuple[int, int]:
-    "An argparse type: `N` or `N,M`, whole numbers of diffusion steps in [1, 1000], as the pair `(N, M)` (`N,N` for `N`)."
+    """An argparse type: `N` or `N,M`, whole numbers of diffusion steps in [1, 1000], as the pair `(N, M)`
+    (`N,N` for `N`)."""
     conv = _number(1, 1000, integer=True)
     parts = [conv(k.strip()) for k in s.split(",")]
     if len(parts) not in (1, 2): raise argparse.ArgumentTypeError(f"{s!r}: expected N or N,M, such as 2 or 2,4")
@@ -86,14 +107,21 @@ def _times(s: str) -> list[float]:
 def _dance_outputs(out: str, formats: str, n: int) -> list[dict[str, Path]]:
     "For each of `n` dances, the file to write per format."
     raw, out = str(out), _path(out)
-    if out.name in ("", ".", ".."): raise CLIError(f"--out {raw!r}: expected a file name or a stem such as 'dance'", code=2)
-    if out.suffix:
+    if out.name not in ("", ".", "..") and (raw.endswith(("/", os.sep)) or out.is_dir()):
+        out = out / "dance"                                      # inside a directory
+    if out.name in ("", ".", ".."):
+        raise CLIError(f"--out {raw!r}: expected a file name or a stem such as 'dance'", code=2)
+    suffix = out.suffix[1:]
+    named = suffix.isalnum() and not suffix.isdigit()      # 'dance.npz', 'd.mp4'; 'take.v1.5' is a stem
+    if named:
         fmts, stem = [out.suffix[1:].lower()], out.with_suffix("")
     else:
         fmts, stem = [f.strip().lower() for f in formats.split(",") if f.strip()], out
     bad = [f for f in fmts if f not in DANCE_FORMATS]
     if bad or not fmts:
-        raise CLIError(f"unknown output format {', '.join(bad) or '(none)'}; choose from {', '.join(DANCE_FORMATS)}", code=2)
+        src = f"--out {raw!r}" if named else f"--format {formats!r}"
+        raise CLIError(f"{src}: unknown output format {', '.join(bad) or '(none)'}; "
+                       f"choose from {', '.join(DANCE_FORMATS)}", code=2)
     if len(set(fmts)) < len(fmts): raise CLIError(f"--format {formats!r}: a format is named twice", code=2)
     stems = [stem] if n == 1 else [stem.with_name(f"{stem.name}_{i}") for i in range(n)]
     return [{f: s.with_name(s.name + "." + f) for f in fmts} for s in stems]
@@ -111,7 +139,8 @@ def write_dances(dances: list, outputs: list[dict[str, Path]], music: str | None
                  progress: bool = False) -> list[Path]:
     "Write each `Dance` to its paths (`outputs[i]`: format -> path), all files or none; returns the paths written."
     from longdancediff.files import atomic_paths
-    for i, (dance, paths) in enumerate(zip(dances, outputs)): _check_dance(dance, str(next(iter(paths.values())).with_suffix("")))
+    for i, (dance, paths) in enumerate(zip(dances, outputs)):
+        _check_dance(dance, str(next(iter(paths.values())).with_suffix("")))
     every = [p for paths in outputs for p in paths.values()]
     with atomic_paths(every, overwrite=overwrite, hint="use --overwrite to replace it") as tmp:
         for dance, paths in zip(dances, outputs):
@@ -137,12 +166,14 @@ def write_dance(dance, paths: dict[str, Path], music: str | None = None, overwri
 
 # %% ../nbs/12a_commands.ipynb #9691473d
 def _checkpoint(arg) -> Path:
-    "The checkpoint file of `--checkpoint` (a `.pt` file, or a run directory holding `checkpoint.pt`), or the bundled one."
+    """The checkpoint file of `--checkpoint` (a `.pt` file, or a run directory holding `checkpoint.pt`), or the
+    bundled one."""
     if not arg: return bundled_checkpoint()
     p = Path(arg)
     if p.is_dir():
         if (p / "checkpoint.pt").is_file(): return p / "checkpoint.pt"
-        raise IsADirectoryError(f"{p}: is a directory without checkpoint.pt; pass a checkpoint file (.pt) or a run directory")
+        raise IsADirectoryError(f"{p}: is a directory without checkpoint.pt; "
+                                "pass a checkpoint file (.pt) or a run directory")
     return _input_file(p, "checkpoint")
 
 def _check_edits(args) -> bool:
@@ -150,13 +181,22 @@ def _check_edits(args) -> bool:
     pairs = (("--keyframes", args.keyframes, "--at", args.at), ("--keep", args.keep, "--from", args.keep_from))
     for a, va, b, vb in pairs:
         if (va is None) != (vb is None): raise CLIError(f"{a} and {b} go together: give both or neither", code=2)
-    if args.span is not None and args.keep is None and args.path is None: raise CLIError("--span applies to --keep or --path", code=2)
-    if args.span is not None and len(args.span) != 2: raise CLIError(f"--span: expected two times A,B, got {len(args.span)}", code=2)
+    if args.span is not None and args.keep is None and args.path is None:
+        raise CLIError("--span applies to --keep or --path", code=2)
+    if args.span is not None and len(args.span) != 2:
+        raise CLIError(f"--span: expected two times A,B, got {len(args.span)}", code=2)
     editing = args.keyframes is not None or args.keep is not None or args.path is not None
     if editing and args.seconds is None: raise CLIError("editing (--keyframes, --keep, --path) needs --seconds", code=2)
     for name, f in (("keyframes", args.keyframes), ("--from dance", args.keep_from), ("path", args.path)):
         if f is not None: _input_file(f, f"{name} file")
     return editing
+
+def _edit(option: str, file, make, *a, **kw):
+    "`make(*a, **kw)`, its refusals (`ValueError`) naming the option and the file."
+    try: return make(*a, **kw)
+    except ValueError as e:
+        msg = _one_line(e)
+        raise ValueError(f"{option} {file}: {msg.removeprefix(str(file) + ': ')}") from None
 
 def _constraints(args, config):
     "The `Constraints` that `--keyframes/--at`, `--keep/--from` and `--path` ask for, for a dance of `--seconds`."
@@ -164,11 +204,18 @@ def _constraints(args, config):
     n = int(round(args.seconds * config.fps))
     start, end = args.span if args.span is not None else (0.0, None)
     parts = []
-    if args.keyframes: parts.append(ed.keyframes(args.keyframes, args.at, n, config.fps, root=args.key_root, ease=args.ease))
-    if args.keep: parts.append(ed.body_part(args.keep_from, args.keep, n, config.fps, start, end, ease=args.ease))
+    if args.keyframes:
+        parts.append(_edit("--keyframes", args.keyframes, ed.keyframes, args.keyframes, args.at, n, config.fps,
+                           root=args.key_root, ease=args.ease))
+    if args.keep:
+        parts.append(_edit("--from", args.keep_from, ed.body_part, args.keep_from, args.keep, n, config.fps, start, end,
+                           ease=args.ease))
     if args.path:
-        path = need("files", "reading a path").load_array(args.path) if Path(args.path).suffix == ".npy" else args.path
-        parts.append(ed.root_path(path, n, config.fps, start, end, ease=args.ease))
+        def path_constraints():
+            path = (need("files", "reading a path").load_array(args.path) if Path(args.path).suffix == ".npy"
+                    else args.path)
+            return ed.root_path(path, n, config.fps, start, end, ease=args.ease)
+        parts.append(_edit("--path", args.path, path_constraints))
     out = parts[0]
     for p in parts[1:]: out = out | p
     return out
@@ -179,22 +226,27 @@ def cmd_dance(args) -> int:
     editing = _check_edits(args)
     _check_outputs([p for o in outputs for p in o.values()], args.overwrite)
     if args.seed + args.n - 1 > MAX_SEED:
-        raise CLIError(f"--seed {args.seed} with --n {args.n}: seeds up to {args.seed + args.n - 1} exceed {MAX_SEED}", code=2)
+        raise CLIError(f"--seed {args.seed} with --n {args.n}: seeds up to {args.seed + args.n - 1} "
+                       f"exceed {MAX_SEED}", code=2)
     ckpt = _checkpoint(args.checkpoint)
-    music = _input_file(args.music, "music file") if args.music else bundled_music()
+    music = _input_file(args.music, "music file", "--music") if args.music else bundled_music()
     if args.seed_motion: _input_file(args.seed_motion, "seed motion file")
     device = _device(args.device)
     sampling = need("sampling", "'dance'")
     quiet = getattr(args, "quiet", False)
     _threads(args.threads)
     model = sampling.load_dance_model(ckpt, device=device)
-    if not quiet: print(f"{music.name}: music features ({model.config.feature_set} set, cached or computed), then the dance", file=sys.stderr)
+    if not quiet:
+        print(f"{music.name}: music features ({model.config.feature_set} set, cached or computed), then the dance",
+              file=sys.stderr)
     constraints = _constraints(args, model.config) if editing else None
     cache = None if args.no_cache else [need("music", "music features").user_cache_dir(), _asset(DEMO_FEATURES)]
     dances = sampling.generate(model, music, seconds=args.seconds, constraints=constraints, cache_dir=cache,
-                               seed_motion=args.seed_motion, keep_seed=args.keep_seed, lead_in=args.lead_in, steps=args.steps, sampler=args.sampler,
-                               guidance=args.guidance, eta=args.eta, seam_blend=args.seam_blend, precision=args.precision, refresh=args.refresh,
-                               seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed, progress=not quiet)
+                               seed_motion=args.seed_motion, keep_seed=args.keep_seed, lead_in=args.lead_in,
+                               steps=args.steps, sampler=args.sampler, guidance=args.guidance, eta=args.eta,
+                               seam_blend=args.seam_blend, precision=args.precision, refresh=args.refresh,
+                               seed=[args.seed + i for i in range(args.n)] if args.n > 1 else args.seed,
+                               progress=not quiet)
     dances = dances if isinstance(dances, list) else [dances]
     for d in dances: d.music = str(music)
     write_dances(dances, outputs, music=str(music), overwrite=args.overwrite, progress=not quiet)
@@ -228,15 +280,18 @@ def _parse_set(items: list[str]) -> dict:
 # %% ../nbs/12a_commands.ipynb #f1e01ad1
 def _add_train(p):
     p.add_argument("--data", required=True, help="dataset directory (the toy dataset or aist_plusplus_final)")
-    p.add_argument("--out", required=True, help="run directory for checkpoints and logs; one that holds a checkpoint is refused without --resume")
+    p.add_argument("--out", required=True, help="run directory for checkpoints and logs; one that holds a checkpoint "
+                                                "is refused without --resume")
     p.add_argument("--preset", default="demo", choices=("toy", "demo", "paper"), help="Config preset")
     p.add_argument("--config", help="a Config JSON file (replaces --preset)")
-    p.add_argument("--steps", type=_number(1, MAX_TRAIN_STEPS, integer=True), help="training steps (overrides the preset)")
+    p.add_argument("--steps", type=_number(1, MAX_TRAIN_STEPS, integer=True),
+                   help="training steps (overrides the preset)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a Config field; repeatable")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     p.add_argument("--allow-new-data", action="store_true",
                    help="with --resume: continue even though --data differs from the dataset the run was started on")
-    p.add_argument("--threads", type=_number(1, MAX_THREADS, integer=True), help="CPU threads for torch; default: torch's choice")
+    p.add_argument("--threads", type=_number(1, MAX_THREADS, integer=True),
+                   help="CPU threads for torch; default: torch's choice")
     p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
                    help="the denoiser's forward pass: fp32, or bf16 under autocast (weights, losses and optimizer stay "
                         "float32; fast on GPUs and on CPUs with AMX or AVX-512 bf16 units); default fp32")
@@ -266,10 +321,13 @@ def cmd_train(args) -> int:
     if args.allow_new_data and not args.resume: raise CLIError("--allow-new-data only applies with --resume", code=2)
     device = _device(args.device)
     overrides = _parse_set(args.set)
-    if args.steps: overrides["steps"] = args.steps
+    if args.steps:
+        if "steps" in overrides: raise CLIError(f"--steps {args.steps} and --set steps={overrides['steps']}: give the number of steps once", code=2)
+        overrides["steps"] = args.steps
     model = need("model", "'train'")
     import dataclasses
-    unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(model.Config)} - set(model.SWITCHES))   # Table 2's letters are accepted
+    # Table 2's letters are accepted
+    unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(model.Config)} - set(model.SWITCHES))
     if unknown: raise CLIError(f"--set: unknown Config field(s) {', '.join(unknown)}", code=2)
     config = _config(model, args, overrides)
     train = need("train", "'train'")
@@ -285,8 +343,9 @@ def cmd_train(args) -> int:
 # ranges of the numeric options the metrics module defines; any other numeric option is at least checked to be finite
 _EVALUATE_RANGES = {"seconds": dict(lo=0, hi=MAX_SECONDS, lo_open=True), "n_frames": dict(lo=1, hi=MAX_FRAMES),
                     "fps": dict(lo=0, hi=MAX_FPS, lo_open=True), "chunk": dict(lo=1, hi=MAX_FRAMES),
-                    "chunk_offset": dict(lo=0, hi=MAX_FRAMES), "freeze_pose_mm": dict(lo=0), "freeze_trans_mm": dict(lo=0),
-                    "freeze_smooth": dict(lo=0, hi=MAX_FRAMES), "norm_eps": dict(lo=0, hi=1e6)}
+                    "chunk_offset": dict(lo=0, hi=MAX_FRAMES), "freeze_pose_mm": dict(lo=0),
+                    "freeze_trans_mm": dict(lo=0), "freeze_smooth": dict(lo=0, hi=MAX_FRAMES),
+                    "norm_eps": dict(lo=0, hi=1e6)}
 
 def _add_evaluate(p):
     "The metrics module defines `evaluate`'s options (`add_evaluate_args`), so the two cannot drift apart."
@@ -300,16 +359,19 @@ def _add_evaluate(p):
     _harden(p, _EVALUATE_RANGES)
 
 def _metrics_outputs(out) -> list[Path]:
-    "The two files `evaluate --out` writes: `metrics.csv` and `metrics.json` in a directory, or beside a .csv/.json path."
+    """The two files `evaluate --out` writes: `metrics.csv` and `metrics.json` in a directory, or beside
+    a .csv/.json path."""
     out = Path(out)
     if out.suffix.lower() in (".json", ".csv"): return [out.with_suffix(".csv"), out.with_suffix(".json")]
-    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: is a file; --out expects a directory or a .json/.csv path")
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out}: is a file; --out expects a directory or a .json/.csv path")
     return [out / "metrics.csv", out / "metrics.json"]
 
 def cmd_evaluate(args) -> int:
     "Run `longdancediff evaluate`."
     if getattr(args, "_missing", None):
-        raise CLIError(f"'evaluate' needs the module longdancediff.evaluate, which is not available here ({args._missing})")
+        raise CLIError(f"'evaluate' needs the module longdancediff.evaluate, which is not available here "
+                       f"({args._missing})")
     for name in ("pred", "gt", "music"):
         d = getattr(args, name, None)
         if d is not None: _input_dir(d, "directory", f"--{name}")
@@ -337,7 +399,8 @@ def _add_toy(p):
 def cmd_toy(args) -> int:
     "Run `longdancediff make-toy-data`."
     out = Path(args.out)
-    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: is a file; make-toy-data writes a directory")
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out}: is a file; make-toy-data writes a directory")
     _writable_dir(out / "toy_info.json")
     data = need("toy", "'make-toy-data'")
     try:
@@ -362,7 +425,7 @@ def _add_render(p):
     p.add_argument("--side-by-side", nargs="+", metavar="DANCE", default=[], help="more dance files drawn next to the first, in time")
     p.add_argument("--beats", action="store_true", help="flash the floor on the music's beats")
     p.add_argument("--follow", action="store_true", help="camera follows the dancer")
-    p.add_argument("--fps", type=_number(0, MAX_FPS, lo_open=True), help="video frame rate; default: the dance's (20 for GIF)")
+    p.add_argument("--fps", type=_number(1, MAX_FPS), help="video frame rate, 1 to 1000; default: the dance's (20 for GIF)")
     _common(p, overwrite="replace the --out file if it exists (written under a temporary name, then swapped in)")
 
 def _render_input(path: Path, sampling):
@@ -377,7 +440,7 @@ def cmd_render(args) -> int:
     "Run `longdancediff render`."
     src = _input_file(args.dance, "dance file")
     for p in args.side_by_side: _input_file(p, "dance file")
-    if args.music: _input_file(args.music, "music file")
+    if args.music: _input_file(args.music, "music file", "--music")
     out = Path(args.out) if args.out else src.with_suffix(".mp4")
     suffix = out.suffix.lower()
     if suffix not in _RENDER_SUFFIXES:
@@ -428,9 +491,11 @@ def cmd_skeleton(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig = plt.figure()
-    kinds = fig.canvas.get_supported_filetypes(); plt.close(fig)
+    kinds = fig.canvas.get_supported_filetypes()
+    plt.close(fig)
     if fmt not in kinds:
-        raise CLIError(f"{out}: cannot write this image format ({fmt or 'no suffix'}); use one of .{', .'.join(sorted(kinds))}", code=2)
+        raise CLIError(f"{out}: cannot write this image format ({fmt or 'no suffix'}); "
+                       f"use one of .{', .'.join(sorted(kinds))}", code=2)
     _check_outputs([out], args.overwrite)
     skeleton = need("skeleton", "'skeleton'")
     from longdancediff.files import atomic_path
@@ -439,8 +504,10 @@ def cmd_skeleton(args) -> int:
                             gridspec_kw={"width_ratios": [2 if v == "front" else 1 for v in views]})
     try:
         for ax, view in zip(axs[0], views):
-            labels = not args.no_labels and (view == "front" or len(views) == 1)   # side labels overlap when both are drawn
-            skeleton.plot_skeleton(ax=ax, view=view, labels=labels); ax.set_title(f"SMPL rest skeleton, {view}")
+            # side labels overlap when both are drawn
+            labels = not args.no_labels and (view == "front" or len(views) == 1)
+            skeleton.plot_skeleton(ax=ax, view=view, labels=labels)
+            ax.set_title(f"SMPL rest skeleton, {view}")
         fig.tight_layout()
         with atomic_path(out, overwrite=args.overwrite, hint="use --overwrite to replace it") as tmp:
             fig.savefig(tmp, dpi=120, format=fmt)

@@ -84,6 +84,7 @@ class Config:
     log_every: int = 100
     val_every: int = 2000
     ckpt_every: int = 10_000
+    snapshot_every: int = 0          # also keep snap_<step>.pt every this many steps (0: none): a training curve
     seed: int = 0
     num_workers: int = 0
     # -- sampling
@@ -130,8 +131,8 @@ NUMBER_RANGES: dict[str, tuple] = dict(  # field: (lo, hi); integers where the f
     lambda_mp=(0, 1e6), lambda_mi=(0, 1e6), mi_codes=(1, 1024), mi_lr=(0, 1), batch_size=(1, 65536), lr=(0, 1),
     weight_decay=(0, 10), steps=(1, MAX_COUNT), grad_clip=(0, 1e6), ema_decay=(0, 1), warmup_steps=(0, MAX_COUNT),
     log_every=(1, MAX_COUNT), val_every=(1, MAX_COUNT), ckpt_every=(1, MAX_COUNT), seed=(0, 2**63 - 1),
-    num_workers=(0, 256), sample_steps=(1, MAX_T), sample_refresh=(1, MAX_T), sample_refresh_late=(1, MAX_T),
-    seam_blend=(0, MAX_WINDOW))
+    snapshot_every=(0, MAX_COUNT), num_workers=(0, 256), sample_steps=(1, MAX_T), sample_refresh=(1, MAX_T),
+    sample_refresh_late=(1, MAX_T), seam_blend=(0, MAX_WINDOW))
 OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}   # ends left out
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
 T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd", "kl")
@@ -157,9 +158,10 @@ def _check_types(c):
 def _check_numbers(c):
     "Every number is finite and inside its `NUMBER_RANGES` entry."
     if c.lr <= 0: raise ValueError(f"lr must be > 0, got {c.lr}")
+    kinds = {f.name: f.type for f in fields(c)}
     for k, (lo, hi) in NUMBER_RANGES.items():
         v = getattr(c, k)
-        if v is not None: check_number(k, v, lo, hi, lo_open=k in OPEN_BELOW, hi_open=k in OPEN_ABOVE, integer=isinstance(v, int))
+        if v is not None: check_number(k, v, lo, hi, lo_open=k in OPEN_BELOW, hi_open=k in OPEN_ABOVE, integer=kinds[k] == "int")
 
 def _check_choices(c):
     "Every named option is one of its `CHOICES`."

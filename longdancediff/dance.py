@@ -17,11 +17,13 @@ import torch
 from .skeleton import N_JOINTS, forward_kinematics
 from .files import MAX_FPS, as_float_tensor, atomic_path, check_number, load_array
 from .data import load_aist_motion
-from .bvh import MAX_ABS_VALUE, _field, read_bvh, write_bvh   # `_field`: a key of a mapping or an attribute of an object
+from .aist import check_motion_range
+# `_field`: a key of a mapping or an attribute of an object
+from .bvh import MAX_ABS_VALUE, _field, read_bvh, write_bvh
 
 # %% auto #0
 __all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'DANCE_FORMATS', 'FPS_TOLERANCE', 'Dance',
-           'joints_from_poses', 'read_dance', 'as_dance']
+           'joints_from_poses', 'same_fps', 'read_dance', 'as_dance']
 
 # %% ../nbs/02d_dance.ipynb #673255ef
 MAX_DANCE_FRAMES = 2 * 3600 * 60       # two hours at 60 fps: an hour-long song with room (joints: 62 MB an hour)
@@ -29,13 +31,15 @@ MAX_DANCE_BYTES = MAX_DANCE_FRAMES * N_JOINTS * 3 * 8   # one float64 array of j
 MAX_TEXT_BYTES = 1 << 20               # the music path and the meta JSON of a dance file (about 1 kB in practice)
 
 def _as_f32(x, name: str, shape_tail: tuple) -> np.ndarray:
-    "One array of a dance, numpy or torch of any real dtype, as finite float32 numpy `(T, *shape_tail)` (a view when it already is one)."
+    """One array of a dance, numpy or torch of any real dtype, as finite float32 numpy `(T, *shape_tail)` (a view when
+    it already is one)."""
     s = tuple(getattr(x, "shape", (None, *shape_tail)))
     if len(s) != 1 + len(shape_tail) or s[1:] != shape_tail:
         raise ValueError(f"{name}: expected shape (T, {', '.join(map(str, shape_tail))}), got {s}")
     t, _ = as_float_tensor(x.detach() if isinstance(x, torch.Tensor) else x, name, (None, *shape_tail))
     if len(t) > MAX_DANCE_FRAMES:
-        raise ValueError(f"{name}: {len(t)} frames, over the limit of {MAX_DANCE_FRAMES} ({MAX_DANCE_FRAMES // 216000} h at 60 fps)")
+        raise ValueError(f"{name}: {len(t)} frames, over the limit of {MAX_DANCE_FRAMES} "
+                         f"({MAX_DANCE_FRAMES // 216000} h at 60 fps)")
     return t.cpu().numpy()
 
 # %% ../nbs/02d_dance.ipynb #e8abb0fe
@@ -70,7 +74,8 @@ class Dance:
             raise ValueError(f"joints: {len(self.poses)} frames of poses but {len(self.joints)} of joints")
 
     def _joints_only(self):
-        if self.trans is not None: raise ValueError("trans: given without poses; a dance of joint positions only has neither")
+        if self.trans is not None:
+            raise ValueError("trans: given without poses; a dance of joint positions only has neither")
         if self.joints is None: raise ValueError("a dance needs poses and trans, or joints: got none of them")
         self.joints = _as_f32(self.joints, "joints", (N_JOINTS, 3))
 
@@ -84,8 +89,8 @@ class Dance:
     def require_rotations(self, what: str) -> "Dance":
         "This dance if it has rotations; otherwise a ValueError saying that `what` needs them."
         if self.has_rotations: return self
-        raise ValueError(f"{self.meta.get('source', 'the dance')}: holds only joint positions; {what} needs joint rotations "
-                         "(poses and trans: our .npz, an AIST++ .pkl or an SMPL .bvh)")
+        raise ValueError(f"{self.meta.get('source', 'the dance')}: holds only joint positions; "
+                         f"{what} needs joint rotations (poses and trans: our .npz, an AIST++ .pkl or an SMPL .bvh)")
 
     @property
     def seconds(self) -> float:
@@ -117,10 +122,12 @@ def joints_from_poses(poses: np.ndarray, trans: np.ndarray, block: int = 2048) -
 
 # %% ../nbs/02d_dance.ipynb #40ebbcc2
 def _dance_save(self: Dance, path: str | Path, overwrite: bool = True) -> Path:
-    "Write the dance to `path`: `.npz` (our format), `.pkl` (AIST++ motion format) or `.bvh`; atomic, checked, never NaN."
+    """Write the dance to `path`: `.npz` (our format), `.pkl` (AIST++ motion format) or `.bvh`; atomic, checked,
+    never NaN."""
     path = Path(path)
     if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory; give a dance file name (.npz, .pkl or .bvh)")
-    if path.suffix not in (".npz", ".pkl", ".bvh"): raise ValueError(f"{path}: unknown dance format {path.suffix!r}; use .npz or .pkl (AIST++) or .bvh")
+    if path.suffix not in (".npz", ".pkl", ".bvh"):
+        raise ValueError(f"{path}: unknown dance format {path.suffix!r}; use .npz or .pkl (AIST++) or .bvh")
     try: d = Dance(self.poses, self.trans, self.joints, self.fps, self.music, self.meta)   # what may have changed since
     except (ValueError, TypeError) as e: raise ValueError(f"{path}: refusing to write this dance: {e}") from None
     if path.suffix != ".npz": d.require_rotations(f"{path} ({path.suffix})")
@@ -156,53 +163,66 @@ Dance.save, Dance.to_aist = _dance_save, _dance_to_aist
 DANCE_FORMATS = (".npz", ".pkl", ".bvh", ".npy")
 FPS_TOLERANCE = 1e-4        # relative: a BVH frame time of 0.01666667 s is 60 fps
 
+def same_fps(a, b) -> bool:
+    """Whether frame rates `a` and `b` agree within `FPS_TOLERANCE` (relative): what every format stores of 60 fps
+    is 60 fps."""
+    a, b = float(a), float(b)
+    return abs(a - b) <= FPS_TOLERANCE * max(abs(a), abs(b))
+
 def _text_of(a, path: Path, key: str) -> str:
     "The string stored under `key` (a numpy string of at most `MAX_TEXT_BYTES`), or '' if there is none."
     if a is None: return ""
     if a.dtype.kind == "U" and a.ndim == 0 and a.nbytes <= 4 * MAX_TEXT_BYTES: return str(a)
-    raise ValueError(f"{path}: {key} is not a text of at most {MAX_TEXT_BYTES} characters (dtype {a.dtype}, shape {a.shape})")
+    raise ValueError(f"{path}: {key} is not a text of at most {MAX_TEXT_BYTES} characters "
+                     f"(dtype {a.dtype}, shape {a.shape})")
 
 def _frames(a):
     "AIST++-style flat frames `(T, 72)` as `(T, 24, 3)`; anything else unchanged (the container checks it)."
     return a.reshape(len(a), N_JOINTS, 3) if getattr(a, "ndim", 0) == 2 and a.shape[1] == 3 * N_JOINTS else a
 
 def _frame_rate(path: Path, stored, fps: float | None) -> float:
-    "The dance's frame rate: the file's own (`stored`, None if it states none), which must agree with `fps` when both are given."
+    """The dance's frame rate: the file's own (`stored`, None if it states none), which must agree with `fps` when
+    both are given."""
     if stored is not None:
         try: stored = check_number("fps", stored, 0, MAX_FPS, lo_open=True)
         except ValueError as e: raise ValueError(f"{path}: {e}") from None
     if stored is None: return 60.0 if fps is None else fps
-    if fps is not None and abs(stored - fps) > FPS_TOLERANCE * fps:
+    if fps is not None and not same_fps(stored, fps):
         raise ValueError(f"{path}: dance at {stored:g} fps, expected {fps:g} fps; resample it first")
     return stored
 
 def _npz_arrays(path: Path) -> dict:
     "The arrays of one of our `.npz` files, headers checked; text only under `music` and `meta`."
-    arrays = load_array(path, max_bytes=MAX_DANCE_BYTES, text=True)      # headers checked: numbers, or text for music and meta
-    text = [k for k, a in arrays.items() if a.dtype.kind == "U" and k not in ("music", "meta")] if isinstance(arrays, dict) else []
+    # headers checked: numbers, or text for music and meta
+    arrays = load_array(path, max_bytes=MAX_DANCE_BYTES, text=True)
+    text = ([k for k, a in arrays.items() if a.dtype.kind == "U" and k not in ("music", "meta")]
+            if isinstance(arrays, dict) else [])
     if text: raise ValueError(f"{path}: {text[0]} holds text; a dance file keeps text in 'music' and 'meta' only")
     if not isinstance(arrays, dict): raise ValueError(f"{path}: not a dance .npz archive (it holds one bare array)")
     if "joints" not in arrays and not {"poses", "trans"} <= set(arrays):
-        raise ValueError(f"{path}: not a dance file: expected 'joints', or 'poses' and 'trans'; it has {sorted(arrays)[:20]}")
+        raise ValueError(f"{path}: not a dance file: expected 'joints', or 'poses' and 'trans'; "
+                         f"it has {sorted(arrays)[:20]}")
     return arrays
 
 def _read_npz(path: Path, fps: float | None) -> Dance:
     arrays = _npz_arrays(path)
     try: meta = json.loads(_text_of(arrays.get("meta"), path, "meta") or "{}")
     except json.JSONDecodeError as e: raise ValueError(f"{path}: its meta is not JSON ({e})") from None
-    if not isinstance(meta, dict): raise ValueError(f"{path}: its meta is a JSON {type(meta).__name__}, expected an object")
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: its meta is a JSON {type(meta).__name__}, expected an object")
     music = _text_of(arrays.get("music"), path, "music")
     stored = None
     if "fps" in arrays:
         if arrays["fps"].size != 1: raise ValueError(f"{path}: fps must be one number, got shape {arrays['fps'].shape}")
         stored = float(arrays["fps"].reshape(()))
     rot = {"poses", "trans"} <= set(arrays)
-    return Dance(_frames(arrays["poses"]) if rot else None, arrays["trans"] if rot else None, _frames(arrays.get("joints")),
-                 _frame_rate(path, stored, fps), music or None, meta)
+    return Dance(_frames(arrays["poses"]) if rot else None, arrays["trans"] if rot else None,
+                 _frames(arrays.get("joints")), _frame_rate(path, stored, fps), music or None, meta)
 
 def _read_pkl(path: Path, fps: float | None) -> Dance:
     m = load_aist_motion(path)                       # its refusals are ValueErrors that name the file
-    return Dance(m.poses, m.trans, None, _frame_rate(path, None, m.fps if fps is None else fps), None, {"source": str(path)})
+    return Dance(m.poses, m.trans, None, _frame_rate(path, None, m.fps if fps is None else fps), None,
+                 {"source": str(path)})
 
 def _read_bvh(path: Path, fps: float | None) -> Dance:
     b = read_bvh(path)                               # its refusals are ValueErrors that name the file and the line
@@ -212,7 +232,8 @@ def _read_bvh(path: Path, fps: float | None) -> Dance:
 
 def _read_npy(path: Path, fps: float | None) -> Dance:
     x = load_array(path, max_bytes=MAX_DANCE_BYTES)  # header checked: numbers only, bounded, not truncated
-    if isinstance(x, dict): raise ValueError(f"{path}: an .npz archive, not a .npy array; expected joint positions (T, 24, 3) or (T, 72)")
+    if isinstance(x, dict):
+        raise ValueError(f"{path}: an .npz archive, not a .npy array; expected joint positions (T, 24, 3) or (T, 72)")
     return Dance(None, None, _frames(x), _frame_rate(path, None, fps), None, {"source": str(path)})
 
 _READERS = {".npz": _read_npz, ".pkl": _read_pkl, ".bvh": _read_bvh, ".npy": _read_npy}
@@ -222,15 +243,20 @@ def read_dance(path: str | os.PathLike, fps: float | None = None) -> Dance:
     `(T, 72)`: a dance without rotations). `fps`: None keeps the file's own rate (60 where it states none); a number
     is the rate the caller needs, and a file stating another one is refused. Headers are checked before any data is
     read, pickles go through the restricted unpickler; every refusal is one sentence naming the file."""
-    if not isinstance(path, (str, os.PathLike)): raise TypeError(f"path: expected a dance file path, got {type(path).__name__}")
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path: expected a dance file path, got {type(path).__name__}")
     path = Path(path)
     if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a dance file")
     if not path.exists(): raise FileNotFoundError(f"{path}: no such dance file")
     fps = None if fps is None else check_number("fps", fps, 0, MAX_FPS, lo_open=True)
     read = _READERS.get(path.suffix.lower())
     if read is None:
-        raise ValueError(f"{path}: unknown dance format {path.suffix!r}; expected .npz (ours), .pkl (AIST++), .bvh or .npy (joint positions)")
-    try: return read(path, fps)
+        raise ValueError(f"{path}: unknown dance format {path.suffix!r}; "
+                         "expected .npz (ours), .pkl (AIST++), .bvh or .npy (joint positions)")
+    try:
+        d = read(path, fps)
+        check_motion_range(path, d.poses, d.trans, joints=d.joints)
+        return d
     except (ValueError, TypeError) as e:
         msg = str(e)
         raise ValueError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
@@ -243,25 +269,32 @@ Dance.load = classmethod(_dance_load)
 
 # %% ../nbs/02d_dance.ipynb #ef98443a
 def _array(x, what: str, src: str) -> np.ndarray:
-    "`x` (numpy, torch of any real dtype, nested lists) as float32; TypeError if not numbers, ValueError for NaN, inf or absurd values."
+    """`x` (numpy, torch of any real dtype, nested lists) as float32; TypeError if not numbers, ValueError for NaN, inf
+    or absurd values."""
     if isinstance(x, torch.Tensor):
         x = x.detach().cpu()
-        if x.is_complex() or x.dtype == torch.bool: raise TypeError(f"{src}: `{what}` must be real numbers, got a tensor of dtype {x.dtype}")
+        if x.is_complex() or x.dtype == torch.bool:
+            raise TypeError(f"{src}: `{what}` must be real numbers, got a tensor of dtype {x.dtype}")
         a = x.float().numpy()                                   # float16/bfloat16/float64/int all become float32
     else:
         try: a = np.asarray(x)
-        except Exception: raise TypeError(f"{src}: `{what}` must be a numeric array or tensor, got {type(x).__name__} that is not rectangular") from None
+        except Exception:
+            raise TypeError(f"{src}: `{what}` must be a numeric array or tensor, "
+                            f"got {type(x).__name__} that is not rectangular") from None
         if a.dtype == object or a.dtype.kind not in "iuf":
-            raise TypeError(f"{src}: `{what}` must be a float array or tensor, got {type(x).__name__} of dtype {a.dtype}")
+            raise TypeError(f"{src}: `{what}` must be a float array or tensor, "
+                            f"got {type(x).__name__} of dtype {a.dtype}")
     with np.errstate(over="ignore"): a = a.astype(np.float32)
     if not np.isfinite(a).all(): raise ValueError(f"{src}: `{what}` contains NaN or infinite values")
-    if a.size and np.abs(a).max() > MAX_ABS_VALUE: raise ValueError(f"{src}: `{what}` has values beyond +-{MAX_ABS_VALUE:g} (got {float(np.abs(a).max()):.3g})")
+    if a.size and np.abs(a).max() > MAX_ABS_VALUE:
+        raise ValueError(f"{src}: `{what}` has values beyond +-{MAX_ABS_VALUE:g} (got {float(np.abs(a).max()):.3g})")
     return a
 
 def _fps_value(f, src: str) -> float:
     "One frame rate in (0, MAX_FPS]; ValueError naming `src` otherwise."
     try: a = np.asarray(f.detach().cpu() if isinstance(f, torch.Tensor) else f, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError): raise ValueError(f"{src}: fps must be a number in (0, {MAX_FPS:g}], got {f!r}") from None
+    except (TypeError, ValueError):
+        raise ValueError(f"{src}: fps must be a number in (0, {MAX_FPS:g}], got {f!r}") from None
     if a.size != 1: raise ValueError(f"{src}: fps must be one number in (0, {MAX_FPS:g}], got {a.size} values")
     return check_number(f"{src}: fps", a[0], 0, MAX_FPS, lo_open=True)
 
@@ -278,8 +311,8 @@ def as_dance(dance, fps: float | None = None) -> dict:
     if isinstance(dance, (np.ndarray, torch.Tensor, list)): dance = {"joints": dance}
     joints, poses, trans = (_field(dance, k) for k in ("joints", "poses", "trans"))
     if joints is None and poses is None and not isinstance(dance, Mapping):
-        raise TypeError(f"dance: expected joint positions (T, 24, 3) as a numpy array or torch tensor, a dict or object with "
-                        f"`joints` or `poses` + `trans`, or a dance file path; got {src}")
+        raise TypeError(f"dance: expected joint positions (T, 24, 3) as a numpy array or torch tensor, "
+                        f"a dict or object with `joints` or `poses` + `trans`, or a dance file path; got {src}")
     out = {}
     if poses is not None:
         poses = _array(poses, "poses", src)

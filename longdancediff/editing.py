@@ -13,7 +13,8 @@ import numpy as np
 
 from .skeleton import JOINT_NAMES, N_JOINTS
 from .data import MotionRep, encode_motion
-from .dance import Dance, read_dance
+from .dance import Dance, read_dance, same_fps
+from .aist import check_motion_range
 
 # %% auto #0
 __all__ = ['UPPER_BODY', 'LOWER_BODY', 'BODY_PARTS', 'EASE', 'joint_indices', 'channels', 'Constraints', 'ease_weights',
@@ -67,9 +68,12 @@ class Constraints:
         self.target, self.weight = np.asarray(self.target, np.float32), np.asarray(self.weight, np.float32)
         D = MotionRep().dim
         if self.target.ndim != 2 or self.target.shape[1] != D or self.weight.shape != self.target.shape:
-            raise ValueError(f"Constraints: target {self.target.shape} and weight {self.weight.shape} must both be (N, {D})")
-        if not ((self.weight >= 0) & (self.weight <= 1)).all(): raise ValueError("Constraints: weights must lie in [0, 1]")
-        if not np.isfinite(self.target[self.weight > 0]).all(): raise ValueError("Constraints: the given values contain NaN or inf")
+            raise ValueError(f"Constraints: target {self.target.shape} and weight {self.weight.shape} "
+                             f"must both be (N, {D})")
+        if not ((self.weight >= 0) & (self.weight <= 1)).all():
+            raise ValueError("Constraints: weights must lie in [0, 1]")
+        if not np.isfinite(self.target[self.weight > 0]).all():
+            raise ValueError("Constraints: the given values contain NaN or inf")
 
     @classmethod
     def none(cls, n_frames: int, fps: float = 60.0) -> "Constraints":
@@ -92,7 +96,8 @@ class Constraints:
     def __or__(self, other: "Constraints") -> "Constraints":
         "Both sets of constraints; where both reach a channel, the larger weight wins."
         if other.n_frames != self.n_frames or other.fps != self.fps:
-            raise ValueError(f"cannot combine constraints of {self.n_frames} frames at {self.fps:g} fps with {other.n_frames} at {other.fps:g}")
+            raise ValueError(f"cannot combine constraints of {self.n_frames} frames at {self.fps:g} fps "
+                             f"with {other.n_frames} at {other.fps:g}")
         theirs = other.weight >= self.weight
         return Constraints(np.where(theirs, other.target, self.target), np.maximum(self.weight, other.weight), self.fps)
 
@@ -115,28 +120,38 @@ def ease_weights(given: np.ndarray, frames: int) -> np.ndarray:
     `frames` frames on either side of each given span, 0 beyond."""
     given = np.asarray(given, bool)
     if frames <= 0 or not given.any(): return given.astype(np.float32)
-    d = np.abs(np.arange(len(given))[:, None] - np.flatnonzero(given)[None, :]).min(1)   # distance to the nearest given frame
+    # distance to the nearest given frame
+    d = np.abs(np.arange(len(given))[:, None] - np.flatnonzero(given)[None, :]).min(1)
     return np.where(d <= frames, 0.5 + 0.5 * np.cos(np.pi * d / (frames + 1)), 0.0).astype(np.float32)
 
 def _eased(rows: np.ndarray, given: np.ndarray, ch: np.ndarray, ease: int, fps: float) -> Constraints:
-    "Constraints giving channels `ch` `(295,)` of `rows` `(N, 295)` on the `given` frames `(N,)`, eased over `ease` frames."
+    """Constraints giving channels `ch` `(295,)` of `rows` `(N, 295)` on the `given` frames `(N,)`, eased over `ease`
+    frames."""
     c = Constraints.none(len(given), fps)
     if not given.any(): return c
     idx = np.flatnonzero(given)
-    near = idx[np.abs(np.arange(len(given))[:, None] - idx[None, :]).argmin(1)]   # the nearest given frame of every frame
-    c.target[:] = rows[near]                                                   # eased frames lean towards it
+    # the nearest given frame of every frame: eased frames lean towards it
+    near = idx[np.abs(np.arange(len(given))[:, None] - idx[None, :]).argmin(1)]
+    c.target[:] = rows[near]
     c.weight[:] = ease_weights(given, ease)[:, None] * ch[None, :]
     return c
 
 # %% ../nbs/10b_editing.ipynb #599cf573
-def _source(source, fps: float) -> Dance:
-    d = source if isinstance(source, Dance) else read_dance(source).require_rotations("the source dance")
-    if abs(d.fps - fps) > 1e-6: raise ValueError(f"{d.meta.get('source', 'the source dance')} is at {d.fps:g} fps; the model works at {fps:g}")
-    if len(d) < 2: raise ValueError("the source dance needs at least 2 frames")
-    return d
+def _source(source, fps: float, what: str, min_frames: int = 2) -> tuple[Dance, str]:
+    "The `Dance` of `source` (a `Dance` or a file) and its name for messages, refused unless it has rotations at `fps`."
+    d = source if isinstance(source, Dance) else read_dance(source)
+    name = str(source) if not isinstance(source, Dance) else d.meta.get("source", "the given dance")
+    if not d.has_rotations:
+        raise ValueError(f"{name}: holds only joint positions; {what} needs joint rotations (poses and trans: "
+                         "our .npz, an AIST++ .pkl or an SMPL .bvh)")
+    if not same_fps(d.fps, fps):
+        raise ValueError(f"{name}: the dance is at {d.fps:g} fps; the model works at {fps:g} fps; resample it first")
+    if len(d) < min_frames: raise ValueError(f"{name}: {len(d)} frame(s); {what} needs at least {min_frames}")
+    return d, name
 
 def _frame_range(start: float, end: float | None, n_frames: int, fps: float, what: str) -> tuple[int, int]:
-    a = int(round(start * fps)); b = n_frames if end is None else int(round(end * fps))
+    a = int(round(start * fps))
+    b = n_frames if end is None else int(round(end * fps))
     if not (0 <= a < b <= n_frames):
         raise ValueError(f"{what}: the span {start:g}..{'end' if end is None else f'{end:g}'} s is outside the dance "
                          f"(0..{n_frames / fps:g} s) or empty")
@@ -149,7 +164,7 @@ def keyframes(source, times, n_frames: int, fps: float = 60.0, root: str = "heig
     """Poses given at `times` (seconds) of a dance of `n_frames`: in-betweening. `source`: a `Dance` or dance file whose
     frame at each time is the keyframe, or exactly one frame per time. `root`: also give the root's 'height' (default),
     'all' of it, or 'none'. The dance is eased towards each keyframe over `ease` seconds before and after it."""
-    d = _source(source, fps)
+    d, name = _source(source, fps, "keyframes", min_frames=1)
     times = [float(t) for t in np.atleast_1d(np.asarray(times, dtype=np.float64))]
     if not times: raise ValueError("keyframes: no times given")
     for t in times:
@@ -158,8 +173,13 @@ def keyframes(source, times, n_frames: int, fps: float = 60.0, root: str = "heig
     frames = [int(round(t * fps)) for t in times]
     if len(set(frames)) != len(frames): raise ValueError(f"two keyframes fall on the same frame: {times}")
     src = list(range(len(frames))) if len(d) == len(frames) else frames
-    if max(src) >= len(d): raise ValueError(f"the source dance has {len(d)} frames ({d.seconds:g} s); a keyframe at {max(times):g} s needs more")
-    x = encode_motion(d.poses, d.trans, fps)                                   # (T, 295)
+    if max(src) >= len(d):
+        raise ValueError(f"{name}: {len(d)} frame(s) ({d.seconds:g} s); "
+                         f"a keyframe at {max(times):g} s needs a dance that long, "
+                         f"or exactly one frame per time ({len(frames)})")
+    single = len(d) == 1                           # one frame: encoded at rest (no velocity)
+    x = (encode_motion(np.repeat(d.poses, 2, 0), np.repeat(d.trans, 2, 0), fps)[:1] if single
+         else encode_motion(d.poses, d.trans, fps))
     rows, given = np.zeros((n_frames, x.shape[1]), np.float32), np.zeros(n_frames, bool)
     for f, s in zip(frames, src): rows[f], given[f] = x[s], True
     return _eased(rows, given, channels(range(N_JOINTS), root=root), int(round(ease * fps)), fps)
@@ -167,15 +187,18 @@ def keyframes(source, times, n_frames: int, fps: float = 60.0, root: str = "heig
 # %% ../nbs/10b_editing.ipynb #eb9606be
 def body_part(source, joints, n_frames: int, fps: float = 60.0, start: float = 0.0, end: float | None = None,
               ease: float = EASE) -> Constraints:
-    """The rotations of `joints` ('upper', 'lower' or names) given by `source` from `start` to `end` seconds (frame `i` of
-    the source is frame `i` of the dance); 'lower' also gives the root translation. Eased in and out over `ease` s."""
+    """The rotations of `joints` ('upper', 'lower' or names) given by `source` from `start` to `end` seconds (frame
+    `i` of the source is frame `i` of the dance); 'lower' also gives the root translation. Eased in and out over
+    `ease` s."""
     ch = channels(joints, root="all" if joints == "lower" else "none")     # unknown joints are refused before any work
-    d = _source(source, fps)
+    d, name = _source(source, fps, "a body part")
     a, b = _frame_range(start, end, n_frames, fps, "body part")
-    if len(d) < b: raise ValueError(f"the source dance is {d.seconds:g} s long; the body part is asked for until {b / fps:g} s")
+    if len(d) < b:
+        raise ValueError(f"{name}: the dance is {d.seconds:g} s long; the body part is asked for until {b / fps:g} s")
     rows = np.zeros((n_frames, MotionRep().dim), np.float32)
     rows[:b] = encode_motion(d.poses[:b], d.trans[:b], fps)
-    given = np.zeros(n_frames, bool); given[a:b] = True
+    given = np.zeros(n_frames, bool)
+    given[a:b] = True
     return _eased(rows, given, ch, int(round(ease * fps)), fps)
 
 # %% ../nbs/10b_editing.ipynb #41a8eb81
@@ -183,14 +206,21 @@ def root_path(path, n_frames: int, fps: float = 60.0, start: float = 0.0, end: f
               ease: float = EASE) -> Constraints:
     """A root trajectory to dance along: `path` `(M, 3)` root translations (metres, y up) for the frames from `start`,
     or a `Dance` (or file) whose root is used; given from `start` to `end` seconds, eased in and out over `ease` s."""
-    trans = _source(path, fps).trans if isinstance(path, (Dance, str, Path)) else np.asarray(path, np.float32)
-    if trans.ndim != 2 or trans.shape[1] != 3: raise ValueError(f"root path: expected (M, 3) translations, got {trans.shape}")
+    trans = (_source(path, fps, "a root path")[0].trans if isinstance(path, (Dance, str, Path))
+             else np.asarray(path, np.float64))
+    if trans.ndim != 2 or trans.shape[1] != 3:
+        raise ValueError(f"root path: expected (M, 3) translations, got {trans.shape}")
     if not np.isfinite(trans).all(): raise ValueError("root path: contains NaN or inf")
+    check_motion_range("root path", trans=trans, what=("poses", "positions"))
+    trans = trans.astype(np.float32)
     a, b = _frame_range(start, end, n_frames, fps, "root path")
-    if len(trans) < b - a: raise ValueError(f"root path has {len(trans)} frames; {b - a} are needed ({(b - a) / fps:g} s)")
+    if len(trans) < b - a:
+        raise ValueError(f"root path has {len(trans)} frames; {b - a} are needed ({(b - a) / fps:g} s)")
     rows = np.zeros((n_frames, MotionRep().dim), np.float32)
-    rows[a:b] = encode_motion(np.zeros((b - a, N_JOINTS, 3), np.float32), trans[:b - a], fps)   # the pelvis follows the root alone
-    given = np.zeros(n_frames, bool); given[a:b] = True
+    # the pelvis follows the root alone
+    rows[a:b] = encode_motion(np.zeros((b - a, N_JOINTS, 3), np.float32), trans[:b - a], fps)
+    given = np.zeros(n_frames, bool)
+    given[a:b] = True
     return _eased(rows, given, channels(root="all", rotations=False), int(round(ease * fps)), fps)
 
 # %% ../nbs/10b_editing.ipynb #7dce7522
@@ -203,7 +233,8 @@ def seam_jerk(joints: np.ndarray, edges, fps: float = 60.0, radius: int = 3) -> 
     """Mean jerk of joint positions `(T, 24, 3)` within `radius` frames of `edges` over the mean jerk elsewhere
     (1 = the edges are as smooth as the rest of the dance)."""
     p = np.asarray(joints, np.float64)
-    j = np.linalg.norm(p[3:] - 3 * p[2:-1] + 3 * p[1:-2] - p[:-3], axis=-1).mean(-1) * fps ** 3   # stencil s: frames s..s+3
+    # stencil s: frames s..s+3
+    j = np.linalg.norm(p[3:] - 3 * p[2:-1] + 3 * p[1:-2] - p[:-3], axis=-1).mean(-1) * fps ** 3
     near = np.zeros(len(j), bool)
     for e in np.atleast_1d(edges):
         near[max(0, e - 3 - radius): e + radius + 1] = True

@@ -75,7 +75,10 @@ def _eval_length(sets: dict, n_frames: int, allow_short: bool) -> int:
         listing = ", ".join(f"{n} ({t} frames)" for n, t in short[:5]) + (f" and {len(short) - 5} more" if len(short) > 5 else "")
         raise ValueError(f"{len(short)} dance(s) shorter than the evaluation length of {n_frames} frames: {listing}. "
                          "Evaluate with a smaller length, or allow_short=True to evaluate every dance at the shortest length")
-    n = min(t for _, t in short)
+    name, n = min(short, key=lambda s: s[1])
+    if n < FREEZE_WINDOW:
+        raise ValueError(f"{name}: {n} frames, the shortest dance; evaluating at its length leaves too few frames "
+                         f"(the freezing rate needs at least {FREEZE_WINDOW})")
     warnings.warn(f"allow_short: evaluating every dance at {n} frames, the shortest dance's length (asked for {n_frames})")
     return n
 

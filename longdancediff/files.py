@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/files.html.md"""
 
 # %% ../nbs/00_files.ipynb #36251edc
 from __future__ import annotations
-import contextlib, math, numbers, os, secrets, shutil, zipfile
+import contextlib, math, numbers, os, secrets, shutil, threading, zipfile
 from pathlib import Path
 import numpy as np
 import torch
@@ -14,7 +14,7 @@ import torch
 # %% auto #0
 __all__ = ['TMP_PREFIX', 'MAX_ARRAY_BYTES', 'MAX_FPS', 'MAX_NPZ_MEMBERS', 'temp_path', 'refuse_existing', 'atomic_path',
            'atomic_paths', 'remove_stale_temps', 'temp_dir_path', 'check_dir_target', 'remove_stale_dirs', 'commit_dir',
-           'check_number', 'as_float_tensor', 'load_array', 'read_text']
+           'check_number', 'as_float_tensor', 'load_array', 'read_text', 'file_lock']
 
 # %% ../nbs/00_files.ipynb #7b436d72
 TMP_PREFIX = ".ldd-"
@@ -252,3 +252,20 @@ def read_text(path, what: str, max_bytes: int) -> str:
     if size > max_bytes: raise ValueError(f"{path}: {size} bytes, over the limit of {max_bytes} bytes for {what}")
     try: return path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as e: raise ValueError(f"{path}: not {what}: not UTF-8 text ({e.reason} at byte {e.start})") from None
+
+# %% ../nbs/00_files.ipynb #dcfe6fa3
+_THREAD_LOCKS: dict[str, threading.Lock] = {}
+
+@contextlib.contextmanager
+def file_lock(path):
+    "Hold an exclusive lock on the file `path` (made if missing) for the block: other processes and threads wait."
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    local = _THREAD_LOCKS.setdefault(str(path.resolve()), threading.Lock())
+    with local, open(path, "a+b") as fh:
+        try: import fcntl
+        except ImportError: fcntl = None                       # no flock here: threads only
+        if fcntl is not None: fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try: yield path
+        finally:
+            if fcntl is not None: fcntl.flock(fh.fileno(), fcntl.LOCK_UN)

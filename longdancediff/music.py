@@ -6,7 +6,7 @@ Docs: https://longdancediff.github.io/longdancediff/music.html.md"""
 
 # %% ../nbs/01_music.ipynb #1cadf338
 from __future__ import annotations
-import hashlib, json, math, os, warnings
+import contextlib, hashlib, importlib, importlib.util, json, math, os, shutil, subprocess, sys, threading, warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -15,14 +15,15 @@ import soundfile as sf
 import librosa          # librosa loads its submodules on first use: importing it costs milliseconds
 import torch
 
-from .files import atomic_path, check_number, load_array
+from .files import atomic_path, check_number, file_lock, load_array
 
 # %% auto #0
-__all__ = ['SR', 'HOP', 'FPS', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE', 'MAX_CHANNELS', 'MAX_AUDIO_SECONDS', 'MAX_SAMPLE_PEAK',
-           'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'SPAN_CONTEXT', 'CACHE_ENV', 'n_frames', 'frame_times',
-           'load_audio', 'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'user_cache_dir',
-           'default_workers', 'music_features', 'tempo_from_beats', 'detect_beats', 'estimate_tempo', 'onset_envelope',
-           'beat_frames', 'music_window']
+__all__ = ['SR', 'HOP', 'FPS', 'NUMBA_CACHE_ENV', 'MIN_SAMPLE_RATE', 'MAX_SAMPLE_RATE', 'MAX_CHANNELS', 'MAX_AUDIO_SECONDS',
+           'MAX_SAMPLE_PEAK', 'FEATURE_SETS', 'FEATURE_VERSION', 'BEAT_COLUMN', 'SPAN_CONTEXT', 'CACHE_ENV',
+           'MAX_FEATURE_VALUE', 'n_frames', 'frame_times', 'numba_cache_dir', 'prepare_compiled', 'load_audio',
+           'write_wav', 'feature_slices', 'beat_column', 'beat_phase', 'user_cache_dir', 'default_workers',
+           'music_features', 'tempo_from_beats', 'detect_beats', 'estimate_tempo', 'onset_envelope', 'beat_frames',
+           'music_window']
 
 # %% ../nbs/01_music.ipynb #7021e9ab
 SR: int = 30720   # feature sampling rate, Hz
@@ -31,7 +32,8 @@ FPS: int = 60     # feature frames per second (= SR / HOP), the motion frame rat
 assert SR == FPS * HOP
 
 def n_frames(seconds: float) -> int:
-    "Feature (= motion) frames of a clip of `seconds`: `round(seconds * SR) // HOP`, i.e. floor(60 s) up to rounding of samples."
+    """Feature (= motion) frames of a clip of `seconds`: `round(seconds * SR) // HOP`, i.e. floor(60 s) up to
+    rounding of samples."""
     if seconds < 0: raise ValueError(f"n_frames: seconds must be >= 0, got {seconds}")
     return int(round(float(seconds) * SR)) // HOP
 
@@ -39,12 +41,96 @@ def frame_times(n: int) -> np.ndarray:
     "Time in seconds covered by each of `n` feature frames: frame k is at k/60 s. (n,)"
     return np.arange(int(n)) / FPS
 
+# %% ../nbs/01_music.ipynb #cab34929
+NUMBA_CACHE_ENV = "LONGDANCEDIFF_NUMBA_CACHE"   # environment variable: the folder for compiled functions
+# set for the child that fills an empty folder (its parent holds the lock)
+_WARMING_ENV = "LONGDANCEDIFF_NUMBA_FILLING"
+_READY_FILE = "ready.json"
+_FILL_TIMEOUT = 3600    # s: compiling takes about a minute; a child stuck this long is given up
+_COMPILED_MODULES = ("librosa.core", "librosa.util.utils", "librosa.util.matching", "librosa.filters",
+                     "librosa.sequence", "librosa.onset", "librosa.beat", "librosa.feature", "librosa.effects",
+                     "longdancediff.hpss")
+
+def numba_cache_dir() -> Path:
+    """The folder of compiled functions for this Python, numba, librosa and installation: under
+    `$LONGDANCEDIFF_NUMBA_CACHE` if set, else `$XDG_CACHE_HOME/longdancediff/numba` (`~/.cache/longdancediff/numba`)."""
+    from importlib.metadata import version
+    home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "longdancediff" / "numba"
+    base = Path(os.environ.get(NUMBA_CACHE_ENV) or home).expanduser()
+    hpss = Path(importlib.util.find_spec("longdancediff.hpss").origin)
+    where = hashlib.sha256(f"{librosa.__file__}|{hpss}|".encode() + hpss.read_bytes()).hexdigest()[:10]
+    return base / (f"py{sys.version_info[0]}{sys.version_info[1]}-numba{version('numba')}"
+                   f"-librosa{librosa.__version__}-{where}")
+
+@contextlib.contextmanager
+def _numba_cache_at(d: Path):
+    "numba keeps the functions decorated in this block (their modules imported here) in `d`."
+    from numba.core import config
+    old, config.CACHE_DIR = config.CACHE_DIR, str(d)
+    try: yield
+    finally: config.CACHE_DIR = old
+
+def _empty(d: Path):
+    "Delete everything in `d` but its lock file."
+    for p in d.iterdir():
+        if p.name == ".lock": continue
+        if p.is_dir() and not p.is_symlink(): shutil.rmtree(p, ignore_errors=True)
+        else: p.unlink(missing_ok=True)
+
+# %% ../nbs/01_music.ipynb #bfd76ce7
+def _fill_here(d: str):
+    """In the filling child: under the folder's lock, unless another child has just filled it, empty it, compile,
+    mark it ready."""
+    d = Path(d)
+    with file_lock(d / ".lock"):                        # held by the child itself: it outlives a parent that is killed
+        if (d / _READY_FILE).is_file(): return
+        _empty(d)
+        os.environ[_WARMING_ENV] = str(d)               # this process's prepare_compiled must not wait for its own lock
+        _warm_up()
+        with atomic_path(d / _READY_FILE) as tmp: tmp.write_text(json.dumps({"librosa": librosa.__version__}))
+
+def _fill(d: Path) -> subprocess.CompletedProcess:
+    "Run `_fill_here(d)` in a child process: a crash there (a segmentation fault) cannot take this process with it."
+    import longdancediff
+    root = str(Path(longdancediff.__file__).resolve().parent.parent)          # the child imports this very package
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
+    env.pop(_WARMING_ENV, None)
+    try: return subprocess.run([sys.executable, "-c",
+                                f"from longdancediff.music import _fill_here; _fill_here({str(d)!r})"],
+                               env=env, capture_output=True, text=True, timeout=_FILL_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        return subprocess.CompletedProcess([], 1, "", f"still compiling after {_FILL_TIMEOUT} s")
+
+_PREPARED: list[Path] = []                # the folder, once this process has loaded its compiled functions
+_PREPARING = threading.Lock()
+
+def prepare_compiled() -> Path:
+    """Load librosa's and this package's compiled functions from `numba_cache_dir()`, once per process and before any
+    thread uses them; the first process on a cold folder compiles them (in a child) while the others wait.
+    Returns it."""
+    with _PREPARING:
+        if _PREPARED: return _PREPARED[0]
+        d = numba_cache_dir()
+        filling = os.environ.get(_WARMING_ENV) == str(d)                    # the child that fills it holds the lock
+        for attempt in range(3):
+            with file_lock(d / ".lock") if not filling else contextlib.nullcontext():
+                if filling or (d / _READY_FILE).is_file():
+                    with _numba_cache_at(d):
+                        for m in _COMPILED_MODULES: importlib.import_module(m)
+                    _PREPARED.append(d)
+                    return d
+            if attempt < 2: r = _fill(d)        # a child compiles (or finds it filled meanwhile)
+        last = r.stderr.strip().splitlines()[-1:] or [f"killed by signal {-r.returncode}" if r.returncode < 0
+                                                      else f"exit {r.returncode}"]
+        raise RuntimeError(f"{d}: compiling librosa's functions failed twice ({last[0][:200]})")
+
 # %% ../nbs/01_music.ipynb #9c92aae4
 MIN_SAMPLE_RATE: int = 1_000       # Hz; below any real recording (telephone audio is 8 kHz)
 MAX_SAMPLE_RATE: int = 384_000     # Hz; the highest rate studio converters offer
 MAX_CHANNELS: int = 64             # surround and ambisonic files have a few dozen; libsndfile itself stops at 1024
 MAX_AUDIO_SECONDS: float = 3 * 3600.0  # hour-long songs and DJ sets fit; 3 h mono at 30720 Hz is 1.3 GB of float32
-MAX_SAMPLE_PEAK: float = 1e4       # float files may go past full scale (1.0), not 10 000 times; far larger overflows the power spectrum
+# float files may go past full scale (1.0), not 10 000 times; far larger overflows the power spectrum
+MAX_SAMPLE_PEAK: float = 1e4
 _BLOCK = 1 << 16                   # frames read from disk at a time (mixed to mono block by block)
 _RESAMPLE_MARGIN = 0.1             # s of extra audio read on each side of a span, so resampling edges fall outside it
 
@@ -55,10 +141,12 @@ def _to_mono(y: np.ndarray, name: str) -> np.ndarray:
     if y.ndim == 2:
         if y.shape[0] <= 8 and y.shape[0] < y.shape[1]: return y.mean(axis=0)
         if y.shape[1] <= 8: return y.mean(axis=1)
-    raise ValueError(f"{name}: audio must be (n,) or (channels, n) / (n, channels) with <= 8 channels, got shape {y.shape}")
+    raise ValueError(f"{name}: audio must be (n,) or (channels, n) / (n, channels) with <= 8 channels, "
+                     f"got shape {y.shape}")
 
 def _resample(y: np.ndarray, orig_sr: int, sr: int) -> np.ndarray:
     if orig_sr == sr: return y
+    prepare_compiled()
     return librosa.resample(y, orig_sr=orig_sr, target_sr=sr, res_type="soxr_hq")
 
 def _check_samples(y: np.ndarray, name: str):
@@ -113,14 +201,19 @@ def _read_soundfile(path: Path, start: int, stop: int | None, declared: int) -> 
             if start: f.seek(start)
             while n < want:
                 try: b = f.read(min(_BLOCK, want - n), dtype="float32", always_2d=True)
-                except Exception as e: failed = e; break       # libsndfile gives up where the data ends
+                except Exception as e:       # libsndfile gives up where the data ends
+                    failed = e
+                    break
                 if len(b) == 0: break
-                out.append(b.mean(axis=1) if b.shape[1] > 1 else b[:, 0]); n += len(b)
+                out.append(b.mean(axis=1) if b.shape[1] > 1 else b[:, 0])
+                n += len(b)
     except Exception as e:
-        raise ValueError(f"{path}: not a readable audio file ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+        raise ValueError(f"{path}: not a readable audio file "
+                         f"({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
     if n < want:
         why = f" ({type(failed).__name__}: {' '.join(str(failed).split())[:120]})" if failed is not None else ""
-        raise ValueError(f"{path}: truncated: the header declares {declared} frames, only {start + n} could be read{why}")
+        raise ValueError(f"{path}: truncated: the header declares {declared} frames, "
+                         f"only {start + n} could be read{why}")
     return np.concatenate(out) if out else np.zeros(0, np.float32)
 
 def _audioread_header(path: Path) -> int:
@@ -129,19 +222,23 @@ def _audioread_header(path: Path) -> int:
         import audioread
         with audioread.audio_open(str(path)) as f: rate, channels, dur = int(f.samplerate), int(f.channels), f.duration
     except Exception as e:
-        raise ValueError(f"{path}: not a readable audio file ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+        raise ValueError(f"{path}: not a readable audio file "
+                         f"({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
     _check_header(path, rate, channels, int(dur * rate) if dur and math.isfinite(dur) else None)
     return rate
 
 def _read_audioread(path: Path, start_s: float, seconds: float | None) -> np.ndarray:
-    "`seconds` (None: to the end, at most `MAX_AUDIO_SECONDS`) from `start_s` of a file through audioread: mono (n,) float32."
+    """`seconds` (None: to the end, at most `MAX_AUDIO_SECONDS`) from `start_s` of a file through audioread:
+    mono (n,) float32."""
     if seconds is None: seconds = MAX_AUDIO_SECONDS - start_s          # a lying header cannot make it read more
+    prepare_compiled()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             y, _ = librosa.load(str(path), sr=None, mono=False, offset=start_s, duration=seconds)
     except Exception as e:
-        raise ValueError(f"{path}: not a readable audio file ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+        raise ValueError(f"{path}: not a readable audio file "
+                         f"({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
     y = np.atleast_2d(y)
     return (y.mean(axis=0) if y.shape[0] > 1 else y[0]).astype(np.float32)
 
@@ -165,9 +262,11 @@ def load_audio(path, sr: int = SR, offset: float = 0.0, duration: float | None =
                              f"the file holds {held[1]} ({held[1] / rate:.2f} s)")
     # output samples [k0, k1) at sr; read from an input frame whose time is a whole number of output samples,
     # so that the resampled span equals the same samples of the whole file resampled
-    k0 = round(offset * sr); k1 = None if duration is None else k0 + max(1, round(duration * sr))
+    k0 = round(offset * sr)
+    k1 = None if duration is None else k0 + max(1, round(duration * sr))
     def plan(rate):
-        g = math.gcd(rate, sr); p_in, p_out = rate // g, sr // g
+        g = math.gcd(rate, sr)
+        p_in, p_out = rate // g, sr // g
         m = 0 if rate == sr else round(_RESAMPLE_MARGIN * sr)
         a = max(0, k0 - m) // p_out
         return a * p_in, a * p_out, None if k1 is None else -(-(k1 + m) // p_out) * p_in
@@ -195,7 +294,8 @@ def write_wav(path, audio: np.ndarray, sr: int = SR, subtype: str | None = None,
     path = Path(path)
     sr = check_number("sr", sr, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE, integer=True)
     try: audio = np.asarray(audio, dtype=np.float32)
-    except (TypeError, ValueError): raise TypeError(f"{path}: write_wav expects a float array (n,), got {type(audio).__name__}") from None
+    except (TypeError, ValueError):
+        raise TypeError(f"{path}: write_wav expects a float array (n,), got {type(audio).__name__}") from None
     if audio.ndim != 1: raise ValueError(f"{path}: write_wav expects mono audio (n,), got shape {audio.shape}")
     if not np.isfinite(audio).all(): raise ValueError(f"{path}: audio contains NaN or inf")
     if audio.size and np.abs(audio).max() > 1.0:
@@ -204,7 +304,8 @@ def write_wav(path, audio: np.ndarray, sr: int = SR, subtype: str | None = None,
         try: sf.write(tmp, audio, sr, subtype=subtype)
         except (TypeError, ValueError, sf.LibsndfileError) as e:
             raise ValueError(f"{path}: cannot write audio as {path.suffix or 'a file without suffix'} "
-                             f"with subtype {subtype} ({' '.join(str(e).split())[:120]}); use .wav, .flac, .ogg or .mp3") from None
+                             f"with subtype {subtype} ({' '.join(str(e).split())[:120]}); "
+                             f"use .wav, .flac, .ogg or .mp3") from None
     return path
 
 # %% ../nbs/01_music.ipynb #bc49dfc1
@@ -226,7 +327,8 @@ def feature_slices(feature_set: str = "paper") -> dict[str, slice]:
     "Named column slices of a feature set, e.g. `feature_slices()['chroma_cqt'] == slice(40, 52)`."
     out, c = {}, 0
     for name, d in _LAYOUTS[_check_set(feature_set)]:
-        out[name] = slice(c, c + d); c += d
+        out[name] = slice(c, c + d)
+        c += d
     return out
 
 def beat_column(feature_set: str = "paper") -> int:
@@ -239,7 +341,8 @@ BEAT_COLUMN: int = beat_column("paper")
 def _track(env: np.ndarray, varying: bool = False, **kw) -> np.ndarray:
     """Beat frames of librosa's tracker on an onset envelope. `varying`: follow a tempo that changes, with a local
     tempo estimate (autocorrelation over 4 s windows) instead of one global tempo."""
-    if varying: kw["bpm"] = librosa.feature.tempo(onset_envelope=env, sr=SR, hop_length=HOP, aggregate=None, ac_size=4.0)
+    if varying:
+        kw["bpm"] = librosa.feature.tempo(onset_envelope=env, sr=SR, hop_length=HOP, aggregate=None, ac_size=4.0)
     _, beats = librosa.beat.beat_track(onset_envelope=env, sr=SR, hop_length=HOP, **kw)
     return np.asarray(beats, dtype=int)
 
@@ -273,14 +376,17 @@ def _tuning(y: np.ndarray, bins_per_octave: int = 36, fmin: float = 150.0, fmax:
     shift = _parabolic_interpolation(B, axis=-2)[1:-1][f, t]
     avg = np.gradient(B, axis=-2)[1:-1][f, t]
     f = f + lo + 1                                                                    # bin numbers of the peaks
-    pitch = np.empty(len(f), np.float32); pitch[:] = (f + shift) * float(SR) / n_fft
-    mag = np.empty(len(f), np.float32); mag[:] = S[f, t] + 0.5 * avg * shift
+    pitch = np.empty(len(f), np.float32)
+    pitch[:] = (f + shift) * float(SR) / n_fft
+    mag = np.empty(len(f), np.float32)
+    mag[:] = S[f, t] + 0.5 * avg * shift
     keep = pitch > 0
     thr = np.median(mag[keep]) if keep.any() else 0.0
     return librosa.pitch_tuning(pitch[(mag >= thr) & keep], resolution=0.01, bins_per_octave=bins_per_octave)
 
 def _chroma(yh: np.ndarray) -> np.ndarray:
-    "Chroma CQT (12, T) of the harmonic part, 7 octaves: `chroma_cqt(y=yh, n_octaves=7)` with the tuning from `_tuning`."
+    """Chroma CQT (12, T) of the harmonic part, 7 octaves: `chroma_cqt(y=yh, n_octaves=7)` with the tuning
+    from `_tuning`."""
     return librosa.feature.chroma_cqt(y=yh, sr=SR, hop_length=HOP, n_octaves=7, tuning=_tuning(yh))
 
 def _paper(y: np.ndarray, workers: int = 1) -> np.ndarray:
@@ -292,7 +398,8 @@ def _paper(y: np.ndarray, workers: int = 1) -> np.ndarray:
     invert = lambda X: librosa.istft(X, dtype=y.dtype, length=len(y))
     try:
         Dh, Dp = hpss_spectra(D, S, pool=pool)
-        chroma = pool.submit(lambda: _chroma(invert(Dh))) if pool is not None else None   # the harmonic half, on its own thread
+        # the harmonic half, on its own thread
+        chroma = pool.submit(lambda: _chroma(invert(Dh))) if pool is not None else None
         env = _percussive_onset(invert(Dp))
         tempogram = librosa.feature.tempogram(onset_envelope=env, sr=SR, hop_length=HOP)
         beats = _beat_onehot(env)
@@ -300,7 +407,8 @@ def _paper(y: np.ndarray, workers: int = 1) -> np.ndarray:
         chroma = chroma.result() if pool is not None else _chroma(invert(Dh))
     finally:
         if pool is not None: pool.shutdown()
-    return np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), chroma, env[None], beats[None], tempogram], axis=0)
+    return np.concatenate([mfcc, librosa.feature.delta(mfcc, width=3), chroma, env[None], beats[None], tempogram],
+                          axis=0)
 
 def _baseline(y: np.ndarray, workers: int = 1) -> np.ndarray:
     env = librosa.onset.onset_strength(y=y, sr=SR, hop_length=HOP)
@@ -313,9 +421,11 @@ def _baseline(y: np.ndarray, workers: int = 1) -> np.ndarray:
     return np.concatenate([env[None], mfcc, chroma, peak[None], beat[None]], axis=0)
 
 def beat_phase(onehot: np.ndarray) -> np.ndarray:
-    """sin and cos `(2, T)` of the beat phase of a beat one-hot `(T,)`: phase 0 on each beat, rising evenly to 1 at the next;
-    the median beat period carries it on before the first beat and after the last. Fewer than two beats: zeros (no phase)."""
-    b = np.flatnonzero(np.asarray(onehot) > 0.5); T = len(onehot)
+    """sin and cos `(2, T)` of the beat phase of a beat one-hot `(T,)`: phase 0 on each beat, rising evenly to 1 at
+    the next; the median beat period carries it on before the first beat and after the last. Fewer than two beats:
+    zeros (no phase)."""
+    b = np.flatnonzero(np.asarray(onehot) > 0.5)
+    T = len(onehot)
     if len(b) < 2: return np.zeros((2, T), np.float32)
     per = float(np.median(np.diff(b)))
     n_before, n_after = int(np.ceil(b[0] / per)) + 1, int(np.ceil((T - b[-1]) / per)) + 1
@@ -355,18 +465,21 @@ _EXPECTED = "floating-point samples in [-1, 1]: a float numpy array or torch ten
 def _as_array(x) -> np.ndarray:
     "Audio given as an array or tensor, as float32 numpy; `TypeError` for integers, objects and other things."
     if isinstance(x, torch.Tensor):
-        if not x.is_floating_point(): raise TypeError(f"audio array: expected {_EXPECTED}, got a tensor of dtype {x.dtype}")
+        if not x.is_floating_point():
+            raise TypeError(f"audio array: expected {_EXPECTED}, got a tensor of dtype {x.dtype}")
         return x.detach().to("cpu", torch.float32).numpy()
     try: y = np.asarray(x)
     except Exception: raise TypeError(f"audio array: expected {_EXPECTED}, got {type(x).__name__}") from None
-    if y.dtype.kind != "f": raise TypeError(f"audio array: expected {_EXPECTED}, got {type(x).__name__} of dtype {y.dtype}")
+    if y.dtype.kind != "f":
+        raise TypeError(f"audio array: expected {_EXPECTED}, got {type(x).__name__} of dtype {y.dtype}")
     return y.astype(np.float32, copy=False)
 
 def _as_audio(path_or_audio, sr, offset: float = 0.0, duration: float | None = None) -> tuple[np.ndarray, str]:
     "(mono audio at SR, a name for messages) from a path or an array sampled at `sr` (default SR); optionally a span."
     if isinstance(path_or_audio, (str, os.PathLike)):
         path = Path(path_or_audio)
-        if sr is not None and sr != SR: raise ValueError(f"{path}: sr is for arrays; files are always resampled to {SR} Hz")
+        if sr is not None and sr != SR:
+            raise ValueError(f"{path}: sr is for arrays; files are always resampled to {SR} Hz")
         return load_audio(path, SR, offset=offset, duration=duration)[0], str(path)
     name = "audio array"
     sr = SR if sr is None else check_number("sr", sr, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE, integer=True)
@@ -375,7 +488,8 @@ def _as_audio(path_or_audio, sr, offset: float = 0.0, duration: float | None = N
     _check_samples(y, name)
     y = _resample(np.ascontiguousarray(y), sr, SR).astype(np.float32)
     k0 = round(offset * SR)
-    if offset > 0 and k0 >= len(y): raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the audio ({len(y) / SR:.3f} s)")
+    if offset > 0 and k0 >= len(y):
+        raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the audio ({len(y) / SR:.3f} s)")
     return y[k0:None if duration is None else k0 + max(1, round(duration * SR))], name
 
 def _name(path_or_audio) -> str:
@@ -392,7 +506,8 @@ def _key(path_or_audio, sr, feature_set: str, span=None) -> str:
         h.update(_file_digest(p).encode())
     else:
         a = np.ascontiguousarray(path_or_audio)
-        h.update(f"{a.shape}|{int(sr or SR)}".encode()); h.update(a.tobytes())
+        h.update(f"{a.shape}|{int(sr or SR)}".encode())
+        h.update(a.tobytes())
     return h.hexdigest()[:32]
 
 def _check_length(T: int, name: str, min_frames: int):
@@ -404,13 +519,15 @@ def _check_length(T: int, name: str, min_frames: int):
 def _extract(y: np.ndarray, name: str, feature_set: str, min_frames: int, workers: int = 1) -> np.ndarray:
     T = len(y) // HOP
     _check_length(T, name, min_frames)
+    prepare_compiled()                                         # before any worker thread starts
     if not np.any(y): warnings.warn(f"{name}: audio is all silent; features are constant and there are no beats")
     with warnings.catch_warnings():
         for msg in _QUIET_WARNINGS: warnings.filterwarnings("ignore", message=msg)
         F = _EXTRACTORS[feature_set](y, workers)
     F = np.ascontiguousarray(F[:, :T].T, dtype=np.float32)     # drop librosa's extra end frame
     if F.shape != (T, FEATURE_SETS[feature_set]):
-        raise RuntimeError(f"{name}: internal error, features have shape {F.shape}, expected {(T, FEATURE_SETS[feature_set])}")
+        raise RuntimeError(f"{name}: internal error, features have shape {F.shape}, "
+                           f"expected {(T, FEATURE_SETS[feature_set])}")
     if not np.isfinite(F).all(): raise ValueError(f"{name}: feature extraction produced NaN or inf")
     return F
 
@@ -432,21 +549,55 @@ def _cache_dirs(cache_dir) -> list[Path]:
         raise TypeError(f"cache_dir: expected a directory or a list of directories, got {type(cache_dir).__name__}")
     return [Path(d) for d in dirs]
 
-def _load_cached(path: Path, feature_set: str) -> np.ndarray | None:
-    "A cached array, or None when missing, unreadable or implausible (then it is recomputed and overwritten)."
-    if not path.is_file(): return None
-    D = FEATURE_SETS[feature_set]
-    try: F = load_array(path, max_bytes=int(MAX_AUDIO_SECONDS * FPS + 1) * D * 4)
-    except (ValueError, OSError): return None
-    ok = isinstance(F, np.ndarray) and F.ndim == 2 and F.shape[1] == D and F.dtype == np.float32 and np.isfinite(F).all()
-    return F if ok else None
 
-def _from_cache(dirs: list[Path], file: str, feature_set: str) -> np.ndarray | None:
-    "The first usable cached array named `file` in `dirs`, or None."
+# %% ../nbs/01_music.ipynb #cachecheckcode
+MAX_FEATURE_VALUE: float = 1e4   # no feature of any set comes near it (MFCC and onset strength are tens to hundreds)
+
+def _entry_problem(F, feature_set: str, frames: int | None) -> str | None:
+    """What is wrong with a cached array `F` (T, D) for `feature_set` and a clip of `frames` frames (None: unknown),
+    or None."""
+    D = FEATURE_SETS[feature_set]
+    if not (isinstance(F, np.ndarray) and F.ndim == 2 and F.shape[1] == D and F.dtype == np.float32):
+        return f"expected float32 (T, {D}), got {getattr(F, 'dtype', type(F).__name__)} {getattr(F, 'shape', '')}"
+    if frames is not None and abs(len(F) - frames) > 1: return f"{len(F)} frames, the audio gives {frames}"
+    if not np.isfinite(F).all(): return "it holds NaN or inf"
+    if F.size and np.abs(F).max() > MAX_FEATURE_VALUE:
+        return f"values reach {np.abs(F).max():.3g}, beyond +-{MAX_FEATURE_VALUE:g}"
+    beat = F[:, beat_column(feature_set)]
+    if not np.isin(beat, (0.0, 1.0)).all(): return "its beat column is not 0 or 1"
+    return None
+
+def _load_cached(path: Path, feature_set: str, frames: int | None, name: str) -> np.ndarray | None:
+    "A cached array, or None when missing; a damaged or implausible one is None too, with a warning (it is recomputed)."
+    if not path.is_file(): return None
+    try: F = load_array(path, max_bytes=int(MAX_AUDIO_SECONDS * FPS + 1) * FEATURE_SETS[feature_set] * 4)
+    except (ValueError, OSError) as e: why = " ".join(str(e).replace(str(path), "").split()).lstrip(": ")[:160]
+    else: why = _entry_problem(F, feature_set, frames)
+    if why is None: return F
+    warnings.warn(f"{path}: ignoring the cached music features of {name} ({why}); recomputing them")
+    return None
+
+def _from_cache(dirs: list[Path], file: str, feature_set: str, frames: int | None = None,
+                name: str = "the music") -> np.ndarray | None:
+    "The first usable cached array named `file` in `dirs` (of a clip of `frames` frames, if known), or None."
     for d in dirs:
-        F = _load_cached(d / file, feature_set)
+        F = _load_cached(d / file, feature_set, frames, name)
         if F is not None: return F
     return None
+
+def _expected_frames(path_or_audio, sr, start: int, n: int | None) -> int | None:
+    """The frame count `music_features` gives for a file (from its header) or an array, from frame `start`, `n` frames;
+    None if unknown."""
+    if isinstance(path_or_audio, (str, os.PathLike)):
+        try:
+            info = sf.info(str(path_or_audio))
+            samples, rate = int(info.frames), int(info.samplerate)
+        except Exception: return None      # not a libsndfile format: the length is not known cheaply
+    else: samples, rate = int(np.shape(path_or_audio)[-1]), int(sr or SR)
+    if rate <= 0: return None
+    total = (samples if rate == SR else math.ceil(samples * SR / rate)) // HOP
+    rest = max(total - start, 0)
+    return rest if n is None else min(n, rest)
 
 def _save_cached(path: Path, F: np.ndarray):
     "Store `F` at `path` atomically; a cache that cannot be written is a warning, not a failure."
@@ -455,10 +606,10 @@ def _save_cached(path: Path, F: np.ndarray):
             with open(tmp, "wb") as fh: np.save(fh, F, allow_pickle=False)
     except OSError as e: warnings.warn(f"{path}: could not cache the music features ({e.strerror or e})")
 
-
 # %% ../nbs/01_music.ipynb #4ba53223
 def _span(offset, duration) -> tuple[int, int | None]:
-    "(first frame, number of frames or None for 'to the end') of `offset`/`duration` in seconds, rounded to whole frames."
+    """(first frame, number of frames or None for 'to the end') of `offset`/`duration` in seconds, rounded to whole
+    frames."""
     offset = check_number("offset", offset, 0, MAX_AUDIO_SECONDS)
     if duration is not None: duration = check_number("duration", duration, 0, MAX_AUDIO_SECONDS, lo_open=True)
     return round(offset * FPS), None if duration is None else max(1, round(duration * FPS))
@@ -487,8 +638,9 @@ def music_features(path_or_audio, sr: int | None = None, feature_set: str = "pap
     name = _name(path_or_audio)
     if not isinstance(path_or_audio, (str, os.PathLike)): path_or_audio = _as_array(path_or_audio)
     dirs = _cache_dirs(cache_dir)
-    file = f"{feature_set}-{_key(path_or_audio, sr, feature_set, (start, n) if spanned else None)}.npy" if dirs else None
-    F = _from_cache(dirs, file, feature_set) if dirs else None
+    file = (f"{feature_set}-{_key(path_or_audio, sr, feature_set, (start, n) if spanned else None)}.npy"
+            if dirs else None)
+    F = _from_cache(dirs, file, feature_set, _expected_frames(path_or_audio, sr, start, n), name) if dirs else None
     if F is not None:
         _check_length(len(F), name, min_frames)
         return F
@@ -498,7 +650,8 @@ def music_features(path_or_audio, sr: int | None = None, feature_set: str = "pap
     else:
         ctx = round(SPAN_CONTEXT * FPS)
         lo = max(0, start - ctx)
-        try: y, name = _as_audio(path_or_audio, sr, offset=lo / FPS, duration=None if n is None else (start + n + ctx - lo) / FPS)
+        try: y, name = _as_audio(path_or_audio, sr, offset=lo / FPS,
+                                 duration=None if n is None else (start + n + ctx - lo) / FPS)
         except ValueError as e:
             if "at or past the end" not in str(e): raise
             raise ValueError(f"{name}: offset {offset:g} s is at or past the end of the music") from None
@@ -508,6 +661,22 @@ def music_features(path_or_audio, sr: int | None = None, feature_set: str = "pap
     if dirs: _save_cached(dirs[0] / file, F)
     return F
 
+
+# %% ../nbs/01_music.ipynb #deed9fb7
+def _warm_up():
+    """Compile what the feature sets, the beat trackers and the resampler use, on 2 s of synthetic music (the filling
+    child's job)."""
+    prepare_compiled()
+    t = np.arange(2 * SR) / SR
+    y = 0.2 * np.sin(2 * np.pi * 220 * t) + 0.02 * np.random.default_rng(0).standard_normal(len(t))
+    for k in range(0, len(y) - 300, SR // 4): y[k:k + 300] += 0.5 * np.hanning(300)        # a click every 0.25 s
+    y = y.astype(np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for s in _EXTRACTORS: _extract(y, "warm-up", s, 0)
+        detect_beats(y)
+        detect_beats(y, varying=True)
+        _resample(y[:22050], 22050, SR)
 
 # %% ../nbs/01_music.ipynb #4476814f
 def tempo_from_beats(beat_times) -> float:
@@ -520,15 +689,18 @@ def tempo_from_beats(beat_times) -> float:
     if p0 <= 0: return 0.0
     k = np.concatenate([[0.0], np.cumsum(np.maximum(1.0, np.round(d / p0)))])  # a missed beat counts 2
     if len(t) > 1000:                                                          # Theil-Sen is O(n^2)
-        keep = np.linspace(0, len(t) - 1, 1000).round().astype(int); t, k = t[keep], k[keep]
+        keep = np.linspace(0, len(t) - 1, 1000).round().astype(int)
+        t, k = t[keep], k[keep]
     period = theilslopes(t, k)[0]
     return float(60.0 / period) if period > 0 else 0.0
 
 def detect_beats(path_or_audio, sr: int | None = None, varying: bool = False) -> tuple[float, np.ndarray]:
-    """Beats of a file or array (sampled at `sr`, default `SR`): (tempo BPM, beat times in seconds (B,)). Frames are at 60 fps.
-    `varying`: track a tempo that changes (as the toy feature sets do); the tempo is then the clip's overall one."""
+    """Beats of a file or array (sampled at `sr`, default `SR`): (tempo BPM, beat times in seconds (B,)). Frames are
+    at 60 fps. `varying`: track a tempo that changes (as the toy feature sets do); the tempo is then the clip's
+    overall one."""
     y, name = _as_audio(path_or_audio, sr)
     _check_length(len(y) // HOP, name, 0)
+    prepare_compiled()
     beats = _track(onset_envelope(y), varying=varying)
     beats = beats[beats < len(y) // HOP]
     times = beats / FPS
@@ -542,23 +714,27 @@ def onset_envelope(audio: np.ndarray) -> np.ndarray:
     "Percussive onset strength of `audio` (n,) at `SR`, the paper set's column 52, untrimmed: (1 + n // 512,)."
     from longdancediff.hpss import hpss
     y = np.ascontiguousarray(audio, dtype=np.float32)
+    prepare_compiled()
     return _percussive_onset(hpss(y)[1])
 
 def beat_frames(features: np.ndarray, feature_set: str = "paper") -> np.ndarray:
     "Indices of the frames marked as beats in `features` (T, D)."
     features = np.asarray(features)
     if features.ndim != 2 or features.shape[1] != FEATURE_SETS[_check_set(feature_set)]:
-        raise ValueError(f"beat_frames: expected (T, {FEATURE_SETS[feature_set]}) features for set {feature_set!r}, got {features.shape}")
+        raise ValueError(f"beat_frames: expected (T, {FEATURE_SETS[feature_set]}) features for set {feature_set!r}, "
+                         f"got {features.shape}")
     return np.flatnonzero(features[:, beat_column(feature_set)] > 0.5)
 
 # %% ../nbs/01_music.ipynb #43aa229c
 def music_window(features: np.ndarray, start: int, length: int, pad: str = "zero") -> np.ndarray:
-    "Frames [start, start+length) of `features` (T, D) as a new (length, D) array; frames outside [0, T) are zeros (`pad='zero'`) or an error (`pad='error'`)."
+    """Frames [start, start+length) of `features` (T, D) as a new (length, D) array; frames outside [0, T) are zeros
+    (`pad='zero'`) or an error (`pad='error'`)."""
     features = np.asarray(features)
     if features.ndim != 2: raise ValueError(f"music_window: features must be (T, D), got {features.shape}")
     if length < 0: raise ValueError(f"music_window: length must be >= 0, got {length}")
     if pad not in ("zero", "error"): raise ValueError(f"music_window: pad must be 'zero' or 'error', got {pad!r}")
-    T = len(features); start, length = int(start), int(length)
+    T = len(features)
+    start, length = int(start), int(length)
     if pad == "error" and (start < 0 or start + length > T):
         raise ValueError(f"music_window: frames [{start}, {start + length}) outside the clip's {T} frames")
     out = np.zeros((length, features.shape[1]), dtype=features.dtype)

@@ -16,10 +16,10 @@ import torch
 from .skeleton import N_JOINTS, rest_joints
 from .data import Normalizer, encode_motion, decode_motion
 from .windows import music_span
-from .dance import Dance, MAX_DANCE_FRAMES, joints_from_poses, read_dance
+from .dance import Dance, MAX_DANCE_FRAMES, joints_from_poses, read_dance, same_fps
 _all_ = ["Dance", "joints_from_poses", "MAX_DANCE_FRAMES", "PackedLinear", "PackedConv1d", "can_pack", "bf16_weights",
          "precision_context"]   # re-exported: `from longdancediff.sampling import Dance` keeps working
-from .music import music_features, music_window
+from .music import MAX_FEATURE_VALUE, music_features, music_window
 from .diffusion import NoiseSchedule, SAMPLERS, sample_loop, q_sample
 from .model import MAX_GUIDANCE
 from .speed import backend_policy, precision_context, resolve_precision
@@ -66,8 +66,9 @@ def as_seed(seed_motion, past_len: int, fps: float = 60.0) -> Dance:
     if not isinstance(seed_motion, (Dance, str, os.PathLike)):
         raise TypeError(f"seed_motion must be None, a Dance or a dance file, got {type(seed_motion).__name__}")
     seed = seed_motion if isinstance(seed_motion, Dance) else read_dance(seed_motion).require_rotations("seed_motion")
-    if abs(seed.fps - fps) > 1e-6:
-        raise ValueError(f"seed_motion is at {seed.fps:g} fps but the model works at {fps:g} fps")
+    if not same_fps(seed.fps, fps):
+        name = seed_motion if not isinstance(seed_motion, Dance) else "seed_motion"
+        raise ValueError(f"{name}: seed_motion is at {seed.fps:g} fps but the model works at {fps:g} fps; resample it first")
     if len(seed) < past_len:
         raise ValueError(f"seed_motion has {len(seed)} frames; the model needs at least past_len={past_len} "
                          f"({past_len / fps:.1f} s)")
@@ -189,6 +190,8 @@ def encode_seed(seed: Dance, motion_norm: Normalizer) -> torch.Tensor:
 def prepare_music(features: np.ndarray, music_norm: Normalizer | None) -> np.ndarray:
     "Music features `(N, music_dim)` as the network reads them (normalized with the training statistics, if any)."
     f = as_float_tensor(features, "music features", (None, None))[0].numpy()
+    if f.size and np.abs(f).max() > MAX_FEATURE_VALUE:
+        raise ValueError(f"music features: values reach {float(np.abs(f).max()):.3g}, beyond the +-{MAX_FEATURE_VALUE:g} of any music feature")
     f = f if music_norm is None else music_norm.normalize(f).astype(np.float32)
     if not np.isfinite(f).all():
         raise ValueError("music features: not finite after normalization (the model's music statistics are broken)")
@@ -233,7 +236,7 @@ def _check_constraints(constraints: list | None, n_frames: list[int], c) -> list
         if k is None: continue
         if not callable(getattr(k, "chunk", None)):
             raise TypeError(f"constraints: expected an object with chunk(start, length), got {type(k).__name__}")
-        if getattr(k, "n_frames", n) != n or abs(getattr(k, "fps", c.fps) - c.fps) > 1e-6:
+        if getattr(k, "n_frames", n) != n or not same_fps(getattr(k, "fps", c.fps), c.fps):
             raise ValueError(f"constraints are for {k.n_frames} frames at {k.fps:g} fps; "
                              f"this dance has {n} frames at {c.fps:g} fps")
     return out

@@ -33,7 +33,7 @@ from .checkpoints import CHECKPOINT_FORMAT, load_model, expected_shapes, check_f
 __all__ = ['RESUME_MAY_CHANGE', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
            'step_draws', 'epoch_batches', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo', 'dist_info',
            'pick_device', 'NonFiniteLossError', 'TrainResult', 'validation_loss', 'TrainRun', 'start_run',
-           'run_batches', 'train_step', 'RunLog', 'checkpoint_step', 'end_run', 'train']
+           'run_batches', 'train_step', 'RunLog', 'snapshot_path', 'checkpoint_step', 'end_run', 'train']
 
 # %% ../nbs/08_train.ipynb #7461be1b
 def default_cache_dir() -> Path:
@@ -296,7 +296,7 @@ def _check_state(state: dict, step: int, info: DistInfo, ckpt: Path):
                                  f"(the training diverged); nothing was saved; {_last_good(ckpt)}")
 
 # %% ../nbs/08_train.ipynb #c1205a72
-RESUME_MAY_CHANGE = ("steps", "log_every", "val_every", "ckpt_every", "num_workers")
+RESUME_MAY_CHANGE = ("steps", "log_every", "val_every", "ckpt_every", "snapshot_every", "num_workers")
 
 @dataclass
 class TrainResult:
@@ -629,13 +629,22 @@ class RunLog:
 
 
 # %% ../nbs/08_train.ipynb #1f1aa0cb
+def snapshot_path(out_dir, step: int) -> Path:
+    "Where `snapshot_every` keeps the state after `step` steps: `out_dir/snap_<step>.pt`."
+    return Path(out_dir) / f"snap_{int(step)}.pt"
+
 def checkpoint_step(run: TrainRun, s: int):
     """After `s` completed steps: every `ckpt_every` steps and at the last step of the schedule, check the state on
-    every rank, save on rank 0."""
-    if s % run.config.ckpt_every and s != run.config.steps: return
+    every rank and save it on rank 0; every `snapshot_every` steps (if set) keep a snapshot of it too."""
+    c = run.config
+    save = s % c.ckpt_every == 0 or s == c.steps
+    snap = bool(c.snapshot_every) and s % c.snapshot_every == 0
+    if not (save or snap): return
     st = run.state(s)
     _check_state(st, s, run.info, run.checkpoint_path)          # every rank: all stop together
-    if run.info.is_main: save_checkpoint(run.checkpoint_path, st)
+    if run.info.is_main:
+        if save: save_checkpoint(run.checkpoint_path, st)
+        if snap: save_checkpoint(snapshot_path(run.out, s), st)
     if run.info.enabled: dist.barrier()
 
 def end_run(run: TrainRun, log: RunLog) -> TrainResult:

@@ -1170,5 +1170,225 @@ def _(w, d):
     return Spec(call=lambda: read_dance(d / "slow.npz", fps=60), raises=(ValueError,), must=("slow.npz", "30 fps", "resample"))
 
 
+# ================================================================ round two: the package's own files, editing, caches, options
+
+def _own_dance(seconds: float = 3.5, fps: float = 60.0):
+    from longdancediff.sampling import idle_motion
+    return idle_motion(int(round(seconds * fps)), fps=fps)
+
+def _own_bvh(d: Path, name: str = "good.bvh", seconds: float = 3.5) -> Path:
+    "A BVH written by this package (frame time 0.01666667 s)."
+    from longdancediff.bvh import write_bvh
+    write_bvh(_own_dance(seconds), d / name)
+    return d / name
+
+@case("control", "seed_motion_own_bvh")
+def _(w, d): return Spec(dance_argv(w, d, "--seed-motion", _own_bvh(d)), codes=(0,), writes=("d.npz",))
+
+@case("control", "keyframes_own_bvh")
+def _(w, d): return Spec(dance_argv(w, d, "--keyframes", _own_bvh(d), "--at", "1,2", "--seconds", "3"), codes=(0,), writes=("d.npz",))
+
+@case("control", "keep_upper_from_own_bvh")
+def _(w, d): return Spec(dance_argv(w, d, "--keep", "upper", "--from", _own_bvh(d), "--seconds", "3"), codes=(0,), writes=("d.npz",))
+
+@case("control", "path_own_bvh")
+def _(w, d): return Spec(dance_argv(w, d, "--path", _own_bvh(d), "--seconds", "3"), codes=(0,), writes=("d.npz",))
+
+@case("control", "keyframes_one_frame_per_time")
+def _(w, d):
+    _own_dance(2 / 60).save(d / "two.npz")
+    return Spec(dance_argv(w, d, "--keyframes", d / "two.npz", "--at", "1,2", "--seconds", "3"), codes=(0,), writes=("d.npz",))
+
+def _shared_lists(levels: int, width: int):
+    "Nested lists `width` wide and `levels` deep whose every level is one list repeated: width**levels floats, a few bytes each level."
+    x = [0.5] * width
+    for _ in range(levels - 1): x = [x] * width
+    return x
+
+def _toy_with(w: World, d: Path, obj) -> tuple[Path, Path]:
+    "A copy of the toy dataset whose first motion file is replaced by the pickle of `obj`."
+    shutil.copytree(w.toy, d / "toy")
+    f = sorted((d / "toy" / "motions").glob("*.pkl"))[0]
+    with open(f, "wb") as fh: pickle.dump(obj, fh, protocol=2)
+    return d / "toy", f
+
+@case("resources", "train_pickle_bomb_wide", child=True)
+def _(w, d):
+    "5 KB of pickle: 1100 references to one list of 1100 references to one pose of 72 floats (87 million floats: 1.6 GB before)."
+    row = [0.5] * 72
+    toy, f = _toy_with(w, d, {"smpl_poses": [[row] * 1100] * 1100, "smpl_trans": [[0.0] * 3] * 3, "smpl_scaling": [1.0]})
+    return Spec(train_argv(toy, d / "run", "--steps", 1), names=(f.name,), must=("shared or repeated",), writes=("toy",))
+
+for _name, _levels, _width, _bench in (("pickle_bomb_deep", 10, 9, True), ("pickle_bomb_deeper", 12, 10, True)):
+    @case("resources", f"train_{_name}", child=True, bench_only=_bench)
+    def _(w, d, levels=_levels, width=_width):
+        toy, f = _toy_with(w, d, {"smpl_poses": _shared_lists(levels, width), "smpl_trans": _shared_lists(2, 3),
+                                  "smpl_scaling": [1.0]})
+        return Spec(train_argv(toy, d / "run", "--steps", 1), names=(f.name,), must=("shared or repeated",), writes=("toy",))
+
+@case("resources", "render_pickle_nested_100000_deep", child=True)
+def _(w, d):
+    n = 100_000                                      # lists in lists, 100 000 deep (written by hand: pickle itself recurses)
+    (d / "deep.pkl").write_bytes(b"\x80\x02" + pickle.EMPTY_LIST * n + pickle.APPEND * (n - 1) + pickle.STOP)
+    return Spec(render_argv(d / "deep.pkl", d / "x.png"), names=("deep.pkl",), must=("nested",))
+
+@case("resources", "seed_motion_pickle_bomb", child=True, bench_only=True)
+def _(w, d):
+    with open(d / "bomb.pkl", "wb") as fh:
+        pickle.dump({"smpl_poses": _shared_lists(11, 10), "smpl_trans": np.zeros((10, 3))}, fh, protocol=4)
+    return Spec(dance_argv(w, d, "--seed-motion", d / "bomb.pkl"), names=("bomb.pkl",), must=("shared or repeated",))
+
+def _edit_case(option: str, file: str, *extra):
+    "An editing refusal must name the option and the file."
+    return dict(names=(file,), must=(option,))
+
+@case("messages", "keyframes_at_30_fps")
+def _(w, d):
+    _own_dance(3.5, fps=30).save(d / "kf_fps30.npz")
+    return Spec(dance_argv(w, d, "--keyframes", d / "kf_fps30.npz", "--at", "1,2", "--seconds", "3"),
+                **_edit_case("--keyframes", "kf_fps30.npz"))
+
+@case("messages", "keyframes_one_frame_two_times")
+def _(w, d):
+    _own_dance(1 / 60).save(d / "one.npz")
+    return Spec(dance_argv(w, d, "--keyframes", d / "one.npz", "--at", "1,2", "--seconds", "3"), **_edit_case("--keyframes", "one.npz"))
+
+@case("messages", "keyframes_joints_only")
+def _(w, d):
+    np.save(d / "joints.npy", _own_dance().joints)
+    return Spec(dance_argv(w, d, "--keyframes", d / "joints.npy", "--at", "1,2", "--seconds", "3"),
+                names=("joints.npy",), must=("--keyframes", "rotations"))
+
+@case("messages", "keep_from_shorter_than_the_dance")
+def _(w, d):
+    _own_dance(1.0).save(d / "short.npz")
+    return Spec(dance_argv(w, d, "--keep", "upper", "--from", d / "short.npz", "--seconds", "3"), **_edit_case("--from", "short.npz"))
+
+@case("messages", "keep_lower_from_shorter_than_10_s")
+def _(w, d):
+    _own_dance(3.5).save(d / "good.npz")
+    return Spec(dance_argv(w, d, "--keep", "lower", "--from", d / "good.npz", "--seconds", "10"), **_edit_case("--from", "good.npz"))
+
+@case("messages", "path_1e30_metres")
+def _(w, d):
+    np.save(d / "far.npy", np.full((180, 3), 1e30))
+    return Spec(dance_argv(w, d, "--path", d / "far.npy", "--seconds", "3"), names=("far.npy",), must=("--path", "positions"))
+
+@case("messages", "path_dance_file_1e30_metres", bench_only=True)
+def _(w, d):
+    from longdancediff.dance import Dance
+    Dance(np.zeros((180, 24, 3)), np.full((180, 3), 1e30)).save(d / "far.npz")
+    return Spec(dance_argv(w, d, "--path", d / "far.npz", "--seconds", "3"), names=("far.npz",), must=("--path", "trans"))
+
+@case("messages", "keyframes_poses_1e20_radians")
+def _(w, d):
+    from longdancediff.dance import Dance
+    Dance(np.full((180, 24, 3), 1e20), np.zeros((180, 3))).save(d / "wild.npz")
+    return Spec(dance_argv(w, d, "--keyframes", d / "wild.npz", "--at", "1", "--seconds", "3"), names=("wild.npz",), must=("poses",))
+
+@case("messages", "seed_motion_poses_1e20_radians", bench_only=True)
+def _(w, d):
+    from longdancediff.dance import Dance
+    Dance(np.full((180, 24, 3), 1e20), np.zeros((180, 3))).save(d / "wild.npz")
+    return Spec(dance_argv(w, d, "--seed-motion", d / "wild.npz"), names=("wild.npz",), must=("poses",))
+
+@case("garbage", "train_poses_1e20_radians")
+def _(w, d):
+    shutil.copytree(w.toy, d / "toy")
+    f = sorted((d / "toy" / "motions").glob("*.pkl"))[0]
+    with open(f, "rb") as fh: m = pickle.load(fh)
+    m["smpl_poses"] = np.asarray(m["smpl_poses"]) * 0 + 1e20
+    with open(f, "wb") as fh: pickle.dump(m, fh)
+    return Spec(train_argv(d / "toy", d / "run", "--steps", 1), names=(f.name,), must=("smpl_poses",), writes=("toy",))
+
+def _poisoned_cache(w: World, d: Path, poison) -> tuple[Spec, Path]:
+    "A dance whose one cached feature entry is replaced by `poison(F)` (bytes or an array): it must be recomputed, with a warning."
+    env = {"LONGDANCEDIFF_CACHE": str(d / "cache")}
+    with _environ(env, d): _quiet_main(dance_argv(w, d, out="first"))
+    (entry,) = (d / "cache").glob("*.npy")
+    good = np.load(entry)
+    bad = poison(good)
+    if isinstance(bad, bytes): entry.write_bytes(bad)
+    else: np.save(entry, bad)
+    def check(r):
+        p = [] if "ignoring the cached music features" in r.err and entry.name in r.err else [f"no warning about {entry.name}: {r.err[-300:]!r}"]
+        now = np.load(entry)
+        if now.shape != good.shape or not np.array_equal(now, good): p.append(f"the entry was not recomputed: shape {now.shape}")
+        return p
+    return Spec(dance_argv(w, d), codes=(0,), writes=("d.npz", "cache"), env=env, check=check), entry
+
+@case("garbage", "feature_cache_truncated")
+def _(w, d): return _poisoned_cache(w, d, lambda F: _npy_bytes(F)[:200])[0]
+
+@case("garbage", "feature_cache_lengthened_216000_frames")
+def _(w, d): return _poisoned_cache(w, d, lambda F: np.zeros((216_000, F.shape[1]), np.float32))[0]
+
+@case("garbage", "feature_cache_huge_values")
+def _(w, d): return _poisoned_cache(w, d, lambda F: (F * 0 + 1e30).astype(np.float32))[0]
+
+@case("garbage", "feature_cache_float_max", bench_only=True)
+def _(w, d): return _poisoned_cache(w, d, lambda F: np.full_like(F, np.finfo(np.float32).max))[0]
+
+@case("garbage", "feature_cache_beats_not_0_or_1", bench_only=True)
+def _(w, d): return _poisoned_cache(w, d, lambda F: F + 0.25)[0]
+
+def _npy_bytes(F) -> bytes:
+    b = io.BytesIO(); np.save(b, F); return b.getvalue()
+
+@case("messages", "train_steps_and_set_steps_abc")
+def _(w, d): return Spec(train_argv(w.toy, d / "run", "--steps", 10, "--set", "steps=abc"), codes=(2,), names=("steps",))
+
+@case("messages", "train_set_steps_abc")
+def _(w, d): return Spec(train_argv(w.toy, d / "run", "--set", "steps=abc"), codes=(2,), names=("steps",), must=("'abc'",))
+
+@case("messages", "train_set_grad_clip_negative_says_number")
+def _(w, d):
+    return Spec(train_argv(w.toy, d / "run", "--steps", 1, "--set", "grad_clip=-1"), codes=(2,), names=("grad_clip",),
+                must=("-1",), check=lambda r: ["says 'must be an integer' of a float field"] if "integer" in r.err else [])
+
+@case("messages", "render_fps_1e-6")
+def _(w, d): return Spec(render_argv(w.dance_npz, d / "x.gif", "--fps", "1e-6"), codes=(2,), names=("--fps",), must=("1e-6",))
+
+@case("messages", "evaluate_allow_short_names_the_short_file")
+def _(w, d):
+    shutil.copytree(w.pred, d / "pred")
+    _own_dance(59 / 60).save(d / "pred" / "tiny_one.npz")
+    return Spec(eval_argv(w, d, pred=d / "pred"), names=("tiny_one",))
+
+for _cmd in ("dance", "train"):
+    @case("messages", f"{_cmd}_device_meta")
+    def _(w, d, cmd=_cmd):
+        argv = dance_argv(w, d, "--device", "meta") if cmd == "dance" else train_argv(w.toy, d / "run", "--steps", 1, "--device", "meta")
+        return Spec(argv, codes=(1, 2), names=("meta",), must=("--device",))
+
+for _url in ("https://example.com/songs/a.wav", "ftp://example.com/a.wav"):
+    @case("messages", f"music_url_{_url.split(':')[0]}", bench_only=_url.startswith("ftp"))
+    def _(w, d, url=_url): return Spec(dance_argv(w, d, "--music", url), names=(url,), must=("URL",))
+
+@case("control", "out_with_dots_in_the_stem")
+def _(w, d): return Spec(dance_argv(w, d, out="my.dance.v1.5"), codes=(0,), writes=("my.dance.v1.5.npz",))
+
+@case("messages", "out_unknown_suffix_names_out")
+def _(w, d): return Spec(dance_argv(w, d, out="d.npzz"), codes=(2,), names=("npzz",), must=("--out",))
+
+@case("control", "out_existing_directory_writes_inside")
+def _(w, d):
+    (d / "out").mkdir()
+    argv = dance_argv(w, d); argv[argv.index("--out") + 1] = str(d / "out") + "/"
+    return Spec(argv, codes=(0,), writes=("out/dance.npz",))
+
+@case("control", "out_existing_directory_without_slash_writes_inside")
+def _(w, d):
+    (d / "out").mkdir()
+    return Spec(dance_argv(w, d, out="out"), codes=(0,), writes=("out/dance.npz",))
+
+@case("api", "generate_features_1e30")
+def _(w, d):
+    from longdancediff.sampling import load_dance_model, generate
+    model = load_dance_model(w.ck)
+    F = np.full((120, model.config.music_dim), 1e30, np.float32)
+    return Spec(call=lambda: generate(model, F, seconds=1), raises=(ValueError,), must=("music features",))
+
+
 def selected(include_bench: bool = False) -> list[Case]:
     return [c for c in CASES if include_bench or not c.bench_only]

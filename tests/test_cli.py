@@ -202,6 +202,47 @@ def tiny(tmp_path_factory):
     return ck, write_wav(d / "song.wav", audio, sr)
 
 
+# ---------------------------------------------------------------- every written format read back by every reader of dances
+# A BVH keeps its frame time to 8 digits, so its 60 fps comes back as 59.99999 fps, which every frame-rate check must accept.
+
+WRITTEN = ("npz", "pkl", "bvh")
+
+@pytest.fixture(scope="module")
+def written(tiny, tmp_path_factory):
+    "One 3 s dance in every format the package writes."
+    ck, song = tiny
+    d = tmp_path_factory.mktemp("written")
+    code = main(["dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "3", "--out", str(d / "src"),
+                 "--format", ",".join(WRITTEN), "--quiet", "--threads", "1", "--no-cache"])
+    assert code == 0
+    return d
+
+@pytest.mark.parametrize("fmt", WRITTEN)
+def test_every_dance_option_reads_every_written_format(tiny, written, fmt, tmp_path, capsys):
+    ck, song = tiny
+    f = str(written / f"src.{fmt}")
+    code, _, err = run("dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "2.5", "--seed-motion", f,
+                       "--keyframes", f, "--at", "1,2", "--keep", "upper", "--from", f, "--path", f, "--no-cache",
+                       "--out", str(tmp_path / "edited.npz"), "--quiet", "--threads", "1", capsys=capsys)
+    assert code == 0, err
+    from longdancediff.dance import read_dance
+    assert len(read_dance(tmp_path / "edited.npz")) == 150
+    for out in ("strip.png", "again.bvh"):
+        code, _, err = run("render", f, "--out", str(tmp_path / out), "--quiet", capsys=capsys)
+        assert code == 0 and (tmp_path / out).is_file(), err
+
+def test_evaluate_reads_every_written_format(written, tmp_path, capsys):
+    (tmp_path / "pred").mkdir()
+    for fmt in WRITTEN: shutil.copy(written / f"src.{fmt}", tmp_path / "pred" / f"{fmt}.{fmt}")
+    code, _, err = run("evaluate", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "pred"), "--seconds", "3",
+                       "--norm-eps", "1e-3", "--quiet", "--out", str(tmp_path / "metrics.json"), capsys=capsys)
+    assert code == 0, err
+
+def test_python_m_longdancediff_is_the_command():
+    res = subprocess.run([sys.executable, "-m", "longdancediff", "dance", "--seconds", "nan"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and res.stderr.startswith("longdancediff dance: error:") and "--seconds" in res.stderr, res.stderr
+
+
 def test_dance_writes_npz_and_aist_pickle(tiny, tmp_path):
     ck, song = tiny
     res = subprocess.run([EXE, "dance", "--checkpoint", str(ck), "--music", str(song), "--seconds", "2",

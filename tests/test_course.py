@@ -448,16 +448,14 @@ STYLE_DEBT = {
         "02e_windows": 1, "03a_config": 1, "05_model": 4, "07a_checkpoints": 1, "08_train": 1, "09_sampling": 2,
         "10_metrics": 4, "10a_evaluate": 3, "11_visualize": 3, "11b_video": 1, "12_cli": 1, "12a_commands": 2},
     "long lines": {
-        "00_files": 17, "00_skeleton": 18, "00a_hpss": 3, "01_music": 28, "01a_toy_music": 5, "02_data": 15,
-        "02a_aist": 21, "02b_toy": 17, "02c_bvh": 33, "02d_dance": 25, "02e_windows": 16, "03_diffusion": 16,
-        "03a_config": 25, "04_gtm": 2, "05_model": 54, "06_losses": 13, "07_mi": 12, "07a_checkpoints": 21,
-        "08_train": 44, "09_sampling": 53, "10_metrics": 36, "10a_evaluate": 82, "10b_editing": 15, "11_visualize": 33,
-        "11b_video": 19, "12_cli": 16, "12a_commands": 54},
+        "00_files": 17, "00_skeleton": 18, "00a_hpss": 3, "01a_toy_music": 5, "02_data": 15, "02b_toy": 17,
+        "02c_bvh": 33, "02e_windows": 16, "03_diffusion": 16, "03a_config": 25, "04_gtm": 2, "05_model": 54,
+        "06_losses": 13, "07_mi": 12, "07a_checkpoints": 21, "08_train": 44, "09_sampling": 53, "10_metrics": 36,
+        "10a_evaluate": 82, "11_visualize": 33, "11b_video": 19, "12a_commands": 6},
     "chained": {
-        "00_files": 7, "00_skeleton": 6, "00a_hpss": 11, "01_music": 11, "01a_toy_music": 4, "02_data": 3, "02a_aist": 4,
-        "02b_toy": 9, "02c_bvh": 9, "02e_windows": 3, "04_gtm": 1, "05_model": 1, "07_mi": 3, "07a_checkpoints": 5,
-        "08_train": 7, "09_sampling": 3, "10_metrics": 8, "10a_evaluate": 2, "10b_editing": 3, "11_visualize": 40,
-        "11b_video": 7, "12_cli": 6, "12a_commands": 3},
+        "00_files": 7, "00_skeleton": 6, "00a_hpss": 11, "01a_toy_music": 4, "02_data": 3, "02b_toy": 9, "02c_bvh": 9,
+        "02e_windows": 3, "04_gtm": 1, "05_model": 1, "07_mi": 3, "07a_checkpoints": 5, "08_train": 7, "09_sampling": 3,
+        "10_metrics": 8, "10a_evaluate": 2, "11_visualize": 40, "11b_video": 7, "12a_commands": 1},
 }
 
 @pytest.mark.parametrize("rule", list(STYLE_DEBT))

@@ -412,7 +412,7 @@ def test_readers_import_only_earlier_modules():
     "bvh needs nothing later; dance reads through data and bvh; metrics and evaluate never reach viz or the sampler."
     graph = {m: _imports(m)[0] for m in ("skeleton", "files", "music", "data", "bvh", "dance", "metrics", "evaluate")}
     assert graph["bvh"] <= {"skeleton", "files"}, graph["bvh"]
-    assert graph["dance"] <= {"skeleton", "files", "data", "bvh"}, graph["dance"]
+    assert graph["dance"] <= {"skeleton", "files", "data", "aist", "bvh"}, graph["dance"]
     assert "evaluate" not in graph["metrics"] and "dance" in graph["evaluate"] and "metrics" in graph["evaluate"]
     for m in ("bvh", "dance", "metrics", "evaluate"):
         assert not _imports(m)[1], f"{m} imports package modules inside functions: {_imports(m)[1]}"

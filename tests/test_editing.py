@@ -88,7 +88,7 @@ def test_bad_constraints_are_clear_errors():
     with pytest.raises(ValueError, match="keyframe at -1 s is outside"): keyframes(src, [-1.0], 360)
     with pytest.raises(ValueError, match="two keyframes fall on the same frame"): keyframes(src, [1.0, 1.001], 360)
     with pytest.raises(ValueError, match="unknown joint 'wing'"): body_part(src, "wing,left_wrist", 360)
-    with pytest.raises(ValueError, match="the source dance is 5 s long"): body_part(src, "upper", 360)
+    with pytest.raises(ValueError, match="the dance is 5 s long"): body_part(src, "upper", 360)
     with pytest.raises(ValueError, match=r"expected \(M, 3\)"): root_path(np.zeros((360, 2)), 360)
     with pytest.raises(ValueError, match="NaN or inf"): root_path(np.full((360, 3), np.nan), 360)
     with pytest.raises(ValueError, match="outside the dance"): root_path(np.zeros((360, 3)), 360, start=5, end=7)
