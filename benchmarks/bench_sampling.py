@@ -252,17 +252,19 @@ def reference_set(data, split: str, tmp: Path, toy_n: int, toy_seconds: float) -
                      else None, split=split, n=len(ref), seconds=float(np.mean([len(r) for r in ref])) / 60.0)
 
 
-def bench_songs(c, n_songs: int, seconds: float) -> list[dict]:
-    "Synthesized songs (as the quality part's): features, beat frames and the toy truth dance to each."
+def bench_songs(c, n_songs: int, seconds: float, song_seed: int = 7) -> list[dict]:
+    """Synthesized songs (as the quality part's): features, beat frames and the toy truth dance to each. Song `i` is
+    synthesized with seed `song_seed + i` (another `song_seed`: other songs at the same tempi, e.g. to choose a setting
+    on songs the reported figures do not use)."""
     from longdancediff.music import music_features, beat_column
     from longdancediff.toy_music import synth_music
     from longdancediff.toy import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS
     out = []
     for i, bpm in enumerate(song_bpms(n_songs)):
-        audio, sr, beat_times = synth_music(bpm, seconds, seed=7 + i, tempo_spread=TOY_TEMPO_SPREAD, tempo_jump=TOY_TEMPO_JUMP,
+        audio, sr, beat_times = synth_music(bpm, seconds, seed=song_seed + i, tempo_spread=TOY_TEMPO_SPREAD, tempo_jump=TOY_TEMPO_JUMP,
                                             section_bars=TOY_SECTION_BARS)
         f = music_features(audio, sr, feature_set=c.feature_set)
-        truth = toy_dance(beat_times, len(f), seed=7 + i, loudness=frame_loudness(audio, sr, len(f))).joints
+        truth = toy_dance(beat_times, len(f), seed=song_seed + i, loudness=frame_loudness(audio, sr, len(f))).joints
         out.append(dict(bpm=bpm, feats=f, beats=np.flatnonzero(f[:, beat_column(c.feature_set)] > 0.5), truth=truth))
     return out
 
@@ -310,8 +312,10 @@ def _truth_row(song, ref_stats) -> dict:
                 foot_sliding_ratio=_ratio(M.mean_foot_sliding(t), ref_stats["foot_sliding"]), freezing=M.freezing_rate(t))
 
 
-def against_data(dm: DanceModel, songs: list, seeds: int, ref: list, beat_control: bool = True) -> dict:
-    """Every song-and-seed pair generated with the model's defaults (what `longdancediff dance` uses), again with
+def against_data(dm: DanceModel, songs: list, seeds: int, ref: list, beat_control: bool = True,
+                 guidance: float | None = None) -> dict:
+    """Every song-and-seed pair generated with the model's defaults (what `longdancediff dance` uses; `guidance`
+    replaces the model's guidance weight), again with
     seam_blend=0 (for the seam ratio) and, with `beat_control` and several songs, with another song's beat columns;
     each pair measured against the reference dances `ref`. Returns pairs, truth rows, summary (mean, half-width, n) and FID_k."""
     from longdancediff import metrics as M
@@ -322,8 +326,8 @@ def against_data(dm: DanceModel, songs: list, seeds: int, ref: list, beat_contro
     feats = [s["feats"] for s in songs for _ in range(seeds)]
     sd = [k for _ in songs for k in range(seeds)]
     t0 = time.perf_counter()
-    dances = generate(dm, feats, seed=sd)
-    blend0 = generate(dm, feats, seed=sd, seam_blend=0)
+    dances = generate(dm, feats, seed=sd, guidance=guidance)
+    blend0 = generate(dm, feats, seed=sd, seam_blend=0, guidance=guidance)
     control = None
     if beat_control and len(songs) > 1:
         cols, swapped = beat_columns(dm.config.feature_set), []
@@ -331,7 +335,7 @@ def against_data(dm: DanceModel, songs: list, seeds: int, ref: list, beat_contro
             f, g = s["feats"].copy(), songs[(i + 1) % len(songs)]["feats"]
             m = min(len(f), len(g)); f[:m, cols] = g[:m, cols]
             swapped += [f] * seeds
-        control = generate(dm, swapped, seed=sd)
+        control = generate(dm, swapped, seed=sd, guidance=guidance)
     wall = time.perf_counter() - t0
     pairs = [_pair(d, blend0[k], None if control is None else control[k], songs[k // seeds],
                    songs[(k // seeds + 1) % len(songs)] if len(songs) > 1 else None, stats) for k, d in enumerate(dances)]

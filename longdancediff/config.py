@@ -137,7 +137,7 @@ OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_pr
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
 T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd", "kl")
 ATTENTIONS: tuple[str, ...] = ("full", "prefix")   # who reads whom in every block (05_model)
-READOUTS: tuple[str, ...] = ("direct", "anchor", "skip", "anchor-skip")   # head output -> clean future (05_model)
+READOUTS: tuple[str, ...] = ("direct", "anchor", "anchor-delta", "skip", "anchor-skip")   # head output -> clean future (05_model)
 SAMPLE_PRECISIONS = ("fp32", "bf16", "auto")
 CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS, embed_padding=EMBED_PADDINGS,
                                  t_embed=T_EMBEDS, attention=ATTENTIONS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,

@@ -259,6 +259,7 @@ class Denoiser(nn.Module):
         anchor = cond.get("anchor")
         anchor = 0.0 if anchor is None else anchor.float()
         if c.readout in ("direct", "anchor"): return anchor + out
+        if c.readout == "anchor-delta": return anchor + out.cumsum(1)          # each frame: the step from the one before
         a = self.signal[t][:, None, None]                                 # sqrt(alpha-bar_t), (B, 1, 1)
         return anchor + a * (noisy_future.float() - a * anchor) + (1 - a * a).sqrt() * out
 

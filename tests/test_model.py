@@ -822,7 +822,7 @@ def test_auto_picks_bf16_only_on_gpus_with_bfloat16_units(monkeypatch):
         assert resolve_precision("auto", "cuda:0") == ("bf16" if fast else "fp32")
 
 
-@pytest.mark.parametrize("readout", ["anchor", "skip", "anchor-skip"])
+@pytest.mark.parametrize("readout", ["anchor", "anchor-delta", "skip", "anchor-skip"])
 @pytest.mark.parametrize("overrides", [dict(), dict(attention="prefix"), dict(cond_drop_prob=0.1, guidance_weight=2.0),
                                        dict(sample_refresh=3)])
 def test_readout_in_every_path(readout, overrides):
@@ -838,6 +838,7 @@ def test_readout_in_every_path(readout, overrides):
     def want(f, x, tt):
         anchor = pa[:, -1:] if readout.startswith("anchor") else 0.0
         if readout == "anchor": return anchor + f
+        if readout == "anchor-delta": return anchor + f.cumsum(1)
         a = plain.signal[tt][:, None, None]
         return anchor + a * (x - a * anchor) + (1 - a * a).sqrt() * f
 
