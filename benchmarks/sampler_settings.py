@@ -294,6 +294,10 @@ def main(argv=None):
     jobs = check_number("--jobs", a.jobs, 1, len(runs_todo), integer=True)
     torch.set_num_threads(1)
     print(f"[machine] {machine()}; one torch thread per setting, {jobs} job(s)", flush=True)
+    from longdancediff.model import fast_bf16
+    if not fast_bf16("cpu") and any(v["precision"] == "bf16" for v in settings.values()):
+        print("NOTE: this CPU has no bfloat16 units: the bf16 settings run emulated (slowly), and the default here is "
+              "fp32, not bf16; a study planned for a CPU with bfloat16 units does not run here as planned", flush=True)
     t0 = time.perf_counter()
     ss = songs(n, seconds, c.feature_set, first)
     feats, beats = [s["feats"] for s in ss], [s["beats"] for s in ss]
