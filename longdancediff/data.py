@@ -201,13 +201,14 @@ def kinematic_beats(joints: np.ndarray, sigma: float = 5.0) -> np.ndarray:
 # %% ../nbs/02_data.ipynb #fc4ce32b
 _MOVED = {**dict.fromkeys(("MAX_PICKLE_BYTES", "UnsafePickleError", "safe_pickle_load", "AIST_FPS", "AISTMotion",
                            "load_aist_motion", "AIST_GENRES", "AIST_SPLITS", "music_bpm", "parse_sequence_name",
-                           "AISTSequence", "MAX_LIST_BYTES", "read_names", "AISTPP"), "aist"),
+                           "AISTSequence", "MAX_LIST_BYTES", "read_names", "AISTPP", "MAX_PICKLE_DEPTH",
+                           "MAX_POSE_RADIANS", "MAX_ROOT_METRES", "check_motion_range"), "aist"),
           **dict.fromkeys(("DOFS", "Beat", "Move", "MOVES", "choreograph", "solve_body", "ToyDance", "frame_loudness",
                            "toy_dance", "dance_checks", "TOY_VERSION", "MAX_TOY_DANCES", "MAX_TOY_SECONDS",
                            "TOY_TEMPO_SPREAD", "TOY_SECTION_BARS", "TOY_TEMPO_JUMP", "TOY_MARKER", "make_toy_dataset",
                            "toy_data_dir"), "toy"),
-          **dict.fromkeys(("MUSIC_ALIGNS", "music_span", "jitter_times", "retime", "MAX_WINDOW_FRAMES", "DanceWindows"),
-                          "windows")}
+          **dict.fromkeys(("MUSIC_ALIGNS", "music_span", "jitter_times", "retime", "MAX_WINDOW_FRAMES", "DanceWindows",
+                           "GENRE_CODES"), "windows")}
 
 def __getattr__(name: str):
     "A name of `aist`, `toy` or `windows` asked of this module (`_MOVED`), from the module that defines it."
