@@ -20,11 +20,11 @@ from .dance import read_dance
 from .music import BEAT_COLUMN, music_features
 from .files import MAX_FPS, atomic_paths, check_number, load_array, refuse_existing
 from .skeleton import N_JOINTS
-from .metrics import (EVAL_FPS, EVAL_SECONDS, FREEZE_POSE_MM, FREEZE_SMOOTH, FREEZE_TRANS_MM, FREEZE_WINDOW,
-                                   MAX_FREEZE_MM, MAX_NORM_EPS, MAX_SMOOTH, NORM_EPS, as_joints, beat_align, boundary_jerk,
-                                   diversity, fid, foot_sliding, freezing_rate, geometric_features, kinetic_features, pfc,
-                                   motion_against_data,
-                                   prepare_dance, _fps, _freeze_thresholds, _norm_eps, _smooth_sigma)
+from .metrics import (EVAL_FPS, EVAL_SECONDS, FREEZE_POSE_MM, FREEZE_SMOOTH, FREEZE_TRANS_MM,
+                                   FREEZE_WINDOW, MAX_FREEZE_MM, MAX_NORM_EPS, MAX_SMOOTH, NORM_EPS, as_joints,
+                                   beat_align, boundary_jerk, diversity, fid, foot_sliding, freezing_rate,
+                                   geometric_features, kinetic_features, pfc, motion_against_data, prepare_dance, _fps,
+                                   _freeze_thresholds, _norm_eps, _smooth_sigma)
 
 # %% auto #0
 __all__ = ['TABLE_KEYS', 'MAX_EVAL_SECONDS', 'MOTION_KEYS', 'DANCE_SUFFIXES', 'AUDIO_SUFFIXES', 'SPLIT_NAMES', 'DEFAULT_SPLITS',
@@ -38,9 +38,11 @@ TABLE_KEYS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing", "PF
 def _dance_list(dances, label: str) -> list:
     if isinstance(dances, (np.ndarray, torch.Tensor)):
         if dances.ndim == 4 or (dances.ndim == 3 and dances.shape[-1] == 3 * N_JOINTS): return list(dances)
-        raise ValueError(f"{label}: an array of shape {tuple(dances.shape)}; expected (N, T, 24, 3), (N, T, 72) or a list of dances")
+        raise ValueError(f"{label}: an array of shape {tuple(dances.shape)}; expected (N, T, 24, 3), (N, T, 72) or a "
+                         "list of dances")
     if isinstance(dances, (str, bytes, os.PathLike, dict)) or not hasattr(dances, "__iter__"):
-        raise TypeError(f"{label}: expected a list of dances (T, 24, 3) or an array (N, T, 24, 3), got {type(dances).__name__}")
+        raise TypeError(f"{label}: expected a list of dances (T, 24, 3) or an array (N, T, 24, 3), got "
+                        f"{type(dances).__name__}")
     return list(dances)
 
 MAX_EVAL_SECONDS = 36000.0   # ten hours: far beyond any dance, small enough that seconds * fps stays an exact integer
@@ -52,14 +54,19 @@ def _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pos
     if ba_average not in ("music", "motion"): raise ValueError(f"ba_average={ba_average!r}: use 'music' or 'motion'")
     pose_mm, trans_mm = _freeze_thresholds(freeze_pose_mm, freeze_trans_mm, ("freeze_pose_mm", "freeze_trans_mm"))
     return dict(seconds=check_number("seconds", seconds, 0, MAX_EVAL_SECONDS, lo_open=True),
-                n_frames=None if n_frames is None else check_number("n_frames", n_frames, 1, int(MAX_EVAL_SECONDS * MAX_FPS), integer=True),
-                fps=_fps(fps), accel=accel, chunk=None if chunk is None else check_number("chunk", chunk, 1, integer=True),
-                chunk_offset=None if chunk_offset is None else check_number("chunk_offset", chunk_offset, 0, integer=True),
-                freeze_pose_mm=pose_mm, freeze_trans_mm=trans_mm, freeze_smooth=_smooth_sigma("freeze_smooth", freeze_smooth),
+                n_frames=None if n_frames is None
+                else check_number("n_frames", n_frames, 1, int(MAX_EVAL_SECONDS * MAX_FPS), integer=True),
+                fps=_fps(fps), accel=accel, chunk=None if chunk is None
+                else check_number("chunk", chunk, 1, integer=True),
+                chunk_offset=None if chunk_offset is None
+                else check_number("chunk_offset", chunk_offset, 0, integer=True),
+                freeze_pose_mm=pose_mm, freeze_trans_mm=trans_mm,
+                freeze_smooth=_smooth_sigma("freeze_smooth", freeze_smooth),
                 ba_average=ba_average, norm_eps=_norm_eps(norm_eps))
 
 def _check_finite(obj, where: str):
-    "ValueError naming the first NaN or inf in a result (nested dicts and lists); None means 'not computed' and is fine."
+    """ValueError naming the first NaN or inf in a result (nested dicts and lists); None means 'not computed' and is
+    fine."""
     if isinstance(obj, dict):
         for k, v in obj.items(): _check_finite(v, f"{where}.{k}")
     elif isinstance(obj, (list, tuple)):
@@ -72,14 +79,17 @@ def _eval_length(sets: dict, n_frames: int, allow_short: bool) -> int:
     short = [(name, len(j)) for names, js in sets.values() for name, j in zip(names, js) if len(j) < n_frames]
     if not short: return n_frames
     if not allow_short:
-        listing = ", ".join(f"{n} ({t} frames)" for n, t in short[:5]) + (f" and {len(short) - 5} more" if len(short) > 5 else "")
+        listing = ", ".join(f"{n} ({t} frames)" for n, t in short[:5]) + (f" and {len(short) - 5} more"
+                if len(short) > 5 else "")
         raise ValueError(f"{len(short)} dance(s) shorter than the evaluation length of {n_frames} frames: {listing}. "
-                         "Evaluate with a smaller length, or allow_short=True to evaluate every dance at the shortest length")
+                         "Evaluate with a smaller length, or allow_short=True to evaluate every dance at the shortest "
+                         "length")
     name, n = min(short, key=lambda s: s[1])
     if n < FREEZE_WINDOW:
         raise ValueError(f"{name}: {n} frames, the shortest dance; evaluating at its length leaves too few frames "
                          f"(the freezing rate needs at least {FREEZE_WINDOW})")
-    warnings.warn(f"allow_short: evaluating every dance at {n} frames, the shortest dance's length (asked for {n_frames})")
+    warnings.warn(f"allow_short: evaluating every dance at {n} frames, the shortest dance's length (asked for "
+                  f"{n_frames})")
     return n
 
 def _named(pred, gt, pred_names, gt_names, gt_full_length: bool) -> tuple[list, list, list, list]:
@@ -88,9 +98,11 @@ def _named(pred, gt, pred_names, gt_names, gt_full_length: bool) -> tuple[list, 
     pred_names = list(pred_names) if pred_names is not None else [f"generated dance {i}" for i in range(len(pred))]
     gt_names = list(gt_names) if gt_names is not None else [f"ground-truth dance {i}" for i in range(len(gt))]
     for label, names, js in (("pred_names", pred_names, pred), ("gt_names", gt_names, gt)):
-        if len(names) != len(js): raise ValueError(f"{label}: {len(names)} names for {len(js)} dances; give one per dance")
+        if len(names) != len(js): raise ValueError(f"{label}: {len(names)} names for {len(js)} dances; give one per "
+                                                   "dance")
     for label, js in (("generated", pred), ("ground-truth", gt)):
-        if len(js) < 2: raise ValueError(f"{len(js)} {label} dance(s): FID and diversity need at least 2 dances in each set")
+        if len(js) < 2: raise ValueError(f"{len(js)} {label} dance(s): FID and diversity need at least 2 dances in "
+                                         "each set")
     pred = [as_joints(j, n) for j, n in zip(pred, pred_names)]
     gt = [as_joints(j, n, min_frames=3 if gt_full_length else 1) for j, n in zip(gt, gt_names)]
     return pred, gt, pred_names, gt_names
@@ -101,7 +113,8 @@ def _quality(P: np.ndarray, gt: list, gt_names: list, n: int, fps: float, accel:
     kp, gp = kinetic_features(P, fps, accel=accel), geometric_features(P)
     if gt_full_length:                              # dances of different lengths: one at a time
         G = [prepare_dance(j, None, nm) for j, nm in zip(gt, gt_names)]
-        kg = np.stack([kinetic_features(g, fps, accel=accel) for g in G]); gg = np.stack([geometric_features(g) for g in G])
+        kg = np.stack([kinetic_features(g, fps, accel=accel) for g in G])
+        gg = np.stack([geometric_features(g) for g in G])
     else:
         G = np.stack([prepare_dance(j, n, nm) for j, nm in zip(gt, gt_names)])
         kg, gg = kinetic_features(G, fps, accel=accel), geometric_features(G)
@@ -112,7 +125,8 @@ def _beat_align_of(P: np.ndarray, music, names: list, average: str) -> float | N
     "Mean Beat Align of the dances `P` with one music input each; None when `music` is None."
     if music is None: return None
     music = list(music)
-    if len(music) != len(P): raise ValueError(f"{len(music)} music inputs for {len(P)} generated dances: give one per dance")
+    if len(music) != len(P):
+        raise ValueError(f"{len(music)} music inputs for {len(P)} generated dances: give one per dance")
     ba = []
     for p, m, nm in zip(P, music, names):
         if m is None: raise ValueError(f"{nm}: no music given (pass music=None to skip Beat Align for all)")
@@ -121,7 +135,8 @@ def _beat_align_of(P: np.ndarray, music, names: list, average: str) -> float | N
     return float(np.mean(ba))
 
 def _body_measures(P: np.ndarray, names: list, o: dict) -> dict:
-    "Freezing (pooled sub-sequences), PFC x 10^4, foot sliding and boundary jerk (means over dances) of `P` `(N, n, 24, 3)`."
+    """Freezing (pooled sub-sequences), PFC x 10^4, foot sliding and boundary jerk (means over dances) of `P`
+    `(N, n, 24, 3)`."""
     frozen = np.concatenate([freezing_rate(p, pose_mm=o["freeze_pose_mm"], trans_mm=o["freeze_trans_mm"],
                                            smooth=o["freeze_smooth"], per_window=True) for p in P])
     fs = []
@@ -146,9 +161,10 @@ def _motion_of(P: np.ndarray, gt: list, gt_names: list, n: int, gt_full_length: 
                 FootSlidingRatio=m["foot_sliding_ratio"], motion=m)
 
 def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: int | None = None, fps: float = EVAL_FPS,
-             allow_short: bool = False, accel: str = "reference", chunk: int | None = None, chunk_offset: int | None = None,
-             freeze_pose_mm: float = FREEZE_POSE_MM, freeze_trans_mm: float = FREEZE_TRANS_MM, freeze_smooth: float = FREEZE_SMOOTH,
-             ba_average: str = "music", norm_eps: float = NORM_EPS,
+             allow_short: bool = False, accel: str = "reference", chunk: int | None = None,
+             chunk_offset: int | None = None,
+             freeze_pose_mm: float = FREEZE_POSE_MM, freeze_trans_mm: float = FREEZE_TRANS_MM,
+             freeze_smooth: float = FREEZE_SMOOTH, ba_average: str = "music", norm_eps: float = NORM_EPS,
              pred_names: Sequence[str] | None = None, gt_names: Sequence[str] | None = None,
              gt_full_length: bool = False, meta: Sequence[dict] | None = None) -> dict:
     """Table 1's metrics of generated dances `pred` against ground truth `gt` (each a list of `(T, 24, 3)` /
@@ -159,20 +175,22 @@ def evaluate(pred, gt, music=None, *, seconds: float = EVAL_SECONDS, n_frames: i
     for SeamRatio, which is None with the reason in `motion['seam_note']` without it); every number in it is finite, or
     it raises ValueError. `gt_full_length`: the ground truth's features come from
     each whole dance (Bailando's protocol) instead of its first `n_frames`."""
-    o = _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm, freeze_smooth,
-                      ba_average, norm_eps)
+    o = _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm,
+                      freeze_smooth, ba_average, norm_eps)
     pred, gt, pred_names, gt_names = _named(pred, gt, pred_names, gt_names, gt_full_length)
     n = int(round(o["seconds"] * o["fps"])) if o["n_frames"] is None else int(o["n_frames"])
     sets = {"pred": (pred_names, pred)} if gt_full_length else {"pred": (pred_names, pred), "gt": (gt_names, gt)}
     n = _eval_length(sets, n, allow_short)
-    if n < FREEZE_WINDOW: raise ValueError(f"evaluation length {n} frames: the freezing rate needs at least {FREEZE_WINDOW}")
+    if n < FREEZE_WINDOW:
+        raise ValueError(f"evaluation length {n} frames: the freezing rate needs at least {FREEZE_WINDOW}")
     P = np.stack([prepare_dance(j, n, nm) for j, nm in zip(pred, pred_names)])     # (N, n, 24, 3)
     res = _quality(P, gt, gt_names, n, o["fps"], accel, gt_full_length, o["norm_eps"])
     n_gt = res.pop("n_gt")
     res["BeatAlign"] = _beat_align_of(P, music, pred_names, ba_average)
     res.update(_body_measures(P, pred_names, o))
     res.update(_motion_of(P, gt, gt_names, n, gt_full_length, meta, o["fps"]))
-    res.update(n_pred=len(P), n_gt=n_gt, n_frames=n, gt_full_length=bool(gt_full_length), fps=o["fps"], kinetic_accel=accel,
+    res.update(n_pred=len(P), n_gt=n_gt, n_frames=n, gt_full_length=bool(gt_full_length), fps=o["fps"],
+               kinetic_accel=accel,
                norm_eps=o["norm_eps"], freeze=dict(window=FREEZE_WINDOW, pose_mm=o["freeze_pose_mm"],
                                                    trans_mm=o["freeze_trans_mm"], smooth=o["freeze_smooth"]))
     _check_finite(res, "evaluate")
@@ -198,16 +216,21 @@ def _names_in(path: Path) -> set[str]:
     return set(read_names(path))
 
 def _dance_files(d: Path) -> list[Path]:
-    return sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in DANCE_SUFFIXES and not f.name.startswith("."))
+    return sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in DANCE_SUFFIXES
+                  and not f.name.startswith("."))
 
 SPLIT_NAMES: tuple[str, ...] = ("train", "val", "test", "all")   # splits/crossmodal_<name>.txt; "all": every sequence
-DEFAULT_SPLITS: tuple[str, ...] = ("val", "test")   # the paper's 40 test pieces: crossmodal_val + crossmodal_test (20 + 20)
+# the paper's 40 test pieces: crossmodal_val + crossmodal_test (20 + 20)
+DEFAULT_SPLITS: tuple[str, ...] = ("val", "test")
 
 def parse_splits(split) -> tuple[str, ...]:
-    "Split names from 'test', 'val,test' or a sequence of names -> a tuple without repeats; ValueError naming the allowed ones."
+    """Split names from 'test', 'val,test' or a sequence of names -> a tuple without repeats; ValueError naming the
+    allowed ones."""
     if isinstance(split, str): names = [s.strip() for s in split.split(",")]
-    elif isinstance(split, (list, tuple)) and split and all(isinstance(s, str) for s in split): names = [s.strip() for s in split]
-    else: raise TypeError(f"split must be a split name, names separated by commas, or a list of names; got {type(split).__name__}")
+    elif isinstance(split, (list, tuple)) and split and all(isinstance(s, str) for s in split):
+        names = [s.strip() for s in split]
+    else: raise TypeError("split must be a split name, names separated by commas, or a list of names; got "
+                          f"{type(split).__name__}")
     bad = [s for s in names if s not in SPLIT_NAMES]
     if bad: raise ValueError(f"split: unknown split {bad[0][:40]!r}; choose from {', '.join(SPLIT_NAMES)} "
                              "(several separated by commas, e.g. 'val,test')")
@@ -215,8 +238,8 @@ def parse_splits(split) -> tuple[str, ...]:
 
 def list_dances(directory, split=DEFAULT_SPLITS) -> list[Path]:
     """The dance files (.npz, .pkl, .npy) inside `directory`, sorted by name. A dataset in the AIST++ layout
-    (`motions/`, `splits/crossmodal_<split>.txt`, optionally `ignore_list.txt`) gives the sequences of the splits named by
-    `split` (one name, 'val,test', or a list; 'all' = every sequence), less those in the ignore list."""
+    (`motions/`, `splits/crossmodal_<split>.txt`, optionally `ignore_list.txt`) gives the sequences of the splits named
+    by `split` (one name, 'val,test', or a list; 'all' = every sequence), less those in the ignore list."""
     d = Path(directory)
     splits = parse_splits(split)                    # before the disk: a typo is an error, never "everything"
     if not d.exists(): raise FileNotFoundError(f"{d}: no such directory of dances")
@@ -238,13 +261,15 @@ def list_dances(directory, split=DEFAULT_SPLITS) -> list[Path]:
         drop = _names_in(ignore) if ignore.is_file() else set()
         files = [f for f in files if (keep is None or f.stem in keep) and f.stem not in drop]
         if not files: raise ValueError(f"{d}: none of the sequences of split {','.join(splits)} is in {d / 'motions'}")
-    if not files: raise ValueError(f"{d}: no dance files ({', '.join(DANCE_SUFFIXES)}) in this directory (or in its motions/)")
+    if not files: raise ValueError(f"{d}: no dance files ({', '.join(DANCE_SUFFIXES)}) in this directory (or in its "
+                                   "motions/)")
     return files
 
 _MUSIC_ID = re.compile(r"(?:^|_)(m[A-Z]{2}\d)(?:_|$)")
 
 def find_music(dance_path, music_dir) -> Path | None:
-    "The music file for a dance: `<stem>.npy`/audio in `music_dir`, else one named by the AIST++ music id in the stem (e.g. mBR0); None if neither."
+    """The music file for a dance: `<stem>.npy`/audio in `music_dir`, else one named by the AIST++ music id in the stem
+    (e.g. mBR0); None if neither."""
     stem, d = Path(dance_path).stem, Path(music_dir)
     if not d.exists(): raise FileNotFoundError(f"{d}: no such music directory")
     if not d.is_dir(): raise NotADirectoryError(f"{d}: is a file, not a directory of music")
@@ -265,12 +290,16 @@ def load_music(path, fps: float = EVAL_FPS) -> np.ndarray:
     if path.suffix.lower() == ".npy":
         m = load_array(path)
         if isinstance(m, dict): raise ValueError(f"{path}: an .npz archive, not a .npy array of music features")
-        if m.ndim != 2 or m.shape[1] <= BEAT_COLUMN: raise ValueError(f"{path}: music features of shape {m.shape}; expected (T, 438) with the beat one-hot at column {BEAT_COLUMN}")
+        if m.ndim != 2 or m.shape[1] <= BEAT_COLUMN:
+            raise ValueError(f"{path}: music features of shape {m.shape}; expected (T, 438) with the beat one-hot at "
+                             f"column {BEAT_COLUMN}")
         return _checked_music(m, path)
-    if abs(fps - 60.0) > 1e-6: raise ValueError(f"{path}: music features from audio are at 60 fps, the evaluation is at {fps:g} fps")
+    if abs(fps - 60.0) > 1e-6: raise ValueError(f"{path}: music features from audio are at 60 fps, the evaluation is "
+                                                f"at {fps:g} fps")
     try: m = np.asarray(music_features(str(path), feature_set="paper"))
     except (ValueError, TypeError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError): raise
-    except Exception as e: raise ValueError(f"{path}: unreadable audio ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+    except Exception as e:
+        raise ValueError(f"{path}: unreadable audio ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
     return _checked_music(m, path)
 
 def _checked_music(m: np.ndarray, path) -> np.ndarray:
@@ -290,8 +319,10 @@ PAPER_TABLE1: dict = {  # LongDanceDiff, Table 1 (AIST++ test set, 20 s); Freezi
     "EDGE":       dict(FID_k=40.25, FID_g=15.45, Dist_k=11.28, Dist_g=6.36, BeatAlign=0.27, Freezing=0.177),
     "LongDanceDiff (paper)": dict(FID_k=27.35, FID_g=12.78, Dist_k=12.01, Dist_g=7.29, BeatAlign=0.265, Freezing=0.242),
 }
-BAILANDO_GT: dict = dict(FID_k=17.10, FID_g=10.60, Dist_k=8.19, Dist_g=7.45, BeatAlign=0.2374, Freezing=None)  # Bailando paper's GT row
-GT_PROTOCOLS: tuple[str, ...] = ("split", "bailando")   # what the generated features are compared with (see the protocol section)
+# Bailando paper's GT row
+BAILANDO_GT: dict = dict(FID_k=17.10, FID_g=10.60, Dist_k=8.19, Dist_g=7.45, BeatAlign=0.2374, Freezing=None)
+# what the generated features are compared with (see the protocol section)
+GT_PROTOCOLS: tuple[str, ...] = ("split", "bailando")
 
 def _clean(v):
     "JSON-safe: NaN/inf -> None."
@@ -302,12 +333,17 @@ def _clean(v):
     return v
 
 def table_rows(result: dict) -> list[dict]:
-    "The rows of the printed table: ours (generated, ground truth), then the paper's, each `{row, source, <TABLE_KEYS>}`."
+    """The rows of the printed table: ours (generated, ground truth), then the paper's, each
+    `{row, source, <TABLE_KEYS>}`."""
     label = lambda d: Path(d).name or str(d)
-    rows = [dict(row=f"ours: generated ({label(result['pred_dir'])})", source="ours", **{k: result["generated"].get(k) for k in TABLE_KEYS}),
-            dict(row=f"ours: ground truth ({label(result['gt_dir'])})", source="ours", **{k: result["ground_truth"].get(k) for k in TABLE_KEYS})]
-    rows += [dict(row=f"paper (AIST++): {m}", source="paper (AIST++)", **{k: r.get(k) for k in TABLE_KEYS}) for m, r in PAPER_TABLE1.items()]
-    rows.append(dict(row="paper (AIST++): GT as reported by Bailando", source="paper (AIST++), Bailando", **{k: BAILANDO_GT.get(k) for k in TABLE_KEYS}))
+    rows = [dict(row=f"ours: generated ({label(result['pred_dir'])})", source="ours",
+                 **{k: result["generated"].get(k) for k in TABLE_KEYS}),
+            dict(row=f"ours: ground truth ({label(result['gt_dir'])})", source="ours",
+                 **{k: result["ground_truth"].get(k) for k in TABLE_KEYS})]
+    rows += [dict(row=f"paper (AIST++): {m}", source="paper (AIST++)", **{k: r.get(k) for k in TABLE_KEYS})
+             for m, r in PAPER_TABLE1.items()]
+    rows.append(dict(row="paper (AIST++): GT as reported by Bailando", source="paper (AIST++), Bailando",
+                     **{k: BAILANDO_GT.get(k) for k in TABLE_KEYS}))
     return rows
 
 def _fmt(k, v):
@@ -338,8 +374,8 @@ def _motion_lines(result: dict) -> list[str]:
 
 def format_table(result: dict) -> str:
     "The table as text: our rows, a rule, the paper's rows, and notes on units and comparability."
-    heads = dict(FID_k="FID_k↓", FID_g="FID_g↓", Dist_k="Dist_k↑", Dist_g="Dist_g↑", BeatAlign="BeatAlign↑", Freezing="Freezing↓",
-                 PFC="PFC↓", FootSliding="FootSlide↓", BoundaryJerk="BndJerk")
+    heads = dict(FID_k="FID_k↓", FID_g="FID_g↓", Dist_k="Dist_k↑", Dist_g="Dist_g↑", BeatAlign="BeatAlign↑",
+                 Freezing="Freezing↓", PFC="PFC↓", FootSliding="FootSlide↓", BoundaryJerk="BndJerk")
     rows = table_rows(result)
     w0 = max(len(r["row"]) for r in rows) + 2
     line = lambda cells: cells[0].ljust(w0) + "".join(c.rjust(11) for c in cells[1:])
@@ -348,35 +384,44 @@ def format_table(result: dict) -> str:
         if i == 2: out.append("-" * len(out[0]))
         out.append(line([r["row"]] + [_fmt(k, r[k]) for k in TABLE_KEYS]))
     s, fz = result["settings"], result["settings"]["freeze"]
-    ref = (f"{result['generated']['n_gt']} ground-truth dances at full length (protocol 'bailando')" if s.get("gt_protocol") == "bailando"
+    ref = (f"{result['generated']['n_gt']} ground-truth dances at full length (protocol 'bailando')"
+           if s.get("gt_protocol") == "bailando"
            else f"{result['generated']['n_gt']} ground-truth dances")
     out += ["",
             f"ours: {result['generated']['n_pred']} generated dances against {ref}"
-            + (f" (split {s['split']})" if s.get("split") else "") + f", first {s['n_frames']} frames at {s['fps']:g} fps, "
+            + (f" (split {s['split']})" if s.get("split") else "")
+            + f", first {s['n_frames']} frames at {s['fps']:g} fps, "
             f"kinetic acceleration '{s['kinetic_accel']}', normalization eps {s['norm_eps']:g}, "
-            + (f"Beat Align averaged over {s['ba_average']} beats." if result.get("music_dir") else "no music given: Beat Align not computed."),
-            f"Freezing: our thresholds (pose <= {fz['pose_mm']:g} mm/frame, root <= {fz['trans_mm']:g} mm/frame after a {fz['smooth']:g}-frame "
-            "Gaussian smoothing, 60-frame sub-sequences); the paper's are unpublished, so ours and the paper's column are not comparable.",
-            "PFC (x10000, EDGE), FootSlide (mm/frame in contact), BndJerk (jerk at chunk boundaries / inside; needs --chunk): beyond the paper.",
+            + (f"Beat Align averaged over {s['ba_average']} beats." if result.get("music_dir")
+               else "no music given: Beat Align not computed."),
+            f"Freezing: our thresholds (pose <= {fz['pose_mm']:g} mm/frame, root <= {fz['trans_mm']:g} mm/frame after "
+            f"a {fz['smooth']:g}-frame "
+            "Gaussian smoothing, 60-frame sub-sequences); the paper's are unpublished, so ours and the paper's column "
+            "are not comparable.",
+            "PFC (x10000, EDGE), FootSlide (mm/frame in contact), BndJerk (jerk at chunk boundaries / inside; needs "
+            "--chunk): beyond the paper.",
             "paper (AIST++) rows are the published numbers, not computed here."]
     return "\n".join(out + _motion_lines(result))
 
 def _out_paths(out) -> tuple[Path, Path]:
     out = Path(out)
     if out.suffix.lower() in (".json", ".csv"): return out.with_suffix(".csv"), out.with_suffix(".json")
-    if out.exists() and not out.is_dir(): raise NotADirectoryError(f"{out}: is a file; give a directory or a .json/.csv path for the results")
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out}: is a file; give a directory or a .json/.csv path for the results")
     return out / "metrics.csv", out / "metrics.json"
 
 def write_results(result: dict, out, overwrite: bool = True) -> tuple[Path, Path]:
     """Write the table as CSV and the whole result as JSON, both or neither (`atomic_paths`); returns the two paths.
     A NaN or inf anywhere in `result` is a ValueError before anything is written; existing files are replaced only
     with `overwrite` (FileExistsError otherwise)."""
-    if not isinstance(result, dict) or not {"pred_dir", "gt_dir", "generated", "ground_truth", "settings"} <= set(result):
+    if not isinstance(result, dict) or not {"pred_dir", "gt_dir", "generated", "ground_truth",
+                                            "settings"} <= set(result):
         raise TypeError(f"result: expected the dict that evaluate_dirs returns, got {type(result).__name__}")
     _check_finite({k: result[k] for k in ("generated", "ground_truth", "settings")}, "result")
     csv_path, json_path = _out_paths(out)
     buf = io.StringIO()
-    wr = csv.DictWriter(buf, fieldnames=["row", "source", *TABLE_KEYS]); wr.writeheader()
+    wr = csv.DictWriter(buf, fieldnames=["row", "source", *TABLE_KEYS])
+    wr.writeheader()
     for r in table_rows(result): wr.writerow({k: ("" if v is None else v) for k, v in r.items()})
     text = json.dumps(_clean(dict(result, rows=table_rows(result))), indent=1, allow_nan=False) + "\n"
     with atomic_paths([csv_path, json_path], overwrite=overwrite) as tmp:
@@ -403,11 +448,15 @@ def _music_sets(music_dir, pred_files: list, gt_files: list, fps: float) -> tupl
     gt_music = [music_for(f) for f in gt_files]
     return pred_music, (None if any(m is None for m in gt_music) else gt_music)
 
-def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float = EVAL_SECONDS, n_frames: int | None = None,
+def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float = EVAL_SECONDS,
+                  n_frames: int | None = None,
                   fps: float = EVAL_FPS, allow_short: bool = False, accel: str = "reference", chunk: int | None = None,
-                  chunk_offset: int | None = None, freeze_pose_mm: float = FREEZE_POSE_MM, freeze_trans_mm: float = FREEZE_TRANS_MM,
-                  freeze_smooth: float = FREEZE_SMOOTH, ba_average: str = "music", norm_eps: float = NORM_EPS, split=DEFAULT_SPLITS,
-                  verbose: bool = True, progress: bool | None = None, overwrite: bool = True, gt_protocol: str = "split") -> dict:
+                  chunk_offset: int | None = None, freeze_pose_mm: float = FREEZE_POSE_MM,
+                  freeze_trans_mm: float = FREEZE_TRANS_MM,
+                  freeze_smooth: float = FREEZE_SMOOTH, ba_average: str = "music", norm_eps: float = NORM_EPS,
+                  split=DEFAULT_SPLITS,
+                  verbose: bool = True, progress: bool | None = None, overwrite: bool = True,
+                  gt_protocol: str = "split") -> dict:
     """Evaluate the dances in `pred_dir` against those in `gt_dir` (.npz / AIST++ .pkl / .npy, or an AIST++-layout
     dataset's splits `split`: default val + test, the paper's 40), with music from `music_dir` for Beat Align; print
     the table (ours beside the paper's rows) when `verbose`, and write CSV + JSON to `out` (existing files replaced only
@@ -416,7 +465,8 @@ def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float 
     checked before any file is read. Returns a dict: generated, ground_truth, paper, settings, rows."""
     _eval_options(seconds, n_frames, fps, accel, chunk, chunk_offset, freeze_pose_mm, freeze_trans_mm, freeze_smooth,
                   ba_average, norm_eps)
-    if gt_protocol not in GT_PROTOCOLS: raise ValueError(f"gt_protocol must be one of {', '.join(GT_PROTOCOLS)}, got {gt_protocol!r}")
+    if gt_protocol not in GT_PROTOCOLS:
+        raise ValueError(f"gt_protocol must be one of {', '.join(GT_PROTOCOLS)}, got {gt_protocol!r}")
     splits, full = parse_splits(split), gt_protocol == "bailando"
     if out is not None: refuse_existing(_out_paths(out), overwrite, "pass overwrite=True (--overwrite) to replace it")
     progress = verbose if progress is None else progress
@@ -428,9 +478,10 @@ def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float 
     pred, pred_meta = [j for j, _ in pred_read], [m for _, m in pred_read]    # meta: where chunks start (SeamRatio)
     gt = [ref[ref_files.index(f)] for f in gt_files] if full else ref
     pred_music, gt_music = _music_sets(music_dir, pred_files, gt_files, fps)
-    kw = dict(seconds=seconds, n_frames=n_frames, fps=fps, allow_short=allow_short, accel=accel, chunk=chunk, chunk_offset=chunk_offset,
-              freeze_pose_mm=freeze_pose_mm, freeze_trans_mm=freeze_trans_mm, freeze_smooth=freeze_smooth, ba_average=ba_average,
-              norm_eps=norm_eps)
+    kw = dict(seconds=seconds, n_frames=n_frames, fps=fps, allow_short=allow_short, accel=accel, chunk=chunk,
+              chunk_offset=chunk_offset,
+              freeze_pose_mm=freeze_pose_mm, freeze_trans_mm=freeze_trans_mm, freeze_smooth=freeze_smooth,
+              ba_average=ba_average, norm_eps=norm_eps)
     pn, gn, rn = [str(f) for f in pred_files], [str(f) for f in gt_files], [str(f) for f in ref_files]
     with warnings.catch_warnings():
         if not verbose: warnings.simplefilter("ignore")
@@ -443,9 +494,10 @@ def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float 
     if not full: real.update(FID_k=None, FID_g=None)    # FID of the ground truth with itself is 0 by construction
     result = dict(pred_dir=str(pred_dir), gt_dir=str(gt_dir), music_dir=None if music_dir is None else str(music_dir),
                   generated=gen, ground_truth=real, paper=dict(PAPER_TABLE1, **{"GT (Bailando)": BAILANDO_GT}),
-                  settings=dict(n_frames=gen["n_frames"], fps=fps, kinetic_accel=accel, ba_average=ba_average, chunk=chunk,
-                                chunk_offset=chunk_offset, norm_eps=norm_eps, freeze=gen["freeze"], split=",".join(splits),
-                                gt_protocol=gt_protocol, n_reference=len(ref_files)),
+                  settings=dict(n_frames=gen["n_frames"], fps=fps, kinetic_accel=accel, ba_average=ba_average,
+                                chunk=chunk,
+                                chunk_offset=chunk_offset, norm_eps=norm_eps, freeze=gen["freeze"],
+                                split=",".join(splits), gt_protocol=gt_protocol, n_reference=len(ref_files)),
                   pred_files=[f.name for f in pred_files], gt_files=[f.name for f in gt_files])
     result["rows"] = table_rows(result)
     if verbose: print(format_table(result))
@@ -470,7 +522,8 @@ def _number_option(kind, lo=None, hi=None, lo_open=False):
     "An argparse type: a finite `kind` (int or float) in range, checked with `check_number`; bad values exit 2."
     def conv(s):
         try: v = kind(s) if kind is int else float(s)
-        except ValueError: raise argparse.ArgumentTypeError(f"{s!r} is not {'an integer' if kind is int else 'a number'}") from None
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{s!r} is not {'an integer' if kind is int else 'a number'}") from None
         try: return check_number("value", v, lo, hi, lo_open=lo_open, integer=kind is int)
         except ValueError as e: raise argparse.ArgumentTypeError(str(e).replace("value must be", "must be")) from None
     conv.__name__ = kind.__name__
@@ -483,12 +536,17 @@ def _split_option(s):
 _split_option.__name__ = "split"
 
 def add_evaluate_args(parser):
-    "Add the `evaluate` subcommand's options to an argparse parser (numbers checked for range and finiteness); returns the parser."
-    parser.add_argument("--pred", required=True, help="directory of generated dances (.npz, AIST++ .pkl, or joint arrays .npy)")
+    """Add the `evaluate` subcommand's options to an argparse parser (numbers checked for range and finiteness); returns
+    the parser."""
+    parser.add_argument("--pred", required=True,
+                        help="directory of generated dances (.npz, AIST++ .pkl, or joint arrays .npy)")
     parser.add_argument("--gt", required=True, help="directory of ground-truth dances (same formats)")
-    parser.add_argument("--music", default=None, help="directory of music features (.npy, (T, 438)) or audio, named like the dance or its AIST++ music id")
+    parser.add_argument("--music", default=None,
+                        help="directory of music features (.npy, (T, 438)) or audio, named like the dance or its "
+                             "AIST++ music id")
     parser.add_argument("--out", default=None, help="directory for metrics.csv and metrics.json (or a .json/.csv path)")
-    parser.add_argument("--seconds", type=_number_option(float, 0, MAX_EVAL_SECONDS, lo_open=True), default=EVAL_SECONDS, help="evaluation length in seconds (default 20)")
+    parser.add_argument("--seconds", type=_number_option(float, 0, MAX_EVAL_SECONDS, lo_open=True),
+                        default=EVAL_SECONDS, help="evaluation length in seconds (default 20)")
     parser.add_argument("--n-frames", type=_number_option(int, 1), default=None, help="evaluation length in frames (overrides --seconds)")
     parser.add_argument("--fps", type=_number_option(float, 0, MAX_FPS, lo_open=True), default=EVAL_FPS, help="frame rate of the dances (default 60)")
     parser.add_argument("--allow-short", action="store_true", help="evaluate every dance at the shortest dance's length instead of failing")
@@ -514,9 +572,9 @@ def add_evaluate_args(parser):
 
 def evaluate_from_args(args) -> dict:
     "Run `evaluate_dirs` with the options `add_evaluate_args` defined."
-    return evaluate_dirs(args.pred, args.gt, args.music, args.out, seconds=args.seconds, n_frames=args.n_frames, fps=args.fps,
-                         allow_short=args.allow_short, accel=args.kinetic, chunk=args.chunk, chunk_offset=args.chunk_offset,
-                         freeze_pose_mm=args.freeze_pose_mm, freeze_trans_mm=args.freeze_trans_mm, freeze_smooth=args.freeze_smooth,
+    return evaluate_dirs(args.pred, args.gt, args.music, args.out, seconds=args.seconds, n_frames=args.n_frames,
+                         fps=args.fps, allow_short=args.allow_short, accel=args.kinetic, chunk=args.chunk,
+                         chunk_offset=args.chunk_offset, freeze_pose_mm=args.freeze_pose_mm,
+                         freeze_trans_mm=args.freeze_trans_mm, freeze_smooth=args.freeze_smooth,
                          ba_average=args.ba_average, norm_eps=args.norm_eps, split=args.split, progress=not args.quiet,
-                         gt_protocol=getattr(args, "gt_protocol", "split"),
-                         overwrite=getattr(args, "overwrite", False))
+                         gt_protocol=getattr(args, "gt_protocol", "split"), overwrite=getattr(args, "overwrite", False))

@@ -50,21 +50,24 @@ def _real_array(x, name: str, what: str = "a float array or tensor") -> np.ndarr
             raise TypeError(f"{name}: expected {what} of real numbers, got a tensor of dtype {x.dtype}")
         return (x.double() if x.is_floating_point() else x).numpy()   # bfloat16 has no numpy twin
     try: a = np.asarray(x)
-    except Exception: raise TypeError(f"{name}: expected {what}, got {type(x).__name__} that is not a rectangular array") from None
+    except Exception:
+        raise TypeError(f"{name}: expected {what}, got {type(x).__name__} that is not a rectangular array") from None
     if a.dtype == object or a.dtype.kind not in "iuf":
         raise TypeError(f"{name}: expected {what} of real numbers, got {type(x).__name__} of dtype {a.dtype}")
     return a
 
 def _check_positions(x: np.ndarray, name: str, axis_frames: int = 0):
     "ValueError naming `name` and the first bad frame if `x` holds NaN, inf or a coordinate beyond MAX_ABS_POSITION."
-    if x.size == 0 or (-MAX_ABS_POSITION <= float(x.min()) and float(x.max()) <= MAX_ABS_POSITION): return   # quick; NaN fails both
+    # quick; NaN fails both
+    if x.size == 0 or (-MAX_ABS_POSITION <= float(x.min()) and float(x.max()) <= MAX_ABS_POSITION): return
     bad = ~np.isfinite(x)
     if bad.any():
         t = int(np.argwhere(bad)[0, axis_frames])
         raise ValueError(f"{name}: {int(bad.sum())} non-finite values (NaN or inf), the first in frame {t}")
     big = np.abs(x) > MAX_ABS_POSITION
     if big.any():
-        raise ValueError(f"{name}: joint positions must lie within +-{MAX_ABS_POSITION:g} m, got {float(np.abs(x).max()):.3g} "
+        raise ValueError(f"{name}: joint positions must lie within +-{MAX_ABS_POSITION:g} m, got "
+                         f"{float(np.abs(x).max()):.3g} "
                          f"in frame {int(np.argwhere(big)[0, axis_frames])}")
 
 def as_joints(x, name: str = "dance", min_frames: int = 1) -> np.ndarray:
@@ -82,7 +85,8 @@ def as_joints(x, name: str = "dance", min_frames: int = 1) -> np.ndarray:
 def _joint_batch(x, min_frames: int, what: str) -> np.ndarray:
     "Joint positions `(..., T, 24, 3)` (numpy or torch) -> float64, checked; `what` names the features in errors."
     P = _real_array(x, "joint positions", "joint positions (..., T, 24, 3) as a float array or tensor")
-    if P.ndim < 3 or P.shape[-2:] != (N_JOINTS, 3): raise ValueError(f"joint positions of shape {P.shape}: expected (..., T, 24, 3)")
+    if P.ndim < 3 or P.shape[-2:] != (N_JOINTS, 3):
+        raise ValueError(f"joint positions of shape {P.shape}: expected (..., T, 24, 3)")
     if P.shape[-3] < min_frames: raise ValueError(f"{what} need at least {min_frames} frames, got {P.shape[-3]}")
     _check_positions(P, "joint positions", axis_frames=P.ndim - 3)
     return P.astype(np.float64, copy=False)        # read only by the features: no copy of float64 input
@@ -90,20 +94,23 @@ def _joint_batch(x, min_frames: int, what: str) -> np.ndarray:
 def _fps(fps) -> float: return check_number("fps", fps, 0, MAX_FPS, lo_open=True)
 
 def prepare_dance(joints, n_frames: int | None = EVAL_FRAMES, name: str = "dance") -> np.ndarray:
-    "The benchmark convention: first `n_frames` of `(T, 24, 3)` (all if None), root of frame 0 moved to the origin -> `(n_frames, 24, 3)` float64."
+    """The benchmark convention: first `n_frames` of `(T, 24, 3)` (all if None), root of frame 0 moved to the origin ->
+    `(n_frames, 24, 3)` float64."""
     j = as_joints(joints, name)
     if n_frames is not None:
         n_frames = check_number("n_frames", n_frames, 1, integer=True)
         if len(j) < n_frames:
             raise ValueError(f"{name}: {len(j)} frames, shorter than the evaluation length of {n_frames} frames; "
-                             "evaluate with a smaller length, or pass allow_short=True to evaluate every dance at the shortest length")
+                             "evaluate with a smaller length, or pass allow_short=True to evaluate every dance at the "
+                             "shortest length")
         j = j[:n_frames]
     return j - j[:1, :1, :]
 
 # %% ../nbs/10_metrics.ipynb #7765442b
 def procedural_dance(kind: str = "dance", n_frames: int = 1200, fps: float = 60.0, bpm: float = 120.0,
                      seed: int = 0, jitter_mm: float = 0.0) -> np.ndarray:
-    "A synthetic dance `(n_frames, 24, 3)` float32 from FK: `kind` is 'dance', 'sway' or 'hold'; `jitter_mm` adds white noise."
+    """A synthetic dance `(n_frames, 24, 3)` float32 from FK: `kind` is 'dance', 'sway' or 'hold'; `jitter_mm` adds
+    white noise."""
     n_frames = check_number("n_frames", n_frames, 1, 10**7, integer=True)
     fps, bpm = _fps(fps), check_number("bpm", bpm, 1, 1000)
     jitter_mm = check_number("jitter_mm", jitter_mm, 0, 1e4)
@@ -111,7 +118,8 @@ def procedural_dance(kind: str = "dance", n_frames: int = 1200, fps: float = 60.
     # beat phase, 2 pi per beat; the beats fall a quarter frame after a frame (see Beat Align for why)
     ph = 2 * np.pi * bpm / 60.0 * (np.arange(n_frames) - 0.25) / fps
     amp = lambda: rng.uniform(0.7, 1.3)
-    pose = np.zeros((n_frames, N_JOINTS, 3)); trans = np.zeros((n_frames, 3))
+    pose = np.zeros((n_frames, N_JOINTS, 3))
+    trans = np.zeros((n_frames, 3))
     if kind in ("dance", "hold"):
         bounce = (1 - np.cos(ph)) / 2                                  # 0 on the beat, 1 between beats
         k = 0.45 * amp() * bounce
@@ -133,7 +141,8 @@ def procedural_dance(kind: str = "dance", n_frames: int = 1200, fps: float = 60.
         x = 0.03 * np.sin(ph / 4)                                       # +-3 cm over 4 beats
         trans[:, 0] = x
         th = -np.arcsin(x / 0.8)                                         # legs tilt so the feet stay put
-        pose[:, 1, 2] = pose[:, 2, 2] = th; pose[:, 7, 2] = pose[:, 8, 2] = -th
+        pose[:, 1, 2] = pose[:, 2, 2] = th
+        pose[:, 7, 2] = pose[:, 8, 2] = -th
         pose[:, 3, 2] = -0.05 * np.sin(ph / 4)                          # spine leans against the hips
         pose[:, 16, 2], pose[:, 17, 2] = -1.2, 1.2                      # arms down
     else:
@@ -144,11 +153,13 @@ def procedural_dance(kind: str = "dance", n_frames: int = 1200, fps: float = 60.
 
 # %% ../nbs/10_metrics.ipynb #89e892f4
 def _edge_pad(x: np.ndarray, left: int, right: int) -> np.ndarray:
-    "`x (b, L, C)` with its first row repeated `left` times in front and its last `right` times behind: `(b, left + L + right, C)`."
+    """`x (b, L, C)` with its first row repeated `left` times in front and its last `right` times behind:
+    `(b, left + L + right, C)`."""
     b, L, C = x.shape
     out = np.empty((b, left + L + right, C))
     out[:, left:left + L] = x
-    out[:, :left] = x[:, :1]; out[:, left + L:] = x[:, -1:]
+    out[:, :left] = x[:, :1]
+    out[:, left + L:] = x[:, -1:]
     return out
 
 def _window_counts(T: int, w: int, last: int) -> np.ndarray:
@@ -170,7 +181,9 @@ def _kinetic_block(X: np.ndarray, dt: float, w: int, reference: bool) -> np.ndar
     a = d[:, 2 * w + 1:2 * w + T] - d[:, :T - 1]               # sum over A_i of d_k - d_{k-1}
     a /= dt * dt
     if reference:                                              # the quirk: minus (1 - 1/dt)/dt * (sum over A_i of p_k)
-        z = np.zeros((b, T + 2 * w, C)); z[:, w + 1:w + T - 1] = X[:, 1:T - 1]   # p_1..p_{T-2}, zeros elsewhere
+        # p_1..p_{T-2}, zeros elsewhere
+        z = np.zeros((b, T + 2 * w, C))
+        z[:, w + 1:w + T - 1] = X[:, 1:T - 1]
         s = z[:, 1:T].copy()
         for j in range(1, 2 * w + 1): s += z[:, 1 + j:T + j]
         s *= (1 - 1 / dt) / dt
@@ -181,7 +194,8 @@ def _kinetic_block(X: np.ndarray, dt: float, w: int, reference: bool) -> np.ndar
     ee = np.sqrt(a[..., 0] + a[..., 1] + a[..., 2]).mean(1)
     return np.stack([ke_h, ke_v, ee], -1)
 
-MAX_KINETIC_WINDOW = 120   # frames each side of the velocity average (the benchmark uses 2); bounds the padding it allocates
+# frames each side of the velocity average (the benchmark uses 2); bounds the padding it allocates
+MAX_KINETIC_WINDOW = 120
 
 def _kinetic_args(fps, window, accel) -> tuple[float, int]:
     if accel not in ("reference", "corrected"): raise ValueError(f"accel={accel!r}: use 'reference' or 'corrected'")
@@ -196,7 +210,8 @@ def kinetic_features(joints, fps: float = EVAL_FPS, window: int = 2, accel: str 
     T = P.shape[-3]
     X = P.reshape(-1, T, 3 * N_JOINTS)
     out = np.empty((len(X), N_JOINTS, 3))
-    with np.errstate(invalid="ignore"):                        # an empty window (T = 3, window 0) gives NaN, as in the reference
+    # an empty window (T = 3, window 0) gives NaN, as in the reference
+    with np.errstate(invalid="ignore"):
         for s in range(0, len(X), KINETIC_CHUNK):
             out[s:s + KINETIC_CHUNK] = _kinetic_block(X[s:s + KINETIC_CHUNK], 1.0 / fps, window, accel == "reference")
     return out.reshape(P.shape[:-3] + (3 * N_JOINTS,)).astype(np.float32)
@@ -263,7 +278,9 @@ def _geo_groups() -> dict:
     g = {}
     for i, (kind, pts, thr) in enumerate(GEOMETRIC_FEATURES):
         e = g.setdefault(kind, ([], [], []))
-        e[0].append(i); e[1].append([_point_index(p) for p in pts] + [0] * (4 - len(pts))); e[2].append(thr)
+        e[0].append(i)
+        e[1].append([_point_index(p) for p in pts] + [0] * (4 - len(pts)))
+        e[2].append(thr)
     return {k: (np.array(f), np.array(p), np.array(t, dtype=np.float64)) for k, (f, p, t) in g.items()}
 _GEO_GROUPS = _geo_groups()
 
@@ -322,7 +339,8 @@ def geometric_features(joints, per_frame: bool = False) -> np.ndarray:
     T = P.shape[-3]
     X = P.reshape(-1, T, N_JOINTS, 3)
     out = np.empty((len(GEOMETRIC_FEATURES), len(X), T - 1), dtype=bool)
-    with np.errstate(divide="ignore", invalid="ignore"):       # a zero-length direction gives NaN: the relation is false
+    # a zero-length direction gives NaN: the relation is false
+    with np.errstate(divide="ignore", invalid="ignore"):
         for s in range(0, len(X), GEOMETRIC_CHUNK):
             out[:, s:s + GEOMETRIC_CHUNK] = _geometric_block(X[s:s + GEOMETRIC_CHUNK])
     out = out.transpose(1, 2, 0).reshape(P.shape[:-3] + (T - 1, len(GEOMETRIC_FEATURES)))
@@ -339,20 +357,25 @@ def _norm_eps(eps) -> float: return check_number("norm_eps", eps, 0, MAX_NORM_EP
 
 def _check_feature_set(x, name: str, min_rows: int = 2) -> np.ndarray:
     x = _real_array(x, name, "features (N, D) as a float array or tensor").astype(np.float64)
-    if x.ndim != 2 or x.shape[1] < 1: raise ValueError(f"{name}: features of shape {x.shape}; expected (N, D), one row per dance")
-    if x.shape[1] > MAX_FEATURE_DIM: raise ValueError(f"{name}: {x.shape[1]} feature dimensions, more than the limit of {MAX_FEATURE_DIM}")
-    if len(x) < min_rows: raise ValueError(f"{name}: {len(x)} dance(s); FID and diversity need at least {min_rows} dances")
+    if x.ndim != 2 or x.shape[1] < 1:
+        raise ValueError(f"{name}: features of shape {x.shape}; expected (N, D), one row per dance")
+    if x.shape[1] > MAX_FEATURE_DIM: raise ValueError(f"{name}: {x.shape[1]} feature dimensions, more than the limit "
+                                                      f"of {MAX_FEATURE_DIM}")
+    if len(x) < min_rows:
+        raise ValueError(f"{name}: {len(x)} dance(s); FID and diversity need at least {min_rows} dances")
     if not np.isfinite(x).all(): raise ValueError(f"{name}: features contain NaN or inf")
     if (np.abs(x) > MAX_ABS_FEATURE).any(): raise ValueError(f"{name}: features must lie within +-{MAX_ABS_FEATURE:g}")
     return x
 
 def normalize_features(gt: np.ndarray, *others: np.ndarray, eps: float = NORM_EPS):
-    "Normalize `gt (N, D)` and each of `others (M, D)` with gt's per-dimension mean and std (+`eps`); returns the tuple."
+    """Normalize `gt (N, D)` and each of `others (M, D)` with gt's per-dimension mean and std (+`eps`); returns the
+    tuple."""
     eps = _norm_eps(eps)
     gt = _check_feature_set(gt, "reference features", min_rows=1)
     others = [_check_feature_set(x, f"features {i}", min_rows=1) for i, x in enumerate(others)]
     for i, x in enumerate(others):
-        if x.shape[1] != gt.shape[1]: raise ValueError(f"features {i}: {x.shape[1]} dimensions, the reference has {gt.shape[1]}")
+        if x.shape[1] != gt.shape[1]: raise ValueError(f"features {i}: {x.shape[1]} dimensions, the reference has "
+                                                       f"{gt.shape[1]}")
     mean, std = gt.mean(axis=0), gt.std(axis=0)
     out = tuple((x - mean) / (std + eps) for x in [gt] + others)
     if not all(np.isfinite(x).all() for x in out):
@@ -364,7 +387,8 @@ def frechet_distance(a: np.ndarray, b: np.ndarray, eps: float = 1e-5) -> float:
     a tiny negative number for (nearly) identical sets; it is reported as 0."""
     eps = check_number("eps", eps, 0, 1, lo_open=True)
     a, b = _check_feature_set(a, "first set"), _check_feature_set(b, "second set")
-    if a.shape[1] != b.shape[1]: raise ValueError(f"feature sizes differ: first set {a.shape[1]}, second set {b.shape[1]}")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"feature sizes differ: first set {a.shape[1]}, second set {b.shape[1]}")
     mu1, mu2 = a.mean(0), b.mean(0)
     s1, s2 = np.atleast_2d(np.cov(a, rowvar=False)), np.atleast_2d(np.cov(b, rowvar=False))
     with warnings.catch_warnings():
@@ -377,33 +401,41 @@ def frechet_distance(a: np.ndarray, b: np.ndarray, eps: float = 1e-5) -> float:
     diff = mu1 - mu2
     d = float(diff @ diff + np.trace(s1) + np.trace(s2) - 2 * np.trace(covmean))
     if not math.isfinite(d):
-        raise ValueError(f"Fréchet distance: not finite for feature sets of {len(a)} and {len(b)} dances in {a.shape[1]} dimensions "
+        raise ValueError(f"Fréchet distance: not finite for feature sets of {len(a)} and {len(b)} dances in "
+                         f"{a.shape[1]} dimensions "
                          f"(the covariance square root failed even with eps={eps:g})")
     return max(d, 0.0)
 
 def fid(pred_feats: np.ndarray, gt_feats: np.ndarray, normalize: bool = True, norm_eps: float = NORM_EPS) -> float:
-    "FID between generated `(N, D)` and ground-truth `(M, D)` features, both normalized by the ground truth's statistics (std + `norm_eps`)."
+    """FID between generated `(N, D)` and ground-truth `(M, D)` features, both normalized by the ground truth's
+    statistics (std + `norm_eps`)."""
     norm_eps = _norm_eps(norm_eps)
-    pred = _check_feature_set(pred_feats, "generated features"); gt = _check_feature_set(gt_feats, "ground-truth features")
-    if pred.shape[1] != gt.shape[1]: raise ValueError(f"feature sizes differ: generated {pred.shape[1]}, ground truth {gt.shape[1]}")
+    pred = _check_feature_set(pred_feats, "generated features")
+    gt = _check_feature_set(gt_feats, "ground-truth features")
+    if pred.shape[1] != gt.shape[1]:
+        raise ValueError(f"feature sizes differ: generated {pred.shape[1]}, ground truth {gt.shape[1]}")
     if normalize:
         const = gt.std(axis=0) == 0
         if const.any() and (np.abs(pred[:, const] - gt[0, const]) > 0).any():
-            warnings.warn(f"feature dimensions {np.flatnonzero(const).tolist()} are constant in the ground truth but not in the "
+            warnings.warn(f"feature dimensions {np.flatnonzero(const).tolist()} are constant in the ground truth but "
+                          "not in the "
                           f"generated set; normalization divides them by {norm_eps:g} and they dominate FID and Dist")
         gt, pred = normalize_features(gt, pred, eps=norm_eps)
     return frechet_distance(pred, gt)
 
 def diversity(feats: np.ndarray, ref: np.ndarray | None = None, norm_eps: float = NORM_EPS) -> float:
-    "Dist: mean Euclidean distance over all pairs of `feats (N, D)`, after normalizing with `ref`'s (the ground truth's) statistics if given."
+    """Dist: mean Euclidean distance over all pairs of `feats (N, D)`, after normalizing with `ref`'s (the ground
+    truth's) statistics if given."""
     norm_eps = _norm_eps(norm_eps)
     x = _check_feature_set(feats, "features")
     if ref is not None:
         ref = _check_feature_set(ref, "reference features")
-        if ref.shape[1] != x.shape[1]: raise ValueError(f"feature sizes differ: features {x.shape[1]}, reference {ref.shape[1]}")
+        if ref.shape[1] != x.shape[1]:
+            raise ValueError(f"feature sizes differ: features {x.shape[1]}, reference {ref.shape[1]}")
         x = normalize_features(ref, x, eps=norm_eps)[1]
     d = float(pdist(x).mean())
-    if not math.isfinite(d): raise ValueError(f"diversity: the distances overflow (features up to {float(np.abs(x).max()):.3g})")
+    if not math.isfinite(d):
+        raise ValueError(f"diversity: the distances overflow (features up to {float(np.abs(x).max()):.3g})")
     return d
 
 # %% ../nbs/10_metrics.ipynb #d059f707
@@ -428,19 +460,24 @@ def music_beats(music, n_frames: int | None = None, beat_column: int = BEAT_COLU
         m = music.numpy() if music.dtype == torch.bool or not music.is_floating_point() else music.double().numpy()
     else:
         try: m = np.asarray(music)
-        except Exception: raise TypeError(f"music: expected features (T, D), a beat mask (T,) or beat frames (K,), got {type(music).__name__}") from None
+        except Exception:
+            raise TypeError("music: expected features (T, D), a beat mask (T,) or beat frames (K,), got "
+                            f"{type(music).__name__}") from None
     if m.dtype == object or m.dtype.kind not in "biuf":
         raise TypeError(f"music: expected a numeric array or tensor, got {type(music).__name__} of dtype {m.dtype}")
     if m.ndim == 2:
-        if m.shape[1] <= beat_column: raise ValueError(f"music features of shape {m.shape}: no beat column {beat_column}")
+        if m.shape[1] <= beat_column: raise ValueError(f"music features of shape {m.shape}: no beat column "
+                                                       f"{beat_column}")
         col = m[:, beat_column]
-        if col.dtype.kind == "f" and not np.isfinite(col).all(): raise ValueError(f"music features: the beat column {beat_column} holds NaN or inf")
+        if col.dtype.kind == "f" and not np.isfinite(col).all():
+            raise ValueError(f"music features: the beat column {beat_column} holds NaN or inf")
         beats = np.flatnonzero(col.astype(bool))
     elif m.ndim == 1 and m.dtype == bool: beats = np.flatnonzero(m)
     elif m.ndim == 1 and m.dtype.kind in "iu":
         if len(m) and m.min() < 0: raise ValueError(f"music beat frames must be >= 0, got {int(m.min())}")
         beats = np.unique(m)
-    else: raise ValueError(f"music of shape {m.shape}, dtype {m.dtype}: pass features (T, D), a boolean beat mask (T,) or integer beat frames (K,)")
+    else: raise ValueError(f"music of shape {m.shape}, dtype {m.dtype}: pass features (T, D), a boolean beat mask (T,) "
+                           "or integer beat frames (K,)")
     return beats[beats < n_frames] if n_frames is not None else beats
 
 def beat_align(joints, music, average: str = "music", sigma: float = 3.0, beat_column: int = BEAT_COLUMN) -> float:
@@ -468,21 +505,24 @@ def _freeze_thresholds(pose_mm, trans_mm, names=("pose_mm", "trans_mm")) -> tupl
     return (check_number(names[0], pose_mm, 0, MAX_FREEZE_MM), check_number(names[1], trans_mm, 0, MAX_FREEZE_MM))
 
 def freeze_stats(joints, window: int = FREEZE_WINDOW, smooth: float = FREEZE_SMOOTH) -> tuple[np.ndarray, np.ndarray]:
-    "Per 60-frame sub-sequence of `(T, 24, 3)`: mean pose change and mean root change in mm per frame, two arrays `(T // window,)`."
+    """Per 60-frame sub-sequence of `(T, 24, 3)`: mean pose change and mean root change in mm per frame, two arrays
+    `(T // window,)`."""
     window = check_number("window", window, 2, integer=True)   # one frame has no change to measure
     smooth = _smooth_sigma("smooth", smooth)
     p = as_joints(joints, min_frames=window)
     if smooth > 0: p = gaussian_filter1d(p, smooth, axis=0, mode="nearest")
     n = len(p) // window
     p = p[: n * window].reshape(n, window, N_JOINTS, 3)
-    root = p[:, :, 0]; rel = p[:, :, 1:] - p[:, :, :1]
+    root = p[:, :, 0]
+    rel = p[:, :, 1:] - p[:, :, :1]
     d_pose = np.linalg.norm(rel[:, 1:] - rel[:, :-1], axis=-1).mean(axis=(1, 2)) * 1000
     d_trans = np.linalg.norm(root[:, 1:] - root[:, :-1], axis=-1).mean(axis=1) * 1000
     return d_pose, d_trans
 
-def freezing_rate(joints, window: int = FREEZE_WINDOW, pose_mm: float = FREEZE_POSE_MM, trans_mm: float = FREEZE_TRANS_MM,
-                  smooth: float = FREEZE_SMOOTH, per_window: bool = False):
-    "Fraction of frozen 60-frame sub-sequences of one dance `(T, 24, 3)`; with `per_window`, the booleans `(T // window,)`."
+def freezing_rate(joints, window: int = FREEZE_WINDOW, pose_mm: float = FREEZE_POSE_MM,
+                  trans_mm: float = FREEZE_TRANS_MM, smooth: float = FREEZE_SMOOTH, per_window: bool = False):
+    """Fraction of frozen 60-frame sub-sequences of one dance `(T, 24, 3)`; with `per_window`, the booleans
+    `(T // window,)`."""
     pose_mm, trans_mm = _freeze_thresholds(pose_mm, trans_mm)
     d_pose, d_trans = freeze_stats(joints, window, smooth)
     frozen = (d_pose <= pose_mm) & (d_trans <= trans_mm)
@@ -491,7 +531,8 @@ def freezing_rate(joints, window: int = FREEZE_WINDOW, pose_mm: float = FREEZE_P
 # %% ../nbs/10_metrics.ipynb #ff65e1c5
 def pfc(joints, fps: float = EVAL_FPS) -> float:
     "EDGE's Physical Foot Contact score of one dance `(T, 24, 3)` (not yet multiplied by 10 000; lower is better)."
-    p = as_joints(joints, min_frames=3); dt = 1.0 / _fps(fps)
+    p = as_joints(joints, min_frames=3)
+    dt = 1.0 / _fps(fps)
     root_v = (p[1:, 0] - p[:-1, 0]) / dt
     root_a = (root_v[1:] - root_v[:-1]) / dt                          # (T-2, 3)
     root_a[:, 1] = np.maximum(root_a[:, 1], 0)                        # y is up
@@ -523,7 +564,9 @@ def foot_sliding(joints, floor: float | None = None, height_tol: float = CONTACT
     p = as_joints(joints, min_frames=2)
     c = _contacts(p, floor, height_tol)
     both = c[1:] & c[:-1]
-    if not both.any(): raise ValueError(f"foot sliding: no foot joint touches the floor in two consecutive frames (floor {'lowest point' if floor is None else floor}, tolerance {height_tol:g} m)")
+    if not both.any():
+        raise ValueError("foot sliding: no foot joint touches the floor in two consecutive frames (floor "
+                         f"{'lowest point' if floor is None else floor}, tolerance {height_tol:g} m)")
     disp = np.linalg.norm(p[1:, FOOT_JOINTS][..., [0, 2]] - p[:-1, FOOT_JOINTS][..., [0, 2]], axis=-1)
     return float(disp[both].mean() * 1000)
 
@@ -547,11 +590,14 @@ def boundary_jerk(joints, chunk: int, offset: int | None = None, fps: float = EV
     mag = np.linalg.norm(j, axis=-1).mean(-1) * fps ** 3
     mask = _boundary_mask(len(mag), chunk, offset)
     if not mask.any() or mask.all():
-        raise ValueError(f"a dance of {len(p)} frames with chunk={chunk}, offset={offset}: need both boundary and interior frames")
+        raise ValueError(f"a dance of {len(p)} frames with chunk={chunk}, offset={offset}: need both boundary and "
+                         "interior frames")
     at, inside = float(mag[mask].mean()), float(mag[~mask].mean())
     if inside > 0: ratio = at / inside
     elif at == 0: ratio = 1.0
-    else: raise ValueError(f"boundary jerk: no jerk inside the chunks but {at:.3g} m/s^3 at their boundaries; the ratio is unbounded")
+    else:
+        raise ValueError(f"boundary jerk: no jerk inside the chunks but {at:.3g} m/s^3 at their boundaries; the ratio "
+                         "is unbounded")
     return (ratio, at, inside) if return_parts else ratio
 
 # %% ../nbs/10_metrics.ipynb #b7a1c002

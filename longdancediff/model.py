@@ -94,13 +94,15 @@ class SharedMotionEmbedding(FrameEmbedding):
     def future_frames(self) -> FrameEmbedding: return self
 
 class SeparateMotionEmbeddings(nn.Module):
-    "Table 2's rows without S: the past and the noised future each have their own Conv1d, `past_frames` and `future_frames`."
+    """Table 2's rows without S: the past and the noised future each have their own Conv1d, `past_frames` and
+    `future_frames`."""
     def __init__(self, motion_dim: int, d_model: int, kernel: int = 3, padding: str = "zeros"):
         super().__init__()
         self.past_frames = FrameEmbedding(motion_dim, d_model, kernel, padding)
         self.future_frames = FrameEmbedding(motion_dim, d_model, kernel, padding)
 
-def motion_embedding(motion_dim: int, d_model: int, kernel: int = 3, padding: str = "zeros", shared: bool = True) -> nn.Module:
+def motion_embedding(motion_dim: int, d_model: int, kernel: int = 3, padding: str = "zeros",
+                     shared: bool = True) -> nn.Module:
     "The embedding of motion frames: `SharedMotionEmbedding` when `shared`, else `SeparateMotionEmbeddings`."
     return (SharedMotionEmbedding if shared else SeparateMotionEmbeddings)(motion_dim, d_model, kernel, padding)
 
@@ -109,7 +111,8 @@ class SelfAttention(nn.Module):
     """Multi-head full self-attention `(B, L, d) -> (B, L, d)` with torch's fused scaled-dot-product attention.
     `queries=n`: only the last `n` tokens ask, all `L` answer: `(B, L, d) -> (B, n, d)`. `keep`: a list that receives
     the keys and values of the `L` tokens, `(2, B, H, L, d/H)`. `memory` `(2, B, H, C + L, d/H)`: keys and values kept
-    from an earlier pass; `x` attends to its first `C` rows as well as to itself (its own are written into the last `L`)."""
+    from an earlier pass; `x` attends to its first `C` rows as well as to itself (its own are written into the last
+    `L`)."""
     def __init__(self, d_model: int, n_heads: int, dropout: float = 0.0):
         super().__init__()
         self.n_heads, self.dropout = n_heads, dropout
@@ -122,16 +125,20 @@ class SelfAttention(nn.Module):
         return self.qkv(x).view(B, L, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
 
     def keys_values(self, x: torch.Tensor) -> torch.Tensor:
-        """Keys and values of `x` `(B, L, d)` alone, stacked `(2, B, H, L, d/H)`: the last two thirds of `qkv`, no queries
-        (a `qkv` replaced by a packed layer for inference, `sampling.PackedLinear`, computes all three and drops the queries)."""
+        """Keys and values of `x` `(B, L, d)` alone, stacked `(2, B, H, L, d/H)`: the last two thirds of `qkv`, no
+        queries
+        (a `qkv` replaced by a packed layer for inference, `sampling.PackedLinear`, computes all three and drops the
+        queries)."""
         B, L, d = x.shape
-        if isinstance(self.qkv, nn.Linear): kv = F.linear(x, self.qkv.weight[d:], None if self.qkv.bias is None else self.qkv.bias[d:])
+        if isinstance(self.qkv, nn.Linear):
+            kv = F.linear(x, self.qkv.weight[d:], None if self.qkv.bias is None else self.qkv.bias[d:])
         else: kv = self.qkv(x)[..., d:]
         return kv.view(B, L, 2, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
 
     def weights(self, x: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:
-        """The attention weights `(B, H, L, L)` for `x` `(B, L, d)`: softmax over keys of $q k^T / \\sqrt{d/H}$ (no dropout).
-        With `memory` (as in `forward`) the keys are its first `C` rows and then `x`'s own: `(B, H, L, C + L)`."""
+        """The attention weights `(B, H, L, L)` for `x` `(B, L, d)`: softmax over keys of $q k^T / \\sqrt{d/H}$ (no
+        dropout). With `memory` (as in `forward`) the keys are its first `C` rows and then `x`'s own:
+        `(B, H, L, C + L)`."""
         q, k, _ = self.heads(x)
         if memory is not None: k = torch.cat([memory[0, :, :, :memory.shape[3] - x.shape[1]], k], 2)
         return torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(q.shape[-1]), -1)
@@ -151,7 +158,8 @@ class SelfAttention(nn.Module):
 
 class Block(nn.Module):
     """Pre-LN Transformer block over `(B, L, d)`: full attention, then (with a GTM) the last `F` tokens modulated by a
-    trajectory `(B, F, 6)` (None: no modulation), then the feed-forward network. `queries=n` computes only the last `n` output tokens
+    trajectory `(B, F, 6)` (None: no modulation), then the feed-forward network. `queries=n` computes only the last `n`
+    output tokens
     `(B, n, d)` (n >= F); every token is still attended to. `memory` and `keep`: as in `SelfAttention`."""
     def __init__(self, d_model: int, n_heads: int, ff_dim: int, dropout: float = 0.0, gtm: bool = False):
         super().__init__()
@@ -193,7 +201,8 @@ class AlignedMusic(nn.Linear):
     def __init__(self, d_model: int, music_len: int, past_len: int, future_len: int, align: str = "end"):
         super().__init__(d_model, d_model)
         a, _ = music_span(0, music_len, past_len, future_len, align)
-        self.register_buffer("past_at", torch.arange(-past_len, 0) - a, persistent=False)    # (P,) music index of each past frame
+        # (P,) music index of each past frame
+        self.register_buffer("past_at", torch.arange(-past_len, 0) - a, persistent=False)
         self.register_buffer("future_at", torch.arange(future_len) - a, persistent=False)    # (F,)
 
     def forward(self, music_tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -206,22 +215,26 @@ def mask_music(music_tokens: torch.Tensor, music_mask: torch.Tensor | None, null
     if music_mask is None: return music_tokens
     if tuple(music_mask.shape) != (len(music_tokens),):
         raise ValueError(f"music_mask must have shape (B,) = ({len(music_tokens)},), got {tuple(music_mask.shape)}")
-    return torch.where(music_mask.to(music_tokens.device).bool()[:, None, None], music_tokens, null.to(music_tokens.dtype))
+    return torch.where(music_mask.to(music_tokens.device).bool()[:, None, None], music_tokens,
+                       null.to(music_tokens.dtype))
 
 # %% ../nbs/05_model.ipynb #1d30a0ca
 class Denoiser(nn.Module):
-    """The LongDanceDiff network $f_\\theta$ of Fig. 2: the clean future motion from music, past motion and the noised future.
+    """The LongDanceDiff network $f_\\theta$ of Fig. 2: the clean future motion from music, past motion and the noised
+    future.
     `forward(music (B, music_len, music_dim), past (B, past_len, motion_dim), noisy_future (B, future_len, motion_dim),
     t (B,) long, music_mask (B,) bool or None, return_features=False) -> x0 (B, future_len, motion_dim)`."""
     def __init__(self, config: Config):
         super().__init__()
-        if not isinstance(config, Config): raise TypeError(f"Denoiser needs a Config, got {type(config).__name__} (use Config.from_dict)")
+        if not isinstance(config, Config):
+            raise TypeError(f"Denoiser needs a Config, got {type(config).__name__} (use Config.from_dict)")
         c = self.config = config
         d, k, pad = c.d_model, c.embed_kernel, c.embed_padding
         self.music_embed = FrameEmbedding(c.music_dim, d, k, pad)
         self.motion_embed = motion_embedding(c.motion_dim, d, k, pad, shared=c.shared_embedding)
         self.null_music = nn.Parameter(torch.zeros(d))              # the "no music" token of classifier-free guidance
-        self.music_to_motion = AlignedMusic(d, c.music_len, c.past_len, c.future_len, c.music_align) if c.aligned_music else None
+        self.music_to_motion = AlignedMusic(d, c.music_len, c.past_len, c.future_len,
+                                            c.music_align) if c.aligned_music else None
         self.time_embed = TimestepEmbedding(d)
         self.positions = TokenPositions(c.music_len, c.past_len, c.future_len, d)
         self.blocks = nn.ModuleList(Block(d, c.n_heads, c.ff_dim, c.dropout, gtm=c.gtm) for _ in range(c.n_layers))
@@ -233,9 +246,10 @@ class Denoiser(nn.Module):
 
     def forward(self, music, past, noisy_future, t, music_mask: torch.Tensor | None = None,
                 return_features: bool = False, check: bool = True):
-        """Predicted clean future `(B, future_len, motion_dim)`. `music_mask` `(B,)` bool: False gives that sample the null
-        music (None: all music, but a random mask in training with `cond_drop_prob > 0`). `return_features`: a dict `x0`,
-        `music`, `past`, `future` (final-layer features `(B, L, d_model)`). `check=False` skips the input checks."""
+        """Predicted clean future `(B, future_len, motion_dim)`. `music_mask` `(B,)` bool: False gives that sample the
+        null music (None: all music, but a random mask in training with `cond_drop_prob > 0`). `return_features`: a dict
+        `x0`, `music`, `past`, `future` (final-layer features `(B, L, d_model)`). `check=False` skips the input
+        checks."""
         if check: music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
         return self.predict(self._condition(music, past, music_mask), noisy_future, t, return_features=return_features)
 
@@ -243,7 +257,8 @@ class Denoiser(nn.Module):
         """The music `(B, M, d)` and past `(B, P, d)` tokens, what the music adds to the future tokens (or None), and
         the `anchor` the prediction is read against: the past's last frame `(B, 1, motion_dim)` for an anchored
         `readout`, else None."""
-        if music_mask is None and self.training and self.config.cond_drop_prob > 0: music_mask = self.drop_mask(len(music))
+        if music_mask is None and self.training and self.config.cond_drop_prob > 0:
+            music_mask = self.drop_mask(len(music))
         m = mask_music(self.music_embed(music), music_mask, self.null_music)
         p, future_music = self.motion_embed.past_frames(past), None
         if self.music_to_motion is not None:
@@ -254,17 +269,20 @@ class Denoiser(nn.Module):
                     anchor=anchor)
 
     def _read_out(self, h: torch.Tensor, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        "The clean future `(B, F, motion_dim)` from states `h` `(B, L, d)`, the noised future and `t` `(B,)`: `readout`."
+        """The clean future `(B, F, motion_dim)` from states `h` `(B, L, d)`, the noised future and `t` `(B,)`:
+        `readout`."""
         out, c = self.head(h), self.config
         anchor = cond.get("anchor")
         anchor = 0.0 if anchor is None else anchor.float()
         if c.readout in ("direct", "anchor"): return anchor + out
-        if c.readout == "anchor-delta": return anchor + out.cumsum(1)          # each frame: the step from the one before
+        # each frame: the step from the one before
+        if c.readout == "anchor-delta": return anchor + out.cumsum(1)
         a = self.signal[t][:, None, None]                                 # sqrt(alpha-bar_t), (B, 1, 1)
         return anchor + a * (noisy_future.float() - a * anchor) + (1 - a * a).sqrt() * out
 
     def _future_tokens(self, cond: dict, noisy_future: torch.Tensor) -> torch.Tensor:
-        "The tokens `(B, F, d)` of `noisy_future` `(B, F, motion_dim)`: embedded, with what the music adds (if any) and their position codes."
+        """The tokens `(B, F, d)` of `noisy_future` `(B, F, motion_dim)`: embedded, with what the music adds (if any)
+        and their position codes."""
         f = self.motion_embed.future_frames(noisy_future)
         if cond["future_music"] is not None: f = f + cond["future_music"]
         return f + self.positions.future
@@ -278,12 +296,14 @@ class Denoiser(nn.Module):
         music and past go through the blocks alone (`remember`) and the future tokens read them (`predict_future`)."""
         c = self.config
         if c.attention == "prefix":                                       # the music and past never see the future or t
-            if keep is not None: raise ValueError("keep is for attention='full'; attention='prefix' keeps its states with remember")
+            if keep is not None: raise ValueError("keep is for attention='full'; attention='prefix' keeps its states "
+                                                  "with remember")
             memory, kept = self.remember(cond, features=return_features)
             x = self._future_states(cond, memory, noisy_future, t)           # (B, F, d)
             x0 = self._read_out(self.norm(x), cond, noisy_future, t)
             return self._features(self.norm(torch.cat([kept, x], 1)), x0) if return_features else x0
-        x = torch.cat([cond["music"], cond["past"], self._future_tokens(cond, noisy_future)], 1)     # eq. 2, (B, M + P + F, d)
+        # eq. 2, (B, M + P + F, d)
+        x = torch.cat([cond["music"], cond["past"], self._future_tokens(cond, noisy_future)], 1)
         x = self._with_timestep(x, t)
         traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
         last = c.future_len if future_only and not return_features else None
@@ -327,7 +347,8 @@ def embed_future(self: Denoiser) -> FrameEmbedding:
     "The Conv1d embedding that reads the noised future."
     return self.motion_embed.future_frames
 
-RENAMED_KEYS: dict[str, str] = {"past_embed_.": "motion_embed.past_frames.", "future_embed_.": "motion_embed.future_frames."}
+RENAMED_KEYS: dict[str, str] = {"past_embed_.": "motion_embed.past_frames.",
+                                "future_embed_.": "motion_embed.future_frames."}
 
 def upgrade_state_dict(sd: dict) -> dict:
     "A denoiser state dict with the names of earlier versions (`RENAMED_KEYS`, old prefix -> new) in today's names."
@@ -341,23 +362,29 @@ def _renamed_keys(module, state_dict, prefix, *args):  # torch's signature of a 
         if n != k: state_dict[n] = state_dict.pop(k)
 
 def _as_input(name: str, x, L: int, D: int, like: torch.Tensor) -> torch.Tensor:
-    "Input `x` checked to be a real `(B, L, D)` tensor or array of finite values, as a tensor of `like`'s dtype and device."
+    """Input `x` checked to be a real `(B, L, D)` tensor or array of finite values, as a tensor of `like`'s dtype and
+    device."""
     if not isinstance(x, (torch.Tensor, np.ndarray)) or x.dtype in (torch.bool, np.bool_) \
-            or (isinstance(x, np.ndarray) and x.dtype.kind not in "iuf") or (isinstance(x, torch.Tensor) and x.is_complex()):
+            or (isinstance(x, np.ndarray) and x.dtype.kind not in "iuf") or (isinstance(x, torch.Tensor)
+                    and x.is_complex()):
         raise TypeError(f"{name} must be a real tensor or array of shape (B, {L}, {D}), got {type(x).__name__} "
                         f"of dtype {getattr(x, 'dtype', None)}")
-    if x.ndim != 3 or tuple(x.shape[1:]) != (L, D): raise ValueError(f"{name} must have shape (B, {L}, {D}), got {tuple(x.shape)}")
+    if x.ndim != 3 or tuple(x.shape[1:]) != (L,
+                                             D): raise ValueError(f"{name} must have shape (B, {L}, {D}), got "
+                                                                  f"{tuple(x.shape)}")
     x = torch.as_tensor(x).to(device=like.device, dtype=like.dtype)
     if not torch.isfinite(x).all(): raise ValueError(f"{name} contains NaN or inf")
     return x
 
 @patch
 def _inputs(self: Denoiser, music, past, noisy_future, t):
-    "The inputs as tensors of the model's dtype and device, checked: shapes, batch sizes, finite values, `t` in [0, T-1]."
+    """The inputs as tensors of the model's dtype and device, checked: shapes, batch sizes, finite values, `t` in [0,
+    T-1]."""
     c, w = self.config, self.norm.weight
     if noisy_future is None:                                  # music and past only (`condition`)
         B = len(past) if hasattr(past, "__len__") else 0
-        return self._inputs(music, past, np.zeros((B, c.future_len, c.motion_dim), np.float32), np.zeros(B, np.int64))[:2]
+        return self._inputs(music, past, np.zeros((B, c.future_len, c.motion_dim), np.float32),
+                            np.zeros(B, np.int64))[:2]
     out = [_as_input(name, x, L, D, w) for name, x, L, D in
            (("music", music, c.music_len, c.music_dim), ("past", past, c.past_len, c.motion_dim),
             ("noisy_future", noisy_future, c.future_len, c.motion_dim))]
@@ -372,22 +399,25 @@ def _inputs(self: Denoiser, music, past, noisy_future, t):
 def example_inputs(config: Config, batch: int = 2, seed: int = 0):
     "Random `(music, past, noisy_future, t)` of the right shapes for `config` (for tests, benchmarks, FLOP counts)."
     c, g = config, torch.Generator().manual_seed(seed)
-    return (torch.randn(batch, c.music_len, c.music_dim, generator=g), torch.randn(batch, c.past_len, c.motion_dim, generator=g),
+    return (torch.randn(batch, c.music_len, c.music_dim, generator=g),
+            torch.randn(batch, c.past_len, c.motion_dim, generator=g),
             torch.randn(batch, c.future_len, c.motion_dim, generator=g), torch.randint(0, c.T, (batch,), generator=g))
 
 # %% ../nbs/05_model.ipynb #2ca8230f
 @patch
 def condition(self: Denoiser, music, past, music_mask: torch.Tensor | None = None) -> dict:
-    """What the prediction computes from `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)` alone,
-    to reuse over the diffusion steps of a chunk: `music` `(B, music_len, d_model)` and `past` `(B, past_len, d_model)`
-    tokens (embedded, masked, position codes added) and `future_music` `(B, future_len, d_model)` (or None)."""
+    """What the prediction computes from `music` `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`
+    alone, to reuse over the diffusion steps of a chunk: `music` `(B, music_len, d_model)` and `past`
+    `(B, past_len, d_model)` tokens (embedded, masked, position codes added) and `future_music`
+    `(B, future_len, d_model)` (or None)."""
     music, past = self._inputs(music, past, None, None)
     return self._condition(music, past, music_mask)
 
 @patch
 def _guidance(self: Denoiser, guidance_weight: float | None) -> float:
     "The guidance weight to use (the config's when None), checked; w != 1 needs a model trained with music dropout."
-    w = check_number("guidance_weight", self.config.guidance_weight if guidance_weight is None else guidance_weight, 0, MAX_GUIDANCE)
+    w = check_number("guidance_weight", self.config.guidance_weight if guidance_weight is None else guidance_weight, 0,
+                     MAX_GUIDANCE)
     if w != 1.0 and self.config.cond_drop_prob == 0:
         raise ValueError(f"guidance_weight={w} needs a model trained with cond_drop_prob > 0 (this one has 0): "
                          "its null-music condition was never trained")
@@ -404,7 +434,8 @@ def _blend(out: torch.Tensor, w: float) -> torch.Tensor:
 
 @patch
 def guided(self: Denoiser, music, past, noisy_future, t, guidance_weight: float | None = None) -> torch.Tensor:
-    "Classifier-free guided prediction $\\hat x_0^u + w(\\hat x_0^c - \\hat x_0^u)$ `(B, future_len, motion_dim)`; `w` defaults to the config's."
+    """Classifier-free guided prediction $\\hat x_0^u + w(\\hat x_0^c - \\hat x_0^u)$ `(B, future_len, motion_dim)`; `w`
+    defaults to the config's."""
     w = self._guidance(guidance_weight)
     if w == 1.0: return self(music, past, noisy_future, t)
     music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
@@ -419,21 +450,26 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
     `(B, music_len, music_dim)` and `past` `(B, past_len, motion_dim)`. `reuse=True` embeds music and past once
     (`condition`) and lets the last block compute the future tokens only; `reuse=False` calls `guided` at every step.
     Both give the same prediction. `refresh=k > 1` (with `reuse`): an approximation that recomputes the music and past
-    tokens at every k-th call only, every `refresh_late`-th once t <= T/2 (default: k; `refreshing`, `20_speed_model`). With
-    `attention='prefix'` the music and past run through the blocks once (`remember`), and every call computes the
+    tokens at every k-th call only, every `refresh_late`-th once t <= T/2 (default: k; `refreshing`, `20_speed_model`).
+    With `attention='prefix'` the music and past run through the blocks once (`remember`), and every call computes the
     future tokens alone (`predict_future`)."""
     w = self._guidance(guidance_weight)
     refresh = check_number("refresh", refresh, 1, self.config.T, integer=True)
-    late = refresh if refresh_late is None else check_number("refresh_late", refresh_late, 1, self.config.T, integer=True)
+    late = refresh if refresh_late is None else check_number("refresh_late", refresh_late, 1, self.config.T,
+                                                             integer=True)
     if not reuse:
-        if max(refresh, late) > 1: raise ValueError(f"refresh={refresh} keeps states between calls; it needs reuse=True")
+        if max(refresh,
+               late) > 1: raise ValueError(f"refresh={refresh} keeps states between calls; it needs reuse=True")
         return lambda x, t: self.guided(music, past, x, t, w)
     music, past = self._inputs(music, past, None, None)
     both = w != 1.0                                                   # guidance: with and without music in one batch
-    cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1), _with_and_without_music(len(music), music.device)) \
+    cond = self._condition(music.repeat(2, 1, 1), past.repeat(2, 1, 1),
+                           _with_and_without_music(len(music), music.device)) \
            if both else self._condition(music, past, None)
     if self.config.attention == "prefix":                             # exact: the music and past states once a chunk
-        if max(refresh, late) > 1: raise ValueError(f"refresh={refresh} approximates what attention='prefix' does exactly; use refresh=1")
+        if max(refresh,
+               late) > 1: raise ValueError(f"refresh={refresh} approximates what attention='prefix' does exactly; use "
+                                           "refresh=1")
         memory = self.remember(cond)[0]
         f = lambda x, t: self.predict_future(cond, memory, x, t)
     elif max(refresh, late) > 1: f = refreshing(self, cond, refresh, late)

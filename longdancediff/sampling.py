@@ -68,7 +68,8 @@ def as_seed(seed_motion, past_len: int, fps: float = 60.0) -> Dance:
     seed = seed_motion if isinstance(seed_motion, Dance) else read_dance(seed_motion).require_rotations("seed_motion")
     if not same_fps(seed.fps, fps):
         name = seed_motion if not isinstance(seed_motion, Dance) else "seed_motion"
-        raise ValueError(f"{name}: seed_motion is at {seed.fps:g} fps but the model works at {fps:g} fps; resample it first")
+        raise ValueError(f"{name}: seed_motion is at {seed.fps:g} fps but the model works at {fps:g} fps; resample it "
+                         "first")
     if len(seed) < past_len:
         raise ValueError(f"seed_motion has {len(seed)} frames; the model needs at least past_len={past_len} "
                          f"({past_len / fps:.1f} s)")
@@ -191,7 +192,8 @@ def prepare_music(features: np.ndarray, music_norm: Normalizer | None) -> np.nda
     "Music features `(N, music_dim)` as the network reads them (normalized with the training statistics, if any)."
     f = as_float_tensor(features, "music features", (None, None))[0].numpy()
     if f.size and np.abs(f).max() > MAX_FEATURE_VALUE:
-        raise ValueError(f"music features: values reach {float(np.abs(f).max()):.3g}, beyond the +-{MAX_FEATURE_VALUE:g} of any music feature")
+        raise ValueError(f"music features: values reach {float(np.abs(f).max()):.3g}, beyond the "
+                         f"+-{MAX_FEATURE_VALUE:g} of any music feature")
     f = f if music_norm is None else music_norm.normalize(f).astype(np.float32)
     if not np.isfinite(f).all():
         raise ValueError("music features: not finite after normalization (the model's music statistics are broken)")

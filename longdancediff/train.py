@@ -157,8 +157,8 @@ class TrainObjective(nn.Module):
     def _add_head_loss(self, terms: dict, past, future, genre):
         "The MI head's own loss on real windows: logged as `mi_ce`, added to `loss` with value 0 and its gradient."
         if genre is None:
-            raise ValueError(f"mi_form={self.config.mi_form!r} trains its head on genre labels, and this batch has none "
-                             "(DanceWindows items carry 'genre')")
+            raise ValueError(f"mi_form={self.config.mi_form!r} trains its head on genre labels, and this batch has "
+                             "none (DanceWindows items carry 'genre')")
         ce = self.mi.head_loss(past, future, genre)
         terms["mi_ce"], terms["loss"] = ce, terms["loss"] + (ce - ce.detach())
 
@@ -571,7 +571,8 @@ def train_step(run: TrainRun, step: int, batch: dict) -> tuple[dict[str, torch.T
     for g in run.opt.param_groups: g["lr"] = lr_at(c, step, g["name"])
     on = lambda x: x.to(run.device, non_blocking=True)
     terms = run.net(on(batch["music"]), on(batch["past"]), on(batch["future"]), on(dr["t"][r::W]),
-                    on(dr["noise"][r::W]), on(dr["music_mask"][r::W]), genre=on(batch["genre"]) if "genre" in batch else None)
+                    on(dr["noise"][r::W]), on(dr["music_mask"][r::W]), genre=on(batch["genre"]) if "genre" in batch
+                    else None)
     _check_finite(terms, step + 1, run.info, run.checkpoint_path)
     run.opt.zero_grad(set_to_none=True)
     terms["loss"].backward()

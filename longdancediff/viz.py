@@ -19,7 +19,8 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Polygon
 from matplotlib.colors import to_rgb, to_rgba_array
 
-from .skeleton import CONTACT_HEIGHT_TOL, JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics, joint_speeds
+from .skeleton import (CONTACT_HEIGHT_TOL, JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics,
+                                     joint_speeds)
 from .files import MAX_FPS, atomic_path, check_number
 from .dance import as_dance
 # BVH lives in its own module; re-exported here (with `as_dance`), so that
@@ -37,7 +38,8 @@ def demo_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: floa
                      travel: float = 0.6) -> dict:
     """A toy dance made of sinusoidal joint rotations: dict with `poses (T, 24, 3)` axis-angle,
     `trans (T, 3)`, `joints (T, 24, 3)` (forward kinematics) and `fps`; `T = round(seconds * fps)`."""
-    seconds, fps = check_number("seconds", seconds, 0, 3600, lo_open=True), check_number("fps", fps, 0, MAX_FPS, lo_open=True)
+    seconds, fps = check_number("seconds", seconds, 0, 3600, lo_open=True), check_number("fps", fps, 0, MAX_FPS,
+            lo_open=True)
     bpm, travel = check_number("bpm", bpm, 1, 1000), check_number("travel", travel, 0, 100)
     T = int(round(seconds * fps))
     if T < 1: raise ValueError(f"demo_dance: {seconds} s at {fps} fps gives no frames")
@@ -57,20 +59,25 @@ def demo_dance(seconds: float = 4.0, fps: float = 60.0, seed: int = 0, bpm: floa
     for knee, hip in ((4, 1), (5, 2)): poses[:, knee] = [0.25, 0, 0] + 0.35 * bend[:, None] * [1, 0, 0]
     for hip in (1, 2): poses[:, hip, 0] = -0.15 - 0.25 * bend
     for ankle in (7, 8): poses[:, ankle, 0] = -0.1 * bend
-    poses[:, 16, 2] += -0.9; poses[:, 17, 2] += 0.9   # lower the arms from the T-pose
+    # lower the arms from the T-pose
+    poses[:, 16, 2] += -0.9
+    poses[:, 17, 2] += 0.9
     poses[:, 0, 1] = 0.8 * np.sin(2 * math.pi * t / 8.0)   # slow turn about the vertical
     trans = np.stack([travel * np.sin(2 * math.pi * t / 8.0), np.zeros_like(t),
                       0.5 * travel * np.sin(4 * math.pi * t / 8.0)], -1)
     joints = forward_kinematics(torch.from_numpy(poses), torch.from_numpy(trans))[0].numpy()
     low = joints[..., 1].min(-1)                         # (T,) lowest point of each frame
-    trans[:, 1] -= low; joints[..., 1] -= low[:, None]   # the lowest foot touches y = 0 in every frame
+    # the lowest foot touches y = 0 in every frame
+    trans[:, 1] -= low
+    joints[..., 1] -= low[:, None]
     return dict(poses=poses.astype(np.float32), trans=trans.astype(np.float32),
                 joints=joints.astype(np.float32), fps=float(fps))
 
 # %% ../nbs/11_visualize.ipynb #6a0bd1ab
 @dataclass(frozen=True)
 class Camera:
-    "A look-at camera: `azim` degrees about the vertical (0 = in front of a dancer facing +z), `elev` degrees up, `dist` metres (None: fit the scene, `math.inf`: orthographic)."
+    """A look-at camera: `azim` degrees about the vertical (0 = in front of a dancer facing +z), `elev` degrees up,
+    `dist` metres (None: fit the scene, `math.inf`: orthographic)."""
     azim: float = 30.0
     elev: float = 12.0
     dist: float | None = None
@@ -78,18 +85,21 @@ class Camera:
     def __post_init__(self):
         object.__setattr__(self, "azim", check_number("azim", self.azim, -1e6, 1e6))
         object.__setattr__(self, "elev", check_number("elev", self.elev, -90, 90, lo_open=True, hi_open=True))
-        if self.dist is not None and not (isinstance(self.dist, (int, float)) and math.isinf(self.dist) and self.dist > 0):
+        if self.dist is not None and not (isinstance(self.dist, (int, float)) and math.isinf(self.dist)
+                                          and self.dist > 0):
             object.__setattr__(self, "dist", check_number("dist", self.dist, 0, 1e6, lo_open=True))
 
     def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         "Unit vectors `(3,)`: screen right, screen up, and back (from the target towards the camera)."
         a, e = math.radians(self.azim), math.radians(self.elev)
         back = np.array([math.sin(a) * math.cos(e), math.sin(e), math.cos(a) * math.cos(e)])
-        right = np.cross(-back, [0.0, 1.0, 0.0]); right /= np.linalg.norm(right)
+        right = np.cross(-back, [0.0, 1.0, 0.0])
+        right /= np.linalg.norm(right)
         return right, np.cross(right, -back), back
 
     def project(self, p: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        "Points `(..., 3)` seen from around `target` (broadcastable to `(..., 3)`) -> screen `(..., 2)` in metres and depth `(...)` (larger is farther)."
+        """Points `(..., 3)` seen from around `target` (broadcastable to `(..., 3)`) -> screen `(..., 2)` in metres and
+        depth `(...)` (larger is farther)."""
         right, up, back = self.basis()
         q = np.asarray(p, dtype=np.float64) - np.asarray(target, dtype=np.float64)
         if self.dist is None or math.isinf(self.dist):
@@ -119,8 +129,12 @@ def _smooth(x: np.ndarray, n: int) -> np.ndarray:
 @dataclass
 class _Geo:
     "Everything a panel needs about one dance, precomputed for all frames."
-    joints: np.ndarray; floor: float; target: np.ndarray; camera: Camera
-    xy: np.ndarray; depth: np.ndarray; shadow: np.ndarray; root: np.ndarray; bounds: np.ndarray; radius: float
+    joints: np.ndarray
+    floor: float
+    target: np.ndarray
+    camera: Camera
+    xy: np.ndarray
+    depth: np.ndarray; shadow: np.ndarray; root: np.ndarray; bounds: np.ndarray; radius: float
 
 def _geometry(joints: np.ndarray, fps: float, camera: Camera, follow: bool = False,
               ref: np.ndarray | None = None, floor: float | None = None) -> _Geo:
@@ -158,12 +172,17 @@ def _grid_segments(center: np.ndarray, radius: float, floor: float, step: float)
 
 # %% ../nbs/11_visualize.ipynb #8d3a605c
 def _fit(ax, bounds: np.ndarray):
-    "Set the limits of `ax` to contain `bounds` [(x0, y0), (x1, y1)] at equal scale, widening the short side to the axes' shape."
-    bb = ax.get_window_extent(); aspect = bb.width / max(bb.height, 1)
-    (x0, y0), (x1, y1) = bounds; cx, cy, w, h = (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0
+    """Set the limits of `ax` to contain `bounds` [(x0, y0), (x1, y1)] at equal scale, widening the short side to the
+    axes' shape."""
+    bb = ax.get_window_extent()
+    aspect = bb.width / max(bb.height, 1)
+    (x0, y0), (x1, y1) = bounds
+    cx, cy, w, h = (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0
     if w / h < aspect: w = h * aspect
     else: h = w / aspect
-    ax.set_xlim(cx - w / 2, cx + w / 2); ax.set_ylim(cy - h / 2, cy + h / 2); ax.set_aspect("equal", adjustable="box")
+    ax.set_xlim(cx - w / 2, cx + w / 2)
+    ax.set_ylim(cy - h / 2, cy + h / 2)
+    ax.set_aspect("equal", adjustable="box")
 
 class _Panel:
     "One dance drawn into one 2D axes; `update(i)` shows frame `i` and returns the artists that changed."
@@ -171,29 +190,40 @@ class _Panel:
                  beats: np.ndarray | None = None, follow: bool = False, mesh: tuple | None = None,
                  bounds: np.ndarray | None = None, style: dict | None = None):
         self.ax, self.g, self.fps, self.s = ax, geo, fps, {**STYLE, **(style or {})}
-        self.trail = int(round(trail * fps)); self.follow = follow
+        self.trail = int(round(trail * fps))
+        self.follow = follow
         self.beats = None if beats is None or len(beats) == 0 else np.sort(np.asarray(beats, dtype=np.float64))
         self.mesh = mesh                        # (vertices (T, V, 3), faces (F, 3)) or None
         s = self.s
         b = geo.bounds if bounds is None else bounds
-        _fit(ax, b); ax.set_axis_off(); ax.set_facecolor(s["background"])
+        _fit(ax, b)
+        ax.set_axis_off()
+        ax.set_facecolor(s["background"])
         self.radius = geo.radius
         self.floor_patch = Polygon(np.zeros((4, 2)), closed=True, facecolor=s["floor"], edgecolor="none", zorder=0)
         ax.add_patch(self.floor_patch)
-        self.grid = LineCollection([], colors=s["grid"], linewidths=0.8, zorder=1); ax.add_collection(self.grid)
+        self.grid = LineCollection([], colors=s["grid"], linewidths=0.8, zorder=1)
+        ax.add_collection(self.grid)
         self.shadow = LineCollection([], colors=s["shadow"], linewidths=s["bone_width"] * 2.2,
-                                     capstyle="round", zorder=2); ax.add_collection(self.shadow)
+                                     capstyle="round", zorder=2)
+        ax.add_collection(self.shadow)
         self.trail_line, = ax.plot([], [], "-", color=s["trail"], lw=1.5, alpha=0.8, zorder=3)
         self.flash, = ax.plot([], [], "-", color=s["flash"], lw=3, alpha=0.0, zorder=3)
         self.body = None
         if mesh is not None:
-            self.body = PolyCollection([], edgecolors="none", zorder=4, antialiaseds=False); ax.add_collection(self.body)
-        self.bones = LineCollection([], linewidths=s["bone_width"], capstyle="round", zorder=5); ax.add_collection(self.bones)
+            self.body = PolyCollection([], edgecolors="none", zorder=4, antialiaseds=False)
+            ax.add_collection(self.body)
+        self.bones = LineCollection([], linewidths=s["bone_width"], capstyle="round", zorder=5)
+        ax.add_collection(self.bones)
         self.bone_colors = to_rgba_array(list(s["colors"]))[_BONE_SIDE]
         self.dots, = ax.plot([], [], "o", color="#222222", ms=s["joint_size"], zorder=6)
         self.head, = ax.plot([], [], "o", color="#222222", ms=s["head_size"], zorder=6)
-        if self.body is not None: self.bones.set_visible(False); self.dots.set_visible(False); self.head.set_visible(False)
-        self.title = ax.text(0.5, 0.97, title or "", transform=ax.transAxes, ha="center", va="top", fontsize=10, zorder=7)
+        if self.body is not None:
+            self.bones.set_visible(False)
+            self.dots.set_visible(False)
+            self.head.set_visible(False)
+        self.title = ax.text(0.5, 0.97, title or "", transform=ax.transAxes, ha="center", va="top", fontsize=10,
+                             zorder=7)
         ring = np.linspace(0, 2 * math.pi, 49)
         self._ring = np.stack([0.45 * np.cos(ring), np.zeros_like(ring), 0.45 * np.sin(ring)], -1)
         self._static_grid = not follow
@@ -207,7 +237,8 @@ class _Panel:
         segs = _grid_segments(center, self.radius, g.floor, self.s["grid_step"])
         self.grid.set_segments(g.camera.project(segs, tgt)[0])
         lo, hi = segs[..., [0, 2]].reshape(-1, 2).min(0), segs[..., [0, 2]].reshape(-1, 2).max(0)
-        quad = np.array([[lo[0], g.floor, lo[1]], [hi[0], g.floor, lo[1]], [hi[0], g.floor, hi[1]], [lo[0], g.floor, hi[1]]])
+        quad = np.array([[lo[0], g.floor, lo[1]], [hi[0], g.floor, lo[1]], [hi[0], g.floor, hi[1]],
+                         [lo[0], g.floor, hi[1]]])
         self.floor_patch.set_xy(g.camera.project(quad, tgt)[0])
 
     def animated(self) -> list:
@@ -218,23 +249,28 @@ class _Panel:
         return a
 
     def update(self, i: int) -> list:
-        g = self.g; i = int(np.clip(i, 0, len(g.joints) - 1))
+        g = self.g
+        i = int(np.clip(i, 0, len(g.joints) - 1))
         if not self._static_grid: self._set_ground(i)
         xy = g.xy[i]
         seg = xy[_BONES]                                            # (23, 2, 2)
         order = np.argsort(-g.depth[i][_BONES].mean(1))             # far first
-        self.bones.set_segments(seg[order]); self.bones.set_color(self.bone_colors[order])
-        self.dots.set_data(xy[:, 0], xy[:, 1]); self.head.set_data(xy[_HEAD:_HEAD + 1, 0], xy[_HEAD:_HEAD + 1, 1])
+        self.bones.set_segments(seg[order])
+        self.bones.set_color(self.bone_colors[order])
+        self.dots.set_data(xy[:, 0], xy[:, 1])
+        self.head.set_data(xy[_HEAD:_HEAD + 1, 0], xy[_HEAD:_HEAD + 1, 1])
         self.shadow.set_segments(g.shadow[i][_BONES])
         r = g.root[max(0, i - self.trail):i + 1] if self.trail > 0 else g.root[:0]
         self.trail_line.set_data(r[:, 0], r[:, 1])
         if self.beats is not None:
-            t = i / self.fps; k = np.searchsorted(self.beats, t + 1e-9) - 1
+            t = i / self.fps
+            k = np.searchsorted(self.beats, t + 1e-9) - 1
             age = t - self.beats[k] if k >= 0 else np.inf
             alpha = max(0.0, 1.0 - age / 0.25)
             ring = self._ring + [g.joints[i, 0, 0], g.floor, g.joints[i, 0, 2]]
             rxy = g.camera.project(ring, self._target(i))[0]
-            self.flash.set_data(rxy[:, 0], rxy[:, 1]); self.flash.set_alpha(alpha)
+            self.flash.set_data(rxy[:, 0], rxy[:, 1])
+            self.flash.set_alpha(alpha)
         if self.body is not None: self._draw_mesh(i)
         return self.animated()
 
@@ -245,11 +281,14 @@ class _Panel:
         tri = vxy[faces]                                            # (F, 3, 2)
         order = np.argsort(-vd[faces].mean(1))
         e1, e2 = v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]]
-        n = np.cross(e1, e2); n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
-        light = self.g.camera.basis()[2] + [0.0, 0.6, 0.0]; light /= np.linalg.norm(light)
+        n = np.cross(e1, e2)
+        n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+        light = self.g.camera.basis()[2] + [0.0, 0.6, 0.0]
+        light /= np.linalg.norm(light)
         shade = 0.35 + 0.65 * np.abs(n @ light)
         col = np.clip(np.asarray(to_rgb(self.s["mesh"]))[None] * shade[:, None], 0, 1)
-        self.body.set_verts(tri[order]); self.body.set_facecolor(col[order])
+        self.body.set_verts(tri[order])
+        self.body.set_facecolor(col[order])
 
 # %% ../nbs/11_visualize.ipynb #7d53f3f1
 MAX_PANEL_PIXELS = 4096   # per side of one panel: 4K; bounds the canvas (and its memory) a crafted size could ask for
@@ -257,12 +296,14 @@ MAX_PANELS = 64
 
 def _panel_size(size) -> tuple[int, int]:
     "`size` as (width, height) whole pixels in [16, MAX_PANEL_PIXELS]; ValueError/TypeError otherwise."
-    if not isinstance(size, (tuple, list)) or len(size) != 2: raise TypeError(f"size: expected (width, height) in pixels, got {size!r}")
+    if not isinstance(size, (tuple, list)) or len(size) != 2:
+        raise TypeError(f"size: expected (width, height) in pixels, got {size!r}")
     return tuple(check_number(f"size[{i}]", s, 16, MAX_PANEL_PIXELS, integer=True) for i, s in enumerate(size))
 
 def _inches(name: str, size) -> tuple[float, float]:
     "A figure or panel size (width, height) in inches, each in (0, 50]."
-    if not isinstance(size, (tuple, list)) or len(size) != 2: raise TypeError(f"{name}: expected (width, height) in inches, got {size!r}")
+    if not isinstance(size, (tuple, list)) or len(size) != 2:
+        raise TypeError(f"{name}: expected (width, height) in inches, got {size!r}")
     return tuple(check_number(f"{name}[{i}]", s, 0, 50, lo_open=True) for i, s in enumerate(size))
 
 def _union_bounds(geos: Sequence[_Geo]) -> np.ndarray:
@@ -271,8 +312,10 @@ def _union_bounds(geos: Sequence[_Geo]) -> np.ndarray:
 
 def plot_pose(dance, frame: int = 0, ax=None, camera: Camera | None = None, title: str | None = None,
               trail: float = 0.0, figsize=(4, 4)):
-    "Draw frame `frame` of a dance (joints `(T, 24, 3)`, one pose `(24, 3)`, dict, object or file) into `ax` (a new figure if None); returns the axes."
-    d = as_dance(dance); cam = camera or Camera()
+    """Draw frame `frame` of a dance (joints `(T, 24, 3)`, one pose `(24, 3)`, dict, object or file) into `ax` (a new
+    figure if None); returns the axes."""
+    d = as_dance(dance)
+    cam = camera or Camera()
     frame = check_number("frame", frame, integer=True)
     figsize = _inches("figsize", figsize)
     trail = check_number("trail", trail, 0, 3600)
@@ -307,8 +350,12 @@ def _speed_row(ax, d: dict, frames: list[int], marks, top: float):
     "The speed trace of dance `d` under its strip: shown frames as dots, `marks` (seconds) as thin lines."
     v, t = motion_speed(d), np.arange(len(d["joints"])) / d["fps"]
     for m in marks if marks is not None else []: ax.axvline(m, color="0.8", lw=0.6, zorder=0)
-    ax.plot(t, v, color=STYLE["trail"], lw=1.0); ax.plot(t[frames], v[frames], "o", color="0.2", ms=3)
-    ax.set_xlim(0, t[-1]); ax.set_ylim(0, top); ax.set_ylabel("m/s", fontsize=8); ax.tick_params(labelsize=7)
+    ax.plot(t, v, color=STYLE["trail"], lw=1.0)
+    ax.plot(t[frames], v[frames], "o", color="0.2", ms=3)
+    ax.set_xlim(0, t[-1])
+    ax.set_ylim(0, top)
+    ax.set_ylabel("m/s", fontsize=8)
+    ax.tick_params(labelsize=7)
     for s in ("top", "right"): ax.spines[s].set_visible(False)
 
 def plot_strip(dances, n: int = 6, frames: Sequence[int] | None = None, camera: Camera | None = None,
@@ -333,7 +380,9 @@ def plot_strip(dances, n: int = 6, frames: Sequence[int] | None = None, camera: 
         for ax, f in zip(axs, frames):
             _Panel(ax, g, d["fps"], title=f"{f / d['fps']:.2f} s", bounds=bounds, trail=0.0).update(f)
         label = titles[r] if titles is not None else d["name"] if len(ds) > 1 else None
-        if label: axs[0].text(-0.02, 0.5, label, transform=axs[0].transAxes, rotation=90, ha="right", va="center", fontsize=10)
+        if label:
+            axs[0].text(-0.02, 0.5, label, transform=axs[0].transAxes, rotation=90, ha="right", va="center",
+                        fontsize=10)
         if speed: _speed_row(fig.add_subplot(gs[2 * r + 1, :]), d, frames, marks, top)
     fig.subplots_adjust(left=0.05 if speed else 0.03, right=0.99, bottom=0.04 if speed else 0.01, top=0.99)
     return fig
@@ -342,11 +391,13 @@ def plot_strip(dances, n: int = 6, frames: Sequence[int] | None = None, camera: 
 _FIGURES = (".png", ".pdf", ".svg", ".jpg")
 
 def save_figure(fig, out, dpi: float = 150, overwrite: bool = True) -> Path:
-    "Save a matplotlib figure to `out` (.png/.pdf/.svg/.jpg) whole or not at all, and close it; an existing file is replaced only with `overwrite`."
+    """Save a matplotlib figure to `out` (.png/.pdf/.svg/.jpg) whole or not at all, and close it; an existing file is
+    replaced only with `overwrite`."""
     import matplotlib.pyplot as plt
     out = Path(out)
     try:
-        if out.suffix.lower() not in _FIGURES: raise ValueError(f"{out}: unsupported figure type {out.suffix!r}; use {', '.join(_FIGURES)}")
+        if out.suffix.lower() not in _FIGURES: raise ValueError(f"{out}: unsupported figure type {out.suffix!r}; use "
+                                                                f"{', '.join(_FIGURES)}")
         dpi = check_number("dpi", dpi, 10, 1200)
         with atomic_path(out, overwrite=overwrite) as tmp: fig.savefig(tmp, dpi=dpi)
     finally: plt.close(fig)
@@ -354,7 +405,8 @@ def save_figure(fig, out, dpi: float = 150, overwrite: bool = True) -> Path:
 
 # %% ../nbs/11_visualize.ipynb #b1d9cca3
 def _frame_index(lengths: Sequence[int], fpss: Sequence[float], fps_out: float) -> np.ndarray:
-    "Time-synchronised frame table `(K, P)`: output frame k shows frame `floor(k / fps_out * fps_p)` of panel p, clamped at its end."
+    """Time-synchronised frame table `(K, P)`: output frame k shows frame `floor(k / fps_out * fps_p)` of panel p,
+    clamped at its end."""
     K = max(1, max(int(round(n / f * fps_out)) for n, f in zip(lengths, fpss)))
     t = np.arange(K) / fps_out
     return np.stack([np.minimum(np.floor(t * f + 1e-6).astype(int), n - 1) for n, f in zip(lengths, fpss)], -1)
@@ -364,18 +416,22 @@ def _even16(n: int) -> int: return max(16, int(math.ceil(n / 16)) * 16)
 class _Stage:
     """A figure of panels with a fixed pixel size; `draw(k)` renders output frame `k` and returns its RGBA
     pixels `(H, W, 4)` uint8 (a view that the next draw overwrites)."""
-    def __init__(self, dances: Sequence[dict], fps_out: float | None = None, size=(640, 480), camera: Camera | None = None,
+    def __init__(self, dances: Sequence[dict], fps_out: float | None = None, size=(640, 480),
+                 camera: Camera | None = None,
                  titles: Sequence[str | None] | None = None, beats=None, trail: float = 2.0, follow: bool = False,
                  meshes: Sequence | None = None, index: np.ndarray | None = None, ncols: int | None = None,
                  refs: Sequence | None = None, time_label: bool = True, labels: Sequence[str] | None = None):
-        self.dances = list(dances); P = len(self.dances)
+        self.dances = list(dances)
+        P = len(self.dances)
         if P == 0: raise ValueError("nothing to render: no dances given")
         if P > MAX_PANELS: raise ValueError(f"{P} dances: at most {MAX_PANELS} panels fit one picture")
         size = _panel_size(size)
         self.fps = float(fps_out or self.dances[0]["fps"])
-        self.index = _frame_index([len(d["joints"]) for d in self.dances], [d["fps"] for d in self.dances], self.fps) if index is None else np.asarray(index)
+        self.index = _frame_index([len(d["joints"]) for d in self.dances], [d["fps"] for d in self.dances],
+                                  self.fps) if index is None else np.asarray(index)
         self.labels = labels
-        ncols = ncols or P; nrows = math.ceil(P / ncols)
+        ncols = ncols or P
+        nrows = math.ceil(P / ncols)
         w, h = _even16(size[0]), _even16(size[1])
         self.size = (w * ncols, h * nrows)
         # inches such that inches * 100 dpi is exactly the pixel count (panels then sit on whole pixels)
@@ -395,9 +451,10 @@ class _Stage:
             b = bounds
             if follow: b = np.array([g.bounds.mean(0) - half, g.bounds.mean(0) + half])
             bt = None if beats is None else (beats[p] if isinstance(beats, (list, tuple)) else beats)
-            self.panels.append(_Panel(ax, g, d["fps"], title=None if titles is None else titles[p], trail=trail, beats=bt,
-                                      follow=follow, mesh=None if meshes is None else meshes[p], bounds=b))
-        self.clock = self.fig.text(0.005, 0.005, "", ha="left", va="bottom", fontsize=9, color="0.3") if time_label else None
+            self.panels.append(_Panel(ax, g, d["fps"], title=None if titles is None else titles[p], trail=trail,
+                                      beats=bt, follow=follow, mesh=None if meshes is None else meshes[p], bounds=b))
+        self.clock = self.fig.text(0.005, 0.005, "", ha="left", va="bottom", fontsize=9,
+                                   color="0.3") if time_label else None
         self._anim = [a for pn in self.panels for a in pn.animated()] + ([self.clock] if self.clock else [])
         for a in self._anim: a.set_animated(True)
         self.canvas.draw()
@@ -415,7 +472,8 @@ class _Stage:
             self.fig.draw_artist(self.clock)
         buf = np.asarray(self.canvas.buffer_rgba())
         if buf.shape[:2] != (self.size[1], self.size[0]):
-            raise RuntimeError(f"internal: canvas is {buf.shape[1]}x{buf.shape[0]}, expected {self.size[0]}x{self.size[1]}")
+            raise RuntimeError(f"internal: canvas is {buf.shape[1]}x{buf.shape[0]}, expected "
+                               f"{self.size[0]}x{self.size[1]}")
         return buf
 
     def png(self, k: int) -> bytes:
@@ -425,15 +483,20 @@ class _Stage:
 def _png_bytes(rgb: np.ndarray) -> bytes:
     "PNG bytes of an image `(H, W, 3)` uint8."
     from PIL import Image as PILImage
-    out = io.BytesIO(); PILImage.fromarray(np.ascontiguousarray(rgb)).save(out, format="png"); return out.getvalue()
+    out = io.BytesIO()
+    PILImage.fromarray(np.ascontiguousarray(rgb)).save(out, format="png")
+    return out.getvalue()
 
 # %% ../nbs/11_visualize.ipynb #33b42e45
 class Player:
-    "A frame slider with play/pause over a rendered stage; displays as a widget, or as a still PNG where widgets cannot run."
-    def __init__(self, stage: _Stage, description: str = "frame", play_fps: float = 20.0, labels: Sequence[str] | None = None):
+    """A frame slider with play/pause over a rendered stage; displays as a widget, or as a still PNG where widgets
+    cannot run."""
+    def __init__(self, stage: _Stage, description: str = "frame", play_fps: float = 20.0,
+                 labels: Sequence[str] | None = None):
         self.stage, self.labels = stage, labels
         n = stage.n_frames
-        self.value = 0; self._png = stage.png(0)
+        self.value = 0
+        self._png = stage.png(0)
         self.widget = None
         try: import ipywidgets as W
         except ImportError: return
@@ -457,13 +520,17 @@ class Player:
         return self
 
     def _render(self, k: int):
-        self.value = k; self._png = self.stage.png(k)
-        if self.widget is not None: self.image.value = self._png; self.caption.value = self._caption(k)
+        self.value = k
+        self._png = self.stage.png(k)
+        if self.widget is not None:
+            self.image.value = self._png
+            self.caption.value = self._caption(k)
 
     def _repr_mimebundle_(self, include=None, exclude=None):
         data = {"text/plain": f"<Player: {self.stage.n_frames} frames, at {self.value}>",
                 "image/png": base64.b64encode(self._png).decode("ascii")}
-        if self.widget is not None: data.update({k: v for k, v in self.widget._repr_mimebundle_().items() if k != "text/plain"})
+        if self.widget is not None:
+            data.update({k: v for k, v in self.widget._repr_mimebundle_().items() if k != "text/plain"})
         return data
 
 def player(dance, size=(480, 360), camera: Camera | None = None, trail: float = 2.0, beats=None,
@@ -483,7 +550,8 @@ def denoise_player(frames: Sequence, steps: Sequence[int] | None = None, n_poses
     chunks = [as_dance(f)["joints"] for f in frames]
     if not chunks: raise ValueError("denoise_player needs at least one chunk")
     T = len(chunks[-1])
-    if any(len(c) != T for c in chunks): raise ValueError(f"all chunks need the same length; got {[len(c) for c in chunks]}")
+    if any(len(c) != T for c in chunks):
+        raise ValueError(f"all chunks need the same length; got {[len(c) for c in chunks]}")
     steps = list(range(len(chunks))) if steps is None else list(steps)
     if len(steps) != len(chunks): raise ValueError(f"{len(steps)} step labels for {len(chunks)} chunks")
     cols = np.linspace(0, T - 1, min(n_poses, T)).round().astype(int)
@@ -491,12 +559,17 @@ def denoise_player(frames: Sequence, steps: Sequence[int] | None = None, n_poses
     dances, refs, titles = [], [], []
     if past is not None:
         pj = as_dance(past)["joints"]
-        dances.append(dict(joints=np.repeat(pj[-1:], len(chunks), 0), fps=1.0)); refs.append(clean); titles.append("past (last frame)")
+        dances.append(dict(joints=np.repeat(pj[-1:], len(chunks), 0), fps=1.0))
+        refs.append(clean)
+        titles.append("past (last frame)")
     for c in cols:
-        dances.append(dict(joints=np.stack([ch[c] for ch in chunks]), fps=1.0)); refs.append(clean[c:c + 1]); titles.append(f"frame {c}")
+        dances.append(dict(joints=np.stack([ch[c] for ch in chunks]), fps=1.0))
+        refs.append(clean[c:c + 1])
+        titles.append(f"frame {c}")
     index = np.repeat(np.arange(len(chunks))[:, None], len(dances), 1)
     labels = [f"step {s} ({k + 1}/{len(chunks)})" for k, s in enumerate(steps)]
-    stage = _Stage(dances, fps_out=1.0, size=size, camera=camera, titles=titles, trail=0.0, index=index, refs=refs, labels=labels)
+    stage = _Stage(dances, fps_out=1.0, size=size, camera=camera, titles=titles, trail=0.0, index=index, refs=refs,
+                   labels=labels)
     pl = Player(stage, description="step", labels=labels)
     return pl.show(len(chunks) - 1)
 
@@ -506,17 +579,22 @@ def ground_paths(dances, joint: str = "right_foot", labels: Sequence[str] | None
     """The path of `joint` over the floor seen from above (x across, z up the page), one line per dance, with dots
     where the joint is within `near` m of its lowest height in that dance (a foot on the ground). Returns the axes."""
     import matplotlib.pyplot as plt
-    if joint not in JOINT_NAMES: raise ValueError(f"joint: expected one of the 24 joint names such as 'right_foot', got {joint!r}")
+    if joint not in JOINT_NAMES:
+        raise ValueError(f"joint: expected one of the 24 joint names such as 'right_foot', got {joint!r}")
     near = check_number("near", near, 0, 10)
     ds = [as_dance(x) for x in (dances if isinstance(dances, (list, tuple)) else [dances])]
     if labels is not None and len(labels) != len(ds): raise ValueError(f"labels: {len(labels)} for {len(ds)} dances")
     if ax is None: _, ax = plt.subplots(figsize=_inches("figsize", figsize))
     j = JOINT_NAMES.index(joint)
     for k, d in enumerate(ds):
-        p = d["joints"][:, j]; down = p[:, 1] - p[:, 1].min() < near
+        p = d["joints"][:, j]
+        down = p[:, 1] - p[:, 1].min() < near
         line, = ax.plot(p[:, 0], p[:, 2], lw=1, label=labels[k] if labels is not None else d["name"])
         ax.plot(p[down, 0], p[down, 2], ".", ms=3, color=line.get_color())
-    ax.set_aspect("equal", adjustable="datalim"); ax.set_xlabel("x (m)"); ax.set_ylabel("z (m)"); ax.set_title(joint, fontsize=10)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    ax.set_title(joint, fontsize=10)
     if labels is not None or any(d["name"] for d in ds): ax.legend(fontsize=8)
     return ax
 
