@@ -31,8 +31,8 @@ from .checkpoints import CHECKPOINT_FORMAT, load_model, expected_shapes, check_f
 
 # %% auto #0
 __all__ = ['RESUME_MAY_CHANGE', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
-           'step_draws', 'epoch_batches', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo', 'dist_info',
-           'pick_device', 'NonFiniteLossError', 'TrainResult', 'validation_loss', 'TrainRun', 'start_run',
+           'step_draws', 'past_noise_draw', 'epoch_batches', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo',
+           'dist_info', 'pick_device', 'NonFiniteLossError', 'TrainResult', 'validation_loss', 'TrainRun', 'start_run',
            'run_batches', 'train_step', 'RunLog', 'snapshot_path', 'checkpoint_step', 'end_run', 'train']
 
 # %% ../nbs/08_train.ipynb #7461be1b
@@ -110,12 +110,23 @@ def step_seed(seed: int, step: int, stream: int = 0) -> int:
 
 def step_draws(config: Config, step: int, batch: int) -> dict[str, torch.Tensor]:
     """Diffusion steps `t` `(batch,)`, noise `(batch, future_len, motion_dim)` and the music mask `(batch,)` bool for
-    one step."""
+    one step; with `past_noise > 0` also the noise added to the past, `(batch, past_len, motion_dim)`."""
     g = torch.Generator().manual_seed(step_seed(config.seed, step))
     t = torch.randint(0, config.T, (batch,), generator=g)
     noise = torch.randn(batch, config.future_len, config.motion_dim, generator=g)
     keep_music = torch.rand(batch, generator=g) >= config.cond_drop_prob
-    return {"t": t, "noise": noise, "music_mask": keep_music}
+    draws = {"t": t, "noise": noise, "music_mask": keep_music}
+    if config.past_noise > 0: draws["past_noise"] = past_noise_draw(config, batch, g)
+    return draws
+
+# %% ../nbs/08_train.ipynb #08d7aa87
+def past_noise_draw(config: Config, batch: int, g: torch.Generator) -> torch.Tensor:
+    """Noise `(batch, past_len, motion_dim)` for the past: std `U(0, past_noise)` per window, none on the last frame."""
+    sigma = torch.rand(batch, 1, 1, generator=g) * config.past_noise
+    eps = torch.randn(batch, config.past_len, config.motion_dim, generator=g)
+    eps[:, -1] = 0
+    return sigma * eps
+
 
 # %% ../nbs/08_train.ipynb #06d7b373
 def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank: int = 0) -> list[list[int]]:
@@ -138,14 +149,16 @@ class TrainObjective(nn.Module):
         self.sched = NoiseSchedule(config.T, config.schedule)
 
     def forward(self, music: torch.Tensor, past: torch.Tensor, future: torch.Tensor, t: torch.Tensor,
-                noise: torch.Tensor, music_mask: torch.Tensor | None = None,
-                genre: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                noise: torch.Tensor, music_mask: torch.Tensor | None = None, genre: torch.Tensor | None = None,
+                past_noise: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`,
-        noise like future; `genre` `(B,)`: the windows' genre labels, which the "kl" form's head learns from."""
+        noise like future; `genre` `(B,)`: the windows' genre labels, which the "kl" form's head learns from;
+        `past_noise` like past: added to the past the denoiser sees (the MI term reads the clean past)."""
         c = self.config
         noisy, _ = q_sample(self.sched, future, t, noise)
+        seen = past if past_noise is None else past + past_noise
         with precision_context(noisy.device, self.precision):        # the denoiser only; losses and FK stay fp32
-            x0 = self.model(music, past, noisy, t, music_mask=music_mask, check=False)   # the loss is checked instead
+            x0 = self.model(music, seen, noisy, t, music_mask=music_mask, check=False)   # the loss is checked instead
         x0 = x0.float()
         terms = motion_losses(x0, future, config=c, normalizer=self.normalizer)
         if self.mi is not None:
@@ -570,9 +583,10 @@ def train_step(run: TrainRun, step: int, batch: dict) -> tuple[dict[str, torch.T
     torch.manual_seed(step_seed(c.seed, step, stream=1 + r))     # dropout
     for g in run.opt.param_groups: g["lr"] = lr_at(c, step, g["name"])
     on = lambda x: x.to(run.device, non_blocking=True)
+    genre = on(batch["genre"]) if "genre" in batch else None
+    past_noise = on(dr["past_noise"][r::W]) if "past_noise" in dr else None
     terms = run.net(on(batch["music"]), on(batch["past"]), on(batch["future"]), on(dr["t"][r::W]),
-                    on(dr["noise"][r::W]), on(dr["music_mask"][r::W]), genre=on(batch["genre"]) if "genre" in batch
-                    else None)
+                    on(dr["noise"][r::W]), on(dr["music_mask"][r::W]), genre=genre, past_noise=past_noise)
     _check_finite(terms, step + 1, run.info, run.checkpoint_path)
     run.opt.zero_grad(set_to_none=True)
     terms["loss"].backward()
