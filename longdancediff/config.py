@@ -61,7 +61,7 @@ class Config:
     T: int = 1000                    # diffusion steps
     schedule: str = "cosine"         # "cosine" | "linear"
     cond_drop_prob: float = 0.0      # share of training examples whose music is replaced by the null token
-    past_noise: float = 0.0          # training: Gaussian noise of a random std up to this on the past before its last frame (0: off; our addition, 08_train)
+    past_noise: float = 0.0          # training: noise of std up to this on the past (0: off; ours, 08_train)
     guidance_weight: float = 1.0     # classifier-free guidance weight w; 1 = plain conditional sampling
     # -- loss weights
     lambda_pos: float = 1.0          # joint positions, m^2
@@ -127,13 +127,13 @@ NUMBER_RANGES: dict[str, tuple] = dict(  # field: (lo, hi); integers where the f
     fps=(1, 1000), music_dim=(1, MAX_FRAME_DIM), motion_dim=(1, MAX_FRAME_DIM), n_joints=(1, 256),
     music_len=(1, MAX_WINDOW), past_len=(1, MAX_WINDOW), future_len=(1, MAX_WINDOW), stride=(1, MAX_WINDOW),
     phase_jitter=(0, MAX_WINDOW), d_model=(2, MAX_D_MODEL), n_heads=(1, MAX_D_MODEL), n_layers=(1, MAX_LAYERS),
-    ff_dim=(1, MAX_FF_DIM), dropout=(0, 1), embed_kernel=(1, 31), T=(1, MAX_T), cond_drop_prob=(0, 1), past_noise=(0, 10),
+    ff_dim=(1, MAX_FF_DIM), dropout=(0, 1), embed_kernel=(1, 31), T=(1, MAX_T), cond_drop_prob=(0, 1),
     guidance_weight=(0, MAX_GUIDANCE), lambda_pos=(0, 1e6), lambda_vel=(0, 1e6), lambda_contact=(0, 1e6),
     lambda_mp=(0, 1e6), lambda_mi=(0, 1e6), mi_codes=(1, 1024), mi_lr=(0, 1), batch_size=(1, 65536), lr=(0, 1),
     weight_decay=(0, 10), steps=(1, MAX_COUNT), grad_clip=(0, 1e6), ema_decay=(0, 1), warmup_steps=(0, MAX_COUNT),
     log_every=(1, MAX_COUNT), val_every=(1, MAX_COUNT), ckpt_every=(1, MAX_COUNT), seed=(0, 2**63 - 1),
     snapshot_every=(0, MAX_COUNT), num_workers=(0, 256), sample_steps=(1, MAX_T), sample_refresh=(1, MAX_T),
-    sample_refresh_late=(1, MAX_T), seam_blend=(0, MAX_WINDOW))
+    sample_refresh_late=(1, MAX_T), seam_blend=(0, MAX_WINDOW), past_noise=(0, 10))
 OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}   # ends left out
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
 T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd", "kl")
