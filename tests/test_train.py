@@ -148,6 +148,35 @@ def test_phase_jitter_is_train_only_and_resumes_exactly(toy, reference, tmp_path
     assert losses != [r["loss"] for r in T.read_log(reference[0])][:12]   # the jitter changed what was trained on
 
 
+def test_past_noise_trains_on_a_blurred_past_and_resumes_exactly(toy, reference, tmp_path):
+    data, feats = toy
+    c = tiny(steps=12, past_noise=0.5)
+    T.train(c, data, tmp_path / "full", progress=False, cache_dir=feats)
+    T.train(c, data, tmp_path / "part", progress=False, cache_dir=feats, stop_after=7)
+    T.train(c, data, tmp_path / "part", resume=True, progress=False, cache_dir=feats)
+    a, b = T.load_checkpoint(tmp_path / "part"), T.load_checkpoint(tmp_path / "full")
+    for k in ("model", "ema", "mi"): assert states_equal(a[k], b[k]), k
+    losses = [r["loss"] for r in T.read_log(tmp_path / "full")]
+    assert [r["loss"] for r in T.read_log(tmp_path / "part")] == losses
+    assert losses[0] != T.read_log(reference[0])[0]["loss"]          # the denoiser saw another past
+
+
+def test_past_noise_reaches_the_denoiser_not_the_mi_term():
+    c = tiny(past_noise=0.5)
+    obj = T.TrainObjective(c).eval()
+    seen = {}
+    obj.model.register_forward_pre_hook(lambda m, args: seen.__setitem__("model", args[1].clone()))
+    obj.mi.register_forward_pre_hook(lambda m, args: seen.__setitem__("mi", args[0].clone()))
+    g = torch.Generator().manual_seed(0)
+    music, past = torch.randn(4, c.music_len, c.music_dim, generator=g), torch.randn(4, c.past_len, c.motion_dim, generator=g)
+    future = torch.randn(4, c.future_len, c.motion_dim, generator=g)
+    dr = T.step_draws(c, 0, 4)
+    obj(music, past, future, dr["t"], dr["noise"], dr["music_mask"], past_noise=dr["past_noise"])
+    assert torch.equal(seen["mi"], past)
+    assert torch.equal(seen["model"], past + dr["past_noise"]) and not torch.equal(seen["model"], past)
+    assert torch.equal(seen["model"][:, -1], past[:, -1])                  # the last frame arrives clean
+
+
 def test_kl_form_trains_its_head_checkpoints_and_resumes_exactly(toy, tmp_path):
     "mi_form='kl': the genre head is trained (logged mi_ce), stored under 'mi', and a resumed run equals an uninterrupted one."
     data, feats = toy
