@@ -21,7 +21,8 @@ from .files import MAX_FPS, as_float_tensor, atomic_path, check_number, read_tex
 __all__ = ['MAX_ABS_VALUE', 'to_bvh', 'MAX_BVH_BYTES', 'MAX_BVH_JOINTS', 'MAX_BVH_JOINT_FRAMES', 'write_bvh', 'read_bvh']
 
 # %% ../nbs/02c_bvh.ipynb #df3d1110
-MAX_ABS_VALUE = 1e6     # metres for positions, degrees for rotations: far beyond any dance, and safe from float32 overflow
+# metres for positions, degrees for rotations: far beyond any dance, and safe from float32 overflow
+MAX_ABS_VALUE = 1e6
 
 # %% ../nbs/02c_bvh.ipynb #857004c9
 def _children() -> list[list[int]]:
@@ -48,20 +49,24 @@ def _hierarchy_lines(order: str, scale: float) -> list[str]:
     def emit(j, depth):
         ind = "  " * depth
         off = np.zeros(3) if j == 0 else SMPL_OFFSETS[j] * scale
-        lines.append(f"{ind}{'ROOT' if j == 0 else 'JOINT'} {JOINT_NAMES[j]}"); lines.append(f"{ind}{{")
+        lines.append(f"{ind}{'ROOT' if j == 0 else 'JOINT'} {JOINT_NAMES[j]}")
+        lines.append(f"{ind}{{")
         lines.append(f"{ind}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
-        lines.append(f"{ind}  CHANNELS 6 Xposition Yposition Zposition {rot_ch}" if j == 0 else f"{ind}  CHANNELS 3 {rot_ch}")
+        lines.append(f"{ind}  CHANNELS 6 Xposition Yposition Zposition {rot_ch}" if j == 0
+                     else f"{ind}  CHANNELS 3 {rot_ch}")
         for c in children[j]: emit(c, depth + 1)
         if not children[j]:
             e = _end_site(j) * scale
-            lines.extend([f"{ind}  End Site", f"{ind}  {{", f"{ind}    OFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}", f"{ind}  }}"])
+            lines.extend([f"{ind}  End Site", f"{ind}  {{", f"{ind}    OFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}",
+                          f"{ind}  }}"])
         lines.append(f"{ind}}}")
     emit(0, 0)
     return lines
 
 # %% ../nbs/02c_bvh.ipynb #5340942d
 def _euler(R: np.ndarray, order: str) -> np.ndarray:
-    "Local rotations `(T, J, 3, 3)` -> Euler angles in degrees `(T, J, 3)` with `R = R_{o0} R_{o1} R_{o2}`, unwrapped along T."
+    """Local rotations `(T, J, 3, 3)` -> Euler angles in degrees `(T, J, 3)` with `R = R_{o0} R_{o1} R_{o2}`, unwrapped
+    along T."""
     from scipy.spatial.transform import Rotation
     T, J = R.shape[:2]
     with warnings.catch_warnings():
@@ -71,13 +76,17 @@ def _euler(R: np.ndarray, order: str) -> np.ndarray:
 
 def _axis_rot(axis: str, deg: np.ndarray) -> np.ndarray:
     "Elementary rotation matrices `(..., 3, 3)` about `axis` by `deg` degrees `(...)`."
-    a = np.radians(deg); c, s = np.cos(a), np.sin(a); o, l = np.zeros_like(a), np.ones_like(a)
+    a = np.radians(deg)
+    c, s = np.cos(a), np.sin(a)
+    o, l = np.zeros_like(a), np.ones_like(a)
     m = {"X": [l, o, o, o, c, -s, o, s, c], "Y": [c, o, s, o, l, o, -s, o, c], "Z": [c, -s, o, s, c, o, o, o, l]}[axis]
     return np.stack(m, -1).reshape(*a.shape, 3, 3)
 
 # %% ../nbs/02c_bvh.ipynb #9cf22b11
-def _motion_lines(poses: np.ndarray, trans: np.ndarray, fps: float, order: str, scale: float) -> tuple[list[str], np.ndarray]:
-    "The MOTION header lines and the motion `(T, 3 + 72)`: root position times `scale`, then Euler angles in depth-first joint order."
+def _motion_lines(poses: np.ndarray, trans: np.ndarray, fps: float, order: str,
+                  scale: float) -> tuple[list[str], np.ndarray]:
+    """The MOTION header lines and the motion `(T, 3 + 72)`: root position times `scale`, then Euler angles in
+    depth-first joint order."""
     R = axis_angle_to_matrix(torch.from_numpy(poses).double()).numpy()         # (T, 24, 3, 3)
     ang = _euler(R, order)                                                     # (T, 24, 3)
     T = len(ang)
@@ -92,14 +101,16 @@ def _rotations_of(dance, fps: float | None) -> tuple[np.ndarray, np.ndarray, flo
     """`(poses (T, 24, 3), trans (T, 3), fps)` of a dict or object with axis-angle `poses` (`(T, 24, 3)` or `(T, 72)`),
     `trans` (zeros when absent) and `fps` (60 when absent; the argument wins); a dance without rotations is refused."""
     if isinstance(dance, (str, bytes, os.PathLike)):
-        raise TypeError(f"dance: got the path {str(dance)[:200]!r}; pass the dance itself (a dict or object with poses and trans)")
+        raise TypeError(f"dance: got the path {str(dance)[:200]!r}; pass the dance itself (a dict or object with poses "
+                        "and trans)")
     poses = None if isinstance(dance, (np.ndarray, torch.Tensor, list, tuple)) else _field(dance, "poses")
     if poses is None:
-        raise ValueError(f"{_field(dance, 'name') or 'dance'}: BVH needs joint rotations (`poses` (T, 24, 3) and `trans`); "
-                         "this dance has only joint positions")
+        raise ValueError(f"{_field(dance, 'name') or 'dance'}: BVH needs joint rotations (`poses` (T, 24, 3) and "
+                         "`trans`); this dance has only joint positions")
     p = as_float_tensor(poses, "poses", (None, ...))[0]
     if p.ndim == 2 and p.shape[1] == 3 * N_JOINTS: p = p.reshape(len(p), N_JOINTS, 3)      # AIST++'s (T, 72)
-    if tuple(p.shape[1:]) != (N_JOINTS, 3): raise ValueError(f"poses: expected shape (T, 24, 3) or (T, 72), got {tuple(p.shape)}")
+    if tuple(p.shape[1:]) != (N_JOINTS, 3):
+        raise ValueError(f"poses: expected shape (T, 24, 3) or (T, 72), got {tuple(p.shape)}")
     trans = _field(dance, "trans")
     t = torch.zeros(len(p), 3) if trans is None else as_float_tensor(trans, "trans", (len(p), 3))[0]
     f = _field(dance, "fps") if fps is None else fps
@@ -115,10 +126,12 @@ def write_bvh(dance, path: str | os.PathLike, order: str = "ZXY", scale: float =
     as a BVH file: the SMPL hierarchy with `SMPL_OFFSETS`, Euler channels in `order` (default ZXY: `R = Rz Rx Ry`),
     degrees, positions in metres times `scale`, frame time `1/fps`. Written whole or not at all; an existing file is
     replaced only with `overwrite` (FileExistsError otherwise). Returns the path."""
-    if not isinstance(order, str): raise TypeError(f"order: expected a string such as 'ZXY', got {type(order).__name__}")
+    if not isinstance(order, str):
+        raise TypeError(f"order: expected a string such as 'ZXY', got {type(order).__name__}")
     order = order.upper()
     scale = check_number("scale", scale, 0, 1e6, lo_open=True)
-    if sorted(order) != ["X", "Y", "Z"]: raise ValueError(f"order {order!r}: expected a permutation of XYZ such as 'ZXY'")
+    if sorted(order) != ["X", "Y", "Z"]:
+        raise ValueError(f"order {order!r}: expected a permutation of XYZ such as 'ZXY'")
     poses, trans, fps = _rotations_of(dance, fps)
     header, motion = _motion_lines(poses, trans, fps, order, scale)
     if not np.isfinite(motion).all(): raise ValueError(f"{path}: the BVH motion would hold NaN or inf; nothing written")
@@ -138,28 +151,34 @@ MAX_BVH_JOINT_FRAMES = 4_000_000 # frames x joints; forward kinematics keeps ~20
 _CHANNEL_NAMES = {f"{a}{k}" for a in "XYZ" for k in ("position", "rotation")}
 
 def _bvh_sections(path: Path, lines: list) -> tuple[list, int]:
-    "The HIERARCHY tokens `[(token, line number)]` and the index of the MOTION line; ValueError if either part is missing."
+    """The HIERARCHY tokens `[(token, line number)]` and the index of the MOTION line; ValueError if either part is
+    missing."""
     m = next((i for i, l in enumerate(lines) if l.split()[:1] == ["MOTION"]), None)
     tok = [(t, i + 1) for i, l in enumerate(lines[:len(lines) if m is None else m]) for t in l.split()]
-    if tok and tok[0][0].upper() != "HIERARCHY": raise ValueError(f"{path}: not a BVH file (does not start with HIERARCHY)")
+    if tok and tok[0][0].upper() != "HIERARCHY":
+        raise ValueError(f"{path}: not a BVH file (does not start with HIERARCHY)")
     if m is None: raise ValueError(f"{path}: no MOTION section")
     if len(lines[m].split()) != 1: raise ValueError(f"{path}: line {m + 1}: expected MOTION alone on its line")
     return tok, m
 
 # %% ../nbs/02c_bvh.ipynb #ab5008b2
 def _bvh_hierarchy(path: Path, tok: list) -> tuple[list, list, list, list]:
-    "Parse the HIERARCHY tokens `[(token, line)]` into names, parents, offsets and channels; ValueError naming the line."
+    """Parse the HIERARCHY tokens `[(token, line)]` into names, parents, offsets and channels; ValueError naming the
+    line."""
     pos = 0
     def take(what: str):
         nonlocal pos
-        if pos >= len(tok):
-            raise ValueError(f"{path}: line {tok[-1][1] if tok else 1}: the hierarchy ends before {what} (is MOTION missing?)")
-        pos += 1; return tok[pos - 1]
+        if pos >= len(tok): raise ValueError(f"{path}: line {tok[-1][1] if tok else 1}: the hierarchy ends before "
+                                             f"{what} (is MOTION missing?)")
+        pos += 1
+        return tok[pos - 1]
     def number(what: str, ln: int) -> float:
         t, l = take(what)
         try: v = float(t)
         except ValueError: raise ValueError(f"{path}: line {l}: {what} must be a number, got {t[:40]!r}") from None
-        if not math.isfinite(v) or abs(v) > MAX_ABS_VALUE: raise ValueError(f"{path}: line {l}: {what} must be a finite number within +-{MAX_ABS_VALUE:g}, got {t[:40]!r}")
+        if not math.isfinite(v) or abs(v) > MAX_ABS_VALUE:
+            raise ValueError(f"{path}: line {l}: {what} must be a finite number within +-{MAX_ABS_VALUE:g}, got "
+                             f"{t[:40]!r}")
         return v
     t, ln = take("HIERARCHY")
     if t.upper() != "HIERARCHY": raise ValueError(f"{path}: not a BVH file (does not start with HIERARCHY)")
@@ -167,9 +186,13 @@ def _bvh_hierarchy(path: Path, tok: list) -> tuple[list, list, list, list]:
     while pos < len(tok):
         t, ln = take("a joint")
         if t in ("ROOT", "JOINT"):
-            if (t == "ROOT") != (not stack): raise ValueError(f"{path}: line {ln}: {t} {'inside a joint' if stack else 'outside any ROOT'}")
+            if (t == "ROOT") != (not stack):
+                raise ValueError(f"{path}: line {ln}: {t} {'inside a joint' if stack else 'outside any ROOT'}")
             if len(names) >= MAX_BVH_JOINTS: raise ValueError(f"{path}: line {ln}: more than {MAX_BVH_JOINTS} joints")
-            names.append(take("the joint's name")[0]); parents.append(stack[-1] if stack else -1); channels.append([]); offsets.append(np.zeros(3))
+            names.append(take("the joint's name")[0])
+            parents.append(stack[-1] if stack else -1)
+            channels.append([])
+            offsets.append(np.zeros(3))
             if take("'{'")[0] != "{": raise ValueError(f"{path}: line {ln}: expected '{{' after {t} {names[-1]}")
             stack.append(len(names) - 1)
         elif t == "End":
@@ -185,10 +208,12 @@ def _bvh_hierarchy(path: Path, tok: list) -> tuple[list, list, list, list]:
         elif t == "CHANNELS":
             if not stack: raise ValueError(f"{path}: line {ln}: CHANNELS outside any joint")
             n, _ = take("the channel count")
-            if not n.isdigit() or int(n) > 6: raise ValueError(f"{path}: line {ln}: CHANNELS count must be 0 to 6, got {n[:20]!r}")
+            if not n.isdigit() or int(n) > 6:
+                raise ValueError(f"{path}: line {ln}: CHANNELS count must be 0 to 6, got {n[:20]!r}")
             chs = [take("a channel name")[0] for _ in range(int(n))]
             bad = [c for c in chs if c[:1].upper() + c[1:].lower() not in _CHANNEL_NAMES]
-            if bad: raise ValueError(f"{path}: line {ln}: unknown channel {bad[0][:40]!r} of joint {names[stack[-1]]}; expected Xposition ... Zrotation")
+            if bad: raise ValueError(f"{path}: line {ln}: unknown channel {bad[0][:40]!r} of joint "
+                                     f"{names[stack[-1]]}; expected Xposition ... Zrotation")
             channels[stack[-1]] = chs
         elif t == "}":
             if not stack: raise ValueError(f"{path}: line {ln}: unbalanced braces in the hierarchy")
@@ -200,26 +225,35 @@ def _bvh_hierarchy(path: Path, tok: list) -> tuple[list, list, list, list]:
 
 # %% ../nbs/02c_bvh.ipynb #c7aa0862
 def _bvh_motion(path: Path, lines: list, start: int, C: int, J: int) -> tuple[np.ndarray, float]:
-    "Parse the MOTION section from line index `start` (after MOTION): `(motion (T, C), frame_time)`, checked before allocating."
+    """Parse the MOTION section from line index `start` (after MOTION): `(motion (T, C), frame_time)`, checked before
+    allocating."""
     rows = [(i + 1, l) for i, l in enumerate(lines[start:], start) if l.strip()]
     def header(k: int, words: int, label: str) -> str:
         if k >= len(rows) or rows[k][1].split()[:words] != label.split():
             ln = rows[k][0] if k < len(rows) else len(lines)
             raise ValueError(f"{path}: line {ln}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')")
         rest = rows[k][1].split()[words:]
-        if len(rest) != 1: raise ValueError(f"{path}: line {rows[k][0]}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')")
+        if len(rest) != 1:
+            raise ValueError(f"{path}: line {rows[k][0]}: malformed MOTION header (expected 'Frames: N' and 'Frame "
+                             "Time: dt')")
         return rest[0]
     n, dt = header(0, 1, "Frames:"), header(1, 2, "Frame Time:")
-    if not n.isdigit() or int(n) < 1: raise ValueError(f"{path}: line {rows[0][0]}: Frames must be a positive integer, got {n[:40]!r}")
+    if not n.isdigit() or int(n) < 1:
+        raise ValueError(f"{path}: line {rows[0][0]}: Frames must be a positive integer, got {n[:40]!r}")
     T = int(n)
     try: frame_time = float(dt)
     except ValueError: frame_time = float("nan")
     if not (math.isfinite(frame_time) and 1.0 / MAX_FPS <= frame_time <= 3600):
-        raise ValueError(f"{path}: line {rows[1][0]}: Frame Time must be a number of seconds in [{1 / MAX_FPS:g}, 3600], got {dt[:40]!r}")
+        raise ValueError(f"{path}: line {rows[1][0]}: Frame Time must be a number of seconds in [{1 / MAX_FPS:g}, "
+                         f"3600], got {dt[:40]!r}")
     data = rows[2:]
-    if len(data) < T: raise ValueError(f"{path}: truncated: the header declares {T} frames, the file holds {len(data)} lines of motion")
-    if len(data) > T: raise ValueError(f"{path}: line {data[T][0]}: more lines of motion than the {T} frames the header declares")
-    if T * J > MAX_BVH_JOINT_FRAMES: raise ValueError(f"{path}: {T} frames x {J} joints, more than the limit of {MAX_BVH_JOINT_FRAMES}")
+    if len(data) < T:
+        raise ValueError(f"{path}: truncated: the header declares {T} frames, the file holds {len(data)} lines of "
+                         "motion")
+    if len(data) > T:
+        raise ValueError(f"{path}: line {data[T][0]}: more lines of motion than the {T} frames the header declares")
+    if T * J > MAX_BVH_JOINT_FRAMES:
+        raise ValueError(f"{path}: {T} frames x {J} joints, more than the limit of {MAX_BVH_JOINT_FRAMES}")
     for ln, l in data:
         k = len(l.split())
         if k != C: raise ValueError(f"{path}: line {ln}: {k} motion values, expected {C} (one per channel)")
@@ -227,38 +261,47 @@ def _bvh_motion(path: Path, lines: list, start: int, C: int, J: int) -> tuple[np
     except ValueError:
         for ln, l in data:
             try: [float(v) for v in l.split()]
-            except ValueError: raise ValueError(f"{path}: line {ln}: motion values must be numbers, got {l.strip()[:60]!r}") from None
+            except ValueError:
+                raise ValueError(f"{path}: line {ln}: motion values must be numbers, got {l.strip()[:60]!r}") from None
         raise
     bad = ~np.isfinite(motion) | (np.abs(np.nan_to_num(motion, nan=0.0)) > MAX_ABS_VALUE)
     if bad.any():
-        raise ValueError(f"{path}: line {data[int(np.argwhere(bad)[0, 0])][0]}: motion values must be finite numbers within +-{MAX_ABS_VALUE:g}")
+        raise ValueError(f"{path}: line {data[int(np.argwhere(bad)[0, 0])][0]}: motion values must be finite numbers "
+                         f"within +-{MAX_ABS_VALUE:g}")
     return motion, frame_time
 
 # %% ../nbs/02c_bvh.ipynb #09bab8d2
-def _local_transforms(motion: np.ndarray, offsets: np.ndarray, parents: list, channels: list) -> tuple[np.ndarray, np.ndarray]:
+def _local_transforms(motion: np.ndarray, offsets: np.ndarray, parents: list,
+                      channels: list) -> tuple[np.ndarray, np.ndarray]:
     "Local rotations `(T, J, 3, 3)` and translations `(T, J, 3)` from the motion `(T, C)` and the offsets `(J, 3)`."
     T, J = len(motion), len(offsets)
-    rot = np.tile(np.eye(3), (T, J, 1, 1)); loc = np.tile(offsets[None], (T, 1, 1))
+    rot = np.tile(np.eye(3), (T, J, 1, 1))
+    loc = np.tile(offsets[None], (T, 1, 1))
     col = 0
     for j, chs in enumerate(channels):
         for ch in chs:
-            v = motion[:, col]; col += 1
+            v = motion[:, col]
+            col += 1
             axis, kind = ch[0].upper(), ch[1:].lower()
             if kind == "rotation": rot[:, j] = rot[:, j] @ _axis_rot(axis, v)
             else: loc[:, j, "XYZ".index(axis)] = v if parents[j] < 0 else offsets[j, "XYZ".index(axis)] + v
     return rot, loc
 
 def _bvh_forward(rot: np.ndarray, loc: np.ndarray, parents: list) -> np.ndarray:
-    "Global joint positions `(T, J, 3)` from local rotations `(T, J, 3, 3)` and translations `(T, J, 3)`; parents come first."
-    G = np.empty_like(rot); P = np.empty_like(loc)
+    """Global joint positions `(T, J, 3)` from local rotations `(T, J, 3, 3)` and translations `(T, J, 3)`; parents come
+    first."""
+    G = np.empty_like(rot)
+    P = np.empty_like(loc)
     for j, p in enumerate(parents):
         if p < 0: G[:, j], P[:, j] = rot[:, j], loc[:, j]
         else:
-            G[:, j] = G[:, p] @ rot[:, j]; P[:, j] = P[:, p] + (G[:, p] @ loc[:, j, :, None])[..., 0]
+            G[:, j] = G[:, p] @ rot[:, j]
+            P[:, j] = P[:, p] + (G[:, p] @ loc[:, j, :, None])[..., 0]
     return P
 
 def _in_smpl_order(out: dict) -> dict:
-    "A parsed file whose joints are the 24 SMPL joints, reordered to SMPL order, with axis-angle `poses (T, 24, 3)` added."
+    """A parsed file whose joints are the 24 SMPL joints, reordered to SMPL order, with axis-angle `poses (T, 24, 3)`
+    added."""
     idx = [out["names"].index(n) for n in JOINT_NAMES]
     rot = out["rotations"][:, idx]
     return dict(out, joints=out["joints"][:, idx], rotations=rot, offsets=out["offsets"][idx],
@@ -285,5 +328,6 @@ def read_bvh(path: str | os.PathLike, scale: float = 1.0) -> dict:
     if not np.isfinite(P).all() or np.abs(P).max() / scale > MAX_ABS_VALUE:
         raise ValueError(f"{path}: joint positions beyond +-{MAX_ABS_VALUE:g} m after forward kinematics")
     out = dict(names=names, parents=parents, offsets=offsets / scale, channels=channels, fps=1.0 / frame_time,
-               motion=motion, rotations=rot, trans=P[:, 0] / scale, joints=(P / scale).astype(np.float32), name=path.stem)
+               motion=motion, rotations=rot, trans=P[:, 0] / scale, joints=(P / scale).astype(np.float32),
+               name=path.stem)
     return _in_smpl_order(out) if sorted(names) == sorted(JOINT_NAMES) else out

@@ -219,6 +219,7 @@ def _read_npz(path: Path, fps: float | None) -> Dance:
     return Dance(_frames(arrays["poses"]) if rot else None, arrays["trans"] if rot else None,
                  _frames(arrays.get("joints")), _frame_rate(path, stored, fps), music or None, meta)
 
+# %% ../nbs/02d_dance.ipynb #cfe6964c
 def _read_pkl(path: Path, fps: float | None) -> Dance:
     m = load_aist_motion(path)                       # its refusals are ValueErrors that name the file
     return Dance(m.poses, m.trans, None, _frame_rate(path, None, m.fps if fps is None else fps), None,
@@ -298,6 +299,7 @@ def _fps_value(f, src: str) -> float:
     if a.size != 1: raise ValueError(f"{src}: fps must be one number in (0, {MAX_FPS:g}], got {a.size} values")
     return check_number(f"{src}: fps", a[0], 0, MAX_FPS, lo_open=True)
 
+# %% ../nbs/02d_dance.ipynb #68c61238
 def as_dance(dance, fps: float | None = None) -> dict:
     """Any dance-like input -> dict with `joints (T, 24, 3)` float32, `fps`, `name`, and, where known,
     `poses (T, 24, 3)` axis-angle, `trans (T, 3)` and `music` (a path).

@@ -34,7 +34,8 @@ class MotionRep:
                  ("velocities", 3 * self.n_joints), ("contacts", self.n_contacts)]
         out, start = {}, 0
         for name, n in sizes:
-            out[name] = slice(start, start + n); start += n
+            out[name] = slice(start, start + n)
+            start += n
         return out
 
     @property
@@ -43,8 +44,10 @@ class MotionRep:
         return self.slices["contacts"].stop
 
     def part(self, x, name: str):
-        "The named part of `x` `(..., dim)`, reshaped per joint where that applies: rot6d `(..., J, 6)`, positions/velocities `(..., J, 3)`."
-        if x.shape[-1] != self.dim: raise ValueError(f"motion vectors have {x.shape[-1]} numbers per frame, expected {self.dim}")
+        """The named part of `x` `(..., dim)`, reshaped per joint where that applies: rot6d `(..., J, 6)`,
+        positions/velocities `(..., J, 3)`."""
+        if x.shape[-1] != self.dim:
+            raise ValueError(f"motion vectors have {x.shape[-1]} numbers per frame, expected {self.dim}")
         p = x[..., self.slices[name]]
         if name == "rot6d": return p.reshape(*p.shape[:-1], self.n_joints, 6)
         if name in ("positions", "velocities"): return p.reshape(*p.shape[:-1], self.n_joints, 3)
@@ -66,7 +69,8 @@ def encode_motion(poses, trans, fps: float = 60.0, floor: float | None = None):
     if p.ndim < 3 or p.shape[-2:] != (N_JOINTS, 3):
         raise ValueError(f"poses of shape {tuple(p.shape)}: expected (..., T, 24, 3) or (..., T, 72) axis-angle")
     if tuple(tr.shape) != tuple(p.shape[:-2]) + (3,):
-        raise ValueError(f"root translation of shape {tuple(tr.shape)} does not match poses {tuple(p.shape)}: expected {tuple(p.shape[:-2]) + (3,)}")
+        raise ValueError(f"root translation of shape {tuple(tr.shape)} does not match poses {tuple(p.shape)}: expected "
+                         f"{tuple(p.shape[:-2]) + (3,)}")
     if p.shape[-3] < 2: raise ValueError(f"need at least 2 frames to encode motion (velocities), got {p.shape[-3]}")
     tr = tr.to(p.dtype)
     rot6d = axis_angle_to_rot6d(p)                                           # (..., T, 24, 6)
@@ -92,19 +96,28 @@ def decode_motion(x, return_joints: bool = False):
 # %% ../nbs/02_data.ipynb #0360a036
 class _one_thread:
     "Run torch on one thread inside the block: many small tensors only lose time to thread hand-offs."
-    def __enter__(self): self.n = torch.get_num_threads(); torch.set_num_threads(1)
+    def __enter__(self):
+        self.n = torch.get_num_threads()
+        torch.set_num_threads(1)
     def __exit__(self, *exc): torch.set_num_threads(self.n)
 
 # %% ../nbs/02_data.ipynb #286473ed
-MAX_NORMALIZER_BYTES: int = 64 << 20   # statistics of a few thousand numbers are KBs; 64 MB leaves room for any feature set
+# statistics of a few thousand numbers are KBs; 64 MB leaves room for any feature set
+MAX_NORMALIZER_BYTES: int = 64 << 20
 
 class Normalizer:
-    "Per-dimension standardization `(x - mean) / std` of vectors `(..., D)`; dimensions with std < `eps` are only centred."
+    """Per-dimension standardization `(x - mean) / std` of vectors `(..., D)`; dimensions with std < `eps` are only
+    centred."""
     def __init__(self, mean, std, eps: float = 1e-4):
-        try: mean = np.asarray(mean, dtype=np.float64).ravel(); std = np.asarray(std, dtype=np.float64).ravel()
-        except (TypeError, ValueError): raise TypeError("Normalizer: mean and std must be numeric arrays (D,)") from None
-        if mean.shape != std.shape: raise ValueError(f"Normalizer: mean {mean.shape} and std {std.shape} differ in size")
-        if not (np.isfinite(mean).all() and np.isfinite(std).all()): raise ValueError("Normalizer: mean and std must be finite")
+        try:
+            mean = np.asarray(mean, dtype=np.float64).ravel()
+            std = np.asarray(std, dtype=np.float64).ravel()
+        except (TypeError, ValueError):
+            raise TypeError("Normalizer: mean and std must be numeric arrays (D,)") from None
+        if mean.shape != std.shape:
+            raise ValueError(f"Normalizer: mean {mean.shape} and std {std.shape} differ in size")
+        if not (np.isfinite(mean).all() and np.isfinite(std).all()):
+            raise ValueError("Normalizer: mean and std must be finite")
         if (std < 0).any(): raise ValueError("Normalizer: std must be >= 0")
         if mean.size == 0: raise ValueError("Normalizer: mean and std are empty, expected (D,) with D >= 1")
         eps = check_number("Normalizer eps", eps, 0, None, lo_open=True)
@@ -114,11 +127,13 @@ class Normalizer:
 
     @classmethod
     def fit(cls, data, eps: float = 1e-4) -> "Normalizer":
-        "Mean and std over every frame of `data`: one array `(..., D)` or a list of arrays `(N_i, D)` (e.g. one per sequence)."
+        """Mean and std over every frame of `data`: one array `(..., D)` or a list of arrays `(N_i, D)` (e.g. one per
+        sequence)."""
         arrays = [np.asarray(a) for a in (data if isinstance(data, (list, tuple)) else [data])]
         if not arrays or any(a.ndim < 1 for a in arrays): raise ValueError("Normalizer.fit: no data")
         D = arrays[0].shape[-1]
-        if any(a.shape[-1] != D for a in arrays): raise ValueError("Normalizer.fit: arrays differ in their last dimension")
+        if any(a.shape[-1] != D for a in arrays):
+            raise ValueError("Normalizer.fit: arrays differ in their last dimension")
         arrays = [a.reshape(-1, D) for a in arrays]
         n = sum(len(a) for a in arrays)
         if n == 0: raise ValueError("Normalizer.fit: no frames")
@@ -130,23 +145,27 @@ class Normalizer:
     def dim(self) -> int: return len(self.mean)
 
     def _params(self, x):
-        if x.shape[-1] != self.dim: raise ValueError(f"Normalizer: vectors have {x.shape[-1]} numbers, expected {self.dim}")
+        if x.shape[-1] != self.dim:
+            raise ValueError(f"Normalizer: vectors have {x.shape[-1]} numbers, expected {self.dim}")
         if isinstance(x, torch.Tensor):
             dt = x.dtype if x.is_floating_point() else torch.float32
-            return torch.as_tensor(self.mean, dtype=dt, device=x.device), torch.as_tensor(self.std, dtype=dt, device=x.device)
+            return (torch.as_tensor(self.mean, dtype=dt, device=x.device),
+                    torch.as_tensor(self.std, dtype=dt, device=x.device))
         return self.mean, self.std
 
     def normalize(self, x):
         "`(x - mean) / std` for `x` `(..., D)`, numpy (keeps a float dtype) or torch."
         m, s = self._params(x)
         y = (x - m) / s
-        return y.astype(x.dtype if np.issubdtype(np.asarray(x).dtype, np.floating) else np.float32) if isinstance(y, np.ndarray) else y
+        return (y.astype(x.dtype if np.issubdtype(np.asarray(x).dtype, np.floating) else np.float32)
+                if isinstance(y, np.ndarray) else y)
 
     def denormalize(self, x):
         "`x * std + mean`, the inverse of `normalize`."
         m, s = self._params(x)
         y = x * s + m
-        return y.astype(x.dtype if np.issubdtype(np.asarray(x).dtype, np.floating) else np.float32) if isinstance(y, np.ndarray) else y
+        return (y.astype(x.dtype if np.issubdtype(np.asarray(x).dtype, np.floating) else np.float32)
+                if isinstance(y, np.ndarray) else y)
 
     def state_dict(self) -> dict:
         "Tensors for a checkpoint (loads with `torch.load(..., weights_only=True)`)."
@@ -155,7 +174,8 @@ class Normalizer:
 
     def load_state_dict(self, sd: dict) -> "Normalizer":
         "Replace the statistics by those of `state_dict()` output; returns self."
-        other = Normalizer(torch.as_tensor(sd["mean"]).numpy(), torch.as_tensor(sd["std"]).numpy(), float(sd.get("eps", 1e-4)))
+        other = Normalizer(torch.as_tensor(sd["mean"]).numpy(), torch.as_tensor(sd["std"]).numpy(),
+                           float(sd.get("eps", 1e-4)))
         self.__dict__.update(other.__dict__)
         return self
 

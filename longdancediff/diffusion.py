@@ -38,7 +38,8 @@ def make_betas(T: int, schedule: str = "cosine") -> torch.Tensor:
 
 # %% ../nbs/03_diffusion.ipynb #e5243867
 class NoiseSchedule(nn.Module):
-    "Precomputed DDPM schedule tensors, each `(T,)` float32, indexed by `t` in `[0, T-1]` (index `t` = paper step `t+1`)."
+    """Precomputed DDPM schedule tensors, each `(T,)` float32, indexed by `t` in `[0, T-1]` (index `t` = paper step
+    `t+1`)."""
     def __init__(self, T: int = 1000, schedule: str = "cosine"):
         super().__init__()
         self.T, self.schedule = T, schedule
@@ -60,7 +61,8 @@ class NoiseSchedule(nn.Module):
     def extra_repr(self): return f"T={self.T}, schedule={self.schedule!r}"
 
     def at(self, name: str, t: torch.Tensor, ndim: int) -> torch.Tensor:
-        "Schedule tensor `name` at steps `t` `(B,)`, shaped `(B, 1, ..., 1)` to broadcast against a tensor with `ndim` dims."
+        """Schedule tensor `name` at steps `t` `(B,)`, shaped `(B, 1, ..., 1)` to broadcast against a tensor with `ndim`
+        dims."""
         t = torch.as_tensor(t, device=self.betas.device).long()
         if t.ndim != 1: raise ValueError(f"t must have shape (B,), got {tuple(t.shape)}")
         if (t < 0).any() or (t >= self.T).any(): raise ValueError(f"t must lie in [0, {self.T - 1}], got {t.tolist()}")
@@ -73,7 +75,8 @@ class NoiseSchedule(nn.Module):
 # %% ../nbs/03_diffusion.ipynb #5f9a2449
 def _randn(shape, device, dtype=None, generator: torch.Generator | None = None) -> torch.Tensor:
     "Standard normal numbers of `shape` on `device`, drawn where `generator` lives (a CPU generator may feed a GPU)."
-    x = torch.randn(shape, generator=generator, device=generator.device if generator is not None else device, dtype=dtype)
+    x = torch.randn(shape, generator=generator, device=generator.device if generator is not None else device,
+                    dtype=dtype)
     return x.to(device)
 
 def q_sample(sched: NoiseSchedule, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor | None = None,
@@ -82,7 +85,8 @@ def q_sample(sched: NoiseSchedule, x0: torch.Tensor, t: torch.Tensor, noise: tor
     if noise is None: noise = _randn(x0.shape, x0.device, x0.dtype, generator)
     elif noise.shape != x0.shape: raise ValueError(f"noise has shape {tuple(noise.shape)}, x0 has {tuple(x0.shape)}")
     if len(t) != len(x0): raise ValueError(f"t has {len(t)} steps for a batch of {len(x0)}")
-    return sched.at("sqrt_alphas_cumprod", t, x0.ndim) * x0 + sched.at("sqrt_one_minus_alphas_cumprod", t, x0.ndim) * noise, noise
+    return (sched.at("sqrt_alphas_cumprod", t, x0.ndim) * x0
+            + sched.at("sqrt_one_minus_alphas_cumprod", t, x0.ndim) * noise), noise
 
 # %% ../nbs/03_diffusion.ipynb #bcd94d54
 def partial_noising(sched: NoiseSchedule, music: torch.Tensor, past: torch.Tensor, future: torch.Tensor,
@@ -98,13 +102,15 @@ def partial_noising(sched: NoiseSchedule, music: torch.Tensor, past: torch.Tenso
 
 # %% ../nbs/03_diffusion.ipynb #8e512ede
 def q_posterior(sched: NoiseSchedule, x0: torch.Tensor, xt: torch.Tensor, t: torch.Tensor):
-    "Mean and variance of $q(x_{t-1} | x_t, x_0)$ for `x0`, `xt` `(B, ...)`, `t` `(B,)`: `(mean (B, ...), variance (B, 1, ...))`."
+    """Mean and variance of $q(x_{t-1} | x_t, x_0)$ for `x0`, `xt` `(B, ...)`, `t` `(B,)`:
+    `(mean (B, ...), variance (B, 1, ...))`."""
     mean = sched.at("posterior_coef_x0", t, x0.ndim) * x0 + sched.at("posterior_coef_xt", t, x0.ndim) * xt
     return mean, sched.at("posterior_variance", t, x0.ndim)
 
 def ddpm_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: torch.Tensor,
               noise: torch.Tensor | None = None, generator: torch.Generator | None = None) -> torch.Tensor:
-    "One ancestral step $x_t \\to x_{t-1}$ given the predicted clean data `x0_pred` `(B, ...)`; no noise is added where `t == 0`."
+    """One ancestral step $x_t \\to x_{t-1}$ given the predicted clean data `x0_pred` `(B, ...)`; no noise is added
+    where `t == 0`."""
     mean, var = q_posterior(sched, x0_pred, xt, t)
     if noise is None: noise = _randn(xt.shape, xt.device, xt.dtype, generator)
     nonzero = (torch.as_tensor(t, device=xt.device) > 0).float().reshape(-1, *([1] * (xt.ndim - 1)))
@@ -118,12 +124,16 @@ def _log_abar(sched: NoiseSchedule, t: torch.Tensor, ndim: int) -> torch.Tensor:
     return la.reshape(-1, *([1] * (ndim - 1)))
 
 def predict_eps(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    "The noise implied by a clean-data prediction: $(x_t - \\sqrt{\\bar\\alpha_t} \\hat x_0)/\\sqrt{1-\\bar\\alpha_t}$, shaped like `xt`."
-    return (xt - sched.at("sqrt_alphas_cumprod", t, xt.ndim) * x0_pred) / sched.at("sqrt_one_minus_alphas_cumprod", t, xt.ndim)
+    """The noise implied by a clean-data prediction:
+    $(x_t - \\sqrt{\\bar\\alpha_t} \\hat x_0)/\\sqrt{1-\\bar\\alpha_t}$, shaped like `xt`."""
+    return ((xt - sched.at("sqrt_alphas_cumprod", t, xt.ndim) * x0_pred)
+            / sched.at("sqrt_one_minus_alphas_cumprod", t, xt.ndim))
 
 def ddim_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: torch.Tensor, t_prev: torch.Tensor,
-              eta: float = 0.0, noise: torch.Tensor | None = None, generator: torch.Generator | None = None) -> torch.Tensor:
-    "One DDIM step $x_t \\to x_{t_{prev}}$ (`t_prev < t`, `-1` = the end) from the predicted clean data `x0_pred` `(B, ...)`; `eta=0` is deterministic."
+              eta: float = 0.0, noise: torch.Tensor | None = None,
+              generator: torch.Generator | None = None) -> torch.Tensor:
+    """One DDIM step $x_t \\to x_{t_{prev}}$ (`t_prev < t`, `-1` = the end) from the predicted clean data `x0_pred`
+    `(B, ...)`; `eta=0` is deterministic."""
     eta = check_number("eta", eta, 0, 1)
     t_prev = torch.as_tensor(t_prev, device=xt.device).long().expand(len(xt))
     if (t_prev >= torch.as_tensor(t, device=xt.device)).any(): raise ValueError("ddim_step needs t_prev < t")
@@ -153,8 +163,9 @@ def _half_log_snr(sched: NoiseSchedule, t: torch.Tensor, ndim: int) -> torch.Ten
     la = _log_abar(sched, t, ndim)
     return 0.5 * (la - torch.log(-torch.expm1(la)))
 
-def dpm_solver_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: torch.Tensor, t_prev: torch.Tensor,
-                    x0_before: torch.Tensor | None = None, t_before: torch.Tensor | None = None) -> torch.Tensor:
+def dpm_solver_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tensor, t: torch.Tensor,
+                    t_prev: torch.Tensor, x0_before: torch.Tensor | None = None,
+                    t_before: torch.Tensor | None = None) -> torch.Tensor:
     """One DPM-Solver++(2M) step $x_t \\to x_{t_{prev}}$ (`t_prev < t`, `-1` = the end) from the prediction `x0_pred`
     `(B, ...)` at `t` and, for the second-order correction, the prediction `x0_before` at the step `t_before > t` before
     it (None: a first-order step, the same as `ddim_step` with `eta=0`)."""
@@ -178,7 +189,8 @@ def dpm_solver_step(sched: NoiseSchedule, x0_pred: torch.Tensor, xt: torch.Tenso
 def _finite(x: torch.Tensor, t: int) -> torch.Tensor:
     "`x` unchanged if it is finite; a `FloatingPointError` naming the reverse step `t` otherwise."
     if not torch.isfinite(x).all():
-        raise FloatingPointError(f"sample_loop: the reverse process produced NaN or inf at step t={t} (the denoiser returned non-finite values)")
+        raise FloatingPointError(f"sample_loop: the reverse process produced NaN or inf at step t={t} (the denoiser "
+                                 "returned non-finite values)")
     return x
 
 def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], sched: NoiseSchedule, shape: tuple,
@@ -186,22 +198,25 @@ def sample_loop(denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], s
                 generator: torch.Generator | None = None, device=None, progress: bool = False,
                 noise: Callable[[tuple], torch.Tensor] | None = None) -> torch.Tensor:
     """Run the reverse process from noise `x_T` `shape` = `(B, ...)` to a clean sample `(B, ...)`.
-    `denoise(x_t, t)` returns the predicted clean data; `sampler` is 'ddpm' (all `T` steps), 'ddim' or 'dpm++' (DPM-Solver++(2M),
-    deterministic); the last two take `steps` <= T (default 50) and call `denoise` once per step.
+    `denoise(x_t, t)` returns the predicted clean data; `sampler` is 'ddpm' (all `T` steps), 'ddim' or 'dpm++'
+    (DPM-Solver++(2M), deterministic); the last two take `steps` <= T (default 50) and call `denoise` once per step.
     `noise(shape)`: standard normal numbers of `shape` (default: `torch.randn` with `generator`)."""
     from tqdm.auto import tqdm
     eta = check_number("eta", eta, 0, 1)
     if sampler not in SAMPLERS: raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
-    if sampler == "dpm++" and eta > 0: raise ValueError(f"eta={eta}: the dpm++ sampler is deterministic (eta applies to ddim)")
+    if sampler == "dpm++" and eta > 0:
+        raise ValueError(f"eta={eta}: the dpm++ sampler is deterministic (eta applies to ddim)")
     if steps is not None: steps = check_number("steps", steps, 1, sched.T, integer=True)
     if x_T is not None and tuple(x_T.shape) != tuple(shape):
         raise ValueError(f"x_T has shape {tuple(x_T.shape)}, expected {tuple(shape)}")
     device = device if device is not None else sched.betas.device
-    draw = (lambda shp: noise(shp).to(device)) if noise is not None else (lambda shp: _randn(shp, device, generator=generator))
+    draw = ((lambda shp: noise(shp).to(device)) if noise is not None
+            else (lambda shp: _randn(shp, device, generator=generator)))
     x = draw(shape) if x_T is None else x_T.to(device)
     B = shape[0]
     if sampler == "ddpm":
-        if steps not in (None, sched.T): raise ValueError(f"the DDPM sampler runs all T={sched.T} steps; got steps={steps} (use sampler='ddim')")
+        if steps not in (None, sched.T):
+            raise ValueError(f"the DDPM sampler runs all T={sched.T} steps; got steps={steps} (use sampler='ddim')")
         ts = list(range(sched.T - 1, -1, -1))
         for t in tqdm(ts, disable=not progress, desc="ddpm"):
             tb = torch.full((B,), t, device=device, dtype=torch.long)

@@ -27,11 +27,13 @@ def temp_path(path) -> Path:
 
 # %% ../nbs/00_files.ipynb #1f6405fd
 def _umask_mode(mode: int = 0o666) -> int:
-    mask = os.umask(0); os.umask(mask)
+    mask = os.umask(0)
+    os.umask(mask)
     return mode & ~mask
 
 def refuse_existing(paths, overwrite: bool = False, hint: str = "pass overwrite=True to replace it"):
-    "Raise `FileExistsError` naming the first of `paths` that exists, unless `overwrite`; a directory is never replaced."
+    """Raise `FileExistsError` naming the first of `paths` that exists, unless `overwrite`; a directory is never
+    replaced."""
     for p in [Path(p) for p in ([paths] if isinstance(paths, (str, os.PathLike)) else paths)]:
         if p.is_dir(): raise IsADirectoryError(f"{p}: is a directory; give a file name for the output")
         if p.exists() and not overwrite: raise FileExistsError(f"{p}: already exists; {hint}")
@@ -61,7 +63,8 @@ def atomic_paths(paths, overwrite: bool = False, hint: str = "pass overwrite=Tru
     tmps = {}
     try:
         for p in paths:
-            p.parent.mkdir(parents=True, exist_ok=True); tmps[p] = temp_path(p)
+            p.parent.mkdir(parents=True, exist_ok=True)
+            tmps[p] = temp_path(p)
         yield dict(tmps)
         for p, t in tmps.items():
             if not t.exists(): raise FileNotFoundError(f"{p}: the writer produced no file")
@@ -71,8 +74,11 @@ def atomic_paths(paths, overwrite: bool = False, hint: str = "pass overwrite=Tru
         try:
             for p, t in tmps.items():
                 backup = None
-                if p.exists(): backup = temp_path(p); os.replace(p, backup)
-                os.replace(t, p); done.append((p, backup))
+                if p.exists():
+                    backup = temp_path(p)
+                    os.replace(p, backup)
+                os.replace(t, p)
+                done.append((p, backup))
         except BaseException:
             for p, backup in reversed(done):
                 if backup is not None: os.replace(backup, p)
@@ -99,7 +105,8 @@ def remove_stale_temps(directory) -> list[Path]:
         if not p.name.startswith(TMP_PREFIX) or ".tmp" not in p.name or not p.is_file(): continue
         pid = p.name[len(TMP_PREFIX):].split("-", 1)[0]
         if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
-            p.unlink(missing_ok=True); removed.append(p)
+            p.unlink(missing_ok=True)
+            removed.append(p)
     return removed
 
 # %% ../nbs/00_files.ipynb #48376044
@@ -126,22 +133,26 @@ def remove_stale_dirs(parent, prefix: str, marker: str) -> list[Path]:
         pid = p.name[len(prefix):].split("-", 1)[0]
         if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)): continue
         if (p / marker).is_file() or not any(p.iterdir()):
-            shutil.rmtree(p, ignore_errors=True); removed.append(p)
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
     return removed
 
 def commit_dir(tmp: Path, out: Path, overwrite: bool, replaceable, what: str, prefix: str):
-    "Move the finished directory `tmp` to `out`: into a new or empty place, or replacing a replaceable one if `overwrite`."
+    """Move the finished directory `tmp` to `out`: into a new or empty place, or replacing a replaceable one if
+    `overwrite`."""
     check_dir_target(out, overwrite, replaceable, what)        # again: someone may have written there meanwhile
     if out.exists() and any(out.iterdir()):
         old = temp_dir_path(out.parent, prefix, old=True)
-        os.replace(out, old); os.replace(tmp, out)
+        os.replace(out, old)
+        os.replace(tmp, out)
         shutil.rmtree(old, ignore_errors=True)
     else: os.replace(tmp, out)                                  # a directory may be renamed onto an empty one
 
 # %% ../nbs/00_files.ipynb #5e34c4d3
 def check_number(name: str, value, lo=None, hi=None, *, lo_open: bool = False, hi_open: bool = False,
                  integer: bool = False):
-    "Return `value` as a finite float (or int if `integer`) within [lo, hi] (open ends if asked); `ValueError` naming `name` otherwise."
+    """Return `value` as a finite float (or int if `integer`) within [lo, hi] (open ends if asked); `ValueError` naming
+    `name` otherwise."""
     rng = (("(" if lo_open else "[") + ("-inf" if lo is None else f"{lo:g}") + ", "
            + ("inf" if hi is None else f"{hi:g}") + (")" if hi_open else "]"))
     kind = "an integer" if integer else "a finite number"
@@ -162,14 +173,18 @@ def _shape_str(shape) -> str:
     return "(" + ", ".join("..." if s is Ellipsis else ("*" if s is None else str(s)) for s in shape) + ")"
 
 def as_float_tensor(x, name: str, shape=(...,), finite: bool = True, dtype=torch.float32):
-    "`x` (numpy array, torch tensor or nested list) as a `dtype` tensor matching `shape` (`...` leading dims, `None` any size); returns `(tensor, was_numpy)`."
+    """`x` (numpy array, torch tensor or nested list) as a `dtype` tensor matching `shape` (`...` leading dims, `None`
+    any size); returns `(tensor, was_numpy)`."""
     was_numpy = isinstance(x, np.ndarray) or not isinstance(x, torch.Tensor)
     if isinstance(x, torch.Tensor): t = x
     else:
         try: a = np.asarray(x)
-        except Exception as e: raise TypeError(f"{name}: expected a float array or tensor of shape {_shape_str(shape)}, got {type(x).__name__}") from None
+        except Exception as e:
+            raise TypeError(f"{name}: expected a float array or tensor of shape {_shape_str(shape)}, got "
+                            f"{type(x).__name__}") from None
         if a.dtype == object or a.dtype.kind not in "biuf":
-            raise TypeError(f"{name}: expected a float array or tensor of shape {_shape_str(shape)}, got {type(x).__name__} of dtype {a.dtype}")
+            raise TypeError(f"{name}: expected a float array or tensor of shape {_shape_str(shape)}, got "
+                            f"{type(x).__name__} of dtype {a.dtype}")
         t = torch.from_numpy(np.ascontiguousarray(a))
     if t.is_complex():
         raise TypeError(f"{name}: expected real numbers, got dtype {t.dtype}")
@@ -191,7 +206,8 @@ MAX_FPS = 1000.0            # frame rates above this are a mistake: motion captu
 MAX_NPZ_MEMBERS = 256       # our archives hold about ten arrays; a crafted one could hold millions of headers
 
 def _check_header(fh, name: str, max_bytes: int, stored: int | None, text: bool = False):
-    "Read a .npy header from `fh`; raise ValueError unless it is a plain numeric (or, with `text`, string) array of plausible size."
+    """Read a .npy header from `fh`; raise ValueError unless it is a plain numeric (or, with `text`, string) array of
+    plausible size."""
     try:
         version = np.lib.format.read_magic(fh)
         read = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0,
@@ -199,32 +215,42 @@ def _check_header(fh, name: str, max_bytes: int, stored: int | None, text: bool 
         if read is None: raise ValueError(f"unsupported .npy version {version}")
         shape, fortran, dtype = read(fh, max_header_size=10000)
     except Exception as e:
-        raise ValueError(f"{name}: not a readable numpy array ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+        raise ValueError(f"{name}: not a readable numpy array "
+                         f"({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
     kinds = "biufU" if text else "biuf"
     if dtype.hasobject or dtype.fields is not None or dtype.kind not in kinds:
-        raise ValueError(f"{name}: refused: dtype {dtype} is not a plain {'numeric or text' if text else 'numeric'} array "
-                         "(object arrays would need pickle)")
+        raise ValueError(f"{name}: refused: dtype {dtype} is not a plain {'numeric or text' if text else 'numeric'} "
+                         "array (object arrays would need pickle)")
     n = math.prod(shape) * dtype.itemsize
     if n > max_bytes:
-        raise ValueError(f"{name}: declares shape {shape} of {dtype} ({n / 2**30:.3g} GiB), over the limit of {max_bytes / 2**30:.3g} GiB")
+        raise ValueError(f"{name}: declares shape {shape} of {dtype} ({n / 2**30:.3g} GiB), over the limit of "
+                         f"{max_bytes / 2**30:.3g} GiB")
     if stored is not None and stored - fh.tell() < n:
-        raise ValueError(f"{name}: truncated: the header declares {n} bytes of data, the file holds {max(stored - fh.tell(), 0)}")
+        raise ValueError(f"{name}: truncated: the header declares {n} bytes of data, the file holds "
+                         f"{max(stored - fh.tell(), 0)}")
     return shape, dtype
 
+# %% ../nbs/00_files.ipynb #282c0552
 def _load_npz(path: Path, max_bytes: int, text: bool) -> dict:
     try: zf = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError) as e: raise ValueError(f"{path}: not a readable .npz archive ({e})") from None
     with zf:
         members, total = zf.infolist(), 0
-        if len(members) > MAX_NPZ_MEMBERS: raise ValueError(f"{path}: {len(members)} members, over the limit of {MAX_NPZ_MEMBERS}")
+        if len(members) > MAX_NPZ_MEMBERS:
+            raise ValueError(f"{path}: {len(members)} members, over the limit of {MAX_NPZ_MEMBERS}")
         for info in members:
-            if not info.filename.endswith(".npy"): raise ValueError(f"{path}: member {info.filename[:60]!r} is not a .npy array")
+            if not info.filename.endswith(".npy"):
+                raise ValueError(f"{path}: member {info.filename[:60]!r} is not a .npy array")
             try:
-                with zf.open(info) as fh:   # file_size is the member's size uncompressed, so truncation shows either way
+                # file_size is the member's size uncompressed, so truncation shows either way
+                with zf.open(info) as fh:
                     shape, dtype = _check_header(fh, f"{path}[{info.filename[:-4]}]", max_bytes, info.file_size, text)
-            except (zipfile.BadZipFile, OSError, EOFError) as e: raise ValueError(f"{path}: not a readable .npz archive ({e})") from None
+            except (zipfile.BadZipFile, OSError, EOFError) as e:
+                raise ValueError(f"{path}: not a readable .npz archive ({e})") from None
             total += math.prod(shape) * dtype.itemsize
-            if total > max_bytes: raise ValueError(f"{path}: its arrays declare {total / 2**30:.3g} GiB together, over the limit of {max_bytes / 2**30:.3g} GiB")
+            if total > max_bytes:
+                raise ValueError(f"{path}: its arrays declare {total / 2**30:.3g} GiB together, over the limit of "
+                                 f"{max_bytes / 2**30:.3g} GiB")
     try:
         with np.load(path, allow_pickle=False) as z: return {k: z[k] for k in z.files}
     except Exception as e: raise ValueError(f"{path}: not a readable .npz archive ({type(e).__name__}: {e})") from None
@@ -251,7 +277,8 @@ def read_text(path, what: str, max_bytes: int) -> str:
     size = path.stat().st_size
     if size > max_bytes: raise ValueError(f"{path}: {size} bytes, over the limit of {max_bytes} bytes for {what}")
     try: return path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as e: raise ValueError(f"{path}: not {what}: not UTF-8 text ({e.reason} at byte {e.start})") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not {what}: not UTF-8 text ({e.reason} at byte {e.start})") from None
 
 # %% ../nbs/00_files.ipynb #dcfe6fa3
 _THREAD_LOCKS: dict[str, threading.Lock] = {}

@@ -31,7 +31,8 @@ def root_trajectory(x: torch.Tensor, rep: MotionRep | None = None) -> torch.Tens
 
 # %% ../nbs/04_gtm.ipynb #06ffc44a
 class GTM(nn.Module):
-    "Global-Trajectory Modulation (eqs. 7-8): per-frame, per-channel FiLM of features `(B, F, d)` by a trajectory `(B, F, traj_dim)`."
+    """Global-Trajectory Modulation (eqs. 7-8): per-frame, per-channel FiLM of features `(B, F, d)` by a trajectory
+    `(B, F, traj_dim)`."""
     def __init__(self, d_model: int, traj_dim: int = TRAJ_DIM):
         super().__init__()
         self.to_gamma = nn.Linear(traj_dim, d_model)   # f_gamma
@@ -41,7 +42,8 @@ class GTM(nn.Module):
     def reset_parameters(self):
         "Identity at initialisation: gamma = 1, beta = 0 for any trajectory."
         for lin, b in ((self.to_gamma, 1.0), (self.to_beta, 0.0)):
-            nn.init.zeros_(lin.weight); nn.init.constant_(lin.bias, b)
+            nn.init.zeros_(lin.weight)
+            nn.init.constant_(lin.bias, b)
 
     def gamma_beta(self, traj: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         "Scales and shifts `(B, F, d)` for a trajectory `(B, F, traj_dim)` (eq. 7)."
@@ -50,7 +52,8 @@ class GTM(nn.Module):
     def forward(self, feats: torch.Tensor, traj: torch.Tensor) -> torch.Tensor:
         "Modulated features `(B, F, d)` (eq. 8); `feats` and `traj` must have the same frames."
         if feats.shape[:-1] != traj.shape[:-1]:
-            raise ValueError(f"GTM: features {tuple(feats.shape)} and trajectory {tuple(traj.shape)} disagree on (batch, frames)")
+            raise ValueError(f"GTM: features {tuple(feats.shape)} and trajectory {tuple(traj.shape)} disagree on "
+                             "(batch, frames)")
         gamma, beta = self.gamma_beta(traj)
         return gamma * feats + beta
 

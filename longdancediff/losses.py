@@ -25,23 +25,27 @@ def recon_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 # %% ../nbs/06_losses.ipynb #c7e975a3
 def motion_joints(x: torch.Tensor, rep: MotionRep | None = None) -> torch.Tensor:
-    "Joint positions `(..., T, 24, 3)` by FK of the 6D rotations and root translation of denormalized motion `(..., T, 295)`."
+    """Joint positions `(..., T, 24, 3)` by FK of the 6D rotations and root translation of denormalized motion
+    `(..., T, 295)`."""
     rep = rep or MotionRep()
-    return forward_kinematics(rep.part(x, "rot6d"), rep.part(x, "root"), check=False)[0]   # the losses are checked instead
+    # the losses are checked instead
+    return forward_kinematics(rep.part(x, "rot6d"), rep.part(x, "root"), check=False)[0]
 
 def _joints(x: torch.Tensor, rep: MotionRep | None) -> torch.Tensor:
     "Accept either motion vectors `(..., T, D)` or joint positions `(..., T, J, 3)`."
     rep = rep or MotionRep()
     if x.shape[-1] == rep.dim: return motion_joints(x, rep)
     if x.ndim >= 3 and x.shape[-1] == 3 and x.shape[-2] == rep.n_joints: return x
-    raise ValueError(f"expected motion vectors (..., T, {rep.dim}) or joints (..., T, {rep.n_joints}, 3), got {tuple(x.shape)}")
+    raise ValueError(f"expected motion vectors (..., T, {rep.dim}) or joints (..., T, {rep.n_joints}, 3), got "
+                     f"{tuple(x.shape)}")
 
 # %% ../nbs/06_losses.ipynb #a2d7d6a0
 def position_loss(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | None = None) -> torch.Tensor:
     """Mean squared joint-position error (m^2) between FK of prediction and target, eq. 9 (corrected).
     `pred`, `target`: denormalized motion `(..., T, 295)` or joint positions `(..., T, 24, 3)`."""
     pj, tj = _joints(pred, rep), _joints(target, rep)
-    if pj.shape != tj.shape: raise ValueError(f"position_loss: prediction {tuple(pj.shape)} and target {tuple(tj.shape)} differ")
+    if pj.shape != tj.shape:
+        raise ValueError(f"position_loss: prediction {tuple(pj.shape)} and target {tuple(tj.shape)} differ")
     return (pj - tj).square().sum(-1).mean()
 
 # %% ../nbs/06_losses.ipynb #68379616
@@ -49,11 +53,14 @@ def rep_velocity_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Eq. 10 as printed: mean squared error between the frame-to-frame differences (frame t+1 minus frame t) of
     predicted and target motion `(..., T, D)`, in the space they are given in (the network's normalized one)."""
     if not isinstance(pred, torch.Tensor) or not isinstance(target, torch.Tensor):
-        raise TypeError(f"rep_velocity_loss: prediction and target must be tensors, got {type(pred).__name__} and {type(target).__name__}")
+        raise TypeError(f"rep_velocity_loss: prediction and target must be tensors, got {type(pred).__name__} and "
+                        f"{type(target).__name__}")
     if pred.shape != target.shape:
-        raise ValueError(f"rep_velocity_loss: prediction {tuple(pred.shape)} and target {tuple(target.shape)} differ in shape")
+        raise ValueError(f"rep_velocity_loss: prediction {tuple(pred.shape)} and target {tuple(target.shape)} differ "
+                         "in shape")
     if pred.ndim < 2 or pred.shape[-2] < 2:
-        raise ValueError(f"rep_velocity_loss: motion must have shape (..., T, D) with at least 2 frames, got {tuple(pred.shape)}")
+        raise ValueError("rep_velocity_loss: motion must have shape (..., T, D) with at least 2 frames, got "
+                         f"{tuple(pred.shape)}")
     d = pred - target
     return (d[..., 1:, :] - d[..., :-1, :]).square().mean()
 
@@ -63,15 +70,18 @@ def _frame_velocity(j: torch.Tensor, fps: float) -> torch.Tensor:
     if j.shape[-3] < 2: raise ValueError(f"velocities need at least 2 frames, got {j.shape[-3]}")
     return (j[..., 1:, :, :] - j[..., :-1, :, :]) * fps
 
-def velocity_loss(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | None = None, fps: float = 60.0) -> torch.Tensor:
+def velocity_loss(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | None = None,
+                  fps: float = 60.0) -> torch.Tensor:
     """Mean squared joint-velocity error ((m/s)^2) of FK positions: eq. 10 in joint space (`vel_space="fk"`).
     `pred`, `target`: denormalized motion `(..., T, 295)` or joint positions `(..., T, 24, 3)`."""
     pj, tj = _joints(pred, rep), _joints(target, rep)
-    if pj.shape != tj.shape: raise ValueError(f"velocity_loss: prediction {tuple(pj.shape)} and target {tuple(tj.shape)} differ")
+    if pj.shape != tj.shape:
+        raise ValueError(f"velocity_loss: prediction {tuple(pj.shape)} and target {tuple(tj.shape)} differ")
     return (_frame_velocity(pj, fps) - _frame_velocity(tj, fps)).square().sum(-1).mean()
 
 # %% ../nbs/06_losses.ipynb #f8fe0eb9
-def contact_loss(pred: torch.Tensor, contacts: torch.Tensor, rep: MotionRep | None = None, fps: float = 60.0) -> torch.Tensor:
+def contact_loss(pred: torch.Tensor, contacts: torch.Tensor, rep: MotionRep | None = None,
+                 fps: float = 60.0) -> torch.Tensor:
     """Squared speed ((m/s)^2) of predicted foot joints where the ground truth is in contact, eq. 11 (corrected).
     `pred`: denormalized motion `(..., T, 295)` or joints `(..., T, 24, 3)`; `contacts`: ground-truth labels
     `(..., T, 4)` in the order of `FOOT_JOINTS`, or the target motion `(..., T, 295)` to read them from."""
@@ -87,8 +97,8 @@ def contact_loss(pred: torch.Tensor, contacts: torch.Tensor, rep: MotionRep | No
 
 # %% ../nbs/06_losses.ipynb #e155ed67
 LAMBDA_VEL_REP = 30.0  # weight of the "rep" velocity term (normalized units); how it was chosen: below
-LOSS_DEFAULTS = dict(M=True, lambda_pos=1.0, vel_space="rep", lambda_vel=LAMBDA_VEL_REP, lambda_contact=0.01, lambda_mp=1.0,
-                     fps=60)  # as Config's paper preset
+LOSS_DEFAULTS = dict(M=True, lambda_pos=1.0, vel_space="rep", lambda_vel=LAMBDA_VEL_REP, lambda_contact=0.01,
+                     lambda_mp=1.0, fps=60)  # as Config's paper preset
 
 def _cfg(config, name: str):
     "A loss setting from `config`, or its default when the config is None or lacks it."
@@ -99,12 +109,14 @@ def motion_losses(pred: torch.Tensor, target: torch.Tensor, rep: MotionRep | Non
     """All loss terms for a batch of predicted and target clean future motion `(B, T, 295)`.
     `pred`/`target` are in the space the network works in; `normalizer.denormalize` (if given) maps them to
     physical units for the perceptual terms. The velocity term follows `config.vel_space`: "rep" differences the
-    normalized prediction itself (eq. 10 as printed), "fk" the FK joints. Returns scalars: recon, pos, vel, contact, mp, loss."""
+    normalized prediction itself (eq. 10 as printed), "fk" the FK joints. Returns scalars: recon, pos, vel, contact, mp,
+    loss."""
     rep = rep or MotionRep()
     out = {"recon": recon_loss(pred, target)}
     use_mp = bool(_cfg(config, "M"))
     with torch.set_grad_enabled(use_mp and torch.is_grad_enabled()):
-        p, t = (normalizer.denormalize(pred), normalizer.denormalize(target)) if normalizer is not None else (pred, target)
+        p, t = ((normalizer.denormalize(pred), normalizer.denormalize(target)) if normalizer is not None
+                else (pred, target))
         pj = motion_joints(p, rep)
         with torch.no_grad(): tj = motion_joints(t, rep)
         fps = float(_cfg(config, "fps"))

@@ -40,7 +40,8 @@ del _SK
 
 # %% ../nbs/00_skeleton.ipynb #5986da1d
 def rest_joints(offsets: np.ndarray | None = None) -> np.ndarray:
-    "Joint positions `(24, 3)` of the rest pose (all rotations identity, root at the origin); `offsets` default to SMPL's."
+    """Joint positions `(24, 3)` of the rest pose (all rotations identity, root at the origin); `offsets` default to
+    SMPL's."""
     offsets = SMPL_OFFSETS if offsets is None else as_float_tensor(offsets, "offsets", (N_JOINTS, 3))[0].numpy()
     pos = np.zeros_like(offsets)
     for j, p in enumerate(SMPL_PARENTS):
@@ -51,7 +52,8 @@ def rest_joints(offsets: np.ndarray | None = None) -> np.ndarray:
 SKELETON_BONES: tuple[tuple[int, int], ...] = tuple((p, j) for j, p in enumerate(SMPL_PARENTS) if p >= 0)
 
 def plot_skeleton(joints: np.ndarray | None = None, ax=None, labels: bool = True, view: str = "front", color="C0"):
-    "Draw one pose `(24, 3)` (default: the rest pose) as a labelled stick figure, `view` is 'front' (x-y) or 'side' (z-y)."
+    """Draw one pose `(24, 3)` (default: the rest pose) as a labelled stick figure, `view` is 'front' (x-y) or 'side'
+    (z-y)."""
     joints = rest_joints() if joints is None else np.asarray(joints)
     if ax is None: _, ax = plt.subplots(figsize=(4, 5))
     if view not in ("front", "side"): raise ValueError(f"view must be 'front' or 'side', got {view!r}")
@@ -68,7 +70,9 @@ def plot_skeleton(joints: np.ndarray | None = None, ax=None, labels: bool = True
             dy = -8 if j in (20, 21, 10, 11) else (6 if j in (22, 23, 7, 8) else 2)
             ax.annotate(f"{j} {JOINT_NAMES[j]}", (x, joints[j, 1]), fontsize=6.5, ha="left" if right else "right",
                         xytext=(4 if right else -4, dy), textcoords="offset points")
-    ax.set_aspect("equal"); ax.set_xlabel({"front": "x (the body's left) →", "side": "z (forward) →"}[view]); ax.set_ylabel("y (up)")
+    ax.set_aspect("equal")
+    ax.set_xlabel({"front": "x (the body's left) →", "side": "z (forward) →"}[view])
+    ax.set_ylabel("y (up)")
     return ax
 
 # %% ../nbs/00_skeleton.ipynb #7d31495f
@@ -77,12 +81,15 @@ def _work_dtype(x) -> torch.dtype:
     return torch.float64 if getattr(x, "dtype", None) in (torch.float64, np.dtype("float64")) else torch.float32
 
 def _numpy_or_torch(name: str, tail: tuple):
-    "Decorator: the first argument, called `name`, may be numpy or torch of any real dtype with trailing shape `tail`; numpy in, numpy out."
+    """Decorator: the first argument, called `name`, may be numpy or torch of any real dtype with trailing shape `tail`;
+    numpy in, numpy out."""
     def deco(fn):
         @functools.wraps(fn)
         def wrapper(x, *args, **kw):
-            # torch tensors are the model's own numbers: not scanned for NaN here (a sync per call on a GPU); FK checks its inputs
-            t, was_numpy = as_float_tensor(x, name, (..., *tail), dtype=_work_dtype(x), finite=not isinstance(x, torch.Tensor))
+            # torch tensors are the model's own numbers: not scanned for NaN here (a sync per call on a GPU); FK checks
+            # its inputs
+            t, was_numpy = as_float_tensor(x, name, (..., *tail), dtype=_work_dtype(x),
+                                           finite=not isinstance(x, torch.Tensor))
             out = fn(t, *args, **kw)
             return out.detach().cpu().numpy() if was_numpy else out
         return wrapper
@@ -217,7 +224,8 @@ def _rot_kind(rot) -> str:
     raise ValueError(f"rot: shape {s} is not (..., 24, 3) axis-angle, (..., 24, 6) 6D or (..., 24, 3, 3) matrices")
 
 def as_matrix(rot: torch.Tensor) -> torch.Tensor:
-    "Per-joint rotations as axis-angle `(..., 24, 3)`, 6D `(..., 24, 6)` or matrices `(..., 24, 3, 3)` -> matrices `(..., 24, 3, 3)`."
+    """Per-joint rotations as axis-angle `(..., 24, 3)`, 6D `(..., 24, 6)` or matrices `(..., 24, 3, 3)` -> matrices
+    `(..., 24, 3, 3)`."""
     if not isinstance(rot, torch.Tensor): rot = as_float_tensor(rot, "rot", dtype=_work_dtype(rot))[0]
     _rot_kind(rot)
     if rot.ndim >= 3 and rot.shape[-2:] == (3, 3) and rot.shape[-3] == N_JOINTS: return rot
@@ -225,7 +233,8 @@ def as_matrix(rot: torch.Tensor) -> torch.Tensor:
     if rot.shape[-1] == 3 and rot.shape[-2] == N_JOINTS: return axis_angle_to_matrix(rot)
 
 def forward_kinematics(rot: torch.Tensor, trans: torch.Tensor | None = None,
-                       offsets: np.ndarray | torch.Tensor | None = None, check: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+                       offsets: np.ndarray | torch.Tensor | None = None,
+                       check: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
     """Local joint rotations `(..., 24, 3 | 6 | 3x3)` and root translation `(..., 3)` ->
     joint positions `(..., 24, 3)` and global rotations `(..., 24, 3, 3)`; `offsets` `(24, 3)` default to SMPL's.
     Numpy or torch of any real dtype; numpy `rot` gives numpy results, float64 stays float64, the rest is float32.
@@ -234,11 +243,13 @@ def forward_kinematics(rot: torch.Tensor, trans: torch.Tensor | None = None,
     t, was_numpy = as_float_tensor(rot, "rot", dtype=dt, finite=check)
     _rot_kind(t)
     R = as_matrix(t)
-    off = as_float_tensor(SMPL_OFFSETS if offsets is None else offsets, "offsets", (N_JOINTS, 3), dtype=dt)[0].to(R.device)
+    off = as_float_tensor(SMPL_OFFSETS if offsets is None else offsets, "offsets", (N_JOINTS, 3),
+                          dtype=dt)[0].to(R.device)
     if trans is None: trans = torch.zeros(R.shape[:-3] + (3,), dtype=R.dtype, device=R.device)
     trans = as_float_tensor(trans, "trans", dtype=dt, finite=check)[0].to(R.device)
     if trans.shape != R.shape[:-3] + (3,):
-        raise ValueError(f"trans: shape {tuple(trans.shape)} does not match rotations {tuple(t.shape)}: expected {tuple(R.shape[:-3]) + (3,)}")
+        raise ValueError(f"trans: shape {tuple(trans.shape)} does not match rotations {tuple(t.shape)}: expected "
+                         f"{tuple(R.shape[:-3]) + (3,)}")
     G, P = [R[..., 0, :, :]], [trans.to(R.dtype)]
     for j in range(1, N_JOINTS):
         p = SMPL_PARENTS[j]
@@ -251,7 +262,8 @@ def forward_kinematics(rot: torch.Tensor, trans: torch.Tensor | None = None,
 def bone_lengths(joints: torch.Tensor | np.ndarray):
     "Length of each bone `(..., 23)` (child joints 1..23) from joint positions `(..., 24, 3)`."
     lib = torch if isinstance(joints, torch.Tensor) else np
-    child = list(range(1, N_JOINTS)); par = [SMPL_PARENTS[j] for j in child]
+    child = list(range(1, N_JOINTS))
+    par = [SMPL_PARENTS[j] for j in child]
     d = joints[..., child, :] - joints[..., par, :]
     return lib.sqrt((d * d).sum(-1))
 
@@ -263,7 +275,8 @@ def joint_speeds(joints: torch.Tensor | np.ndarray, fps: float = 60.0):
     "Speed of every joint `(..., T, J)` in m/s from positions `(..., T, J, 3)`; frame 0 copies frame 1."
     lib = torch if isinstance(joints, torch.Tensor) else np
     fps = check_number("fps", fps, 0, 1e4, lo_open=True)
-    if joints.ndim < 3 or joints.shape[-1] != 3: raise ValueError(f"joints: expected shape (..., T, J, 3), got {tuple(joints.shape)}")
+    if joints.ndim < 3 or joints.shape[-1] != 3:
+        raise ValueError(f"joints: expected shape (..., T, J, 3), got {tuple(joints.shape)}")
     if joints.shape[-3] < 2: raise ValueError(f"need at least 2 frames for speeds, got {joints.shape[-3]}")
     d = joints[..., 1:, :, :] - joints[..., :-1, :, :]
     s = lib.sqrt((d * d).sum(-1)) * fps
@@ -276,7 +289,8 @@ def foot_contacts(joints: torch.Tensor | np.ndarray, fps: float = 60.0, floor: f
     if joints.ndim < 3 or joints.shape[-2:] != (N_JOINTS, 3):
         raise ValueError(f"joints: expected shape (..., T, 24, 3), got {tuple(joints.shape)}")
     for k, v in (("height_tol", height_tol), ("speed_tol", speed_tol)): check_number(k, v, 0, 1e3)
-    if floor is not None and not isinstance(floor, (torch.Tensor, np.ndarray)): floor = check_number("floor", floor, -1e3, 1e3)
+    if floor is not None and not isinstance(floor, (torch.Tensor, np.ndarray)):
+        floor = check_number("floor", floor, -1e3, 1e3)
     feet = joints[..., FOOT_JOINTS, :]                                   # (..., T, 4, 3)
     rest = rest_joints()[list(FOOT_JOINTS), 1]
     flat = rest - rest.min()                                             # joint height when standing flat
@@ -294,7 +308,8 @@ class SMPLBody:
     "The licensed SMPL body model through `smplx`: `model_dir` holds `smpl/SMPL_NEUTRAL.pkl` (or MALE/FEMALE)."
     def __init__(self, model_dir: str | Path, gender: str = "neutral"):
         model_dir = Path(model_dir)
-        if gender not in ("neutral", "male", "female"): raise ValueError(f"gender must be 'neutral', 'male' or 'female', got {gender!r}")
+        if gender not in ("neutral", "male", "female"):
+            raise ValueError(f"gender must be 'neutral', 'male' or 'female', got {gender!r}")
         f = model_dir / "smpl" / f"SMPL_{gender.upper()}.pkl"
         if not f.exists():
             raise FileNotFoundError(f"{f}: no SMPL model file here (SMPLBody needs the licensed SMPL files; "
@@ -304,8 +319,10 @@ class SMPLBody:
         self.faces = np.asarray(self.model.faces, dtype=np.int64)
 
     @torch.no_grad()
-    def __call__(self, poses: np.ndarray | torch.Tensor, trans: np.ndarray | torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-        "Axis-angle poses `(T, 72)` or `(T, 24, 3)` and translation `(T, 3)` -> joints `(T, 24, 3)`, vertices `(T, 6890, 3)`."
+    def __call__(self, poses: np.ndarray | torch.Tensor,
+                 trans: np.ndarray | torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-angle poses `(T, 72)` or `(T, 24, 3)` and translation `(T, 3)` -> joints `(T, 24, 3)`, vertices
+        `(T, 6890, 3)`."""
         poses = as_float_tensor(poses, "poses")[0].cpu()
         if poses.shape[1:] not in ((72,), (N_JOINTS, 3)) or poses.ndim not in (2, 3):
             raise ValueError(f"poses: expected shape (T, 72) or (T, 24, 3), got {tuple(poses.shape)}")
@@ -317,14 +334,20 @@ class SMPLBody:
 
 # %% ../nbs/00_skeleton.ipynb #f750b6a6
 def write_synthetic_smpl(model_dir: str | Path, gender: str = "neutral", seed: int = 0) -> Path:
-    "Write a synthetic model pickle in the SMPL format (real shapes, our skeleton) to `model_dir/smpl/SMPL_<GENDER>.pkl`."
-    if gender not in ("neutral", "male", "female"): raise ValueError(f"gender must be 'neutral', 'male' or 'female', got {gender!r}")
+    """Write a synthetic model pickle in the SMPL format (real shapes, our skeleton) to
+    `model_dir/smpl/SMPL_<GENDER>.pkl`."""
+    if gender not in ("neutral", "male", "female"):
+        raise ValueError(f"gender must be 'neutral', 'male' or 'female', got {gender!r}")
     rng = np.random.default_rng(seed)
     J = rest_joints().astype(np.float64)
-    v = rng.normal(scale=0.3, size=(6890, 3)); v[:N_JOINTS] = J
-    parents = np.array(SMPL_PARENTS, dtype=np.int64); parents[0] = 4294967295
-    weights = np.zeros((6890, N_JOINTS)); weights[np.arange(6890), rng.integers(0, N_JOINTS, 6890)] = 1.0
-    weights[np.arange(N_JOINTS), np.arange(N_JOINTS)] = 1.0; weights[:N_JOINTS] /= weights[:N_JOINTS].sum(1, keepdims=True)
+    v = rng.normal(scale=0.3, size=(6890, 3))
+    v[:N_JOINTS] = J
+    parents = np.array(SMPL_PARENTS, dtype=np.int64)
+    parents[0] = 4294967295
+    weights = np.zeros((6890, N_JOINTS))
+    weights[np.arange(6890), rng.integers(0, N_JOINTS, 6890)] = 1.0
+    weights[np.arange(N_JOINTS), np.arange(N_JOINTS)] = 1.0
+    weights[:N_JOINTS] /= weights[:N_JOINTS].sum(1, keepdims=True)
     model = dict(v_template=v, shapedirs=np.zeros((6890, 3, 10)), posedirs=np.zeros((6890, 3, 207)),
                  J_regressor=np.eye(N_JOINTS, 6890), weights=weights,
                  kintree_table=np.stack([parents, np.arange(N_JOINTS)]).astype(np.int64),

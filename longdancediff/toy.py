@@ -99,12 +99,14 @@ MOVES: dict[str, Move] = {}
 def _move(name, lengths=(4, 8)):
     "Register a move under `name`."
     def deco(fn):
-        MOVES[name] = Move(name, tuple(lengths), fn, (fn.__doc__ or "").strip()); return fn
+        MOVES[name] = Move(name, tuple(lengths), fn, (fn.__doc__ or "").strip())
+        return fn
     return deco
 
 def _arm(side: str, up=0.0, fwd=0.0, elbow=0.0, wrist=0.0, shrug=0.0) -> dict:
     "Arm DOFs of one side ('L' or 'R'), relative to the neutral arms-down stance."
-    return {f"up_{side}": up, f"fwd_{side}": fwd, f"elbow_{side}": elbow, f"wrist_{side}": wrist, f"shrug_{side}": shrug}
+    return {f"up_{side}": up, f"fwd_{side}": fwd, f"elbow_{side}": elbow, f"wrist_{side}": wrist,
+            f"shrug_{side}": shrug}
 
 def _other(side: str) -> str: return "R" if side == "L" else "L"
 
@@ -135,7 +137,8 @@ def _arm_wave(nb, rng):
 
 @_move("side_step")
 def _side_step(nb, rng):
-    "Step-touch: step out to the left, close the right foot, step out to the right, close the left; arms open and close."
+    """Step-touch: step out to the left, close the right foot, step out to the right, close the left; arms open and
+    close."""
     w, lift, arms = rng.uniform(0.1, 0.16), rng.uniform(0.35, 0.6), rng.uniform(0.8, 1.3)
     pattern = [(w, 2, "L"), (0.0, 1, "R"), (w, 1, "R"), (0.0, 2, "L")]      # (wide, stance, lifted foot)
     out = []
@@ -157,10 +160,12 @@ def _twist(nb, rng):
     for b in range(1, nb + 1):
         sgn = 1 if b % 2 else -1
         pose = dict(twist=sgn * tw, look=-0.5 * sgn * tw, bend=depth if b % 2 else 0.1,
-                    **_arm("L", up=0.5, fwd=0.6 - 0.4 * sgn, elbow=el), **_arm("R", up=0.5, fwd=0.6 + 0.4 * sgn, elbow=el))
+                    **_arm("L", up=0.5, fwd=0.6 - 0.4 * sgn, elbow=el),
+                    **_arm("R", up=0.5, fwd=0.6 + 0.4 * sgn, elbow=el))
         out.append(Beat(pose))
     return out
 
+# %% ../nbs/02b_toy.ipynb #a99fefa5
 @_move("punch")
 def _punch(nb, rng):
     "Alternating straight punches from a guard, the torso turning into each punch, knees bent."
@@ -176,7 +181,8 @@ def _punch(nb, rng):
 
 @_move("sway")
 def _sway(nb, rng):
-    "The hips sway right and left over planted feet, the torso leaning against them, the arm on the hips' side raised high."
+    """The hips sway right and left over planted feet, the torso leaning against them, the arm on the hips' side raised
+    high."""
     sh, hi, lo = rng.uniform(0.1, 0.15), rng.uniform(2.3, 2.8), rng.uniform(0.9, 1.4)
     out = []
     for b in range(1, nb + 1):
@@ -200,15 +206,18 @@ def _turn(nb, rng):
         out.append(Beat(pose, st, {f"lift_{free}": lift}))
     return out
 
+# %% ../nbs/02b_toy.ipynb #6c832530
 @_move("jump", lengths=(4,))
 def _jump(nb, rng):
     "Crouch, jump (arms up; sometimes a half turn in the air), land in a crouch, stand."
     h, depth, spin = rng.uniform(0.1, 0.16), rng.uniform(0.7, 0.95), rng.random() < 0.4
     return [Beat(dict(bend=depth, bow=0.3, nod=0.2, **_arm("L", up=0.6, fwd=-1.4), **_arm("R", up=0.6, fwd=-1.4)), 0),
-            Beat(dict(hop=h, bend=0.0, yaw=math.pi / 2 * spin, **_arm("L", up=2.6, elbow=0.2), **_arm("R", up=2.6, elbow=0.2)), 3),
+            Beat(dict(hop=h, bend=0.0, yaw=math.pi / 2 * spin, **_arm("L", up=2.6, elbow=0.2),
+                      **_arm("R", up=2.6, elbow=0.2)), 3),
             Beat(dict(bend=0.8 * depth, bow=0.2, yaw=math.pi * spin, **_arm("L", up=0.6, fwd=1.2, elbow=0.6),
                       **_arm("R", up=0.6, fwd=1.2, elbow=0.6)), 3),
-            Beat(dict(bend=0.1, yaw=math.pi * spin, **_arm("L", up=1.6, elbow=0.3), **_arm("R", up=1.6, elbow=0.3)), 0)][:nb]
+            Beat(dict(bend=0.1, yaw=math.pi * spin, **_arm("L", up=1.6, elbow=0.3),
+                      **_arm("R", up=1.6, elbow=0.3)), 0)][:nb]
 
 @_move("kick", lengths=(4,))
 def _kick(nb, rng):
@@ -255,7 +264,8 @@ def _dof_vector(d: dict) -> np.ndarray:
 
 def choreograph(n_beats: int, rng: np.random.Generator, genre: str | None = None, moves=None):
     """Key poses `(n_beats+1, len(DOFS))` (row 0: neutral), stances `(n_beats,)`, bumps `(n_beats, len(DOFS))` and the
-    segments `[(move, first_beat, n_beats, mirrored)]` of a dance `n_beats` long. `moves`: names to draw from (default all)."""
+    segments `[(move, first_beat, n_beats, mirrored)]` of a dance `n_beats` long. `moves`: names to draw from (default
+    all)."""
     names = list(MOVES if moves is None else moves)
     for n in names:
         if n not in MOVES: raise KeyError(f"unknown move {n!r}; known: {sorted(MOVES)}")
@@ -277,18 +287,22 @@ def choreograph(n_beats: int, rng: np.random.Generator, genre: str | None = None
             k = b + j
             if k >= n_beats: break
             kp, bu, st = _dof_vector(beat.pose), _dof_vector(beat.bump or {}), int(beat.stance)
-            if mirror: kp, bu, st = kp[_MIRROR_DOF] * _MIRROR_SIGN, bu[_MIRROR_DOF] * _MIRROR_SIGN, {1: 2, 2: 1}.get(st, st)
+            if mirror:
+                kp, bu, st = kp[_MIRROR_DOF] * _MIRROR_SIGN, bu[_MIRROR_DOF] * _MIRROR_SIGN, {1: 2, 2: 1}.get(st, st)
             kp[yi] += yaw
             KP[k + 1], BU[k], ST[k] = kp, bu, st
         segments.append((name, b, min(nb, n_beats - b), mirror))
-        b = min(b + nb, n_beats); yaw = KP[b, yi]; prev = name
+        b = min(b + nb, n_beats)
+        yaw = KP[b, yi]
+        prev = name
     return KP, ST, BU, segments
 
 # %% ../nbs/02b_toy.ipynb #17fb7b1c
 _FLAT_ANKLE = np.array([rest_joints()[7, 1] - rest_joints()[10, 1], rest_joints()[8, 1] - rest_joints()[11, 1]])
 
 def _foot_yaw(yaw: np.ndarray, planted: np.ndarray) -> np.ndarray:
-    "Heading `(T,)` of one foot: held while `planted`; while free, the body's heading `yaw` plus an offset that eases to 0."
+    """Heading `(T,)` of one foot: held while `planted`; while free, the body's heading `yaw` plus an offset that eases
+    to 0."""
     out, T = np.empty_like(yaw), len(yaw)
     edges = np.flatnonzero(np.diff(planted.astype(np.int8))) + 1
     cur = yaw[0]
@@ -296,19 +310,23 @@ def _foot_yaw(yaw: np.ndarray, planted: np.ndarray) -> np.ndarray:
         if planted[a]: out[a:b] = cur
         else:
             u = (np.arange(a, b) - a + 1) / (b - a + 1)
-            off = cur - (yaw[a - 1] if a > 0 else yaw[0])          # how far the foot is turned from the body at lift-off
-            out[a:b] = yaw[a:b] + off * (0.5 + 0.5 * np.cos(np.pi * u)); cur = out[b - 1]
+            # how far the foot is turned from the body at lift-off
+            off = cur - (yaw[a - 1] if a > 0 else yaw[0])
+            out[a:b] = yaw[a:b] + off * (0.5 + 0.5 * np.cos(np.pi * u))
+            cur = out[b - 1]
     return out
 
 def solve_body(D: np.ndarray, stance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """DOF trajectories `(T, len(DOFS))` and per-frame stance codes `(T,)` -> local rotations `(T, 24, 3, 3)`,
-    joints `(T, 24, 3)`, root translation `(T, 3)` (feet on y = 0, planted feet fixed), planted `(T, 2)` (left, right)."""
+    joints `(T, 24, 3)`, root translation `(T, 3)` (feet on y = 0, planted feet fixed), planted `(T, 2)` (left,
+    right)."""
     T, yaw = len(D), D[:, _DOF_INDEX["yaw"]]
     planted = np.stack([np.isin(stance, (0, 1)), np.isin(stance, (0, 2))], 1)
     heading = np.stack([_foot_yaw(yaw, planted[:, 0]), _foot_yaw(yaw, planted[:, 1])], 1)   # (T, 2)
     E = _BASE_EULER + np.einsum("td,djc->tjc", D[:, :_N_ANGLE_DOFS], _DOF_MAP)
     E[:, 0, 1] += yaw
-    E[:, 1, 1] += heading[:, 0] - yaw; E[:, 2, 1] += heading[:, 1] - yaw
+    E[:, 1, 1] += heading[:, 0] - yaw
+    E[:, 2, 1] += heading[:, 1] - yaw
     R = _euler_matrices(E)
     zero = np.zeros(T)
     for side, (hip, knee, ankle) in enumerate(((1, 4, 7), (2, 5, 8))):
@@ -316,7 +334,9 @@ def solve_body(D: np.ndarray, stance: np.ndarray) -> tuple[np.ndarray, np.ndarra
         R[:, ankle] = np.swapaxes(G, -1, -2) @ _euler_matrices(np.stack([zero, heading[:, side], zero], -1))
     J0 = forward_kinematics(torch.from_numpy(R))[0].numpy()             # (T, 24, 3), pelvis at the origin
     f = J0[:, [7, 8]]                                                    # ankles relative to the pelvis
-    w = planted.astype(np.float64); w[w.sum(1) == 0] = 0.5; w /= w.sum(1, keepdims=True)
+    w = planted.astype(np.float64)
+    w[w.sum(1) == 0] = 0.5
+    w /= w.sum(1, keepdims=True)
     step = -(w[1:, :, None] * np.diff(f, axis=0)).sum(1)                 # (T-1, 3)
     trans = np.zeros((T, 3))
     trans[1:, [0, 2]] = np.cumsum(step[:, [0, 2]], 0)
@@ -327,7 +347,8 @@ def solve_body(D: np.ndarray, stance: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 # %% ../nbs/02b_toy.ipynb #afc58404
 class ToyDance(NamedTuple):
-    "A generated dance: axis-angle `poses` (T, 24, 3), `trans` (T, 3) m, `joints` (T, 24, 3), music `beat_frames`, `planted` (T, 2), `segments`."
+    """A generated dance: axis-angle `poses` (T, 24, 3), `trans` (T, 3) m, `joints` (T, 24, 3), music `beat_frames`,
+    `planted` (T, 2), `segments`."""
     poses: np.ndarray
     trans: np.ndarray
     joints: np.ndarray
@@ -359,6 +380,7 @@ def toy_dance(beat_times, n_frames: int, seed: int = 0, fps: float = 60.0, loudn
     in [0, 1] (default constant 1); `genre`: an AIST++ genre code that biases the moves; `moves`: names to use."""
     with _one_thread(): return _toy_dance(beat_times, n_frames, seed, fps, loudness, genre, moves)
 
+# %% ../nbs/02b_toy.ipynb #5351ccf4
 def _toy_dance(beat_times, n_frames, seed, fps, loudness, genre, moves) -> ToyDance:
     rng = np.random.default_rng(seed)
     grid = _beat_grid(beat_times, n_frames / fps)
@@ -368,12 +390,14 @@ def _toy_dance(beat_times, n_frames, seed, fps, loudness, genre, moves) -> ToyDa
     if loudness is None: L = np.ones(K + 1)
     else:
         loudness = np.asarray(loudness, dtype=np.float64)
-        if loudness.shape != (n_frames,): raise ValueError(f"loudness has shape {loudness.shape}, expected ({n_frames},)")
+        if loudness.shape != (n_frames,):
+            raise ValueError(f"loudness has shape {loudness.shape}, expected ({n_frames},)")
         half_beat = float(np.median(np.diff(grid))) * fps / 2
         L = np.interp(grid, t, gaussian_filter1d(loudness, half_beat))
     amp = rng.uniform(0.85, 1.15) * (0.5 + 0.5 * np.clip(L, 0, 1))           # (K+1,) per key pose
     sized = np.array([n != "yaw" for n in DOFS])
-    KP[:, sized] *= amp[:, None]; BU[:, sized] *= amp[1:, None]
+    KP[:, sized] *= amp[:, None]
+    BU[:, sized] *= amp[1:, None]
     KP[:, _DOF_INDEX["yaw"]] += rng.uniform(-0.4, 0.4)
     beta = rng.uniform(0.8, 1.0)
     phi = np.interp(t, grid, np.arange(K + 1))
@@ -391,7 +415,8 @@ def _toy_dance(beat_times, n_frames, seed, fps, loudness, genre, moves) -> ToyDa
 
 # %% ../nbs/02b_toy.ipynb #cfba0658
 def dance_checks(joints: np.ndarray, beat_frames, fps: float = 60.0, tol: int = 2) -> dict:
-    "Quality figures of a dance `joints` (T, 24, 3) against music `beat_frames`: beat hits, foot sliding (mm/frame), floor, still fraction."
+    """Quality figures of a dance `joints` (T, 24, 3) against music `beat_frames`: beat hits, foot sliding (mm/frame),
+    floor, still fraction."""
     J = np.asarray(joints, dtype=np.float64)
     kb, bf = kinematic_beats(J), np.asarray(beat_frames)
     hits = float((np.abs(kb[:, None] - bf[None]).min(1) <= tol).mean()) if len(kb) and len(bf) else 0.0
@@ -479,7 +504,8 @@ def _plan_music(n: int, dances_per_music: int, rng) -> tuple[list[str], dict[str
     gorder = rng.permutation(len(codes))
     music_ids = []
     for i in range(n_music):
-        c = codes[gorder[i % len(codes)]]; music_ids.append(f"m{c}{digits[c].pop()}")
+        c = codes[gorder[i % len(codes)]]
+        music_ids.append(f"m{c}{digits[c].pop()}")
     n_hold = max(1, round(n_music / 8)) if n_music >= 3 else 0          # test and val pieces, never heard in training
     split_of = {music_ids[m]: ("test" if j < n_hold else "val" if j < 2 * n_hold else "train")
                 for j, m in enumerate(rng.permutation(n_music))}
@@ -513,8 +539,11 @@ def _write_music(tmp: Path, music_ids, split_of, info: dict, bar) -> dict:
 def _new_name(code: str, mid: str, rng, taken: list) -> str:
     "An AIST++ sequence name of genre `code` to music `mid` that is not in `taken` (and is added to it)."
     while True:
-        nm = f"g{code}_s{'FM' if rng.random() < 0.3 else 'BM'}_cAll_d{int(rng.integers(1, 31)):02d}_{mid}_ch{int(rng.integers(1, 11)):02d}"
-        if nm not in taken: taken.append(nm); return nm
+        nm = (f"g{code}_s{'FM' if rng.random() < 0.3 else 'BM'}_cAll_d{int(rng.integers(1, 31)):02d}_{mid}"
+              f"_ch{int(rng.integers(1, 11)):02d}")
+        if nm not in taken:
+            taken.append(nm)
+            return nm
 
 def _write_motion(path: Path, poses: np.ndarray, trans: np.ndarray, scaling: float, loss: float):
     "One motion pickle as AIST++ stores it: poses `(T, 72)`, the translation `(T, 3)` times `scaling`, a fit loss."
@@ -529,7 +558,8 @@ def _write_dances(tmp: Path, n: int, music_ids, songs: dict, split_of, info: dic
     seed, T = info["seed"], n_frames(info["seconds"])
     names, splits, first = [], {s: [] for s in AIST_SPLITS}, None
     for i in range(n):
-        mid = music_ids[i % len(music_ids)]; code = mid[1:3]
+        mid = music_ids[i % len(music_ids)]
+        code = mid[1:3]
         drng = np.random.default_rng(_seed(seed, 2, i))
         name = _new_name(code, mid, drng, names)
         beats, loud = songs[mid]
@@ -548,7 +578,8 @@ def _write_bad_fit(tmp: Path, first: tuple, names: list, seed: int) -> str:
     name0, d0, sc0 = first
     brng = np.random.default_rng(_seed(seed, 4))
     bad = _new_name(name0[1:3], name0.split("_")[4], brng, names)
-    _write_motion(tmp / "motions" / f"{bad}.pkl", d0.poses.reshape(len(d0.poses), -1) + brng.normal(0, 0.6, (len(d0.poses), 72)),
+    _write_motion(tmp / "motions" / f"{bad}.pkl", 
+                  d0.poses.reshape(len(d0.poses), -1) + brng.normal(0, 0.6, (len(d0.poses), 72)),
                   d0.trans, sc0, 40.0)
     return bad
 
@@ -595,7 +626,8 @@ def make_toy_dataset(out, n: int = 64, seconds: float = 30.0, seed: int = 0, pro
 # %% ../nbs/02b_toy.ipynb #5db55ea1
 def toy_data_dir(n: int = 8, seconds: float = 12.0, seed: int = 0, cache_dir=None, progress: bool = False) -> Path:
     "Path of a cached toy dataset (made on first use) under `cache_dir`, `$LDD_CACHE` or `~/.cache/longdancediff`."
-    base = Path(cache_dir) if cache_dir is not None else Path(os.environ.get("LDD_CACHE", Path.home() / ".cache" / "longdancediff"))
+    base = (Path(cache_dir) if cache_dir is not None
+            else Path(os.environ.get("LDD_CACHE", Path.home() / ".cache" / "longdancediff")))
     d = base / f"toy-v{TOY_VERSION}-n{n}-s{seconds:g}-seed{seed}"
     if (d / "toy_info.json").exists(): return d
     try: make_toy_dataset(d, n=n, seconds=seconds, seed=seed, progress=progress)

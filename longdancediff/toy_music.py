@@ -33,7 +33,8 @@ def _osc(kind: str, f: float, t: np.ndarray) -> np.ndarray:
         ks = ks[ks % 2 == 1]
         return (np.sin(np.outer(t, ks) * 2 * np.pi * f) / ks).sum(1) * 0.8
     if kind == "dist": return np.tanh(3 * _osc("saw", f, t))
-    if kind == "organ": return sum(a * np.sin(m * ph) for m, a in ((1, 1.0), (2, 0.6), (3, 0.4), (4, 0.25)) if m * f < 0.45 * SR) * 0.6
+    if kind == "organ":
+        return sum(a * np.sin(m * ph) for m, a in ((1, 1.0), (2, 0.6), (3, 0.4), (4, 0.25)) if m * f < 0.45 * SR) * 0.6
     if kind == "triangle":
         ks = ks[ks % 2 == 1]
         return (np.sin(np.outer(t, ks) * 2 * np.pi * f) * ((-1.0) ** (ks // 2)) / ks ** 2).sum(1)
@@ -55,14 +56,18 @@ def _hat(sr, rng, gain, decay=0.02, lowcut=0.0):
     t = np.arange(int(0.1 * sr)) / sr
     noise = rng.standard_normal(len(t))
     if lowcut > 0:
-        X = np.fft.rfft(noise); X[np.fft.rfftfreq(len(t), 1 / sr) < lowcut] = 0; noise = np.fft.irfft(X, len(t)) * 2
+        X = np.fft.rfft(noise)
+        X[np.fft.rfftfreq(len(t), 1 / sr) < lowcut] = 0
+        noise = np.fft.irfft(X, len(t)) * 2
     return gain * noise * np.exp(-t / decay) * 0.5
 
 def _shaker(sr, rng, gain): return _hat(sr, rng, gain, decay=0.015, lowcut=7000.0)
 
+# %% ../nbs/01a_toy_music.ipynb #2efc1756
 # Per style: drum hits per beat as (offset in beats, instrument, gain); chord timbre and level; bass timbre and
-# note length (fraction of a beat); the lowest key (MIDI), transposed by 0-4 semitones per clip. Beats get broadband hits (kick click, hat); off-beats only a thin high shaker, so
-# that the beat, not the eighth note, is what the onset envelope (a median over mel bands) pulses with.
+# note length (fraction of a beat); the lowest key (MIDI), transposed by 0-4 semitones per clip. Beats get broadband
+# hits (kick click, hat); off-beats only a thin high shaker, so that the beat, not the eighth note, is what the
+# onset envelope (a median over mel bands) pulses with.
 _STYLES = {
     "house": dict(drums=((0, "kick", 1.0), (0, "hat", 0.3), (0.5, "shaker", 0.25)), chord="saw", chord_gain=0.12,
                   bass="saw", bass_len=0.5, key=45),
@@ -86,9 +91,9 @@ def _add(buf: np.ndarray, start: int, sig: np.ndarray):
 def tempo_sections(bpm: float, seconds: float, t0: float, spread: float, seed: int = 0,
                    bars: tuple[int, int] = (2, 4), jump: float = 0.0) -> np.ndarray:
     """Beat times (B,) from `t0` to past `seconds`: sections of `bars[0]`..`bars[1]` four-beat bars, the first at `bpm`,
-    each later one at `bpm` times a factor drawn uniformly from [1 - spread, 1 + spread]; the tempo changes at bar lines.
-    `jump` > 0: at each change the last beat of the old section is, at random, `jump` beats longer, `jump` beats shorter
-    or unchanged, so the new section's beats fall off the old grid."""
+    each later one at `bpm` times a factor drawn uniformly from [1 - spread, 1 + spread]; the tempo changes at bar
+    lines. `jump` > 0: at each change the last beat of the old section is, at random, `jump` beats longer, `jump` beats
+    shorter or unchanged, so the new section's beats fall off the old grid."""
     if not 0 <= spread < 1: raise ValueError(f"tempo spread must be in [0, 1), got {spread}")
     if not 0 <= jump < 1: raise ValueError(f"tempo jump must be in [0, 1), got {jump}")
     lo, hi = int(bars[0]), int(bars[1])
@@ -98,11 +103,13 @@ def tempo_sections(bpm: float, seconds: float, t0: float, spread: float, seed: i
     while t < seconds:
         p = 60.0 / (bpm * f)
         nb = 4 * int(rng.integers(lo, hi + 1))
-        out.append(t + p * np.arange(nb)); t += p * nb
+        out.append(t + p * np.arange(nb))
+        t += p * nb
         if jump > 0: t += p * jump * int(rng.integers(-1, 2))            # a held, pushed or plain last beat
         f = float(rng.uniform(1 - spread, 1 + spread))
     return np.concatenate(out)
 
+# %% ../nbs/01a_toy_music.ipynb #4d268d56
 def synth_music(bpm: float, seconds: float, seed: int = 0, genre: str | None = None, sr: int = SR,
                 tempo_spread: float = 0.0, section_bars: tuple[int, int] = (2, 4),
                 tempo_jump: float = 0.0) -> tuple[np.ndarray, int, np.ndarray]:
@@ -132,7 +139,8 @@ def synth_music(bpm: float, seconds: float, seed: int = 0, genre: str | None = N
     beat_times = grid[grid < seconds]
     key = style["key"] + int(rng.integers(0, 5))                          # each style has its own register
     prog = _PROGRESSIONS[int(rng.integers(len(_PROGRESSIONS)))]
-    drums = np.zeros(n); tonal = np.zeros(n)
+    drums = np.zeros(n)
+    tonal = np.zeros(n)
     inst = {"kick": _kick, "snare": _snare, "hat": _hat, "shaker": _shaker}
     for i, bt in enumerate(np.concatenate([[t0 - period], beat_times])):  # one beat before t0 fills the intro
         k = i - 1                                                          # beat count, -1 for the pickup
@@ -140,7 +148,8 @@ def synth_music(bpm: float, seconds: float, seed: int = 0, genre: str | None = N
         period = periods[max(k, 0)]
         vel = 1.0 + 0.08 * rng.standard_normal()
         for off, name, gain in style["drums"]:
-            if bt + off * period >= 0: _add(drums, int(round((bt + off * period) * sr)), inst[name](sr, rng, gain * vel))
+            if bt + off * period >= 0:
+                _add(drums, int(round((bt + off * period) * sr)), inst[name](sr, rng, gain * vel))
         if pos in (1, 3) and bt >= 0: _add(drums, int(round(bt * sr)), _snare(sr, rng, 0.7 * vel))
         if bt < 0: continue
         deg = prog[bar % 4]
@@ -149,7 +158,8 @@ def synth_music(bpm: float, seconds: float, seed: int = 0, genre: str | None = N
         if pos == 0:                                                       # a chord held for the bar
             tb = np.arange(int(4 * period * sr)) / sr
             env = np.minimum(1, tb / 0.02) * np.exp(-tb / (3 * period))
-            _add(tonal, int(round(bt * sr)), style["chord_gain"] * env * sum(_osc(style["chord"], f, tb) for f in _hz(triad)))
+            _add(tonal, int(round(bt * sr)),
+                 style["chord_gain"] * env * sum(_osc(style["chord"], f, tb) for f in _hz(triad)))
         dur = style["bass_len"] * period                                      # bass: the chord root on every beat
         tb = np.arange(int(dur * sr)) / sr
         env = np.minimum(1, tb / 0.005) * np.exp(-tb / (0.6 * dur)) * np.minimum(1, (dur - tb) / 0.01)
@@ -162,7 +172,8 @@ def synth_music(bpm: float, seconds: float, seed: int = 0, genre: str | None = N
 def beat_f_measure(reference, estimated, window: float = 0.07, skip: float = 5.0) -> float:
     "Beat F-measure: one-to-one matches within +-`window` s, ignoring beats before `skip` s (mir_eval's convention)."
     from scipy.optimize import linear_sum_assignment
-    ref = np.asarray(reference, dtype=np.float64); est = np.asarray(estimated, dtype=np.float64)
+    ref = np.asarray(reference, dtype=np.float64)
+    est = np.asarray(estimated, dtype=np.float64)
     ref, est = ref[ref >= skip], est[est >= skip]
     if len(ref) == 0 or len(est) == 0: return 0.0
     close = np.abs(ref[:, None] - est[None, :]) <= window

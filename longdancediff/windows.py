@@ -24,9 +24,11 @@ __all__ = ['MUSIC_ALIGNS', 'MAX_WINDOW_FRAMES', 'GENRE_CODES', 'music_span', 'ji
 # %% ../nbs/02e_windows.ipynb #a0b8a20d
 MUSIC_ALIGNS: tuple[str, ...] = ("end", "start", "center")
 
-def music_span(future_start: int, music_len: int, past_len: int, future_len: int, align: str = "end") -> tuple[int, int]:
+def music_span(future_start: int, music_len: int, past_len: int, future_len: int,
+               align: str = "end") -> tuple[int, int]:
     """Music frames `[start, stop)` (stop - start = music_len; may reach outside the song) that go with the past motion
-    `[future_start - past_len, future_start)` and future `[future_start, future_start + future_len)`; see `MUSIC_ALIGNS`."""
+    `[future_start - past_len, future_start)` and future `[future_start, future_start + future_len)`; see
+    `MUSIC_ALIGNS`."""
     s, M, P, F = int(future_start), int(music_len), int(past_len), int(future_len)
     if align == "end": start = s + F - M
     elif align == "start": start = s - P
@@ -46,11 +48,16 @@ def retime(x: np.ndarray, times: np.ndarray, fps: float = FPS) -> np.ndarray:
     """Motion vectors `(T, 295)` read at fractional frame `times` `(L,)` (clamped to the clip) -> `(L, 295)` float32:
     linear interpolation, velocities recomputed from the interpolated joint positions, contacts thresholded at 0.5."""
     x, times = np.asarray(x), np.asarray(times, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] != MotionRep().dim: raise ValueError(f"retime: motion of shape {x.shape}, expected (T, {MotionRep().dim})")
-    if times.ndim != 1 or len(times) < 2: raise ValueError(f"retime: times must be a 1-D array of at least 2 frames, got shape {times.shape}")
+    if x.ndim != 2 or x.shape[1] != MotionRep().dim:
+        raise ValueError(f"retime: motion of shape {x.shape}, expected (T, {MotionRep().dim})")
+    if times.ndim != 1 or len(times) < 2:
+        raise ValueError(f"retime: times must be a 1-D array of at least 2 frames, got shape {times.shape}")
     sl = MotionRep().slices
-    tt = np.clip(np.concatenate([[2 * times[0] - times[1]], times]), 0, len(x) - 1)   # one frame more, for the first velocity
-    i0 = np.floor(tt).astype(np.int64); i1 = np.minimum(i0 + 1, len(x) - 1); w = (tt - i0)[:, None]
+    # one frame more, for the first velocity
+    tt = np.clip(np.concatenate([[2 * times[0] - times[1]], times]), 0, len(x) - 1)
+    i0 = np.floor(tt).astype(np.int64)
+    i1 = np.minimum(i0 + 1, len(x) - 1)
+    w = (tt - i0)[:, None]
     y = x[i0] * (1 - w) + x[i1] * w
     pos = y[:, sl["positions"]]
     y[1:, sl["velocities"]] = (pos[1:] - pos[:-1]) * fps
@@ -69,14 +76,19 @@ class DanceWindows(Dataset):
                  on_error: str = "raise", progress: bool = True, phase_jitter: float = 0.0, jitter_seed: int = 0):
         for k, v in dict(music_len=music_len, past_len=past_len, future_len=future_len, stride=stride).items():
             try: check_number(k, v, 1, MAX_WINDOW_FRAMES, integer=True)
-            except ValueError: raise ValueError(f"DanceWindows: {k} must be a positive integer (at most {MAX_WINDOW_FRAMES}), got {v!r}") from None
+            except ValueError:
+                raise ValueError(f"DanceWindows: {k} must be a positive integer (at most {MAX_WINDOW_FRAMES}), got "
+                                 f"{v!r}") from None
         if not (isinstance(phase_jitter, (int, float, np.number)) and 0 <= phase_jitter < future_len):
-            raise ValueError(f"DanceWindows: phase_jitter must be in [0, future_len={future_len}) frames, got {phase_jitter}")
+            raise ValueError(f"DanceWindows: phase_jitter must be in [0, future_len={future_len}) frames, got "
+                             f"{phase_jitter}")
         _check_set(feature_set)
         self.phase_jitter, self.jitter_seed, self.epoch = float(phase_jitter), int(jitter_seed), 0
-        if music_align not in MUSIC_ALIGNS: raise ValueError(f"unknown music_align {music_align!r}; choose one of {MUSIC_ALIGNS}")
+        if music_align not in MUSIC_ALIGNS:
+            raise ValueError(f"unknown music_align {music_align!r}; choose one of {MUSIC_ALIGNS}")
         if on_error not in ("raise", "skip"): raise ValueError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
-        self.music_len, self.past_len, self.future_len, self.stride = int(music_len), int(past_len), int(future_len), int(stride)
+        self.music_len, self.past_len, self.future_len, self.stride = (int(music_len), int(past_len), int(future_len),
+                                                                       int(stride))
         self.music_align, self.feature_set = music_align, feature_set
         self.data = data if isinstance(data, AISTPP) else AISTPP(data, split, music_dir=music_dir, on_error=on_error)
         self.sequences, self.motions, self.music, self.skipped = [], [], [], []
@@ -85,19 +97,25 @@ class DanceWindows(Dataset):
             for seq in tqdm(self.data.sequences, desc=f"loading {self.data.split}", disable=not progress):
                 try:
                     mo = seq.load_motion()
-                    if mo.fps != FPS: raise ValueError(f"{seq.motion_path}: motion at {mo.fps} fps, the music features are at {FPS}")
+                    if mo.fps != FPS:
+                        raise ValueError(f"{seq.motion_path}: motion at {mo.fps} fps, the music features are at {FPS}")
                     x = encode_motion(mo.poses, mo.trans, fps=mo.fps)
                     if seq.music_id not in feats:
-                        feats[seq.music_id] = music_features(seq.music_path, feature_set=feature_set, cache_dir=cache_dir)
+                        feats[seq.music_id] = music_features(seq.music_path, feature_set=feature_set,
+                                                             cache_dir=cache_dir)
                 except (ValueError, FileNotFoundError) as e:
                     if on_error == "raise": raise
-                    self.skipped.append((seq.name, str(e))); continue
+                    self.skipped.append((seq.name, str(e)))
+                    continue
                 T = min(len(x), len(feats[seq.music_id]))
                 if T < need:
-                    self.skipped.append((seq.name, f"{seq.motion_path}: {T} frames (with its music), shorter than one "
-                                                   f"window of {need} = past {self.past_len} + future {self.future_len}"))
+                    self.skipped.append((seq.name,
+                                         f"{seq.motion_path}: {T} frames (with its music), shorter than one window "
+                                         f"of {need} = past {self.past_len} + future {self.future_len}"))
                     continue
-                self.sequences.append(seq); self.motions.append(x[:T]); self.music.append(feats[seq.music_id][:T])
+                self.sequences.append(seq)
+                self.motions.append(x[:T])
+                self.music.append(feats[seq.music_id][:T])
         if self.skipped:
             warnings.warn(f"{self.data.root}: skipped {len(self.skipped)} of {len(self.data.sequences)} sequences of "
                           f"split {self.data.split!r}; first: {self.skipped[0][1]}")
@@ -105,7 +123,8 @@ class DanceWindows(Dataset):
             why = f"; first: {self.skipped[0][1]}" if self.skipped else ""
             raise ValueError(f"{self.data.root}: no usable sequences in split {self.data.split!r}{why}")
         self.index = np.array([(i, s) for i, x in enumerate(self.motions)
-                               for s in range(self.past_len, len(x) - self.future_len + 1, self.stride)], dtype=np.int64)
+                               for s in range(self.past_len, len(x) - self.future_len + 1, self.stride)],
+                              dtype=np.int64)
         self.set_normalizers(motion_norm, music_norm)
 
     def set_normalizers(self, motion_norm: Normalizer | None, music_norm: Normalizer | None):
@@ -137,8 +156,10 @@ class DanceWindows(Dataset):
         P, F = self.past_len, self.future_len
         item = {"music": torch.from_numpy(music_window(self._m[k], a, self.music_len)), "seq": k, "start": s,
                 "genre": GENRE_CODES.index(self.sequences[k].genre)}
-        if self.phase_jitter > 0:          # a function of (seed, epoch, item): the same with any number of workers, and on resume
-            item["delta"] = float(np.random.default_rng((self.jitter_seed, self.epoch, int(i))).uniform(-self.phase_jitter, self.phase_jitter))
+        # a function of (seed, epoch, item): the same with any number of workers, and on resume
+        if self.phase_jitter > 0:
+            item["delta"] = float(np.random.default_rng((self.jitter_seed, self.epoch, int(i)))
+                                  .uniform(-self.phase_jitter, self.phase_jitter))
             w = retime(self.motions[k], jitter_times(s, P, F, item["delta"]))
             if self.motion_norm is not None: w = self.motion_norm.normalize(w)
         else: w = self._x[k][s - P:s + F]
@@ -148,4 +169,5 @@ class DanceWindows(Dataset):
     def __repr__(self):
         jit = f", phase jitter {self.phase_jitter:g}" if self.phase_jitter else ""
         return (f"DanceWindows({len(self)} windows from {len(self.motions)} sequences; music {self.music_len} x "
-                f"{self.music_dim} ({self.music_align}), past {self.past_len}, future {self.future_len}, stride {self.stride}{jit})")
+                f"{self.music_dim} ({self.music_align}), past {self.past_len}, future {self.future_len}, stride "
+                f"{self.stride}{jit})")

@@ -444,18 +444,13 @@ def test_pointers_name_the_right_notebook():
 # shorten a cell, wrap a line or split a chained statement); a notebook that is not listed owes nothing.
 STYLE_DEBT = {
     "long cells": {
-        "00a_hpss": 1, "01_music": 3, "01a_toy_music": 1, "02_data": 1, "02a_aist": 2, "02b_toy": 2, "02d_dance": 3,
-        "02e_windows": 1, "03a_config": 1, "05_model": 4, "07a_checkpoints": 1,
-        "10_metrics": 4, "10a_evaluate": 3, "11_visualize": 3, "11b_video": 1, "12_cli": 1, "12a_commands": 2},
+        "01_music": 3, "02_data": 1, "02a_aist": 2, "02d_dance": 1, "02e_windows": 1, "03a_config": 1, "05_model": 4,
+        "07a_checkpoints": 1, "10_metrics": 4, "10a_evaluate": 3, "11_visualize": 3, "11b_video": 1, "12_cli": 1,
+        "12a_commands": 2},
     "long lines": {
-        "00_files": 17, "00_skeleton": 18, "00a_hpss": 3, "01a_toy_music": 5, "02_data": 15, "02b_toy": 17,
-        "02c_bvh": 33, "02e_windows": 16, "03_diffusion": 16, "03a_config": 25, "04_gtm": 2,
-        "06_losses": 13, "07_mi": 12, "07a_checkpoints": 21, "10_metrics": 1,
-        "10a_evaluate": 14, "11_visualize": 1, "11b_video": 19, "12a_commands": 6},
-    "chained": {
-        "00_files": 7, "00_skeleton": 6, "00a_hpss": 11, "01a_toy_music": 4, "02_data": 3, "02b_toy": 9, "02c_bvh": 9,
-        "02e_windows": 3, "04_gtm": 1, "07_mi": 3, "07a_checkpoints": 5,
-        "11_visualize": 5, "11b_video": 7, "12a_commands": 1},
+        "03a_config": 25, "07_mi": 12, "07a_checkpoints": 21, "10_metrics": 1, "10a_evaluate": 14, "11_visualize": 1,
+        "11b_video": 19, "12a_commands": 6},
+    "chained": {"02c_bvh": 1, "07_mi": 3, "07a_checkpoints": 5, "11_visualize": 5, "11b_video": 7, "12a_commands": 1},
 }
 
 @pytest.mark.parametrize("rule", list(STYLE_DEBT))
