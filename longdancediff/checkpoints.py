@@ -67,7 +67,8 @@ def save_checkpoint(path, state: dict, overwrite: bool = True) -> Path:
     with atomic_path(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as fh:
             torch.save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **state}, fh)
-            fh.flush(); os.fsync(fh.fileno())
+            fh.flush()
+            os.fsync(fh.fileno())
     return path
 
 # %% ../nbs/07a_checkpoints.ipynb #07e9894f
@@ -87,33 +88,41 @@ def _read_checkpoint_file(path: Path, map_location) -> object:
     size = path.stat().st_size
     if size == 0: raise ValueError(f"{path}: empty file, not a checkpoint")
     if size > MAX_CHECKPOINT_BYTES:
-        raise ValueError(f"{path}: {size / 2**30:.3g} GiB, over the {MAX_CHECKPOINT_BYTES / 2**30:.3g} GiB limit for a checkpoint")
-    if not zipfile.is_zipfile(path): raise ValueError(f"{path}: not a checkpoint: not a zip archive written by torch.save")
+        raise ValueError(f"{path}: {size / 2**30:.3g} GiB, over the {MAX_CHECKPOINT_BYTES / 2**30:.3g} GiB limit for a "
+                         "checkpoint")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a checkpoint: not a zip archive written by torch.save")
     try:
         with zipfile.ZipFile(path) as zf: infos = zf.infolist()
-    except Exception as e: raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {_short(e)})") from None
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {_short(e)})") from None
     if len(infos) > MAX_CHECKPOINT_MEMBERS:
-        raise ValueError(f"{path}: {len(infos)} archive members, over the limit of {MAX_CHECKPOINT_MEMBERS} for a checkpoint")
+        raise ValueError(f"{path}: {len(infos)} archive members, over the limit of {MAX_CHECKPOINT_MEMBERS} for a "
+                         "checkpoint")
     pkl = [i for i in infos if i.filename.endswith("/data.pkl")]
-    if not pkl: raise ValueError(f"{path}: not a checkpoint: a zip archive without the data.pkl member torch.save writes")
+    if not pkl:
+        raise ValueError(f"{path}: not a checkpoint: a zip archive without the data.pkl member torch.save writes")
     if any(i.compress_type != zipfile.ZIP_STORED for i in infos):
         raise ValueError(f"{path}: not a checkpoint: it has compressed members, torch.save stores them uncompressed")
     if pkl[0].file_size > MAX_PICKLE_BYTES:
         raise ValueError(f"{path}: its data.pkl is {pkl[0].file_size} bytes, over the limit of {MAX_PICKLE_BYTES}")
     try: return torch.load(path, map_location=map_location, weights_only=True, mmap=True)
     except pickle.UnpicklingError as e: raise ValueError(f"{path}: refused: {_refusal(e)}") from None
-    except Exception as e: raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {_short(e)})") from None
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {_short(e)})") from None
 
 # %% ../nbs/07a_checkpoints.ipynb #bce4be9c
 def _is_state(sd) -> bool:
     "A state dict: `{str: tensor}`."
     return isinstance(sd, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items())
 
-SMALL_MODEL = 5_000_000   # weights: a network this small is built on the CPU (milliseconds, 20 MB); larger ones on the meta device
+# weights: a network this small is built on the CPU (milliseconds, 20 MB); larger ones on the meta device
+SMALL_MODEL = 5_000_000
 
 def expected_shapes(config: Config) -> tuple[dict, dict | None]:
-    """Shapes of the denoiser's and the MI heads' (None when I is off) state dicts for `config`: a small network is built
-    on the CPU and thrown away; a larger one on the meta device, which allocates nothing but costs a second on first use."""
+    """Shapes of the denoiser's and the MI heads' (None when I is off) state dicts for `config`: a small network is
+    built on the CPU and thrown away; a larger one on the meta device, which allocates nothing but costs a second on
+    first use."""
     with (contextlib.nullcontext() if _n_weights(config) <= SMALL_MODEL else torch.device("meta")):
         model = Denoiser(config)
         mi = mi_term(config) if config.I else None
@@ -129,7 +138,8 @@ def check_fit(path, sd: dict, shapes: dict, what: str = "weights"):
     if extra: raise ValueError(f"{path}: {what} do not fit the config: unexpected {extra[0]}{more(extra)}")
     for k, s in shapes.items():
         if tuple(sd[k].shape) != s:
-            raise ValueError(f"{path}: {what} do not fit the config: first mismatch {k}: checkpoint {tuple(sd[k].shape)} vs model {s}")
+            raise ValueError(f"{path}: {what} do not fit the config: first mismatch {k}: checkpoint "
+                             f"{tuple(sd[k].shape)} vs model {s}")
 
 # %% ../nbs/07a_checkpoints.ipynb #8052d46b
 def _check_fingerprint(fp, path) -> dict | None:
@@ -137,8 +147,11 @@ def _check_fingerprint(fp, path) -> dict | None:
     if fp is None: return None
     ok = isinstance(fp, dict) and isinstance(fp.get("sha256"), str) and all(
         isinstance(fp.get(s), list) and all(isinstance(r, (list, tuple)) and len(r) == 3 and isinstance(r[0], str)
-                                            and all(isinstance(n, int) for n in r[1:]) for r in fp[s]) for s in ("train", "val"))
-    if not ok: raise ValueError(f"{path}: its data fingerprint is malformed (expected sha256, train, val lists of [name, bytes, bytes])")
+                                            and all(isinstance(n, int) for n in r[1:]) for r in fp[s])
+        for s in ("train", "val"))
+    if not ok:
+        raise ValueError(f"{path}: its data fingerprint is malformed (expected sha256, train, val lists of [name, "
+                         "bytes, bytes])")
     return fp
 
 def _checkpoint_path(path) -> Path:
@@ -146,32 +159,38 @@ def _checkpoint_path(path) -> Path:
     path = Path(path)
     if path.is_dir():
         if not (path / CHECKPOINT_NAME).exists():
-            raise IsADirectoryError(f"{path}: is a directory without a {CHECKPOINT_NAME}; give a checkpoint file or a run directory")
+            raise IsADirectoryError(f"{path}: is a directory without a {CHECKPOINT_NAME}; give a checkpoint file or a "
+                                    "run directory")
         path = path / CHECKPOINT_NAME
         if path.is_dir(): raise IsADirectoryError(f"{path}: is a directory, not a checkpoint file")
     if not path.exists(): raise FileNotFoundError(f"{path}: no such checkpoint")
     return path
 
+# %% ../nbs/07a_checkpoints.ipynb #c3887083
 def load_checkpoint(path, map_location="cpu") -> dict:
-    """A checkpoint as a dict, loaded with `weights_only=True` and memory-mapped: `config` (a `Config`), `step`, `model`,
-    `ema`, `mi`, `optimizer` (state dicts or None), `normalizer` (a `RunNormalizer`), `data` (fingerprint or None).
-    A directory means its `checkpoint.pt`. Everything is checked: the config, the weights' shapes against it, finiteness."""
+    """A checkpoint as a dict, loaded with `weights_only=True` and memory-mapped: `config` (a `Config`), `step`,
+    `model`, `ema`, `mi`, `optimizer` (state dicts or None), `normalizer` (a `RunNormalizer`), `data` (fingerprint or
+    None). A directory means its `checkpoint.pt`. Everything is checked: the config, the weights' shapes against it,
+    finiteness."""
     path = _checkpoint_path(path)
     ck = _read_checkpoint_file(path, map_location)
     if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path}: not a longdancediff checkpoint")
     if ck.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {ck.get('version')!r}, this code reads version {CHECKPOINT_VERSION}")
+        raise ValueError(f"{path}: checkpoint version {ck.get('version')!r}, this code reads version "
+                         f"{CHECKPOINT_VERSION}")
     missing = [k for k in ("config", "step", "model", "normalizer") if k not in ck]
     if missing: raise ValueError(f"{path}: checkpoint lacks {missing}")
     step = ck["step"]
     if isinstance(step, bool) or not isinstance(step, int) or step < 0:
         raise ValueError(f"{path}: step must be an integer >= 0, got {step!r}")
-    if not isinstance(ck["config"], dict): raise ValueError(f"{path}: config must be a dict of settings, got {type(ck['config']).__name__}")
+    if not isinstance(ck["config"], dict):
+        raise ValueError(f"{path}: config must be a dict of settings, got {type(ck['config']).__name__}")
     try: ck["config"] = Config.from_stored(ck["config"])
     except Exception as e: raise ValueError(f"{path}: its config is not valid: {_short(e, 300)}") from None
     try: ck["normalizer"] = RunNormalizer.from_state_dict(ck["normalizer"])
-    except Exception as e: raise ValueError(f"{path}: its normalizer is not valid ({type(e).__name__}: {_short(e)})") from None
+    except Exception as e:
+        raise ValueError(f"{path}: its normalizer is not valid ({type(e).__name__}: {_short(e)})") from None
     c, nz = ck["config"], ck["normalizer"]
     if (nz.motion.dim, nz.music.dim) != (c.motion_dim, c.music_dim):
         raise ValueError(f"{path}: its normalizer has {nz.motion.dim} / {nz.music.dim} numbers (motion / music), "
@@ -179,7 +198,8 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     for k in ("model", "ema", "mi"):
         if (k == "model" or ck.get(k) is not None) and not _is_state(ck[k]):
             raise ValueError(f"{path}: {k} must be a dict of named tensors")
-    if ck.get("optimizer") is not None and not (isinstance(ck["optimizer"], dict) and {"state", "param_groups"} <= set(ck["optimizer"])):
+    if ck.get("optimizer") is not None and not (isinstance(ck["optimizer"], dict)
+                                                and {"state", "param_groups"} <= set(ck["optimizer"])):
         raise ValueError(f"{path}: optimizer must be an optimizer state dict (state, param_groups)")
     shapes, mi_shapes = expected_shapes(c)
     for k in ("model", "ema"):            # weights saved under the names of earlier versions
@@ -218,19 +238,23 @@ def _log_lines(p: Path) -> list[tuple[int, str, dict]]:
                 warnings.warn(f"{p}: line {i}: dropped an incomplete last line (the run stopped while writing it)")
                 break
             raise ValueError(f"{p}: line {i}: not a JSON log line ({_short(e, 80)})") from None
-        if not isinstance(row, dict): raise ValueError(f"{p}: line {i}: expected a JSON object, got {type(row).__name__}")
+        if not isinstance(row, dict):
+            raise ValueError(f"{p}: line {i}: expected a JSON object, got {type(row).__name__}")
         s = row.get("step")
-        if isinstance(s, bool) or not isinstance(s, int) or s < 1: raise ValueError(f"{p}: line {i}: step must be an integer >= 1, got {s!r}")
+        if isinstance(s, bool) or not isinstance(s, int) or s < 1:
+            raise ValueError(f"{p}: line {i}: step must be an integer >= 1, got {s!r}")
         if s <= last: raise ValueError(f"{p}: line {i}: step {s} after step {last}; a log's steps increase")
         for k, v in row.items():
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"{p}: line {i}: {k} must be a finite number, got {v!r}")
-        out.append((i, line, row)); last = s
+        out.append((i, line, row))
+        last = s
     return out
 
 def read_log(run_dir) -> list[dict]:
     "The log lines of a run directory (or a `log.jsonl` path) as dicts; a malformed line is an error naming it."
-    p = Path(run_dir); p = p / LOG_NAME if p.is_dir() else p
+    p = Path(run_dir)
+    p = p / LOG_NAME if p.is_dir() else p
     return [row for _, _, row in _log_lines(p)]
 
 def _truncate_log(path: Path, step: int):
@@ -249,7 +273,9 @@ def _clean_temps(out: Path) -> list[Path]:
         m = _LEGACY_TEMP.match(p.name)
         if m and p.is_file() and int(m.group(2)) != os.getpid():
             try: os.kill(int(m.group(2)), 0)
-            except ProcessLookupError: p.unlink(missing_ok=True); removed.append(p)
+            except ProcessLookupError:
+                p.unlink(missing_ok=True)
+                removed.append(p)
             except OSError: pass
     return removed
 
@@ -268,6 +294,7 @@ def plot_losses(log: list[dict], terms=("loss", "recon", "mp"), ax=None, title: 
     pts = [(r["step"], r["val_loss"]) for r in log if "val_loss" in r]
     if val and pts: ax.plot(*zip(*pts), "ko", ms=4, label="val loss")
     if not linear: ax.set_yscale("log")
-    ax.set_xlabel("step"); ax.legend(fontsize=7)
+    ax.set_xlabel("step")
+    ax.legend(fontsize=7)
     if title: ax.set_title(title)
     return ax

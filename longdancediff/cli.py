@@ -315,6 +315,7 @@ def _user_message(e: BaseException, command: str | None) -> str | None:
         return f"the torch device failed: {_one_line(e)}; try --device cpu"
     return None
 
+# %% ../nbs/12_cli.ipynb #39e9ebf5
 def main(argv: list[str] | None = None) -> int:
     "Run the `longdancediff` command with `argv` (default: `sys.argv[1:]`); returns the exit status."
     argv = sys.argv[1:] if argv is None else list(argv)

@@ -198,6 +198,7 @@ def _edit(option: str, file, make, *a, **kw):
         msg = _one_line(e)
         raise ValueError(f"{option} {file}: {msg.removeprefix(str(file) + ': ')}") from None
 
+# %% ../nbs/12a_commands.ipynb #1ef84382
 def _constraints(args, config):
     "The `Constraints` that `--keyframes/--at`, `--keep/--from` and `--path` ask for, for a dance of `--seconds`."
     ed = need("editing", "editing a dance")
@@ -298,7 +299,8 @@ def _add_train(p):
     _common(p, device=True)
 
 def _config(model, args, overrides: dict):
-    "The run's `Config`: from `--config` or `--preset`, with the `--set` overrides (a bad override is a command-line error)."
+    """The run's `Config`: from `--config` or `--preset`, with the `--set` overrides (a bad override is a command-line
+    error)."""
     if args.config:
         path = _input_file(args.config, "config file")
         try: config = model.Config.from_json(path)                # bounded, UTF-8 and JSON checked there
@@ -312,6 +314,7 @@ def _config(model, args, overrides: dict):
         if not overrides: raise
         raise CLIError(f"--set: {_one_line(e)}", code=2) from None
 
+# %% ../nbs/12a_commands.ipynb #5ba72707
 def cmd_train(args) -> int:
     "Run `longdancediff train`."
     data = _input_dir(args.data, "dataset directory", "--data")
@@ -322,7 +325,9 @@ def cmd_train(args) -> int:
     device = _device(args.device)
     overrides = _parse_set(args.set)
     if args.steps:
-        if "steps" in overrides: raise CLIError(f"--steps {args.steps} and --set steps={overrides['steps']}: give the number of steps once", code=2)
+        if "steps" in overrides:
+            raise CLIError(f"--steps {args.steps} and --set steps={overrides['steps']}: give the number of steps once",
+                           code=2)
         overrides["steps"] = args.steps
     model = need("model", "'train'")
     import dataclasses
@@ -421,11 +426,14 @@ def _add_render(p):
     p.add_argument("dance", help="dance file: .npz (ours), AIST++ .pkl or .bvh")
     p.add_argument("--out", help="output: .mp4/.mov/.mkv or .gif (video), .png/.pdf/.svg (a strip of poses), .bvh; "
                                  "default: the dance's name with .mp4")
-    p.add_argument("--music", help="audio to put under the video; default: the music recorded in the dance file, if it exists")
-    p.add_argument("--side-by-side", nargs="+", metavar="DANCE", default=[], help="more dance files drawn next to the first, in time")
+    p.add_argument("--music",
+                   help="audio to put under the video; default: the music recorded in the dance file, if it exists")
+    p.add_argument("--side-by-side", nargs="+", metavar="DANCE", default=[],
+                   help="more dance files drawn next to the first, in time")
     p.add_argument("--beats", action="store_true", help="flash the floor on the music's beats")
     p.add_argument("--follow", action="store_true", help="camera follows the dancer")
-    p.add_argument("--fps", type=_number(1, MAX_FPS), help="video frame rate, 1 to 1000; default: the dance's (20 for GIF)")
+    p.add_argument("--fps", type=_number(1, MAX_FPS),
+                   help="video frame rate, 1 to 1000; default: the dance's (20 for GIF)")
     _common(p, overwrite="replace the --out file if it exists (written under a temporary name, then swapped in)")
 
 def _render_input(path: Path, sampling):
@@ -436,6 +444,7 @@ def _render_input(path: Path, sampling):
         return {"poses": d.poses, "trans": d.trans, "joints": d.joints, "fps": d.fps, "name": path.stem}
     return path
 
+# %% ../nbs/12a_commands.ipynb #63024b5c
 def cmd_render(args) -> int:
     "Run `longdancediff render`."
     src = _input_file(args.dance, "dance file")
@@ -465,14 +474,16 @@ def cmd_render(args) -> int:
     with atomic_path(out, overwrite=args.overwrite, hint="use --overwrite to replace it") as tmp:
         if suffix == ".bvh": viz.to_bvh(viz.as_dance(inputs[0]), tmp)
         elif suffix in (".png", ".pdf", ".svg"):
-            import matplotlib; matplotlib.use("Agg")
+            import matplotlib
+            matplotlib.use("Agg")
             import matplotlib.pyplot as plt
             fig = viz.plot_strip(inputs, titles=titles)
             try: fig.savefig(tmp, dpi=100, format=suffix[1:])
             finally: plt.close(fig)
         else:
             viz.animate(inputs if args.side_by_side else inputs[0], music=music if suffix != ".gif" else None, out=tmp,
-                        fps=args.fps, titles=titles, beats=beats, follow=args.follow, progress=not getattr(args, "quiet", False))
+                        fps=args.fps, titles=titles, beats=beats, follow=args.follow,
+                        progress=not getattr(args, "quiet", False))
     print(f"wrote {out}")
     return 0
 

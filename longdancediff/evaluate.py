@@ -92,6 +92,7 @@ def _eval_length(sets: dict, n_frames: int, allow_short: bool) -> int:
                   f"{n_frames})")
     return n
 
+# %% ../nbs/10a_evaluate.ipynb #b94e9a86
 def _named(pred, gt, pred_names, gt_names, gt_full_length: bool) -> tuple[list, list, list, list]:
     "The two sets as checked float64 joint arrays with one name per dance: `(pred, gt, pred_names, gt_names)`."
     pred, gt = _dance_list(pred, "generated dances"), _dance_list(gt, "ground-truth dances")
@@ -150,6 +151,7 @@ def _body_measures(P: np.ndarray, names: list, o: dict) -> dict:
     return dict(Freezing=float(frozen.mean()), PFC=float(np.mean([pfc(p, o["fps"]) for p in P]) * 1e4),
                 FootSliding=float(np.mean(fs)) if fs else None, BoundaryJerk=float(np.mean(bj)) if bj else None)
 
+# %% ../nbs/10a_evaluate.ipynb #ce7751ef
 MOTION_KEYS = ("SpeedRatio", "GlitchRate", "SeamRatio", "FootSlidingRatio")   # against the ground truth, beyond Table 1
 
 def _motion_of(P: np.ndarray, gt: list, gt_names: list, n: int, gt_full_length: bool, meta, fps: float) -> dict:
@@ -236,6 +238,7 @@ def parse_splits(split) -> tuple[str, ...]:
                              "(several separated by commas, e.g. 'val,test')")
     return tuple(dict.fromkeys(names))
 
+# %% ../nbs/10a_evaluate.ipynb #55861b3b
 def list_dances(directory, split=DEFAULT_SPLITS) -> list[Path]:
     """The dance files (.npz, .pkl, .npy) inside `directory`, sorted by name. A dataset in the AIST++ layout
     (`motions/`, `splits/crossmodal_<split>.txt`, optionally `ignore_list.txt`) gives the sequences of the splits named
@@ -280,6 +283,7 @@ def find_music(dance_path, music_dir) -> Path | None:
             if f.is_file(): return f
     return None
 
+# %% ../nbs/10a_evaluate.ipynb #6fe1af5a
 def load_music(path, fps: float = EVAL_FPS) -> np.ndarray:
     """Music features `(T, D)` for Beat Align: a `.npy` feature array as is (read after its header is checked), or audio
     through `longdancediff.music.music_features`. Empty or non-finite features are a ValueError."""
@@ -352,6 +356,7 @@ def _fmt(k, v):
     if abs(v) >= 1e5: return f"{v:.2e}"
     return f"{v:.3f}" if k == "BeatAlign" else f"{v:.2f}"
 
+# %% ../nbs/10a_evaluate.ipynb #816523ba
 def _motion_lines(result: dict) -> list[str]:
     "The generated set's motion against the ground truth (`evaluate`'s 'motion'), as lines of text; none without it."
     g = result["generated"]
@@ -403,6 +408,7 @@ def format_table(result: dict) -> str:
             "paper (AIST++) rows are the published numbers, not computed here."]
     return "\n".join(out + _motion_lines(result))
 
+# %% ../nbs/10a_evaluate.ipynb #5f65b6c8
 def _out_paths(out) -> tuple[Path, Path]:
     out = Path(out)
     if out.suffix.lower() in (".json", ".csv"): return out.with_suffix(".csv"), out.with_suffix(".json")
@@ -448,6 +454,7 @@ def _music_sets(music_dir, pred_files: list, gt_files: list, fps: float) -> tupl
     gt_music = [music_for(f) for f in gt_files]
     return pred_music, (None if any(m is None for m in gt_music) else gt_music)
 
+# %% ../nbs/10a_evaluate.ipynb #68ef18b7
 def evaluate_dirs(pred_dir, gt_dir, music_dir=None, out=None, *, seconds: float = EVAL_SECONDS,
                   n_frames: int | None = None,
                   fps: float = EVAL_FPS, allow_short: bool = False, accel: str = "reference", chunk: int | None = None,
@@ -535,6 +542,7 @@ def _split_option(s):
     except ValueError as e: raise argparse.ArgumentTypeError(str(e).removeprefix("split: ")) from None
 _split_option.__name__ = "split"
 
+# %% ../nbs/10a_evaluate.ipynb #66122748
 def add_evaluate_args(parser):
     """Add the `evaluate` subcommand's options to an argparse parser (numbers checked for range and finiteness); returns
     the parser."""
@@ -547,27 +555,42 @@ def add_evaluate_args(parser):
     parser.add_argument("--out", default=None, help="directory for metrics.csv and metrics.json (or a .json/.csv path)")
     parser.add_argument("--seconds", type=_number_option(float, 0, MAX_EVAL_SECONDS, lo_open=True),
                         default=EVAL_SECONDS, help="evaluation length in seconds (default 20)")
-    parser.add_argument("--n-frames", type=_number_option(int, 1), default=None, help="evaluation length in frames (overrides --seconds)")
-    parser.add_argument("--fps", type=_number_option(float, 0, MAX_FPS, lo_open=True), default=EVAL_FPS, help="frame rate of the dances (default 60)")
-    parser.add_argument("--allow-short", action="store_true", help="evaluate every dance at the shortest dance's length instead of failing")
+    parser.add_argument("--n-frames", type=_number_option(int, 1), default=None,
+                        help="evaluation length in frames (overrides --seconds)")
+    parser.add_argument("--fps", type=_number_option(float, 0, MAX_FPS, lo_open=True), default=EVAL_FPS,
+                        help="frame rate of the dances (default 60)")
+    parser.add_argument("--allow-short", action="store_true",
+                        help="evaluate every dance at the shortest dance's length instead of failing")
     parser.add_argument("--kinetic", choices=("reference", "corrected"), default="reference",
-                        help="kinetic acceleration: 'reference' (published numbers, with the precedence slip) or 'corrected'")
-    parser.add_argument("--chunk", type=_number_option(int, 1), default=None, help="frames per generated chunk, for the boundary-jerk measure")
-    parser.add_argument("--chunk-offset", type=_number_option(int, 0), default=None, help="first chunk boundary (frame), default = --chunk")
-    parser.add_argument("--freeze-pose-mm", type=_number_option(float, 0, MAX_FREEZE_MM), default=FREEZE_POSE_MM, help="freezing threshold on pose change, mm/frame")
-    parser.add_argument("--freeze-trans-mm", type=_number_option(float, 0, MAX_FREEZE_MM), default=FREEZE_TRANS_MM, help="freezing threshold on root change, mm/frame")
-    parser.add_argument("--freeze-smooth", type=_number_option(float, 0, MAX_SMOOTH), default=FREEZE_SMOOTH, help="Gaussian smoothing (frames) before the freezing differences")
-    parser.add_argument("--ba-average", choices=("music", "motion"), default="music", help="Beat Align averaged over music beats (tables) or kinematic beats (FACT)")
-    parser.add_argument("--norm-eps", type=_number_option(float, 0, MAX_NORM_EPS, lo_open=True), default=NORM_EPS, help="added to the ground truth's feature std before normalizing (1e-10 = reference; raise for tiny toy sets)")
+                        help="kinetic acceleration: 'reference' (published numbers, with the precedence slip) or "
+                             "'corrected'")
+    parser.add_argument("--chunk", type=_number_option(int, 1), default=None,
+                        help="frames per generated chunk, for the boundary-jerk measure")
+    parser.add_argument("--chunk-offset", type=_number_option(int, 0), default=None,
+                        help="first chunk boundary (frame), default = --chunk")
+    parser.add_argument("--freeze-pose-mm", type=_number_option(float, 0, MAX_FREEZE_MM), default=FREEZE_POSE_MM,
+                        help="freezing threshold on pose change, mm/frame")
+    parser.add_argument("--freeze-trans-mm", type=_number_option(float, 0, MAX_FREEZE_MM), default=FREEZE_TRANS_MM,
+                        help="freezing threshold on root change, mm/frame")
+    parser.add_argument("--freeze-smooth", type=_number_option(float, 0, MAX_SMOOTH), default=FREEZE_SMOOTH,
+                        help="Gaussian smoothing (frames) before the freezing differences")
+    parser.add_argument("--ba-average", choices=("music", "motion"), default="music",
+                        help="Beat Align averaged over music beats (tables) or kinematic beats (FACT)")
+    parser.add_argument("--norm-eps", type=_number_option(float, 0, MAX_NORM_EPS, lo_open=True), default=NORM_EPS,
+                        help="added to the ground truth's feature std before normalizing (1e-10 = reference; raise for "
+                             "tiny toy sets)")
     parser.add_argument("--split", type=_split_option, default=DEFAULT_SPLITS, metavar="SPLITS",
                         help="split(s) to read when --pred/--gt is an AIST++-layout dataset directory: one of "
-                             f"{', '.join(SPLIT_NAMES)}, or several separated by commas (default val,test: the paper's 40 test pieces)")
+                             f"{', '.join(SPLIT_NAMES)}, or several separated by commas (default val,test: the paper's "
+                             "40 test pieces)")
     parser.add_argument("--gt-protocol", choices=GT_PROTOCOLS, default="split",
-                        help="'split': ground truth = the same splits at the evaluation length; 'bailando': ground-truth features "
-                             "from every sequence of --gt at full length, as Bailando's published numbers")
+                        help="'split': ground truth = the same splits at the evaluation length; 'bailando': "
+                             "ground-truth features from every sequence of --gt at full length, as Bailando's "
+                             "published numbers")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     if "--overwrite" not in parser._option_string_actions:
-        parser.add_argument("--overwrite", action="store_true", help="replace metrics.csv/metrics.json if they exist (default: refuse)")
+        parser.add_argument("--overwrite", action="store_true",
+                            help="replace metrics.csv/metrics.json if they exist (default: refuse)")
     return parser
 
 def evaluate_from_args(args) -> dict:

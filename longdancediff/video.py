@@ -14,7 +14,8 @@ import numpy as np
 import torch
 
 from .skeleton import SMPLBody
-from .files import MAX_FPS, TMP_PREFIX, as_float_tensor, atomic_path, check_number, refuse_existing, temp_path
+from .files import (MAX_FPS, TMP_PREFIX, as_float_tensor, atomic_path, check_number, refuse_existing,
+                                 temp_path)
 from .bvh import write_bvh
 from .viz import MAX_PANELS, Camera, _FIGURES, _Stage, as_dance, plot_strip, save_figure
 
@@ -38,8 +39,11 @@ def _music_file(music, tmpdir: str) -> Path | None:
         import soundfile as sf
         audio = as_float_tensor(music[0], "music audio")[0].numpy()
         sr = check_number("music sample rate", music[1], 1, 768000, integer=True)
-        if audio.ndim not in (1, 2) or audio.size == 0: raise ValueError(f"music: audio of shape {audio.shape}; expected (n,) or (channels, n) samples")
-        p = Path(tmpdir) / "music.wav"; sf.write(p, audio.T if audio.ndim == 2 and audio.shape[0] <= 2 else audio, sr); return p
+        if audio.ndim not in (1, 2) or audio.size == 0:
+            raise ValueError(f"music: audio of shape {audio.shape}; expected (n,) or (channels, n) samples")
+        p = Path(tmpdir) / "music.wav"
+        sf.write(p, audio.T if audio.ndim == 2 and audio.shape[0] <= 2 else audio, sr)
+        return p
     p = Path(music)
     if not p.exists(): raise FileNotFoundError(f"{p}: no such music file")
     return p
@@ -66,6 +70,7 @@ def _mux(video: Path, audio: Path, out: Path, offset: float):
     if r.returncode != 0:     # the audio file is the input ffmpeg could not read: a bad value, not a broken program
         raise ValueError(f"{audio}: ffmpeg could not add the music to {out.name}: {' '.join(r.stderr.split())[-300:]}")
 
+# %% ../nbs/11b_video.ipynb #43284b67
 def _write(stage: _Stage, out: Path, music_path: Path | None, music_offset: float, quality: float, progress: bool,
            gif_step: int = 1, overwrite: bool = True):
     "Encode all frames of `stage` to `out` (.mp4/.mov/.mkv or .gif), whole or not at all (`atomic_path`)."
@@ -73,46 +78,57 @@ def _write(stage: _Stage, out: Path, music_path: Path | None, music_offset: floa
     suffix = out.suffix.lower()
     with atomic_path(out, overwrite=overwrite) as tmp:
         frames = range(stage.n_frames)
-        shown = "video" if out.name.startswith(TMP_PREFIX) else out.name     # a caller's temporary name means nothing to a user
+        # a caller's temporary name means nothing to a user
+        shown = "video" if out.name.startswith(TMP_PREFIX) else out.name
         bar = tqdm(frames, desc=f"render {shown}", unit="frame", disable=not progress, leave=False)
         if suffix == ".gif":
             from PIL import Image as PILImage
-            imgs = [PILImage.fromarray(stage.draw(k)[..., :3]).quantize(colors=64, method=PILImage.Quantize.FASTOCTREE) for k in bar]
+            imgs = [PILImage.fromarray(stage.draw(k)[..., :3]).quantize(colors=64, method=PILImage.Quantize.FASTOCTREE)
+                    for k in bar]
             imgs[0].save(tmp, save_all=True, append_images=imgs[1:], duration=int(round(1000 / stage.fps)), loop=0)
         else:
             import imageio_ffmpeg
             try:
                 w = imageio_ffmpeg.write_frames(str(tmp), stage.size, pix_fmt_in="rgba", fps=stage.fps, quality=quality,
                                                 macro_block_size=16, ffmpeg_log_level="error",
-                                                output_params=["-movflags", "+faststart"] if suffix in (".mp4", ".mov") else None)
+                                                output_params=["-movflags", "+faststart"] if suffix in (".mp4", ".mov")
+                                                else None)
                 w.send(None)
                 try:
                     for k in bar: w.send(stage.draw(k))
                 finally: w.close()
             except (ValueError, TypeError, KeyboardInterrupt): raise
             except Exception as e:        # a missing or broken ffmpeg program: say which, in one line
-                raise OSError(f"{out}: the video encoder ({_ffmpeg()}) failed: {type(e).__name__}: {' '.join(str(e).split())[:200]}") from e
+                raise OSError(f"{out}: the video encoder ({_ffmpeg()}) failed: {type(e).__name__}: "
+                              f"{' '.join(str(e).split())[:200]}") from e
             if music_path is not None:
-                tmp2 = temp_path(out)                      # ffmpeg cannot mux in place: a second temporary, same directory
-                try: _mux(tmp, music_path, tmp2, music_offset); os.replace(tmp2, tmp)
+                # ffmpeg cannot mux in place: a second temporary, same directory
+                tmp2 = temp_path(out)
+                try:
+                    _mux(tmp, music_path, tmp2, music_offset)
+                    os.replace(tmp2, tmp)
                 finally: tmp2.unlink(missing_ok=True)
     return out
 
 # %% ../nbs/11b_video.ipynb #4cdd4aff
 def _body_for(smpl_dir) -> SMPLBody | None:
-    "An `SMPLBody` from `smpl_dir` or `$LDD_SMPL_DIR`; None (with a warning if a directory was named) when there is no model."
+    """An `SMPLBody` from `smpl_dir` or `$LDD_SMPL_DIR`; None (with a warning if a directory was named) when there is
+    no model."""
     if isinstance(smpl_dir, SMPLBody): return smpl_dir
     smpl_dir = smpl_dir or os.environ.get("LDD_SMPL_DIR")
     if not smpl_dir: return None
     try: return SMPLBody(smpl_dir)
     except FileNotFoundError as e:
-        warnings.warn(f"{e}; drawing the stick figure instead"); return None
+        warnings.warn(f"{e}; drawing the stick figure instead")
+        return None
 
 def _mesh_for(d: dict, body: SMPLBody | None, chunk: int = 256):
     "(vertices `(T, 6890, 3)`, faces `(F, 3)`) for a dance with poses, or None."
     if body is None: return None
     if "poses" not in d:
-        warnings.warn(f"{d.get('name') or 'dance'}: the body mesh needs joint rotations (`poses`); drawing the stick figure"); return None
+        warnings.warn(f"{d.get('name') or 'dance'}: the body mesh needs joint rotations (`poses`); drawing the stick "
+                      "figure")
+        return None
     vs = []
     for s in range(0, len(d["poses"]), chunk):
         j, v = body(d["poses"][s:s + chunk], d["trans"][s:s + chunk])
@@ -135,9 +151,12 @@ def animate(dance, music=None, out: str | os.PathLike = "dance.mp4", *, fps: flo
     (default: the first dance's; 20 for GIF). `size`: pixels per panel (rounded to multiples of 16). `beats`: beat
     times in s, or True to detect them in `music`, for floor flashes. `smpl_dir`: SMPL model files for the body mesh
     (default `$LDD_SMPL_DIR`; stick figure without them). `clock`: print the time in a corner. `quality`: 0-10 for
-    ffmpeg. The file is written whole or not at all; an existing one is replaced only with `overwrite`. Returns the path written."""
-    out = Path(out); suffix = out.suffix.lower()
-    if suffix not in _VIDEO + (".gif",): raise ValueError(f"{out}: unsupported output type {suffix!r}; use .mp4, .mov, .mkv or .gif")
+    ffmpeg. The file is written whole or not at all; an existing one is replaced only with `overwrite`. Returns the path
+    written."""
+    out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix not in _VIDEO + (".gif",):
+        raise ValueError(f"{out}: unsupported output type {suffix!r}; use .mp4, .mov, .mkv or .gif")
     refuse_existing(out, overwrite, "pass overwrite=True to replace it")
     music_offset = check_number("music_offset", music_offset, -MAX_VIDEO_SECONDS, MAX_VIDEO_SECONDS)
     trail = check_number("trail", trail, 0, MAX_VIDEO_SECONDS)
@@ -149,9 +168,13 @@ def animate(dance, music=None, out: str | os.PathLike = "dance.mp4", *, fps: flo
     fps = check_number("fps", fps, 0, MAX_FPS, lo_open=True)
     longest = max(len(d["joints"]) / d["fps"] for d in ds)
     if longest * fps > MAX_VIDEO_FRAMES:
-        raise ValueError(f"{out}: {longest:.0f} s at {fps:g} fps is {longest * fps:.0f} video frames, more than the limit of {MAX_VIDEO_FRAMES}")
+        raise ValueError(f"{out}: {longest:.0f} s at {fps:g} fps is {longest * fps:.0f} video frames, more than the "
+                         f"limit of {MAX_VIDEO_FRAMES}")
     if suffix == ".gif":
-        if fps > 25: warnings.warn(f"GIF frame delays are in 1/100 s and browsers slow down fast GIFs: rendering at 25 fps instead of {fps}"); fps = 25.0
+        if fps > 25:
+            warnings.warn("GIF frame delays are in 1/100 s and browsers slow down fast GIFs: rendering at 25 fps "
+                          f"instead of {fps}")
+            fps = 25.0
         if music is not None: warnings.warn(f"{out.name}: GIF has no sound; the music is not included")
     body = _body_for(smpl_dir)
     meshes = [_mesh_for(d, body) for d in ds] if body is not None else None
@@ -162,8 +185,10 @@ def animate(dance, music=None, out: str | os.PathLike = "dance.mp4", *, fps: flo
                        follow=follow, meshes=meshes, ncols=ncols, time_label=clock)
         return _write(stage, out, mpath, music_offset, quality, progress, overwrite=overwrite)
 
-def side_by_side(dances: Sequence, music=None, out: str | os.PathLike = "comparison.mp4", titles: Sequence[str] | None = None, **kwargs) -> Path:
-    "Render two or more dances next to each other, time-synchronised, with the same camera and scale; see `animate` for the options."
+def side_by_side(dances: Sequence, music=None, out: str | os.PathLike = "comparison.mp4",
+                 titles: Sequence[str] | None = None, **kwargs) -> Path:
+    """Render two or more dances next to each other, time-synchronised, with the same camera and scale; see `animate`
+    for the options."""
     if not isinstance(dances, (list, tuple)) or len(dances) < 1: raise ValueError("side_by_side needs a list of dances")
     return animate(list(dances), music, out, titles=titles, **kwargs)
 
@@ -179,14 +204,17 @@ def render(dance_path, music: str | os.PathLike | None = None, out: str | os.Pat
     video (default: the music path stored in the first dance, if that file exists). `fps`: output frame rate.
     `titles`: one per panel (default: file names). `beats=True` flashes the floor on the music's beats. The output is
     written whole or not at all; an existing file is replaced only with `overwrite`. Returns `out`."""
-    out = Path(out); suffix = out.suffix.lower()
+    out = Path(out)
+    suffix = out.suffix.lower()
     if suffix not in (".bvh",) + _FIGURES + _VIDEO + (".gif",):
-        raise ValueError(f"{out}: unsupported output type {suffix!r}; use .mp4, .mov, .mkv, .gif, .png, .pdf, .svg, .jpg or .bvh")
+        raise ValueError(f"{out}: unsupported output type {suffix!r}; use .mp4, .mov, .mkv, .gif, .png, .pdf, .svg, "
+                         ".jpg or .bvh")
     refuse_existing(out, overwrite, "pass overwrite=True to replace it")
     srcs = [dance_path] + list(side_by_side or [])
     ds = [as_dance(p) for p in srcs]
     if titles is None and len(ds) > 1:
-        titles = [Path(p).stem if isinstance(p, (str, os.PathLike)) else (d["name"] or f"dance {k + 1}") for k, (p, d) in enumerate(zip(srcs, ds))]
+        titles = [Path(p).stem if isinstance(p, (str, os.PathLike)) else (d["name"] or f"dance {k + 1}")
+                  for k, (p, d) in enumerate(zip(srcs, ds))]
     if suffix == ".bvh":
         if len(ds) > 1: raise ValueError(f"{out}: a BVH file holds one dance; drop side_by_side")
         return write_bvh(ds[0], out, overwrite=overwrite)
@@ -194,6 +222,8 @@ def render(dance_path, music: str | os.PathLike | None = None, out: str | os.Pat
         return save_figure(plot_strip(ds, n=n, camera=camera, titles=titles), out, overwrite=overwrite)
     if music is None and ds[0]["music"] is not None:
         if Path(ds[0]["music"]).exists(): music = ds[0]["music"]
-        else: warnings.warn(f"{ds[0]['name'] or 'dance'}: its music {ds[0]['music']} does not exist; rendering without sound")
+        else:
+            warnings.warn(f"{ds[0]['name'] or 'dance'}: its music {ds[0]['music']} does not exist; rendering without "
+                          "sound")
     return animate(ds, music, out, fps=fps, size=size, titles=titles, beats=beats or None, camera=camera,
                    follow=follow, smpl_dir=smpl_dir, music_offset=music_offset, progress=progress, overwrite=overwrite)

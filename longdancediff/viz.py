@@ -134,8 +134,13 @@ class _Geo:
     target: np.ndarray
     camera: Camera
     xy: np.ndarray
-    depth: np.ndarray; shadow: np.ndarray; root: np.ndarray; bounds: np.ndarray; radius: float
+    depth: np.ndarray
+    shadow: np.ndarray
+    root: np.ndarray
+    bounds: np.ndarray
+    radius: float
 
+# %% ../nbs/11_visualize.ipynb #f892c866
 def _geometry(joints: np.ndarray, fps: float, camera: Camera, follow: bool = False,
               ref: np.ndarray | None = None, floor: float | None = None) -> _Geo:
     "Project a dance `(T, 24, 3)`; floor, target and view bounds come from `ref` (default: the dance itself)."
@@ -151,15 +156,20 @@ def _geometry(joints: np.ndarray, fps: float, camera: Camera, follow: bool = Fal
         radius = float(np.linalg.norm(hi - lo) / 2 + 2.5)
     if camera.dist is None: camera = replace(camera, dist=max(6.0, 2.5 * radius))
     xy, depth = camera.project(joints, target)
-    flat = joints.copy(); flat[..., 1] = floor
+    flat = joints.copy()
+    flat[..., 1] = floor
     shadow, _ = camera.project(flat, target)
     root, _ = camera.project(flat[:, 0], target[:, 0])
     if ref is joints: pts = np.concatenate([xy.reshape(-1, 2), shadow.reshape(-1, 2)])
     else:
-        rflat = ref.copy(); rflat[..., 1] = floor
-        pts = np.concatenate([camera.project(ref, target)[0].reshape(-1, 2), camera.project(rflat, target)[0].reshape(-1, 2)])
-    lo, hi = pts.min(0), pts.max(0); pad = 0.06 * max(hi - lo) + 0.08
-    lo, hi = lo - pad, hi + pad; hi[1] += 0.1 * (hi[1] - lo[1])   # room for a title above the head
+        rflat = ref.copy()
+        rflat[..., 1] = floor
+        pts = np.concatenate([camera.project(ref, target)[0].reshape(-1, 2),
+                              camera.project(rflat, target)[0].reshape(-1, 2)])
+    lo, hi = pts.min(0), pts.max(0)
+    pad = 0.06 * max(hi - lo) + 0.08
+    lo, hi = lo - pad, hi + pad
+    hi[1] += 0.1 * (hi[1] - lo[1])   # room for a title above the head
     return _Geo(joints, floor, target, camera, xy, depth, shadow, root, np.array([lo, hi]), radius)
 
 def _grid_segments(center: np.ndarray, radius: float, floor: float, step: float) -> np.ndarray:
@@ -329,6 +339,7 @@ def plot_pose(dance, frame: int = 0, ax=None, camera: Camera | None = None, titl
     _Panel(ax, geo, d["fps"], title=title, trail=trail).update(frame)
     return ax
 
+# %% ../nbs/11_visualize.ipynb #94554d43
 def _strip_frames(ds: list, n: int, frames) -> list[int]:
     "The frames a strip shows: `frames` checked against the shortest dance, or `n` evenly spaced."
     T = min(len(d["joints"]) for d in ds)

@@ -445,12 +445,9 @@ def test_pointers_name_the_right_notebook():
 STYLE_DEBT = {
     "long cells": {
         "01_music": 3, "02_data": 1, "02a_aist": 2, "02d_dance": 1, "02e_windows": 1, "03a_config": 1, "05_model": 4,
-        "07a_checkpoints": 1, "10_metrics": 4, "10a_evaluate": 3, "11_visualize": 3, "11b_video": 1, "12_cli": 1,
-        "12a_commands": 2},
-    "long lines": {
-        "03a_config": 25, "07_mi": 12, "07a_checkpoints": 21, "10_metrics": 1, "10a_evaluate": 14, "11_visualize": 1,
-        "11b_video": 19, "12a_commands": 6},
-    "chained": {"02c_bvh": 1, "07_mi": 3, "07a_checkpoints": 5, "11_visualize": 5, "11b_video": 7, "12a_commands": 1},
+        "10_metrics": 4, "11_visualize": 2, "12a_commands": 1},
+    "long lines": {"03a_config": 25, "07_mi": 12, "10_metrics": 1},
+    "chained": {"02c_bvh": 1, "07_mi": 3},
 }
 
 @pytest.mark.parametrize("rule", list(STYLE_DEBT))
