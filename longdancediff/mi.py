@@ -22,10 +22,14 @@ class _AllReduceSum(torch.autograd.Function):
     "Sum over processes; the gradient of every process's copy is the sum of the copies' gradients."
     @staticmethod
     def forward(ctx, x):
-        y = x.clone(); torch.distributed.all_reduce(y); return y
+        y = x.clone()
+        torch.distributed.all_reduce(y)
+        return y
     @staticmethod
     def backward(ctx, g):
-        g = g.clone(); torch.distributed.all_reduce(g); return g
+        g = g.clone()
+        torch.distributed.all_reduce(g)
+        return g
 
 def _global_mean(P: torch.Tensor) -> torch.Tensor:
     "Average a per-process statistic over all processes (autograd-aware); identity without torch.distributed."
@@ -37,7 +41,8 @@ def _global_mean(P: torch.Tensor) -> torch.Tensor:
 def code_table(p: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
     r"""Joint code distribution $P = p^\top q / B$ `(K, K)` of two code assignments `p`, `q` `(B, K)` (rows sum to 1),
     averaged over all processes; it sums to 1."""
-    if p.ndim != 2 or p.shape != q.shape: raise ValueError(f"code distributions must both be (B, K), got {tuple(p.shape)} and {tuple(q.shape)}")
+    if p.ndim != 2 or p.shape != q.shape:
+        raise ValueError(f"code distributions must both be (B, K), got {tuple(p.shape)} and {tuple(q.shape)}")
     return _global_mean(p.transpose(0, 1) @ q / len(p))
 
 def code_mutual_information(p: torch.Tensor, q: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
@@ -88,7 +93,8 @@ class MILoss(nn.Module):
     @classmethod
     def from_config(cls, config, **kwargs) -> "MILoss":
         "Heads sized for a `Config`'s windows (`mi_codes` codes if the config has that field, else 8)."
-        return cls(config.past_len, config.future_len, config.motion_dim, n_codes=getattr(config, "mi_codes", 8), **kwargs)
+        return cls(config.past_len, config.future_len, config.motion_dim, n_codes=getattr(config, "mi_codes", 8),
+                   **kwargs)
 
     def codes(self, past: torch.Tensor, future: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         "Code distributions `(B, K)` of the past and the future windows (no gradient tricks)."
@@ -102,7 +108,7 @@ class MILoss(nn.Module):
         p, q = self.codes(past, f_in)
         if adversarial: p, q = grad_reverse(p), grad_reverse(q)
         q_mis = q
-        if self.detach_mismatched:                                   # same values; only the heads see this term's gradient
+        if self.detach_mismatched:                        # same values; only the heads see this term's gradient
             q_mis = self.future_head(future.detach()).softmax(-1)
             if adversarial: q_mis = grad_reverse(q_mis)
         return code_mutual_information(p, q) - code_mutual_information(p, q_mis.roll(1, 0))
@@ -110,8 +116,10 @@ class MILoss(nn.Module):
 # %% ../nbs/07_mi.ipynb #vsd_js
 def js_divergence(a: torch.Tensor, b: torch.Tensor, floor: float = -80.0) -> torch.Tensor:
     """Per-sample Jensen-Shannon divergence (nats) between the softmaxes of two logit batches `a`, `b` `(B, K)`: `(B,)`,
-    in `[0, log 2]` for any finite logits. Log-probabilities are floored at `floor` so that value and gradient stay finite."""
-    if a.ndim != 2 or a.shape != b.shape: raise ValueError(f"logits must both be (B, K), got {tuple(a.shape)} and {tuple(b.shape)}")
+    in `[0, log 2]` for any finite logits. Log-probabilities are floored at `floor` so that value and gradient stay
+    finite."""
+    if a.ndim != 2 or a.shape != b.shape:
+        raise ValueError(f"logits must both be (B, K), got {tuple(a.shape)} and {tuple(b.shape)}")
     la, lb = F.log_softmax(a, -1).clamp(min=floor), F.log_softmax(b, -1).clamp(min=floor)
     lm = torch.logaddexp(la, lb) - math.log(2)                       # log of the mixture (a + b) / 2
     return (0.5 * (la.exp() * (la - lm)).sum(-1) + 0.5 * (lb.exp() * (lb - lm)).sum(-1)).clamp(0, math.log(2))
@@ -232,22 +240,28 @@ def _hsic_u(K: torch.Tensor, L: torch.Tensor) -> torch.Tensor:
     n = len(K)
     K, L = K - torch.diag(K.diagonal()), L - torch.diag(L.diagonal())
     one = torch.ones(n, dtype=K.dtype, device=K.device)
-    return ((K * L).sum() + K.sum() * L.sum() / ((n - 1) * (n - 2)) - 2 / (n - 2) * (K @ one) @ (L @ one)) / (n * (n - 3))
+    return ((K * L).sum() + K.sum() * L.sum() / ((n - 1) * (n - 2))
+            - 2 / (n - 2) * (K @ one) @ (L @ one)) / (n * (n - 3))
 
 # %% ../nbs/07_mi.ipynb #5ef73bf4
 def hsic(x: torch.Tensor, y: torch.Tensor) -> float:
     """Normalized unbiased HSIC between paired samples `x` `(n, ...)` and `y` `(n, ...)` (flattened per sample):
     about 0 for independent samples (it can dip slightly below), 1 for identical ones."""
-    if len(x) != len(y) or len(x) < 6: raise ValueError(f"hsic needs the same number (>= 6) of x and y samples, got {len(x)} and {len(y)}")
+    if len(x) != len(y) or len(x) < 6:
+        raise ValueError(f"hsic needs the same number (>= 6) of x and y samples, got {len(x)} and {len(y)}")
     Kx, Ky = _rbf(_flat(x)), _rbf(_flat(y))
     return (_hsic_u(Kx, Ky) / (_hsic_u(Kx, Kx) * _hsic_u(Ky, Ky)).clamp(min=1e-30).sqrt()).item()
 
 # %% ../nbs/07_mi.ipynb #f420a50f
-def linear_predictability(x: torch.Tensor, y: torch.Tensor, alphas=(1e-3, 1e-2, 1e-1, 1.0, 10.0), seed: int = 0) -> float:
-    """Held-out R^2 of a ridge regression of `y` `(n, ...)` on `x` `(n, ...)` (flattened): half the pairs fit it, a quarter
-    pick the ridge strength (relative to the mean squared norm of the standardized `x`), the last quarter score it."""
+def linear_predictability(x: torch.Tensor, y: torch.Tensor, alphas=(1e-3, 1e-2, 1e-1, 1.0, 10.0),
+                          seed: int = 0) -> float:
+    """Held-out R^2 of a ridge regression of `y` `(n, ...)` on `x` `(n, ...)` (flattened): half the pairs fit it, a
+    quarter pick the ridge strength (relative to the mean squared norm of the standardized `x`), the last quarter
+    score it."""
     n = len(x)
-    if len(y) != n or n < 16: raise ValueError(f"linear_predictability needs the same number (>= 16) of x and y samples, got {len(x)} and {len(y)}")
+    if len(y) != n or n < 16:
+        raise ValueError(f"linear_predictability needs the same number (>= 16) of x and y samples, "
+                         f"got {len(x)} and {len(y)}")
     perm = torch.randperm(n, generator=torch.Generator().manual_seed(seed))
     tr, va, te = perm[: n // 2], perm[n // 2: 3 * n // 4], perm[3 * n // 4:]
     X, Y = _flat(x), _flat(y)
@@ -264,7 +278,8 @@ def linear_predictability(x: torch.Tensor, y: torch.Tensor, alphas=(1e-3, 1e-2, 
 def future_diversity(joints: torch.Tensor) -> float:
     """Mean pairwise distance (metres per joint and frame) between `S` futures drawn for the same past:
     `joints` `(P, S, T, J, 3)` for `P` pasts. Averaged over pasts, pairs, frames and joints."""
-    if joints.ndim != 5 or joints.shape[1] < 2: raise ValueError(f"expected joints (P, S >= 2, T, J, 3), got {tuple(joints.shape)}")
+    if joints.ndim != 5 or joints.shape[1] < 2:
+        raise ValueError(f"expected joints (P, S >= 2, T, J, 3), got {tuple(joints.shape)}")
     S = joints.shape[1]
     d = (joints[:, :, None] - joints[:, None, :]).norm(dim=-1)       # (P, S, S, T, J)
     iu = torch.triu_indices(S, S, 1)
@@ -282,7 +297,8 @@ def dependence_report(model, windows, normalizer, n_pasts: int = 128, n_samples:
     if n < 16: raise ValueError(f"dependence_report needs at least 16 windows, got {n}")
     idx = torch.linspace(0, n - 1, min(n_pasts, n)).round().long().unique().tolist()
     items = [windows[i] for i in idx]
-    music = torch.stack([it["music"] for it in items]); past = torch.stack([it["past"] for it in items])
+    music = torch.stack([it["music"] for it in items])
+    past = torch.stack([it["past"] for it in items])
     true_future = torch.stack([it["future"] for it in items])
     draws = []
     for s in range(n_samples):

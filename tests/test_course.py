@@ -446,8 +446,8 @@ STYLE_DEBT = {
     "long cells": {
         "01_music": 3, "02_data": 1, "02a_aist": 2, "02d_dance": 1, "02e_windows": 1, "03a_config": 1, "05_model": 4,
         "10_metrics": 4, "11_visualize": 2, "12a_commands": 1},
-    "long lines": {"03a_config": 25, "07_mi": 12, "10_metrics": 1},
-    "chained": {"02c_bvh": 1, "07_mi": 3},
+    "long lines": {"03a_config": 25, "10_metrics": 1},
+    "chained": {"02c_bvh": 1},
 }
 
 @pytest.mark.parametrize("rule", list(STYLE_DEBT))
