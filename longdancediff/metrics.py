@@ -70,6 +70,7 @@ def _check_positions(x: np.ndarray, name: str, axis_frames: int = 0):
                          f"{float(np.abs(x).max()):.3g} "
                          f"in frame {int(np.argwhere(big)[0, axis_frames])}")
 
+# %% ../nbs/10_metrics.ipynb #473fb3a2
 def as_joints(x, name: str = "dance", min_frames: int = 1) -> np.ndarray:
     """Joint positions `(T, 24, 3)` or `(T, 72)` (numpy or torch, any real dtype) -> float64 `(T, 24, 3)`;
     TypeError for what is not a real array, ValueError naming `name` for a wrong shape, NaN/inf or too few frames."""
@@ -194,6 +195,7 @@ def _kinetic_block(X: np.ndarray, dt: float, w: int, reference: bool) -> np.ndar
     ee = np.sqrt(a[..., 0] + a[..., 1] + a[..., 2]).mean(1)
     return np.stack([ke_h, ke_v, ee], -1)
 
+# %% ../nbs/10_metrics.ipynb #639424d9
 # frames each side of the velocity average (the benchmark uses 2); bounds the padding it allocates
 MAX_KINETIC_WINDOW = 120
 
@@ -267,7 +269,10 @@ GEOMETRIC_FEATURES: tuple = (  # (kind, points, threshold or (lo, hi) in degrees
     ("nplane", ("zero", "minus_y_unit", "y_min", "lwrist"), -1.2 * HL),
     ("fast", ("root",), 2.3 * HL),
 )
-GEOMETRIC_FEATURE_NAMES: tuple[str, ...] = tuple(f"{i} {k}({','.join(p)})" for i, (k, p, _) in enumerate(GEOMETRIC_FEATURES))
+GEOMETRIC_FEATURE_NAMES: tuple[str, ...] = tuple(f"{i} {k}({','.join(p)})"
+                                                 for i, (k, p, _) in enumerate(GEOMETRIC_FEATURES))
+
+# %% ../nbs/10_metrics.ipynb #a8d7d3e1
 _SPECIAL_POINTS = {"zero": 24, "y_unit": 25, "minus_y_unit": 26, "y_min": 27}
 
 def _point_index(name: str) -> int:
@@ -382,6 +387,7 @@ def normalize_features(gt: np.ndarray, *others: np.ndarray, eps: float = NORM_EP
         raise ValueError(f"norm_eps={eps:g}: normalized features overflow; raise norm_eps")
     return out
 
+# %% ../nbs/10_metrics.ipynb #9bb4e539
 def frechet_distance(a: np.ndarray, b: np.ndarray, eps: float = 1e-5) -> float:
     """Fréchet distance between Gaussians fitted to `a (N, D)` and `b (M, D)` (no normalization). Rounding can leave
     a tiny negative number for (nearly) identical sets; it is reported as 0."""
@@ -570,6 +576,7 @@ def foot_sliding(joints, floor: float | None = None, height_tol: float = CONTACT
     disp = np.linalg.norm(p[1:, FOOT_JOINTS][..., [0, 2]] - p[:-1, FOOT_JOINTS][..., [0, 2]], axis=-1)
     return float(disp[both].mean() * 1000)
 
+# %% ../nbs/10_metrics.ipynb #d013d128
 def _boundary_mask(n_stencils: int, chunk: int, offset: int | None) -> np.ndarray:
     "Stencil s covers frames s..s+3; True where a chunk boundary b (first frame of a chunk) lies in s+1..s+3."
     chunk = check_number("chunk", chunk, 1, integer=True)

@@ -445,8 +445,8 @@ def test_pointers_name_the_right_notebook():
 STYLE_DEBT = {
     "long cells": {
         "01_music": 3, "02_data": 1, "02a_aist": 2, "02d_dance": 1, "02e_windows": 1, "03a_config": 1, "05_model": 4,
-        "10_metrics": 4, "11_visualize": 2, "12a_commands": 1},
-    "long lines": {"03a_config": 25, "10_metrics": 1},
+        "11_visualize": 2, "12a_commands": 1},
+    "long lines": {"03a_config": 25},
     "chained": {"02c_bvh": 1},
 }
 
