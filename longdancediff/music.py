@@ -242,6 +242,7 @@ def _read_audioread(path: Path, start_s: float, seconds: float | None) -> np.nda
     y = np.atleast_2d(y)
     return (y.mean(axis=0) if y.shape[0] > 1 else y[0]).astype(np.float32)
 
+# %% ../nbs/01_music.ipynb #81008e67
 def load_audio(path, sr: int = SR, offset: float = 0.0, duration: float | None = None) -> tuple[np.ndarray, int]:
     """Read an audio file to mono float32 at `sr` Hz: all of it, or `duration` seconds from `offset` seconds
     (only those frames, and 0.1 s around them, are read from disk). Returns (audio (n,), sr)."""
@@ -389,6 +390,7 @@ def _chroma(yh: np.ndarray) -> np.ndarray:
     from `_tuning`."""
     return librosa.feature.chroma_cqt(y=yh, sr=SR, hop_length=HOP, n_octaves=7, tuning=_tuning(yh))
 
+# %% ../nbs/01_music.ipynb #feee7725
 def _paper(y: np.ndarray, workers: int = 1) -> np.ndarray:
     "The 438 rows (438, T) of the paper set from audio `y` (n,) at SR; `workers` 1 or 2 threads, same result."
     from longdancediff.hpss import hpss_spectra    # here, not at the top: a cached dance needs neither it nor numba
@@ -420,6 +422,7 @@ def _baseline(y: np.ndarray, workers: int = 1) -> np.ndarray:
     beat = _beat_onehot(env, start_bpm=start_bpm, tightness=100)
     return np.concatenate([env[None], mfcc, chroma, peak[None], beat[None]], axis=0)
 
+# %% ../nbs/01_music.ipynb #75dd19f5
 def beat_phase(onehot: np.ndarray) -> np.ndarray:
     """sin and cos `(2, T)` of the beat phase of a beat one-hot `(T,)`: phase 0 on each beat, rising evenly to 1 at
     the next; the median beat period carries it on before the first beat and after the last. Fewer than two beats:
@@ -495,6 +498,7 @@ def _as_audio(path_or_audio, sr, offset: float = 0.0, duration: float | None = N
 def _name(path_or_audio) -> str:
     return str(path_or_audio) if isinstance(path_or_audio, (str, os.PathLike)) else "audio array"
 
+# %% ../nbs/01_music.ipynb #38225a8b
 def _key(path_or_audio, sr, feature_set: str, span=None) -> str:
     "Cache key: SHA-256 of the settings, the span if any, and the file bytes (or the array's shape, rate and samples)."
     h = hashlib.sha256(json.dumps(_settings(feature_set), sort_keys=True).encode())
