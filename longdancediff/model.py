@@ -156,6 +156,7 @@ class SelfAttention(nn.Module):
         o = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
         return self.out(o.transpose(1, 2).reshape(B, q.shape[2], d))
 
+# %% ../nbs/05_model.ipynb #fb67a4b3
 class Block(nn.Module):
     """Pre-LN Transformer block over `(B, L, d)`: full attention, then (with a GTM) the last `F` tokens modulated by a
     trajectory `(B, F, 6)` (None: no modulation), then the feed-forward network. `queries=n` computes only the last `n`
@@ -361,6 +362,7 @@ def _renamed_keys(module, state_dict, prefix, *args):  # torch's signature of a 
         n = prefix + next(iter(upgrade_state_dict({k[len(prefix):]: None})))
         if n != k: state_dict[n] = state_dict.pop(k)
 
+# %% ../nbs/05_model.ipynb #5cb57462
 def _as_input(name: str, x, L: int, D: int, like: torch.Tensor) -> torch.Tensor:
     """Input `x` checked to be a real `(B, L, D)` tensor or array of finite values, as a tensor of `like`'s dtype and
     device."""
@@ -443,6 +445,7 @@ def guided(self: Denoiser, music, past, noisy_future, t, guidance_weight: float 
                music_mask=_with_and_without_music(len(music), music.device), check=False)
     return _blend(out, w)
 
+# %% ../nbs/05_model.ipynb #b9558992
 @patch
 def conditioned(self: Denoiser, music, past, guidance_weight: float | None = None, reuse: bool = True, refresh: int = 1,
                 refresh_late: int | None = None):
