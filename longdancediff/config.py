@@ -26,7 +26,8 @@ __all__ = ['MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS'
 # %% ../nbs/03a_config.ipynb #7c042365
 @dataclass(frozen=True)
 class Config:
-    "Every setting of a LongDanceDiff run; the defaults are the `paper` preset. `Config.from_preset(name, **overrides)` builds a preset."
+    """Every setting of a LongDanceDiff run; the defaults are the `paper` preset.
+    `Config.from_preset(name, **overrides)` builds a preset."""
     preset: str = "paper"            # the name of the preset this config was built from
     # -- data: frame rate, frames and windows
     fps: int = 60
@@ -49,7 +50,8 @@ class Config:
     embed_kernel: int = 3            # frames each Conv1d embedding sees (odd)
     embed_padding: str = "replicate" # what it sees beyond a window's ends: "replicate" (the end frame) | "zeros"
     t_embed: str = "add"             # the timestep: "add" (to every token) | "token" (one extra token)
-    attention: str = "full"          # "full": every token reads every token (the paper) | "prefix": music and past read only each other (05_model)
+    # "full": every token reads every token (the paper) | "prefix": music and past read only each other (05_model)
+    attention: str = "full"
     aligned_music: bool = False      # add each motion token the music of its own frame (our addition)
     readout: str = "direct"          # how the head's output becomes the clean future: READOUTS (our addition; 05_model)
     # -- the switches of Table 2
@@ -91,8 +93,10 @@ class Config:
     # -- sampling
     sampler: str = "ddim"            # "ddim" | "ddpm" | "dpm++" (SAMPLERS)
     sample_steps: int = 50           # DDIM steps (DDPM runs all T)
-    sample_precision: str = "auto"   # the network's arithmetic when sampling: "fp32" | "bf16" | "auto" (bf16 where the hardware has it)
-    sample_refresh: int = 1          # music and past states recomputed every this many steps, kept in between (1: exact; 05_model)
+    # the network's arithmetic when sampling: "fp32" | "bf16" | "auto" (bf16 where the hardware has it)
+    sample_precision: str = "auto"
+    # music and past states recomputed every this many steps, kept in between (1: exact; 05_model)
+    sample_refresh: int = 1
     sample_refresh_late: int = 1     # the same once t <= T/2, where the noised future moves less from step to step
     seam_blend: int = 0              # frames over which a chunk's jump from its past is faded out (0: off)
 
@@ -141,9 +145,10 @@ ATTENTIONS: tuple[str, ...] = ("full", "prefix")   # who reads whom in every blo
 # how the head's output becomes the clean future (05_model)
 READOUTS: tuple[str, ...] = ("direct", "anchor", "anchor-delta", "skip", "anchor-skip")
 SAMPLE_PRECISIONS = ("fp32", "bf16", "auto")
-CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS, embed_padding=EMBED_PADDINGS,
-                                 t_embed=T_EMBEDS, attention=ATTENTIONS, schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS,
-                                 sampler=SAMPLERS, sample_precision=SAMPLE_PRECISIONS, readout=READOUTS)
+CHOICES: dict[str, tuple] = dict(feature_set=tuple(FEATURE_SETS), music_align=MUSIC_ALIGNS,
+                                 embed_padding=EMBED_PADDINGS, t_embed=T_EMBEDS, attention=ATTENTIONS,
+                                 schedule=tuple(SCHEDULES), vel_space=VEL_SPACES, mi_form=MI_FORMS, sampler=SAMPLERS,
+                                 sample_precision=SAMPLE_PRECISIONS, readout=READOUTS)
 
 # %% ../nbs/03a_config.ipynb #0f268472
 def _check_types(c):
@@ -151,9 +156,10 @@ def _check_types(c):
     for f in fields(c):
         v, ty = getattr(c, f.name), f.type
         if ty == "bool" and not isinstance(v, bool): raise ValueError(f"{f.name} must be True or False, got {v!r}")
-        if ty == "int" and (isinstance(v, bool) or not isinstance(v, int)):          # plain Python numbers: they go to JSON
+        if ty == "int" and (isinstance(v, bool) or not isinstance(v, int)):   # plain Python numbers: they go to JSON
             raise ValueError(f"{f.name} must be an integer, got {v!r}")
-        if ty.startswith("float") and not (v is None and "None" in ty) and (isinstance(v, bool) or not isinstance(v, (int, float))):
+        if (ty.startswith("float") and not (v is None and "None" in ty)
+                and (isinstance(v, bool) or not isinstance(v, (int, float)))):
             raise ValueError(f"{f.name} must be a number{' or None' if 'None' in ty else ''}, got {v!r}")
         if ty == "str" and not isinstance(v, str): raise ValueError(f"{f.name} must be a string, got {v!r}")
 
@@ -163,7 +169,8 @@ def _check_numbers(c):
     kinds = {f.name: f.type for f in fields(c)}
     for k, (lo, hi) in NUMBER_RANGES.items():
         v = getattr(c, k)
-        if v is not None: check_number(k, v, lo, hi, lo_open=k in OPEN_BELOW, hi_open=k in OPEN_ABOVE, integer=kinds[k] == "int")
+        if v is not None:
+            check_number(k, v, lo, hi, lo_open=k in OPEN_BELOW, hi_open=k in OPEN_ABOVE, integer=kinds[k] == "int")
 
 def _check_choices(c):
     "Every named option is one of its `CHOICES`."
@@ -183,14 +190,17 @@ def _check_agreement(c):
     "The fields agree with each other, and the network they describe stays under the size limits."
     def bad(msg): raise ValueError(msg)
     if c.music_dim != FEATURE_SETS[c.feature_set]:
-        bad(f"music_dim={c.music_dim} but feature set {c.feature_set!r} has {FEATURE_SETS[c.feature_set]} numbers a frame")
-    if c.motion_dim != MotionRep(c.n_joints).dim: bad(f"motion_dim={c.motion_dim} but {c.n_joints} joints give {MotionRep(c.n_joints).dim}")
-    if c.d_model % c.n_heads or c.d_model % 2: bad(f"d_model={c.d_model} must be even and divisible by n_heads={c.n_heads}")
+        bad(f"music_dim={c.music_dim} but feature set {c.feature_set!r} has {FEATURE_SETS[c.feature_set]} numbers "
+            "a frame")
+    if c.motion_dim != MotionRep(c.n_joints).dim:
+        bad(f"motion_dim={c.motion_dim} but {c.n_joints} joints give {MotionRep(c.n_joints).dim}")
+    if c.d_model % c.n_heads or c.d_model % 2:
+        bad(f"d_model={c.d_model} must be even and divisible by n_heads={c.n_heads}")
     if c.embed_kernel % 2 == 0: bad(f"embed_kernel must be odd, got {c.embed_kernel}")
     if c.sample_steps > c.T: bad(f"sample_steps={c.sample_steps} exceeds T={c.T}")
     if max(c.sample_refresh, c.sample_refresh_late) > 1 and c.t_embed != "add":
-        bad(f"sample_refresh={c.sample_refresh}, sample_refresh_late={c.sample_refresh_late} need t_embed='add' (with a "
-            "timestep token the future tokens alone never see t); with t_embed='token' set both to 1")
+        bad(f"sample_refresh={c.sample_refresh}, sample_refresh_late={c.sample_refresh_late} need t_embed='add' "
+            "(with a timestep token the future tokens alone never see t); with t_embed='token' set both to 1")
     if c.attention == "prefix" and c.t_embed != "add":
         bad("attention='prefix' needs t_embed='add': the timestep goes to the future tokens only, and a timestep token "
             "would be one of them")
@@ -198,29 +208,32 @@ def _check_agreement(c):
         bad(f"attention='prefix' keeps the music and past states exactly; sample_refresh={c.sample_refresh} and "
             f"sample_refresh_late={c.sample_refresh_late} must both be 1")
     if c.seam_blend > c.future_len: bad(f"seam_blend must be in [0, future_len={c.future_len}], got {c.seam_blend}")
-    if c.phase_jitter >= c.future_len: bad(f"phase_jitter must be in [0, future_len={c.future_len}) frames, got {c.phase_jitter}")
+    if c.phase_jitter >= c.future_len:
+        bad(f"phase_jitter must be in [0, future_len={c.future_len}) frames, got {c.phase_jitter}")
     if c.aligned_music and c.music_len < c.past_len + c.future_len:
         bad(f"aligned_music needs music for every motion frame: music_len={c.music_len} < past_len + future_len = "
             f"{c.past_len + c.future_len}")
-    if c.n_tokens > MAX_TOKENS: bad(f"music_len + past_len + future_len make {c.n_tokens} tokens, over the limit of {MAX_TOKENS}")
+    if c.n_tokens > MAX_TOKENS:
+        bad(f"music_len + past_len + future_len make {c.n_tokens} tokens, over the limit of {MAX_TOKENS}")
     if _n_weights(c) > MAX_PARAMS:
-        bad(f"d_model={c.d_model}, n_layers={c.n_layers} and ff_dim={c.ff_dim} make about {_n_weights(c) / 1e6:.0f} M weights, "
-            f"over the limit of {MAX_PARAMS / 1e6:.0f} M")
+        bad(f"d_model={c.d_model}, n_layers={c.n_layers} and ff_dim={c.ff_dim} make about {_n_weights(c) / 1e6:.0f} M "
+            f"weights, over the limit of {MAX_PARAMS / 1e6:.0f} M")
 
 def check_config(c):
-    "Raise `ValueError` naming the first field of config `c` with a wrong type, a value out of range or an inconsistency."
+    """Raise `ValueError` naming the first field of config `c` with a wrong type, a value out of range or an
+    inconsistency."""
     for step in (_check_types, _check_numbers, _check_choices, _check_agreement): step(c)
 
 # %% ../nbs/03a_config.ipynb #c42ab67b
 PRESETS: dict[str, dict] = {      # each preset: the fields it sets differently from the defaults (= "paper")
     "paper": {},
     "demo": dict(vel_space="fk", lambda_vel=0.01, embed_padding="zeros",     # how the bundled demo.pt was trained
-                 feature_set="toy_phase", music_dim=FEATURE_SETS["toy_phase"], music_len=120, past_len=60, future_len=20,
-                 stride=20, d_model=128, n_heads=4, n_layers=3, ff_dim=256, dropout=0.1, embed_kernel=1, T=1000,
-                 cond_drop_prob=0.1, guidance_weight=4.0, aligned_music=True, phase_jitter=8.0, attention="prefix",
-                 batch_size=32, lr=1e-3, mi_lr=2e-3, steps=3000, warmup_steps=100, ema_decay=0.995,
-                 log_every=50, val_every=500, ckpt_every=500, sample_steps=20, sample_precision="fp32", sample_refresh=1,
-                 sample_refresh_late=1, seam_blend=20),
+                 feature_set="toy_phase", music_dim=FEATURE_SETS["toy_phase"], music_len=120, past_len=60,
+                 future_len=20, stride=20, d_model=128, n_heads=4, n_layers=3, ff_dim=256, dropout=0.1,
+                 embed_kernel=1, T=1000, cond_drop_prob=0.1, guidance_weight=4.0, aligned_music=True,
+                 phase_jitter=8.0, attention="prefix", batch_size=32, lr=1e-3, mi_lr=2e-3, steps=3000,
+                 warmup_steps=100, ema_decay=0.995, log_every=50, val_every=500, ckpt_every=500, sample_steps=20,
+                 sample_precision="fp32", sample_refresh=1, sample_refresh_late=1, seam_blend=20),
     "toy": dict(feature_set="toy", music_dim=FEATURE_SETS["toy"], music_len=60, past_len=30, future_len=10, stride=10,
                 d_model=64, n_heads=4, n_layers=2, ff_dim=128, dropout=0.0, T=100,
                 batch_size=16, lr=1e-3, steps=300, warmup_steps=20, ema_decay=0.99,
@@ -229,7 +242,8 @@ PRESETS: dict[str, dict] = {      # each preset: the fields it sets differently 
 }
 
 # %% ../nbs/03a_config.ipynb #9980cf92
-SWITCHES: dict[str, str] = dict(M="perceptual_losses", G="gtm", S="shared_embedding", I="mi")   # Table 2's letter -> field
+# Table 2's letter -> field
+SWITCHES: dict[str, str] = dict(M="perceptual_losses", G="gtm", S="shared_embedding", I="mi")
 # What a stored config that lacks a field meant: the behaviour before the field existed
 LEGACY: dict[str, object] = dict(embed_padding="zeros", vel_space="fk", mi_form="code", sample_precision="fp32",
                                  sample_refresh=1, sample_refresh_late=1, attention="full")
@@ -241,12 +255,14 @@ def spelled_out(d: dict) -> dict:
     out = {}
     for k, v in d.items():
         name = SWITCHES.get(k, k)
-        if name in out and out[name] != v: raise ValueError(f"config sets {name!r} twice, to {out[name]!r} and {v!r} (as {k!r})")
+        if name in out and out[name] != v:
+            raise ValueError(f"config sets {name!r} twice, to {out[name]!r} and {v!r} (as {k!r})")
         out[name] = v
     return out
 
 def _drop_retired(d: dict) -> dict:
-    "A copy of config dict `d` without the fields this version removed (`RETIRED`), which must hold their neutral value."
+    """A copy of config dict `d` without the fields this version removed (`RETIRED`), which must hold their neutral
+    value."""
     d = dict(d)
     for k, kept in RETIRED.items():
         if k in d and d.pop(k) != kept:
@@ -262,12 +278,14 @@ def _config_dict(d) -> dict:
 @patch(cls_method=True)
 def from_preset(cls: Config, name: str = "paper", **overrides) -> Config:
     "The preset `name` (`toy`, `demo`, `paper`) with `overrides` applied (fields, or Table 2's letters)."
-    if not isinstance(name, str) or name not in PRESETS: raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    if not isinstance(name, str) or name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
     return cls.from_dict({**PRESETS[name], "preset": name, **spelled_out(overrides)})
 
 @patch(cls_method=True)
 def from_dict(cls: Config, d: dict) -> Config:
-    "Inverse of `to_dict`; Table 2's letters are accepted, unknown keys are an error (a typo must not be silently ignored)."
+    """Inverse of `to_dict`; Table 2's letters are accepted, unknown keys are an error (a typo must not be silently
+    ignored)."""
     d = _config_dict(d)
     known = {f.name for f in fields(cls)}
     unknown = sorted(map(str, set(d) - known))
@@ -278,7 +296,8 @@ def from_dict(cls: Config, d: dict) -> Config:
 
 @patch(cls_method=True)
 def from_stored(cls: Config, d: dict) -> Config:
-    "A config saved by any version: fields it lacks take the value that version behaved with (`LEGACY`); removed ones must be off."
+    """A config saved by any version: fields it lacks take the value that version behaved with (`LEGACY`); removed
+    ones must be off."""
     d = _drop_retired(_config_dict(d))
     return cls.from_dict({**{k: v for k, v in LEGACY.items() if k not in d}, **d})
 

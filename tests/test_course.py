@@ -446,7 +446,7 @@ STYLE_DEBT = {
     "long cells": {
         "02_data": 1, "02a_aist": 2, "02d_dance": 1, "02e_windows": 1, "03a_config": 1, "05_model": 1,
         "11_visualize": 2, "12a_commands": 1},
-    "long lines": {"03a_config": 25},
+    "long lines": {},
     "chained": {"02c_bvh": 1},
 }
 
