@@ -10,7 +10,8 @@ seeded with the first `past_len` frames of the ground-truth test dance (`keep_se
 test split's ground truth: FID_k, FID_g, Dist_k, Dist_g, Beat Align, Freezing, PFC, foot sliding, and two cheap
 extras that show a dancer running down: the freezing rate of the last third of each dance (FreezeLate), the share of
 1 s windows moving under a quarter of the ground truth's median (LowMotion), and its mean joint speed in the last third
-relative to the ground truth's (SpeedLate, 1 = as lively as the data). Every model also dances without sampling noise
+relative to the ground truth's (SpeedLate, 1 = as lively as the data), and `evaluate`'s motion against the ground
+truth (speed ratio, glitch rate, the seam ratio of the toy preset's unblended seams, foot-sliding ratio). Every model also dances without sampling noise
 (x_T = 0, deterministic DDIM: a deterministic auto-regressive regressor, rows marked "(no noise)").
 
 Printed: per metric and row the mean over seeds with a 95 % t-interval; for every step the paper claims, the paired
@@ -62,9 +63,13 @@ PAPER = {  # Table 2 (AIST++ test set); Freezing as a fraction
     "M+G+S+I": dict(FID_k=27.35, FID_g=12.78, Dist_k=12.01, Dist_g=7.29, BeatAlign=0.265, Freezing=0.242),
 }
 KEYS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing")            # the paper's columns
-METRICS = KEYS + ("PFC", "FootSliding", "FreezeLate", "LowMotion", "SpeedLate")  # what the harness reports
+MOTION = ("SpeedRatio", "GlitchRate", "SeamRatio", "FootSlidingRatio")   # `evaluate`'s motion against the data
+METRICS = KEYS + ("PFC", "FootSliding", "FreezeLate", "LowMotion", "SpeedLate") + MOTION  # what the harness reports
 BETTER = dict(FID_k=-1, FID_g=-1, Dist_k=+1, Dist_g=+1, BeatAlign=+1, Freezing=-1, PFC=-1, FootSliding=-1,
-              FreezeLate=-1, LowMotion=-1, SpeedLate=0)                          # SpeedLate: 1 is best
+              FreezeLate=-1, LowMotion=-1, SpeedLate=0, SpeedRatio=0, GlitchRate=-1, SeamRatio=0,
+              FootSlidingRatio=-1)                                               # 0: 1 is best
+ONE_IS_BEST = dict(SpeedLate="1 = as lively as the data", SpeedRatio="1 = the data's speed",
+                   SeamRatio="1 = seams move like the rest")
 # The paper's claims, each as (switch, row with it, row without it, metric, claimed sign of on - off).
 CLAIMS = [
     ("I", "M+G+S+I", "M+G+S", "Dist_k", +1), ("I", "M+G+S+I", "M+G+S", "Freezing", -1),
@@ -181,7 +186,7 @@ def late_part(j, frac: float = 1 / 3):
     return j[-max(60, int(len(j) * frac)):]
 
 
-def score(pred, gt, music, n_frames: int, norm_eps: float) -> dict:
+def score(pred, gt, music, n_frames: int, norm_eps: float, meta=None) -> dict:
     """The harness's metrics of generated dances `pred` `[(T, 24, 3)]` (T >= n_frames) against `gt`, each with its
     beats in `music`: `evaluate`'s columns over the first `n_frames`, plus FreezeLate (the freezing rate of the last
     third), LowMotion (the share of 1 s windows after the seed's whose pose change is under a quarter of the ground
@@ -192,13 +197,14 @@ def score(pred, gt, music, n_frames: int, norm_eps: float) -> dict:
     from longdancediff.metrics import freezing_rate
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")               # constant feature dimensions of a small toy test set
-        m = evaluate(pred, gt, music=music, n_frames=n_frames, allow_short=True, norm_eps=norm_eps)
+        m = evaluate(pred, gt, music=music, n_frames=n_frames, allow_short=True, norm_eps=norm_eps, meta=meta)
     from longdancediff.metrics import freeze_stats
     late = [late_part(p[:n_frames]) for p in pred]
     gt_speed = np.mean([mean_speed(late_part(g[:n_frames])) for g in gt])
     gt_pose = np.median(np.concatenate([freeze_stats(g[:n_frames])[0] for g in gt]))
     low = np.concatenate([freeze_stats(p[:n_frames])[0][1:] for p in pred]) < 0.25 * gt_pose   # after the seed's window
-    out = {k: m.get(k) for k in ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing", "PFC", "FootSliding")}
+    out = {k: m.get(k) for k in ("FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign", "Freezing", "PFC", "FootSliding")
+           + MOTION}
     out["FreezeLate"] = float(np.mean(np.concatenate([freezing_rate(p, per_window=True) for p in late])))
     out["LowMotion"] = float(low.mean()) if len(low) else None
     out["SpeedLate"] = float(np.mean([mean_speed(p) for p in late]) / gt_speed)
@@ -221,20 +227,21 @@ def run_one(task: dict) -> dict:
     gt, seeds, music, paths = test_set(task["data"], cfg, task["cache"])
     n, k = task["n_frames"], task["samples"]
     music_l = [p for p in paths for _ in range(k)]
-    pred = [d.joints for d in generate(dm, music_l, seconds=n / cfg.fps, seed_motion=[sd for sd in seeds for _ in range(k)],
-                                       keep_seed=True, steps=task["sample_steps"], cache_dir=task["cache"],
-                                       seed=[task["seed"] * 100_000 + 100 * i + j for i in range(len(paths)) for j in range(k)])]
-    m = score(pred, gt, [b for b in music for _ in range(k)], n, task["norm_eps"])
+    dances = generate(dm, music_l, seconds=n / cfg.fps, seed_motion=[sd for sd in seeds for _ in range(k)],
+                      keep_seed=True, steps=task["sample_steps"], cache_dir=task["cache"],
+                      seed=[task["seed"] * 100_000 + 100 * i + j for i in range(len(paths)) for j in range(k)])
+    pred = [d.joints for d in dances]
+    m = score(pred, gt, [b for b in music for _ in range(k)], n, task["norm_eps"], meta=[d.meta for d in dances])
     t_gen = time.perf_counter() - t0 - t_train
     m_nf = None
     if task.get("noise_free"):      # the same model, sampled without noise: x_T = 0 and DDIM (eta 0), deterministic
         import longdancediff.sampling as sampling
         drawn = sampling._noise
         sampling._noise = lambda gens, shape, device: torch.zeros((len(gens), *shape), device=device)
-        try: pred0 = [d.joints for d in generate(dm, list(paths), seconds=n / cfg.fps, seed_motion=list(seeds), keep_seed=True,
-                                                 steps=task["sample_steps"], cache_dir=task["cache"], seed=0)]
+        try: dances0 = generate(dm, list(paths), seconds=n / cfg.fps, seed_motion=list(seeds), keep_seed=True,
+                                steps=task["sample_steps"], cache_dir=task["cache"], seed=0)
         finally: sampling._noise = drawn
-        m_nf = score(pred0, gt, music, n, task["norm_eps"])
+        m_nf = score([d.joints for d in dances0], gt, music, n, task["norm_eps"], meta=[d.meta for d in dances0])
     t_nf = time.perf_counter() - t0 - t_train - t_gen
     if not task.get("keep_runs"):            # the JSON keeps every number; the run directories would only pile up
         import shutil
@@ -246,9 +253,9 @@ def run_one(task: dict) -> dict:
 # ------------------------------------------------------------------------------------------------------------ output
 def fmt(k, v):
     if v is None or (isinstance(v, float) and not math.isfinite(v)): return "-"
-    if k in ("Freezing", "FreezeLate"): return f"{100 * v:.1f}%"
+    if k in ("Freezing", "FreezeLate", "GlitchRate"): return f"{100 * v:.1f}%"
     if abs(v) >= 1e4: return f"{v:.2e}"
-    return f"{v:.3f}" if k in ("BeatAlign", "SpeedLate") else f"{v:.2f}"
+    return f"{v:.3f}" if k in ("BeatAlign", "SpeedLate", "SpeedRatio") else f"{v:.2f}"
 
 
 def fmt_ci(k, t):
@@ -290,7 +297,7 @@ def figure(result: dict, path):
     import matplotlib.pyplot as plt
     from longdancediff.files import atomic_path
     rows = result["rows"]
-    fig, axes = plt.subplots(2, 6, figsize=(19, 6.6))
+    fig, axes = plt.subplots(3, 5, figsize=(17, 9.6))
     for ax, k in zip(axes.ravel(), METRICS):
         for i, r in enumerate(rows):
             m, lo, hi = result["summary"][r][k]
@@ -299,7 +306,7 @@ def figure(result: dict, path):
             if m is None: continue
             ax.errorbar([i], [m], yerr=None if lo is None else [[m - lo], [hi - m]], fmt="o", capsize=4, zorder=3,
                         color="C1" if r.endswith(NF) else "C0")
-        arrow = {-1: " (lower is better)", 1: " (higher is better)", 0: " (1 = as lively as the data)"}[BETTER[k]]
+        arrow = {-1: " (lower is better)", 1: " (higher is better)"}.get(BETTER[k], f" ({ONE_IS_BEST.get(k)})")
         ax.set_title(k + arrow, fontsize=9)
         ax.set_xticks(range(len(rows))); ax.set_xticklabels([r.replace(NF, " x0") for r in rows], rotation=60, fontsize=7)
         seen = [v["metrics"][k] for r in rows for v in result["per_seed"][r].values() if v["metrics"].get(k) is not None]

@@ -70,6 +70,9 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     assert not any((tmp_path / "runs").glob("*"))                             # run directories removed (no --keep-runs)
     assert stored["command"].startswith("python ") and "--quick" in stored["command"]
     assert res["per_seed"]["none"]["0"]["metrics"]["Freezing"] == stored["per_seed"]["none"]["0"]["metrics"]["Freezing"]
+    for r in stored["rows"]:                  # the motion against the data, beside the paper's columns (2 s: 1 seam)
+        m = stored["per_seed"][r]["0"]["metrics"]
+        assert m["SpeedRatio"] > 0 and 0 <= m["GlitchRate"] <= 1 and m["SeamRatio"] > 0, m
     meta = stored["meta"]                                                    # the one writer's record of the run
     assert meta["fingerprint"] and meta["started"] <= meta["finished"] and "--quick" in meta["command"]
     again = ab.main(["--from-json", str(tmp_path / "ablation.json")])       # statistics recomputed, nothing trained
