@@ -89,3 +89,28 @@ def test_speeds_of_a_known_motion(seam):
     import numpy as np
     j = np.zeros((1, 4, 24, 3)); j[0, :, :, 0] = np.arange(4)[:, None] * 0.01      # 1 cm a frame along x
     np.testing.assert_allclose(seam.speeds(j, 60.0), [[0.6, 0.6, 0.6]])
+
+
+@pytest.fixture(scope="module")
+def probe(): return load_script("benchmarks/rollout_probe.py")
+
+
+def test_block_speeds_split_seams_from_insides(probe):
+    import numpy as np
+    from types import SimpleNamespace
+    c = SimpleNamespace(future_len=4, fps=60.0)
+    x = np.repeat(np.arange(4) * 0.1, 4)                     # held still inside each 4-frame chunk, 10 cm at each seam
+    j = np.zeros((16, 24, 3)); j[:, :, 0] = x[:, None]
+    (b,) = probe.by_block(j, c, block_s=16 / 60)
+    assert math.isclose(b["seam"], 6.0) and b["inside"] == 0.0    # 0.1 m in one frame at 60 fps; nothing between
+
+
+def test_rollout_probe_on_a_tiny_dataset(probe, toy, tmp_path, capsys, keep_threads):
+    from longdancediff.cli import bundled_checkpoint
+    probe.main([str(bundled_checkpoint()), "--data", str(toy), "--songs", "1", "--seeds", "2", "--seconds", "2",
+                "--at", "1", "--block", "1", "--out", str(tmp_path / "p.json")])
+    assert "after its own past" in capsys.readouterr().out
+    r = json.loads((tmp_path / "p.json").read_text())["rows"][0]
+    assert r["pairs"] == 2 and len(r["blocks"]) == 2 and r["at_s"] == 1.0
+    assert all(b["seam"][0] >= 0 and b["inside"][0] >= 0 for b in r["blocks"])
+    assert r["own_past_inside"][0] > 0 and r["real_past_inside"][0] > 0
