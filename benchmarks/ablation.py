@@ -272,8 +272,9 @@ def report(result: dict) -> str:
                  f"{b['samples']} samples of {b['seconds']:g} s{tag}")
     lines.append("mean over seeds [95 % t-interval]")
     rows = result["rows"]
-    for k in METRICS:
-        lines.append(f"  {k:11s} " + " | ".join(f"{r}: {fmt_ci(k, result['summary'][r][k])}" for r in rows))
+    for k in METRICS:                       # a result stored before a measure was added does not have it
+        if all(k in result["summary"][r] for r in rows):
+            lines.append(f"  {k:11s} " + " | ".join(f"{r}: {fmt_ci(k, result['summary'][r][k])}" for r in rows))
     lines.append("paper (AIST++): " + "; ".join(f"{r} Dist_k {PAPER[r]['Dist_k']} Freezing {100 * PAPER[r]['Freezing']:.1f}%"
                                                 for r in rows if r in PAPER))
     lines.append("paired comparisons (same seed; on - off, mean [95 % t-interval], seeds agreeing with the claim):")
@@ -292,12 +293,11 @@ def report(result: dict) -> str:
 
 def figure(result: dict, path):
     "Each metric per row: seeds as dots, mean and 95 % interval as a bar; written to `path` (PNG)."
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure        # no pyplot: the caller's backend (a notebook's) stays as it is
     from longdancediff.files import atomic_path
     rows = result["rows"]
-    fig, axes = plt.subplots(3, 5, figsize=(17, 9.6))
+    fig = Figure(figsize=(17, 9.6))
+    axes = fig.subplots(3, 5)
     for ax, k in zip(axes.ravel(), METRICS):
         for i, r in enumerate(rows):
             m, lo, hi = result["summary"][r][k]
@@ -318,7 +318,6 @@ def figure(result: dict, path):
     for ax in axes.ravel()[len(METRICS):]: ax.axis("off")
     fig.tight_layout()
     with atomic_path(path) as tmp: fig.savefig(tmp, format="png", dpi=80)
-    plt.close(fig)
 
 
 def write_json(result: dict, path, start: dict | None, argv=None):
