@@ -133,11 +133,9 @@ def test_stop_and_resume_equals_uninterrupted(toy, reference, tmp_path):
     assert [r["loss"] for r in T.read_log(tmp_path)] == [r["loss"] for r in T.read_log(ref_out)]
 
 
-def test_phase_jitter_is_train_only_and_resumes_exactly(toy, reference, tmp_path):
-    data, feats = toy
-    c = tiny(steps=12, phase_jitter=3.0)
-    tr, val, _ = T.build_datasets(c, data, cache_dir=feats)
-    assert tr.phase_jitter == 3.0 and val.phase_jitter == 0.0 and tr.jitter_seed == c.seed
+def resumes_exactly(c: Config, data, feats, tmp_path) -> list:
+    """Train `c` whole and again stopped after 7 steps and resumed; assert both end in the same state with the same
+    logged losses, and return them."""
     T.train(c, data, tmp_path / "full", progress=False, cache_dir=feats)
     T.train(c, data, tmp_path / "part", progress=False, cache_dir=feats, stop_after=7)
     T.train(c, data, tmp_path / "part", resume=True, progress=False, cache_dir=feats)
@@ -145,19 +143,22 @@ def test_phase_jitter_is_train_only_and_resumes_exactly(toy, reference, tmp_path
     for k in ("model", "ema", "mi"): assert states_equal(a[k], b[k]), k
     losses = [r["loss"] for r in T.read_log(tmp_path / "full")]
     assert [r["loss"] for r in T.read_log(tmp_path / "part")] == losses
+    return losses
+
+
+def test_phase_jitter_is_train_only_and_resumes_exactly(toy, reference, tmp_path):
+    data, feats = toy
+    c = tiny(steps=12, phase_jitter=3.0)
+    tr, val, _ = T.build_datasets(c, data, cache_dir=feats)
+    assert tr.phase_jitter == 3.0 and val.phase_jitter == 0.0 and tr.jitter_seed == c.seed
+    losses = resumes_exactly(c, data, feats, tmp_path)
     assert losses != [r["loss"] for r in T.read_log(reference[0])][:12]   # the jitter changed what was trained on
 
 
 def test_past_noise_trains_on_a_blurred_past_and_resumes_exactly(toy, reference, tmp_path):
     data, feats = toy
     c = tiny(steps=12, past_noise=0.5)
-    T.train(c, data, tmp_path / "full", progress=False, cache_dir=feats)
-    T.train(c, data, tmp_path / "part", progress=False, cache_dir=feats, stop_after=7)
-    T.train(c, data, tmp_path / "part", resume=True, progress=False, cache_dir=feats)
-    a, b = T.load_checkpoint(tmp_path / "part"), T.load_checkpoint(tmp_path / "full")
-    for k in ("model", "ema", "mi"): assert states_equal(a[k], b[k]), k
-    losses = [r["loss"] for r in T.read_log(tmp_path / "full")]
-    assert [r["loss"] for r in T.read_log(tmp_path / "part")] == losses
+    losses = resumes_exactly(c, data, feats, tmp_path)
     assert losses[0] != T.read_log(reference[0])[0]["loss"]          # the denoiser saw another past
 
 
