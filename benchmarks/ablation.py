@@ -11,8 +11,9 @@ test split's ground truth: FID_k, FID_g, Dist_k, Dist_g, Beat Align, Freezing, P
 extras that show a dancer running down: the freezing rate of the last third of each dance (FreezeLate), the share of
 1 s windows moving under a quarter of the ground truth's median (LowMotion), and its mean joint speed in the last third
 relative to the ground truth's (SpeedLate, 1 = as lively as the data), and `evaluate`'s motion against the ground
-truth (speed ratio, glitch rate, the seam ratio of the toy preset's unblended seams, foot-sliding ratio). Every model also dances without sampling noise
-(x_T = 0, deterministic DDIM: a deterministic auto-regressive regressor, rows marked "(no noise)").
+truth (speed ratio, glitch rate, the seam ratio of the toy preset's unblended seams, foot-sliding ratio). Every model
+also dances without sampling noise (x_T = 0, deterministic DDIM: a deterministic auto-regressive regressor, rows marked
+"(no noise)").
 
 Printed: per metric and row the mean over seeds with a 95 % t-interval; for every step the paper claims, the paired
 difference (same seed, switch on minus off) with its 95 % t-interval, how many seeds agree in sign, and a verdict

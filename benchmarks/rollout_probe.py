@@ -29,26 +29,20 @@ from longdancediff.cli import _threads
 from longdancediff.dance import Dance
 from longdancediff.diffusion import NoiseSchedule
 from longdancediff.evaluate import mean_interval
+from longdancediff.metrics import body_speed, seam_speeds
 from longdancediff.sampling import (chunk_music, decode_chunk, denoise_chunk, encode_seed, generate, load_dance_model,
                                     prepare_music)
 
 
-def chunk_speeds(joints: np.ndarray, chunk: int, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Mean joint speed into each frame `(T - 1,)` of joints `(T, 24, 3)` and whether that frame opens a chunk (chunks
-    start at frame 0 when the seed is not kept, `sampling.chunk_starts`)."""
-    v = np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps
-    frame = np.arange(1, len(joints))
-    return v, frame % chunk == 0
-
-
 def by_block(joints: np.ndarray, c, block_s: float) -> list[dict]:
-    "Seam and inside speed over each block of `block_s` seconds of a dance."
-    v, seam = chunk_speeds(joints, c.future_len, c.fps)
-    frame, n = np.arange(1, len(joints)), int(round(block_s * c.fps))
-    out = []
+    """Seam and inside speed (`metrics.seam_speeds`; chunks start at frame 0 when the seed is not kept) over each block
+    of `block_s` seconds of a dance `(T, 24, 3)`, from the block's first chunk start on (a block of whole chunks, as
+    the default 10 s of 20-frame chunks are, loses nothing)."""
+    n, out = int(round(block_s * c.fps)), []
     for a in range(0, len(joints) - 1, n):
-        m = (frame >= a) & (frame < a + n)
-        out.append(dict(start_s=a / c.fps, seam=float(v[m & seam].mean()), inside=float(v[m & ~seam].mean())))
+        first = -(-a // c.future_len) * c.future_len                  # the block's first chunk start
+        seam, inside = seam_speeds(joints[max(a - 1, 0):a + n], c.future_len, first - a + (a > 0), c.fps)
+        out.append(dict(start_s=a / c.fps, seam=float(seam.mean()), inside=float(inside.mean())))
     return out
 
 
@@ -61,8 +55,7 @@ def one_chunk(dm, feats: np.ndarray, past: Dance, start: int, seed: int, guidanc
     sched = NoiseSchedule(c.T, c.schedule)
     w = c.guidance_weight if guidance is None else guidance
     x = denoise_chunk(dm.model, music, p, [torch.Generator().manual_seed(seed)], sched, c.sampler, c.sample_steps, w)
-    joints = decode_chunk(x, dm.motion_norm)[2][0]                          # (F, 24, 3)
-    return float(np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean() * c.fps)
+    return float(body_speed(decode_chunk(x, dm.motion_norm)[2][0], c.fps).mean())   # the chunk's (F, 24, 3) joints
 
 
 def probe(path: Path, data: Path, songs: int, seeds: int, seconds: float, at: float, block: float, guidance,

@@ -371,9 +371,8 @@ def _as_input(name: str, x, L: int, D: int, like: torch.Tensor) -> torch.Tensor:
                     and x.is_complex()):
         raise TypeError(f"{name} must be a real tensor or array of shape (B, {L}, {D}), got {type(x).__name__} "
                         f"of dtype {getattr(x, 'dtype', None)}")
-    if x.ndim != 3 or tuple(x.shape[1:]) != (L,
-                                             D): raise ValueError(f"{name} must have shape (B, {L}, {D}), got "
-                                                                  f"{tuple(x.shape)}")
+    if x.ndim != 3 or tuple(x.shape[1:]) != (L, D):
+        raise ValueError(f"{name} must have shape (B, {L}, {D}), got {tuple(x.shape)}")
     x = torch.as_tensor(x).to(device=like.device, dtype=like.dtype)
     if not torch.isfinite(x).all(): raise ValueError(f"{name} contains NaN or inf")
     return x
@@ -461,8 +460,8 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
     late = refresh if refresh_late is None else check_number("refresh_late", refresh_late, 1, self.config.T,
                                                              integer=True)
     if not reuse:
-        if max(refresh,
-               late) > 1: raise ValueError(f"refresh={refresh} keeps states between calls; it needs reuse=True")
+        if max(refresh, late) > 1:
+            raise ValueError(f"refresh={refresh} keeps states between calls; it needs reuse=True")
         return lambda x, t: self.guided(music, past, x, t, w)
     music, past = self._inputs(music, past, None, None)
     both = w != 1.0                                                   # guidance: with and without music in one batch
@@ -470,9 +469,8 @@ def conditioned(self: Denoiser, music, past, guidance_weight: float | None = Non
                            _with_and_without_music(len(music), music.device)) \
            if both else self._condition(music, past, None)
     if self.config.attention == "prefix":                             # exact: the music and past states once a chunk
-        if max(refresh,
-               late) > 1: raise ValueError(f"refresh={refresh} approximates what attention='prefix' does exactly; use "
-                                           "refresh=1")
+        if max(refresh, late) > 1:
+            raise ValueError(f"refresh={refresh} approximates what attention='prefix' does exactly; use refresh=1")
         memory = self.remember(cond)[0]
         f = lambda x, t: self.predict_future(cond, memory, x, t)
     elif max(refresh, late) > 1: f = refreshing(self, cond, refresh, late)
