@@ -19,7 +19,7 @@ from torch.utils.data import DataLoader, DistributedSampler, BatchSampler
 from .model import Config, Denoiser
 from .speed import backend_policy, check_precision, precision_context
 from .diffusion import NoiseSchedule, q_sample
-from .data import Normalizer
+from .data import MotionRep, Normalizer
 from .windows import DanceWindows
 from .losses import motion_losses
 from .mi import mi_term
@@ -31,9 +31,10 @@ from .checkpoints import CHECKPOINT_FORMAT, load_model, expected_shapes, check_f
 
 # %% auto #0
 __all__ = ['RESUME_MAY_CHANGE', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
-           'step_draws', 'past_noise_draw', 'epoch_batches', 'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo',
-           'dist_info', 'pick_device', 'NonFiniteLossError', 'TrainResult', 'validation_loss', 'TrainRun', 'start_run',
-           'run_batches', 'train_step', 'RunLog', 'snapshot_path', 'checkpoint_step', 'end_run', 'train']
+           'step_draws', 'past_noise_draw', 'past_damp_draw', 'damp_past', 'seen_past', 'epoch_batches',
+           'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo', 'dist_info', 'pick_device', 'NonFiniteLossError',
+           'TrainResult', 'validation_loss', 'TrainRun', 'start_run', 'run_batches', 'train_step', 'RunLog',
+           'snapshot_path', 'checkpoint_step', 'end_run', 'train']
 
 # %% ../nbs/08_train.ipynb #7461be1b
 def default_cache_dir() -> Path:
@@ -110,13 +111,15 @@ def step_seed(seed: int, step: int, stream: int = 0) -> int:
 
 def step_draws(config: Config, step: int, batch: int) -> dict[str, torch.Tensor]:
     """Diffusion steps `t` `(batch,)`, noise `(batch, future_len, motion_dim)` and the music mask `(batch,)` bool for
-    one step; with `past_noise > 0` also the noise added to the past, `(batch, past_len, motion_dim)`."""
+    one step; with `past_noise > 0` also the noise added to the past, `(batch, past_len, motion_dim)`; with
+    `past_damp > 0` the past's speed factors `(batch,)`."""
     g = torch.Generator().manual_seed(step_seed(config.seed, step))
     t = torch.randint(0, config.T, (batch,), generator=g)
     noise = torch.randn(batch, config.future_len, config.motion_dim, generator=g)
     keep_music = torch.rand(batch, generator=g) >= config.cond_drop_prob
     draws = {"t": t, "noise": noise, "music_mask": keep_music}
     if config.past_noise > 0: draws["past_noise"] = past_noise_draw(config, batch, g)
+    if config.past_damp > 0: draws["past_damp"] = past_damp_draw(config, batch, g)
     return draws
 
 # %% ../nbs/08_train.ipynb #08d7aa87
@@ -127,6 +130,33 @@ def past_noise_draw(config: Config, batch: int, g: torch.Generator) -> torch.Ten
     eps[:, -1] = 0
     return sigma * eps
 
+
+# %% ../nbs/08_train.ipynb #64f25cef
+def past_damp_draw(config: Config, batch: int, g: torch.Generator) -> torch.Tensor:
+    "Speed factors `(batch,)`: `U(0, 1)` for a share `past_damp` of the windows, 1 (the past as it is) for the rest."
+    chosen = torch.rand(batch, generator=g) < config.past_damp
+    return torch.where(chosen, torch.rand(batch, generator=g), torch.ones(batch))
+
+def damp_past(past: torch.Tensor, lam: torch.Tensor, normalizer: RunNormalizer | None = None) -> torch.Tensor:
+    """`past` `(B, Lp, 295)` (normalized by `normalizer`; raw if None) slowed down by `lam` `(B,)` about its last
+    frame: poses, root and joints move `lam` times as far, velocities are `lam` times as large, contacts stay."""
+    rep, lam = MotionRep(), lam.to(past.dtype)[:, None, None]
+    out = past[:, -1:] + lam * (past - past[:, -1:])
+    v, f = rep.slices["velocities"], rep.slices["contacts"]
+    shift = 0.0                                        # normalized velocity n = (v - mean) / std
+    if normalizer is not None:
+        m = normalizer.motion
+        shift = torch.as_tensor(m.mean[v] / m.std[v], dtype=past.dtype, device=past.device)
+    out[..., v] = lam * past[..., v] + (lam - 1) * shift
+    out[..., f] = past[..., f]
+    return out
+
+def seen_past(past: torch.Tensor, draws: dict, normalizer: RunNormalizer | None = None) -> torch.Tensor:
+    """The past `(B, Lp, D)` the denoiser sees in training: slowed by `draws["past_damp"]`, then noised by
+    `draws["past_noise"]`, where the step drew them; `past` itself otherwise."""
+    if "past_damp" in draws: past = damp_past(past, draws["past_damp"], normalizer)
+    if "past_noise" in draws: past = past + draws["past_noise"]
+    return past
 
 # %% ../nbs/08_train.ipynb #06d7b373
 def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank: int = 0) -> list[list[int]]:
@@ -150,13 +180,14 @@ class TrainObjective(nn.Module):
 
     def forward(self, music: torch.Tensor, past: torch.Tensor, future: torch.Tensor, t: torch.Tensor,
                 noise: torch.Tensor, music_mask: torch.Tensor | None = None, genre: torch.Tensor | None = None,
-                past_noise: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                past_seen: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Loss terms for a batch: music `(B, Lm, Dm)`, past `(B, Lp, D)`, future `(B, Lf, D)` (normalized), `t` `(B,)`,
         noise like future; `genre` `(B,)`: the windows' genre labels, which the "kl" form's head learns from;
-        `past_noise` like past: added to the past the denoiser sees (the MI term reads the clean past)."""
+        `past_seen` like past: the past the denoiser sees when it is not `past` (`seen_past`; the MI term reads the
+        real past)."""
         c = self.config
         noisy, _ = q_sample(self.sched, future, t, noise)
-        seen = past if past_noise is None else past + past_noise
+        seen = past if past_seen is None else past_seen
         with precision_context(noisy.device, self.precision):        # the denoiser only; losses and FK stay fp32
             x0 = self.model(music, seen, noisy, t, music_mask=music_mask, check=False)   # the loss is checked instead
         x0 = x0.float()
@@ -584,9 +615,10 @@ def train_step(run: TrainRun, step: int, batch: dict) -> tuple[dict[str, torch.T
     for g in run.opt.param_groups: g["lr"] = lr_at(c, step, g["name"])
     on = lambda x: x.to(run.device, non_blocking=True)
     genre = on(batch["genre"]) if "genre" in batch else None
-    past_noise = on(dr["past_noise"][r::W]) if "past_noise" in dr else None
-    terms = run.net(on(batch["music"]), on(batch["past"]), on(batch["future"]), on(dr["t"][r::W]),
-                    on(dr["noise"][r::W]), on(dr["music_mask"][r::W]), genre=genre, past_noise=past_noise)
+    past = on(batch["past"])
+    seen = seen_past(past, {k: on(v[r::W]) for k, v in dr.items() if k.startswith("past_")}, run.objective.normalizer)
+    terms = run.net(on(batch["music"]), past, on(batch["future"]), on(dr["t"][r::W]), on(dr["noise"][r::W]),
+                    on(dr["music_mask"][r::W]), genre=genre, past_seen=seen)
     _check_finite(terms, step + 1, run.info, run.checkpoint_path)
     run.opt.zero_grad(set_to_none=True)
     terms["loss"].backward()

@@ -162,8 +162,16 @@ def test_past_noise_trains_on_a_blurred_past_and_resumes_exactly(toy, reference,
     assert losses[0] != T.read_log(reference[0])[0]["loss"]          # the denoiser saw another past
 
 
-def test_past_noise_reaches_the_denoiser_not_the_mi_term():
-    c = tiny(past_noise=0.5)
+def test_past_damp_trains_on_a_slowed_past_and_resumes_exactly(toy, reference, tmp_path):
+    data, feats = toy
+    c = tiny(steps=12, past_damp=0.5)
+    losses = resumes_exactly(c, data, feats, tmp_path)
+    assert losses[0] != T.read_log(reference[0])[0]["loss"]          # the denoiser saw another past
+
+
+@pytest.mark.parametrize("lever", ["past_noise", "past_damp"])
+def test_the_changed_past_reaches_the_denoiser_not_the_mi_term(lever):
+    c = tiny(**{lever: 0.5})
     obj = T.TrainObjective(c).eval()
     seen = {}
     obj.model.register_forward_pre_hook(lambda m, args: seen.__setitem__("model", args[1].clone()))
@@ -171,11 +179,14 @@ def test_past_noise_reaches_the_denoiser_not_the_mi_term():
     g = torch.Generator().manual_seed(0)
     music, past = torch.randn(4, c.music_len, c.music_dim, generator=g), torch.randn(4, c.past_len, c.motion_dim, generator=g)
     future = torch.randn(4, c.future_len, c.motion_dim, generator=g)
-    dr = T.step_draws(c, 0, 4)
-    obj(music, past, future, dr["t"], dr["noise"], dr["music_mask"], past_noise=dr["past_noise"])
+    dr = T.step_draws(c, 1, 4)
+    assert set(k for k in dr if k.startswith("past_")) == {lever}
+    obj(music, past, future, dr["t"], dr["noise"], dr["music_mask"], past_seen=T.seen_past(past, dr))
     assert torch.equal(seen["mi"], past)
-    assert torch.equal(seen["model"], past + dr["past_noise"]) and not torch.equal(seen["model"], past)
-    assert torch.equal(seen["model"][:, -1], past[:, -1])                  # the last frame arrives clean
+    assert not torch.equal(seen["model"], past)
+    assert torch.allclose(seen["model"][:, -1, :150], past[:, -1, :150])   # rotations and root of the last frame stay
+    if lever == "past_noise": assert torch.equal(seen["model"], past + dr["past_noise"])
+    else: assert torch.equal(seen["model"], T.damp_past(past, dr["past_damp"]))
 
 
 def test_kl_form_trains_its_head_checkpoints_and_resumes_exactly(toy, tmp_path):
