@@ -2,8 +2,10 @@
 (`code_version`), and the stored model several of them study.
 
 Every benchmark prints `machine()` before its figures, so that a figure copied from its output keeps the CPU, the
-versions and the threads it was measured with. Run a benchmark as `python benchmarks/NAME.py`: Python then finds
-this module beside it.
+versions and the threads it was measured with. The speed suite lives in `perf/`, the studies in `experiments/`; run
+one from the repository root as `python benchmarks/perf/NAME.py` or `python benchmarks/experiments/NAME.py`. Each
+script puts this folder on the import path before it imports this module, which adds both folders, so a script may
+use the other folder's helpers (the studies of motion use `bench_sampling`'s).
 
 A benchmark that stores its result in `benchmarks/results/` takes `run_start()` as it begins and writes through
 `store_result`, which adds `meta`: the command, the commit, the package's fingerprint and version, the machine and the
@@ -12,9 +14,13 @@ the docs; `python benchmarks/bench_common.py` lists every stored result that way
 """
 import os
 import platform
+import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+PERF, EXPERIMENTS = HERE / "perf", HERE / "experiments"   # the speed suite; the studies
+for _folder in (PERF, EXPERIMENTS):
+    if str(_folder) not in sys.path: sys.path.append(str(_folder))
 DEMO_FULL = HERE / "models" / "demo_full.pt"      # the demo recipe trained with attention='full' (the bundled model: 'prefix')
 DEMO_FULL_NAME = "benchmarks/models/demo_full.pt"  # the same file as result files and messages name it
 BF16_FLAGS = ("amx_bf16", "avx512_bf16")           # the CPU instructions that compute in bfloat16 (AMX tiles, AVX512-BF16)

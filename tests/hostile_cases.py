@@ -3,7 +3,7 @@
 Each case is a small function `build(world, d) -> Spec` that crafts its input inside the empty directory `d` and
 returns the command line (or the Python call) plus what must hold afterwards. `run_case` runs it (in this process, or
 in a fresh child process whose wall time and peak memory are measured) and `judge` lists what went wrong; an empty
-list means the case behaved. `tests/test_hostile.py` runs the catalogue under pytest, `benchmarks/hostile.py` prints
+list means the case behaved. `tests/test_hostile.py` runs the catalogue under pytest, `benchmarks/perf/hostile.py` prints
 a table of it.
 
 The rules (the hostile-input contract):

@@ -1,7 +1,7 @@
 """Plain-loop oracles for `longdancediff.metrics`: each measure's definition written as directly as
 possible (loops over joints, frames, window offsets, relations, beats, sub-sequences, stencils).
 They are slow (about a second per 20-second dance) and exist only to be compared with the
-vectorized versions, by tests/test_metrics.py and benchmarks/bench_metrics.py."""
+vectorized versions, by tests/test_metrics.py and benchmarks/perf/bench_metrics.py."""
 import math
 
 import numpy as np

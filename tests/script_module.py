@@ -8,7 +8,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_script(relpath: str):
-    "The module of `ROOT / relpath`, executed fresh (e.g. 'benchmarks/ablation.py')."
+    "The module of `ROOT / relpath`, executed fresh (e.g. 'benchmarks/experiments/ablation.py')."
     path = ROOT / relpath
     if str(path.parent) not in sys.path: sys.path.insert(0, str(path.parent))   # as `python path` does: its helpers beside it
     spec = importlib.util.spec_from_file_location("script_" + path.stem, path)

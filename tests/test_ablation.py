@@ -1,4 +1,4 @@
-"""The Table 2 harness (benchmarks/ablation.py): its statistics, its verdicts, and a tiny end-to-end run of --quick."""
+"""The Table 2 harness (benchmarks/experiments/ablation.py): its statistics, its verdicts, and a tiny end-to-end run of --quick."""
 import json, math
 
 import pytest
@@ -6,7 +6,7 @@ from script_module import load_script
 
 
 
-def load(): return load_script("benchmarks/ablation.py")
+def load(): return load_script("benchmarks/experiments/ablation.py")
 
 
 ab = load()

@@ -1,4 +1,4 @@
-"""benchmarks/bench_sampling.py's part against the data: a small run end to end (2 songs x 1 seed x 2 s against a toy
+"""benchmarks/perf/bench_sampling.py's part against the data: a small run end to end (2 songs x 1 seed x 2 s against a toy
 dataset of 2 dances), its JSON record, and its options."""
 import json
 
@@ -10,7 +10,7 @@ from script_module import load_script
 
 
 @pytest.fixture(scope="module")
-def bench(): return load_script("benchmarks/bench_sampling.py")
+def bench(): return load_script("benchmarks/perf/bench_sampling.py")
 
 
 SMALL = ["--data-only", "--songs", "2", "--seeds", "1", "--seconds", "2", "--toy-n", "2", "--toy-seconds", "2", "--threads", "1"]
@@ -25,9 +25,9 @@ def test_small_run_prints_and_records_every_measure(bench, tmp_path, capsys):
                   "Beat Align / truth's", "beat-column control", "FID_k vs the data", "2 song-and-seed pairs"):
         assert label in out, label
     r = json.loads((tmp_path / "r.json").read_text())
-    assert r["command"].startswith("python benchmarks/bench_sampling.py --data-only") and r["machine"] and r["date"]
+    assert r["command"].startswith("python benchmarks/perf/bench_sampling.py --data-only") and r["machine"] and r["date"]
     assert "commit" in r["code"] or "version" in r["code"]
-    assert r["meta"]["fingerprint"] and r["meta"]["command"].startswith("python benchmarks/bench_sampling.py --data-only")
+    assert r["meta"]["fingerprint"] and r["meta"]["command"].startswith("python benchmarks/perf/bench_sampling.py --data-only")
     assert r["reference"]["split"] == "all" and r["reference"]["n"] == 2 and r["reference"]["made"]["n"] == 2
     assert r["settings"]["generation"]["seam_blend"] == 20            # the dance command's default: the model's
     pairs = r["results"]["pairs"]

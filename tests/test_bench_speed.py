@@ -1,4 +1,4 @@
-"""benchmarks/bench_speed.py: the default's ratio to EDGE (the timings stubbed, a stand-in decoder for EDGE's checkout),
+"""benchmarks/perf/bench_speed.py: the default's ratio to EDGE (the timings stubbed, a stand-in decoder for EDGE's checkout),
 and the scaling rows on tiny dances in child processes (seconds)."""
 import json
 
@@ -9,7 +9,7 @@ from script_module import load_script
 
 
 @pytest.fixture(scope="module")
-def bench(): return load_script("benchmarks/bench_speed.py")
+def bench(): return load_script("benchmarks/perf/bench_speed.py")
 
 
 STAND_IN = '''import torch
@@ -56,7 +56,7 @@ def test_the_default_against_edge(bench, tmp_path, monkeypatch, capsys):
     stored = json.loads((tmp_path / "r.json").read_text())
     assert stored["dance"]["default"] == name and stored["dance"]["ratio"] == {name: pytest.approx(0.6)}
     assert stored["dance"]["full"] == dict(ours_s=[0.9], edge_s=[1.2], prefix_s=[])
-    assert stored["meta"]["command"].startswith("python benchmarks/bench_speed.py --edge")
+    assert stored["meta"]["command"].startswith("python benchmarks/perf/bench_speed.py --edge")
 
 
 def test_scaling_rows(bench, tmp_path, capsys):

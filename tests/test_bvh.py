@@ -132,7 +132,7 @@ def test_bvh_errors(dance, tmp_path):
 @pytest.mark.skipif(__import__("shutil").which("blender") is None, reason="blender is not installed")
 def test_blender_imports_our_bvh():
     """Blender (headless, a few seconds) imports the BVH with the right frames, names and joint positions."""
-    script = Path(__file__).resolve().parents[1] / "benchmarks" / "check_blender_bvh.py"
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "perf" / "check_blender_bvh.py"
     r = subprocess.run([sys.executable, str(script), "--quick"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and "SUMMARY check_blender_bvh: PASS" in r.stdout, r.stdout[-2000:] + r.stderr[-2000:]
 

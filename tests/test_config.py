@@ -193,7 +193,7 @@ def test_stored_configs_without_padding_or_vel_space_keep_their_old_meaning():
         old = Config.from_stored(d)
         assert (old.embed_padding, old.vel_space) == ("zeros", "fk")
     assert Config().vel_space == "rep" and Config.from_preset("toy").vel_space == "rep"
-    assert Config().embed_padding == "replicate" and Config.from_preset("toy").embed_padding == "replicate"   # benchmarks/edge_spike.py
+    assert Config().embed_padding == "replicate" and Config.from_preset("toy").embed_padding == "replicate"   # benchmarks/experiments/edge_spike.py
     demo = Config.from_preset("demo")
     assert (demo.embed_padding, demo.vel_space, demo.lambda_vel) == ("zeros", "fk", 0.01)
 

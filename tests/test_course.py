@@ -501,10 +501,12 @@ def test_the_quarto_sidebar_follows_the_map():
 
 
 def test_the_benchmarks_readme_is_their_index():
-    "benchmarks/README.md has a row for every script of benchmarks/ and names every file of benchmarks/results/."
+    """benchmarks/README.md has a row for every script of benchmarks/perf/ and benchmarks/experiments/ (by its path
+    there) and names every file of benchmarks/results/."""
     text = (ROOT / "benchmarks" / "README.md").read_text()
-    scripts = set(re.findall(r"^\| `(\w+\.py)` \|", text, re.M))
-    assert scripts == {p.name for p in (ROOT / "benchmarks").glob("*.py")}, scripts ^ {p.name for p in (ROOT / "benchmarks").glob("*.py")}
+    scripts = set(re.findall(r"^\| `((?:perf|experiments)/\w+\.py)` \|", text, re.M))
+    there = {p.relative_to(ROOT / "benchmarks").as_posix() for p in (ROOT / "benchmarks").glob("*/*.py")}
+    assert scripts == there, scripts ^ there
     results = ROOT / "benchmarks" / "results"
     named = set(re.findall(r"`([\w./-]+\.(?:json|png|txt|md))`", text))
     missing = [p.relative_to(results).as_posix() for p in results.rglob("*") if p.is_file()]

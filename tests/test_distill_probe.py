@@ -9,7 +9,7 @@ from script_module import load_script
 
 
 
-def probe(): return load_script("benchmarks/distill_probe.py")
+def probe(): return load_script("benchmarks/experiments/distill_probe.py")
 
 
 def setup(seed=0):

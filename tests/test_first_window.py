@@ -11,7 +11,7 @@ def rows(silence: list, mirror: list) -> dict:
 
 
 def test_the_difference_is_paired_and_the_song_is_the_unit():
-    mod = load_script("benchmarks/first_window.py")
+    mod = load_script("benchmarks/experiments/first_window.py")
     # 2 songs x 3 seeds; mirror is 0.1 lower on song 1 and 0.3 lower on song 2, whatever each dance's own level
     s = [0.5, 0.9, 0.1, 0.4, 0.8, 0.6]
     m = [x - 0.1 for x in s[:3]] + [x - 0.3 for x in s[3:]]
@@ -24,7 +24,7 @@ def test_the_difference_is_paired_and_the_song_is_the_unit():
 
 
 def test_dances_without_a_beat_in_the_segment_are_left_out():
-    mod = load_script("benchmarks/first_window.py")
+    mod = load_script("benchmarks/experiments/first_window.py")
     s, m = [0.5, np.nan, 0.7, 0.2], [0.4, 0.3, 0.6, 0.1]
     out = mod.paired_differences(rows(s, m), n_songs=1)["opening"]["BA"]
     assert out["n"] == 3 and out["mean"] == pytest.approx(-0.1)

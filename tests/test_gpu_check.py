@@ -4,7 +4,7 @@ import torch
 from script_module import load_script
 
 
-def gpu_check(): return load_script("benchmarks/gpu_check.py")
+def gpu_check(): return load_script("benchmarks/perf/gpu_check.py")
 
 
 def test_relative_difference_is_against_the_reference():

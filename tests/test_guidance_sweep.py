@@ -7,7 +7,7 @@ from script_module import load_script
 
 
 
-def sweep(): return load_script("benchmarks/guidance_sweep.py")
+def sweep(): return load_script("benchmarks/experiments/guidance_sweep.py")
 
 
 def pausing_dance(lag: float, period: int = 36, n: int = 1200) -> np.ndarray:

@@ -3,7 +3,7 @@
 Every loader, writer and command must refuse crafted input with one clear line (exit 1, or 2 for command-line
 syntax), write and delete nothing it was not asked to, and stay within seconds and a few hundred MB. Cases of class
 `resources` run in a child process whose wall time and peak memory are measured; the rest run `cli.main` in this
-process. `python benchmarks/hostile.py` prints the same catalogue as a table.
+process. `python benchmarks/perf/hostile.py` prints the same catalogue as a table.
 """
 import os, sys
 from pathlib import Path

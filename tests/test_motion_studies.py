@@ -1,5 +1,5 @@
-"""The small versions of the studies behind the bundled model: benchmarks/motion_sweep.py (training-length curve,
-guidance choice) and benchmarks/seam_check.py (fidelity at low noise, the seam jump), end to end in seconds."""
+"""The small versions of the studies behind the bundled model: benchmarks/experiments/motion_sweep.py (training-length curve,
+guidance choice) and benchmarks/experiments/seam_check.py (fidelity at low noise, the seam jump), end to end in seconds."""
 import json
 import math
 
@@ -10,11 +10,11 @@ from script_module import load_script
 
 
 @pytest.fixture(scope="module")
-def sweep(): return load_script("benchmarks/motion_sweep.py")
+def sweep(): return load_script("benchmarks/experiments/motion_sweep.py")
 
 
 @pytest.fixture(scope="module")
-def seam(): return load_script("benchmarks/seam_check.py")
+def seam(): return load_script("benchmarks/experiments/seam_check.py")
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_small_sweep_records_each_checkpoint_and_weight(sweep, tmp_path, capsys,
     assert [row["guidance"] for row in r["rows"]] == [1.0, 4.0] and all(len(row["pairs"]) == 2 for row in r["rows"])
     from longdancediff.checkpoints import load_checkpoint
     assert r["rows"][0]["step"] == load_checkpoint(ck)["step"]
-    assert r["choice"]["chosen"] in (1.0, 4.0) and r["meta"]["command"].startswith("python benchmarks/motion_sweep.py")
+    assert r["choice"]["chosen"] in (1.0, 4.0) and r["meta"]["command"].startswith("python benchmarks/experiments/motion_sweep.py")
     for row in r["rows"]:
         m, h = row["speed_ratio"][:2]
         assert m > 0 and h >= 0
@@ -92,7 +92,7 @@ def test_speeds_of_a_known_motion(seam):
 
 
 @pytest.fixture(scope="module")
-def probe(): return load_script("benchmarks/rollout_probe.py")
+def probe(): return load_script("benchmarks/experiments/rollout_probe.py")
 
 
 def test_block_speeds_split_seams_from_insides(probe):

@@ -45,11 +45,11 @@ def test_a_stored_result_is_fresh_until_the_package_changes(tmp_path):
     start = bc.run_start(root=root)
     assert start["fingerprint"] == bc.fingerprint(root / "longdancediff") and start["started"] and start["machine"]
     out = bc.store_result(tmp_path / "res" / "r.json", dict(command="the script's own", score=0.5), start,
-                          ["--seeds", "3", "--out", "a b.json"], ROOT / "benchmarks" / "edge_spike.py", seeds=3)
+                          ["--seeds", "3", "--out", "a b.json"], ROOT / "benchmarks" / "experiments" / "edge_spike.py", seeds=3)
     stored = json.loads(out.read_text())
     assert stored["score"] == 0.5 and stored["command"] == "the script's own"       # the script's fields stay as they are
     meta = stored["meta"]
-    assert meta["command"] == "python benchmarks/edge_spike.py --seeds 3 --out 'a b.json'"
+    assert meta["command"] == "python benchmarks/experiments/edge_spike.py --seeds 3 --out 'a b.json'"
     assert meta["fingerprint"] == start["fingerprint"] and meta["seeds"] == 3 and meta["finished"] >= meta["started"]
     assert not list(out.parent.glob("*.tmp*"))                                       # written atomically, nothing left over
     fresh, label = bc.result_status(out, root=root)
@@ -127,19 +127,34 @@ def test_a_result_that_names_a_clean_commit_is_judged_by_that_commit(tmp_path):
     assert "local changes" not in bc.result_status(out, root=root)[1]
 
 
-STORING = ("ablation.py", "bench_sampling.py", "distill_probe.py", "edge_spike.py", "first_window.py", "gpu_check.py",
-           "guidance_sweep.py", "mi_effect.py", "sampler_settings.py")   # the benchmarks that store a JSON result
+STORING = ("perf/bench_sampling.py", "perf/bench_speed.py", "perf/gpu_check.py", "experiments/ablation.py",
+           "experiments/distill_probe.py", "experiments/edge_spike.py", "experiments/first_window.py",
+           "experiments/guidance_sweep.py", "experiments/mi_effect.py", "experiments/motion_sweep.py",
+           "experiments/rollout_probe.py", "experiments/sampler_settings.py", "experiments/seam_check.py")
+SCRIPTS = sorted((ROOT / "benchmarks").glob("*/*.py"))          # perf/ (the speed suite) and experiments/ (the studies)
 
 
 def test_every_benchmark_stores_its_results_through_the_one_writer():
     "No benchmark writes a JSON file by itself; bench_train's per-process files are temporary, read back by its parent."
-    for script in sorted((ROOT / "benchmarks").glob("*.py")):
-        if script.name in ("bench_train.py", "bench_common.py"): continue
+    assert len(SCRIPTS) > 20
+    for script in SCRIPTS:
+        if script.name == "bench_train.py": continue
         text = script.read_text()
         assert not re.search(r"write_text\(json\.dumps|json\.dump\(", text), f"{script.name}: stores JSON without store_result"
     for name in STORING:
         text = (ROOT / "benchmarks" / name).read_text()
         assert "store_result(" in text and "run_start()" in text, f"{name}: does not store through run_start/store_result"
+        assert not re.search(r'"python benchmarks/', text), f"{name}: writes its command by hand (bench_common.command_line)"
+
+
+def test_every_benchmark_has_the_one_command_line_shape():
+    "`--help` from argparse, `--out PATH` where it stores a result, `--threads N` where it runs torch; no other names."
+    for script in SCRIPTS:
+        text = script.read_text()
+        assert "argparse.ArgumentParser(" in text, f"{script.name}: no argparse command line"
+        assert '"--json"' not in text and '"--output"' not in text, f"{script.name}: stores with another option than --out"
+        if script.relative_to(ROOT / "benchmarks").as_posix() in STORING:
+            assert '"--out"' in text, f"{script.name}: stores a result but has no --out"
 
 
 def test_stored_results_are_listed_with_what_they_were_measured_on():

@@ -1,4 +1,4 @@
-"""benchmarks/sampler_settings.py: the restated bar, the re-reading of the stored studies, and a tiny study with the
+"""benchmarks/experiments/sampler_settings.py: the restated bar, the re-reading of the stored studies, and a tiny study with the
 reseed control and the seam and glitch scores (8 dances of 2 s, one or two steps a chunk: seconds)."""
 import json
 import math
@@ -13,7 +13,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 
 
 @pytest.fixture(scope="module")
-def ss(): return load_script("benchmarks/sampler_settings.py")
+def ss(): return load_script("benchmarks/experiments/sampler_settings.py")
 
 
 def rel(r, lo, hi): return dict(rel=r, rel_lo=lo, rel_hi=hi)

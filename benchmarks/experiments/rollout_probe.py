@@ -13,8 +13,8 @@ seam blending off, from the idle seed, with the model's defaults (or `--guidance
 
 Means over the song-and-seed pairs with the half-widths of their 95 % t-intervals (`evaluate.mean_interval`).
 
-    python benchmarks/rollout_probe.py longdancediff/assets/demo.pt runs/anchor_s0 --data toy_data
-    python benchmarks/rollout_probe.py runs/demo --data toy_data --songs 1 --seeds 1 --seconds 4 --at 2 --block 2  # seconds
+    python benchmarks/experiments/rollout_probe.py longdancediff/assets/demo.pt runs/anchor_s0 --data toy_data
+    python benchmarks/experiments/rollout_probe.py runs/demo --data toy_data --songs 1 --seeds 1 --seconds 4 --at 2 --block 2  # seconds
 """
 import argparse, sys
 from pathlib import Path
@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine, run_start, store_result
 from bench_sampling import bench_songs
 from longdancediff.aist import AISTPP

@@ -10,8 +10,8 @@ to first predicted frame), the first step (predicted frame 0 to 1), the interior
 F-2 to F-1). The true futures of the same windows give the data's values. Prints per run and per padding the mean
 and a 95 % interval over seeds (Student t), and writes everything to a JSON file.
 
-    python benchmarks/edge_spike.py                      # 3 seeds x 2 paddings x 1500 steps, about 10-15 min on 1 thread
-    python benchmarks/edge_spike.py --steps 300 --seeds 2 --out /tmp/edge.json     # a quick look
+    python benchmarks/experiments/edge_spike.py                      # 3 seeds x 2 paddings x 1500 steps, about 10-15 min on 1 thread
+    python benchmarks/experiments/edge_spike.py --steps 300 --seeds 2 --out /tmp/edge.json     # a quick look
 """
 import argparse, json, sys, tempfile, time
 from pathlib import Path
@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench_common import machine, run_start, store_result
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
+from bench_common import command_line, machine, run_start, store_result
 
 
 def mean_ci(xs) -> tuple[float, float]:
@@ -67,10 +68,11 @@ def main(argv=None):
     ap.add_argument("--paddings", nargs="+", default=["zeros", "replicate"])
     ap.add_argument("--vel-space", choices=["rep", "fk"], help="velocity loss of the runs (default: the toy preset's; "
                     "fk also sets lambda_vel=0.01)")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "edge_spike.json"))
+    ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "results" / "edge_spike.json"))
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     args = ap.parse_args(argv)
     start = run_start()
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     overrides = {} if args.vel_space is None else dict(vel_space=args.vel_space, **({"lambda_vel": 0.01} if args.vel_space == "fk" else {}))
     from longdancediff.model import Config
     from longdancediff.toy import toy_data_dir
@@ -107,7 +109,7 @@ def main(argv=None):
         print(f"{pad:10s} " + " ".join(f"{row[k][0]:7.3f} +- {row[k][1]:4.3f}" for k in ("seam", "first", "interior", "last", "first_over_interior")))
     print(f"{'data':10s} " + " ".join(f"{truth[k]:7.3f}         " for k in ("seam", "first", "interior", "last"))
           + f" {truth['first'] / truth['interior']:7.3f}")
-    result = dict(command="python benchmarks/edge_spike.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+    result = dict(command=command_line(argv, __file__),
                   preset="toy", embed_kernel=c.embed_kernel, vel_space=c.vel_space, lambda_vel=c.lambda_vel, steps=args.steps, seeds=args.seeds, windows=n,
                   data=dict(n_songs=8, seconds=12, seed=0), truth=truth, summary=summary, runs=runs,
                   units="mean joint speed, m/s; intervals: 95 % Student t over seeds")

@@ -1,7 +1,7 @@
 """Data benchmark: toy-data generation speed, loader speed, and the toy dances' beat alignment and foot sliding.
 
-    python benchmarks/bench_data.py --quick          # 8 dances of 12 s (about a minute on a busy laptop)
-    python benchmarks/bench_data.py                  # 64 dances of 30 s, the default toy set
+    python benchmarks/perf/bench_data.py --quick          # 8 dances of 12 s (about a minute on a busy laptop)
+    python benchmarks/perf/bench_data.py                  # 64 dances of 30 s, the default toy set
 
 Prints one line per measurement and a one-line summary at the end. Figures:
 * generation: seconds of dance written per wall-clock second by `make_toy_dataset` (music synthesis, wav
@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+import sys
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff import aist, toy, windows
 from longdancediff.music import beat_column, music_features

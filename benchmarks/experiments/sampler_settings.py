@@ -28,8 +28,8 @@ fastest joint outruns the toy ground truth's 99.9th-percentile frame peak) and, 
 `--seam-blend 0` (as the paper preset makes them), the seam ratio (body speed into each chunk's first frame over the
 chunk's other frames).
 
-    python benchmarks/sampler_settings.py --dances 32 --seconds 6 --jobs 2     # about 10 minutes wall on 2 quiet cores
-    python benchmarks/sampler_settings.py --reread benchmarks/results/sampler_settings_256*.json   # stored, restated bar
+    python benchmarks/experiments/sampler_settings.py --dances 32 --seconds 6 --jobs 2     # about 10 minutes wall on 2 quiet cores
+    python benchmarks/experiments/sampler_settings.py --reread benchmarks/results/sampler_settings_256*.json   # stored, restated bar
 
 The result is written to benchmarks/results/sampler_settings.json (with the command, the seeds and the package version).
 """
@@ -41,7 +41,8 @@ import numpy as np
 import torch
 
 import longdancediff
-from bench_common import DEMO_FULL, DEMO_FULL_NAME, machine, run_start, store_result
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
+from bench_common import DEMO_FULL, DEMO_FULL_NAME, command_line, machine, run_start, store_result
 from longdancediff.files import atomic_path, check_number
 from longdancediff.sampling import load_dance_model, generate
 from longdancediff.music import music_features, beat_column
@@ -94,7 +95,7 @@ def restated_pass(metric: str, v: dict, bar: float = BAR) -> bool:
 def old_pass(v: dict, bar: float = BAR) -> bool:
     "The earlier bar: the whole interval of the relative difference `v` inside +-`bar`."
     return bool(-bar < v["rel_lo"] and v["rel_hi"] < bar)
-OUT = Path(__file__).parent / "results" / "sampler_settings.json"
+OUT = Path(__file__).resolve().parents[1] / "results" / "sampler_settings.json"
 
 
 def demo_model(checkpoint: Path | None = None):
@@ -324,7 +325,7 @@ def main(argv=None):
     for i in range(len(given) - 1, -1, -1):                 # the cache directory changes no number: leave it out
         if given[i] == "--cache": del given[i:i + 2]
         elif given[i].startswith("--cache="): del given[i]
-    res = dict(command="python benchmarks/sampler_settings.py " + shlex.join(given), version=longdancediff.__version__,
+    res = dict(command=command_line(given, __file__), version=longdancediff.__version__,
                machine=machine(), model=str(a.checkpoint or DEMO_FULL_NAME), baseline=base, settings=settings,
                dances=n, seconds=seconds, seeds=list(range(first, first + n)), song_seeds=[100 + i for i in range(first, first + n)],
                bpm=[s["bpm"] for s in ss], ground_truth="data.toy_dance(beats of song i, seed=i)", bar=BAR,

@@ -33,15 +33,15 @@ Sections (each prints its figures and says what is measured and what is extrapol
              across lengths at one step count, and a chunk's cost is proportional to its steps.
   [cli]      wall time of `longdancediff dance --seconds 20` (bundled demo model and track; a fresh process each,
              start-up, music features and writing included) with the defaults and with the options given.
-  [quality]  with --quality: benchmarks/sampler_settings.py, the paired study of the samplers, precisions and steps on
+  [quality]  with --quality: benchmarks/experiments/sampler_settings.py, the paired study of the samplers, precisions and steps on
              the bundled demo model (`--seeds` dances of `--quality-seconds`), which stores its result in
              benchmarks/results/sampler_settings.json.
 
-    python benchmarks/bench_speed.py --edge PATH --no-cli           # speed; about 5 minutes on one thread
-    python benchmarks/bench_speed.py --edge PATH --no-cli --full 2  # and the whole dance, both models; about 12 minutes
-    python benchmarks/bench_speed.py --no-speed --no-cli --quality  # quality of the levers (demo model); about 40 minutes
-    python benchmarks/bench_speed.py --edge PATH --no-cli --default-only --full 1   # the default against EDGE only
-    python benchmarks/bench_speed.py --no-speed --no-cli --scaling --scaling-paper-steps 5   # cost as dances grow
+    python benchmarks/perf/bench_speed.py --edge PATH --no-cli           # speed; about 5 minutes on one thread
+    python benchmarks/perf/bench_speed.py --edge PATH --no-cli --full 2  # and the whole dance, both models; about 12 minutes
+    python benchmarks/perf/bench_speed.py --no-speed --no-cli --quality  # quality of the levers (demo model); about 40 minutes
+    python benchmarks/perf/bench_speed.py --edge PATH --no-cli --default-only --full 1   # the default against EDGE only
+    python benchmarks/perf/bench_speed.py --no-speed --no-cli --scaling --scaling-paper-steps 5   # cost as dances grow
 
 On a CPU without bfloat16 units (no AMX, no AVX512-BF16: `model.fast_bf16` is False) every bf16 row is skipped, and
 says so: torch would emulate bfloat16 there, several times slower than fp32, and the default is fp32 anyway.
@@ -52,7 +52,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench_common import machine, run_start, store_result
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
+from bench_common import command_line, machine, run_start, store_result
 from longdancediff.model import Config, Denoiser, example_inputs, fast_bf16
 from longdancediff.data import Normalizer
 from longdancediff.sampling import (DanceModel, DanceSampler, idle_motion, precision_context, bf16_weights,
@@ -444,7 +445,7 @@ def main(argv=None):
                     help="option sets for the `dance` timings besides the defaults")
     ap.add_argument("--no-speed", action="store_true", help="skip the forward, dance and EDGE timings")
     ap.add_argument("--quality", action="store_true",
-                    help="the paired quality study of the settings on the demo model (runs benchmarks/sampler_settings.py)")
+                    help="the paired quality study of the settings on the demo model (runs benchmarks/experiments/sampler_settings.py)")
     ap.add_argument("--default-only", action="store_true", help="time the default alone against EDGE (no [forward] rows, "
                     "no alternatives, no prefix rows): the ratio in the fewest minutes")
     ap.add_argument("--scaling", action="store_true", help="the scaling rows: whole dances at each --scaling-seconds, time "
@@ -502,7 +503,7 @@ def main(argv=None):
         quality(args.seeds, args.quality_seconds)
     if args.out:
         given = list(sys.argv[1:] if argv is None else argv)
-        result["command"] = "python benchmarks/bench_speed.py " + shlex.join(given)
+        result["command"] = command_line(given, __file__)
         store_result(args.out, result, start, given, __file__)
         print(f"written {args.out}")
     return result

@@ -1,7 +1,7 @@
 """How long the documented demo command takes, start-up included, and where the time goes.
 
-    python benchmarks/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages] [--compare DIR] [--threads 1,2]
-    python benchmarks/bench_cli.py --full-attention --repeats 8
+    python benchmarks/perf/bench_cli.py [--repeats 3] [--seconds 20] [--stages-only | --no-stages] [--compare DIR] [--threads 1,2]
+    python benchmarks/perf/bench_cli.py --full-attention --repeats 8
 
 1. End to end: `longdancediff dance --seconds 20 --out <tmp>/d --format npz --quiet`, as a user runs it, in a fresh
    process each time. *cold*: the first run after installing, with an empty feature cache (`LONGDANCEDIFF_CACHE`)
@@ -24,6 +24,7 @@ Wall-clock figures depend on how busy the machine is; the script prints the load
 import argparse, json, os, subprocess, sys, tempfile, time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import DEMO_FULL, machine
 from longdancediff.cli import physical_cores, _auto_threads
 

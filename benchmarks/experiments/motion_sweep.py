@@ -17,16 +17,17 @@ study ran) picks one weight from the rows of each checkpoint, pooled over the ch
 * the weight that meets the most is chosen; ties go to the dances closest to the data in speed and at the seams,
   the smallest |log(speed ratio)| + |log(seam ratio)|, then to the smaller weight.
 
-    python benchmarks/motion_sweep.py runs/anchor_s0/snap_*.pt --data toy_data --out benchmarks/results/train_curve.json
-    python benchmarks/motion_sweep.py runs/anchor_s0 runs/anchor_s1 --guidance 1,1.5,2,2.5,3,4 --song-seed 100 \\
+    python benchmarks/experiments/motion_sweep.py runs/anchor_s0/snap_*.pt --data toy_data --out benchmarks/results/train_curve.json
+    python benchmarks/experiments/motion_sweep.py runs/anchor_s0 runs/anchor_s1 --guidance 1,1.5,2,2.5,3,4 --song-seed 100 \\
         --data toy_data --choose --out benchmarks/results/guidance_motion.json
-    python benchmarks/motion_sweep.py runs/demo --songs 2 --seeds 1 --seconds 2 --toy-n 2 --toy-seconds 2   # seconds
+    python benchmarks/experiments/motion_sweep.py runs/demo --songs 2 --seeds 1 --seconds 2 --toy-n 2 --toy-seconds 2   # seconds
 """
 import argparse, math, re, sys, tempfile, time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine, run_start, store_result
 from bench_sampling import PAIR_KEYS, against_data, bench_songs, reference_set, _ci, _positive
 from longdancediff.cli import _threads

@@ -16,9 +16,9 @@ over songs x seeds, per start; then, since both starts make the same dances but 
 noise), the paired difference mirror - silence, over the dances and with the song as the unit (each song's mean
 difference: a song's seeds share its music, so that interval is the one that speaks for other songs).
 
-    python benchmarks/first_window.py                  # demo track x 8 seeds
-    python benchmarks/first_window.py --seeds 16 --songs 7      # 8 songs x 16 seeds; about 2 minutes on one thread
-    python benchmarks/first_window.py --seeds 16 --songs 7 --checkpoint benchmarks/models/demo_full.pt \
+    python benchmarks/experiments/first_window.py                  # demo track x 8 seeds
+    python benchmarks/experiments/first_window.py --seeds 16 --songs 7      # 8 songs x 16 seeds; about 2 minutes on one thread
+    python benchmarks/experiments/first_window.py --seeds 16 --songs 7 --checkpoint benchmarks/models/demo_full.pt \
         --out benchmarks/results/first_window_full.json          # the full-attention demo model
 """
 import argparse, json, os, platform, time
@@ -27,14 +27,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench_common import machine, run_start, store_result
+import sys
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
+from bench_common import command_line, machine, run_start, store_result
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.metrics import beat_align, freezing_rate
 from longdancediff.music import beat_column, music_features
 from longdancediff.toy_music import synth_music
 from longdancediff.sampling import LEAD_INS, generate, load_dance_model, training_padding, window_padding
 
-OUT = Path(__file__).parent / "results" / "first_window.json"
+OUT = Path(__file__).resolve().parents[1] / "results" / "first_window.json"
 
 
 def ci(xs) -> tuple[float, float]:
@@ -124,9 +126,7 @@ def main():
             print(f"  {part:8s} {k:6s} {v['mean']:+7.3f} [{v['lo']:+.3f}, {v['hi']:+.3f}] (n = {v['n']})"
                   + (f"   by song [{v['song_lo']:+.3f}, {v['song_hi']:+.3f}]" if "song_lo" in v else ""))
     print(f"\n{wall:.0f} s")
-    result = dict(command="python benchmarks/first_window.py " + " ".join(
-                      f"--{k} {v}" for k, v in (("seeds", a.seeds), ("songs", a.songs), ("segment", a.segment))) +
-                      ("" if a.checkpoint is None else f" --checkpoint {a.checkpoint}"),
+    result = dict(command=command_line(script=__file__),
                   checkpoint="bundled demo" if a.checkpoint is None else str(a.checkpoint), preset=c.preset,
                   songs=[s for s, _ in songs], seeds=a.seeds, segment_frames=seg, first_window_padding=pad,
                   training_padding=training_padding(c), summary=summary, paired=paired, per_dance=rows, seconds=wall,

@@ -11,14 +11,17 @@ scores every dance against the song's own beats:
 If the model danced only to its beat columns, "only its beats" would score like "as trained" and "other beats" like
 chance. Means with 95 % t-intervals over songs x seeds.
 
-    python benchmarks/beat_control.py                 # 4 songs x 2 seeds x 20 s, about 4 minutes on 2 cores
-    python benchmarks/beat_control.py --seeds 3 --seconds 30
+    python benchmarks/experiments/beat_control.py                 # 4 songs x 2 seeds x 20 s, about 4 minutes on 2 cores
+    python benchmarks/experiments/beat_control.py --seeds 3 --seconds 30
 """
 import argparse, time
 
 import numpy as np
 import torch
 
+import sys
+from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff.cli import bundled_checkpoint
 from longdancediff.toy import toy_dance, frame_loudness, TOY_TEMPO_SPREAD, TOY_TEMPO_JUMP, TOY_SECTION_BARS

@@ -7,9 +7,9 @@ model, and compare the prediction with what it becomes when the music is swapped
 past is swapped. Prints, per t, the prediction error (mean squared, normalized units) of each variant and the mean
 squared change of the prediction. A model that uses the music changes its prediction when the music changes.
 
-    python benchmarks/music_use.py --data toy_data                       # the bundled demo model
-    python benchmarks/music_use.py --data toy_data --checkpoint runs/demo/checkpoint.pt
-    python benchmarks/music_use.py --toy                                 # a small cached toy dataset instead of --data
+    python benchmarks/experiments/music_use.py --data toy_data                       # the bundled demo model
+    python benchmarks/experiments/music_use.py --data toy_data --checkpoint runs/demo/checkpoint.pt
+    python benchmarks/experiments/music_use.py --toy                                 # a small cached toy dataset instead of --data
 """
 import argparse
 import sys
@@ -17,6 +17,8 @@ import sys
 import numpy as np
 import torch
 
+from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 
 
@@ -28,7 +30,9 @@ def main(argv=None):
     ap.add_argument("--windows", type=int, default=128, help="validation windows to use (default 128)")
     ap.add_argument("--steps", type=int, nargs="+", default=[50, 300, 700], help="diffusion steps t to test")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
     if not args.data and not args.toy: ap.error("give --data DIR or --toy")
     from longdancediff.cli import _asset, DEMO_CHECKPOINT
     from longdancediff.train import build_datasets

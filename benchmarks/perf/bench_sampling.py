@@ -16,18 +16,18 @@ pairs (default 4 songs x 2 seeds x 60 s) generated with the model's defaults, as
 ratio, glitch rate, foot-sliding ratio and freezing share against the toy dataset's dances (default: all splits of one
 made like the bundled model's training data, or --data), the seam ratio from a second generation with seam_blend=0
 (same songs and seeds), Beat Align over the toy truth's with the beat-column control (the song with another song's
-beat columns, as benchmarks/beat_control.py) and chance beside it, and FID_k of the set against the data; means with
+beat columns, as benchmarks/experiments/beat_control.py) and chance beside it, and FID_k of the set against the data; means with
 95 % t-intervals over the pairs; --out stores them as JSON with the command, commit, machine and date. Several tempi, none with a beat period that is a multiple of the 20-frame chunk: at
 120 BPM (30 frames) every second beat falls on a chunk boundary, and a model whose speed dips at its boundaries scores
 well above chance without hearing the music.
 
 Speed and memory do not depend on the weights: without a trained checkpoint an untrained demo-preset model is timed.
 
-    python benchmarks/bench_sampling.py --quick        # 5 s dances, 20 s quality run; about 2-3 minutes here
-    python benchmarks/bench_sampling.py                # the figures the issue asks for
-    python benchmarks/bench_sampling.py --checkpoint runs/demo/checkpoint.pt
-    python benchmarks/bench_sampling.py --data-only --threads 1 --out benchmarks/results/against_data.json
-    python benchmarks/bench_sampling.py --data-only --songs 2 --seeds 1 --seconds 2 --toy-n 2 --toy-seconds 2   # seconds
+    python benchmarks/perf/bench_sampling.py --quick        # 5 s dances, 20 s quality run; about 2-3 minutes here
+    python benchmarks/perf/bench_sampling.py                # the figures the issue asks for
+    python benchmarks/perf/bench_sampling.py --checkpoint runs/demo/checkpoint.pt
+    python benchmarks/perf/bench_sampling.py --data-only --threads 1 --out benchmarks/results/against_data.json
+    python benchmarks/perf/bench_sampling.py --data-only --songs 2 --seeds 1 --seconds 2 --toy-n 2 --toy-seconds 2   # seconds
 """
 import argparse, json, subprocess, sys, tempfile, time
 from pathlib import Path
@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench_common import machine, run_start, store_result
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
+from bench_common import command_line, machine, run_start, store_result
 from longdancediff.model import Config, Denoiser
 from longdancediff.data import Normalizer
 from longdancediff.sampling import DanceModel, generate, load_dance_model
@@ -397,7 +398,7 @@ def _positive(kind):
 def write_result(path: Path, args, argv, ref_info, songs, r, extra: dict):
     "The JSON record: the command, the commit, machine and date as the run began (`extra`), the settings, every number."
     from longdancediff.evaluate import _clean
-    out = dict(command=" ".join(["python", "benchmarks/bench_sampling.py", *argv]), code=extra["code"], machine=extra["machine"],
+    out = dict(command=command_line(argv, __file__), code=extra["code"], machine=extra["machine"],
                date=extra["date"],
                settings=dict(checkpoint=str(extra["checkpoint"]), songs=[x["bpm"] for x in songs], seeds=args.seeds,
                              seconds=args.seconds, threads=args.threads, beat_control=not args.no_beat_control,

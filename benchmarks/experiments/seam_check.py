@@ -13,8 +13,8 @@ On windows of a dataset's split (real pasts and their music, as training cuts th
 
 Means with 95 % t-intervals over the windows (`evaluate.mean_interval`).
 
-    python benchmarks/seam_check.py longdancediff/assets/demo.pt runs/anchor_s0 --data toy_data
-    python benchmarks/seam_check.py runs/demo --data toy_data --windows 4 --steps 2      # seconds
+    python benchmarks/experiments/seam_check.py longdancediff/assets/demo.pt runs/anchor_s0 --data toy_data
+    python benchmarks/experiments/seam_check.py runs/demo --data toy_data --windows 4 --steps 2      # seconds
 """
 import argparse, sys
 from pathlib import Path
@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine, run_start, store_result
 from longdancediff.cli import _threads
 from longdancediff.diffusion import NoiseSchedule, q_sample

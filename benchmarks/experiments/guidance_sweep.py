@@ -15,7 +15,7 @@ the test pieces' ground truth (few dances: rough). The last table compares each 
 piece and seed, at each model's chosen weight: mean difference and 95 % t interval.
 
     longdancediff make-toy-data toy_data --n 64 --seconds 30 --seed 0        # the demo model's data
-    python benchmarks/guidance_sweep.py --data toy_data --model bundled --model full=benchmarks/models/demo_full.pt --jobs 2
+    python benchmarks/experiments/guidance_sweep.py --data toy_data --model bundled --model full=benchmarks/models/demo_full.pt --jobs 2
 
 `--model LABEL=PATH` takes a checkpoint or run directory; `bundled` alone is the bundled demo model. With `--cache DIR`
 each (model, weight) run is kept in DIR, and a later call with the same pieces, seeds and length reuses the runs whose
@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from bench_common import machine, run_start, store_result
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
+from bench_common import command_line, machine, run_start, store_result
 
 PER_DANCE = ("BeatAlign", "beat_lag", "speed", "FootSliding", "PFC")
 SCALE = {"PFC": 1e4}          # tables and summaries give PFC x 10^4, as EDGE reports it; the per-dance rows keep pfc()'s value
@@ -197,7 +198,7 @@ def main(argv=None):
                          "only what is missing")
     ap.add_argument("--group", type=parse_group, action="append", default=[],
                     help="NAME=LABEL,LABEL,...: give two, to compare two networks over their models (the model as the unit)")
-    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "guidance_sweep.json")
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "results" / "guidance_sweep.json")
     a = ap.parse_args(argv)
     start = run_start()
     labels = [m[0] for m in a.model]
@@ -291,7 +292,7 @@ def main(argv=None):
         for k, r in summary["groups"].items():
             print(f"  {k:12s} {g0} {' '.join(f'{v:.3f}' for v in r[g0])} | {g1} {' '.join(f'{v:.3f}' for v in r[g1])}"
                   f" | {r['diff']:+.3f} [{r['diff'] - r['half']:+.3f}, {r['diff'] + r['half']:+.3f}] (df {r['df']:.1f})")
-    summary.update(command="python benchmarks/" + " ".join(shlex.quote(s) for s in [Path(__file__).name] + (argv or sys.argv[1:])),
+    summary.update(command=command_line(argv, __file__),
                    weights=a.weights, seeds=a.seeds, seconds=a.seconds, version=__version__, torch=torch.__version__,
                    checkpoints={lab: ck or "bundled" for lab, ck in a.model})
     store_result(a.out, summary, start, argv, __file__)

@@ -14,14 +14,17 @@ over --seconds of the demo track (or --music):
 Two control rows: keyframes held hard (ease=0), and a root path twice as wide (1.2 m) as the toy data's root ever
 wanders. Means with 95 % t-intervals over the seeds.
 
-    python benchmarks/bench_editing.py               # 5 seeds x 10 s, about 2 minutes on 2 cores
-    python benchmarks/bench_editing.py --seeds 3 --seconds 6
+    python benchmarks/perf/bench_editing.py               # 5 seeds x 10 s, about 2 minutes on 2 cores
+    python benchmarks/perf/bench_editing.py --seeds 3 --seconds 6
 """
 import argparse, os, time
 
 import numpy as np
 import torch
 
+import sys
+from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff.cli import bundled_checkpoint, bundled_music
 from longdancediff.evaluate import mean_interval

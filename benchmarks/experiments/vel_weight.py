@@ -8,14 +8,17 @@ total loss. Then, with "rep", the weight that gives the velocity term the same s
 lambda = s * (loss without the velocity term) / ((1 - s) * rep velocity loss). Prints each seed, the mean and a
 95 % interval (Student t), and the median.
 
-    python benchmarks/vel_weight.py                 # 5 seeds, batch 64, a few seconds
-    python benchmarks/vel_weight.py --seeds 10
+    python benchmarks/experiments/vel_weight.py                 # 5 seeds, batch 64, a few seconds
+    python benchmarks/experiments/vel_weight.py --seeds 10
 """
 import argparse
 
 import numpy as np
 import torch
 
+import sys
+from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff.evaluate import mean_interval
 
@@ -26,8 +29,9 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--preset", default="toy")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     args = ap.parse_args(argv)
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     from longdancediff.model import Config
     from longdancediff.toy import toy_data_dir
     from longdancediff.train import build_datasets, TrainObjective

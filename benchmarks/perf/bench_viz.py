@@ -7,15 +7,17 @@ itself, a GIF, and a BVH export + re-read. Prints frames per second and the real
 Optionally: a matplotlib mplot3d baseline (redrawing 23 3D lines a frame) and the SMPL mesh path
 with a synthetic model.
 
-    python benchmarks/bench_viz.py --quick          # 2 s dance
-    python benchmarks/bench_viz.py                  # 20 s dance, 640x480
-    python benchmarks/bench_viz.py --mplot3d 60 --mesh 1.0
+    python benchmarks/perf/bench_viz.py --quick          # 2 s dance
+    python benchmarks/perf/bench_viz.py                  # 20 s dance, 640x480
+    python benchmarks/perf/bench_viz.py --mplot3d 60 --mesh 1.0
 """
 import argparse, tempfile, time
 from pathlib import Path
 
 import numpy as np
 
+import sys
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff import video, viz
 from longdancediff.bvh import read_bvh, write_bvh

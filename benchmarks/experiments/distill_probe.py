@@ -26,7 +26,7 @@ each the mean over the windows with a 95 % t interval, and the paired difference
 grid. One training run per learning rate: a demonstration, not a study.
 
     longdancediff make-toy-data toy_data --n 64 --seconds 30 --seed 0      # the demo model's dataset
-    python benchmarks/distill_probe.py --data toy_data                     # about 12 minutes on one thread
+    python benchmarks/experiments/distill_probe.py --data toy_data                     # about 12 minutes on one thread
 
 The result is written to benchmarks/results/distill_probe.json.
 """
@@ -37,12 +37,13 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from bench_common import DEMO_FULL, DEMO_FULL_NAME, machine, run_start, store_result
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
+from bench_common import DEMO_FULL, DEMO_FULL_NAME, command_line, machine, run_start, store_result
 from longdancediff.checkpoints import load_model
 from longdancediff.diffusion import NoiseSchedule, q_sample, ddim_step, ddim_timesteps, sample_loop
 from longdancediff.train import build_datasets
 
-OUT = Path(__file__).parent / "results" / "distill_probe.json"
+OUT = Path(__file__).resolve().parents[1] / "results" / "distill_probe.json"
 
 
 def landing_coef(sched: NoiseSchedule, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -141,7 +142,7 @@ def main(argv=None):
     grid = ddim_timesteps(config.T, 50)
     plain = rms(on_grid(teacher, sched, ddim_timesteps(config.T, 25), m, p, xT))
     before = rms(on_grid(teacher, sched, grid[::2], m, p, xT))
-    res = dict(command="python benchmarks/distill_probe.py " + shlex.join(sys.argv[1:] if argv is None else argv),
+    res = dict(command=command_line(argv, __file__),
                machine=machine(),
                teacher=f"{DEMO_FULL_NAME}, DDIM 50, guidance w = {config.guidance_weight:g}",
                windows=a.eval, steps=a.steps, teacher_25=interval(plain), teacher_on_student_grid=interval(before), runs={})

@@ -24,9 +24,9 @@ A check passes when its difference is under the bound printed beside it: float32
 up to the order of the sums, bfloat16 keeps about 3 significant digits. The script exits with status 1 if a check
 fails, and with 2 if a section raised.
 
-    python benchmarks/gpu_check.py                      # on cuda:0; about 3 minutes on one recent GPU
-    python benchmarks/gpu_check.py --edge PATH          # and EDGE's decoder (a Stanford-TML/EDGE checkout)
-    python benchmarks/gpu_check.py --device cpu --quick # the script itself, on the CPU (every comparison CPU vs CPU)
+    python benchmarks/perf/gpu_check.py                      # on cuda:0; about 3 minutes on one recent GPU
+    python benchmarks/perf/gpu_check.py --edge PATH          # and EDGE's decoder (a Stanford-TML/EDGE checkout)
+    python benchmarks/perf/gpu_check.py --device cpu --quick # the script itself, on the CPU (every comparison CPU vs CPU)
 """
 import argparse, json, platform, sys, tempfile, time, traceback
 from pathlib import Path
@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 import bench_common, bench_speed, bench_train                       # noqa: E402  (the benchmarks' own helpers, from this folder)
 from longdancediff.checkpoints import load_model     # noqa: E402
 from longdancediff.cli import bundled_checkpoint, bundled_music
@@ -43,7 +44,7 @@ from longdancediff.music import music_features
 from longdancediff.sampling import DanceModel, generate, load_dance_model, precision_context
 from longdancediff.train import train
 
-OUT = Path(__file__).parent / "results" / "gpu_check.json"
+OUT = Path(__file__).resolve().parents[1] / "results" / "gpu_check.json"
 # Bounds of the checks (relative for losses and predictions, metres for joints); see the docstring
 BOUNDS = {"train fp32": 1e-3, "train bf16": 5e-2, "checkpoint": 1e-4, "sample fp32": 1e-3, "sample bf16": 0.05}
 
@@ -247,7 +248,7 @@ def main(argv=None):
                 "throughput": lambda: check_throughput(device, ["demo"] if a.quick else ["demo", "paper"], a.quick),
                 "speed": lambda: check_speed(device, a.edge, whole=not a.quick)}
     t0 = time.perf_counter()
-    res = {"command": "python benchmarks/gpu_check.py " + " ".join(sys.argv[1:] if argv is None else argv),
+    res = {"command": bench_common.command_line(argv, __file__),
            "machine": machine(device), "failed": [], "errors": []}
     show("machine", res["machine"]); save(res, a.out, start, argv)
     for name, run in sections.items():

@@ -11,11 +11,11 @@ first step (which pays for allocations), as global examples per second. Peak mem
 high-water mark (ru_maxrss; for torchrun the largest over the ranks), in MiB; with CUDA also
 torch.cuda.max_memory_allocated.
 
-    python benchmarks/bench_train.py --quick          # few steps per case (toy 12, demo 4, paper 3; torchrun toy 12)
-    python benchmarks/bench_train.py                  # more steps for steadier figures
-    python benchmarks/bench_train.py --presets toy --threads 2
-    python benchmarks/bench_train.py --precisions fp32      # float32 only
-    python benchmarks/bench_train.py --device cuda          # on a GPU (pinned memory, non-blocking copies, NCCL for torchrun)
+    python benchmarks/perf/bench_train.py --quick          # few steps per case (toy 12, demo 4, paper 3; torchrun toy 12)
+    python benchmarks/perf/bench_train.py                  # more steps for steadier figures
+    python benchmarks/perf/bench_train.py --presets toy --threads 2
+    python benchmarks/perf/bench_train.py --precisions fp32      # float32 only
+    python benchmarks/perf/bench_train.py --device cuda          # on a GPU (pinned memory, non-blocking copies, NCCL for torchrun)
 """
 import argparse, json, os, resource, subprocess, sys, tempfile, time
 from pathlib import Path

@@ -1,7 +1,7 @@
 """Run the hostile-input catalogue (tests/hostile_cases.py) and print how the command and the API behaved, per class.
 
-    python benchmarks/hostile.py                 # every case, the benchmark-only variants too
-    python benchmarks/hostile.py --only resources,messages --child-all --keep /tmp/hostile
+    python benchmarks/perf/hostile.py                 # every case, the benchmark-only variants too
+    python benchmarks/perf/hostile.py --only resources,messages --child-all --keep /tmp/hostile
 
 Columns: class | tried | behaved | misbehaved | peak RSS (child processes) | time; then each misbehaving case with why.
 Cases of class `resources` always run in a child process (its peak memory is what is measured); `--child-all` runs
@@ -11,8 +11,9 @@ from __future__ import annotations
 import argparse, os, shutil, sys, tempfile, time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
 import hostile_cases as H
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 
 

@@ -14,18 +14,20 @@ and measures on the validation windows (`dependence_report`): HSIC and linear pr
 past windows and generated futures (lower = less dependent), the diversity of futures drawn for the same past
 (metres, higher = more diverse), and the validation reconstruction loss at the last step (`val_recon`, lower = better
 fit). Prints per-seed rows, the mean with a 95 % t-interval over seeds for every variant, the paired differences
-(variant minus I off, same seed) with their 95 % t-intervals, and the time per run; `--json` writes all of it.
+(variant minus I off, same seed) with their 95 % t-intervals, and the time per run; `--out` writes all of it.
 
-    python benchmarks/mi_effect.py --quick                                   # 2 seeds x 100 steps, a smoke test
-    python benchmarks/mi_effect.py --json benchmarks/results/mi_effect.json  # 5 seeds x 500 steps
-    python benchmarks/mi_effect.py --lambda-mi 0.1 --seeds 0 1 2 3 --variants "I off" vsd
-    python benchmarks/mi_effect.py --seeds 0 1 2 --variants "I off" code vsd kl --json benchmarks/results/mi_forms.json
+    python benchmarks/experiments/mi_effect.py --quick                                   # 2 seeds x 100 steps, a smoke test
+    python benchmarks/experiments/mi_effect.py --out benchmarks/results/mi_effect.json  # 5 seeds x 500 steps
+    python benchmarks/experiments/mi_effect.py --lambda-mi 0.1 --seeds 0 1 2 3 --variants "I off" vsd
+    python benchmarks/experiments/mi_effect.py --seeds 0 1 2 --variants "I off" code vsd kl --out benchmarks/results/mi_forms.json
 
 The JSON also records the date, the code version (git commit) and the machine (`bench_common`).
 """
 import argparse, datetime, functools, json, math, platform, shlex, shutil, tempfile, time
 from pathlib import Path
 
+import sys
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 
 VARIANTS = ("I off", "code", "code-detached", "vsd", "kl")
@@ -56,9 +58,9 @@ def main():
     ap.add_argument("--lambda-mi", type=float, default=1.0)
     ap.add_argument("--perceptual", action="store_true", help="keep the motion perceptual losses on (switch M)")
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--json", type=Path, help="write the per-seed rows and the summaries to this JSON file")
+    ap.add_argument("--out", type=Path, help="write the per-seed rows and the summaries to this JSON file")
     args = ap.parse_args()
-    from bench_common import run_start, store_result    # the code as the run begins; the benchmarks' one writer
+    from bench_common import command_line, run_start, store_result    # the code as the run begins; the benchmarks' one writer
     start = run_start()
     if "I off" not in args.variants: ap.error("--variants must include 'I off' (the paired differences are against it)")
     import torch
@@ -107,20 +109,15 @@ def main():
     print("\npaired difference, variant minus I off (same seed): mean ± 95 % t-interval half-width")
     for v, d in paired.items():
         print(f"{v:14s} " + " ".join(f"{fmt(d[k]):>18s}" for k in KEYS))
-    if args.json:
-        res = {"command": "python benchmarks/mi_effect.py" + (f" --steps {steps}" if args.steps else "") +
-                          (f" --seeds {' '.join(map(str, seeds))}" if args.seeds else "") +
-                          (" --quick" if args.quick else "") + f" --lambda-mi {args.lambda_mi}" +
-                          (" --perceptual" if args.perceptual else "") + f" --threads {args.threads}" +
-                          (" --variants " + " ".join(map(shlex.quote, args.variants))
-                           if list(args.variants) != list(VARIANTS) else "") + f" --json {args.json}",
+    if args.out:
+        res = {"command": command_line(script=__file__),
                "steps": steps, "seeds": seeds, "lambda_mi": args.lambda_mi, "perceptual": args.perceptual,
                "threads": args.threads, "preset": "toy", "train_windows": len(data[0]), "val_windows": len(data[1]),
                "torch": torch.__version__, "python": platform.python_version(),
                "variants": list(args.variants), "rows": rows, "summary": summary, "paired_vs_I_off": paired,
                "interval": "95 % Student t over seeds (mean ± half)"}
-        store_result(args.json, res, start, script=__file__)
-        print(f"wrote {args.json}")
+        store_result(args.out, res, start, script=__file__)
+        print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

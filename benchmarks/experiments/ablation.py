@@ -21,17 +21,18 @@ difference (same seed, switch on minus off) with its 95 % t-interval, how many s
 the wall time per row. Written to OUT: ablation.json (everything: per-seed values, config, command, budget) and
 ablation.png (each metric per row, seeds as dots, mean and interval).
 
-    python benchmarks/ablation.py --quick       # small version, not evidence: 12 models of 40 steps, about 2 min on one core
-    python benchmarks/ablation.py --jobs 2 --out benchmarks/results/ablation
+    python benchmarks/experiments/ablation.py --quick       # small version, not evidence: 12 models of 40 steps, about 2 min on one core
+    python benchmarks/experiments/ablation.py --jobs 2 --out benchmarks/results/ablation
         # the full budget: 7 rows x 5 seeds, 300 steps, 48 toy dances (6 test), 2 dances of 60 s per test dance;
         # one model (train, dance, noise-free dance, score) takes about 65-75 s on an idle core, so about 20 min
         # with --jobs 2 on two idle cores (two to four times that on a busy machine)
-    python benchmarks/ablation.py --jobs 2 --seeds 5 --steps 1000                         # a longer budget
-    python benchmarks/ablation.py --from-json benchmarks/results/ablation/ablation.json     # statistics again, no training
+    python benchmarks/experiments/ablation.py --jobs 2 --seeds 5 --steps 1000                         # a longer budget
+    python benchmarks/experiments/ablation.py --from-json benchmarks/results/ablation/ablation.json     # statistics again, no training
 """
 import argparse, json, math, os, platform, shlex, sys, time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import code_version, cpu_name, run_start, store_result
 
 

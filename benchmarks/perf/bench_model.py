@@ -11,12 +11,14 @@ Each case runs in a fresh subprocess so its memory figure is its own:
   * CUDA: torch.cuda.max_memory_allocated during the pass minus the memory allocated before it, in MiB.
 Time: median wall time of `--repeats` passes after `--warmup` passes, in ms.
 
-    python benchmarks/bench_model.py --quick           # 1 warm-up, 3 timed passes per case
-    python benchmarks/bench_model.py                   # 3 warm-up, 20 timed passes
-    python benchmarks/bench_model.py --device cuda --presets paper --batches 1 32 128
+    python benchmarks/perf/bench_model.py --quick           # 1 warm-up, 3 timed passes per case
+    python benchmarks/perf/bench_model.py                   # 3 warm-up, 20 timed passes
+    python benchmarks/perf/bench_model.py --device cuda --presets paper --batches 1 32 128
 """
 import argparse, json, os, statistics, subprocess, sys, time
 
+from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 
 

@@ -15,8 +15,8 @@ runs once per dance (it takes about two seconds a dance). A relative difference 
 |ours - ref| / max(|ref|, 1e-12 * max |ref| of that feature type): values that are zero or near
 zero in the reference are compared against the scale of their feature type, not against themselves.
 
-    python benchmarks/bench_metrics.py --bailando /path/to/Bailando      # about 2 s a dance for the reference
-    python benchmarks/bench_metrics.py --quick                           # loop oracles on 2 dances, extrapolated
+    python benchmarks/perf/bench_metrics.py --bailando /path/to/Bailando      # about 2 s a dance for the reference
+    python benchmarks/perf/bench_metrics.py --quick                           # loop oracles on 2 dances, extrapolated
 """
 import argparse, contextlib, io, sys, time, warnings
 from pathlib import Path
@@ -25,11 +25,12 @@ import numpy as np
 import scipy
 import torch
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff.metrics import diversity, fid, geometric_features, kinetic_features, prepare_dance, procedural_dance
 from longdancediff.evaluate import evaluate
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
 from metric_oracles import geometric_features_loop, kinetic_features_loop  # noqa: E402
 
 TARGET_SPEEDUP, TARGET_REL = 200.0, 1e-6

@@ -7,8 +7,8 @@ CI (Blender starts in 5-30 s), so it is a script, not a test. Debian's blender 3
 where its BVH importer's open(..., 'rU') fails; the script patches that one call inside Blender. Exits 0 on success, 1 on a mismatch,
 0 with SKIP when there is no blender.
 
-    python benchmarks/check_blender_bvh.py --quick        # 2 s dance, ZXY channels
-    python benchmarks/check_blender_bvh.py --order XYZ --seconds 10
+    python benchmarks/perf/check_blender_bvh.py --quick        # 2 s dance, ZXY channels
+    python benchmarks/perf/check_blender_bvh.py --order XYZ --seconds 10
 """
 import argparse, json, math, shutil, subprocess, sys, tempfile, time
 from pathlib import Path

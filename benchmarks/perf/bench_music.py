@@ -13,16 +13,17 @@ limited to that many, ours with `workers=` the same), wall clock and CPU time, t
 largest difference between the two outputs. Wall-clock figures slow down when other jobs share the
 cores (the load average is printed); CPU time does so much less.
 
-    python benchmarks/bench_music.py --quick                              # 20 clips x 12 s, 60-s speed clip
-    python benchmarks/bench_music.py                                      # 40 clips x 30 s, 180-s speed clip
-    python benchmarks/bench_music.py --no-accuracy --speed-seconds 60     # speed only
-    python benchmarks/bench_music.py --profile --speed-seconds 60         # where the time goes
+    python benchmarks/perf/bench_music.py --quick                              # 20 clips x 12 s, 60-s speed clip
+    python benchmarks/perf/bench_music.py                                      # 40 clips x 30 s, 180-s speed clip
+    python benchmarks/perf/bench_music.py --no-accuracy --speed-seconds 60     # speed only
+    python benchmarks/perf/bench_music.py --profile --speed-seconds 60         # where the time goes
 """
 import argparse, os, subprocess, sys, tempfile, time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff.music import (SR, HOP, FEATURE_SETS, BEAT_COLUMN, detect_beats, music_features, write_wav, feature_slices)
 from longdancediff.toy_music import GENRES, synth_music, beat_f_measure
