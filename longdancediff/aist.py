@@ -16,6 +16,7 @@ import numpy as np
 from .skeleton import N_JOINTS
 from .files import read_text
 from .music import FPS
+from fastcore.basics import patch
 
 # %% auto #0
 __all__ = ['MAX_PICKLE_BYTES', 'MAX_PICKLE_DEPTH', 'AIST_FPS', 'MAX_POSE_RADIANS', 'MAX_ROOT_METRES', 'AIST_GENRES',
@@ -70,84 +71,97 @@ class _SafeUnpickler(pickle._Unpickler):
     def persistent_load(self, pid):
         raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays (it uses persistent ids)")
 
-    def _dtype(self, dtype) -> np.dtype:
-        try: dt = np.dtype(dtype)
-        except Exception:
-            raise ValueError(f"{self._name}: not a readable pickle (a malformed dtype {dtype!r:.80})") from None
-        return dt
+# %% ../nbs/02a_aist.ipynb #275aaca0
+@patch
+def _dtype(self: _SafeUnpickler, dtype) -> np.dtype:
+    try: dt = np.dtype(dtype)
+    except Exception:
+        raise ValueError(f"{self._name}: not a readable pickle (a malformed dtype {dtype!r:.80})") from None
+    return dt
 
-    def _array(self, shape, dtype):
-        "Count an array of `shape` and `dtype` against the budget before numpy allocates it."
-        dt = self._dtype(dtype)
-        try: shape = (int(shape),) if isinstance(shape, (int, np.integer)) else tuple(int(s) for s in shape)
-        except Exception:
-            raise ValueError(f"{self._name}: not a readable pickle (a malformed array shape {shape!r:.80})") from None
-        if any(s < 0 for s in shape):
-            raise ValueError(f"{self._name}: not a readable pickle (a negative array shape {shape})")
-        n = math.prod(shape) * dt.itemsize
-        self._declared += n
-        if n > self._budget or self._declared > self._budget:
-            raise ValueError(f"{self._name}: refused: it declares an array of shape {shape} of {dt} "
-                             f"({n / 2**30:.3g} GiB), more than its {self._budget - _DECLARED_SLACK} bytes can hold")
+@patch
+def _array(self: _SafeUnpickler, shape, dtype):
+    "Count an array of `shape` and `dtype` against the budget before numpy allocates it."
+    dt = self._dtype(dtype)
+    try: shape = (int(shape),) if isinstance(shape, (int, np.integer)) else tuple(int(s) for s in shape)
+    except Exception:
+        raise ValueError(f"{self._name}: not a readable pickle (a malformed array shape {shape!r:.80})") from None
+    if any(s < 0 for s in shape):
+        raise ValueError(f"{self._name}: not a readable pickle (a negative array shape {shape})")
+    n = math.prod(shape) * dt.itemsize
+    self._declared += n
+    if n > self._budget or self._declared > self._budget:
+        raise ValueError(f"{self._name}: refused: it declares an array of shape {shape} of {dt} "
+                         f"({n / 2**30:.3g} GiB), more than its {self._budget - _DECLARED_SLACK} bytes can hold")
 
-    def _call(self, func, args, kwargs=None, new: bool = False):
-        "Call an admitted global (or, `new`, its `__new__`) after checking what it would allocate."
-        args, kwargs = tuple(args), dict(kwargs or {})
-        if func is np.ndarray:
-            self._array(args[0] if args else kwargs.get("shape", ()),
-                        args[1] if len(args) > 1 else kwargs.get("dtype", float))
-        elif func is _RECONSTRUCT:
-            if len(args) != 3 or args[0] is not np.ndarray:
-                raise ValueError(f"{self._name}: not a readable pickle "
-                                 "(an array reconstruction with unexpected arguments)")
-            self._array(args[1], args[2])
-        elif func is _FROMBUFFER and len(args) >= 3: self._array(args[2], args[1])
-        elif func is _SCALAR and args: self._dtype(args[0])
-        elif func is np.dtype and args: self._dtype(args[0])
-        elif func in (bytes, bytearray) and any(isinstance(a, (int, np.integer)) for a in args):
-            raise ValueError(f"{self._name}: refused: it asks for {func.__name__}({args[0]!r:.40}), "
-                             "a buffer of a given size")
-        elif (func is codecs.encode and str(args[1] if len(args) > 1 else kwargs.get("encoding", "utf-8")).lower()
-              not in ("latin1", "latin-1", "iso-8859-1")):
-            raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays "
-                                    f"(it asks for codecs.encode with {args[1:2]!r:.40})")
-        if new:
-            if not isinstance(func, type):
-                raise ValueError(f"{self._name}: not a readable pickle (NEWOBJ of a non-class)")
-            return func.__new__(func, *args, **kwargs)
-        return func(*args, **kwargs)
+# %% ../nbs/02a_aist.ipynb #83934528
+@patch
+def _call(self: _SafeUnpickler, func, args, kwargs=None, new: bool = False):
+    "Call an admitted global (or, `new`, its `__new__`) after checking what it would allocate."
+    args, kwargs = tuple(args), dict(kwargs or {})
+    if func is np.ndarray:
+        self._array(args[0] if args else kwargs.get("shape", ()),
+                    args[1] if len(args) > 1 else kwargs.get("dtype", float))
+    elif func is _RECONSTRUCT:
+        if len(args) != 3 or args[0] is not np.ndarray:
+            raise ValueError(f"{self._name}: not a readable pickle "
+                             "(an array reconstruction with unexpected arguments)")
+        self._array(args[1], args[2])
+    elif func is _FROMBUFFER and len(args) >= 3: self._array(args[2], args[1])
+    elif func is _SCALAR and args: self._dtype(args[0])
+    elif func is np.dtype and args: self._dtype(args[0])
+    elif func in (bytes, bytearray) and any(isinstance(a, (int, np.integer)) for a in args):
+        raise ValueError(f"{self._name}: refused: it asks for {func.__name__}({args[0]!r:.40}), "
+                         "a buffer of a given size")
+    elif (func is codecs.encode and str(args[1] if len(args) > 1 else kwargs.get("encoding", "utf-8")).lower()
+          not in ("latin1", "latin-1", "iso-8859-1")):
+        raise UnsafePickleError(f"{self._name}: refused: not a pickle of numpy arrays "
+                                f"(it asks for codecs.encode with {args[1:2]!r:.40})")
+    if new:
+        if not isinstance(func, type):
+            raise ValueError(f"{self._name}: not a readable pickle (NEWOBJ of a non-class)")
+        return func.__new__(func, *args, **kwargs)
+    return func(*args, **kwargs)
 
-    def load_reduce(self):
-        args = self.stack.pop()
-        self.stack[-1] = self._call(self.stack[-1], args)
-    dispatch[pickle.REDUCE[0]] = load_reduce
+# %% ../nbs/02a_aist.ipynb #ab2c3e45
+@patch
+def load_reduce(self: _SafeUnpickler):
+    args = self.stack.pop()
+    self.stack[-1] = self._call(self.stack[-1], args)
 
-    def load_newobj(self):
-        args = self.stack.pop()
-        cls = self.stack.pop()
-        self.append(self._call(cls, args, new=True))
-    dispatch[pickle.NEWOBJ[0]] = load_newobj
+@patch
+def load_newobj(self: _SafeUnpickler):
+    args = self.stack.pop()
+    cls = self.stack.pop()
+    self.append(self._call(cls, args, new=True))
 
-    def load_newobj_ex(self):
-        kwargs = self.stack.pop()
-        args = self.stack.pop()
-        cls = self.stack.pop()
-        self.append(self._call(cls, args, kwargs, new=True))
-    dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex
+@patch
+def load_newobj_ex(self: _SafeUnpickler):
+    kwargs = self.stack.pop()
+    args = self.stack.pop()
+    cls = self.stack.pop()
+    self.append(self._call(cls, args, kwargs, new=True))
 
-    def _instantiate(self, klass, args):
-        self.append(self._call(klass, args))
+@patch
+def _instantiate(self: _SafeUnpickler, klass, args):
+    self.append(self._call(klass, args))
 
-    def load_build(self):
-        state, inst = self.stack[-1], self.stack[-2]
-        if isinstance(inst, np.ndarray):                     # (version,) shape, dtype, fortran, data
-            st = state[1:] if isinstance(state, tuple) and len(state) == 5 else state
-            if not (isinstance(st, tuple) and len(st) == 4):
-                raise ValueError(f"{self._name}: not a readable pickle (an array with a malformed state)")
-            self._array(st[0], st[1])
-        super().load_build()
-    dispatch[pickle.BUILD[0]] = load_build
+@patch
+def load_build(self: _SafeUnpickler):
+    state, inst = self.stack[-1], self.stack[-2]
+    if isinstance(inst, np.ndarray):                     # (version,) shape, dtype, fortran, data
+        st = state[1:] if isinstance(state, tuple) and len(state) == 5 else state
+        if not (isinstance(st, tuple) and len(st) == 4):
+            raise ValueError(f"{self._name}: not a readable pickle (an array with a malformed state)")
+        self._array(st[0], st[1])
+    pickle._Unpickler.load_build(self)
 
+_SafeUnpickler.dispatch.update({pickle.REDUCE[0]: _SafeUnpickler.load_reduce,
+                                pickle.NEWOBJ[0]: _SafeUnpickler.load_newobj,
+                                pickle.NEWOBJ_EX[0]: _SafeUnpickler.load_newobj_ex,
+                                pickle.BUILD[0]: _SafeUnpickler.load_build})
+
+# %% ../nbs/02a_aist.ipynb #669199bc
 def safe_pickle_load(path, max_bytes: int = MAX_PICKLE_BYTES):
     """Unpickle `path` (at most `max_bytes`) admitting only numpy arrays, dtypes and builtin containers, and no array
     larger than the file could hold; anything else raises `UnsafePickleError` or `ValueError`, naming the file."""
@@ -310,6 +324,7 @@ def read_names(path: Path) -> list[str]:
 
 _MUSIC_EXTS = (".wav", ".mp3", ".flac", ".ogg")
 
+# %% ../nbs/02a_aist.ipynb #4dc38156
 class AISTPP:
     "Index of one split of an `aist_plusplus_final` directory (or the toy dataset): `.sequences` of `AISTSequence`."
     def __init__(self, root, split: str | tuple | list = "train", music_dir=None, on_error: str = "raise"):
@@ -358,33 +373,6 @@ class AISTPP:
             warnings.warn(f"{root}: skipped {len(self.skipped)} of {len(seen) - len(self.ignored)} sequences of split "
                           f"{split!r}; first: {self.skipped[0][1]}")
 
-    def _find_music_dir(self, music_dir) -> Path:
-        if music_dir is not None:
-            d = Path(music_dir)
-            if d.exists() and not d.is_dir(): raise NotADirectoryError(f"{d}: is a file, expected the music directory")
-            if not d.is_dir(): raise FileNotFoundError(f"{d}: music directory not found")
-            return d
-        cands = [self.root / "all_musics", self.root / "wavs",
-                 self.root.parent / "all_musics", self.root.parent / "wavs"]
-        for d in cands:
-            if d.is_dir(): return d
-        raise FileNotFoundError(f"{self.root}: no music directory; looked for {', '.join(str(c) for c in cands)} "
-                                "(pass music_dir=...)")
-
-    def _index(self, name: str, listed_in: Path) -> AISTSequence:
-        try: info = parse_sequence_name(name)
-        except ValueError as e: raise ValueError(f"{listed_in}: {e}") from None
-        motion = self.root / "motions" / f"{name}.pkl"
-        if not motion.exists():
-            raise FileNotFoundError(f"{motion}: motion file of {name} (listed in {listed_in.name}) is missing")
-        for ext in _MUSIC_EXTS:
-            music = self.music_dir / f"{info['music_id']}{ext}"
-            if music.exists(): break
-        else:
-            raise FileNotFoundError(f"{self.music_dir / (info['music_id'] + '.wav')}: music file of {name} is missing")
-        return AISTSequence(name, info["genre"], info["situation"], info["dancer"], info["choreography"],
-                            info["music_id"], info["bpm"], motion, music)
-
     def __len__(self) -> int: return len(self.sequences)
     def __getitem__(self, i) -> AISTSequence: return self.sequences[i]
     def __iter__(self): return iter(self.sequences)
@@ -393,3 +381,33 @@ class AISTPP:
     def __repr__(self):
         return (f"AISTPP({str(self.root)!r}, split={self.split!r}: {len(self)} sequences, "
                 f"{len(self.ignored)} ignored, {len(self.skipped)} skipped)")
+
+# %% ../nbs/02a_aist.ipynb #ed51ac77
+@patch
+def _find_music_dir(self: AISTPP, music_dir) -> Path:
+    if music_dir is not None:
+        d = Path(music_dir)
+        if d.exists() and not d.is_dir(): raise NotADirectoryError(f"{d}: is a file, expected the music directory")
+        if not d.is_dir(): raise FileNotFoundError(f"{d}: music directory not found")
+        return d
+    cands = [self.root / "all_musics", self.root / "wavs",
+             self.root.parent / "all_musics", self.root.parent / "wavs"]
+    for d in cands:
+        if d.is_dir(): return d
+    raise FileNotFoundError(f"{self.root}: no music directory; looked for {', '.join(str(c) for c in cands)} "
+                            "(pass music_dir=...)")
+
+@patch
+def _index(self: AISTPP, name: str, listed_in: Path) -> AISTSequence:
+    try: info = parse_sequence_name(name)
+    except ValueError as e: raise ValueError(f"{listed_in}: {e}") from None
+    motion = self.root / "motions" / f"{name}.pkl"
+    if not motion.exists():
+        raise FileNotFoundError(f"{motion}: motion file of {name} (listed in {listed_in.name}) is missing")
+    for ext in _MUSIC_EXTS:
+        music = self.music_dir / f"{info['music_id']}{ext}"
+        if music.exists(): break
+    else:
+        raise FileNotFoundError(f"{self.music_dir / (info['music_id'] + '.wav')}: music file of {name} is missing")
+    return AISTSequence(name, info["genre"], info["situation"], info["dancer"], info["choreography"],
+                        info["music_id"], info["bpm"], motion, music)

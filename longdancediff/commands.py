@@ -22,7 +22,8 @@ __all__ = ['DANCE_FORMATS', 'write_dances', 'write_dance', 'cmd_dance', 'cmd_tra
 # %% ../nbs/12a_commands.ipynb #35edc2b8
 DANCE_FORMATS = ("npz", "pkl", "mp4", "gif", "bvh")
 
-def _add_dance(p):
+def _add_dance_io(p):
+    "The options of what `dance` reads and writes: the music, the length, the output files and the checkpoint."
     p.add_argument("--music", help="music file (wav, mp3, ...); default: the bundled demo track")
     p.add_argument("--seconds", type=_number(0, MAX_SECONDS, lo_open=True),
                    help="length of the dance; default: the whole music")
@@ -32,6 +33,9 @@ def _add_dance(p):
                    help=f"comma-separated formats for a stem --out, from {','.join(DANCE_FORMATS)}")
     p.add_argument("--checkpoint", help="model checkpoint (.pt) or a run directory holding checkpoint.pt; "
                                         "default: the bundled demo checkpoint")
+
+def _add_dance_sampling(p):
+    "The options of how the dance is sampled: the reverse process, its seeds and the motion it starts from."
     p.add_argument("--sampler", choices=SAMPLERS, help="reverse process; default: the checkpoint's config")
     p.add_argument("--steps", type=_number(1, MAX_SAMPLE_STEPS, integer=True),
                    help="DDIM steps (DDPM always takes T); default: the checkpoint's config")
@@ -54,6 +58,10 @@ def _add_dance(p):
                    help="what the seed hears before the music: 'silence' (padding) or 'mirror' (the song's first "
                         "seconds mirrored, so the first chunk hears no more padding than training windows); "
                         "default silence")
+
+# %% ../nbs/12a_commands.ipynb #793d66f3
+def _add_dance_editing(p):
+    "The editing options: keyframes, a body part kept from another dance, a root path, and where they apply."
     e = p.add_argument_group("editing", "give part of the dance and let the model dance the rest (needs --seconds)")
     e.add_argument("--keyframes", metavar="FILE",
                    help="dance file whose poses at the --at times are keyframes (or that holds one frame per time)")
@@ -70,6 +78,9 @@ def _add_dance(p):
                    help="seconds of the dance that --keep and --path cover (default: all of it)")
     e.add_argument("--ease", type=_number(0, 10), default=0.25,
                    help="seconds over which the dance eases into and out of what is given")
+
+def _add_dance_speed(p):
+    "The options of speed and the machine: the network's arithmetic, the kept tokens, the feature cache, threads."
     p.add_argument("--precision", choices=("fp32", "bf16", "auto"),
                    help="arithmetic of the network: fp32, bf16 (bfloat16 autocast, the head in fp32; fast on CPUs with "
                         "bf16 units and on GPUs) or auto (bf16 where the hardware has it); "
@@ -85,10 +96,18 @@ def _add_dance(p):
     p.add_argument("--threads", type=_threads_arg, default="auto",
                    help="CPU threads for torch; auto: one per physical core, at most 4 (small models run "
                         "fastest on few threads: on a busy machine use 1)")
+
+def _add_dance(p):
+    "The options of the `dance` subcommand, in the order `--help` lists them."
+    _add_dance_io(p)
+    _add_dance_sampling(p)
+    _add_dance_editing(p)
+    _add_dance_speed(p)
     _common(p, device=True,
             overwrite="replace existing output files (all of them are written first, then swapped in together); "
                       "without it, any existing output stops the command before it starts")
 
+# %% ../nbs/12a_commands.ipynb #ecac4c12
 def _refresh(s: str) -> tuple[int, int]:
     """An argparse type: `N` or `N,M`, whole numbers of diffusion steps in [1, 1000], as the pair `(N, M)`
     (`N,N` for `N`)."""

@@ -25,11 +25,9 @@ __all__ = ['MAX_D_MODEL', 'MAX_LAYERS', 'MAX_FF_DIM', 'MAX_WINDOW', 'MAX_TOKENS'
 
 # %% ../nbs/03a_config.ipynb #7c042365
 @dataclass(frozen=True)
-class Config:
-    """Every setting of a LongDanceDiff run; the defaults are the `paper` preset.
-    `Config.from_preset(name, **overrides)` builds a preset."""
+class _DataFields:
+    "The name of the preset, and the data: frame rate, frames and windows."
     preset: str = "paper"            # the name of the preset this config was built from
-    # -- data: frame rate, frames and windows
     fps: int = 60
     feature_set: str = "paper"       # the music features (01_music)
     music_dim: int = 438             # numbers a music frame
@@ -41,6 +39,10 @@ class Config:
     stride: int = 20                 # frames between training windows
     music_align: str = "end"         # where the music window sits against past + future (data.music_span)
     phase_jitter: float = 0.0        # training windows: the past up to this many frames off the music (02_data)
+
+@dataclass(frozen=True)
+class _ModelFields(_DataFields):
+    "The network, and the switches of Table 2."
     # -- network
     d_model: int = 512               # token width
     n_heads: int = 4
@@ -59,13 +61,21 @@ class Config:
     gtm: bool = True                 # G: a Global-Trajectory Modulation layer in every block
     shared_embedding: bool = True    # S: one embedding for the past and the noised future
     mi: bool = True                  # I: the mutual-information term
-    # -- diffusion and guidance
+
+# %% ../nbs/03a_config.ipynb #94288411
+@dataclass(frozen=True)
+class _DiffusionFields(_ModelFields):
+    "Diffusion and guidance."
     T: int = 1000                    # diffusion steps
     schedule: str = "cosine"         # "cosine" | "linear"
     cond_drop_prob: float = 0.0      # share of training examples whose music is replaced by the null token
     past_noise: float = 0.0          # training: noise of std up to this on the past (0: off; ours, 08_train)
     past_damp: float = 0.0           # training: share of windows whose past is slowed down (0: off; ours, 08_train)
     guidance_weight: float = 1.0     # classifier-free guidance weight w; 1 = plain conditional sampling
+
+@dataclass(frozen=True)
+class _LossFields(_DiffusionFields):
+    "The loss weights, and the settings of section 3.3's term."
     # -- loss weights
     lambda_pos: float = 1.0          # joint positions, m^2
     vel_space: str = "rep"           # the velocity loss: "rep" (normalized representation, as printed) | "fk" (joints)
@@ -77,7 +87,11 @@ class Config:
     mi_form: str = "code"
     mi_codes: int = 8
     mi_lr: float | None = None
-    # -- training
+
+# %% ../nbs/03a_config.ipynb #e5e58718
+@dataclass(frozen=True)
+class _TrainingFields(_LossFields):
+    "Training."
     batch_size: int = 126
     lr: float = 1e-4
     weight_decay: float = 0.0
@@ -91,7 +105,10 @@ class Config:
     snapshot_every: int = 0          # also keep snap_<step>.pt every this many steps (0: none): a training curve
     seed: int = 0
     num_workers: int = 0
-    # -- sampling
+
+@dataclass(frozen=True)
+class _SamplingFields(_TrainingFields):
+    "Sampling."
     sampler: str = "ddim"            # "ddim" | "ddpm" | "dpm++" (SAMPLERS)
     sample_steps: int = 50           # DDIM steps (DDPM runs all T)
     # the network's arithmetic when sampling: "fp32" | "bf16" | "auto" (bf16 where the hardware has it)
@@ -101,19 +118,39 @@ class Config:
     sample_refresh_late: int = 1     # the same once t <= T/2, where the noised future moves less from step to step
     seam_blend: int = 0              # frames over which a chunk's jump from its past is faded out (0: off)
 
+# %% ../nbs/03a_config.ipynb #47d71c58
+@dataclass(frozen=True)
+class Config(_SamplingFields):
+    """Every setting of a LongDanceDiff run; the defaults are the `paper` preset.
+    `Config.from_preset(name, **overrides)` builds a preset."""
     def __post_init__(self): check_config(self)                      # a Config that exists is a valid one
     def validate(self): check_config(self)                           # the same check, on demand
 
-    # Table 2's letters, read-only: `config.G` is `config.gtm`
-    M = property(lambda self: self.perceptual_losses, doc="Table 2's M: `perceptual_losses`.")
-    G = property(lambda self: self.gtm, doc="Table 2's G: `gtm`.")
-    S = property(lambda self: self.shared_embedding, doc="Table 2's S: `shared_embedding`.")
-    I = property(lambda self: self.mi, doc="Table 2's I: `mi`.")
+# %% ../nbs/03a_config.ipynb #b85dd0a6
+@patch(as_prop=True)
+def M(self: Config) -> bool:
+    "Table 2's M: `perceptual_losses`."
+    return self.perceptual_losses
 
-    @property
-    def n_tokens(self) -> int:
-        "Length of the Transformer's input sequence (music + past + future, + 1 for a timestep token)."
-        return self.music_len + self.past_len + self.future_len + (self.t_embed == "token")
+@patch(as_prop=True)
+def G(self: Config) -> bool:
+    "Table 2's G: `gtm`."
+    return self.gtm
+
+@patch(as_prop=True)
+def S(self: Config) -> bool:
+    "Table 2's S: `shared_embedding`."
+    return self.shared_embedding
+
+@patch(as_prop=True)
+def I(self: Config) -> bool:
+    "Table 2's I: `mi`."
+    return self.mi
+
+@patch(as_prop=True)
+def n_tokens(self: Config) -> int:
+    "Length of the Transformer's input sequence (music + past + future, + 1 for a timestep token)."
+    return self.music_len + self.past_len + self.future_len + (self.t_embed == "token")
 
 # %% ../nbs/03a_config.ipynb #2157605c
 # Limits on a config's sizes (each far above the paper preset; a crafted checkpoint must not allocate gigabytes)

@@ -20,6 +20,7 @@ from .data import load_aist_motion
 from .aist import check_motion_range
 # `_field`: a key of a mapping or an attribute of an object
 from .bvh import MAX_ABS_VALUE, _field, read_bvh, write_bvh
+from fastcore.basics import patch
 
 # %% auto #0
 __all__ = ['MAX_DANCE_FRAMES', 'MAX_DANCE_BYTES', 'MAX_TEXT_BYTES', 'DANCE_FORMATS', 'FPS_TOLERANCE', 'Dance',
@@ -63,22 +64,6 @@ class Dance:
         else: self._with_rotations()
         self.music = None if self.music is None else str(self.music)
 
-    def _with_rotations(self):
-        self.poses = _as_f32(self.poses, "poses", (N_JOINTS, 3))
-        self.trans = _as_f32(self.trans, "trans", (3,))
-        if len(self.trans) != len(self.poses):
-            raise ValueError(f"trans: {len(self.poses)} frames of poses but {len(self.trans)} of trans")
-        if self.joints is None: self.joints = joints_from_poses(self.poses, self.trans)
-        self.joints = _as_f32(self.joints, "joints", (N_JOINTS, 3))
-        if len(self.joints) != len(self.poses):
-            raise ValueError(f"joints: {len(self.poses)} frames of poses but {len(self.joints)} of joints")
-
-    def _joints_only(self):
-        if self.trans is not None:
-            raise ValueError("trans: given without poses; a dance of joint positions only has neither")
-        if self.joints is None: raise ValueError("a dance needs poses and trans, or joints: got none of them")
-        self.joints = _as_f32(self.joints, "joints", (N_JOINTS, 3))
-
     def __len__(self) -> int: return len(self.joints)
 
     @property
@@ -106,6 +91,25 @@ class Dance:
     def __repr__(self):
         kind = "" if self.has_rotations else ", joints only"
         return f"Dance({len(self)} frames, {self.seconds:.2f} s at {self.fps:g} fps{kind}, music={self.music!r})"
+
+# %% ../nbs/02d_dance.ipynb #2e5a20f1
+@patch
+def _with_rotations(self: Dance):
+    self.poses = _as_f32(self.poses, "poses", (N_JOINTS, 3))
+    self.trans = _as_f32(self.trans, "trans", (3,))
+    if len(self.trans) != len(self.poses):
+        raise ValueError(f"trans: {len(self.poses)} frames of poses but {len(self.trans)} of trans")
+    if self.joints is None: self.joints = joints_from_poses(self.poses, self.trans)
+    self.joints = _as_f32(self.joints, "joints", (N_JOINTS, 3))
+    if len(self.joints) != len(self.poses):
+        raise ValueError(f"joints: {len(self.poses)} frames of poses but {len(self.joints)} of joints")
+
+@patch
+def _joints_only(self: Dance):
+    if self.trans is not None:
+        raise ValueError("trans: given without poses; a dance of joint positions only has neither")
+    if self.joints is None: raise ValueError("a dance needs poses and trans, or joints: got none of them")
+    self.joints = _as_f32(self.joints, "joints", (N_JOINTS, 3))
 
 # %% ../nbs/02d_dance.ipynb #15d626d8
 def joints_from_poses(poses: np.ndarray, trans: np.ndarray, block: int = 2048) -> np.ndarray:

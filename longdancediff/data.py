@@ -16,6 +16,7 @@ from scipy.ndimage import gaussian_filter1d
 from .skeleton import (N_JOINTS, FOOT_JOINTS, axis_angle_to_rot6d, rot6d_to_axis_angle,
                                     forward_kinematics, foot_contacts)
 from .files import atomic_path, check_number, load_array
+from fastcore.basics import patch
 
 # %% auto #0
 __all__ = ['MAX_NORMALIZER_BYTES', 'MotionRep', 'encode_motion', 'decode_motion', 'Normalizer', 'kinematic_beats']
@@ -125,22 +126,6 @@ class Normalizer:
         self.constant = std < self.eps                              # (D,) bool
         self.std = np.where(self.constant, 1.0, std)                # the scale actually used
 
-    @classmethod
-    def fit(cls, data, eps: float = 1e-4) -> "Normalizer":
-        """Mean and std over every frame of `data`: one array `(..., D)` or a list of arrays `(N_i, D)` (e.g. one per
-        sequence)."""
-        arrays = [np.asarray(a) for a in (data if isinstance(data, (list, tuple)) else [data])]
-        if not arrays or any(a.ndim < 1 for a in arrays): raise ValueError("Normalizer.fit: no data")
-        D = arrays[0].shape[-1]
-        if any(a.shape[-1] != D for a in arrays):
-            raise ValueError("Normalizer.fit: arrays differ in their last dimension")
-        arrays = [a.reshape(-1, D) for a in arrays]
-        n = sum(len(a) for a in arrays)
-        if n == 0: raise ValueError("Normalizer.fit: no frames")
-        mean = sum(a.sum(0, dtype=np.float64) for a in arrays) / n
-        var = sum(((a - mean) ** 2).sum(0) for a in arrays) / n        # two passes: exact for near-constant dims
-        return cls(mean, np.sqrt(var), eps)
-
     @property
     def dim(self) -> int: return len(self.mean)
 
@@ -167,48 +152,71 @@ class Normalizer:
         return (y.astype(x.dtype if np.issubdtype(np.asarray(x).dtype, np.floating) else np.float32)
                 if isinstance(y, np.ndarray) else y)
 
-    def state_dict(self) -> dict:
-        "Tensors for a checkpoint (loads with `torch.load(..., weights_only=True)`)."
-        return {"mean": torch.from_numpy(self.mean.copy()), "std": torch.from_numpy(self.raw_std.copy()),
-                "eps": torch.tensor(self.eps, dtype=torch.float64)}
-
-    def load_state_dict(self, sd: dict) -> "Normalizer":
-        "Replace the statistics by those of `state_dict()` output; returns self."
-        other = Normalizer(torch.as_tensor(sd["mean"]).numpy(), torch.as_tensor(sd["std"]).numpy(),
-                           float(sd.get("eps", 1e-4)))
-        self.__dict__.update(other.__dict__)
-        return self
-
-    @classmethod
-    def from_state_dict(cls, sd: dict) -> "Normalizer": return cls([0.0], [1.0]).load_state_dict(sd)
-
-    def to_dict(self) -> dict:
-        "Plain lists, for JSON."
-        return {"mean": self.mean.tolist(), "std": self.raw_std.tolist(), "eps": self.eps}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "Normalizer": return cls(d["mean"], d["std"], d.get("eps", 1e-4))
-
-    def save(self, path, overwrite: bool = True) -> Path:
-        "Write the statistics to an `.npz` file, atomically (`overwrite=False`: refuse an existing file)."
-        path = Path(path)
-        with atomic_path(path, overwrite=overwrite) as tmp:
-            with open(tmp, "wb") as fh: np.savez(fh, mean=self.mean, std=self.raw_std, eps=np.float64(self.eps))
-        return path
-
-    @classmethod
-    def load(cls, path) -> "Normalizer":
-        "Read statistics written by `save` (headers checked before anything is allocated)."
-        path = Path(path)
-        z = load_array(path, max_bytes=MAX_NORMALIZER_BYTES)
-        if not isinstance(z, dict) or not {"mean", "std", "eps"} <= set(z):
-            raise ValueError(f"{path}: not a normalizer file: expected arrays 'mean', 'std' and 'eps'"
-                             + (f", got {sorted(z)}" if isinstance(z, dict) else ", got a single array"))
-        if z["eps"].size != 1: raise ValueError(f"{path}: eps has {z['eps'].size} values, expected 1")
-        try: return cls(z["mean"], z["std"], float(z["eps"].ravel()[0]))
-        except (TypeError, ValueError) as e: raise ValueError(f"{path}: {e}") from None
-
     def __repr__(self): return f"Normalizer(dim={self.dim}, constant={int(self.constant.sum())})"
+
+# %% ../nbs/02_data.ipynb #ce3a5226
+@patch(cls_method=True)
+def fit(cls: Normalizer, data, eps: float = 1e-4) -> Normalizer:
+    """Mean and std over every frame of `data`: one array `(..., D)` or a list of arrays `(N_i, D)` (e.g. one per
+    sequence)."""
+    arrays = [np.asarray(a) for a in (data if isinstance(data, (list, tuple)) else [data])]
+    if not arrays or any(a.ndim < 1 for a in arrays): raise ValueError("Normalizer.fit: no data")
+    D = arrays[0].shape[-1]
+    if any(a.shape[-1] != D for a in arrays):
+        raise ValueError("Normalizer.fit: arrays differ in their last dimension")
+    arrays = [a.reshape(-1, D) for a in arrays]
+    n = sum(len(a) for a in arrays)
+    if n == 0: raise ValueError("Normalizer.fit: no frames")
+    mean = sum(a.sum(0, dtype=np.float64) for a in arrays) / n
+    var = sum(((a - mean) ** 2).sum(0) for a in arrays) / n        # two passes: exact for near-constant dims
+    return cls(mean, np.sqrt(var), eps)
+
+# %% ../nbs/02_data.ipynb #b0654616
+@patch
+def state_dict(self: Normalizer) -> dict:
+    "Tensors for a checkpoint (loads with `torch.load(..., weights_only=True)`)."
+    return {"mean": torch.from_numpy(self.mean.copy()), "std": torch.from_numpy(self.raw_std.copy()),
+            "eps": torch.tensor(self.eps, dtype=torch.float64)}
+
+@patch
+def load_state_dict(self: Normalizer, sd: dict) -> Normalizer:
+    "Replace the statistics by those of `state_dict()` output; returns self."
+    other = Normalizer(torch.as_tensor(sd["mean"]).numpy(), torch.as_tensor(sd["std"]).numpy(),
+                       float(sd.get("eps", 1e-4)))
+    self.__dict__.update(other.__dict__)
+    return self
+
+@patch(cls_method=True)
+def from_state_dict(cls: Normalizer, sd: dict) -> Normalizer: return cls([0.0], [1.0]).load_state_dict(sd)
+
+# %% ../nbs/02_data.ipynb #e8b9565d
+@patch
+def to_dict(self: Normalizer) -> dict:
+    "Plain lists, for JSON."
+    return {"mean": self.mean.tolist(), "std": self.raw_std.tolist(), "eps": self.eps}
+
+@patch(cls_method=True)
+def from_dict(cls: Normalizer, d: dict) -> Normalizer: return cls(d["mean"], d["std"], d.get("eps", 1e-4))
+
+@patch
+def save(self: Normalizer, path, overwrite: bool = True) -> Path:
+    "Write the statistics to an `.npz` file, atomically (`overwrite=False`: refuse an existing file)."
+    path = Path(path)
+    with atomic_path(path, overwrite=overwrite) as tmp:
+        with open(tmp, "wb") as fh: np.savez(fh, mean=self.mean, std=self.raw_std, eps=np.float64(self.eps))
+    return path
+
+@patch(cls_method=True)
+def load(cls: Normalizer, path) -> Normalizer:
+    "Read statistics written by `save` (headers checked before anything is allocated)."
+    path = Path(path)
+    z = load_array(path, max_bytes=MAX_NORMALIZER_BYTES)
+    if not isinstance(z, dict) or not {"mean", "std", "eps"} <= set(z):
+        raise ValueError(f"{path}: not a normalizer file: expected arrays 'mean', 'std' and 'eps'"
+                         + (f", got {sorted(z)}" if isinstance(z, dict) else ", got a single array"))
+    if z["eps"].size != 1: raise ValueError(f"{path}: eps has {z['eps'].size} values, expected 1")
+    try: return cls(z["mean"], z["std"], float(z["eps"].ravel()[0]))
+    except (TypeError, ValueError) as e: raise ValueError(f"{path}: {e}") from None
 
 # %% ../nbs/02_data.ipynb #eb665b79
 def kinematic_beats(joints: np.ndarray, sigma: float = 5.0) -> np.ndarray:

@@ -254,64 +254,71 @@ class Denoiser(nn.Module):
         if check: music, past, noisy_future, t = self._inputs(music, past, noisy_future, t)
         return self.predict(self._condition(music, past, music_mask), noisy_future, t, return_features=return_features)
 
-    def _condition(self, music, past, music_mask) -> dict:
-        """The music `(B, M, d)` and past `(B, P, d)` tokens, what the music adds to the future tokens (or None), and
-        the `anchor` the prediction is read against: the past's last frame `(B, 1, motion_dim)` for an anchored
-        `readout`, else None."""
-        if music_mask is None and self.training and self.config.cond_drop_prob > 0:
-            music_mask = self.drop_mask(len(music))
-        m = mask_music(self.music_embed(music), music_mask, self.null_music)
-        p, future_music = self.motion_embed.past_frames(past), None
-        if self.music_to_motion is not None:
-            past_music, future_music = self.music_to_motion(m)        # the null music too, when music_mask drops it
-            p = p + past_music
-        anchor = past[:, -1:] if self.config.readout.startswith("anchor") else None
-        return dict(music=m + self.positions.music, past=p + self.positions.past, future_music=future_music,
-                    anchor=anchor)
+# %% ../nbs/05_model.ipynb #c1fd1d46
+@patch
+def _condition(self: Denoiser, music, past, music_mask) -> dict:
+    """The music `(B, M, d)` and past `(B, P, d)` tokens, what the music adds to the future tokens (or None), and
+    the `anchor` the prediction is read against: the past's last frame `(B, 1, motion_dim)` for an anchored
+    `readout`, else None."""
+    if music_mask is None and self.training and self.config.cond_drop_prob > 0:
+        music_mask = self.drop_mask(len(music))
+    m = mask_music(self.music_embed(music), music_mask, self.null_music)
+    p, future_music = self.motion_embed.past_frames(past), None
+    if self.music_to_motion is not None:
+        past_music, future_music = self.music_to_motion(m)        # the null music too, when music_mask drops it
+        p = p + past_music
+    anchor = past[:, -1:] if self.config.readout.startswith("anchor") else None
+    return dict(music=m + self.positions.music, past=p + self.positions.past, future_music=future_music,
+                anchor=anchor)
 
-    def _read_out(self, h: torch.Tensor, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        """The clean future `(B, F, motion_dim)` from states `h` `(B, L, d)`, the noised future and `t` `(B,)`:
-        `readout`."""
-        out, c = self.head(h), self.config
-        anchor = cond.get("anchor")
-        anchor = 0.0 if anchor is None else anchor.float()
-        if c.readout in ("direct", "anchor"): return anchor + out
-        # each frame: the step from the one before
-        if c.readout == "anchor-delta": return anchor + out.cumsum(1)
-        a = self.signal[t][:, None, None]                                 # sqrt(alpha-bar_t), (B, 1, 1)
-        return anchor + a * (noisy_future.float() - a * anchor) + (1 - a * a).sqrt() * out
+@patch
+def _future_tokens(self: Denoiser, cond: dict, noisy_future: torch.Tensor) -> torch.Tensor:
+    """The tokens `(B, F, d)` of `noisy_future` `(B, F, motion_dim)`: embedded, with what the music adds (if any)
+    and their position codes."""
+    f = self.motion_embed.future_frames(noisy_future)
+    if cond["future_music"] is not None: f = f + cond["future_music"]
+    return f + self.positions.future
 
-    def _future_tokens(self, cond: dict, noisy_future: torch.Tensor) -> torch.Tensor:
-        """The tokens `(B, F, d)` of `noisy_future` `(B, F, motion_dim)`: embedded, with what the music adds (if any)
-        and their position codes."""
-        f = self.motion_embed.future_frames(noisy_future)
-        if cond["future_music"] is not None: f = f + cond["future_music"]
-        return f + self.positions.future
+# %% ../nbs/05_model.ipynb #cd200001
+@patch
+def _read_out(self: Denoiser, h: torch.Tensor, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """The clean future `(B, F, motion_dim)` from states `h` `(B, L, d)`, the noised future and `t` `(B,)`:
+    `readout`."""
+    out, c = self.head(h), self.config
+    anchor = cond.get("anchor")
+    anchor = 0.0 if anchor is None else anchor.float()
+    if c.readout in ("direct", "anchor"): return anchor + out
+    # each frame: the step from the one before
+    if c.readout == "anchor-delta": return anchor + out.cumsum(1)
+    a = self.signal[t][:, None, None]                                 # sqrt(alpha-bar_t), (B, 1, 1)
+    return anchor + a * (noisy_future.float() - a * anchor) + (1 - a * a).sqrt() * out
 
-    def predict(self, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor, return_features: bool = False,
-                future_only: bool = False, keep: list | None = None):
-        """The prediction of `forward` from a `condition` `cond`, `noisy_future` `(B, future_len, motion_dim)` and `t`
-        `(B,)` long, unchecked. `future_only`: the last block computes the future tokens alone (every token is still
-        attended to); the prediction is the same, the features of the music and past are not there. `keep`: a list that
-        receives each block's keys and values `(2, B, H, L, d/H)` (for `predict_future`). With `attention='prefix'` the
-        music and past go through the blocks alone (`remember`) and the future tokens read them (`predict_future`)."""
-        c = self.config
-        if c.attention == "prefix":                                       # the music and past never see the future or t
-            if keep is not None: raise ValueError("keep is for attention='full'; attention='prefix' keeps its states "
-                                                  "with remember")
-            memory, kept = self.remember(cond, features=return_features)
-            x = self._future_states(cond, memory, noisy_future, t)           # (B, F, d)
-            x0 = self._read_out(self.norm(x), cond, noisy_future, t)
-            return self._features(self.norm(torch.cat([kept, x], 1)), x0) if return_features else x0
-        # eq. 2, (B, M + P + F, d)
-        x = torch.cat([cond["music"], cond["past"], self._future_tokens(cond, noisy_future)], 1)
-        x = self._with_timestep(x, t)
-        traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
-        last = c.future_len if future_only and not return_features else None
-        for i, blk in enumerate(self.blocks): x = blk(x, traj, last if i == len(self.blocks) - 1 else None, keep=keep)
-        x = self.norm(x)
-        x0 = self._read_out(x, cond, noisy_future, t)
-        return self._features(x, x0) if return_features else x0
+# %% ../nbs/05_model.ipynb #1cce8aff
+@patch
+def predict(self: Denoiser, cond: dict, noisy_future: torch.Tensor, t: torch.Tensor, return_features: bool = False,
+            future_only: bool = False, keep: list | None = None):
+    """The prediction of `forward` from a `condition` `cond`, `noisy_future` `(B, future_len, motion_dim)` and `t`
+    `(B,)` long, unchecked. `future_only`: the last block computes the future tokens alone (every token is still
+    attended to); the prediction is the same, the features of the music and past are not there. `keep`: a list that
+    receives each block's keys and values `(2, B, H, L, d/H)` (for `predict_future`). With `attention='prefix'` the
+    music and past go through the blocks alone (`remember`) and the future tokens read them (`predict_future`)."""
+    c = self.config
+    if c.attention == "prefix":                                       # the music and past never see the future or t
+        if keep is not None: raise ValueError("keep is for attention='full'; attention='prefix' keeps its states "
+                                              "with remember")
+        memory, kept = self.remember(cond, features=return_features)
+        x = self._future_states(cond, memory, noisy_future, t)           # (B, F, d)
+        x0 = self._read_out(self.norm(x), cond, noisy_future, t)
+        return self._features(self.norm(torch.cat([kept, x], 1)), x0) if return_features else x0
+    # eq. 2, (B, M + P + F, d)
+    x = torch.cat([cond["music"], cond["past"], self._future_tokens(cond, noisy_future)], 1)
+    x = self._with_timestep(x, t)
+    traj = root_trajectory(noisy_future, MotionRep(c.n_joints)) if c.gtm else None
+    last = c.future_len if future_only and not return_features else None
+    for i, blk in enumerate(self.blocks): x = blk(x, traj, last if i == len(self.blocks) - 1 else None, keep=keep)
+    x = self.norm(x)
+    x0 = self._read_out(x, cond, noisy_future, t)
+    return self._features(x, x0) if return_features else x0
 
 # %% ../nbs/05_model.ipynb #3c33578c
 @patch

@@ -18,6 +18,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Polygon
 from matplotlib.colors import to_rgb, to_rgba_array
+from fastcore.basics import patch
 
 from .skeleton import (CONTACT_HEIGHT_TOL, JOINT_NAMES, N_JOINTS, SKELETON_BONES, forward_kinematics,
                                      joint_speeds)
@@ -194,6 +195,7 @@ def _fit(ax, bounds: np.ndarray):
     ax.set_ylim(cy - h / 2, cy + h / 2)
     ax.set_aspect("equal", adjustable="box")
 
+# %% ../nbs/11_visualize.ipynb #199eeddd
 class _Panel:
     "One dance drawn into one 2D axes; `update(i)` shows frame `i` and returns the artists that changed."
     def __init__(self, ax, geo: _Geo, fps: float, title: str | None = None, trail: float = 2.0,
@@ -239,66 +241,74 @@ class _Panel:
         self._static_grid = not follow
         if self._static_grid: self._set_ground(0)
 
-    def _target(self, i): return self.g.target[min(i, len(self.g.target) - 1)]
+# %% ../nbs/11_visualize.ipynb #db5eb118
+@patch
+def _target(self: _Panel, i): return self.g.target[min(i, len(self.g.target) - 1)]
 
-    def _set_ground(self, i):
-        g, tgt = self.g, self._target(i)
-        center = tgt[0, [0, 2]]
-        segs = _grid_segments(center, self.radius, g.floor, self.s["grid_step"])
-        self.grid.set_segments(g.camera.project(segs, tgt)[0])
-        lo, hi = segs[..., [0, 2]].reshape(-1, 2).min(0), segs[..., [0, 2]].reshape(-1, 2).max(0)
-        quad = np.array([[lo[0], g.floor, lo[1]], [hi[0], g.floor, lo[1]], [hi[0], g.floor, hi[1]],
-                         [lo[0], g.floor, hi[1]]])
-        self.floor_patch.set_xy(g.camera.project(quad, tgt)[0])
+@patch
+def _set_ground(self: _Panel, i):
+    g, tgt = self.g, self._target(i)
+    center = tgt[0, [0, 2]]
+    segs = _grid_segments(center, self.radius, g.floor, self.s["grid_step"])
+    self.grid.set_segments(g.camera.project(segs, tgt)[0])
+    lo, hi = segs[..., [0, 2]].reshape(-1, 2).min(0), segs[..., [0, 2]].reshape(-1, 2).max(0)
+    quad = np.array([[lo[0], g.floor, lo[1]], [hi[0], g.floor, lo[1]], [hi[0], g.floor, hi[1]],
+                     [lo[0], g.floor, hi[1]]])
+    self.floor_patch.set_xy(g.camera.project(quad, tgt)[0])
 
-    def animated(self) -> list:
-        "Artists that change from frame to frame."
-        a = [self.shadow, self.trail_line, self.flash, self.bones, self.dots, self.head]
-        if self.body is not None: a.insert(3, self.body)
-        if not self._static_grid: a = [self.floor_patch, self.grid] + a
-        return a
+# %% ../nbs/11_visualize.ipynb #256375f4
+@patch
+def animated(self: _Panel) -> list:
+    "Artists that change from frame to frame."
+    a = [self.shadow, self.trail_line, self.flash, self.bones, self.dots, self.head]
+    if self.body is not None: a.insert(3, self.body)
+    if not self._static_grid: a = [self.floor_patch, self.grid] + a
+    return a
 
-    def update(self, i: int) -> list:
-        g = self.g
-        i = int(np.clip(i, 0, len(g.joints) - 1))
-        if not self._static_grid: self._set_ground(i)
-        xy = g.xy[i]
-        seg = xy[_BONES]                                            # (23, 2, 2)
-        order = np.argsort(-g.depth[i][_BONES].mean(1))             # far first
-        self.bones.set_segments(seg[order])
-        self.bones.set_color(self.bone_colors[order])
-        self.dots.set_data(xy[:, 0], xy[:, 1])
-        self.head.set_data(xy[_HEAD:_HEAD + 1, 0], xy[_HEAD:_HEAD + 1, 1])
-        self.shadow.set_segments(g.shadow[i][_BONES])
-        r = g.root[max(0, i - self.trail):i + 1] if self.trail > 0 else g.root[:0]
-        self.trail_line.set_data(r[:, 0], r[:, 1])
-        if self.beats is not None:
-            t = i / self.fps
-            k = np.searchsorted(self.beats, t + 1e-9) - 1
-            age = t - self.beats[k] if k >= 0 else np.inf
-            alpha = max(0.0, 1.0 - age / 0.25)
-            ring = self._ring + [g.joints[i, 0, 0], g.floor, g.joints[i, 0, 2]]
-            rxy = g.camera.project(ring, self._target(i))[0]
-            self.flash.set_data(rxy[:, 0], rxy[:, 1])
-            self.flash.set_alpha(alpha)
-        if self.body is not None: self._draw_mesh(i)
-        return self.animated()
+@patch
+def update(self: _Panel, i: int) -> list:
+    g = self.g
+    i = int(np.clip(i, 0, len(g.joints) - 1))
+    if not self._static_grid: self._set_ground(i)
+    xy = g.xy[i]
+    seg = xy[_BONES]                                            # (23, 2, 2)
+    order = np.argsort(-g.depth[i][_BONES].mean(1))             # far first
+    self.bones.set_segments(seg[order])
+    self.bones.set_color(self.bone_colors[order])
+    self.dots.set_data(xy[:, 0], xy[:, 1])
+    self.head.set_data(xy[_HEAD:_HEAD + 1, 0], xy[_HEAD:_HEAD + 1, 1])
+    self.shadow.set_segments(g.shadow[i][_BONES])
+    r = g.root[max(0, i - self.trail):i + 1] if self.trail > 0 else g.root[:0]
+    self.trail_line.set_data(r[:, 0], r[:, 1])
+    if self.beats is not None:
+        t = i / self.fps
+        k = np.searchsorted(self.beats, t + 1e-9) - 1
+        age = t - self.beats[k] if k >= 0 else np.inf
+        alpha = max(0.0, 1.0 - age / 0.25)
+        ring = self._ring + [g.joints[i, 0, 0], g.floor, g.joints[i, 0, 2]]
+        rxy = g.camera.project(ring, self._target(i))[0]
+        self.flash.set_data(rxy[:, 0], rxy[:, 1])
+        self.flash.set_alpha(alpha)
+    if self.body is not None: self._draw_mesh(i)
+    return self.animated()
 
-    def _draw_mesh(self, i):
-        verts, faces = self.mesh
-        v = verts[min(i, len(verts) - 1)]
-        vxy, vd = self.g.camera.project(v, self._target(i))
-        tri = vxy[faces]                                            # (F, 3, 2)
-        order = np.argsort(-vd[faces].mean(1))
-        e1, e2 = v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]]
-        n = np.cross(e1, e2)
-        n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
-        light = self.g.camera.basis()[2] + [0.0, 0.6, 0.0]
-        light /= np.linalg.norm(light)
-        shade = 0.35 + 0.65 * np.abs(n @ light)
-        col = np.clip(np.asarray(to_rgb(self.s["mesh"]))[None] * shade[:, None], 0, 1)
-        self.body.set_verts(tri[order])
-        self.body.set_facecolor(col[order])
+# %% ../nbs/11_visualize.ipynb #21c20483
+@patch
+def _draw_mesh(self: _Panel, i):
+    verts, faces = self.mesh
+    v = verts[min(i, len(verts) - 1)]
+    vxy, vd = self.g.camera.project(v, self._target(i))
+    tri = vxy[faces]                                            # (F, 3, 2)
+    order = np.argsort(-vd[faces].mean(1))
+    e1, e2 = v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]]
+    n = np.cross(e1, e2)
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    light = self.g.camera.basis()[2] + [0.0, 0.6, 0.0]
+    light /= np.linalg.norm(light)
+    shade = 0.35 + 0.65 * np.abs(n @ light)
+    col = np.clip(np.asarray(to_rgb(self.s["mesh"]))[None] * shade[:, None], 0, 1)
+    self.body.set_verts(tri[order])
+    self.body.set_facecolor(col[order])
 
 # %% ../nbs/11_visualize.ipynb #7d53f3f1
 MAX_PANEL_PIXELS = 4096   # per side of one panel: 4K; bounds the canvas (and its memory) a crafted size could ask for
@@ -424,6 +434,7 @@ def _frame_index(lengths: Sequence[int], fpss: Sequence[float], fps_out: float) 
 
 def _even16(n: int) -> int: return max(16, int(math.ceil(n / 16)) * 16)
 
+# %% ../nbs/11_visualize.ipynb #39b5da3e
 class _Stage:
     """A figure of panels with a fixed pixel size; `draw(k)` renders output frame `k` and returns its RGBA
     pixels `(H, W, 4)` uint8 (a view that the next draw overwrites)."""
@@ -471,25 +482,28 @@ class _Stage:
         self.canvas.draw()
         self._bg = self.canvas.copy_from_bbox(self.fig.bbox)
 
-    @property
-    def n_frames(self) -> int: return len(self.index)
+# %% ../nbs/11_visualize.ipynb #001f0353
+@patch(as_prop=True)
+def n_frames(self: _Stage) -> int: return len(self.index)
 
-    def draw(self, k: int) -> np.ndarray:
-        self.canvas.restore_region(self._bg)
-        for pn, i in zip(self.panels, self.index[k]):
-            for a in pn.update(int(i)): pn.ax.draw_artist(a)
-        if self.clock is not None:
-            self.clock.set_text(self.labels[k] if self.labels is not None else f"{k / self.fps:5.2f} s")
-            self.fig.draw_artist(self.clock)
-        buf = np.asarray(self.canvas.buffer_rgba())
-        if buf.shape[:2] != (self.size[1], self.size[0]):
-            raise RuntimeError(f"internal: canvas is {buf.shape[1]}x{buf.shape[0]}, expected "
-                               f"{self.size[0]}x{self.size[1]}")
-        return buf
+@patch
+def draw(self: _Stage, k: int) -> np.ndarray:
+    self.canvas.restore_region(self._bg)
+    for pn, i in zip(self.panels, self.index[k]):
+        for a in pn.update(int(i)): pn.ax.draw_artist(a)
+    if self.clock is not None:
+        self.clock.set_text(self.labels[k] if self.labels is not None else f"{k / self.fps:5.2f} s")
+        self.fig.draw_artist(self.clock)
+    buf = np.asarray(self.canvas.buffer_rgba())
+    if buf.shape[:2] != (self.size[1], self.size[0]):
+        raise RuntimeError(f"internal: canvas is {buf.shape[1]}x{buf.shape[0]}, expected "
+                           f"{self.size[0]}x{self.size[1]}")
+    return buf
 
-    def png(self, k: int) -> bytes:
-        "Frame `k` encoded as PNG bytes."
-        return _png_bytes(self.draw(k)[..., :3])
+@patch
+def png(self: _Stage, k: int) -> bytes:
+    "Frame `k` encoded as PNG bytes."
+    return _png_bytes(self.draw(k)[..., :3])
 
 def _png_bytes(rgb: np.ndarray) -> bytes:
     "PNG bytes of an image `(H, W, 3)` uint8."

@@ -17,6 +17,7 @@ from .files import check_number
 from .music import FPS, music_features, music_window, _check_set
 from .data import MotionRep, encode_motion, Normalizer, _one_thread
 from .aist import AISTPP, AIST_GENRES
+from fastcore.basics import patch
 
 # %% auto #0
 __all__ = ['MUSIC_ALIGNS', 'MAX_WINDOW_FRAMES', 'GENRE_CODES', 'music_span', 'jitter_times', 'retime', 'DanceWindows']
@@ -91,62 +92,11 @@ class DanceWindows(Dataset):
                                                                        int(stride))
         self.music_align, self.feature_set = music_align, feature_set
         self.data = data if isinstance(data, AISTPP) else AISTPP(data, split, music_dir=music_dir, on_error=on_error)
-        self.sequences, self.motions, self.music, self.skipped = [], [], [], []
-        need, feats = self.past_len + self.future_len, {}
-        with _one_thread():                 # many small tensors: one thread is faster than two contending
-            for seq in tqdm(self.data.sequences, desc=f"loading {self.data.split}", disable=not progress):
-                try:
-                    mo = seq.load_motion()
-                    if mo.fps != FPS:
-                        raise ValueError(f"{seq.motion_path}: motion at {mo.fps} fps, the music features are at {FPS}")
-                    x = encode_motion(mo.poses, mo.trans, fps=mo.fps)
-                    if seq.music_id not in feats:
-                        feats[seq.music_id] = music_features(seq.music_path, feature_set=feature_set,
-                                                             cache_dir=cache_dir)
-                except (ValueError, FileNotFoundError) as e:
-                    if on_error == "raise": raise
-                    self.skipped.append((seq.name, str(e)))
-                    continue
-                T = min(len(x), len(feats[seq.music_id]))
-                if T < need:
-                    self.skipped.append((seq.name,
-                                         f"{seq.motion_path}: {T} frames (with its music), shorter than one window "
-                                         f"of {need} = past {self.past_len} + future {self.future_len}"))
-                    continue
-                self.sequences.append(seq)
-                self.motions.append(x[:T])
-                self.music.append(feats[seq.music_id][:T])
-        if self.skipped:
-            warnings.warn(f"{self.data.root}: skipped {len(self.skipped)} of {len(self.data.sequences)} sequences of "
-                          f"split {self.data.split!r}; first: {self.skipped[0][1]}")
-        if not self.motions:
-            why = f"; first: {self.skipped[0][1]}" if self.skipped else ""
-            raise ValueError(f"{self.data.root}: no usable sequences in split {self.data.split!r}{why}")
+        self._load(cache_dir, on_error, progress)
         self.index = np.array([(i, s) for i, x in enumerate(self.motions)
                                for s in range(self.past_len, len(x) - self.future_len + 1, self.stride)],
                               dtype=np.int64)
         self.set_normalizers(motion_norm, music_norm)
-
-    def set_normalizers(self, motion_norm: Normalizer | None, music_norm: Normalizer | None):
-        "Use these statistics for the items (None: raw values)."
-        self.motion_norm, self.music_norm = motion_norm, music_norm
-        self._x = [motion_norm.normalize(x) for x in self.motions] if motion_norm is not None else self.motions
-        self._m = [music_norm.normalize(m) for m in self.music] if music_norm is not None else self.music
-
-    def set_epoch(self, epoch: int):
-        "Draw the phase-jitter offsets of `epoch` (each item has one offset per epoch; see `phase_jitter`)."
-        self.epoch = int(epoch)
-
-    def fit_normalizers(self, eps: float = 1e-4) -> tuple[Normalizer, Normalizer]:
-        "Motion and music statistics of every frame of this split; also sets them on this dataset."
-        mn, un = Normalizer.fit(self.motions, eps), Normalizer.fit(self.music, eps)
-        self.set_normalizers(mn, un)
-        return mn, un
-
-    @property
-    def motion_dim(self) -> int: return self.motions[0].shape[1]
-    @property
-    def music_dim(self) -> int: return self.music[0].shape[1]
 
     def __len__(self) -> int: return len(self.index)
 
@@ -166,8 +116,72 @@ class DanceWindows(Dataset):
         w = np.ascontiguousarray(w, dtype=np.float32)                 # (P + F, 295)
         return {**item, "past": torch.from_numpy(w[:P]), "future": torch.from_numpy(w[P:])}
 
-    def __repr__(self):
-        jit = f", phase jitter {self.phase_jitter:g}" if self.phase_jitter else ""
-        return (f"DanceWindows({len(self)} windows from {len(self.motions)} sequences; music {self.music_len} x "
-                f"{self.music_dim} ({self.music_align}), past {self.past_len}, future {self.future_len}, stride "
-                f"{self.stride}{jit})")
+# %% ../nbs/02e_windows.ipynb #f652a315
+@patch
+def _load(self: DanceWindows, cache_dir, on_error: str, progress: bool):
+    "Fill `.sequences`, `.motions` (encoded) and `.music` (features) with the usable sequences, and `.skipped`."
+    self.sequences, self.motions, self.music, self.skipped = [], [], [], []
+    need, feats = self.past_len + self.future_len, {}
+    with _one_thread():                 # many small tensors: one thread is faster than two contending
+        for seq in tqdm(self.data.sequences, desc=f"loading {self.data.split}", disable=not progress):
+            try:
+                mo = seq.load_motion()
+                if mo.fps != FPS:
+                    raise ValueError(f"{seq.motion_path}: motion at {mo.fps} fps, the music features are at {FPS}")
+                x = encode_motion(mo.poses, mo.trans, fps=mo.fps)
+                if seq.music_id not in feats:
+                    feats[seq.music_id] = music_features(seq.music_path, feature_set=self.feature_set,
+                                                         cache_dir=cache_dir)
+            except (ValueError, FileNotFoundError) as e:
+                if on_error == "raise": raise
+                self.skipped.append((seq.name, str(e)))
+                continue
+            T = min(len(x), len(feats[seq.music_id]))
+            if T < need:
+                self.skipped.append((seq.name,
+                                     f"{seq.motion_path}: {T} frames (with its music), shorter than one window "
+                                     f"of {need} = past {self.past_len} + future {self.future_len}"))
+                continue
+            self.sequences.append(seq)
+            self.motions.append(x[:T])
+            self.music.append(feats[seq.music_id][:T])
+    if self.skipped:
+        warnings.warn(f"{self.data.root}: skipped {len(self.skipped)} of {len(self.data.sequences)} sequences of "
+                      f"split {self.data.split!r}; first: {self.skipped[0][1]}")
+    if not self.motions:
+        why = f"; first: {self.skipped[0][1]}" if self.skipped else ""
+        raise ValueError(f"{self.data.root}: no usable sequences in split {self.data.split!r}{why}")
+
+# %% ../nbs/02e_windows.ipynb #31c3e529
+@patch
+def set_normalizers(self: DanceWindows, motion_norm: Normalizer | None, music_norm: Normalizer | None):
+    "Use these statistics for the items (None: raw values)."
+    self.motion_norm, self.music_norm = motion_norm, music_norm
+    self._x = [motion_norm.normalize(x) for x in self.motions] if motion_norm is not None else self.motions
+    self._m = [music_norm.normalize(m) for m in self.music] if music_norm is not None else self.music
+
+@patch
+def fit_normalizers(self: DanceWindows, eps: float = 1e-4) -> tuple[Normalizer, Normalizer]:
+    "Motion and music statistics of every frame of this split; also sets them on this dataset."
+    mn, un = Normalizer.fit(self.motions, eps), Normalizer.fit(self.music, eps)
+    self.set_normalizers(mn, un)
+    return mn, un
+
+# %% ../nbs/02e_windows.ipynb #ee131ec1
+@patch
+def set_epoch(self: DanceWindows, epoch: int):
+    "Draw the phase-jitter offsets of `epoch` (each item has one offset per epoch; see `phase_jitter`)."
+    self.epoch = int(epoch)
+
+@patch(as_prop=True)
+def motion_dim(self: DanceWindows) -> int: return self.motions[0].shape[1]
+
+@patch(as_prop=True)
+def music_dim(self: DanceWindows) -> int: return self.music[0].shape[1]
+
+@patch
+def __repr__(self: DanceWindows):
+    jit = f", phase jitter {self.phase_jitter:g}" if self.phase_jitter else ""
+    return (f"DanceWindows({len(self)} windows from {len(self.motions)} sequences; music {self.music_len} x "
+            f"{self.music_dim} ({self.music_align}), past {self.past_len}, future {self.future_len}, stride "
+            f"{self.stride}{jit})")

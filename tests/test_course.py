@@ -443,9 +443,7 @@ def test_pointers_name_the_right_notebook():
 # What the exported code of each notebook owes the rules of (f) today: a count may only shrink (lower it when you
 # shorten a cell, wrap a line or split a chained statement); a notebook that is not listed owes nothing.
 STYLE_DEBT = {
-    "long cells": {
-        "02_data": 1, "02a_aist": 2, "02d_dance": 1, "02e_windows": 1, "03a_config": 1, "05_model": 1,
-        "11_visualize": 2, "12a_commands": 1},
+    "long cells": {},
     "long lines": {},
     "chained": {"02c_bvh": 1},
 }
