@@ -71,6 +71,8 @@ class _DiffusionFields(_ModelFields):
     cond_drop_prob: float = 0.0      # share of training examples whose music is replaced by the null token
     past_noise: float = 0.0          # training: noise of std up to this on the past (0: off; ours, 08_train)
     past_damp: float = 0.0           # training: share of windows whose past is slowed down (0: off; ours, 08_train)
+    own_past: float = 0.0            # training: share of steps on pasts the model made itself (0: off; ours, 08_train)
+    own_past_steps: int = 4          # DDIM steps a chunk in those pasts
     guidance_weight: float = 1.0     # classifier-free guidance weight w; 1 = plain conditional sampling
 
 @dataclass(frozen=True)
@@ -176,7 +178,7 @@ NUMBER_RANGES: dict[str, tuple] = dict(  # field: (lo, hi); integers where the f
     log_every=(1, MAX_COUNT), val_every=(1, MAX_COUNT), ckpt_every=(1, MAX_COUNT), seed=(0, 2**63 - 1),
     snapshot_every=(0, MAX_COUNT), num_workers=(0, 256), sample_steps=(1, MAX_T), sample_refresh=(1, MAX_T),
     sample_refresh_late=(1, MAX_T), seam_blend=(0, MAX_WINDOW), past_noise=(0, 10),
-    past_damp=(0, 1))
+    past_damp=(0, 1), own_past=(0, 1), own_past_steps=(1, MAX_T))
 OPEN_BELOW, OPEN_ABOVE = {"lr", "mi_lr", "ema_decay"}, {"dropout", "cond_drop_prob", "ema_decay"}   # ends left out
 EMBED_PADDINGS: tuple[str, ...] = ("zeros", "replicate")   # what a Conv1d embedding sees beyond a window's ends
 T_EMBEDS, VEL_SPACES, MI_FORMS = ("add", "token"), ("fk", "rep"), ("code", "vsd", "kl")

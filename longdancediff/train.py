@@ -18,9 +18,10 @@ from torch.utils.data import DataLoader, DistributedSampler, BatchSampler
 
 from .model import Config, Denoiser
 from .speed import backend_policy, check_precision, precision_context
-from .diffusion import NoiseSchedule, q_sample
+from .diffusion import NoiseSchedule, q_sample, sample_loop
 from .data import MotionRep, Normalizer
-from .windows import DanceWindows
+from .windows import DanceWindows, music_span
+from .music import music_window
 from .losses import motion_losses
 from .mi import mi_term
 from .files import atomic_path, check_number
@@ -31,7 +32,7 @@ from .checkpoints import CHECKPOINT_FORMAT, load_model, expected_shapes, check_f
 
 # %% auto #0
 __all__ = ['RESUME_MAY_CHANGE', 'default_cache_dir', 'build_datasets', 'data_fingerprint', 'data_changes', 'step_seed',
-           'step_draws', 'past_noise_draw', 'past_damp_draw', 'damp_past', 'seen_past', 'epoch_batches',
+           'step_draws', 'past_noise_draw', 'past_damp_draw', 'damp_past', 'seen_past', 'own_pasts', 'epoch_batches',
            'TrainObjective', 'mi_lr', 'lr_at', 'EMA', 'DistInfo', 'dist_info', 'pick_device', 'NonFiniteLossError',
            'TrainResult', 'validation_loss', 'TrainRun', 'start_run', 'run_batches', 'train_step', 'RunLog',
            'snapshot_path', 'checkpoint_step', 'end_run', 'train']
@@ -112,7 +113,8 @@ def step_seed(seed: int, step: int, stream: int = 0) -> int:
 def step_draws(config: Config, step: int, batch: int) -> dict[str, torch.Tensor]:
     """Diffusion steps `t` `(batch,)`, noise `(batch, future_len, motion_dim)` and the music mask `(batch,)` bool for
     one step; with `past_noise > 0` also the noise added to the past, `(batch, past_len, motion_dim)`; with
-    `past_damp > 0` the past's speed factors `(batch,)`."""
+    `past_damp > 0` the past's speed factors `(batch,)`; with `own_past > 0` whether this step trains on the model's own
+    pasts, `(1,)` bool."""
     g = torch.Generator().manual_seed(step_seed(config.seed, step))
     t = torch.randint(0, config.T, (batch,), generator=g)
     noise = torch.randn(batch, config.future_len, config.motion_dim, generator=g)
@@ -120,6 +122,7 @@ def step_draws(config: Config, step: int, batch: int) -> dict[str, torch.Tensor]
     draws = {"t": t, "noise": noise, "music_mask": keep_music}
     if config.past_noise > 0: draws["past_noise"] = past_noise_draw(config, batch, g)
     if config.past_damp > 0: draws["past_damp"] = past_damp_draw(config, batch, g)
+    if config.own_past > 0: draws["own_past"] = torch.rand(1, generator=g) < config.own_past
     return draws
 
 # %% ../nbs/08_train.ipynb #08d7aa87
@@ -157,6 +160,35 @@ def seen_past(past: torch.Tensor, draws: dict, normalizer: RunNormalizer | None 
     if "past_damp" in draws: past = damp_past(past, draws["past_damp"], normalizer)
     if "past_noise" in draws: past = past + draws["past_noise"]
     return past
+
+# %% ../nbs/08_train.ipynb #7b8d2047
+@torch.no_grad()
+def own_pasts(model: Denoiser, ds: DanceWindows, seqs, starts, config: Config, step: int, index=None,
+              sched: NoiseSchedule | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pasts `(B, past_len, D)` (normalized) that `model` makes itself for the windows of `ds` whose futures start at
+    frame `starts[i]` of sequence `seqs[i]`, and a mask `(B,)`: True where the window is late enough for that. `index`:
+    the windows' places in the global batch (default 0..B-1), which seed the noise."""
+    c, P, F = config, config.past_len, config.future_len
+    K = -(-P // F)
+    seqs, starts = [int(k) for k in seqs], [int(s) for s in starts]
+    index = range(len(seqs)) if index is None else index
+    ok = torch.tensor([s >= P + K * F for s in starts])
+    s0 = [max(s - K * F, P) for s in starts]                        # where the rollout's first chunk starts
+    past = torch.stack([torch.as_tensor(ds._x[k][a - P:a]) for k, a in zip(seqs, s0)]).float()
+    gens = [torch.Generator().manual_seed(step_seed(c.seed, step, stream=1_000 + int(i))) for i in index]
+    sched = sched or NoiseSchedule(c.T, c.schedule)
+    noise = lambda shape: torch.stack([torch.randn(shape[1:], generator=g) for g in gens]).to(past.device)
+    was = model.training
+    model.eval()
+    try:
+        for j in range(K):
+            music = np.stack([music_window(ds._m[k], music_span(a + j * F, c.music_len, P, F, c.music_align)[0],
+                                           c.music_len) for k, a in zip(seqs, s0)])
+            net = model.conditioned(torch.from_numpy(music).to(past.device), past, 1.0)
+            x = sample_loop(net, sched, (len(past), F, c.motion_dim), "ddim", c.own_past_steps, noise=noise)
+            past = torch.cat([past[:, F:], x], 1)
+    finally: model.train(was)
+    return past, ok
 
 # %% ../nbs/08_train.ipynb #06d7b373
 def epoch_batches(n: int, config: Config, epoch: int, world_size: int = 1, rank: int = 0) -> list[list[int]]:
@@ -616,6 +648,10 @@ def train_step(run: TrainRun, step: int, batch: dict) -> tuple[dict[str, torch.T
     on = lambda x: x.to(run.device, non_blocking=True)
     genre = on(batch["genre"]) if "genre" in batch else None
     past = on(batch["past"])
+    if "own_past" in dr and bool(dr["own_past"]):                   # the curriculum: pasts the model made itself
+        own, ok = own_pasts(run.objective.model, run.train_ds, batch["seq"], batch["start"], c, step,
+                            range(r, c.batch_size, W), run.objective.sched)
+        past = torch.where(on(ok)[:, None, None], on(own), past)
     seen = seen_past(past, {k: on(v[r::W]) for k, v in dr.items() if k.startswith("past_")}, run.objective.normalizer)
     terms = run.net(on(batch["music"]), past, on(batch["future"]), on(dr["t"][r::W]), on(dr["noise"][r::W]),
                     on(dr["music_mask"][r::W]), genre=genre, past_seen=seen)

@@ -169,6 +169,14 @@ def test_past_damp_trains_on_a_slowed_past_and_resumes_exactly(toy, reference, t
     assert losses[0] != T.read_log(reference[0])[0]["loss"]          # the denoiser saw another past
 
 
+def test_own_past_trains_on_the_models_own_pasts_and_resumes_exactly(toy, reference, tmp_path):
+    "The curriculum (own_past=1: every step): the run differs from the plain one, and a resumed run equals an uninterrupted one."
+    data, feats = toy
+    c = tiny(steps=12, own_past=1.0, own_past_steps=2)
+    losses = resumes_exactly(c, data, feats, tmp_path)
+    assert losses[0] != T.read_log(reference[0])[0]["loss"]          # the denoiser saw its own pasts
+
+
 @pytest.mark.parametrize("lever", ["past_noise", "past_damp"])
 def test_the_changed_past_reaches_the_denoiser_not_the_mi_term(lever):
     c = tiny(**{lever: 0.5})
