@@ -174,7 +174,8 @@ def own_pasts(model: Denoiser, ds: DanceWindows, seqs, starts, config: Config, s
     index = range(len(seqs)) if index is None else index
     ok = torch.tensor([s >= P + K * F for s in starts])
     s0 = [max(s - K * F, P) for s in starts]                        # where the rollout's first chunk starts
-    past = torch.stack([torch.as_tensor(ds._x[k][a - P:a]) for k, a in zip(seqs, s0)]).float()
+    device = next(model.parameters()).device
+    past = torch.stack([torch.as_tensor(ds._x[k][a - P:a]) for k, a in zip(seqs, s0)]).float().to(device)
     gens = [torch.Generator().manual_seed(step_seed(c.seed, step, stream=1_000 + int(i))) for i in index]
     sched = sched or NoiseSchedule(c.T, c.schedule)
     noise = lambda shape: torch.stack([torch.randn(shape[1:], generator=g) for g in gens]).to(past.device)
