@@ -14,13 +14,12 @@ chance. Means with 95 % t-intervals over songs x seeds.
     python benchmarks/experiments/beat_control.py                 # 4 songs x 2 seeds x 20 s, about 4 minutes on 2 cores
     python benchmarks/experiments/beat_control.py --seeds 3 --seconds 30
 """
-import argparse, time
+import argparse, sys, time
+from pathlib import Path
 
 import numpy as np
 import torch
 
-import sys
-from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff.cli import bundled_checkpoint

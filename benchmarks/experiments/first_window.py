@@ -23,11 +23,11 @@ difference: a song's seeds share its music, so that interval is the one that spe
 """
 import argparse, json, os, platform, time
 from pathlib import Path
+import sys
 
 import numpy as np
 import torch
 
-import sys
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import command_line, machine, run_start, store_result
 from longdancediff.cli import bundled_checkpoint, bundled_music

@@ -25,8 +25,8 @@ The JSON also records the date, the code version (git commit) and the machine (`
 """
 import argparse, datetime, functools, json, math, platform, shlex, shutil, tempfile, time
 from pathlib import Path
-
 import sys
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 

@@ -13,11 +13,11 @@ squared change of the prediction. A model that uses the music changes its predic
 """
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 

@@ -12,12 +12,12 @@ lambda = s * (loss without the velocity term) / ((1 - s) * rep velocity loss). P
     python benchmarks/experiments/vel_weight.py --seeds 10
 """
 import argparse
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
 
-import sys
-from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff.evaluate import mean_interval

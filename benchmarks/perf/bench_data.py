@@ -19,11 +19,11 @@ import json
 import tempfile
 import time
 from pathlib import Path
+import sys
 
 import numpy as np
 import torch
 
-import sys
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff import aist, toy, windows

@@ -18,12 +18,12 @@ wanders. Means with 95 % t-intervals over the seeds.
     python benchmarks/perf/bench_editing.py --seeds 3 --seconds 6
 """
 import argparse, os, time
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
 
-import sys
-from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff.cli import bundled_checkpoint, bundled_music

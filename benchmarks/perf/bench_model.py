@@ -16,8 +16,8 @@ Time: median wall time of `--repeats` passes after `--warmup` passes, in ms.
     python benchmarks/perf/bench_model.py --device cuda --presets paper --batches 1 32 128
 """
 import argparse, json, os, statistics, subprocess, sys, time
-
 from pathlib import Path
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 

@@ -13,10 +13,10 @@ with a synthetic model.
 """
 import argparse, tempfile, time
 from pathlib import Path
+import sys
 
 import numpy as np
 
-import sys
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks/: bench_common, the shared helpers
 from bench_common import machine
 from longdancediff import video, viz
