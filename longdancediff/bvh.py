@@ -200,8 +200,7 @@ def _bvh_hierarchy(path: Path, tok: list) -> tuple[list, list, list, list]:
             take("Site")
             if take("'{'")[0] != "{": raise ValueError(f"{path}: line {ln}: expected '{{' after End Site")
             depth = 1
-            while depth:                   # skip the end site's block
-                s = take("'}'")[0]; depth += s == "{"; depth -= s == "}"
+            while depth: depth += {"{": 1, "}": -1}.get(take("'}'")[0], 0)    # skip the end site's block
         elif t == "OFFSET":
             if not stack: raise ValueError(f"{path}: line {ln}: OFFSET outside any joint")
             offsets[stack[-1]] = np.array([number("OFFSET", ln) for _ in range(3)])

@@ -445,7 +445,7 @@ def test_pointers_name_the_right_notebook():
 STYLE_DEBT = {
     "long cells": {},
     "long lines": {},
-    "chained": {"02c_bvh": 1},
+    "chained": {},
 }
 
 @pytest.mark.parametrize("rule", list(STYLE_DEBT))
